@@ -1,0 +1,62 @@
+"""drake_ofnmpc: output-feedback NMPC with extended high-gain observers, on Drake."""
+
+from .controller import DIAGNOSTICS, NmpcController
+from .diagrams import ClosedLoopResult, build_closed_loop, make_controller, simulate
+from .manipulator import (
+    STATE_NAMES,
+    FlexibleJointManipulator,
+    FlexibleJointManipulator_,
+    ManipulatorParams,
+    ManipulatorState,
+    manipulator_dynamics,
+)
+from .observer import (
+    ExtendedHighGainObserver,
+    NormalForm,
+    designed_eigenvalues,
+    manipulator_normal_form,
+    time_scale_separation,
+)
+from .scenarios import (
+    BUILTIN_SCENARIOS,
+    ControllerConfig,
+    ObserverConfig,
+    Scenario,
+    load_scenario,
+    save_scenario,
+)
+from .sqp import SqpSolver
+from .terminal import TerminalIngredients, compute_terminal_ingredients
+from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet
+
+__all__ = [
+    "BUILTIN_SCENARIOS",
+    "ClosedLoopResult",
+    "ControllerConfig",
+    "DIAGNOSTICS",
+    "ExtendedHighGainObserver",
+    "FlexibleJointManipulator",
+    "FlexibleJointManipulator_",
+    "ManipulatorParams",
+    "ManipulatorState",
+    "MultipleShootingOCP",
+    "NmpcController",
+    "NormalForm",
+    "ObserverConfig",
+    "PredictionModel",
+    "STATE_NAMES",
+    "Scenario",
+    "SqpSolver",
+    "TerminalIngredients",
+    "TerminalSet",
+    "build_closed_loop",
+    "compute_terminal_ingredients",
+    "designed_eigenvalues",
+    "load_scenario",
+    "make_controller",
+    "manipulator_dynamics",
+    "manipulator_normal_form",
+    "save_scenario",
+    "simulate",
+    "time_scale_separation",
+]

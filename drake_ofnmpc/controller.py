@@ -1,0 +1,253 @@
+"""Sampled-data QIH-NMPC as a Drake discrete-update system (eq 3.2, SPEC §2).
+
+At t_0 = 0 (initialization event) and every t_i = iδ (periodic event, offset
+δ) the controller reads `estimated_state`, solves the OCP warm-started from
+its previous plan shifted by δ, and writes u_i = u*_0 into discrete state.
+The `control` port publishes that state: u is held on [t_i, t_i + δ) — a true
+zero-order hold with no direct feedthrough.
+
+Ports::
+
+                        ┌────────────────┐
+    estimated_state ───►│ NmpcController ├──► control      (u, held)
+                        │                ├──► diagnostics  (see DIAGNOSTICS)
+                        └────────────────┘
+
+All that influences a future update lives in the Context (the held u, the
+last plan, its age, the last valid state): a cloned Context gives identical
+updates. `solve_log` collects per-solve records (time, u, diagnostics, wall
+time) for benchmarks and plots; it never feeds back into behaviour.
+
+Failures never raise mid-simulation and never emit NaN: if a solve fails (or
+the state is not finite) the controller applies the shifted previous plan
+while it lasts, else the LQR law saturated to U, and says so on
+`diagnostics`.
+"""
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from .scenarios import ControllerConfig
+from .sqp import SqpSolver
+from .terminal import TerminalIngredients, compute_terminal_ingredients
+from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet
+
+DIAGNOSTICS = (
+    "success",  # 1 if the solve met its mode's criterion
+    "hard_feasible",  # 1 if every slack ≤ feasibility_tol
+    "max_slack",  # largest slack of the solution
+    "cost",  # V estimate: optimal cost of the solved problem (NaN on failure)
+    "iterations",  # QP or NLP iterations (−1: not reported)
+    "fallback",  # 0 none, 1 shifted plan, 2 saturated LQR
+    "invalid_state",  # 1 if estimated_state was not finite (last valid used)
+    "over_budget",  # 1 if the solve took longer than time_budget_fraction·δ
+)
+"""Layout of the `diagnostics` port."""
+
+
+@dataclasses.dataclass
+class SolveRecord:
+    t: float
+    x: np.ndarray
+    u: np.ndarray
+    diagnostics: np.ndarray
+    wall_s: float
+    status: str
+
+
+class NmpcController(LeafSystem):
+    """Sampled-data NMPC on a Drake MathematicalProgram built once."""
+
+    def __init__(
+        self,
+        config: ControllerConfig,
+        model: PredictionModel,
+        terminal: TerminalIngredients | None = None,
+        name: str = "nmpc",
+    ):
+        LeafSystem.__init__(self)
+        if not isinstance(config, ControllerConfig):
+            raise ValueError(
+                f"NmpcController: config must be a ControllerConfig, got "
+                f"{type(config).__name__}"
+            )
+        if not isinstance(model, PredictionModel):
+            raise ValueError(
+                f"NmpcController: model must be a PredictionModel, got "
+                f"{type(model).__name__}"
+            )
+        config.validate(n=model.n, m=model.m)
+        self.config = config
+        self.model = model
+        n, m = model.n, model.m
+        self.n, self.m = n, m
+        Q = np.asarray(config.Q, float)
+        R = np.asarray(config.R, float)
+        if terminal is None:
+            terminal = compute_terminal_ingredients(
+                model, Q, R, config.u_max, config.x_max, config.kappa_fraction
+            )
+        self.terminal = terminal
+        if config.terminal_set == "box":
+            tset = TerminalSet("box", box=np.asarray(config.terminal_box, float))
+        elif config.terminal_set == "ellipsoid":
+            tset = TerminalSet("ellipsoid", P=terminal.P, alpha=terminal.alpha)
+        else:
+            tset = TerminalSet()
+        solver = config.solver if config.mode == "converged" else "sqp"
+        self.ocp = MultipleShootingOCP(
+            model,
+            Q,
+            R,
+            config.Tp,
+            config.N,
+            config.u_max,
+            config.x_max,
+            tset,
+            terminal.P if config.terminal_penalty else None,
+            substeps=config.rk4_substeps,
+            soft=config.soft_constraints,
+            slack_weight=config.slack_weight,
+            feasibility_tol=config.feasibility_tol,
+            solver="ipopt" if solver == "sqp" else solver,
+            solver_options={} if solver == "sqp" else dict(config.solver_options),
+            build_nlp=solver != "sqp",
+        )
+        self.sqp = (
+            SqpSolver(self.ocp, dict(config.solver_options))
+            if solver == "sqp"
+            else None
+        )
+        self._shift = config.shift
+        self._budget = config.time_budget_fraction * config.delta
+        self.solve_log: list[SolveRecord] = []
+        self.force_failure = False
+        """Test hook: when True every solve is treated as failed."""
+
+        self._x_port = self.DeclareVectorInputPort("estimated_state", n)
+        self._u_index = self.DeclareDiscreteState(m)
+        self._plan_index = self.DeclareDiscreteState(self.ocp.nz)
+        # meta = [plan_valid, plan_age, have_last_x, last_x (n)]
+        self._meta_index = self.DeclareDiscreteState(3 + n)
+        self._diag_index = self.DeclareDiscreteState(len(DIAGNOSTICS))
+        self._u_port = self.DeclareStateOutputPort("control", self._u_index)
+        self._diag_port = self.DeclareStateOutputPort("diagnostics", self._diag_index)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            config.delta, config.delta, self._update
+        )
+        self.set_name(name)
+
+    # ---------------------------------------------------------------- ports
+    def get_input_port_estimated_state(self):
+        return self._x_port
+
+    def get_output_port_control(self):
+        return self._u_port
+
+    def get_output_port_diagnostics(self):
+        return self._diag_port
+
+    # --------------------------------------------------------------- logic
+    def lqr_input(self, x) -> np.ndarray:
+        """The saturated LQR law clip(−Kx, −u_max, u_max)."""
+        u = -self.terminal.K @ np.asarray(x, float)
+        return np.clip(u, -self.config.u_max, self.config.u_max)
+
+    def compute(self, x, plan, meta):
+        """One sample: (u, new plan, new meta, diagnostics, record info).
+
+        A pure function of its arguments (the OCP object is a workspace whose
+        bounds and guess are overwritten at every call)."""
+        n, cfg = self.n, self.config
+        x = np.asarray(x, float).reshape(n)
+        plan_valid, plan_age, have_last = bool(meta[0]), int(meta[1]), bool(meta[2])
+        last_x = np.asarray(meta[3 : 3 + n], float)
+        invalid = not np.all(np.isfinite(x))
+        if invalid:
+            x = last_x if have_last else np.zeros(n)
+        diag = np.zeros(len(DIAGNOSTICS))
+        diag[DIAGNOSTICS.index("invalid_state")] = float(invalid)
+        if plan_valid:
+            z0 = self.ocp.shifted(
+                plan, x, self._shift, self.terminal.K, resimulate=cfg.mode != "rti"
+            )
+        else:
+            z0 = None
+        t0 = time.perf_counter()
+        if self.sqp is None:
+            res = self.ocp.solve(x, z0)
+        elif cfg.mode == "rti" and plan_valid:
+            res = self.sqp.solve(x, z0, max_iterations=1)
+        elif cfg.mode == "sqp" and plan_valid:
+            res = self.sqp.solve(
+                x, z0, cfg.sqp_max_iterations, cfg.sqp_tolerance, self._budget
+            )
+        else:
+            # converged mode, or the first (cold) solve of the fast modes
+            res = self.sqp.solve(
+                x, z0, max(50, cfg.sqp_max_iterations), cfg.sqp_tolerance
+            )
+        wall = time.perf_counter() - t0
+        ok = res.success and not self.force_failure
+        if ok:
+            u = np.clip(res.U[0], -cfg.u_max, cfg.u_max)
+            new_plan = res.z
+            new_meta_plan = (1.0, 0.0)
+            fallback = 0
+        else:
+            age = plan_age + 1
+            _, U = self.ocp.split(plan)
+            idx = self._shift * age
+            if plan_valid and idx < self.ocp.N:
+                u = np.clip(
+                    np.asarray(U).reshape(self.ocp.N, self.m)[idx],
+                    -cfg.u_max,
+                    cfg.u_max,
+                )
+                fallback = 1
+                new_meta_plan = (1.0, float(age))
+            else:
+                u = self.lqr_input(x)
+                fallback = 2
+                new_meta_plan = (0.0, 0.0)
+            new_plan = plan
+        if not np.all(np.isfinite(u)):  # cannot happen; never emit NaN
+            u = np.zeros(self.m)
+            fallback = 2
+        diag[DIAGNOSTICS.index("success")] = float(ok)
+        diag[DIAGNOSTICS.index("hard_feasible")] = float(ok and res.hard_feasible)
+        diag[DIAGNOSTICS.index("max_slack")] = res.max_slack if ok else math.nan
+        diag[DIAGNOSTICS.index("cost")] = res.cost if ok else math.nan
+        diag[DIAGNOSTICS.index("iterations")] = res.iterations
+        diag[DIAGNOSTICS.index("fallback")] = fallback
+        diag[DIAGNOSTICS.index("over_budget")] = float(wall > self._budget)
+        new_meta = np.concatenate(
+            [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x]
+        )
+        return u, new_plan, new_meta, diag, wall, res.status
+
+    def _update(self, context, state):
+        x = self._x_port.Eval(context)
+        plan = context.get_discrete_state(self._plan_index).get_value()
+        meta = context.get_discrete_state(self._meta_index).get_value()
+        u, plan, meta, diag, wall, status = self.compute(x, plan, meta)
+        ds = state.get_mutable_discrete_state()
+        ds.get_mutable_vector(self._u_index).SetFromVector(u)
+        ds.get_mutable_vector(self._plan_index).SetFromVector(plan)
+        ds.get_mutable_vector(self._meta_index).SetFromVector(meta)
+        ds.get_mutable_vector(self._diag_index).SetFromVector(diag)
+        self.solve_log.append(
+            SolveRecord(
+                context.get_time(), np.array(x), u.copy(), diag.copy(), wall, status
+            )
+        )
+        return EventStatus.Succeeded()
+
+    def plan_from_context(self, context):
+        """(X, U) of the plan held in `context`."""
+        return self.ocp.split(context.get_discrete_state(self._plan_index).get_value())

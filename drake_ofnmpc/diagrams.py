@@ -1,0 +1,166 @@
+"""State- and output-feedback closed loops wired with DiagramBuilder.
+
+State feedback (chapter 3)::
+
+    manipulator.state ──► nmpc.estimated_state;  nmpc.control ──► manipulator.u
+
+Output feedback (chapter 4)::
+
+    manipulator.y ──► observer.observed_system_output
+    observer.estimated_state ──► nmpc.estimated_state
+    nmpc.control ──► manipulator.u and observer.observed_system_input
+
+Every system is named; the true state, the estimate, the raw observer state
+(σ̂ included) are logged every δ/`log_substeps` by `VectorLogSink`s, and the
+controller's own per-sample record gives u(t_i) exactly as applied
+(a logger publishing at t_i would show the value held before the update).
+
+Integration: `scenario.simulator` (a Drake SimulatorConfig) is applied as
+is. The output-feedback default is radau3 (L-stable, error-controlled) at
+accuracy 1e-5: the observer's error dynamics reach ~1e5 rad/s at e = 0.01,
+where explicit schemes are stability-limited (DRAKE_NOTES.md);
+tests/test_output_feedback.py checks the closed loop against scipy's Radau
+at rtol 1e-10.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from .controller import DIAGNOSTICS, NmpcController
+from .manipulator import FlexibleJointManipulator
+from .observer import ExtendedHighGainObserver, manipulator_normal_form
+from .scenarios import Scenario
+from .transcription import PredictionModel
+
+
+@dataclasses.dataclass
+class ClosedLoopResult:
+    """Trajectories of one run. Sample arrays are at the controller's t_i."""
+
+    scenario: Scenario
+    t: np.ndarray
+    """Log times (every δ/log_substeps) [s]."""
+    X: np.ndarray
+    """True state at t, (len(t), 4)."""
+    Xhat: np.ndarray | None
+    """Saturated estimate seen by the controller at t (output feedback)."""
+    observer_state: np.ndarray | None
+    """Raw observer state (ẑ1, ẑ2, x̂1, x̂2, σ̂) at t (output feedback)."""
+    t_samples: np.ndarray
+    """Sample instants t_i."""
+    u_samples: np.ndarray
+    """u applied on [t_i, t_i + δ)."""
+    diagnostics: np.ndarray
+    """Controller diagnostics per sample (columns: controller.DIAGNOSTICS)."""
+    solve_wall_s: np.ndarray
+    """Wall time of each solve [s]."""
+    sim_wall_s: float
+    """Wall time of the closed-loop simulation alone [s]."""
+
+    def u_at(self, t: np.ndarray) -> np.ndarray:
+        """The held input at times t (zero-order hold of u_samples)."""
+        idx = np.searchsorted(self.t_samples, np.asarray(t) + 1e-12, side="right") - 1
+        return self.u_samples[np.clip(idx, 0, len(self.u_samples) - 1), 0]
+
+    def diag(self, name: str) -> np.ndarray:
+        return self.diagnostics[:, DIAGNOSTICS.index(name)]
+
+
+def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
+    model = PredictionModel.for_manipulator(scenario.model_params)
+    return NmpcController(scenario.controller, model, name=name)
+
+
+def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
+    """Diagram for the scenario: output feedback iff scenario.observer is set.
+
+    Returns (diagram, parts) with parts a dict of the named subsystems and
+    loggers."""
+    scenario.validate()
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
+    plant.set_name("manipulator")
+    ctrl = builder.AddSystem(make_controller(scenario))
+    builder.Connect(ctrl.get_output_port_control(), plant.get_input_port_u())
+    period = scenario.controller.delta / log_substeps
+    parts = {"plant": plant, "controller": ctrl}
+    if scenario.observer is None:
+        builder.Connect(
+            plant.get_output_port_state(), ctrl.get_input_port_estimated_state()
+        )
+    else:
+        nf = manipulator_normal_form(scenario.model_params)
+        obs = builder.AddSystem(ExtendedHighGainObserver(nf, scenario.observer))
+        builder.Connect(
+            plant.get_output_port_y(), obs.get_input_port_observed_system_output()
+        )
+        builder.Connect(
+            ctrl.get_output_port_control(), obs.get_input_port_observed_system_input()
+        )
+        builder.Connect(
+            obs.get_output_port_estimated_state(), ctrl.get_input_port_estimated_state()
+        )
+        parts["observer"] = obs
+        lx = LogVectorOutput(obs.get_output_port_estimated_state(), builder, period)
+        lx.set_name("estimate_logger")
+        lo = LogVectorOutput(obs.get_output_port_observer_state(), builder, period)
+        lo.set_name("observer_state_logger")
+        parts["estimate_logger"] = lx
+        parts["observer_state_logger"] = lo
+    lp = LogVectorOutput(plant.get_output_port_state(), builder, period)
+    lp.set_name("state_logger")
+    parts["state_logger"] = lp
+    diagram = builder.Build()
+    diagram.set_name(
+        "state_feedback_loop" if scenario.observer is None else "output_feedback_loop"
+    )
+    return diagram, parts
+
+
+def simulate(
+    scenario: Scenario, duration: float | None = None, log_substeps: int = 1
+) -> ClosedLoopResult:
+    """Builds and runs the closed loop of `scenario` for `duration` seconds."""
+    diagram, parts = build_closed_loop(scenario, log_substeps)
+    T = scenario.duration if duration is None else float(duration)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    plant = parts["plant"]
+    plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
+    if "observer" in parts:
+        obs = parts["observer"]
+        obs.GetMyMutableContextFromRoot(context).SetContinuousState(
+            scenario.observer.initial_estimate
+        )
+    ctrl = parts["controller"]
+    ctrl.solve_log.clear()
+    t0 = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(T)
+    wall = time.perf_counter() - t0
+    log = parts["state_logger"].FindLog(context)
+    t = log.sample_times()
+    X = log.data().T
+    Xhat = obs_state = None
+    if "observer" in parts:
+        Xhat = parts["estimate_logger"].FindLog(context).data().T
+        obs_state = parts["observer_state_logger"].FindLog(context).data().T
+    recs = ctrl.solve_log
+    return ClosedLoopResult(
+        scenario=scenario,
+        t=t,
+        X=X,
+        Xhat=Xhat,
+        observer_state=obs_state,
+        t_samples=np.array([r.t for r in recs]),
+        u_samples=np.array([r.u for r in recs]).reshape(len(recs), -1),
+        diagnostics=np.array([r.diagnostics for r in recs]),
+        solve_wall_s=np.array([r.wall_s for r in recs]),
+        sim_wall_s=wall,
+    )

@@ -1,0 +1,249 @@
+"""Single-link flexible-joint manipulator (thesis eqs 3.3-3.8, Table 3.1).
+
+    J_l θl'' + M g l sin θl + k (θl − θr) = 0
+    J_r θr'' − k (θl − θr) = u + d
+
+In normal form, with the state X = (z1, z2, x1, x2) = (θl, θl', θr, θr'):
+
+    z1' = z2
+    z2' = −(Mgl/J_l) sin z1 − (k/J_l)(z1 − x1)
+    x1' = x2
+    x2' =  (k/J_r)(z1 − x1) + u/J_r
+    y   = x1
+
+`manipulator_dynamics` is the one implementation of these equations: the
+plant system, the NMPC's prediction model and the observer all call it.
+The additive torque disturbance d enters only the true plant (robustness
+studies); the prediction model sees d = 0.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+try:  # pydrake >= 1.0 provides namedview here
+    from pydrake.common.containers import namedview
+except ImportError:  # pragma: no cover
+    from pydrake.systems.framework import namedview  # type: ignore
+
+STATE_NAMES = ("z1", "z2", "x1", "x2")
+"""State order used everywhere in the project (SPEC §1)."""
+
+ManipulatorState = namedview("ManipulatorState", list(STATE_NAMES))
+"""Named view of X: `ManipulatorState(x).z1` etc."""
+
+
+def require_positive_finite(owner: str, name: str, value) -> float:
+    """Returns float(value) or raises a ValueError naming `owner.name`."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{owner}.{name} = {value!r}: must be a finite number > 0"
+        ) from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{owner}.{name} = {value!r}: must be a finite number > 0")
+    return v
+
+
+@dataclasses.dataclass
+class ManipulatorParams:
+    """Physical parameters (Table 3.1)."""
+
+    J_l: float = 1.0
+    """Link inertia [kg·m²]."""
+    J_r: float = 1.0
+    """Rotor inertia [kg·m²]."""
+    Mgl: float = 9.8
+    """Gravity torque coefficient M·g·l [N·m]."""
+    k: float = 100.0
+    """Joint stiffness [N·m/rad]."""
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            setattr(
+                self,
+                f.name,
+                require_positive_finite(
+                    "ManipulatorParams", f.name, getattr(self, f.name)
+                ),
+            )
+
+
+def _sin(x):
+    # np.sin dispatches to AutoDiffXd.sin / Expression.sin for object scalars.
+    return np.sin(x)
+
+
+def manipulator_dynamics(X, u, p: ManipulatorParams):
+    """Returns X' = f(X, u) for any scalar type (float, AutoDiffXd, Expression).
+
+    X: length-4 sequence (z1, z2, x1, x2); u: scalar torque [N·m].
+    """
+    z1, z2, x1, x2 = X[0], X[1], X[2], X[3]
+    return np.array(
+        [
+            z2,
+            -(p.Mgl / p.J_l) * _sin(z1) - (p.k / p.J_l) * (z1 - x1),
+            x2,
+            (p.k / p.J_r) * (z1 - x1) + u / p.J_r,
+        ]
+    )
+
+
+def manipulator_dynamics_batch(X: np.ndarray, u: np.ndarray, p: ManipulatorParams):
+    """Vectorised float version of `manipulator_dynamics`.
+
+    X: (..., 4), u: (...). Same equations, evaluated on arrays of states at
+    once (used by the transcription's fast paths and by samplers).
+    """
+    X = np.asarray(X, dtype=float)
+    u = np.asarray(u, dtype=float)
+    out = np.empty(np.broadcast_shapes(X.shape, u.shape + (4,)))
+    z1, z2, x1, x2 = X[..., 0], X[..., 1], X[..., 2], X[..., 3]
+    out[..., 0] = z2
+    out[..., 1] = -(p.Mgl / p.J_l) * np.sin(z1) - (p.k / p.J_l) * (z1 - x1)
+    out[..., 2] = x2
+    out[..., 3] = (p.k / p.J_r) * (z1 - x1) + u / p.J_r
+    return out
+
+
+def manipulator_jacobians(X, u, p: ManipulatorParams):
+    """Analytic (∂f/∂X (4×4), ∂f/∂u (4×1)) at float (X, u)."""
+    z1 = float(X[0])
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-(p.Mgl / p.J_l) * math.cos(z1) - p.k / p.J_l, 0.0, p.k / p.J_l, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [p.k / p.J_r, 0.0, -p.k / p.J_r, 0.0],
+        ]
+    )
+    B = np.array([[0.0], [0.0], [0.0], [1.0 / p.J_r]])
+    return A, B
+
+
+def manipulator_jacobians_batch(X: np.ndarray, u: np.ndarray, p: ManipulatorParams):
+    """Vectorised `manipulator_jacobians`: X (S, 4) -> A (S, 4, 4), B (S, 4, 1)."""
+    X = np.asarray(X, dtype=float)
+    S = X.shape[0]
+    A = np.zeros((S, 4, 4))
+    A[:, 0, 1] = 1.0
+    A[:, 1, 0] = -(p.Mgl / p.J_l) * np.cos(X[:, 0]) - p.k / p.J_l
+    A[:, 1, 2] = p.k / p.J_l
+    A[:, 2, 3] = 1.0
+    A[:, 3, 0] = p.k / p.J_r
+    A[:, 3, 2] = -p.k / p.J_r
+    B = np.zeros((S, 4, 1))
+    B[:, 3, 0] = 1.0 / p.J_r
+    return A, B
+
+
+def mechanical_energy(X, p: ManipulatorParams) -> float:
+    """Total energy: ½J_l z2² + ½J_r x2² + Mgl(1 − cos z1) + ½k(z1 − x1)²."""
+    z1, z2, x1, x2 = (float(v) for v in X[:4])
+    return (
+        0.5 * p.J_l * z2**2
+        + 0.5 * p.J_r * x2**2
+        + p.Mgl * (1.0 - math.cos(z1))
+        + 0.5 * p.k * (z1 - x1) ** 2
+    )
+
+
+def zero_dynamics_lyapunov(z, p: ManipulatorParams) -> float:
+    """Thesis section 3.6: V = (Mgl/J_l)(1 − cos z1) + ½(k/J_l) z1² + ½ z2².
+
+    Constant along the zero dynamics (x1 ≡ 0).
+    """
+    z1, z2 = float(z[0]), float(z[1])
+    return (
+        (p.Mgl / p.J_l) * (1.0 - math.cos(z1))
+        + 0.5 * (p.k / p.J_l) * z1**2
+        + (0.5 * z2**2)
+    )
+
+
+@TemplateSystem.define("FlexibleJointManipulator_")
+def FlexibleJointManipulator_(T):
+    class Impl(LeafSystem_[T]):
+        """The flexible-joint manipulator as a continuous-time Drake system.
+
+        Ports::
+
+                         ┌──────────────────────────┐
+            u ──────────►│                          ├──► y  (= x1)
+            disturbance ►│ FlexibleJointManipulator │
+                         │                          ├──► state (z1, z2, x1, x2)
+                         └──────────────────────────┘
+
+        `disturbance` (an additive torque [N·m]) is optional: unconnected, it
+        is zero. Neither output has direct feedthrough. Implements SPEC §1.
+        """
+
+        def _construct(self, params=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if params is None:
+                params = ManipulatorParams()
+            if not isinstance(params, ManipulatorParams):
+                raise ValueError(
+                    "FlexibleJointManipulator: params must be a ManipulatorParams, "
+                    f"got {type(params).__name__}"
+                )
+            params.validate()
+            self.params = params
+            self._u_port = self.DeclareVectorInputPort("u", 1)
+            self._d_port = self.DeclareVectorInputPort("disturbance", 1)
+            self.DeclareContinuousState(BasicVector_[T](np.zeros(4)))
+            self._y_port = self.DeclareVectorOutputPort(
+                "y",
+                1,
+                self._calc_y,
+                prerequisites_of_calc={self.xc_ticket()},
+            )
+            self._state_port = self.DeclareStateOutputPort(
+                "state", ContinuousStateIndex(0)
+            )
+            self.set_name("manipulator")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self, params=dataclasses.replace(other.params), converter=converter
+            )
+
+        def _calc_y(self, context, output):
+            x = context.get_continuous_state_vector().CopyToVector()
+            output.SetAtIndex(0, x[2])
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            u = self._u_port.Eval(context)[0]
+            if self._d_port.HasValue(context):
+                u = u + self._d_port.Eval(context)[0]
+            derivatives.get_mutable_vector().SetFromVector(
+                manipulator_dynamics(x, u, self.params)
+            )
+
+        # Port accessors (Drake style).
+        def get_input_port_u(self):
+            return self._u_port
+
+        def get_input_port_disturbance(self):
+            return self._d_port
+
+        def get_output_port_y(self):
+            return self._y_port
+
+        def get_output_port_state(self):
+            return self._state_port
+
+    return Impl
+
+
+FlexibleJointManipulator = FlexibleJointManipulator_[None]
+"""Default (float) instantiation."""

@@ -1,0 +1,272 @@
+"""Extended high-gain + high-gain observer (thesis sections 4.2, 4.5; SPEC §3).
+
+Class of systems (section 4.2), relative degree r, internal state z ∈ R²::
+
+    z1' = z2,            z2' = φ(z, x)
+    x_i' = x_{i+1} (i < r),  x_r' = c_σ z1 + a(x, u),   y = x1
+
+The EHGO estimates x and the extended state σ = c_σ z1; the HGO estimates z
+from the virtual output z1 ≈ sat(σ̂)/c_σ. With e > 0::
+
+    ẑ1' = ẑ2     + (α1/e)  (sat_σ(σ̂)/c_σ − ẑ1)
+    ẑ2' = φ(ẑ, x̂) + (α2/e²)(sat_σ(σ̂)/c_σ − ẑ1)
+    x̂_i' = x̂_{i+1} + (β_i/e^{2i})(y − x̂1)                (i < r)
+    x̂_r' = σ̂ + a(x̂, u) + (β_r/e^{2r})(y − x̂1)
+    σ̂'  = c_σ sat_z2(ẑ2) + (β_{r+1}/e^{2(r+1)})(y − x̂1)
+
+For the manipulator (r = 2, section 4.5) φ, a and c_σ come from the plant's
+one model, `manipulator_dynamics` (`manipulator_normal_form`); this gives the
+x̂2 equation with −(k/J_r) x̂1, the sign SPEC §3 corrects.
+
+The estimate the controller sees is saturated against peaking:
+(sat(ẑ1), sat(ẑ2), sat(x̂1), sat(x̂2)) with the levels of ObserverConfig.
+
+Ports::
+
+                                  ┌─────────────────────────┐
+    observed_system_input (u) ───►│                         ├──► estimated_state
+    observed_system_output (y) ──►│ ExtendedHighGainObserver├──► observer_state
+                                  └─────────────────────────┘
+
+`estimated_state` (SPEC order, saturated) and `observer_state` (raw
+(ẑ, x̂, σ̂)) depend only on the observer's state: no direct feedthrough.
+The system is float-only: Drake's implicit integrators take their Jacobian by
+finite differences from Python in any case (DRAKE_NOTES.md).
+"""
+
+import dataclasses
+import typing
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from .manipulator import ManipulatorParams, manipulator_dynamics
+from .scenarios import ObserverConfig
+
+
+@dataclasses.dataclass
+class NormalForm:
+    """A system of the class of section 4.2 (internal state of dimension 2)."""
+
+    r: int
+    """Relative degree (length of x)."""
+    phi: typing.Callable
+    """φ(z, x) -> float: z2' = φ(z, x)."""
+    a: typing.Callable
+    """a(x, u) -> float: x_r' = c_σ z1 + a(x, u)."""
+    c_sigma: float
+    """σ = c_σ z1 (≠ 0)."""
+
+
+def manipulator_normal_form(params: ManipulatorParams) -> NormalForm:
+    """The manipulator in the form of section 4.2, from `manipulator_dynamics`.
+
+    φ(z, x) = f_z2(z, x, u) (independent of u); a(x, u) = f_x2 with z1 = 0;
+    c_σ = ∂f_x2/∂z1 = k/J_r (f_x2 is affine in z1)."""
+    f = manipulator_dynamics
+
+    def phi(z, x):
+        return f(np.array([z[0], z[1], x[0], x[1]]), 0.0, params)[1]
+
+    def a(x, u):
+        return f(np.array([0.0, 0.0, x[0], x[1]]), u, params)[3]
+
+    c_sigma = float(
+        f(np.array([1.0, 0.0, 0.0, 0.0]), 0.0, params)[3]
+        - f(np.zeros(4), 0.0, params)[3]
+    )
+    return NormalForm(r=2, phi=phi, a=a, c_sigma=c_sigma)
+
+
+def _check_hurwitz(name: str, coeffs) -> None:
+    c = np.asarray(coeffs, float)
+    roots = np.roots(np.concatenate([[1.0], c]))
+    if not np.all(np.isfinite(roots)) or np.any(roots.real >= 0):
+        poly = " + ".join(
+            [f"s^{len(c)}"]
+            + [
+                f"{v:g}·s^{len(c) - i - 1}" if len(c) - i - 1 > 0 else f"{v:g}"
+                for i, v in enumerate(c)
+            ]
+        )
+        raise ValueError(
+            f"ObserverConfig.{name} = {list(c)}: the polynomial {poly} is not "
+            f"Hurwitz (roots {np.round(roots, 6).tolist()}); all roots must have "
+            "negative real part"
+        )
+
+
+def validate_gains(config: ObserverConfig, r: int = 2) -> None:
+    config.validate()
+    if len(config.beta) != r + 1:
+        raise ValueError(
+            f"ObserverConfig.beta has {len(config.beta)} entries: relative degree "
+            f"{r} needs {r + 1}"
+        )
+    _check_hurwitz("alpha", config.alpha)
+    _check_hurwitz("beta", config.beta)
+
+
+def designed_eigenvalues(config: ObserverConfig):
+    """(EHGO, HGO) designed eigenvalues: roots(β)/e², roots(α)/e."""
+    e = config.e
+    ehgo = np.roots(np.concatenate([[1.0], config.beta])) / e**2
+    hgo = np.roots(np.concatenate([[1.0], config.alpha])) / e
+    return ehgo, hgo
+
+
+def injection_matrices(config: ObserverConfig):
+    """The output-injection chains: EHGO A − H C (r+1 × r+1) and HGO (2×2)."""
+    e = config.e
+    beta = np.asarray(config.beta, float)
+    r1 = len(beta)
+    ME = np.diag(np.ones(r1 - 1), 1)
+    ME[:, 0] = -beta / e ** (2 * np.arange(1, r1 + 1))
+    alpha = np.asarray(config.alpha, float)
+    MH = np.array([[-alpha[0] / e, 1.0], [-alpha[1] / e**2, 0.0]])
+    return ME, MH
+
+
+class ExtendedHighGainObserver(LeafSystem):
+    """EHGO + HGO of section 4.2 as a continuous-state Drake system."""
+
+    def __init__(
+        self, normal_form: NormalForm, config: ObserverConfig, name: str = "observer"
+    ):
+        LeafSystem.__init__(self)
+        if not isinstance(config, ObserverConfig):
+            raise ValueError(
+                "ExtendedHighGainObserver: config must be an ObserverConfig, got "
+                f"{type(config).__name__}"
+            )
+        if not isinstance(normal_form, NormalForm):
+            raise ValueError(
+                "ExtendedHighGainObserver: normal_form must be a NormalForm, got "
+                f"{type(normal_form).__name__}"
+            )
+        r = int(normal_form.r)
+        if r < 1:
+            raise ValueError(f"NormalForm.r = {normal_form.r}: must be >= 1")
+        if not np.isfinite(normal_form.c_sigma) or normal_form.c_sigma == 0:
+            raise ValueError(
+                f"NormalForm.c_sigma = {normal_form.c_sigma}: must be finite and ≠ 0"
+            )
+        validate_gains(config, r)
+        if r != 2 and len(config.initial_estimate) != r + 3:
+            raise ValueError(
+                f"ObserverConfig.initial_estimate: needs {r + 3} entries for r = {r}"
+            )
+        self.nf, self.config, self.r = normal_form, config, r
+        e = config.e
+        self._H0 = np.array([config.alpha[0] / e, config.alpha[1] / e**2])
+        self._H1 = np.array([config.beta[i] / e ** (2 * (i + 1)) for i in range(r)])
+        self._H2 = config.beta[r] / e ** (2 * (r + 1))
+        self._sat_out = np.array(
+            [config.sat_z1, config.sat_z2, config.sat_x1, config.sat_x2]
+            + [np.inf] * (r - 2)
+        )[: 2 + r]
+        self._u_port = self.DeclareVectorInputPort("observed_system_input", 1)
+        self._y_port = self.DeclareVectorInputPort("observed_system_output", 1)
+        self.DeclareContinuousState(r + 3)
+        self._xhat_port = self.DeclareVectorOutputPort(
+            "estimated_state",
+            2 + r,
+            self._calc_estimate,
+            prerequisites_of_calc={self.xc_ticket()},
+        )
+        self._raw_port = self.DeclareVectorOutputPort(
+            "observer_state",
+            r + 3,
+            self._calc_raw,
+            prerequisites_of_calc={self.xc_ticket()},
+        )
+        self.set_name(name)
+
+    # ---------------------------------------------------------------- ports
+    def get_input_port_observed_system_input(self):
+        return self._u_port
+
+    def get_input_port_observed_system_output(self):
+        return self._y_port
+
+    def get_output_port_estimated_state(self):
+        return self._xhat_port
+
+    def get_output_port_observer_state(self):
+        return self._raw_port
+
+    # ------------------------------------------------------------ equations
+    def derivatives(self, w, u: float, y: float) -> np.ndarray:
+        """(ẑ, x̂, σ̂)' for observer state w, input u and output y."""
+        cfg, nf, r = self.config, self.nf, self.r
+        z = w[0:2]
+        x = w[2 : 2 + r]
+        sigma = w[2 + r]
+        sig_sat = min(max(sigma, -cfg.sat_sigma), cfg.sat_sigma)
+        z2_sat = min(max(z[1], -cfg.sat_z2), cfg.sat_z2)
+        innov_z = sig_sat / nf.c_sigma - z[0]
+        innov_y = y - x[0]
+        d = np.empty(r + 3)
+        d[0] = z[1] + self._H0[0] * innov_z
+        d[1] = nf.phi(z, x) + self._H0[1] * innov_z
+        for i in range(r - 1):
+            d[2 + i] = x[i + 1] + self._H1[i] * innov_y
+        d[1 + r] = sigma + nf.a(x, u) + self._H1[r - 1] * innov_y
+        d[2 + r] = nf.c_sigma * z2_sat + self._H2 * innov_y
+        return d
+
+    def saturated_estimate(self, w) -> np.ndarray:
+        est = np.asarray(w, float)[: 2 + self.r]
+        return np.clip(est, -self._sat_out, self._sat_out)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        w = context.get_continuous_state_vector().CopyToVector()
+        u = self._u_port.Eval(context)[0]
+        y = self._y_port.Eval(context)[0]
+        derivatives.get_mutable_vector().SetFromVector(self.derivatives(w, u, y))
+
+    def _calc_estimate(self, context, output: BasicVector):
+        w = context.get_continuous_state_vector().CopyToVector()
+        output.SetFromVector(self.saturated_estimate(w))
+
+    def _calc_raw(self, context, output: BasicVector):
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+    # -------------------------------------------------------------- checks
+    def error_dynamics_matrix(self, eps: float = 1e-6) -> np.ndarray:
+        """∂(observer')/∂w at the origin (u = y = 0): with an exact model and
+        inactive saturations this is the linearised estimation-error dynamics
+        (ε' = f(X) − G(X_ext − ε, y) ⇒ ∂ε'/∂ε = ∂G/∂w). Central differences,
+        exact for the linear terms up to round-off."""
+        nw = self.r + 3
+        J = np.empty((nw, nw))
+        for j in range(nw):
+            dw = np.zeros(nw)
+            dw[j] = eps
+            J[:, j] = (
+                self.derivatives(dw, 0.0, 0.0) - self.derivatives(-dw, 0.0, 0.0)
+            ) / (2 * eps)
+        return J
+
+    def error_eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.error_dynamics_matrix())
+
+
+def time_scale_separation(config: ObserverConfig, plant_rate: float) -> dict:
+    """Designed EHGO and HGO eigenvalues and whether |EHGO| > |HGO| > plant.
+
+    plant_rate: the plant's fastest natural rate [rad/s], e.g.
+    max |λ(A)| of the linearisation."""
+    ehgo, hgo = designed_eigenvalues(config)
+    slowest_ehgo = float(np.min(np.abs(ehgo)))
+    fastest_hgo = float(np.max(np.abs(hgo)))
+    slowest_hgo = float(np.min(np.abs(hgo)))
+    return {
+        "ehgo": ehgo,
+        "hgo": hgo,
+        "slowest_ehgo": slowest_ehgo,
+        "fastest_hgo": fastest_hgo,
+        "slowest_hgo": slowest_hgo,
+        "plant_rate": float(plant_rate),
+        "separated": slowest_ehgo > fastest_hgo and slowest_hgo > plant_rate,
+    }

@@ -1,0 +1,170 @@
+"""Quasi-infinite-horizon terminal ingredients (Chen & Allgöwer 1998; SPEC §2).
+
+Offline, for a model f with f(0, 0) = 0:
+
+1. (A, B) = linearisation at the origin (`PredictionModel.jac`, which for
+   the manipulator is the same as Drake's `Linearize` of the plant system).
+2. K = LQR gain for (A, B, Q, R); A_K = A − BK.
+3. κ = kappa_fraction · (−max Re λ(A_K)), so 0 < κ < −max Re λ(A_K).
+4. P solves (A_K + κI)'P + P(A_K + κI) = −(Q + K'RK).
+5. α = min(α_lin, α_nl), Ω_α = {X : X'PX ≤ α}:
+   - α_lin (condition (a)) from an SDP through MathematicalProgram: minimise
+     γ = 1/α subject to, for every constraint row |c'X| ≤ d (the input
+     |K_i X| ≤ u_max and the state bounds |X_j| ≤ x_max_j),
+     [[d² γ, c'], [c, P]] ⪰ 0 — by the Schur complement this is exactly
+     max_{X'PX≤α} |c'X| = √(α c'P⁻¹c) ≤ d. Solved with Clarabel (or SCS).
+   - α_nl (condition (b)): with φ(X) = f(X, −KX) − A_K X,
+     d/dt X'PX = −X'(Q+K'RK)X − 2κX'PX + 2X'Pφ, so the decrease
+     d/dt X'PX ≤ −X'(Q+K'RK)X holds on Ω_α if X'Pφ(X) ≤ κ X'PX there.
+     It is checked by dense sampling: rays X = √a · L⁻ᵀw (P = LL', |w| = 1)
+     for `samples` random directions w, each on a grid of `radii` levels
+     a ∈ (0, α]; α_nl is the largest level below which no sample violates
+     it. This is a sampled bound, not a certificate: it is stated as such.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.math import RealContinuousLyapunovEquation
+from pydrake.solvers import ClarabelSolver, MathematicalProgram, ScsSolver
+from pydrake.systems.controllers import LinearQuadraticRegulator
+
+
+@dataclasses.dataclass
+class TerminalIngredients:
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    kappa: float
+    P: np.ndarray
+    alpha: float
+    """α = min(alpha_linear, alpha_nonlinear)."""
+    alpha_linear: float
+    """Largest α for which u = −KX meets input and state bounds (SDP)."""
+    alpha_nonlinear: float
+    """Largest sampled α for which the decrease condition holds."""
+    sdp_solver: str
+
+
+def lqr(A, B, Q, R):
+    K, S = LinearQuadraticRegulator(A, B, Q, R)
+    return np.asarray(K), np.asarray(S)
+
+
+def solve_terminal_lyapunov(A_K, kappa, Qstar):
+    """P with (A_K + κI)'P + P(A_K + κI) = −Q*."""
+    n = A_K.shape[0]
+    # Drake: RealContinuousLyapunovEquation(A, Q) solves A'X + XA + Q = 0.
+    return np.asarray(RealContinuousLyapunovEquation(A_K + kappa * np.eye(n), Qstar))
+
+
+def alpha_linear_sdp(P, rows, bounds, solver: str = "clarabel"):
+    """max α s.t. max_{X'PX≤α} |c_i'X| ≤ d_i for each row: an SDP in γ = 1/α."""
+    n = P.shape[0]
+    prog = MathematicalProgram()
+    gamma = prog.NewContinuousVariables(1, "gamma")[0]
+    for c, d in zip(rows, bounds):
+        c = np.asarray(c, float).reshape(n)
+        if not np.any(c):
+            continue
+        # M(γ) = [[d²γ, c'], [c, P]] ⪰ 0, written as M0 + γ M1.
+        M0 = np.zeros((n + 1, n + 1))
+        M0[0, 1:] = c
+        M0[1:, 0] = c
+        M0[1:, 1:] = P
+        M1 = np.zeros((n + 1, n + 1))
+        M1[0, 0] = d**2
+        prog.AddLinearMatrixInequalityConstraint([M0, M1], [gamma])
+    prog.AddLinearCost(gamma)
+    prog.AddBoundingBoxConstraint(0.0, np.inf, gamma)
+    s = ClarabelSolver() if solver == "clarabel" else ScsSolver()
+    result = s.Solve(prog)
+    if not result.is_success():
+        raise RuntimeError(
+            f"terminal-set SDP failed with {solver}: {result.get_solution_result()}"
+        )
+    g = float(result.GetSolution(gamma))
+    return math.inf if g <= 0 else 1.0 / g
+
+
+def decrease_condition_ratio(f, K, P, A_K, X: np.ndarray) -> np.ndarray:
+    """X'Pφ(X) / X'PX at the rows of X, φ = f(X, −KX) − A_K X."""
+    X = np.atleast_2d(np.asarray(X, float))
+    try:  # vectorised: f evaluated on columns (works for numpy-ufunc models)
+        F = np.asarray(f(X.T, -K @ X.T), float)
+        if F.shape != X.T.shape:
+            raise ValueError
+        F = F.T
+    except (ValueError, TypeError, IndexError):
+        F = np.array([np.asarray(f(x, -K @ x), float) for x in X])
+    phi = F - X @ A_K.T
+    return np.einsum("ij,jk,ik->i", X, P, phi) / np.einsum("ij,jk,ik->i", X, P, X)
+
+
+def alpha_nonlinear_sampled(
+    f, K, P, A_K, kappa, alpha_max, samples=2000, radii=40, seed=0
+):
+    """Largest level a ≤ alpha_max below which X'Pφ ≤ κX'PX on all samples."""
+    n = P.shape[0]
+    rng = np.random.default_rng(seed)
+    W = rng.normal(size=(samples, n))
+    W /= np.linalg.norm(W, axis=1, keepdims=True)
+    L = np.linalg.cholesky(P)
+    D = np.linalg.solve(L.T, W.T).T  # D'PD = 1 per row
+    levels = alpha_max * (np.arange(1, radii + 1) / radii) ** 2
+    good = 0.0
+    for a in levels:
+        r = decrease_condition_ratio(f, K, P, A_K, math.sqrt(a) * D)
+        if np.any(r > kappa):
+            break
+        good = a
+    return good
+
+
+def compute_terminal_ingredients(
+    model,
+    Q,
+    R,
+    u_max: float,
+    x_max=None,
+    kappa_fraction: float = 0.5,
+    sdp_solver: str = "clarabel",
+    samples: int = 2000,
+    seed: int = 0,
+) -> TerminalIngredients:
+    """The QIH ingredients of SPEC §2 for `model` (a PredictionModel)."""
+    n, m = model.n, model.m
+    Q = np.asarray(Q, float).reshape(n, n)
+    R = np.asarray(R, float).reshape(m, m)
+    A, B = model.jac(np.zeros(n), np.zeros(m))
+    K, _ = lqr(A, B, Q, R)
+    A_K = A - B @ K
+    decay = -np.max(np.linalg.eigvals(A_K).real)
+    if decay <= 0:
+        raise ValueError("LQR closed loop is not asymptotically stable")
+    kappa = kappa_fraction * decay
+    Qstar = Q + K.T @ R @ K
+    P = solve_terminal_lyapunov(A_K, kappa, Qstar)
+    P = 0.5 * (P + P.T)
+    rows = [K[i] for i in range(m)]
+    bounds = [u_max] * m
+    if x_max is not None:
+        for j in range(n):
+            e = np.zeros(n)
+            e[j] = 1.0
+            rows.append(e)
+            bounds.append(float(np.asarray(x_max).reshape(n)[j]))
+    a_lin = alpha_linear_sdp(P, rows, bounds, sdp_solver)
+    a_nl = alpha_nonlinear_sampled(model.f, K, P, A_K, kappa, a_lin, samples, seed=seed)
+    return TerminalIngredients(
+        A=A,
+        B=B,
+        K=K,
+        kappa=kappa,
+        P=P,
+        alpha=min(a_lin, a_nl),
+        alpha_linear=a_lin,
+        alpha_nonlinear=a_nl,
+        sdp_solver=sdp_solver,
+    )

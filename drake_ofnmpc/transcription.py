@@ -1,0 +1,598 @@
+"""Multiple-shooting transcription of the finite-horizon OCP (eq 3.2, SPEC §2).
+
+Discretisation
+--------------
+- The horizon Tp is split into N intervals of length h = Tp/N; the input is
+  constant on each interval (u_0 … u_{N−1}).
+- Decision variables: the node states X_0 … X_N, the inputs, and (when the
+  constraints are soft) slacks. X_0 is data: it is fixed by a bounding box
+  whose bounds are updated in place to the current state every sample.
+- Dynamics (multiple shooting): X_{k+1} = F(X_k, u_k), F = M steps of the
+  classical RK4 scheme of length h/M. Local error O((h/M)^5), so the discrete
+  prediction converges to the continuous one at fourth order in M
+  (tests/test_transcription.py measures it).
+- Stage cost: trapezoidal quadrature on the nodes,
+  ∫ X'QX dτ ≈ Σ_k h/2 (X_k'QX_k + X_{k+1}'QX_{k+1}), and h u_k'Ru_k exactly
+  (u is constant on the interval). Second order in h, and quadratic in the
+  decision variables, so the cost is one QuadraticCost built once.
+- Terminal penalty: X_N' P X_N (any PSD matrix; the QIH P by default).
+- Input bounds |u_k| ≤ u_max: hard, always (bounding boxes).
+- State bounds |X_kj| ≤ x_max_j at k = 1 … N and the terminal set
+  (box |X_Nj| ≤ b_j, or ellipsoid X_N'P_αX_N ≤ α): hard, or softened with
+  slacks s ≥ 0 and an exact L1 penalty ρ Σ s. The hard problem is feasible
+  at a solution iff every slack is zero (to `feasibility_tol`).
+
+The program is built once; `solve` updates X_0's bounds and the initial
+guess in place. The object holds no state between solves that influences a
+result: a solve depends only on its arguments.
+"""
+
+import dataclasses
+import math
+import os
+import re
+import tempfile
+import time
+import typing
+
+import numpy as np
+from pydrake.solvers import (
+    IpoptSolver,
+    MathematicalProgram,
+    NloptSolver,
+    SolverOptions,
+)
+
+
+@dataclasses.dataclass
+class PredictionModel:
+    """X' = f(X, u), with f generic over float / AutoDiffXd / Expression."""
+
+    n: int
+    m: int
+    dynamics: typing.Callable
+    """f(X, u) -> array(n); X array(n), u array(m)."""
+    jacobians: typing.Callable | None = None
+    """(X, u) -> (∂f/∂X (n×n), ∂f/∂u (n×m)) at floats; None: use AutoDiff."""
+    dynamics_batch: typing.Callable | None = None
+    """Optional vectorised f: X (S, n), U (S, m) -> (S, n) (floats)."""
+    jacobians_batch: typing.Callable | None = None
+    """Optional vectorised Jacobians: -> (S, n, n), (S, n, m) (floats)."""
+
+    @classmethod
+    def for_manipulator(cls, params) -> "PredictionModel":
+        from .manipulator import (
+            manipulator_dynamics,
+            manipulator_dynamics_batch,
+            manipulator_jacobians,
+            manipulator_jacobians_batch,
+        )
+
+        return cls(
+            n=4,
+            m=1,
+            dynamics=lambda X, u: manipulator_dynamics(X, u[0], params),
+            jacobians=lambda X, u: manipulator_jacobians(X, u[0], params),
+            dynamics_batch=lambda X, U: manipulator_dynamics_batch(
+                X, U[..., 0], params
+            ),
+            jacobians_batch=lambda X, U: manipulator_jacobians_batch(
+                X, U[..., 0], params
+            ),
+        )
+
+    def f(self, X, u):
+        return self.dynamics(X, u)
+
+    def f_batch(self, X, U):
+        if self.dynamics_batch is not None:
+            return self.dynamics_batch(X, U)
+        return np.array([np.asarray(self.f(x, u), float) for x, u in zip(X, U)])
+
+    def jac_batch(self, X, U):
+        if self.jacobians_batch is not None:
+            return self.jacobians_batch(X, U)
+        AB = [self.jac(x, u) for x, u in zip(X, U)]
+        return np.array([a for a, _ in AB]), np.array([b for _, b in AB])
+
+    def jac(self, X, u):
+        if self.jacobians is not None:
+            return self.jacobians(X, u)
+        from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+        xu = InitializeAutoDiff(np.concatenate([X, u]))
+        fx = self.dynamics(xu[: self.n, 0], xu[self.n :, 0])
+        G = ExtractGradient(np.asarray(fx))
+        return G[:, : self.n], G[:, self.n :]
+
+
+def rk4_step(f, X, u, h: float, substeps: int = 1):
+    """M = substeps classical RK4 steps of length h/M (any scalar type)."""
+    dt = h / substeps
+    for _ in range(substeps):
+        k1 = f(X, u)
+        k2 = f(X + (0.5 * dt) * k1, u)
+        k3 = f(X + (0.5 * dt) * k2, u)
+        k4 = f(X + dt * k3, u)
+        X = X + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return X
+
+
+def rk4_batch(model: PredictionModel, X, U, h: float, substeps=1, jac=False):
+    """RK4 steps of S intervals at once: X (S, n), U (S, m) -> X+ (S, n) and,
+    with jac=True, the exact step Jacobians Fx (S, n, n), Fu (S, n, m)."""
+    X = np.array(X, dtype=float)
+    U = np.asarray(U, dtype=float)
+    S, n = X.shape
+    dt = h / substeps
+    if jac:
+        I = np.eye(n)
+        Sx = np.broadcast_to(I, (S, n, n)).copy()
+        Su = np.zeros((S, n, model.m))
+    for _ in range(substeps):
+        k1 = model.f_batch(X, U)
+        X2 = X + 0.5 * dt * k1
+        k2 = model.f_batch(X2, U)
+        X3 = X + 0.5 * dt * k2
+        k3 = model.f_batch(X3, U)
+        X4 = X + dt * k3
+        k4 = model.f_batch(X4, U)
+        if jac:
+            A1, B1 = model.jac_batch(X, U)
+            A2, B2 = model.jac_batch(X2, U)
+            A3, B3 = model.jac_batch(X3, U)
+            A4, B4 = model.jac_batch(X4, U)
+            d1x, d1u = A1, B1
+            d2x = A2 + 0.5 * dt * (A2 @ d1x)
+            d2u = B2 + 0.5 * dt * (A2 @ d1u)
+            d3x = A3 + 0.5 * dt * (A3 @ d2x)
+            d3u = B3 + 0.5 * dt * (A3 @ d2u)
+            d4x = A4 + dt * (A4 @ d3x)
+            d4u = B4 + dt * (A4 @ d3u)
+            Fx = I + (dt / 6.0) * (d1x + 2 * d2x + 2 * d3x + d4x)
+            Fu = (dt / 6.0) * (d1u + 2 * d2u + 2 * d3u + d4u)
+            Su = Fx @ Su + Fu
+            Sx = Fx @ Sx
+        X = X + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if jac:
+        return X, Sx, Su
+    return X
+
+
+@dataclasses.dataclass
+class TerminalSet:
+    """kind 'box' (half-widths `box`), 'ellipsoid' (X'PX ≤ alpha) or 'none'."""
+
+    kind: str = "none"
+    box: np.ndarray | None = None
+    P: np.ndarray | None = None
+    alpha: float = math.inf
+
+
+@dataclasses.dataclass
+class OcpResult:
+    """One solve. `z` is the full decision vector (warm start of the next)."""
+
+    success: bool
+    hard_feasible: bool
+    max_slack: float
+    cost: float
+    iterations: int
+    status: str
+    X: np.ndarray
+    U: np.ndarray
+    z: np.ndarray
+    wall_s: float
+    max_defect: float = math.nan
+    """Largest dynamics defect |X_{k+1} − F(X_k, u_k)| of the solution."""
+
+
+class MultipleShootingOCP:
+    """The finite-horizon OCP of eq 3.2 as one MathematicalProgram."""
+
+    def __init__(
+        self,
+        model: PredictionModel,
+        Q,
+        R,
+        Tp: float,
+        N: int,
+        u_max: float,
+        x_max=None,
+        terminal: TerminalSet | None = None,
+        terminal_penalty=None,
+        substeps: int = 1,
+        soft: bool = True,
+        slack_weight: float = 1e4,
+        feasibility_tol: float = 1e-5,
+        solver: str = "ipopt",
+        solver_options: dict | None = None,
+        build_nlp: bool = True,
+    ):
+        n, m = model.n, model.m
+        self.model, self.n, self.m, self.N = model, n, m, int(N)
+        self.Tp, self.h, self.substeps = float(Tp), float(Tp) / N, int(substeps)
+        self.Q = np.asarray(Q, dtype=float).reshape(n, n)
+        self.R = np.asarray(R, dtype=float).reshape(m, m)
+        self.u_max = float(u_max)
+        self.x_max = None if x_max is None else np.asarray(x_max, float).reshape(n)
+        self.terminal = terminal or TerminalSet()
+        self.P = (
+            np.zeros((n, n))
+            if terminal_penalty is None
+            else np.asarray(terminal_penalty, float).reshape(n, n)
+        )
+        self.soft = bool(soft)
+        self.slack_weight = float(slack_weight)
+        self.feasibility_tol = float(feasibility_tol)
+        self.solver_name = solver
+        self._ipopt_log = None
+        self.nlp = None
+        self._build()
+        if build_nlp:
+            self._build_nlp()
+            self._set_solver(solver, solver_options or {})
+
+    # ----------------------------------------------------------------- build
+    def _build(self):
+        """Decision variables, costs and the linear constraints shared by the
+        NLP and the QP of the SQP: z = [vec X, vec U, s_state, s_term]."""
+        n, m, N, h = self.n, self.m, self.N, self.h
+        prog = MathematicalProgram()
+        self.prog = prog
+        self.Xv = prog.NewContinuousVariables(N + 1, n, "X")
+        self.Uv = prog.NewContinuousVariables(N, m, "u")
+        # X_0 is data: a bounding box updated in place every sample.
+        self._x0_binding = prog.AddBoundingBoxConstraint(
+            np.zeros(n), np.zeros(n), self.Xv[0]
+        )
+        prog.AddBoundingBoxConstraint(
+            -self.u_max * np.ones(N * m),
+            self.u_max * np.ones(N * m),
+            self.Uv.reshape(-1),
+        )
+        # Quadratic cost: trapezoid on states, exact on inputs; one small
+        # binding per node (Drake evaluates each binding with AutoDiff over its
+        # own variables, so one dense cost over all of z costs O(nz³)).
+        self._Hx = []
+        for k in range(N + 1):
+            Hk = (0.5 * h if k in (0, N) else h) * self.Q
+            if k == N:
+                Hk = Hk + self.P
+            self._Hx.append(Hk)
+            if np.any(Hk):
+                prog.AddQuadraticCost(2.0 * Hk, np.zeros(n), self.Xv[k], is_convex=True)
+        for k in range(N):
+            prog.AddQuadraticCost(
+                2.0 * h * self.R, np.zeros(m), self.Uv[k], is_convex=True
+            )
+        # Soft state constraints: one slack per node, |X_kj| ≤ x_max_j + s_k.
+        self.Sv = None
+        self.Tv = None
+        ones = np.ones((n, 1))
+        if self.x_max is not None:
+            if self.soft:
+                self.Sv = prog.NewContinuousVariables(N, "s_state")
+                I = np.eye(n)
+                for k in range(1, N + 1):
+                    xs = np.concatenate([self.Xv[k], [self.Sv[k - 1]]])
+                    prog.AddLinearConstraint(
+                        np.hstack([I, -ones]), np.full(n, -np.inf), self.x_max, xs
+                    )
+                    prog.AddLinearConstraint(
+                        np.hstack([I, ones]), -self.x_max, np.full(n, np.inf), xs
+                    )
+                prog.AddBoundingBoxConstraint(0, np.inf, self.Sv)
+                prog.AddLinearCost(self.slack_weight * np.ones(N), 0.0, self.Sv)
+            else:
+                for k in range(1, N + 1):
+                    prog.AddBoundingBoxConstraint(-self.x_max, self.x_max, self.Xv[k])
+        term = self.terminal
+        self._ellipsoid_binding = None
+        if term.kind == "box":
+            b = np.asarray(term.box, float).reshape(n)
+            if self.soft:
+                self.Tv = prog.NewContinuousVariables(1, "s_term")
+                I = np.eye(n)
+                xs = np.concatenate([self.Xv[N], self.Tv])
+                prog.AddLinearConstraint(
+                    np.hstack([I, -ones]), np.full(n, -np.inf), b, xs
+                )
+                prog.AddLinearConstraint(
+                    np.hstack([I, ones]), -b, np.full(n, np.inf), xs
+                )
+                prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
+                prog.AddLinearCost(self.slack_weight * np.ones(1), 0.0, self.Tv)
+            else:
+                prog.AddBoundingBoxConstraint(-b, b, self.Xv[N])
+        elif term.kind == "ellipsoid":
+            if self.soft:
+                self.Tv = prog.NewContinuousVariables(1, "s_term")
+                prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
+                prog.AddLinearCost(self.slack_weight * np.ones(1), 0.0, self.Tv)
+        elif term.kind != "none":
+            raise ValueError(
+                f"terminal.kind = {term.kind!r}: must be 'box', 'ellipsoid' or 'none'"
+            )
+        self.nz = prog.num_vars()
+        self._ix = np.array(
+            [prog.FindDecisionVariableIndices(self.Xv[k]) for k in range(N + 1)]
+        )
+        self._iu = np.array(
+            [prog.FindDecisionVariableIndices(self.Uv[k]) for k in range(N)]
+        )
+        self._is = (
+            prog.FindDecisionVariableIndices(self.Sv)
+            if self.Sv is not None
+            else np.zeros(0, int)
+        )
+        self._it = (
+            prog.FindDecisionVariableIndices(self.Tv)
+            if self.Tv is not None
+            else np.zeros(0, int)
+        )
+        self._base = prog  # shared part; the NLP adds to a clone of it
+
+    def _build_nlp(self):
+        """The NLP: the shared part plus the nonlinear constraints."""
+        n, N = self.n, self.N
+        prog = self._base.Clone()
+        self.nlp = prog
+        dyn_vars = np.concatenate([self.Xv.reshape(-1), self.Uv.reshape(-1)])
+        # Dynamics defects: one vectorised constraint with the exact RK4
+        # Jacobian (symbolic RK4 expressions evaluate ~20x slower).
+        binding = prog.AddConstraint(
+            self._defects, np.zeros(N * n), np.zeros(N * n), dyn_vars, "rk4_defects"
+        )
+        binding.evaluator().SetGradientSparsityPattern(self._defect_sparsity())
+        term = self.terminal
+        if term.kind == "ellipsoid":
+            Pa = np.asarray(term.P, float).reshape(n, n) / term.alpha
+            xN = self.Xv[N]
+            if self.soft:
+                # X_N'(P/α)X_N − s ≤ 1: the slack is a relative violation.
+                prog.AddConstraint(xN.dot(Pa).dot(xN) - self.Tv[0], -np.inf, 1.0)
+            else:
+                prog.AddConstraint(xN.dot(Pa).dot(xN), -np.inf, 1.0)
+        self._x0_nlp = self.find_x0_binding(prog)
+
+    def find_x0_binding(self, prog):
+        """The bounding box that fixes X_0 in `prog` (a clone of the base)."""
+        ids = [v.get_id() for v in self.Xv[0]]
+        for b in prog.bounding_box_constraints():
+            if [v.get_id() for v in b.variables()] == ids:
+                return b
+        raise RuntimeError("X_0 bounding box not found")
+
+    def defects_and_jacobian(self, X, U):
+        """c = X_{k+1} − F(X_k, u_k) stacked (N·n) and its Jacobian w.r.t.
+        [vec(X), vec(U)] (row-major), dense."""
+        n, m, N = self.n, self.m, self.N
+        Xp, Fx, Fu = rk4_batch(self.model, X[:-1], U, self.h, self.substeps, jac=True)
+        c = (X[1:] - Xp).reshape(-1)
+        J = np.zeros((N * n, (N + 1) * n + N * m))
+        for k in range(N):
+            r = slice(k * n, (k + 1) * n)
+            J[r, k * n : (k + 1) * n] = -Fx[k]
+            J[r, (k + 1) * n : (k + 2) * n] = np.eye(n)
+            J[r, (N + 1) * n + k * m : (N + 1) * n + (k + 1) * m] = -Fu[k]
+        return c, J
+
+    def _defects(self, v):
+        n, m, N = self.n, self.m, self.N
+        if v.dtype == object:
+            from pydrake.autodiffutils import (
+                ExtractGradient,
+                ExtractValue,
+                InitializeAutoDiff,
+            )
+
+            val = ExtractValue(v).reshape(-1)
+            X = val[: (N + 1) * n].reshape(N + 1, n)
+            U = val[(N + 1) * n :].reshape(N, m)
+            c, J = self.defects_and_jacobian(X, U)
+            G = ExtractGradient(v)
+            if G.shape != (J.shape[1], J.shape[1]) or not np.array_equal(
+                G, np.eye(J.shape[1])
+            ):
+                J = J @ G
+            return InitializeAutoDiff(c, J).reshape(-1)
+        X = v[: (N + 1) * n].reshape(N + 1, n)
+        U = v[(N + 1) * n :].reshape(N, m)
+        Xp = rk4_batch(self.model, X[:-1], U, self.h, self.substeps)
+        return (X[1:] - Xp).reshape(-1)
+
+    def _defect_sparsity(self):
+        n, m, N = self.n, self.m, self.N
+        pattern = []
+        for k in range(N):
+            for i in range(n):
+                row = k * n + i
+                pattern += [(row, k * n + j) for j in range(n)]
+                pattern.append((row, (k + 1) * n + i))
+                for j in range(m):
+                    pattern.append((row, (N + 1) * n + k * m + j))
+        return pattern
+
+    def _set_solver(self, solver: str, options: dict):
+        self._options = SolverOptions()
+        self._ipopt_log = None
+        if solver == "ipopt":
+            self._solver = IpoptSolver()
+            sid = IpoptSolver.id()
+            defaults = {
+                "print_level": 0,
+                "tol": 1e-8,
+                "acceptable_tol": 1e-6,
+                "max_iter": 200,
+                "sb": "yes",
+            }
+            defaults.update(options)
+            for k, v in defaults.items():
+                self._options.SetOption(sid, k, v)
+            fd, self._ipopt_log = tempfile.mkstemp(
+                prefix="ofnmpc_ipopt_", suffix=".txt"
+            )
+            os.close(fd)
+            self._options.SetOption(sid, "output_file", self._ipopt_log)
+            self._options.SetOption(sid, "file_print_level", 3)
+        elif solver == "nlopt":
+            self._solver = NloptSolver()
+            for k, v in options.items():
+                self._options.SetOption(NloptSolver.id(), k, v)
+        else:
+            raise ValueError(
+                f"solver = {solver!r}: MultipleShootingOCP supports 'ipopt' and "
+                "'nlopt' (the 'sqp' modes live in sqp.py)"
+            )
+        if not self._solver.available() or not self._solver.enabled():
+            raise ValueError(f"solver = {solver!r}: not available in this pydrake")
+
+    def __del__(self):
+        log = getattr(self, "_ipopt_log", None)
+        if log and os.path.exists(log):
+            try:
+                os.remove(log)
+            except OSError:
+                pass
+
+    # ----------------------------------------------------------- helpers
+    def split(self, z):
+        z = np.asarray(z, float)
+        return z[self._ix], z[self._iu]
+
+    def slacks(self, z):
+        z = np.asarray(z, float)
+        return np.concatenate([z[self._is], z[self._it]])
+
+    def predict(self, x0, U):
+        """Node states of the discrete model from x0 under inputs U (N, m)."""
+        X = np.empty((self.N + 1, self.n))
+        X[0] = x0
+        for k in range(self.N):
+            X[k + 1] = rk4_step(
+                self.model.f, X[k], np.asarray(U[k], float), self.h, self.substeps
+            )
+        return X
+
+    def compose(self, X, U) -> np.ndarray:
+        """Decision vector from node states and inputs (slacks set to the
+        smallest feasible values)."""
+        z = np.zeros(self.nz)
+        z[self._ix] = X
+        z[self._iu] = np.asarray(U).reshape(self.N, self.m)
+        if self.Sv is not None:
+            z[self._is] = np.maximum(0.0, np.abs(X[1:]) - self.x_max).max(axis=1)
+        if self.Tv is not None:
+            z[self._it] = self._terminal_violation(X[-1])
+        return z
+
+    def _terminal_violation(self, xN):
+        t = self.terminal
+        if t.kind == "box":
+            return np.array([max(0.0, float(np.max(np.abs(xN) - t.box)))])
+        if t.kind == "ellipsoid":
+            return np.array([max(0.0, xN @ t.P @ xN / t.alpha - 1.0)])
+        return np.zeros(0)
+
+    def shifted(self, z, x0, shift: int, tail_gain=None, resimulate=True):
+        """Warm start: the plan z shifted by `shift` intervals; the tail is
+        extended with u = −K X clipped to U (K = tail_gain; zero if None).
+        resimulate=True re-simulates the states from the new current state x0
+        (a dynamically consistent guess); False keeps the shifted states
+        (the RTI linearisation point, independent of x0 but for X_0)."""
+        Xold, U = self.split(z)
+        U = np.asarray(U).reshape(self.N, self.m)
+        Unew = np.empty_like(U)
+        keep = self.N - shift
+        Unew[:keep] = U[shift:]
+        if resimulate:
+            X = self.predict(x0, np.vstack([Unew[:keep], np.zeros((shift, self.m))]))
+        else:
+            X = np.empty_like(Xold)
+            X[: keep + 1] = Xold[shift:]
+        for k in range(keep, self.N):
+            if tail_gain is None:
+                uk = np.zeros(self.m)
+            else:
+                uk = np.clip(-tail_gain @ X[k], -self.u_max, self.u_max)
+            Unew[k] = uk
+            X[k + 1] = rk4_step(self.model.f, X[k], uk, self.h, self.substeps)
+        return self.compose(X, Unew)
+
+    def cost_of(self, z) -> float:
+        z = np.asarray(z, float)
+        X, U = self.split(z)
+        c = sum(float(X[k] @ self._Hx[k] @ X[k]) for k in range(self.N + 1))
+        c += self.h * float(np.einsum("ki,ij,kj->", U, self.R, U))
+        return c + self.slack_weight * float(np.sum(np.maximum(self.slacks(z), 0.0)))
+
+    # ------------------------------------------------------------- solve
+    def solve(self, x0, z0=None) -> OcpResult:
+        """Solves from the current state x0 with initial guess z0 (None: the
+        state held constant and u = 0). Never raises on solver failure."""
+        x0 = np.asarray(x0, float).reshape(self.n)
+        if self.nlp is None:
+            raise RuntimeError("this OCP was built without its NLP (build_nlp=False)")
+        self._x0_nlp.evaluator().set_bounds(x0, x0)
+        if z0 is None:
+            z0 = self.compose(np.tile(x0, (self.N + 1, 1)), np.zeros((self.N, self.m)))
+        z0 = np.array(z0, float)
+        z0[self._ix[0]] = x0
+        t0 = time.perf_counter()
+        try:
+            result = self._solver.Solve(self.nlp, z0, self._options)
+            ok = bool(result.is_success())
+            z = np.asarray(result.GetSolution(self.nlp.decision_variables()), float)
+            status = str(result.get_solution_result()).split(".")[-1]
+        except Exception as err:  # a solver must never crash the loop
+            ok, z, status = False, np.full(self.nz, np.nan), f"exception: {err}"
+        wall = time.perf_counter() - t0
+        return self.make_result(z, ok, status, self._read_iterations(), wall)
+
+    def max_defect(self, z) -> float:
+        X, U = self.split(z)
+        Xp = rk4_batch(
+            self.model, X[:-1], U.reshape(self.N, self.m), self.h, self.substeps
+        )
+        return float(np.max(np.abs(X[1:] - Xp)))
+
+    def make_result(self, z, ok, status, iterations, wall, defect_check=False):
+        """OcpResult from a solver's z; non-finite values mark failure."""
+        z = np.asarray(z, float)
+        if not np.all(np.isfinite(z)):
+            ok = False
+            status = status + " (non-finite solution)"
+            z = np.where(np.isfinite(z), z, 0.0)
+        X, U = self.split(z)
+        slack = self.slacks(z)
+        max_slack = float(slack.max()) if slack.size else 0.0
+        if not ok:
+            hard = False
+        elif self.soft:
+            hard = max_slack <= self.feasibility_tol
+        else:
+            hard = True
+        return OcpResult(
+            success=bool(ok),
+            hard_feasible=bool(hard),
+            max_slack=max_slack,
+            cost=self.cost_of(z) if ok else math.nan,
+            iterations=int(iterations),
+            status=status,
+            X=X,
+            U=np.asarray(U).reshape(self.N, self.m),
+            z=z,
+            wall_s=wall,
+            max_defect=self.max_defect(z) if ok else math.nan,
+        )
+
+    def _read_iterations(self) -> int:
+        if not self._ipopt_log:
+            return -1
+        try:
+            with open(self._ipopt_log) as fh:
+                m = re.search(r"Number of Iterations\.+:\s*(\d+)", fh.read())
+            return int(m.group(1)) if m else -1
+        except OSError:
+            return -1
