@@ -1,0 +1,132 @@
+"""Closed-loop metrics and the files the examples write (CSV, JSON).
+
+Definitions (used in every summary):
+- settling time: the earliest t after which ‖X(τ)‖∞ ≤ 2 % of ‖X(0)‖∞ for
+  all logged τ ≥ t (NaN if the run ends outside the band);
+- cost: ∫ X'QX + u'Ru dt over the run, trapezoid on the logged X, exact for
+  the held u (Q, R of the scenario's controller);
+- hard_feasible_from_s: the first sample from which the hard problem
+  (all slacks zero) stays feasible to the end of the run (NaN if never).
+"""
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .diagrams import ClosedLoopResult
+
+STATE_COLUMNS = ("z1", "z2", "x1", "x2")
+
+
+def settling_time(t, X, band: float = 0.02) -> float:
+    X = np.asarray(X)
+    ref = np.max(np.abs(X[0]))
+    if ref == 0:
+        return 0.0
+    outside = np.max(np.abs(X), axis=1) > band * ref
+    if outside[-1]:
+        return math.nan
+    idx = np.nonzero(outside)[0]
+    return 0.0 if idx.size == 0 else float(t[idx[-1] + 1])
+
+
+def closed_loop_cost(result: ClosedLoopResult) -> float:
+    cfg = result.scenario.controller
+    Q = np.asarray(cfg.Q, float)
+    R = np.asarray(cfg.R, float)
+    t, X = result.t, result.X
+    s = np.einsum("ij,jk,ik->i", X, Q, X)
+    cost = float(np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(t)))
+    T = t[-1]
+    ts = result.t_samples
+    ends = np.minimum(np.append(ts[1:], T), T)
+    dur = np.clip(ends - ts, 0.0, None)
+    U = result.u_samples
+    cost += float(np.sum(dur * np.einsum("ij,jk,ik->i", U, R, U)))
+    return cost
+
+
+def hard_feasible_from(result: ClosedLoopResult) -> float:
+    hf = result.diag("hard_feasible") > 0.5
+    if not hf.any() or not hf[-1]:
+        return math.nan
+    bad = np.nonzero(~hf)[0]
+    i = 0 if bad.size == 0 else bad[-1] + 1
+    return float(result.t_samples[i])
+
+
+def summary(result: ClosedLoopResult) -> dict:
+    w = result.solve_wall_s * 1e3
+    cfg = result.scenario.controller
+    out = {
+        "scenario": result.scenario.name,
+        "mode": cfg.mode,
+        "solver": cfg.solver if cfg.mode == "converged" else "sqp",
+        "duration_s": float(result.t[-1]),
+        "settling_time_s": settling_time(result.t, result.X),
+        "max_abs_u": float(np.max(np.abs(result.u_samples))),
+        "cost": closed_loop_cost(result),
+        "hard_feasible_from_s": hard_feasible_from(result),
+        "hard_feasible_fraction": float(np.mean(result.diag("hard_feasible"))),
+        "solve_failures": int(np.sum(result.diag("success") < 0.5)),
+        "final_state_norm": float(np.linalg.norm(result.X[-1])),
+        "solve_ms_median": float(np.median(w)),
+        "solve_ms_p95": float(np.percentile(w, 95)),
+        "solve_ms_max": float(np.max(w)),
+        "sim_wall_s": float(result.sim_wall_s),
+    }
+    if result.observer_state is not None:
+        raw = np.max(np.abs(result.observer_state), axis=0)
+        sat = np.max(np.abs(result.Xhat), axis=0)
+        out["peak_raw_estimate"] = dict(
+            zip(("zh1", "zh2", "xh1", "xh2", "sigmah"), map(float, raw))
+        )
+        out["peak_saturated_estimate"] = dict(
+            zip(("zh1", "zh2", "xh1", "xh2"), map(float, sat))
+        )
+    return out
+
+
+def error_vs_reference(result: ClosedLoopResult, ref: ClosedLoopResult) -> dict:
+    """max over link and rotor angle of |X − X_ref| after 0.5 s, 2 s, 4 s."""
+    n = min(len(result.t), len(ref.t))
+    err = np.abs(result.X[:n, [0, 2]] - ref.X[:n, [0, 2]]).max(axis=1)
+    t = result.t[:n]
+    out = {}
+    for key, t0 in (("0.5s", 0.5), ("2s", 2.0), ("4s", 4.0)):
+        mask = t >= t0
+        out[f"max_err_vs_sf_after_{key}"] = (
+            float(err[mask].max()) if mask.any() else math.nan
+        )
+    return out
+
+
+def write_trajectory_csv(path, result: ClosedLoopResult, ref=None) -> None:
+    cols = ["t", *STATE_COLUMNS, "u"]
+    data = [result.t, *result.X.T, result.u_at(result.t)]
+    if result.observer_state is not None:
+        cols += ["zh1", "zh2", "xh1", "xh2", "sigmah"]
+        data += list(result.observer_state.T)
+    if ref is not None:
+        n = len(result.t)
+        cols += [f"{c}_sf" for c in STATE_COLUMNS] + ["u_sf"]
+        data += list(ref.X[:n].T) + [ref.u_at(result.t)]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for row in zip(*data):
+            w.writerow([f"{v:.12g}" for v in row])
+
+
+def write_json(path, data: dict) -> None:
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        return v
+
+    Path(path).write_text(json.dumps(clean(data), indent=2) + "\n")

@@ -1,0 +1,100 @@
+"""Figures like the thesis's (figs 3.3, 3.4, 4.1-4.4), written as PNG."""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .diagrams import ClosedLoopResult  # noqa: E402
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _line(path, t, ys, labels, ylabel, title, step=False):
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for y, lab in zip(ys, labels):
+        if step:
+            ax.step(t, y, where="post", label=lab)
+        else:
+            ax.plot(t, y, label=lab)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    if len(ys) > 1:
+        ax.legend()
+    _save(fig, path)
+
+
+def state_feedback_figures(result: ClosedLoopResult, out: Path) -> list[Path]:
+    out = Path(out)
+    files = [
+        out / "rotor_angle.png",
+        out / "torque.png",
+        out / "link_angle.png",
+        out / "feasibility.png",
+    ]
+    _line(files[0], result.t, [result.X[:, 2]], ["x1"], "rotor angle x1 [rad]",
+          "Rotor angle, state-feedback NMPC (cf. fig 3.3)")
+    _line(files[1], result.t_samples, [result.u_samples[:, 0]], ["u"], "u [N·m]",
+          "Torque, state-feedback NMPC (cf. fig 3.4)", step=True)
+    _line(files[2], result.t, [result.X[:, 0]], ["z1"], "link angle z1 [rad]",
+          "Link angle")
+    _feasibility(files[3], result)
+    return files
+
+
+def _feasibility(path, result: ClosedLoopResult):
+    fig, ax = plt.subplots(2, 1, figsize=(6.4, 4.4), sharex=True)
+    ax[0].semilogy(result.t_samples, np.maximum(result.diag("max_slack"), 1e-12))
+    ax[0].set_ylabel("max slack")
+    ax[0].grid(True, alpha=0.3)
+    ax[1].step(result.t_samples, result.diag("hard_feasible"), where="post")
+    ax[1].set_ylabel("hard feasible")
+    ax[1].set_xlabel("t [s]")
+    ax[1].set_ylim(-0.1, 1.1)
+    ax[0].set_title("Soft-constraint slack and hard-problem feasibility")
+    _save(fig, path)
+
+
+def output_feedback_figures(result: ClosedLoopResult, ref: ClosedLoopResult,
+                            out: Path) -> list[Path]:
+    out = Path(out)
+    n = min(len(result.t), len(ref.t))
+    t = result.t[:n]
+    files = [
+        out / "rotor_angle.png",
+        out / "torque.png",
+        out / "error_link_angle.png",
+        out / "error_rotor_angle.png",
+        out / "estimation_error.png",
+        out / "feasibility.png",
+    ]
+    _line(files[0], result.t, [result.X[:, 2], ref.X[:, 2]], ["output feedback",
+          "state feedback"], "rotor angle x1 [rad]",
+          "Rotor angle, output-feedback NMPC (cf. fig 4.1)")
+    _line(files[1], result.t_samples, [result.u_samples[:, 0]], ["u"], "u [N·m]",
+          "Torque, output-feedback NMPC (cf. fig 4.2)", step=True)
+    _line(files[2], t, [result.X[:n, 0] - ref.X[:n, 0]], ["z1 − z1_sf"],
+          "error [rad]", "Link angle: output − state feedback (cf. fig 4.3)")
+    _line(files[3], t, [result.X[:n, 2] - ref.X[:n, 2]], ["x1 − x1_sf"],
+          "error [rad]", "Rotor angle: output − state feedback (cf. fig 4.4)")
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    err = np.abs(result.X - result.Xhat)
+    for j, name in enumerate(("z1", "z2", "x1", "x2")):
+        ax.semilogy(result.t, np.maximum(err[:, j], 1e-16), label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("|X − X̂_sat|")
+    ax.set_title("Estimation error (saturated estimate)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    _save(fig, files[4])
+    _feasibility(files[5], result)
+    return files
