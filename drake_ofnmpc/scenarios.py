@@ -11,6 +11,7 @@ applies inline ``key=value`` overrides (dotted keys) on top.
 import copy
 import dataclasses
 import math
+import types
 import typing
 from pathlib import Path
 
@@ -353,7 +354,7 @@ def _field_types(schema) -> dict[str, typing.Any] | None:
 
 def _unwrap_optional(t):
     args = [a for a in typing.get_args(t) if a is not type(None)]
-    if typing.get_origin(t) is typing.Union and len(args) == 1:
+    if typing.get_origin(t) in (typing.Union, types.UnionType) and len(args) == 1:
         return args[0]
     return t
 
@@ -416,12 +417,15 @@ def load_scenario(
         base_fn = BUILTIN_SCENARIOS.get(base_name, state_feedback_scenario)
         data = yaml.safe_load(scenario_to_yaml(base_fn()))
         data = _merge(data, file_data, key)
-    data = _apply_overrides(data, list(overrides))
+    overrides = list(overrides)
+    data = _apply_overrides(data, overrides)
     text = yaml.safe_dump(data)
+    overrides = list(overrides)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
-    except RuntimeError as err:
-        raise ValueError(f"scenario {key!r}: {err}") from None
+    except (RuntimeError, ValueError, TypeError) as err:
+        where = f" with overrides {overrides}" if overrides else ""
+        raise ValueError(f"scenario {key!r}{where}: {err}") from None
     scenario.validate()
     return scenario
 

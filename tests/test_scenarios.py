@@ -1,0 +1,120 @@
+import math
+
+import numpy as np
+import pytest
+
+from drake_ofnmpc.scenarios import (
+    BUILTIN_SCENARIOS,
+    ControllerConfig,
+    ObserverConfig,
+    Scenario,
+    load_scenario,
+    save_scenario,
+    scenario_to_yaml,
+)
+
+
+def test_builtin_defaults_equal_thesis_tables():
+    sf = load_scenario("state_feedback")
+    c = sf.controller
+    assert (c.Tp, c.N, c.delta, c.u_max) == (0.2, 20, 0.01, 20.0)
+    np.testing.assert_array_equal(np.array(c.Q), np.eye(4))
+    assert c.R == [[1.0]]
+    assert sf.X0 == [0.9, 0.0, 0.9, 0.0]
+    assert c.x_max == [1.5] * 4 and c.terminal_box == [0.5, 1.0, 0.5, 1.0]
+    assert sf.observer is None
+    of = load_scenario("output_feedback")
+    np.testing.assert_array_equal(np.array(of.controller.Q), 8 * np.eye(4))
+    assert of.controller.R == [[0.35]]
+    o = of.observer
+    assert (o.e, o.alpha, o.beta) == (0.01, [15.0, 6.0], [12.0, 14.0, 1.0])
+    assert (o.sat_z1, o.sat_z2, o.sat_sigma) == (5.0, 5.0, 70.0)
+    assert o.initial_estimate == [0.9, 0.0, 0.9, 0.0, 0.0]
+    assert of.X0 == [0.5, 0.0, 0.5, 0.0]
+    assert of.simulator.integration_scheme == "radau3"
+
+
+@pytest.mark.parametrize("name", list(BUILTIN_SCENARIOS))
+def test_yaml_round_trip(tmp_path, name):
+    s = load_scenario(name)
+    path = tmp_path / "s.yaml"
+    save_scenario(s, path)
+    s2 = load_scenario(str(path))
+    assert scenario_to_yaml(s2) == scenario_to_yaml(s)
+
+
+def test_inline_override_changes_only_what_it_names():
+    base = load_scenario("output_feedback")
+    s = load_scenario("output_feedback", ["observer.e=0.005", "controller.N=10",
+                                          "controller.delta=0.02"])
+    assert s.observer.e == 0.005 and s.controller.N == 10
+    a = scenario_to_yaml(base).splitlines()
+    b = scenario_to_yaml(s).splitlines()
+    changed = [(x, y) for x, y in zip(a, b) if x != y]
+    assert len(a) == len(b) and len(changed) == 3
+    assert all(any(k in y for k in ("e:", "N:", "delta:")) for _, y in changed)
+
+
+def test_model_params_separate_from_plant():
+    s = load_scenario("state_feedback", ["model.k=110"])
+    assert s.plant.k == 100.0 and s.model_params.k == 110.0
+
+
+def test_file_plus_overrides(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("name: output_feedback\nduration: 1.5\nobserver:\n  e: 0.02\n")
+    s = load_scenario(str(path), ["controller.R=[[0.5]]"])
+    assert s.duration == 1.5 and s.observer.e == 0.02
+    assert s.controller.R == [[0.5]] and s.observer.alpha == [15.0, 6.0]
+
+
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("foo=1", "foo"),
+        ("controller.foo=2", "controller.foo"),
+        ("controller.N=0", "N"),
+        ("controller.N=abc", "controller.N"),
+        ("controller.Tp=-1", "Tp"),
+        ("controller.delta=0.015", "delta"),
+        ("controller.delta=0.5", "delta"),
+        ("controller.Q=[[1,0],[0,1]]", "Q"),
+        ("controller.Q=[[1,0,0,0],[0,-1,0,0],[0,0,1,0],[0,0,0,1]]", "Q"),
+        ("controller.R=[[0]]", "R"),
+        ("controller.u_max=0", "u_max"),
+        ("controller.x_max=[1,1,1]", "x_max"),
+        ("controller.terminal_set=cube", "terminal_set"),
+        ("controller.kappa_fraction=1.5", "kappa_fraction"),
+        ("controller.solver=snopt", "solver"),
+        ("controller.mode=fast", "mode"),
+        ("plant.k=nan", "k"),
+        ("observer.e=0", "e"),
+        ("X0=[1,2]", "X0"),
+        ("duration=inf", "duration"),
+        ("noequals", "key=value"),
+    ],
+)
+def test_validation_errors_name_the_parameter(override, needle):
+    with pytest.raises(ValueError, match=needle):
+        load_scenario("output_feedback", [override])
+
+
+def test_unknown_scenario_and_bad_yaml(tmp_path):
+    with pytest.raises(ValueError, match="nosuch"):
+        load_scenario("nosuch")
+    p = tmp_path / "bad.yaml"
+    p.write_text("controller:\n  nokey: 1\n")
+    with pytest.raises(ValueError, match="nokey"):
+        load_scenario(str(p))
+
+
+def test_dataclass_validate_direct():
+    with pytest.raises(ValueError, match="beta"):
+        ObserverConfig(beta=[1.0, 2.0]).validate()
+    with pytest.raises(ValueError, match="sat_sigma"):
+        ObserverConfig(sat_sigma=float("nan")).validate()
+    ControllerConfig().validate(n=4, m=1)
+    with pytest.raises(ValueError, match="the model has 3 states"):
+        ControllerConfig().validate(n=3, m=1)
+    Scenario().validate()
+    assert math.isclose(ControllerConfig().interval, 0.01)
