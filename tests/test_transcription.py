@@ -1,0 +1,114 @@
+import numpy as np
+import pytest
+from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
+from pydrake.math import DiscreteAlgebraicRiccatiEquation
+
+from drake_ofnmpc import ManipulatorParams
+from drake_ofnmpc.sqp import SqpSolver
+from drake_ofnmpc.transcription import (
+    MultipleShootingOCP,
+    PredictionModel,
+    TerminalSet,
+    rk4_batch,
+    rk4_step,
+)
+
+MODEL = PredictionModel.for_manipulator(ManipulatorParams())
+
+
+def fine_rollout(x0, U, h, steps=4000):
+    X = [np.asarray(x0, float)]
+    for u in U:
+        X.append(rk4_step(MODEL.f, X[-1], np.atleast_1d(u), h, steps))
+    return np.array(X)
+
+
+def test_prediction_converges_at_fourth_order_in_substeps():
+    rng = np.random.default_rng(0)
+    U = rng.uniform(-20, 20, size=(20, 1))
+    x0 = np.array([0.9, 0.0, 0.9, 0.0])
+    ref = fine_rollout(x0, U, 0.01)
+    errs = []
+    for M in (1, 2, 4, 8):
+        ocp = MultipleShootingOCP(MODEL, np.eye(4), [[1]], 0.2, 20, 20,
+                                  substeps=M, build_nlp=False)
+        errs.append(np.abs(ocp.predict(x0, U) - ref).max())
+    ratios = np.array(errs[:-1]) / np.array(errs[1:])
+    assert errs[0] < 1e-5  # M = 1 (the default) is already accurate here
+    assert np.all(ratios > 12) and np.all(ratios < 20)  # 2^4 = 16
+
+
+def test_rk4_jacobians_match_finite_differences():
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1.5, 1.5, size=(5, 4))
+    U = rng.uniform(-20, 20, size=(5, 1))
+    _, Fx, Fu = rk4_batch(MODEL, X, U, 0.01, 2, jac=True)
+    eps = 1e-6
+    for j in range(4):
+        d = np.zeros(4)
+        d[j] = eps
+        fd = (rk4_batch(MODEL, X + d, U, 0.01, 2) - rk4_batch(MODEL, X - d, U, 0.01, 2))
+        np.testing.assert_allclose(Fx[:, :, j], fd / (2 * eps), atol=1e-8)
+    fd = rk4_batch(MODEL, X, U + eps, 0.01, 2) - rk4_batch(MODEL, X, U - eps, 0.01, 2)
+    np.testing.assert_allclose(Fu[:, :, 0], fd / (2 * eps), atol=1e-9)
+
+
+def linear_model(A, B):
+    return PredictionModel(
+        n=4, m=1, dynamics=lambda X, u: A @ X + B @ u,
+        jacobians=lambda X, u: (A, B),
+    )
+
+
+@pytest.mark.parametrize("solver", ["sqp", "ipopt"])
+def test_lqr_oracle(solver):
+    """Linear model, terminal penalty = cost-to-go of the same discrete
+    problem, inactive constraints: u_0 = −K_d x0."""
+    p = ManipulatorParams()
+    A, B = MODEL.jac(np.zeros(4), np.zeros(1))
+    lin = linear_model(A, B)
+    h, N = 0.01, 20
+    Q, R = np.eye(4), np.array([[1.0]])
+    # The RK4 step of a linear model is x+ = Ad x + Bd u exactly.
+    _, Fx, Fu = rk4_batch(lin, np.zeros((1, 4)), np.zeros((1, 1)), h, 1, jac=True)
+    Ad, Bd = Fx[0], Fu[0]
+    # Trapezoid cost = h Σ x_k'Qx_k (k = 1..N−1) + h/2 (x_0'Qx_0 + x_N'Qx_N) + h Σ u'Ru,
+    # so with terminal weight S − h/2 Q (S the DARE solution for hQ, hR) it
+    # equals the infinite-horizon discrete LQR cost (up to a constant).
+    S = DiscreteAlgebraicRiccatiEquation(Ad, Bd, h * Q, h * R)
+    K = np.linalg.solve(h * R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+    Kd, _ = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, h * Q, h * R)
+    np.testing.assert_allclose(K, Kd, rtol=1e-9)
+    ocp = MultipleShootingOCP(lin, Q, R, h * N, N, u_max=1e6, x_max=None,
+                              terminal=TerminalSet(), terminal_penalty=S - 0.5 * h * Q,
+                              soft=False, build_nlp=solver == "ipopt")
+    del p
+    for x0 in ([0.05, 0.0, 0.05, 0.0], [-0.02, 0.1, 0.03, -0.2]):
+        x0 = np.array(x0)
+        if solver == "sqp":
+            res = SqpSolver(ocp).solve(x0, None, 5)
+        else:
+            res = ocp.solve(x0)
+        assert res.success
+        np.testing.assert_allclose(res.U[0], -K @ x0, atol=1e-4)
+        # The optimal cost is the quadratic form of the value function.
+        V = x0 @ S @ x0 + 0.5 * h * x0 @ Q @ x0 - h * x0 @ Q @ x0
+        np.testing.assert_allclose(res.cost, V, rtol=1e-5, atol=1e-9)
+
+
+def test_soft_constraints_report_hard_feasibility():
+    box = TerminalSet("box", box=np.array([0.5, 1.0, 0.5, 1.0]))
+    ocp = MultipleShootingOCP(MODEL, np.eye(4), [[1]], 0.2, 20, 20, [1.5] * 4, box,
+                              build_nlp=False)
+    sqp = SqpSolver(ocp)
+    far = sqp.solve(np.array([0.9, 0.0, 0.9, 0.0]), None, 50)
+    assert far.success and not far.hard_feasible and far.max_slack > 0.1
+    near = sqp.solve(np.array([0.3, 0.0, 0.3, 0.0]), None, 50)
+    assert near.success and near.hard_feasible
+    # Where the hard problem is feasible the soft solution is the hard one.
+    hard = MultipleShootingOCP(MODEL, np.eye(4), [[1]], 0.2, 20, 20, [1.5] * 4, box,
+                               soft=False, build_nlp=False)
+    hres = SqpSolver(hard).solve(np.array([0.3, 0.0, 0.3, 0.0]), None, 50)
+    np.testing.assert_allclose(near.U, hres.U, atol=1e-5)
+    assert np.all(np.abs(near.X[1:]) <= np.array([1.5] * 4) + 1e-6)
+    assert np.all(np.abs(near.X[-1]) <= box.box + 1e-6)
