@@ -6,8 +6,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDif
 from pydrake.symbolic import Evaluate, Variable
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, MatrixGain
-from pydrake.systems.primitives import Linearize
+from pydrake.systems.primitives import Linearize, LogVectorOutput, MatrixGain
 
 from drake_ofnmpc.manipulator import (
     FlexibleJointManipulator,
@@ -25,12 +24,14 @@ P = ManipulatorParams(J_l=1.3, J_r=0.7, Mgl=9.8, k=100.0)
 
 def closed_form(X, u, p):
     z1, z2, x1, x2 = X
-    return np.array([
-        z2,
-        -(p.Mgl / p.J_l) * math.sin(z1) - (p.k / p.J_l) * (z1 - x1),
-        x2,
-        (p.k / p.J_r) * (z1 - x1) + u / p.J_r,
-    ])
+    return np.array(
+        [
+            z2,
+            -(p.Mgl / p.J_l) * math.sin(z1) - (p.k / p.J_l) * (z1 - x1),
+            x2,
+            (p.k / p.J_r) * (z1 - x1) + u / p.J_r,
+        ]
+    )
 
 
 def grid():
@@ -64,8 +65,9 @@ def test_disturbance_port_adds_torque():
     plant.get_input_port_u().FixValue(ctx, [1.0])
     plant.get_input_port_disturbance().FixValue(ctx, [2.0])
     xd = plant.EvalTimeDerivatives(ctx).CopyToVector()
-    np.testing.assert_allclose(xd, closed_form([0.1, 0.2, 0.3, 0.4], 3.0, P),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        xd, closed_form([0.1, 0.2, 0.3, 0.4], 3.0, P), atol=1e-12
+    )
 
 
 def test_scalar_types_agree_and_gradient_is_analytic():
@@ -84,8 +86,7 @@ def test_scalar_types_agree_and_gradient_is_analytic():
         fad = ad_plant.EvalTimeDerivatives(actx).CopyToVector()
         np.testing.assert_allclose([v.value() for v in fad], f, atol=1e-12)
         A, B = manipulator_jacobians(X, u, P)
-        np.testing.assert_allclose(ExtractGradient(fad), np.hstack([A, B]),
-                                   atol=1e-12)
+        np.testing.assert_allclose(ExtractGradient(fad), np.hstack([A, B]), atol=1e-12)
         v = [Variable(n) for n in ("z1", "z2", "x1", "x2")]
         sctx = sym_plant.CreateDefaultContext()
         sctx.SetContinuousState(v)
@@ -102,15 +103,19 @@ def test_linearize_at_origin():
     ctx = plant.CreateDefaultContext()
     plant.get_input_port_u().FixValue(ctx, [0.0])
     lin = Linearize(
-        plant, ctx, input_port_index=plant.get_input_port_u().get_index(),
+        plant,
+        ctx,
+        input_port_index=plant.get_input_port_u().get_index(),
         output_port_index=plant.get_output_port_state().get_index(),
     )
-    A = np.array([
-        [0, 1, 0, 0],
-        [-(P.Mgl + P.k) / P.J_l, 0, P.k / P.J_l, 0],
-        [0, 0, 0, 1],
-        [P.k / P.J_r, 0, -P.k / P.J_r, 0],
-    ])
+    A = np.array(
+        [
+            [0, 1, 0, 0],
+            [-(P.Mgl + P.k) / P.J_l, 0, P.k / P.J_l, 0],
+            [0, 0, 0, 1],
+            [P.k / P.J_r, 0, -P.k / P.J_r, 0],
+        ]
+    )
     B = np.array([[0], [0], [0], [1 / P.J_r]])
     np.testing.assert_allclose(lin.A(), A, atol=1e-12)
     np.testing.assert_allclose(lin.B(), B, atol=1e-12)
@@ -162,8 +167,9 @@ def test_no_direct_feedthrough_and_named_view():
 
 def test_dynamics_function_generic_numpy():
     X = np.array([0.3, -0.2, 0.1, 0.5])
-    np.testing.assert_allclose(manipulator_dynamics(X, 2.0, P), closed_form(X, 2.0, P),
-                               atol=1e-14)
+    np.testing.assert_allclose(
+        manipulator_dynamics(X, 2.0, P), closed_form(X, 2.0, P), atol=1e-14
+    )
 
 
 @pytest.mark.parametrize("field", ["J_l", "J_r", "Mgl", "k"])

@@ -45,8 +45,10 @@ def test_yaml_round_trip(tmp_path, name):
 
 def test_inline_override_changes_only_what_it_names():
     base = load_scenario("output_feedback")
-    s = load_scenario("output_feedback", ["observer.e=0.005", "controller.N=10",
-                                          "controller.delta=0.02"])
+    s = load_scenario(
+        "output_feedback",
+        ["observer.e=0.005", "controller.N=10", "controller.delta=0.02"],
+    )
     assert s.observer.e == 0.005 and s.controller.N == 10
     a = scenario_to_yaml(base).splitlines()
     b = scenario_to_yaml(s).splitlines()

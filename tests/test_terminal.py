@@ -29,8 +29,10 @@ def test_alpha_sdp_matches_closed_form_and_bounds_hold_on_boundary():
     for Q, R in ((np.eye(4), [[1.0]]), (8 * np.eye(4), [[0.35]])):
         ti = ingredients(Q, R)
         Pinv = np.linalg.inv(ti.P)
-        closed = min([20.0**2 / float((ti.K @ Pinv @ ti.K.T)[0, 0])]
-                     + [1.5**2 / Pinv[j, j] for j in range(4)])
+        closed = min(
+            [20.0**2 / float((ti.K @ Pinv @ ti.K.T)[0, 0])]
+            + [1.5**2 / Pinv[j, j] for j in range(4)]
+        )
         np.testing.assert_allclose(ti.alpha_linear, closed, rtol=1e-6)
         # Samples of the boundary of Ω_α: u = −KX within |u| ≤ 20, |X| ≤ 1.5,
         # and the bound is attained (α is the largest such level).
@@ -39,8 +41,9 @@ def test_alpha_sdp_matches_closed_form_and_bounds_hold_on_boundary():
         W /= np.linalg.norm(W, axis=1, keepdims=True)
         L = np.linalg.cholesky(ti.P)
         X = np.sqrt(ti.alpha) * np.linalg.solve(L.T, W.T).T
-        np.testing.assert_allclose(np.einsum("ij,jk,ik->i", X, ti.P, X), ti.alpha,
-                                   rtol=1e-9)
+        np.testing.assert_allclose(
+            np.einsum("ij,jk,ik->i", X, ti.P, X), ti.alpha, rtol=1e-9
+        )
         u = X @ ti.K.T
         assert np.all(np.abs(u) <= 20.0 + 1e-9)
         assert np.all(np.abs(X) <= 1.5 + 1e-9)
@@ -52,8 +55,10 @@ def test_decrease_condition_on_samples_of_omega():
     W = rng.normal(size=(5000, 4))
     W /= np.linalg.norm(W, axis=1, keepdims=True)
     L = np.linalg.cholesky(ti.P)
-    X = np.sqrt(ti.alpha * rng.uniform(0, 1, size=(5000, 1))) * np.linalg.solve(
-        L.T, W.T).T
+    X = (
+        np.sqrt(ti.alpha * rng.uniform(0, 1, size=(5000, 1)))
+        * np.linalg.solve(L.T, W.T).T
+    )
     AK = ti.A - ti.B @ ti.K
     # d/dt X'PX ≤ −X'(Q + K'RK)X with the nonlinear f, directly:
     Qs = np.eye(4) + ti.K.T @ ti.K

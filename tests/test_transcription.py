@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 from pydrake.math import DiscreteAlgebraicRiccatiEquation
+from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 
 from drake_ofnmpc import ManipulatorParams
 from drake_ofnmpc.sqp import SqpSolver
@@ -30,8 +30,9 @@ def test_prediction_converges_at_fourth_order_in_substeps():
     ref = fine_rollout(x0, U, 0.01)
     errs = []
     for M in (1, 2, 4, 8):
-        ocp = MultipleShootingOCP(MODEL, np.eye(4), [[1]], 0.2, 20, 20,
-                                  substeps=M, build_nlp=False)
+        ocp = MultipleShootingOCP(
+            MODEL, np.eye(4), [[1]], 0.2, 20, 20, substeps=M, build_nlp=False
+        )
         errs.append(np.abs(ocp.predict(x0, U) - ref).max())
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert errs[0] < 1e-5  # M = 1 (the default) is already accurate here
@@ -47,7 +48,7 @@ def test_rk4_jacobians_match_finite_differences():
     for j in range(4):
         d = np.zeros(4)
         d[j] = eps
-        fd = (rk4_batch(MODEL, X + d, U, 0.01, 2) - rk4_batch(MODEL, X - d, U, 0.01, 2))
+        fd = rk4_batch(MODEL, X + d, U, 0.01, 2) - rk4_batch(MODEL, X - d, U, 0.01, 2)
         np.testing.assert_allclose(Fx[:, :, j], fd / (2 * eps), atol=1e-8)
     fd = rk4_batch(MODEL, X, U + eps, 0.01, 2) - rk4_batch(MODEL, X, U - eps, 0.01, 2)
     np.testing.assert_allclose(Fu[:, :, 0], fd / (2 * eps), atol=1e-9)
@@ -55,7 +56,9 @@ def test_rk4_jacobians_match_finite_differences():
 
 def linear_model(A, B):
     return PredictionModel(
-        n=4, m=1, dynamics=lambda X, u: A @ X + B @ u,
+        n=4,
+        m=1,
+        dynamics=lambda X, u: A @ X + B @ u,
         jacobians=lambda X, u: (A, B),
     )
 
@@ -79,9 +82,19 @@ def test_lqr_oracle(solver):
     K = np.linalg.solve(h * R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
     Kd, _ = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, h * Q, h * R)
     np.testing.assert_allclose(K, Kd, rtol=1e-9)
-    ocp = MultipleShootingOCP(lin, Q, R, h * N, N, u_max=1e6, x_max=None,
-                              terminal=TerminalSet(), terminal_penalty=S - 0.5 * h * Q,
-                              soft=False, build_nlp=solver == "ipopt")
+    ocp = MultipleShootingOCP(
+        lin,
+        Q,
+        R,
+        h * N,
+        N,
+        u_max=1e6,
+        x_max=None,
+        terminal=TerminalSet(),
+        terminal_penalty=S - 0.5 * h * Q,
+        soft=False,
+        build_nlp=solver == "ipopt",
+    )
     del p
     for x0 in ([0.05, 0.0, 0.05, 0.0], [-0.02, 0.1, 0.03, -0.2]):
         x0 = np.array(x0)
@@ -98,16 +111,27 @@ def test_lqr_oracle(solver):
 
 def test_soft_constraints_report_hard_feasibility():
     box = TerminalSet("box", box=np.array([0.5, 1.0, 0.5, 1.0]))
-    ocp = MultipleShootingOCP(MODEL, np.eye(4), [[1]], 0.2, 20, 20, [1.5] * 4, box,
-                              build_nlp=False)
+    ocp = MultipleShootingOCP(
+        MODEL, np.eye(4), [[1]], 0.2, 20, 20, [1.5] * 4, box, build_nlp=False
+    )
     sqp = SqpSolver(ocp)
     far = sqp.solve(np.array([0.9, 0.0, 0.9, 0.0]), None, 50)
     assert far.success and not far.hard_feasible and far.max_slack > 0.1
     near = sqp.solve(np.array([0.3, 0.0, 0.3, 0.0]), None, 50)
     assert near.success and near.hard_feasible
     # Where the hard problem is feasible the soft solution is the hard one.
-    hard = MultipleShootingOCP(MODEL, np.eye(4), [[1]], 0.2, 20, 20, [1.5] * 4, box,
-                               soft=False, build_nlp=False)
+    hard = MultipleShootingOCP(
+        MODEL,
+        np.eye(4),
+        [[1]],
+        0.2,
+        20,
+        20,
+        [1.5] * 4,
+        box,
+        soft=False,
+        build_nlp=False,
+    )
     hres = SqpSolver(hard).solve(np.array([0.3, 0.0, 0.3, 0.0]), None, 50)
     np.testing.assert_allclose(near.U, hres.U, atol=1e-5)
     assert np.all(np.abs(near.X[1:]) <= np.array([1.5] * 4) + 1e-6)
