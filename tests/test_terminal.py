@@ -10,7 +10,9 @@ from drake_ofnmpc.transcription import PredictionModel
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 
 
-def ingredients(Q=np.eye(4), R=[[1.0]]):
+def ingredients(Q=None, R=None):
+    Q = np.eye(4) if Q is None else Q
+    R = [[1.0]] if R is None else R
     return compute_terminal_ingredients(MODEL, Q, R, 20.0, [1.5] * 4, 0.5)
 
 

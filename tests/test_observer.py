@@ -1,0 +1,161 @@
+import numpy as np
+import pytest
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
+
+from drake_ofnmpc import (
+    ExtendedHighGainObserver,
+    FlexibleJointManipulator,
+    ManipulatorParams,
+    ObserverConfig,
+    designed_eigenvalues,
+    manipulator_normal_form,
+    time_scale_separation,
+)
+from drake_ofnmpc.observer import injection_matrices
+
+P = ManipulatorParams()
+NF = manipulator_normal_form(P)
+
+
+def open_loop(cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5):
+    """Plant + observer under u = amplitude·sin(3t), logged every 1 ms."""
+    b = DiagramBuilder()
+    plant = b.AddSystem(FlexibleJointManipulator(P))
+    obs = b.AddSystem(ExtendedHighGainObserver(NF, cfg))
+    src = b.AddSystem(Sine(amplitude, 3.0, 0.0, 1))
+    b.Connect(src.get_output_port(0), plant.get_input_port_u())
+    b.Connect(src.get_output_port(0), obs.get_input_port_observed_system_input())
+    b.Connect(plant.get_output_port_y(), obs.get_input_port_observed_system_output())
+    lx = LogVectorOutput(plant.get_output_port_state(), b, 1e-3)
+    le = LogVectorOutput(obs.get_output_port_estimated_state(), b, 1e-3)
+    lr = LogVectorOutput(obs.get_output_port_observer_state(), b, 1e-3)
+    d = b.Build()
+    sim = Simulator(d)
+    sc = SimulatorConfig()
+    sc.integration_scheme = "radau3"
+    sc.accuracy = accuracy
+    sc.max_step_size = 1e-2
+    ApplySimulatorConfig(sc, sim)
+    ctx = sim.get_mutable_context()
+    plant.GetMyMutableContextFromRoot(ctx).SetContinuousState(X0)
+    obs.GetMyMutableContextFromRoot(ctx).SetContinuousState(w0)
+    sim.AdvanceTo(T)
+    t = lx.FindLog(ctx).sample_times()
+    return (t, lx.FindLog(ctx).data().T, le.FindLog(ctx).data().T,
+            lr.FindLog(ctx).data().T)
+
+
+def test_normal_form_from_plant_model():
+    assert NF.r == 2 and NF.c_sigma == pytest.approx(P.k / P.J_r, rel=1e-15)
+    # x2' = c_σ z1 + a(x, u): a = −(k/J_r) x1 + u/J_r (the sign SPEC §3 fixes).
+    assert NF.a(np.array([0.3, 0.0]), 2.0) == pytest.approx(-100 * 0.3 + 2.0)
+    assert NF.phi(np.array([0.2, 0.0]), np.array([0.1, 0.0])) == pytest.approx(
+        -9.8 * np.sin(0.2) - 100 * (0.2 - 0.1))
+
+
+def test_exact_initial_estimate_tracks():
+    X0 = np.array([0.4, -0.2, 0.3, 0.5])
+    w0 = np.concatenate([X0, [NF.c_sigma * X0[0]]])
+    t, X, Xh, _ = open_loop(ObserverConfig(initial_estimate=list(w0)), X0, w0, 1.0,
+                            accuracy=1e-6)
+    assert np.abs(X - Xh).max() < 1e-6
+
+
+def test_designed_eigenvalues_exact():
+    for e in (0.01, 0.001):
+        cfg = ObserverConfig(e=e)
+        ME, MH = injection_matrices(cfg)
+        ehgo, hgo = designed_eigenvalues(cfg)
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(ME)),
+                                   np.sort_complex(ehgo), rtol=1e-9)
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(MH)),
+                                   np.sort_complex(hgo), rtol=1e-9)
+        np.testing.assert_allclose(
+            np.sort(np.abs(ehgo)),
+            np.sort(np.abs(np.roots([1, 12, 14, 1]))) / e**2, rtol=1e-9)
+
+
+def test_full_error_dynamics_eigenvalues_near_spec_values():
+    obs = ExtendedHighGainObserver(NF, ObserverConfig(e=0.01))
+    lam = np.sort(np.abs(obs.error_eigenvalues().real))
+    # SPEC §3: 6.8e2, 1.54e3, 1.2e4, 1.1e5 (the model terms shift the
+    # designed 7.6e2 / 1.46e3 by ~12 % at e = 0.01). Measured: the slow HGO
+    # mode moves too, from the designed 41 to 44.2 (7.7 %, also O(e)).
+    for got, want in zip(lam, [44.16, 6.76e2, 1.544e3, 1.223e4, 1.070e5]):
+        assert got == pytest.approx(want, rel=2e-3)
+    obs3 = ExtendedHighGainObserver(NF, ObserverConfig(e=0.001))
+    ehgo, hgo = designed_eigenvalues(ObserverConfig(e=0.001))
+    lam3 = np.sort(np.abs(obs3.error_eigenvalues()))
+    des = np.sort(np.abs(np.concatenate([ehgo, hgo])))
+    assert np.max(np.abs(lam3 - des) / des) < 0.02  # O(e) relative
+
+
+def test_time_scale_separation_report():
+    plant_rate = np.max(np.abs(np.linalg.eigvals(
+        np.array([[0, 1, 0, 0], [-109.8, 0, 100, 0], [0, 0, 0, 1], [100, 0, -100, 0]]))))
+    thesis = time_scale_separation(ObserverConfig(e=0.01), plant_rate)
+    # Finding: at e = 0.01 the slowest EHGO mode (7.6e2) is slower than the
+    # fastest HGO mode (1.46e3): the separation holds in order (1/e² vs 1/e),
+    # not mode by mode.
+    assert thesis["slowest_ehgo"] == pytest.approx(763, rel=1e-2)
+    assert thesis["fastest_hgo"] == pytest.approx(1459, rel=1e-2)
+    assert not thesis["separated"]
+    assert time_scale_separation(ObserverConfig(e=0.001), plant_rate)["separated"]
+
+
+@pytest.mark.slow
+def test_error_small_after_transient_and_shrinks_with_e():
+    X0 = np.array([0.5, 0.0, 0.5, 0.0])
+    w0 = [0.9, 0.0, 0.9, 0.0, 0.0]
+    errs = {}
+    for e in (0.02, 0.01):
+        t, X, Xh, raw = open_loop(ObserverConfig(e=e, initial_estimate=w0), X0,
+                                  w0, 1.0)
+        t_settle = 5 * e * np.log(1 / e)  # a few times e·ln(1/e)
+        mask = t >= t_settle
+        errs[e] = np.abs(X - Xh)[mask].max()
+        assert errs[e] < 5 * e
+    assert errs[0.01] < errs[0.02]
+
+
+def test_saturated_estimate_respects_levels_during_peaking():
+    cfg = ObserverConfig(e=0.01)
+    X0 = np.array([0.5, 0.0, 0.5, 0.0])
+    t, X, Xh, raw = open_loop(cfg, X0, cfg.initial_estimate, 0.03, accuracy=1e-3)
+    assert np.abs(raw[:, 4]).max() > cfg.sat_sigma or np.abs(raw[:, 1]).max() > 5
+    assert np.all(np.abs(Xh[:, 0]) <= cfg.sat_z1)
+    assert np.all(np.abs(Xh[:, 1]) <= cfg.sat_z2)
+
+
+@pytest.mark.parametrize(
+    "kw, needle",
+    [
+        ({"alpha": [-1.0, 6.0]}, "alpha"),
+        ({"beta": [12.0, 14.0, -1.0]}, "beta"),
+        ({"beta": [1.0, 1.0, 5.0]}, "beta"),  # s³+s²+s+5: not Hurwitz
+        ({"e": 0.0}, "e"),
+        ({"e": -0.01}, "e"),
+        ({"sat_sigma": -1}, "sat_sigma"),
+        ({"initial_estimate": [0, 0, 0]}, "initial_estimate"),
+    ],
+)
+def test_bad_gains_raise(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        ExtendedHighGainObserver(NF, ObserverConfig(**kw))
+
+
+def test_wrong_port_sizes_raise():
+    b = DiagramBuilder()
+    obs = b.AddSystem(ExtendedHighGainObserver(NF, ObserverConfig()))
+    src = b.AddSystem(ConstantVectorSource(np.zeros(2)))
+    with pytest.raises(RuntimeError, match="observed_system_output"):
+        b.Connect(src.get_output_port(), obs.get_input_port_observed_system_output())
+
+
+def test_no_direct_feedthrough():
+    obs = ExtendedHighGainObserver(NF, ObserverConfig())
+    for i in range(2):
+        for o in range(2):
+            assert not obs.HasDirectFeedthrough(i, o)
