@@ -41,12 +41,31 @@ def state_feedback_figures(result: ClosedLoopResult, out: Path) -> list[Path]:
         out / "link_angle.png",
         out / "feasibility.png",
     ]
-    _line(files[0], result.t, [result.X[:, 2]], ["x1"], "rotor angle x1 [rad]",
-          "Rotor angle, state-feedback NMPC (cf. fig 3.3)")
-    _line(files[1], result.t_samples, [result.u_samples[:, 0]], ["u"], "u [N·m]",
-          "Torque, state-feedback NMPC (cf. fig 3.4)", step=True)
-    _line(files[2], result.t, [result.X[:, 0]], ["z1"], "link angle z1 [rad]",
-          "Link angle")
+    _line(
+        files[0],
+        result.t,
+        [result.X[:, 2]],
+        ["x1"],
+        "rotor angle x1 [rad]",
+        "Rotor angle, state-feedback NMPC (cf. fig 3.3)",
+    )
+    _line(
+        files[1],
+        result.t_samples,
+        [result.u_samples[:, 0]],
+        ["u"],
+        "u [N·m]",
+        "Torque, state-feedback NMPC (cf. fig 3.4)",
+        step=True,
+    )
+    _line(
+        files[2],
+        result.t,
+        [result.X[:, 0]],
+        ["z1"],
+        "link angle z1 [rad]",
+        "Link angle",
+    )
     _feasibility(files[3], result)
     return files
 
@@ -64,8 +83,9 @@ def _feasibility(path, result: ClosedLoopResult):
     _save(fig, path)
 
 
-def output_feedback_figures(result: ClosedLoopResult, ref: ClosedLoopResult,
-                            out: Path) -> list[Path]:
+def output_feedback_figures(
+    result: ClosedLoopResult, ref: ClosedLoopResult, out: Path
+) -> list[Path]:
     out = Path(out)
     n = min(len(result.t), len(ref.t))
     t = result.t[:n]
@@ -77,15 +97,39 @@ def output_feedback_figures(result: ClosedLoopResult, ref: ClosedLoopResult,
         out / "estimation_error.png",
         out / "feasibility.png",
     ]
-    _line(files[0], result.t, [result.X[:, 2], ref.X[:, 2]], ["output feedback",
-          "state feedback"], "rotor angle x1 [rad]",
-          "Rotor angle, output-feedback NMPC (cf. fig 4.1)")
-    _line(files[1], result.t_samples, [result.u_samples[:, 0]], ["u"], "u [N·m]",
-          "Torque, output-feedback NMPC (cf. fig 4.2)", step=True)
-    _line(files[2], t, [result.X[:n, 0] - ref.X[:n, 0]], ["z1 − z1_sf"],
-          "error [rad]", "Link angle: output − state feedback (cf. fig 4.3)")
-    _line(files[3], t, [result.X[:n, 2] - ref.X[:n, 2]], ["x1 − x1_sf"],
-          "error [rad]", "Rotor angle: output − state feedback (cf. fig 4.4)")
+    _line(
+        files[0],
+        result.t,
+        [result.X[:, 2], ref.X[:, 2]],
+        ["output feedback", "state feedback"],
+        "rotor angle x1 [rad]",
+        "Rotor angle, output-feedback NMPC (cf. fig 4.1)",
+    )
+    _line(
+        files[1],
+        result.t_samples,
+        [result.u_samples[:, 0]],
+        ["u"],
+        "u [N·m]",
+        "Torque, output-feedback NMPC (cf. fig 4.2)",
+        step=True,
+    )
+    _line(
+        files[2],
+        t,
+        [result.X[:n, 0] - ref.X[:n, 0]],
+        ["z1 − z1_sf"],
+        "error [rad]",
+        "Link angle: output − state feedback (cf. fig 4.3)",
+    )
+    _line(
+        files[3],
+        t,
+        [result.X[:n, 2] - ref.X[:n, 2]],
+        ["x1 − x1_sf"],
+        "error [rad]",
+        "Rotor angle: output − state feedback (cf. fig 4.4)",
+    )
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     err = np.abs(result.X - result.Xhat)
     for j, name in enumerate(("z1", "z2", "x1", "x2")):

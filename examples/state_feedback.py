@@ -22,12 +22,18 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="results/state_feedback", help="output folder")
     p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     p.add_argument("--mode", default="converged", choices=["converged", "rti", "sqp"])
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="scenario override, e.g. controller.N=10 (repeatable)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override, e.g. controller.N=10 (repeatable)",
+    )
     args = p.parse_args(argv)
     try:
-        scenario = load_scenario("state_feedback", [f"controller.mode={args.mode}",
-                                                    *args.set])
+        scenario = load_scenario(
+            "state_feedback", [f"controller.mode={args.mode}", *args.set]
+        )
         scenario.duration = args.duration
         scenario.validate()
         out = Path(args.out)

@@ -43,8 +43,12 @@ def open_loop(cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5):
     obs.GetMyMutableContextFromRoot(ctx).SetContinuousState(w0)
     sim.AdvanceTo(T)
     t = lx.FindLog(ctx).sample_times()
-    return (t, lx.FindLog(ctx).data().T, le.FindLog(ctx).data().T,
-            lr.FindLog(ctx).data().T)
+    return (
+        t,
+        lx.FindLog(ctx).data().T,
+        le.FindLog(ctx).data().T,
+        lr.FindLog(ctx).data().T,
+    )
 
 
 def test_normal_form_from_plant_model():
@@ -52,14 +56,16 @@ def test_normal_form_from_plant_model():
     # x2' = c_σ z1 + a(x, u): a = −(k/J_r) x1 + u/J_r (the sign SPEC §3 fixes).
     assert NF.a(np.array([0.3, 0.0]), 2.0) == pytest.approx(-100 * 0.3 + 2.0)
     assert NF.phi(np.array([0.2, 0.0]), np.array([0.1, 0.0])) == pytest.approx(
-        -9.8 * np.sin(0.2) - 100 * (0.2 - 0.1))
+        -9.8 * np.sin(0.2) - 100 * (0.2 - 0.1)
+    )
 
 
 def test_exact_initial_estimate_tracks():
     X0 = np.array([0.4, -0.2, 0.3, 0.5])
     w0 = np.concatenate([X0, [NF.c_sigma * X0[0]]])
-    t, X, Xh, _ = open_loop(ObserverConfig(initial_estimate=list(w0)), X0, w0, 1.0,
-                            accuracy=1e-6)
+    t, X, Xh, _ = open_loop(
+        ObserverConfig(initial_estimate=list(w0)), X0, w0, 1.0, accuracy=1e-6
+    )
     assert np.abs(X - Xh).max() < 1e-6
 
 
@@ -68,13 +74,17 @@ def test_designed_eigenvalues_exact():
         cfg = ObserverConfig(e=e)
         ME, MH = injection_matrices(cfg)
         ehgo, hgo = designed_eigenvalues(cfg)
-        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(ME)),
-                                   np.sort_complex(ehgo), rtol=1e-9)
-        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(MH)),
-                                   np.sort_complex(hgo), rtol=1e-9)
+        np.testing.assert_allclose(
+            np.sort_complex(np.linalg.eigvals(ME)), np.sort_complex(ehgo), rtol=1e-9
+        )
+        np.testing.assert_allclose(
+            np.sort_complex(np.linalg.eigvals(MH)), np.sort_complex(hgo), rtol=1e-9
+        )
         np.testing.assert_allclose(
             np.sort(np.abs(ehgo)),
-            np.sort(np.abs(np.roots([1, 12, 14, 1]))) / e**2, rtol=1e-9)
+            np.sort(np.abs(np.roots([1, 12, 14, 1]))) / e**2,
+            rtol=1e-9,
+        )
 
 
 def test_full_error_dynamics_eigenvalues_near_spec_values():
@@ -93,8 +103,15 @@ def test_full_error_dynamics_eigenvalues_near_spec_values():
 
 
 def test_time_scale_separation_report():
-    plant_rate = np.max(np.abs(np.linalg.eigvals(
-        np.array([[0, 1, 0, 0], [-109.8, 0, 100, 0], [0, 0, 0, 1], [100, 0, -100, 0]]))))
+    plant_rate = np.max(
+        np.abs(
+            np.linalg.eigvals(
+                np.array(
+                    [[0, 1, 0, 0], [-109.8, 0, 100, 0], [0, 0, 0, 1], [100, 0, -100, 0]]
+                )
+            )
+        )
+    )
     thesis = time_scale_separation(ObserverConfig(e=0.01), plant_rate)
     # Finding: at e = 0.01 the slowest EHGO mode (7.6e2) is slower than the
     # fastest HGO mode (1.46e3): the separation holds in order (1/e² vs 1/e),
@@ -111,8 +128,7 @@ def test_error_small_after_transient_and_shrinks_with_e():
     w0 = [0.9, 0.0, 0.9, 0.0, 0.0]
     errs = {}
     for e in (0.02, 0.01):
-        t, X, Xh, raw = open_loop(ObserverConfig(e=e, initial_estimate=w0), X0,
-                                  w0, 1.0)
+        t, X, Xh, raw = open_loop(ObserverConfig(e=e, initial_estimate=w0), X0, w0, 1.0)
         t_settle = 5 * e * np.log(1 / e)  # a few times e·ln(1/e)
         mask = t >= t_settle
         errs[e] = np.abs(X - Xh)[mask].max()

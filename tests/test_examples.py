@@ -1,0 +1,101 @@
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(script, tmp_path, *args):
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / script),
+            "--out",
+            str(tmp_path),
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    return out
+
+
+@pytest.mark.slow
+def test_state_feedback_example(tmp_path):
+    out = run("state_feedback.py", tmp_path, "--duration", "0.3")
+    assert out.returncode == 0, out.stderr
+    for f in (
+        "rotor_angle.png",
+        "torque.png",
+        "link_angle.png",
+        "feasibility.png",
+        "trajectory.csv",
+        "summary.json",
+        "scenario.yaml",
+    ):
+        assert (tmp_path / f).stat().st_size > 0
+    with open(tmp_path / "trajectory.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["t", "z1", "z2", "x1", "x2", "u"]
+    assert len(rows) - 1 >= 30
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for k in (
+        "settling_time_s",
+        "max_abs_u",
+        "cost",
+        "hard_feasible_from_s",
+        "solve_ms_median",
+        "solve_ms_p95",
+        "solve_ms_max",
+        "mode",
+        "sim_wall_s",
+    ):
+        assert k in s
+    assert s["max_abs_u"] <= 20.0
+
+
+@pytest.mark.slow
+def test_output_feedback_example(tmp_path):
+    out = run("output_feedback.py", tmp_path, "--duration", "0.1")
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "trajectory.csv") as fh:
+        header = next(csv.reader(fh))
+    assert header == [
+        "t",
+        "z1",
+        "z2",
+        "x1",
+        "x2",
+        "u",
+        "zh1",
+        "zh2",
+        "xh1",
+        "xh2",
+        "sigmah",
+        "z1_sf",
+        "z2_sf",
+        "x1_sf",
+        "x2_sf",
+        "u_sf",
+    ]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for k in (
+        "max_err_vs_sf_after_0.5s",
+        "max_err_vs_sf_after_2s",
+        "max_err_vs_sf_after_4s",
+        "peak_raw_estimate",
+        "settling_time_s",
+    ):
+        assert k in s
+    for f in ("error_link_angle.png", "error_rotor_angle.png", "estimation_error.png"):
+        assert (tmp_path / f).exists()
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    out = run("state_feedback.py", tmp_path, "--set", "controller.N=0")
+    assert out.returncode == 2 and "controller" in out.stderr.lower()
