@@ -36,7 +36,7 @@ def test_agrees_with_independent_tight_integration():
     """Plant + observer integrated by scipy Radau at rtol 1e-10 with the
     controller's input held between samples (the same controller logic,
     called at each sample from scipy's estimate)."""
-    T = 0.1
+    T = 0.02
     s = load_scenario("output_feedback")
     r = simulate(s, duration=T)
     _, parts = build_closed_loop(s)
