@@ -24,7 +24,7 @@ from .manipulator import ManipulatorParams, require_positive_finite
 SolverOption = typing.Union[int, float, str]
 
 TERMINAL_SETS = ("box", "ellipsoid", "none")
-SOLVERS = ("ipopt", "clarabel", "nlopt", "sqp")
+SOLVERS = ("sqp", "ipopt", "nlopt")
 MODES = ("converged", "rti", "sqp")
 
 
@@ -168,10 +168,10 @@ class ControllerConfig:
         require_positive_finite(o, "feasibility_tol", self.feasibility_tol)
         if self.mode not in MODES:
             raise ValueError(f"{o}.mode = {self.mode!r}: must be one of {MODES}")
-        if self.solver not in ("ipopt", "nlopt", "sqp"):
+        if self.solver not in SOLVERS:
             raise ValueError(
-                f"{o}.solver = {self.solver!r}: must be one of ('ipopt', 'nlopt', "
-                "'sqp'); licensed solvers (SNOPT) are never used"
+                f"{o}.solver = {self.solver!r}: must be one of {SOLVERS}; "
+                "licensed solvers (SNOPT) are never used"
             )
         if not isinstance(self.sqp_max_iterations, int) or self.sqp_max_iterations < 1:
             raise ValueError(

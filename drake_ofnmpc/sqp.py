@@ -125,8 +125,4 @@ class SqpSolver:
         except Exception as err:  # never crash the loop
             ok, status = False, f"exception: {err}"
         wall = time.perf_counter() - t0
-        if ok and max_iterations > 1 and step > tol:
-            # Not converged: usable (the last QP is feasible for the
-            # linearised problem) but flagged in the status.
-            pass
         return ocp.make_result(z, ok, status, it, wall, defect_check=True)
