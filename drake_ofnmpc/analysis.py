@@ -64,7 +64,7 @@ def summary(result: ClosedLoopResult) -> dict:
     out = {
         "scenario": result.scenario.name,
         "mode": cfg.mode,
-        "solver": cfg.solver if cfg.mode == "converged" else "sqp",
+        "solver": cfg.effective_solver,
         "duration_s": float(result.t[-1]),
         "settling_time_s": settling_time(result.t, result.X),
         "max_abs_u": float(np.max(np.abs(result.u_samples))),

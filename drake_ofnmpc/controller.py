@@ -98,7 +98,8 @@ class NmpcController(LeafSystem):
             tset = TerminalSet("ellipsoid", P=terminal.P, alpha=terminal.alpha)
         else:
             tset = TerminalSet()
-        solver = config.solver if config.mode == "converged" else "sqp"
+        solver = config.effective_solver
+        use_nlp = solver != "sqp"
         self.ocp = MultipleShootingOCP(
             model,
             Q,
@@ -113,15 +114,11 @@ class NmpcController(LeafSystem):
             soft=config.soft_constraints,
             slack_weight=config.slack_weight,
             feasibility_tol=config.feasibility_tol,
-            solver="ipopt" if solver == "sqp" else solver,
-            solver_options={} if solver == "sqp" else dict(config.solver_options),
-            build_nlp=solver != "sqp",
+            solver=solver if use_nlp else "ipopt",
+            solver_options=dict(config.solver_options) if use_nlp else {},
+            build_nlp=use_nlp,
         )
-        self.sqp = (
-            SqpSolver(self.ocp, dict(config.solver_options))
-            if solver == "sqp"
-            else None
-        )
+        self.sqp = None if use_nlp else SqpSolver(self.ocp, dict(config.solver_options))
         self._shift = config.shift
         self._budget = config.time_budget_fraction * config.delta
         self.solve_log: list[SolveRecord] = []

@@ -76,11 +76,6 @@ class ManipulatorParams:
             )
 
 
-def _sin(x):
-    # np.sin dispatches to AutoDiffXd.sin / Expression.sin for object scalars.
-    return np.sin(x)
-
-
 def manipulator_dynamics(X, u, p: ManipulatorParams):
     """Returns X' = f(X, u) for any scalar type (float, AutoDiffXd, Expression).
 
@@ -90,7 +85,8 @@ def manipulator_dynamics(X, u, p: ManipulatorParams):
     return np.array(
         [
             z2,
-            -(p.Mgl / p.J_l) * _sin(z1) - (p.k / p.J_l) * (z1 - x1),
+            # np.sin dispatches to AutoDiffXd.sin / Expression.sin on objects
+            -(p.Mgl / p.J_l) * np.sin(z1) - (p.k / p.J_l) * (z1 - x1),
             x2,
             (p.k / p.J_r) * (z1 - x1) + u / p.J_r,
         ]

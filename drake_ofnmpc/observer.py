@@ -97,12 +97,7 @@ def _check_hurwitz(name: str, coeffs) -> None:
 
 
 def validate_gains(config: ObserverConfig, r: int = 2) -> None:
-    config.validate()
-    if len(config.beta) != r + 1:
-        raise ValueError(
-            f"ObserverConfig.beta has {len(config.beta)} entries: relative degree "
-            f"{r} needs {r + 1}"
-        )
+    config.validate(r)
     _check_hurwitz("alpha", config.alpha)
     _check_hurwitz("beta", config.beta)
 
@@ -152,10 +147,6 @@ class ExtendedHighGainObserver(LeafSystem):
                 f"NormalForm.c_sigma = {normal_form.c_sigma}: must be finite and ≠ 0"
             )
         validate_gains(config, r)
-        if r != 2 and len(config.initial_estimate) != r + 3:
-            raise ValueError(
-                f"ObserverConfig.initial_estimate: needs {r + 3} entries for r = {r}"
-            )
         self.nf, self.config, self.r = normal_form, config, r
         e = config.e
         self._H0 = np.array([config.alpha[0] / e, config.alpha[1] / e**2])

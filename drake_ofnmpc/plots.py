@@ -33,6 +33,19 @@ def _line(path, t, ys, labels, ylabel, title, step=False):
     _save(fig, path)
 
 
+def _torque(path, result: ClosedLoopResult, title: str):
+    """The held input u(t_i) as a staircase."""
+    _line(
+        path,
+        result.t_samples,
+        [result.u_samples[:, 0]],
+        ["u"],
+        "u [N·m]",
+        title,
+        step=True,
+    )
+
+
 def state_feedback_figures(result: ClosedLoopResult, out: Path) -> list[Path]:
     out = Path(out)
     files = [
@@ -49,15 +62,7 @@ def state_feedback_figures(result: ClosedLoopResult, out: Path) -> list[Path]:
         "rotor angle x1 [rad]",
         "Rotor angle, state-feedback NMPC (cf. fig 3.3)",
     )
-    _line(
-        files[1],
-        result.t_samples,
-        [result.u_samples[:, 0]],
-        ["u"],
-        "u [N·m]",
-        "Torque, state-feedback NMPC (cf. fig 3.4)",
-        step=True,
-    )
+    _torque(files[1], result, "Torque, state-feedback NMPC (cf. fig 3.4)")
     _line(
         files[2],
         result.t,
@@ -105,15 +110,7 @@ def output_feedback_figures(
         "rotor angle x1 [rad]",
         "Rotor angle, output-feedback NMPC (cf. fig 4.1)",
     )
-    _line(
-        files[1],
-        result.t_samples,
-        [result.u_samples[:, 0]],
-        ["u"],
-        "u [N·m]",
-        "Torque, output-feedback NMPC (cf. fig 4.2)",
-        step=True,
-    )
+    _torque(files[1], result, "Torque, output-feedback NMPC (cf. fig 4.2)")
     _line(
         files[2],
         t,

@@ -182,6 +182,12 @@ class ControllerConfig:
         require_positive_finite(o, "time_budget_fraction", self.time_budget_fraction)
 
     @property
+    def effective_solver(self) -> str:
+        """The solver actually used: `solver` in mode 'converged', else the
+        SQP (the fast modes are SQP variants)."""
+        return self.solver if self.mode == "converged" else "sqp"
+
+    @property
     def interval(self) -> float:
         """Interval length h = Tp/N [s]."""
         return self.Tp / self.N
@@ -217,11 +223,12 @@ class ObserverConfig:
     )
     """(ẑ1, ẑ2, x̂1, x̂2, σ̂)(0)."""
 
-    def validate(self) -> None:
+    def validate(self, r: int = 2) -> None:
+        """r: relative degree of the observed system (the manipulator: 2)."""
         o = "ObserverConfig"
         require_positive_finite(o, "e", self.e)
         _vector(o, "alpha", self.alpha, 2)
-        _vector(o, "beta", self.beta, 3)
+        _vector(o, "beta", self.beta, r + 1)
         for name in ("sat_z1", "sat_z2", "sat_sigma", "sat_x1", "sat_x2"):
             v = getattr(self, name)
             try:
@@ -230,7 +237,7 @@ class ObserverConfig:
                 v = float("nan")
             if math.isnan(v) or v <= 0:
                 raise ValueError(f"{o}.{name} = {getattr(self, name)!r}: must be > 0")
-        _vector(o, "initial_estimate", self.initial_estimate, 5)
+        _vector(o, "initial_estimate", self.initial_estimate, r + 3)
 
 
 @dataclasses.dataclass
@@ -416,7 +423,7 @@ def load_scenario(
         base_name = file_data.get("name")
         base_fn = BUILTIN_SCENARIOS.get(base_name, state_feedback_scenario)
         data = yaml.safe_load(scenario_to_yaml(base_fn()))
-        data = _merge(data, file_data, key)
+        data = _merge(data, file_data)
     overrides = list(overrides)
     data = _apply_overrides(data, overrides)
     text = yaml.safe_dump(data)
@@ -430,11 +437,12 @@ def load_scenario(
     return scenario
 
 
-def _merge(base: dict, top: dict, origin: str, prefix: str = "") -> dict:
+def _merge(base: dict, top: dict) -> dict:
+    """`top` on top of `base`, recursively for nested mappings."""
     out = dict(base)
     for k, v in top.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v, origin, prefix + k + ".")
+            out[k] = _merge(out[k], v)
         else:
             out[k] = v
     return out

@@ -36,7 +36,7 @@ class SqpSolver:
     def __init__(self, ocp: MultipleShootingOCP, qp_options: dict | None = None):
         self.ocp = ocp
         n, m, N = ocp.n, ocp.m, ocp.N
-        qp = ocp._base.Clone()
+        qp = ocp.base_program.Clone()
         self.qp = qp
         self._x0 = ocp.find_x0_binding(qp)
         self._dyn = []

@@ -239,7 +239,6 @@ class MultipleShootingOCP:
         NLP and the QP of the SQP: z = [vec X, vec U, s_state, s_term]."""
         n, m, N, h = self.n, self.m, self.N, self.h
         prog = MathematicalProgram()
-        self.prog = prog
         self.Xv = prog.NewContinuousVariables(N + 1, n, "X")
         self.Uv = prog.NewContinuousVariables(N, m, "u")
         # X_0 is data: a bounding box updated in place every sample.
@@ -331,12 +330,12 @@ class MultipleShootingOCP:
             if self.Tv is not None
             else np.zeros(0, int)
         )
-        self._base = prog  # shared part; the NLP adds to a clone of it
+        self.base_program = prog  # shared part; NLP and QP are clones of it
 
     def _build_nlp(self):
         """The NLP: the shared part plus the nonlinear constraints."""
         n, N = self.n, self.N
-        prog = self._base.Clone()
+        prog = self.base_program.Clone()
         self.nlp = prog
         dyn_vars = np.concatenate([self.Xv.reshape(-1), self.Uv.reshape(-1)])
         # Dynamics defects: one vectorised constraint with the exact RK4
