@@ -29,11 +29,15 @@ import time
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from .controller import DIAGNOSTICS, NmpcController
-from .manipulator import FlexibleJointManipulator
-from .observer import ExtendedHighGainObserver, manipulator_normal_form
+from .manipulator import FlexibleJointManipulator, SymbolicFlexibleJointManipulator
+from .observer import (
+    ExtendedHighGainObserver,
+    SymbolicExtendedHighGainObserver,
+    manipulator_normal_form,
+)
 from .scenarios import Scenario
 from .transcription import PredictionModel
 
@@ -83,7 +87,14 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     loggers."""
     scenario.validate()
     builder = DiagramBuilder()
-    plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
+    symbolic = scenario.dynamics == "symbolic"
+    if symbolic:
+        plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
+        zero.set_name("no_disturbance")
+        builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
+    else:
+        plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
     plant.set_name("manipulator")
     ctrl = builder.AddSystem(make_controller(scenario))
     builder.Connect(ctrl.get_output_port_control(), plant.get_input_port_u())
@@ -95,7 +106,10 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
         )
     else:
         nf = manipulator_normal_form(scenario.model_params)
-        obs = builder.AddSystem(ExtendedHighGainObserver(nf, scenario.observer))
+        Observer = (
+            SymbolicExtendedHighGainObserver if symbolic else ExtendedHighGainObserver
+        )
+        obs = builder.AddSystem(Observer(nf, scenario.observer))
         builder.Connect(
             plant.get_output_port_y(), obs.get_input_port_observed_system_output()
         )

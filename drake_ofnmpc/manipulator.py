@@ -21,7 +21,15 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
+from pydrake.symbolic import Expression, Variable
+from pydrake.systems.framework import (
+    BasicVector_,
+    ContinuousStateIndex,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem_,
+)
+from pydrake.systems.primitives import MatrixGain, Multiplexer, SymbolicVectorSystem
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 try:  # pydrake >= 1.0 provides namedview here
@@ -243,3 +251,59 @@ def FlexibleJointManipulator_(T):
 
 FlexibleJointManipulator = FlexibleJointManipulator_[None]
 """Default (float) instantiation."""
+
+
+class SymbolicFlexibleJointManipulator(Diagram):
+    """The same plant evaluated in C++: `manipulator_dynamics` on symbolic
+    variables, once, in a SymbolicVectorSystem. Same ports and accessors as
+    FlexibleJointManipulator (`u`, `disturbance` → `y`, `state`); here
+    `disturbance` must be connected (build_closed_loop connects a zero source
+    when the scenario has none)."""
+
+    def __init__(
+        self, params: ManipulatorParams | None = None, name: str = "manipulator"
+    ):
+        Diagram.__init__(self)
+        params = ManipulatorParams() if params is None else params
+        if not isinstance(params, ManipulatorParams):
+            raise ValueError(
+                "SymbolicFlexibleJointManipulator: params must be a "
+                f"ManipulatorParams, got {type(params).__name__}"
+            )
+        params.validate()
+        self.params = params
+        X = np.array([Variable(n) for n in STATE_NAMES])
+        u, d = Variable("u"), Variable("d")
+        f = manipulator_dynamics(X, u + d, params)
+        b = DiagramBuilder()
+        mux = b.AddSystem(Multiplexer([1, 1]))
+        svs = b.AddSystem(
+            SymbolicVectorSystem(
+                state=X,
+                input=[u, d],
+                dynamics=[e if isinstance(e, Expression) else Expression(e) for e in f],
+                output=X,
+            )
+        )
+        svs.set_name("manipulator_equations")
+        C = b.AddSystem(MatrixGain(np.array([[0.0, 0.0, 1.0, 0.0]])))
+        b.Connect(mux.get_output_port(0), svs.get_input_port())
+        b.Connect(svs.get_output_port(), C.get_input_port())
+        self._u = b.ExportInput(mux.get_input_port(0), "u")
+        self._d = b.ExportInput(mux.get_input_port(1), "disturbance")
+        self._y = b.ExportOutput(C.get_output_port(), "y")
+        self._x = b.ExportOutput(svs.get_output_port(), "state")
+        b.BuildInto(self)
+        self.set_name(name)
+
+    def get_input_port_u(self):
+        return self.get_input_port(self._u)
+
+    def get_input_port_disturbance(self):
+        return self.get_input_port(self._d)
+
+    def get_output_port_y(self):
+        return self.get_output_port(self._y)
+
+    def get_output_port_state(self):
+        return self.get_output_port(self._x)

@@ -35,12 +35,21 @@ finite differences from Python in any case (DRAKE_NOTES.md).
 """
 
 import dataclasses
+import math
 import typing
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.symbolic import Expression, Variable
+from pydrake.symbolic import max as sym_max
+from pydrake.symbolic import min as sym_min
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    Multiplexer,
+    SymbolicVectorSystem,
+)
 
-from .manipulator import ManipulatorParams, manipulator_dynamics
+from .manipulator import ManipulatorParams, manipulator_dynamics, manipulator_jacobians
 from .scenarios import ObserverConfig
 
 
@@ -56,6 +65,31 @@ class NormalForm:
     """a(x, u) -> float: x_r' = c_σ z1 + a(x, u)."""
     c_sigma: float
     """σ = c_σ z1 (≠ 0)."""
+    phi_gradient: typing.Callable | None = None
+    """(z, x) -> ∂φ/∂(z, x), shape (2 + r,); None: central differences."""
+    a_gradient: typing.Callable | None = None
+    """(x, u) -> ∂a/∂(x, u), shape (r + 1,); None: central differences."""
+
+    def grad_phi(self, z, x) -> np.ndarray:
+        if self.phi_gradient is not None:
+            return np.asarray(self.phi_gradient(z, x), float)
+        v = np.concatenate([z, x]).astype(float)
+        return _central_gradient(lambda w: self.phi(w[:2], w[2:]), v)
+
+    def grad_a(self, x, u) -> np.ndarray:
+        if self.a_gradient is not None:
+            return np.asarray(self.a_gradient(x, u), float)
+        v = np.concatenate([x, [u]]).astype(float)
+        return _central_gradient(lambda w: self.a(w[:-1], w[-1]), v)
+
+
+def _central_gradient(fun, v, eps=1e-6) -> np.ndarray:
+    g = np.empty(v.size)
+    for j in range(v.size):
+        d = np.zeros(v.size)
+        d[j] = eps
+        g[j] = (fun(v + d) - fun(v - d)) / (2 * eps)
+    return g
 
 
 def manipulator_normal_form(params: ManipulatorParams) -> NormalForm:
@@ -75,7 +109,32 @@ def manipulator_normal_form(params: ManipulatorParams) -> NormalForm:
         f(np.array([1.0, 0.0, 0.0, 0.0]), 0.0, params)[3]
         - f(np.zeros(4), 0.0, params)[3]
     )
-    return NormalForm(r=2, phi=phi, a=a, c_sigma=c_sigma)
+
+    def phi_gradient(z, x):
+        A, _ = manipulator_jacobians([z[0], z[1], x[0], x[1]], 0.0, params)
+        return A[1]
+
+    def a_gradient(x, u):
+        A, B = manipulator_jacobians([0.0, 0.0, x[0], x[1]], u, params)
+        return np.array([A[3, 2], A[3, 3], B[3, 0]])
+
+    return NormalForm(
+        r=2,
+        phi=phi,
+        a=a,
+        c_sigma=c_sigma,
+        phi_gradient=phi_gradient,
+        a_gradient=a_gradient,
+    )
+
+
+def saturate(v, level: float):
+    """sat(v) = min(max(v, −level), level) for floats and symbolic Expressions."""
+    if math.isinf(level):
+        return v
+    if isinstance(v, (Expression, Variable)):
+        return sym_min(sym_max(v, -level), level)
+    return min(max(v, -level), level)
 
 
 def _check_hurwitz(name: str, coeffs) -> None:
@@ -193,22 +252,54 @@ class ExtendedHighGainObserver(LeafSystem):
         z = w[0:2]
         x = w[2 : 2 + r]
         sigma = w[2 + r]
-        sig_sat = min(max(sigma, -cfg.sat_sigma), cfg.sat_sigma)
-        z2_sat = min(max(z[1], -cfg.sat_z2), cfg.sat_z2)
-        innov_z = sig_sat / nf.c_sigma - z[0]
+        innov_z = saturate(sigma, cfg.sat_sigma) / nf.c_sigma - z[0]
         innov_y = y - x[0]
-        d = np.empty(r + 3)
-        d[0] = z[1] + self._H0[0] * innov_z
-        d[1] = nf.phi(z, x) + self._H0[1] * innov_z
+        d = [z[1] + self._H0[0] * innov_z, nf.phi(z, x) + self._H0[1] * innov_z]
         for i in range(r - 1):
-            d[2 + i] = x[i + 1] + self._H1[i] * innov_y
-        d[1 + r] = sigma + nf.a(x, u) + self._H1[r - 1] * innov_y
-        d[2 + r] = nf.c_sigma * z2_sat + self._H2 * innov_y
-        return d
+            d.append(x[i + 1] + self._H1[i] * innov_y)
+        d.append(sigma + nf.a(x, u) + self._H1[r - 1] * innov_y)
+        d.append(nf.c_sigma * saturate(z[1], cfg.sat_z2) + self._H2 * innov_y)
+        return np.array(d)
+
+    def jacobians(self, w, u: float, y: float):
+        """Analytic (∂w'/∂w, ∂w'/∂u, ∂w'/∂y) of `derivatives` (a saturated
+        signal has zero derivative while it saturates)."""
+        cfg, nf, r = self.config, self.nf, self.r
+        nw = r + 3
+        z, x, sigma = w[0:2], w[2 : 2 + r], w[2 + r]
+        ds = 1.0 if abs(sigma) < cfg.sat_sigma else 0.0
+        dz2 = 1.0 if abs(z[1]) < cfg.sat_z2 else 0.0
+        J = np.zeros((nw, nw))
+        Ju = np.zeros(nw)
+        Jy = np.zeros(nw)
+        # innov_z = sat(σ)/c − z1 ; innov_y = y − x1
+        dinnov_z = np.zeros(nw)
+        dinnov_z[0] = -1.0
+        dinnov_z[2 + r] = ds / nf.c_sigma
+        dinnov_y = np.zeros(nw)
+        dinnov_y[2] = -1.0
+        J[0, 1] = 1.0
+        J[0] += self._H0[0] * dinnov_z
+        J[1, : 2 + r] = nf.grad_phi(z, x)
+        J[1] += self._H0[1] * dinnov_z
+        for i in range(r - 1):
+            J[2 + i, 3 + i] = 1.0
+            J[2 + i] += self._H1[i] * dinnov_y
+            Jy[2 + i] = self._H1[i]
+        ga = nf.grad_a(x, u)
+        J[1 + r, 2 : 2 + r] += ga[:r]
+        J[1 + r, 2 + r] += 1.0
+        J[1 + r] += self._H1[r - 1] * dinnov_y
+        Ju[1 + r] = ga[r]
+        Jy[1 + r] = self._H1[r - 1]
+        J[2 + r, 1] = nf.c_sigma * dz2
+        J[2 + r] += self._H2 * dinnov_y
+        Jy[2 + r] = self._H2
+        return J, Ju, Jy
 
     def saturated_estimate(self, w) -> np.ndarray:
-        est = np.asarray(w, float)[: 2 + self.r]
-        return np.clip(est, -self._sat_out, self._sat_out)
+        """(sat ẑ, sat x̂): what the controller sees (floats or Expressions)."""
+        return np.array([saturate(w[i], self._sat_out[i]) for i in range(2 + self.r)])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         w = context.get_continuous_state_vector().CopyToVector()
@@ -224,23 +315,80 @@ class ExtendedHighGainObserver(LeafSystem):
         output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
     # -------------------------------------------------------------- checks
-    def error_dynamics_matrix(self, eps: float = 1e-6) -> np.ndarray:
+    def error_dynamics_matrix(self) -> np.ndarray:
         """∂(observer')/∂w at the origin (u = y = 0): with an exact model and
         inactive saturations this is the linearised estimation-error dynamics
-        (ε' = f(X) − G(X_ext − ε, y) ⇒ ∂ε'/∂ε = ∂G/∂w). Central differences,
-        exact for the linear terms up to round-off."""
-        nw = self.r + 3
-        J = np.empty((nw, nw))
-        for j in range(nw):
-            dw = np.zeros(nw)
-            dw[j] = eps
-            J[:, j] = (
-                self.derivatives(dw, 0.0, 0.0) - self.derivatives(-dw, 0.0, 0.0)
-            ) / (2 * eps)
-        return J
+        (ε' = f(X) − G(X_ext − ε, y) ⇒ ∂ε'/∂ε = ∂G/∂w)."""
+        return self.jacobians(np.zeros(self.r + 3), 0.0, 0.0)[0]
 
     def error_eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.error_dynamics_matrix())
+
+
+def _expr(e) -> Expression:
+    return e if isinstance(e, Expression) else Expression(e)
+
+
+class SymbolicExtendedHighGainObserver(Diagram):
+    """The same observer evaluated in C++: its equations are generated once as
+    Drake symbolic expressions from `ExtendedHighGainObserver.derivatives`
+    (the one implementation) and run in a SymbolicVectorSystem. Same ports
+    and accessors as `ExtendedHighGainObserver`; ~30x cheaper per
+    derivative evaluation, which is what the stiff integration needs."""
+
+    def __init__(
+        self, normal_form: NormalForm, config: ObserverConfig, name: str = "observer"
+    ):
+        Diagram.__init__(self)
+        self.reference = ExtendedHighGainObserver(normal_form, config, name)
+        r = self.reference.r
+        self.nf, self.config, self.r = normal_form, config, r
+        w = np.array([Variable(f"w{i}") for i in range(r + 3)])
+        u, y = Variable("u"), Variable("y")
+        dyn = self.reference.derivatives(w, u, y)
+        out = np.concatenate([self.reference.saturated_estimate(w), w])
+        b = DiagramBuilder()
+        mux = b.AddSystem(Multiplexer([1, 1]))
+        svs = b.AddSystem(
+            SymbolicVectorSystem(
+                state=w,
+                input=[u, y],
+                dynamics=[_expr(e) for e in dyn],
+                output=[_expr(e) for e in out],
+            )
+        )
+        svs.set_name("observer_equations")
+        demux = b.AddSystem(Demultiplexer([2 + r, r + 3]))
+        b.Connect(mux.get_output_port(0), svs.get_input_port())
+        b.Connect(svs.get_output_port(), demux.get_input_port(0))
+        self._u_port = b.ExportInput(mux.get_input_port(0), "observed_system_input")
+        self._y_port = b.ExportInput(mux.get_input_port(1), "observed_system_output")
+        self._xhat_port = b.ExportOutput(demux.get_output_port(0), "estimated_state")
+        self._raw_port = b.ExportOutput(demux.get_output_port(1), "observer_state")
+        b.BuildInto(self)
+        self.set_name(name)
+
+    def get_input_port_observed_system_input(self):
+        return self.get_input_port(self._u_port)
+
+    def get_input_port_observed_system_output(self):
+        return self.get_input_port(self._y_port)
+
+    def get_output_port_estimated_state(self):
+        return self.get_output_port(self._xhat_port)
+
+    def get_output_port_observer_state(self):
+        return self.get_output_port(self._raw_port)
+
+    # The analysis helpers of the reference implementation.
+    def derivatives(self, w, u, y):
+        return self.reference.derivatives(w, u, y)
+
+    def jacobians(self, w, u, y):
+        return self.reference.jacobians(w, u, y)
+
+    def saturated_estimate(self, w):
+        return self.reference.saturated_estimate(w)
 
 
 def time_scale_separation(config: ObserverConfig, plant_rate: float) -> dict:

@@ -26,6 +26,7 @@ SolverOption = typing.Union[int, float, str]
 TERMINAL_SETS = ("box", "ellipsoid", "none")
 SOLVERS = ("sqp", "ipopt", "nlopt")
 MODES = ("converged", "rti", "sqp")
+DYNAMICS = ("symbolic", "python")
 
 
 def _matrix(owner: str, name: str, value, shape=None) -> np.ndarray:
@@ -259,6 +260,9 @@ class Scenario:
     """Simulated time [s]."""
     simulator: SimulatorConfig = dataclasses.field(default_factory=SimulatorConfig)
     """Integrator settings (Drake SimulatorConfig)."""
+    dynamics: str = "symbolic"
+    """How plant and observer are evaluated: 'symbolic' (the same equations
+    as Drake symbolic expressions, run in C++) or 'python' (LeafSystems)."""
 
     def validate(self) -> None:
         self.plant.validate()
@@ -268,6 +272,10 @@ class Scenario:
         if self.observer is not None:
             self.observer.validate()
         _vector("Scenario", "X0", self.X0, 4)
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(
+                f"Scenario.dynamics = {self.dynamics!r}: must be one of {DYNAMICS}"
+            )
         require_positive_finite("Scenario", "duration", self.duration)
 
     @property

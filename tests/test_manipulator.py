@@ -182,3 +182,23 @@ def test_param_validation(field, bad):
 def test_plant_rejects_wrong_params_type():
     with pytest.raises(ValueError, match="params"):
         FlexibleJointManipulator({"k": 1})
+
+
+def test_symbolic_plant_matches_leaf_system():
+    from drake_ofnmpc.manipulator import SymbolicFlexibleJointManipulator
+
+    fast = SymbolicFlexibleJointManipulator(P)
+    assert fast.get_name() == "manipulator"
+    assert [fast.get_input_port(i).get_name() for i in range(2)] == ["u", "disturbance"]
+    for i in range(2):
+        for o in range(2):
+            assert not fast.HasDirectFeedthrough(i, o)
+    ctx = fast.CreateDefaultContext()
+    for X, u in grid():
+        ctx.SetContinuousState(X)
+        fast.get_input_port_u().FixValue(ctx, [u - 1.0])
+        fast.get_input_port_disturbance().FixValue(ctx, [1.0])
+        xd = fast.EvalTimeDerivatives(ctx).CopyToVector()
+        np.testing.assert_allclose(xd, closed_form(X, u, P), rtol=0, atol=1e-12)
+        assert fast.get_output_port_y().Eval(ctx)[0] == X[2]
+        np.testing.assert_array_equal(fast.get_output_port_state().Eval(ctx), X)

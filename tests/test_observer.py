@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
@@ -13,17 +15,26 @@ from drake_ofnmpc import (
     manipulator_normal_form,
     time_scale_separation,
 )
-from drake_ofnmpc.observer import injection_matrices
+from drake_ofnmpc.manipulator import SymbolicFlexibleJointManipulator
+from drake_ofnmpc.observer import SymbolicExtendedHighGainObserver, injection_matrices
 
 P = ManipulatorParams()
 NF = manipulator_normal_form(P)
 
 
-def open_loop(cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5):
-    """Plant + observer under u = amplitude·sin(3t), logged every 1 ms."""
+def open_loop(cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5, symbolic=True):
+    """Plant + observer under u = amplitude·sin(3t), logged every 1 ms.
+    symbolic: the C++ (SymbolicVectorSystem) versions of both, shown equal
+    to the LeafSystems below; False: the LeafSystems themselves."""
     b = DiagramBuilder()
-    plant = b.AddSystem(FlexibleJointManipulator(P))
-    obs = b.AddSystem(ExtendedHighGainObserver(NF, cfg))
+    if symbolic:
+        plant = b.AddSystem(SymbolicFlexibleJointManipulator(P))
+        zero = b.AddSystem(ConstantVectorSource(np.zeros(1)))
+        b.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
+        obs = b.AddSystem(SymbolicExtendedHighGainObserver(NF, cfg))
+    else:
+        plant = b.AddSystem(FlexibleJointManipulator(P))
+        obs = b.AddSystem(ExtendedHighGainObserver(NF, cfg))
     src = b.AddSystem(Sine(amplitude, 3.0, 0.0, 1))
     b.Connect(src.get_output_port(0), plant.get_input_port_u())
     b.Connect(src.get_output_port(0), obs.get_input_port_observed_system_input())
@@ -175,3 +186,54 @@ def test_no_direct_feedthrough():
     for i in range(2):
         for o in range(2):
             assert not obs.HasDirectFeedthrough(i, o)
+
+
+def test_analytic_jacobians_match_finite_differences():
+    obs = ExtendedHighGainObserver(NF, ObserverConfig())
+    rng = np.random.default_rng(7)
+    for w in [*rng.uniform(-1, 1, size=(4, 5)), np.array([0.2, 7.0, 0.1, 0.3, 90.0])]:
+        u, y = rng.uniform(-20, 20), rng.uniform(-1, 1)
+        J, Ju, Jy = obs.jacobians(w, u, y)
+        scale = np.maximum(1.0, np.abs(J).max(axis=1))
+        for j in range(5):
+            d = np.zeros(5)
+            d[j] = 1e-6
+            fd = (obs.derivatives(w + d, u, y) - obs.derivatives(w - d, u, y)) / 2e-6
+            np.testing.assert_allclose(J[:, j] / scale, fd / scale, atol=1e-6)
+        # w' is affine in u: a large step avoids round-off against ~1e9 terms
+        fdu = (obs.derivatives(w, u + 0.5, y) - obs.derivatives(w, u - 0.5, y)) / 1.0
+        fdy = (obs.derivatives(w, u, y + 1e-6) - obs.derivatives(w, u, y - 1e-6)) / 2e-6
+        np.testing.assert_allclose(Ju, fdu, atol=1e-6)
+        np.testing.assert_allclose(Jy / scale, fdy / scale, atol=1e-6)
+    # Generic path (no analytic gradients supplied) gives the same matrix.
+    generic = dataclasses.replace(NF, phi_gradient=None, a_gradient=None)
+    obs2 = ExtendedHighGainObserver(generic, ObserverConfig())
+    np.testing.assert_allclose(
+        obs2.error_dynamics_matrix(), obs.error_dynamics_matrix(), rtol=1e-7, atol=1e-6
+    )
+
+
+def test_symbolic_observer_matches_leaf_system():
+    cfg = ObserverConfig()
+    ref = ExtendedHighGainObserver(NF, cfg)
+    fast = SymbolicExtendedHighGainObserver(NF, cfg)
+    assert fast.get_name() == "observer"
+    for i in range(2):
+        for o in range(2):
+            assert not fast.HasDirectFeedthrough(i, o)
+    ctx = fast.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+    pts = [*rng.uniform(-2, 2, size=(6, 5)), np.array([6.0, -8.0, 0.1, 0.2, -95.0])]
+    for w in pts:
+        u, y = rng.uniform(-20, 20), rng.uniform(-1, 1)
+        ctx.SetContinuousState(w)
+        fast.get_input_port_observed_system_input().FixValue(ctx, [u])
+        fast.get_input_port_observed_system_output().FixValue(ctx, [y])
+        d = fast.EvalTimeDerivatives(ctx).CopyToVector()
+        np.testing.assert_allclose(d, ref.derivatives(w, u, y), rtol=1e-13, atol=1e-6)
+        np.testing.assert_array_equal(
+            fast.get_output_port_estimated_state().Eval(ctx), ref.saturated_estimate(w)
+        )
+        np.testing.assert_array_equal(
+            fast.get_output_port_observer_state().Eval(ctx), w
+        )

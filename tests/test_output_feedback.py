@@ -2,9 +2,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from reference import reference_closed_loop
 
-from drake_ofnmpc import load_scenario, manipulator_dynamics, simulate
+from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.analysis import error_vs_reference
 from drake_ofnmpc.diagrams import build_closed_loop
 
@@ -33,46 +33,23 @@ def test_chapter4_closed_loop():
 
 @pytest.mark.slow
 def test_agrees_with_independent_tight_integration():
-    """Plant + observer integrated by scipy Radau at rtol 1e-10 with the
-    controller's input held between samples (the same controller logic,
-    called at each sample from scipy's estimate)."""
-    T = 0.02
+    """Drake's closed loop (radau3, accuracy 1e-5, the scenario default)
+    against scipy Radau with the analytic Jacobian, inputs held between
+    samples (tests/reference.py), over the whole 5 s: X and X̂ to 1e-4."""
     s = load_scenario("output_feedback")
-    r = simulate(s, duration=T)
-    _, parts = build_closed_loop(s)
-    ctrl, obs = parts["controller"], parts["observer"]
-    p = s.plant
-    ctx = ctrl.CreateDefaultContext()
-    plan = ctx.get_discrete_state(1).CopyToVector()
-    meta = ctx.get_discrete_state(2).CopyToVector()
-    y = np.concatenate([s.X0, s.observer.initial_estimate])
-    delta = s.controller.delta
-    Xs, Ws = [y[:4].copy()], [y[4:].copy()]
+    r = simulate(s)
+    ts, Xr, Wr, Ur = reference_closed_loop(s, s.duration)
+    idx = [int(np.argmin(np.abs(r.t - t))) for t in ts]
+    assert np.allclose(r.t[idx], ts, atol=1e-9)
+    assert np.abs(r.X[idx] - Xr).max() < 1e-4
+    assert np.abs(r.observer_state[idx, :4] - Wr[:, :4]).max() < 1e-4
+    assert np.abs(r.u_samples[:, 0] - Ur).max() < 1e-3
 
-    def rhs(t, y, u):
-        return np.concatenate(
-            [
-                manipulator_dynamics(y[:4], u, p),
-                obs.derivatives(y[4:], u, y[2]),
-            ]
-        )
 
-    for i in range(int(round(T / delta))):
-        xhat = obs.saturated_estimate(y[4:])
-        u, plan, meta, *_ = ctrl.compute(xhat, plan, meta)
-        sol = solve_ivp(
-            rhs,
-            (i * delta, (i + 1) * delta),
-            y,
-            method="Radau",
-            rtol=1e-10,
-            atol=1e-12,
-            args=(float(u[0]),),
-        )
-        y = sol.y[:, -1]
-        Xs.append(y[:4].copy())
-        Ws.append(y[4:].copy())
-    Xs, Ws = np.array(Xs), np.array(Ws)
-    idx = [int(np.argmin(np.abs(r.t - k * delta))) for k in range(len(Xs))]
-    assert np.abs(r.X[idx] - Xs).max() < 1e-4
-    assert np.abs(r.observer_state[idx, :4] - Ws[:, :4]).max() < 1e-4
+def test_reference_is_converged():
+    """The oracle's rtol 1e-7 agrees with rtol 1e-8 where both finish."""
+    s = load_scenario("output_feedback")
+    _, Xa, Wa, _ = reference_closed_loop(s, 0.15, 1e-7, 1e-9)
+    _, Xb, Wb, _ = reference_closed_loop(s, 0.15, 1e-8, 1e-10)
+    assert np.abs(Xa - Xb).max() < 1e-8
+    assert np.abs(Wa[:, :4] - Wb[:, :4]).max() < 1e-6

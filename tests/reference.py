@@ -1,0 +1,68 @@
+"""Independent tight integration of plant + observer (the tests' oracle).
+
+scipy's Radau with the analytic Jacobian of plant and observer, the
+controller's input held on every [t_i, t_i + δ) and computed at t_i by the
+same controller logic (`NmpcController.compute`, a pure function of the
+estimate, the plan and its metadata) from scipy's own estimate.
+
+Tolerance: rtol 1e-7, atol 1e-9. Tighter settings hit round-off here: the
+EHGO gain β3/e⁶ = 1e12 multiplies y − x̂1, so every derivative evaluation
+carries ~1e-4 of absolute round-off noise in σ̂', and error-controlled steps
+collapse (measured: rtol 1e-8 needs 1.5 M evaluations for 0.1 s around
+t = 0.2 s, rtol 1e-10 1.4 M for one 10-ms sample). rtol 1e-7 agrees with
+rtol 1e-8 to 1e-8 where both finish (tests/test_output_feedback.py).
+"""
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from drake_ofnmpc import manipulator_dynamics
+from drake_ofnmpc.diagrams import build_closed_loop
+from drake_ofnmpc.manipulator import manipulator_jacobians
+
+
+def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 1e-9):
+    """Returns (t_samples, X at t_samples, observer state at t_samples, u)."""
+    _, parts = build_closed_loop(scenario)
+    ctrl, obs = parts["controller"], parts["observer"]
+    p = scenario.plant
+    ctx = ctrl.CreateDefaultContext()
+    plan = ctx.get_discrete_state(1).CopyToVector()
+    meta = ctx.get_discrete_state(2).CopyToVector()
+    y = np.concatenate([scenario.X0, scenario.observer.initial_estimate])
+    delta = scenario.controller.delta
+
+    def rhs(t, y, u):
+        return np.concatenate(
+            [manipulator_dynamics(y[:4], u, p), obs.derivatives(y[4:], u, y[2])]
+        )
+
+    def jac(t, y, u):
+        J = np.zeros((9, 9))
+        J[:4, :4] = manipulator_jacobians(y[:4], u, p)[0]
+        Jw, _, Jy = obs.jacobians(y[4:], u, y[2])
+        J[4:, 4:] = Jw
+        J[4:, 2] = Jy  # the observer reads y = x1
+        return J
+
+    n = int(round(T / delta))
+    Y, U = [y.copy()], []
+    for i in range(n):
+        u, plan, meta, *_ = ctrl.compute(obs.saturated_estimate(y[4:]), plan, meta)
+        sol = solve_ivp(
+            rhs,
+            (i * delta, (i + 1) * delta),
+            y,
+            method="Radau",
+            rtol=rtol,
+            atol=atol,
+            args=(float(u[0]),),
+            jac=jac,
+        )
+        if not sol.success:
+            raise RuntimeError(f"reference integration failed: {sol.message}")
+        y = sol.y[:, -1]
+        Y.append(y.copy())
+        U.append(float(u[0]))
+    Y = np.array(Y)
+    return np.arange(n + 1) * delta, Y[:, :4], Y[:, 4:], np.array(U)
