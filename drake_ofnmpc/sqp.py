@@ -17,15 +17,18 @@ iteration from the shifted previous plan is the real-time iteration (RTI) of
 Diehl et al. The ellipsoidal terminal constraint is kept exact in the QP, as a
 rotated second-order cone (Clarabel handles it natively).
 
-QP solver: Clarabel (interior point, accurate to ~1e-8). OSQP is not used:
-its ADMM accuracy (~1e-4) was too poor to drive SQP (DRAKE_NOTES.md).
+QP solver: Clarabel (interior point, accurate to ~1e-8), the default. OSQP is
+selectable (warm-started from the iterate) but measured poor here: the L1
+slack weight makes the QP ill-conditioned for ADMM (40 ms and 4e-5 error
+near the origin, iteration limit from X(0) of Table 3.2, against 2.5 ms for
+Clarabel, of which 0.8 ms is the linearisation).
 """
 
 import math
 import time
 
 import numpy as np
-from pydrake.solvers import ClarabelSolver, SolverOptions
+from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
 from .transcription import MultipleShootingOCP, OcpResult, rk4_batch
 
@@ -33,7 +36,12 @@ from .transcription import MultipleShootingOCP, OcpResult, rk4_batch
 class SqpSolver:
     """SQP / RTI on a `MultipleShootingOCP` (one QP, built once)."""
 
-    def __init__(self, ocp: MultipleShootingOCP, qp_options: dict | None = None):
+    def __init__(
+        self,
+        ocp: MultipleShootingOCP,
+        qp_options: dict | None = None,
+        qp_solver: str = "clarabel",
+    ):
         self.ocp = ocp
         n, m, N = ocp.n, ocp.m, ocp.N
         qp = ocp.base_program.Clone()
@@ -60,10 +68,20 @@ class SqpSolver:
             b[0] = 1.0
             b[1] = 1.0
             qp.AddRotatedLorentzConeConstraint(A, b, vars_e)
-        self._solver = ClarabelSolver()
+        if qp_solver == "clarabel":
+            self._solver = ClarabelSolver()
+        elif qp_solver == "osqp":
+            self._solver = OsqpSolver()
+        else:
+            raise ValueError(f"qp_solver = {qp_solver!r}: must be 'clarabel' or 'osqp'")
         self._options = SolverOptions()
-        for k, v in (qp_options or {}).items():
-            self._options.SetOption(ClarabelSolver.id(), k, v)
+        defaults = (
+            {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True, "max_iter": 20000}
+            if qp_solver == "osqp"
+            else {}
+        )
+        for k, v in {**defaults, **(qp_options or {})}.items():
+            self._options.SetOption(self._solver.solver_id(), k, v)
         self._vars = qp.decision_variables()
 
     def _linearise(self, z):
@@ -101,7 +119,7 @@ class SqpSolver:
         try:
             while it < max_iterations:
                 self._linearise(z)
-                result = self._solver.Solve(self.qp, None, self._options)
+                result = self._solver.Solve(self.qp, z, self._options)
                 it += 1
                 if not result.is_success():
                     ok = False
