@@ -59,6 +59,8 @@ class ClosedLoopResult:
     """Sample instants t_i."""
     u_samples: np.ndarray
     """u applied on [t_i, t_i + δ)."""
+    x_samples: np.ndarray
+    """The state (or estimate) the controller read at t_i."""
     diagnostics: np.ndarray
     """Controller diagnostics per sample (columns: controller.DIAGNOSTICS)."""
     solve_wall_s: np.ndarray
@@ -174,6 +176,7 @@ def simulate(
         observer_state=obs_state,
         t_samples=np.array([r.t for r in recs]),
         u_samples=np.array([r.u for r in recs]).reshape(len(recs), -1),
+        x_samples=np.array([r.x for r in recs]).reshape(len(recs), -1),
         diagnostics=np.array([r.diagnostics for r in recs]),
         solve_wall_s=np.array([r.wall_s for r in recs]),
         sim_wall_s=wall,

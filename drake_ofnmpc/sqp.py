@@ -90,11 +90,11 @@ class SqpSolver:
         X, U = ocp.split(z)
         U = U.reshape(N, m)
         Xp, Fx, Fu = rk4_batch(ocp.model, X[:-1], U, ocp.h, ocp.substeps, jac=True)
-        I = np.eye(n)
+        # All N blocks at once, then one in-place update per interval.
+        A = np.concatenate([-Fx, np.broadcast_to(np.eye(n), (N, n, n)), -Fu], axis=2)
+        b = Xp - np.einsum("kij,kj->ki", Fx, X[:-1]) - np.einsum("kij,kj->ki", Fu, U)
         for k in range(N):
-            A = np.hstack([-Fx[k], I, -Fu[k]])
-            b = Xp[k] - Fx[k] @ X[k] - Fu[k] @ U[k]
-            self._dyn[k].evaluator().UpdateCoefficients(A, b)
+            self._dyn[k].evaluator().UpdateCoefficients(A[k], b[k])
 
     def solve(
         self,

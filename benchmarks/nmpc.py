@@ -1,0 +1,171 @@
+"""NMPC speed: every solve mode on both thesis scenarios, and the CasADi peer.
+
+    pip install -e ".[bench]" && python benchmarks/nmpc.py [--out results/bench]
+
+For each scenario (state_feedback 10 s, output_feedback 5 s) and mode
+(converged, sqp, rti) the closed loop is simulated once; per-sample
+controller times exclude the first `--warmup` samples (the cold start).
+Agreement is against the converged mode of the same scenario: max |Δx1|
+over the trajectory, max |Δu| over the samples, closed-loop cost difference.
+The peer (benchmarks/casadi_peer.py: CasADi + Ipopt, exact Hessian,
+warm-started) solves the same OCP at the states the converged loop visited,
+so its per-sample times are directly comparable. Writes nmpc.json and
+nmpc.md.
+"""
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc.analysis import closed_loop_cost
+from drake_ofnmpc.diagrams import make_controller
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def stats(ms):
+    ms = np.asarray(ms)
+    return dict(
+        median_ms=float(np.median(ms)),
+        p95_ms=float(np.percentile(ms, 95)),
+        max_ms=float(ms.max()),
+    )
+
+
+def peer_times(scenario, states, warmup):
+    try:
+        from casadi_peer import CasadiOcp
+    except ImportError:
+        return None
+    c = scenario.controller
+    ctrl = make_controller(scenario)
+    ocp = CasadiOcp(
+        scenario.model_params,
+        c.Q,
+        c.R,
+        c.Tp,
+        c.N,
+        c.u_max,
+        c.x_max,
+        c.terminal_box,
+        ctrl.terminal.P,
+        c.rk4_substeps,
+        c.slack_weight,
+    )
+    out = [ocp.solve(x) for x in states]
+    walls = [o[1] * 1e3 for o in out][warmup:]
+    return dict(
+        **stats(walls),
+        iterations_median=float(np.median([o[2] for o in out])),
+        failures=int(sum(not o[3] for o in out)),
+        u=[o[0] for o in out],
+    )
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results/bench")
+    p.add_argument("--warmup", type=int, default=5)
+    p.add_argument(
+        "--duration-scale",
+        type=float,
+        default=1.0,
+        help="fraction of each scenario's duration to simulate",
+    )
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = dict(
+        meta=dict(
+            machine=f"{platform.machine()}, {platform.processor()}",
+            python=platform.python_version(),
+            date=time.strftime("%Y-%m-%d"),
+        ),
+        rows=[],
+    )
+    for name in ("state_feedback", "output_feedback"):
+        runs = {}
+        for mode in ("converged", "sqp", "rti"):
+            s = load_scenario(name, [f"controller.mode={mode}"])
+            s.duration *= args.duration_scale
+            r = simulate(s)
+            runs[mode] = r
+            ref = runs["converged"]
+            n = min(len(r.t), len(ref.t))
+            row = dict(
+                scenario=name,
+                mode=mode,
+                **stats(r.solve_wall_s[args.warmup :] * 1e3),
+                iterations_median=float(np.median(r.diag("iterations"))),
+                sim_wall_s=r.sim_wall_s,
+                max_dx1=float(np.abs(r.X[:n, 2] - ref.X[:n, 2]).max()),
+                max_du=float(np.abs(r.u_samples - ref.u_samples).max()),
+                cost_diff=closed_loop_cost(r) - closed_loop_cost(ref),
+                failures=int(np.sum(r.diag("success") < 0.5)),
+            )
+            report["rows"].append(row)
+            print(row, flush=True)
+        ref = runs["converged"]
+        s = load_scenario(name)
+        s.duration *= args.duration_scale
+        peer = peer_times(s, ref.x_samples, args.warmup)
+        if peer is not None:
+            u = np.array(peer.pop("u"))
+            peer_row = dict(
+                scenario=name,
+                mode="casadi+ipopt (peer)",
+                **peer,
+                max_du_same_state=float(np.abs(u - ref.u_samples[: len(u), 0]).max()),
+            )
+            report["rows"].append(peer_row)
+            print(peer_row, flush=True)
+    (out / "nmpc.json").write_text(json.dumps(report, indent=2))
+    md = _markdown(report)
+    (out / "nmpc.md").write_text(md)
+    print(md)
+    return 0
+
+
+def _markdown(report):
+    m = report["meta"]
+    lines = [
+        f"{m['date']}, {m['machine']}, Python {m['python']}, single thread.",
+        "",
+        "| scenario | mode | median [ms] | p95 [ms] | max [ms] | iterations "
+        "| sim wall [s] | max Δx1 | max Δu | Δcost | failures "
+        "| peer median / ours |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    peers = {r["scenario"]: r for r in report["rows"] if "peer" in r["mode"]}
+    for r in report["rows"]:
+        peer = peers.get(r["scenario"])
+        ratio = (
+            f"{peer['median_ms'] / r['median_ms']:.2f}"
+            if peer and "peer" not in r["mode"]
+            else ""
+        )
+        if "peer" in r["mode"]:
+            lines.append(
+                f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
+                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | {r['iterations_median']:.0f} "
+                f"| | | {r['max_du_same_state']:.1e} (same states) | | "
+                f"{r['failures']} | |"
+            )
+        else:
+            lines.append(
+                f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
+                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | {r['iterations_median']:.0f} "
+                f"| {r['sim_wall_s']:.2f} | {r['max_dx1']:.1e} | {r['max_du']:.1e} | "
+                f"{r['cost_diff']:.1e} | {r['failures']} | {ratio} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
