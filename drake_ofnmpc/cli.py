@@ -1,48 +1,232 @@
-"""Command-line layer: run one closed loop, write its files, print a summary.
+"""The `ofnmpc` command line (also `python -m drake_ofnmpc`).
 
-`run_experiment` is what both examples (and later the `ofnmpc` command) call:
-the closed loop of the scenario — for output feedback also the
-state-feedback comparison with the same Q, R and true X(0) — then figures,
-`trajectory.csv`, `summary.json` and the `scenario.yaml` actually used.
+    ofnmpc run [--scenario NAME|FILE] [--set key=value ...] [--out DIR]
+    ofnmpc reproduce [--out DIR] [--quick] [--jobs N]
+    ofnmpc sweep [--scenario NAME|FILE] --grid key=v1,v2,... [--grid ...]
+                 [--set key=value ...] [--out DIR] [--jobs N]
+
+Bad arguments (unknown scenario, bad --set/--grid keys or values, an
+unwritable output folder) print one line and exit with code 2, before
+anything is simulated. Results are written into a hidden staging folder and
+moved into place only when complete.
 """
 
 import argparse
-import dataclasses
 import json
+import os
+import shutil
 import sys
 from pathlib import Path
 
-from .analysis import error_vs_reference, summary, write_json, write_trajectory_csv
-from .diagrams import simulate
-from .plots import output_feedback_figures, state_feedback_figures
-from .scenarios import MODES, Scenario, load_scenario, save_scenario
+from .scenarios import BUILTIN_SCENARIOS, MODES, load_scenario
 
 
-def run_experiment(scenario: Scenario, out: Path, log_substeps: int = 10) -> dict:
-    """Simulates `scenario`, writes its files to `out`, returns the summary."""
-    out = Path(out)
-    result = simulate(scenario, log_substeps=log_substeps)
-    s = summary(result)
-    if scenario.observer is None:
-        state_feedback_figures(result, out)
-        write_trajectory_csv(out / "trajectory.csv", result)
-    else:
-        sf = dataclasses.replace(
-            scenario, name="state_feedback_reference", observer=None
-        )
-        ref = simulate(sf, log_substeps=log_substeps)
-        s.update(error_vs_reference(result, ref))
-        output_feedback_figures(result, ref, out)
-        write_trajectory_csv(out / "trajectory.csv", result, ref)
-    save_scenario(scenario, out / "scenario.yaml")
-    write_json(out / "summary.json", s)
-    return s
+class UsageError(Exception):
+    pass
+
+
+def _writable_dir(path) -> Path:
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".ofnmpc-probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise UsageError(f"output folder {str(out)!r} is not writable ({err.strerror})")
+    return out
+
+
+def _staged(out: Path, work):
+    """Runs work(stage_dir) and moves its files into `out` only on success."""
+    stage = out / f".partial-{os.getpid()}"
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir()
+    result = work(stage)
+    for item in stage.iterdir():
+        target = out / item.name
+        if target.is_dir():
+            shutil.rmtree(target)
+        os.replace(item, target)
+    stage.rmdir()
+    return result
+
+
+def _scenario(name_or_file, overrides):
+    try:
+        return load_scenario(name_or_file, overrides)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def cmd_run(args) -> int:
+    from .experiments import run_experiment
+
+    scenario = _scenario(args.scenario, args.set)
+    out = _writable_dir(args.out)
+    summary = _staged(out, lambda stage: run_experiment(scenario, stage))
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from .report import reproduce
+
+    out = _writable_dir(args.out)
+    verdicts = _staged(
+        out,
+        lambda stage: reproduce(
+            stage,
+            quick=args.quick,
+            jobs=args.jobs,
+            progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+        ),
+    )
+    print(f"report: {out / 'report.md'} ({verdicts['wall_s']:.0f} s)")
+    return 0
+
+
+def _bar(done, total, _case):
+    w = 30
+    k = int(w * done / max(total, 1))
+    print(
+        f"\r[{'#' * k}{'.' * (w - k)}] {done}/{total}",
+        end="" if done < total else "\n",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def cmd_sweep(args) -> int:
+    from .plots import heatmap
+    from .sweep import expand, parse_grid, run_sweep
+
+    try:
+        grid = parse_grid(args.grid)
+        _scenario(args.scenario, args.set)
+        expand(args.scenario, args.set, grid)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    out = _writable_dir(args.out)
+    rows = run_sweep(
+        args.scenario,
+        args.set,
+        grid,
+        out,
+        jobs=args.jobs,
+        ball_radius=args.ball,
+        progress=_bar,
+    )
+    keys = list(grid)
+    if len(keys) == 2 and all(
+        isinstance(v, (int, float)) for k in keys for v in grid[k]
+    ):
+        for metric in (
+            "cost",
+            "settling_time_s",
+            "ball_entry_time_s",
+            "max_state_err_vs_sf",
+            "max_abs_u",
+        ):
+            if any(metric in r for r in rows):
+                heatmap(out / f"{metric}.png", rows, keys[0], keys[1], metric)
+    print(f"table: {out / 'sweep.csv'} ({len(rows)} cases)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="ofnmpc",
+        description="Output-feedback NMPC with high-gain observers on Drake.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    names = ", ".join(BUILTIN_SCENARIOS)
+    r = sub.add_parser(
+        "run",
+        help="one closed loop: figures, CSV, NPZ, summary",
+        description="Simulate one scenario and write its files.",
+    )
+    r.add_argument(
+        "--scenario",
+        default="output_feedback",
+        help=f"built-in name ({names}) or a YAML file",
+    )
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override, e.g. observer.e=0.005 (repeatable)",
+    )
+    r.add_argument("--out", default="results/run", help="output folder")
+    r.set_defaults(func=cmd_run)
+    q = sub.add_parser(
+        "reproduce",
+        help="the thesis's figures, tables and verdicts",
+        description="Both thesis scenarios, sweeps and report.md.",
+    )
+    q.add_argument("--out", default="results/reproduce", help="output folder")
+    q.add_argument(
+        "--quick",
+        action="store_true",
+        help="tiny grids and 0.05 s horizons (a smoke test, not a result)",
+    )
+    q.add_argument("--jobs", type=int, default=0, help="processes (0: all cores)")
+    q.set_defaults(func=cmd_reproduce)
+    s = sub.add_parser(
+        "sweep",
+        help="a grid of overrides, in parallel, resumable",
+        description="Run a grid of cases; finished cases are reused.",
+    )
+    s.add_argument(
+        "--scenario",
+        default="output_feedback",
+        help=f"built-in name ({names}) or a YAML file",
+    )
+    s.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        required=True,
+        metavar="KEY=V1,V2,...",
+        help="a swept key (repeatable)",
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="fixed override (repeatable)",
+    )
+    s.add_argument("--out", default="results/sweep", help="output folder")
+    s.add_argument("--jobs", type=int, default=0, help="processes (0: all cores)")
+    s.add_argument(
+        "--ball",
+        type=float,
+        default=0.05,
+        help="radius of the ball for the entry time (Theorem 4.2)",
+    )
+    s.set_defaults(func=cmd_sweep)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except UsageError as err:
+        print(f"ofnmpc {args.command}: error: {err}", file=sys.stderr)
+        return 2
 
 
 def example_main(
     scenario_name: str, description: str, default_duration: float, argv=None
 ) -> int:
     """The examples' command line: --out, --duration, --mode, --set."""
+    from .experiments import run_experiment
+
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--out", default=f"results/{scenario_name}", help="output folder")
     p.add_argument(
@@ -58,15 +242,17 @@ def example_main(
     )
     args = p.parse_args(argv)
     try:
-        scenario = load_scenario(
-            scenario_name, [f"controller.mode={args.mode}", *args.set]
+        scenario = _scenario(
+            scenario_name,
+            [f"controller.mode={args.mode}", f"duration={args.duration}", *args.set],
         )
-        scenario.duration = args.duration
-        scenario.validate()
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-    except (ValueError, OSError) as err:
+        out = _writable_dir(args.out)
+    except UsageError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(json.dumps(run_experiment(scenario, out), indent=2))
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

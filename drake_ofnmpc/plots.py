@@ -139,3 +139,65 @@ def output_feedback_figures(
     _save(fig, files[4])
     _feasibility(files[5], result)
     return files
+
+
+def heatmap(
+    path,
+    rows: list[dict],
+    xkey: str,
+    ykey: str,
+    metric: str,
+    title: str | None = None,
+    log: bool = False,
+):
+    """A 2-D grid of a sweep's metric (rows from sweep.run_sweep)."""
+    xs = sorted({float(r[xkey]) for r in rows})
+    ys = sorted({float(r[ykey]) for r in rows})
+    Z = np.full((len(ys), len(xs)), np.nan)
+    for r in rows:
+        v = r.get(metric)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            continue
+        Z[ys.index(float(r[ykey])), xs.index(float(r[xkey]))] = v
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
+    data = np.log10(np.where(Z > 0, Z, np.nan)) if log else Z
+    im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+    ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+    ax.set_xlabel(xkey)
+    ax.set_ylabel(ykey)
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            if np.isfinite(Z[i, j]):
+                ax.text(
+                    j,
+                    i,
+                    f"{Z[i, j]:.2g}",
+                    ha="center",
+                    va="center",
+                    color="w",
+                    fontsize=8,
+                )
+    fig.colorbar(im, ax=ax, label=("log10 " if log else "") + metric)
+    ax.set_title(title or metric)
+    _save(fig, path)
+
+
+def value_function_figure(path, t, V, margin, feasible):
+    fig, ax = plt.subplots(2, 1, figsize=(6.4, 4.6), sharex=True)
+    ax[0].semilogy(t, np.maximum(V, 1e-12))
+    ax[0].set_ylabel("V(X(t_i))")
+    ax[0].grid(True, alpha=0.3)
+    ax[0].set_title("Lemma 3.1: value function along the state-feedback loop")
+    f = np.asarray(feasible[: len(margin)], bool)
+    ax[1].plot(t[: len(margin)][f], margin[f], ".", ms=3, label="hard feasible")
+    ax[1].plot(t[: len(margin)][~f], margin[~f], ".", ms=3, label="soft only")
+    ax[1].axhline(0.0, color="k", lw=0.8)
+    ax[1].set_ylabel("ΔV + ∫S")
+    ax[1].set_xlabel("t [s]")
+    ax[1].set_yscale("symlog", linthresh=1e-6)
+    ax[1].legend()
+    ax[1].grid(True, alpha=0.3)
+    _save(fig, path)

@@ -1,0 +1,323 @@
+"""`ofnmpc reproduce`: the thesis's scenarios, figures, tables and verdicts.
+
+Writes, under OUT:
+  state_feedback/, output_feedback/  the two runs (figures like 3.3, 3.4,
+                                     4.1-4.4, CSV, summary.json, scenario.yaml)
+  value_function.png                 Lemma 3.1
+  sweep_e_delta/                     Theorems 4.2, 4.3 (grid of e and δ)
+  roa_state/, roa_output/            region of attraction grids (z1, x1)
+  report.md                          tables and verdicts
+`report.md` is written last: a folder without it is not a finished report.
+"""
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import write_json
+from .experiments import run_experiment_result
+from .plots import heatmap, value_function_figure
+from .scenarios import load_scenario
+from .sweep import run_sweep
+from .verdicts import fit_order, stage_integrals, value_decrease
+
+FULL = dict(
+    e=[0.04, 0.02, 0.01],
+    delta=[0.02, 0.01, 0.005],
+    sweep_duration=3.0,
+    roa=[0.3, 0.6, 0.9, 1.2],
+    roa_duration=6.0,
+    sf_duration=10.0,
+    of_duration=5.0,
+)
+QUICK = dict(
+    e=[0.02, 0.01],
+    delta=[0.02, 0.01],
+    sweep_duration=0.05,
+    roa=[0.3, 0.9],
+    roa_duration=0.05,
+    sf_duration=0.05,
+    of_duration=0.05,
+)
+
+
+def _fmt(v, spec=".3g"):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return format(v, spec) if isinstance(v, (int, float)) else str(v)
+
+
+def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
+    cfg = QUICK if quick else FULL
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    say = progress or (lambda msg: None)
+
+    # 1. The two thesis runs.
+    say("state-feedback run (chapter 3)")
+    sf = load_scenario("state_feedback", [f"duration={cfg['sf_duration']}"])
+    sf_res, sf_sum = run_experiment_result(sf, out / "state_feedback")
+    say("output-feedback run (chapter 4) and its state-feedback twin")
+    of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
+    _, of_sum = run_experiment_result(of, out / "output_feedback")
+
+    # 2. Lemma 3.1 on the state-feedback loop.
+    c = sf.controller
+    S_int = stage_integrals(
+        sf_res.t, sf_res.X, sf_res.t_samples, sf_res.u_samples, c.Q, c.R
+    )
+    V = sf_res.diag("cost")
+    feas = sf_res.diag("hard_feasible") > 0.5
+    tol = 1e-6 + 1e-4 * float(np.nanmax(np.abs(V))) * c.delta
+    lemma = value_decrease(V, S_int, feas, tol)
+    margin = V[1 : len(S_int) + 1] - V[: len(S_int)] + S_int
+    value_function_figure(out / "value_function.png", sf_res.t_samples, V, margin, feas)
+
+    # 3. Theorems 4.2 and 4.3: grid of e and δ.
+    say("sweep over e and δ (Theorems 4.2, 4.3)")
+    grid = {"observer.e": cfg["e"], "controller.delta": cfg["delta"]}
+    rows = run_sweep(
+        "output_feedback",
+        [f"duration={cfg['sweep_duration']}"],
+        grid,
+        out / "sweep_e_delta",
+        jobs=jobs,
+        progress=lambda d, n, _: say(f"  e/δ case {d}/{n}"),
+    )
+    for metric in (
+        "max_state_err_vs_sf",
+        "max_state_err_vs_sf_after_0.5s",
+        "ball_entry_time_s",
+    ):
+        heatmap(
+            out / "sweep_e_delta" / f"{metric}.png",
+            rows,
+            "observer.e",
+            "controller.delta",
+            metric,
+            log=metric.startswith("max"),
+        )
+    d_mid = cfg["delta"][len(cfg["delta"]) // 2]
+    e_mid = cfg["e"][len(cfg["e"]) // 2]
+    by_e = [r for r in rows if float(r["controller.delta"]) == d_mid]
+    by_d = [r for r in rows if float(r["observer.e"]) == e_mid]
+    order_e = fit_order(
+        [r["observer.e"] for r in by_e],
+        [_num(r.get("max_state_err_vs_sf")) for r in by_e],
+    )
+    order_d = fit_order(
+        [r["controller.delta"] for r in by_d],
+        [_num(r.get("max_state_err_vs_sf")) for r in by_d],
+    )
+
+    # 4. Region of attraction on (z1, x1) with zero velocities.
+    roa = {}
+    for kind, base in (("state", "state_feedback"), ("output", "output_feedback")):
+        say(f"region of attraction, {kind} feedback")
+        g = {"X0": [[z, 0.0, x, 0.0] for z in cfg["roa"] for x in cfg["roa"]]}
+        rr = run_sweep(
+            base,
+            [f"duration={cfg['roa_duration']}"],
+            g,
+            out / f"roa_{kind}",
+            jobs=jobs,
+            progress=lambda d, n, _: say(f"  ROA case {d}/{n}"),
+        )
+        for r in rr:
+            x0 = r["X0"]
+            r["z1_0"], r["x1_0"] = x0[0], x0[2]
+            r["converged_num"] = 1.0 if r.get("converged") else 0.0
+            r["feasible_num"] = 1.0 if r.get("hard_feasible_at_0") else 0.0
+        heatmap(
+            out / f"roa_{kind}" / "converged.png",
+            rr,
+            "z1_0",
+            "x1_0",
+            "converged_num",
+            f"converged within {cfg['roa_duration']:g} s ({kind} feedback)",
+        )
+        heatmap(
+            out / f"roa_{kind}" / "hard_feasible_at_0.png",
+            rr,
+            "z1_0",
+            "x1_0",
+            "feasible_num",
+            "hard problem feasible at t = 0",
+        )
+        roa[kind] = rr
+
+    wall = time.perf_counter() - t_start
+    verdicts = dict(
+        lemma_3_1=lemma, order_e=order_e, order_delta=order_d, wall_s=wall, quick=quick
+    )
+    write_json(out / "verdicts.json", verdicts)
+    text = _report_md(
+        sf,
+        of,
+        sf_sum,
+        of_sum,
+        lemma,
+        rows,
+        order_e,
+        order_d,
+        roa,
+        cfg,
+        wall,
+        d_mid,
+        e_mid,
+    )
+    (out / "report.md").write_text(text)
+    return verdicts
+
+
+def _trend(fit, name) -> str:
+    p, r2 = _num(fit["order"]), _num(fit["r2"])
+    if not math.isfinite(p):
+        return f"cannot be fitted in {name}"
+    if p > 0.2 and r2 > 0.8:
+        return f"shrinks as {name} → 0 (order {p:.2f})"
+    if p < -0.2 and r2 > 0.8:
+        return f"grows as {name} → 0 (order {p:.2f})"
+    return f"shows no clear trend in {name} (order {p:.2f}, R² {r2:.2f})"
+
+
+def _num(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _report_md(
+    sf, of, sf_sum, of_sum, lemma, rows, order_e, order_d, roa, cfg, wall, d_mid, e_mid
+) -> str:
+    p, c, o = sf.plant, sf.controller, of.observer
+    L = []
+    L.append("# Reproduction of the thesis: report\n")
+    L.append(
+        f"Generated by `ofnmpc reproduce` in {wall:.0f} s"
+        + (
+            " (quick mode: short horizons, tiny grids — not a result)."
+            if cfg is QUICK
+            else "."
+        )
+    )
+    L.append("\n## Parameters as used\n")
+    L.append(
+        "Table 3.1 (plant): "
+        f"J_l = {p.J_l} kg·m², J_r = {p.J_r} kg·m², Mgl = {p.Mgl} N·m, "
+        f"k = {p.k} N·m/rad.\n"
+    )
+    L.append("| | Table 3.2 (state feedback) | Table 4.1 (output feedback) |")
+    L.append("|---|---|---|")
+    oc = of.controller
+    L.append(
+        f"| Tp, N, δ | {c.Tp} s, {c.N}, {c.delta} s | {oc.Tp} s, {oc.N}, {oc.delta} s |"
+    )
+    L.append(
+        f"| Q, R | {np.diag(c.Q).tolist()}·I, {c.R[0][0]} | "
+        f"{np.diag(oc.Q).tolist()}·I, {oc.R[0][0]} |"
+    )
+    L.append(f"| X(0) | {sf.X0} | {of.X0} |")
+    L.append(
+        f"| \\|u\\| ≤, \\|X_j\\| ≤, terminal set | {c.u_max}, {c.x_max}, {c.terminal_set} "
+        f"{c.terminal_box} | {oc.u_max}, {oc.x_max}, {oc.terminal_set} "
+        f"{oc.terminal_box} |"
+    )
+    L.append(
+        f"| observer | — | e = {o.e}, α = {o.alpha}, β = {o.beta}, "
+        f"sat ẑ1, ẑ2, σ̂ = {o.sat_z1}, {o.sat_z2}, {o.sat_sigma}; "
+        f"X̂(0) = {o.initial_estimate} |"
+    )
+    L.append(f"| constraints softened | exact L1, weight {c.slack_weight:g} | same |")
+    L.append("\n## Results\n")
+    L.append("| | state feedback | output feedback |")
+    L.append("|---|---|---|")
+    keys = [
+        ("settling_time_s", "settling time [s] (2 % band)"),
+        ("max_abs_u", "max \\|u\\| [N·m]"),
+        ("cost", "cost ∫X'QX + u'Ru"),
+        ("hard_feasible_from_s", "hard problem feasible from [s]"),
+        ("hard_feasible_fraction", "fraction of samples hard feasible"),
+        ("solve_failures", "solver failures"),
+        ("solve_ms_median", "solve median [ms]"),
+        ("solve_ms_p95", "solve p95 [ms]"),
+        ("solve_ms_max", "solve max [ms]"),
+        ("final_state_norm", "‖X(T)‖"),
+    ]
+    for k, label in keys:
+        L.append(f"| {label} | {_fmt(sf_sum.get(k))} | {_fmt(of_sum.get(k))} |")
+    for k in (
+        "max_err_vs_sf_after_0.5s",
+        "max_err_vs_sf_after_2s",
+        "max_err_vs_sf_after_4s",
+    ):
+        L.append(f"| {k} (link, rotor angle) | — | {_fmt(of_sum.get(k))} |")
+    L.append(
+        "\nFigures: state_feedback/rotor_angle.png (fig 3.3), torque.png (3.4); "
+        "output_feedback/rotor_angle.png (4.1), torque.png (4.2), "
+        "error_link_angle.png (4.3), error_rotor_angle.png (4.4).\n"
+    )
+    L.append("## Verdicts\n")
+    L.append("### Lemma 3.1 (value function decrease)\n")
+    L.append(
+        f"Along the state-feedback loop, on the {lemma['intervals_checked']} of "
+        f"{lemma['intervals_total']} sample intervals whose both ends are hard "
+        f"feasible, ΔV + ∫S ≤ {lemma['tolerance']:.2g} holds on "
+        f"{_fmt(100 * lemma['holds_fraction'] if lemma['intervals_checked'] else None)}"
+        f" % of them (max ΔV + ∫S = {_fmt(lemma['max_margin'])}). Where the "
+        "hard problem is infeasible (soft solution, slacks > 0) the max is "
+        f"{_fmt(lemma['max_margin_where_infeasible'])}. Verdict: "
+        + (
+            "**not checkable**: no interval is hard feasible at both ends."
+            if not lemma["intervals_checked"]
+            else "**holds** where its hypothesis (feasibility) holds."
+            if lemma["holds"]
+            else "**does not hold everywhere** it should; see value_function.png."
+        )
+    )
+    L.append("\n### Theorems 4.2 and 4.3 (practical stability, trajectory recovery)\n")
+    L.append(
+        "max_t ‖X − X_s‖ (X_s: state feedback with the same δ, Q, R, X(0)); "
+        "ball entry time for ‖X‖ ≤ 0.05:\n"
+    )
+    L.append("| e | δ | N | max ‖X − X_s‖ | after 0.5 s | ball entry [s] | status |")
+    L.append("|---|---|---|---|---|---|---|")
+    for r in rows:
+        N = round(oc.Tp / float(r["controller.delta"]))
+        L.append(
+            f"| {r['observer.e']} | {r['controller.delta']} | {N} | "
+            f"{_fmt(_num(r.get('max_state_err_vs_sf')))} | "
+            f"{_fmt(_num(r.get('max_state_err_vs_sf_after_0.5s')))} | "
+            f"{_fmt(_num(r.get('ball_entry_time_s')))} | {r['status']} |"
+        )
+    entered = sum(math.isfinite(_num(r.get("ball_entry_time_s"))) for r in rows)
+    L.append(
+        f"\nObserved order in e (δ = {d_mid}): err ≈ C·e^p with p = "
+        f"{_fmt(order_e['order'])} (R² {_fmt(order_e['r2'])}); in δ "
+        f"(e = {e_mid}): p = {_fmt(order_d['order'])} (R² {_fmt(order_d['r2'])}). "
+        "Verdict (4.3): the error "
+        + _trend(order_e, "e")
+        + " and "
+        + _trend(order_d, "δ")
+        + " (X_s uses the same δ, so only the output-feedback error is measured)."
+        + f" Verdict (4.2): {entered}/{len(rows)} cases enter the ball ‖X‖ ≤ 0.05"
+        " within the run and stay there. Figures: sweep_e_delta/*.png."
+    )
+    L.append("\n### Region of attraction\n")
+    for kind, rr in roa.items():
+        conv = sum(1 for r in rr if r.get("converged"))
+        feas = sum(1 for r in rr if r.get("hard_feasible_at_0"))
+        L.append(
+            f"- {kind} feedback: {conv}/{len(rr)} initial states (z1, x1) ∈ "
+            f"{cfg['roa']}² with zero velocities converge to ‖X‖ < 0.05 within "
+            f"{cfg['roa_duration']:g} s; the hard problem is feasible at t = 0 "
+            f"for {feas}/{len(rr)}. Figures: roa_{kind}/*.png."
+        )
+    L.append("")
+    return "\n".join(L)

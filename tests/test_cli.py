@@ -1,0 +1,164 @@
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from drake_ofnmpc import load_scenario
+from drake_ofnmpc.cli import main
+from drake_ofnmpc.sweep import read_table, run_case
+
+
+def test_run_writes_files_that_load_back(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(
+        [
+            "run",
+            "--scenario",
+            "output_feedback",
+            "--set",
+            "duration=0.05",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    for f in (
+        "trajectory.csv",
+        "trajectory.npz",
+        "summary.json",
+        "scenario.yaml",
+        "rotor_angle.png",
+        "torque.png",
+        "error_link_angle.png",
+    ):
+        assert (out / f).stat().st_size > 0, f
+    assert not any(p.name.startswith(".partial") for p in out.iterdir())
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenario"] == "output_feedback" and "max_err_vs_sf_after_0.5s" in s
+    z = np.load(out / "trajectory.npz")
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:6] == ["t", "z1", "z2", "x1", "x2", "u"]
+    np.testing.assert_allclose(np.array(rows[1:], float)[:, 1:5], z["X"], atol=1e-9)
+    again = load_scenario(str(out / "scenario.yaml"))
+    assert again.duration == 0.05 and again.observer.e == 0.01
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "--scenario", "nosuch"], "nosuch"),
+        (["run", "--set", "controller.foo=1"], "controller.foo"),
+        (["run", "--set", "observer.e=-1"], "ObserverConfig.e"),
+        (["sweep", "--grid", "observer.e=0.01,-2"], "ObserverConfig.e"),
+        (["sweep", "--grid", "nokey=1,2"], "nokey"),
+        (["sweep", "--grid", "observer.e"], "key=v1,v2"),
+    ],
+)
+def test_bad_arguments_exit_2(argv, needle, capsys, tmp_path):
+    rc = main([*argv, "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_unwritable_output_folder(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    rc = main(["run", "--set", "duration=0.05", "--out", str(blocker / "sub")])
+    assert rc == 2 and "not writable" in capsys.readouterr().err
+
+
+def test_module_entry_point_help():
+    out = subprocess.run(
+        [sys.executable, "-m", "drake_ofnmpc", "sweep", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0 and "--grid" in out.stdout
+
+
+def test_tiny_sweep_resumes_and_matches_single_runs(tmp_path, capsys):
+    out = tmp_path / "sw"
+    argv = [
+        "sweep",
+        "--scenario",
+        "state_feedback",
+        "--grid",
+        "controller.u_max=15,20",
+        "--grid",
+        "controller.delta=0.01,0.02",
+        "--set",
+        "duration=0.1",
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+    ]
+    assert main(argv) == 0
+    table = read_table(out / "sweep.csv")
+    assert len(table) == 4
+    mtimes = {p.name: p.stat().st_mtime_ns for p in (out / "cases").iterdir()}
+    assert main(argv) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "cases").iterdir()} == mtimes
+    assert "4/4" in capsys.readouterr().err
+    row = next(
+        r
+        for r in table
+        if r["controller.u_max"] == "15" and r["controller.delta"] == "0.02"
+    )
+    single = run_case(
+        "state_feedback",
+        [
+            "duration=0.1",
+            "controller.u_max=15",
+            "controller.delta=0.02",
+            "controller.N=10",
+        ],
+    )
+    assert float(row["cost"]) == pytest.approx(single["cost"], rel=1e-9)
+    assert float(row["max_abs_u"]) == pytest.approx(single["max_abs_u"], rel=1e-9)
+    assert (out / "cost.png").exists()
+
+
+@pytest.mark.slow
+def test_reproduce_quick(tmp_path):
+    out = tmp_path / "rep"
+    env = dict(os.environ)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_ofnmpc",
+            "reproduce",
+            "--quick",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert res.returncode == 0, res.stderr
+    text = (out / "report.md").read_text()
+    for needle in (
+        "Table 3.1",
+        "Lemma 3.1",
+        "Theorems 4.2 and 4.3",
+        "Region of attraction",
+    ):
+        assert needle in text
+    for f in (
+        "state_feedback/rotor_angle.png",
+        "output_feedback/error_link_angle.png",
+        "value_function.png",
+        "sweep_e_delta/sweep.csv",
+        "roa_state/converged.png",
+        "verdicts.json",
+    ):
+        assert (out / f).exists(), f

@@ -1,0 +1,82 @@
+import math
+
+import numpy as np
+from pydrake.math import DiscreteAlgebraicRiccatiEquation
+
+from drake_ofnmpc.verdicts import (
+    ball_entry_time,
+    fit_order,
+    max_error_after,
+    stage_integrals,
+    value_decrease,
+)
+
+
+def lqr_loop(n_steps=50):
+    """A linear discrete loop with the exact quadratic value function."""
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    Q, R = np.eye(2), np.array([[0.5]])
+    S = DiscreteAlgebraicRiccatiEquation(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A)
+    x = np.array([1.0, -0.5])
+    V, ell = [], []
+    for _ in range(n_steps):
+        u = -K @ x
+        V.append(x @ S @ x)
+        ell.append(x @ Q @ x + u @ R @ u)
+        x = A @ x + B @ u
+    V.append(x @ S @ x)
+    return np.array(V), np.array(ell)
+
+
+def test_value_decrease_exact_on_lqr():
+    V, ell = lqr_loop()
+    r = value_decrease(V, ell, np.ones(len(V), bool), tol=1e-12)
+    # Bellman: V(x+) − V(x) = −ℓ(x, u) exactly.
+    assert r["holds"] and abs(r["max_margin"]) < 1e-12
+    assert r["intervals_checked"] == len(ell)
+
+
+def test_value_decrease_detects_violation_and_skips_infeasible():
+    V, ell = lqr_loop()
+    V2 = V.copy()
+    V2[10] += 1.0  # a jump up: violates at interval 10
+    feas = np.ones(len(V), bool)
+    r = value_decrease(V2, ell, feas, tol=1e-9)
+    assert not r["holds"] and r["max_margin"] > 0.9
+    feas[10] = False  # the violation is where the hard problem is infeasible
+    r = value_decrease(V2, ell, feas, tol=1e-9)
+    assert r["holds"] and r["max_margin_where_infeasible"] > 0.9
+    assert r["intervals_checked"] == len(ell) - 2
+    none = value_decrease(V, ell, np.zeros(len(V), bool), 1e-9)
+    assert not none["holds"] and none["intervals_checked"] == 0
+
+
+def test_stage_integrals_closed_form():
+    t = np.linspace(0, 1, 101)
+    X = np.column_stack([np.ones_like(t), t])  # X'QX = 1 + t² with Q = I
+    ts = np.array([0.0, 0.5, 1.0])
+    U = np.array([[2.0], [1.0], [0.0]])
+    out = stage_integrals(t, X, ts, U, np.eye(2), [[3.0]])
+    exact = [0.5 + 0.5**3 / 3 + 0.5 * 12, 0.5 + (1 - 0.5**3) / 3 + 0.5 * 3]
+    np.testing.assert_allclose(out, exact, rtol=1e-4)
+
+
+def test_fit_order_recovers_power_law():
+    h = np.array([0.04, 0.02, 0.01, 0.005])
+    r = fit_order(h, 3.0 * h**2)
+    assert abs(r["order"] - 2.0) < 1e-12 and abs(r["C"] - 3.0) < 1e-10
+    assert r["r2"] > 1 - 1e-12
+    assert math.isnan(fit_order([0.1], [1.0])["order"])
+
+
+def test_ball_entry_and_error_after():
+    t = np.linspace(0, 5, 501)
+    X = np.column_stack([np.exp(-t), np.zeros_like(t)])
+    assert abs(ball_entry_time(t, X, 0.05) - (-math.log(0.05))) < 0.011
+    assert math.isnan(ball_entry_time(t, X + 1.0, 0.05))
+    Xs = X + 0.1 * np.exp(-t)[:, None]
+    assert (
+        abs(max_error_after(t, X, Xs, 1.0) - 0.1 * math.sqrt(2) * math.exp(-1)) < 1e-3
+    )
