@@ -41,7 +41,7 @@ def closed_loop_cost(result: ClosedLoopResult) -> float:
     s = np.einsum("ij,jk,ik->i", X, Q, X)
     cost = float(np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(t)))
     T = t[-1]
-    ts = result.t_samples
+    ts = result.t_applied
     ends = np.minimum(np.append(ts[1:], T), T)
     dur = np.clip(ends - ts, 0.0, None)
     U = result.u_samples

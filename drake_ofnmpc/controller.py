@@ -34,7 +34,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from .scenarios import ControllerConfig
 from .sqp import SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
-from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet
+from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet, rk4_step
 
 DIAGNOSTICS = (
     "success",  # 1 if the solve met its mode's criterion
@@ -127,6 +127,9 @@ class NmpcController(LeafSystem):
 
         self._x_port = self.DeclareVectorInputPort("estimated_state", n)
         self._u_index = self.DeclareDiscreteState(m)
+        self._tau = float(config.delay)
+        # u computed at t_i, waiting to be applied at t_i + τ (only if τ > 0)
+        self._pending_index = self.DeclareDiscreteState(m) if self._tau > 0 else None
         self._plan_index = self.DeclareDiscreteState(self.ocp.nz)
         # meta = [plan_valid, plan_age, have_last_x, last_x (n)]
         self._meta_index = self.DeclareDiscreteState(3 + n)
@@ -137,6 +140,13 @@ class NmpcController(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             config.delta, config.delta, self._update
         )
+        if self._tau > 0:
+            # Applies the pending input at t_i + τ. With τ = δ this coincides
+            # with the next solve; each handler writes only its own groups, so
+            # the input applied at t_{i+1} is the one computed at t_i.
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                config.delta, self._tau, self._apply_pending
+            )
         self.set_name(name)
 
     # ---------------------------------------------------------------- ports
@@ -155,11 +165,13 @@ class NmpcController(LeafSystem):
         u = -self.terminal.K @ np.asarray(x, float)
         return np.clip(u, -self.config.u_max, self.config.u_max)
 
-    def compute(self, x, plan, meta):
+    def compute(self, x, plan, meta, u_during=None):
         """One sample: (u, new plan, new meta, diagnostics, record info).
 
-        A pure function of its arguments (the OCP object is a workspace whose
-        bounds and guess are overwritten at every call)."""
+        u_during: the input that acts over the delay [t_i, t_i + τ) (used by
+        the delay compensation). A pure function of its arguments (the OCP
+        object is a workspace whose bounds and guess are overwritten at every
+        call)."""
         n, cfg = self.n, self.config
         x = np.asarray(x, float).reshape(n)
         plan_valid, plan_age, have_last = bool(meta[0]), int(meta[1]), bool(meta[2])
@@ -167,6 +179,11 @@ class NmpcController(LeafSystem):
         invalid = not np.all(np.isfinite(x))
         if invalid:
             x = last_x if have_last else np.zeros(n)
+        x_measured = x
+        if self._tau > 0 and cfg.delay_compensation and u_during is not None:
+            # Solve for the state at t_i + τ, when u_i will act.
+            steps = max(1, math.ceil(self._tau / self.ocp.h * self.ocp.substeps))
+            x = rk4_step(self.model.f, x, np.asarray(u_during, float), self._tau, steps)
         diag = np.zeros(len(DIAGNOSTICS))
         diag[DIAGNOSTICS.index("invalid_state")] = float(invalid)
         if plan_valid:
@@ -224,17 +241,26 @@ class NmpcController(LeafSystem):
         diag[DIAGNOSTICS.index("fallback")] = fallback
         diag[DIAGNOSTICS.index("over_budget")] = float(wall > self._budget)
         new_meta = np.concatenate(
-            [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x]
+            [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]
         )
         return u, new_plan, new_meta, diag, wall, res.status
+
+    def _input_during_delay(self, context):
+        """The input acting on [t_i, t_i + τ): the held u if τ < δ; with
+        τ = δ the pending one, applied at this same instant."""
+        if self._tau >= self.config.delta * (1 - 1e-12):
+            return context.get_discrete_state(self._pending_index).get_value()
+        return context.get_discrete_state(self._u_index).get_value()
 
     def _update(self, context, state):
         x = self._x_port.Eval(context)
         plan = context.get_discrete_state(self._plan_index).get_value()
         meta = context.get_discrete_state(self._meta_index).get_value()
-        u, plan, meta, diag, wall, status = self.compute(x, plan, meta)
+        u_during = self._input_during_delay(context) if self._tau > 0 else None
+        u, plan, meta, diag, wall, status = self.compute(x, plan, meta, u_during)
         ds = state.get_mutable_discrete_state()
-        ds.get_mutable_vector(self._u_index).SetFromVector(u)
+        target = self._u_index if self._tau == 0 else self._pending_index
+        ds.get_mutable_vector(target).SetFromVector(u)
         ds.get_mutable_vector(self._plan_index).SetFromVector(plan)
         ds.get_mutable_vector(self._meta_index).SetFromVector(meta)
         ds.get_mutable_vector(self._diag_index).SetFromVector(diag)
@@ -244,6 +270,20 @@ class NmpcController(LeafSystem):
             )
         )
         return EventStatus.Succeeded()
+
+    def _apply_pending(self, context, state):
+        pending = context.get_discrete_state(self._pending_index).get_value()
+        state.get_mutable_discrete_state().get_mutable_vector(
+            self._u_index
+        ).SetFromVector(pending)
+        return EventStatus.Succeeded()
+
+    def plan_and_meta(self, context):
+        """Copies of the (plan, meta) discrete state that `compute` takes."""
+        return (
+            context.get_discrete_state(self._plan_index).CopyToVector(),
+            context.get_discrete_state(self._meta_index).CopyToVector(),
+        )
 
     def plan_from_context(self, context):
         """(X, U) of the plan held in `context`."""

@@ -24,12 +24,21 @@ at rtol 1e-10.
 """
 
 import dataclasses
+import math
 import time
 
 import numpy as np
+from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    FirstOrderLowPassFilter,
+    Gain,
+    LogVectorOutput,
+    RandomSource,
+)
 
 from .controller import DIAGNOSTICS, NmpcController
 from .manipulator import FlexibleJointManipulator, SymbolicFlexibleJointManipulator
@@ -68,10 +77,18 @@ class ClosedLoopResult:
     sim_wall_s: float
     """Wall time of the closed-loop simulation alone [s]."""
 
+    @property
+    def t_applied(self) -> np.ndarray:
+        """When each u_samples[i] starts to act: t_i + the controller delay."""
+        return self.t_samples + self.scenario.controller.delay
+
     def u_at(self, t: np.ndarray) -> np.ndarray:
-        """The held input at times t (zero-order hold of u_samples)."""
-        idx = np.searchsorted(self.t_samples, np.asarray(t) + 1e-12, side="right") - 1
-        return self.u_samples[np.clip(idx, 0, len(self.u_samples) - 1), 0]
+        """The input acting at times t (zero-order hold of u_samples from
+        t_applied; zero before the first one acts)."""
+        t = np.asarray(t)
+        idx = np.searchsorted(self.t_applied, t + 1e-12, side="right") - 1
+        u = self.u_samples[np.clip(idx, 0, len(self.u_samples) - 1), 0]
+        return np.where(idx >= 0, u, 0.0)
 
     def diag(self, name: str) -> np.ndarray:
         return self.diagnostics[:, DIAGNOSTICS.index(name)]
@@ -90,14 +107,19 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     scenario.validate()
     builder = DiagramBuilder()
     symbolic = scenario.dynamics == "symbolic"
+    unc = scenario.uncertainty
     if symbolic:
         plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
-        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
-        zero.set_name("no_disturbance")
-        builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
     else:
         plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
     plant.set_name("manipulator")
+    if unc.disturbance_offset or unc.disturbance_amplitude:
+        dist = builder.AddSystem(DisturbanceSource(unc))
+        builder.Connect(dist.get_output_port(), plant.get_input_port_disturbance())
+    elif symbolic:
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
+        zero.set_name("no_disturbance")
+        builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
     ctrl = builder.AddSystem(make_controller(scenario))
     builder.Connect(ctrl.get_output_port_control(), plant.get_input_port_u())
     period = scenario.controller.delta / log_substeps
@@ -112,9 +134,10 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
             SymbolicExtendedHighGainObserver if symbolic else ExtendedHighGainObserver
         )
         obs = builder.AddSystem(Observer(nf, scenario.observer))
-        builder.Connect(
-            plant.get_output_port_y(), obs.get_input_port_observed_system_output()
-        )
+        y_port = plant.get_output_port_y()
+        if unc.noise_std > 0:
+            y_port = _add_noise(builder, y_port, unc)
+        builder.Connect(y_port, obs.get_input_port_observed_system_output())
         builder.Connect(
             ctrl.get_output_port_control(), obs.get_input_port_observed_system_input()
         )
@@ -138,6 +161,50 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     return diagram, parts
 
 
+class DisturbanceSource(LeafSystem):
+    """d(t) = offset + amplitude·sin(frequency·t) for t ≥ start, else 0
+    (UncertaintyConfig). Output port `disturbance`."""
+
+    def __init__(self, unc):
+        LeafSystem.__init__(self)
+        self.unc = unc
+        self.DeclareVectorOutputPort("disturbance", 1, self._calc)
+        self.set_name("disturbance")
+
+    def value(self, t: float) -> float:
+        u = self.unc
+        if t < u.disturbance_start:
+            return 0.0
+        return u.disturbance_offset + u.disturbance_amplitude * math.sin(
+            u.disturbance_frequency * t
+        )
+
+    def _calc(self, context, output):
+        output.SetAtIndex(0, self.value(context.get_time()))
+
+
+def _add_noise(builder, y_port, unc):
+    """y + n: seeded Gaussian samples held every noise_period, scaled to
+    noise_std, optionally low-pass filtered (band-limited)."""
+    src = builder.AddSystem(
+        RandomSource(RandomDistribution.kGaussian, 1, unc.noise_period)
+    )
+    src.set_name("measurement_noise")
+    gain = builder.AddSystem(Gain(unc.noise_std, 1))
+    builder.Connect(src.get_output_port(0), gain.get_input_port())
+    noise = gain.get_output_port()
+    if unc.noise_bandwidth > 0:
+        lpf = builder.AddSystem(FirstOrderLowPassFilter(1.0 / unc.noise_bandwidth, 1))
+        lpf.set_name("noise_filter")
+        builder.Connect(noise, lpf.get_input_port())
+        noise = lpf.get_output_port()
+    add = builder.AddSystem(Adder(2, 1))
+    add.set_name("measured_output")
+    builder.Connect(y_port, add.get_input_port(0))
+    builder.Connect(noise, add.get_input_port(1))
+    return add.get_output_port()
+
+
 def simulate(
     scenario: Scenario, duration: float | None = None, log_substeps: int = 1
 ) -> ClosedLoopResult:
@@ -147,6 +214,10 @@ def simulate(
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
+    if scenario.uncertainty.noise_std > 0:
+        diagram.SetRandomContext(
+            context, RandomGenerator(scenario.uncertainty.noise_seed)
+        )
     plant = parts["plant"]
     plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
     if "observer" in parts:

@@ -274,7 +274,8 @@ class SymbolicFlexibleJointManipulator(Diagram):
         self.params = params
         X = np.array([Variable(n) for n in STATE_NAMES])
         u, d = Variable("u"), Variable("d")
-        f = manipulator_dynamics(X, u + d, params)
+        # Expressions, not Variables: np.sin dispatches to Expression.sin.
+        f = manipulator_dynamics(np.array([Expression(v) for v in X]), u + d, params)
         b = DiagramBuilder()
         mux = b.AddSystem(Multiplexer([1, 1]))
         svs = b.AddSystem(

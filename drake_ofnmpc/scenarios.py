@@ -114,6 +114,11 @@ class ControllerConfig:
     """SQP: KKT/step tolerance."""
     time_budget_fraction: float = 0.5
     """A solve over time_budget_fraction·δ is flagged as over budget."""
+    delay: float = 0.0
+    """Computation delay τ ∈ [0, δ] [s]: u_i, computed from the state at t_i,
+    is applied from t_i + τ (the previous input is held until then)."""
+    delay_compensation: bool = False
+    """Predict the state over the delay with the model before solving."""
 
     def validate(self, n: int | None = None, m: int | None = None) -> None:
         o = "ControllerConfig"
@@ -181,6 +186,14 @@ class ControllerConfig:
             )
         require_positive_finite(o, "sqp_tolerance", self.sqp_tolerance)
         require_positive_finite(o, "time_budget_fraction", self.time_budget_fraction)
+        try:
+            tau = float(self.delay)
+        except (TypeError, ValueError):
+            tau = math.nan
+        if not (0.0 <= tau <= self.delta * (1 + 1e-12)):
+            raise ValueError(
+                f"{o}.delay = {self.delay!r}: must be in [0, delta] = [0, {self.delta}]"
+            )
 
     @property
     def effective_solver(self) -> str:
@@ -242,6 +255,66 @@ class ObserverConfig:
 
 
 @dataclasses.dataclass
+class UncertaintyConfig:
+    """Disturbance and measurement noise acting on the true plant (issue 7).
+
+    d(t) = disturbance_offset + disturbance_amplitude·sin(disturbance_frequency·t)
+    for t ≥ disturbance_start (else 0), added to the plant's torque. The
+    measured output is y + n(t): n is Gaussian with standard deviation
+    noise_std, drawn every noise_period and held (white, seeded by
+    noise_seed); noise_bandwidth > 0 passes it through a first-order
+    low-pass filter of that cut-off [rad/s] (band-limited)."""
+
+    disturbance_offset: float = 0.0
+    """Constant part of d [N·m]."""
+    disturbance_amplitude: float = 0.0
+    """Amplitude of the sinusoidal part of d [N·m]."""
+    disturbance_frequency: float = 0.0
+    """Frequency of the sinusoidal part [rad/s]."""
+    disturbance_start: float = 0.0
+    """d is zero before this time [s]."""
+    noise_std: float = 0.0
+    """Standard deviation of the measurement noise [rad]."""
+    noise_period: float = 1.0e-3
+    """Sample-and-hold period of the noise source [s]."""
+    noise_bandwidth: float = 0.0
+    """0: white (held samples); > 0: first-order low-pass cut-off [rad/s]."""
+    noise_seed: int = 0
+    """Seed of the noise (runs are reproducible)."""
+
+    def validate(self) -> None:
+        o = "UncertaintyConfig"
+        for name in (
+            "disturbance_offset",
+            "disturbance_amplitude",
+            "disturbance_frequency",
+            "disturbance_start",
+        ):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{o}.{name} = {v!r}: must be a finite number")
+        for name in ("noise_std", "noise_bandwidth"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"{o}.{name} = {v!r}: must be a finite number >= 0")
+        require_positive_finite(o, "noise_period", self.noise_period)
+        if (
+            isinstance(self.noise_seed, bool)
+            or not isinstance(self.noise_seed, int)
+            or self.noise_seed < 0
+        ):
+            raise ValueError(
+                f"{o}.noise_seed = {self.noise_seed!r}: must be an integer >= 0"
+            )
+
+    @property
+    def active(self) -> bool:
+        return bool(
+            self.noise_std or self.disturbance_offset or self.disturbance_amplitude
+        )
+
+
+@dataclasses.dataclass
 class Scenario:
     """One closed-loop experiment."""
 
@@ -263,6 +336,10 @@ class Scenario:
     dynamics: str = "symbolic"
     """How plant and observer are evaluated: 'symbolic' (the same equations
     as Drake symbolic expressions, run in C++) or 'python' (LeafSystems)."""
+    uncertainty: UncertaintyConfig = dataclasses.field(
+        default_factory=UncertaintyConfig
+    )
+    """Disturbance torque and measurement noise (none by default)."""
 
     def validate(self) -> None:
         self.plant.validate()
@@ -272,6 +349,7 @@ class Scenario:
         if self.observer is not None:
             self.observer.validate()
         _vector("Scenario", "X0", self.X0, 4)
+        self.uncertainty.validate()
         if self.dynamics not in DYNAMICS:
             raise ValueError(
                 f"Scenario.dynamics = {self.dynamics!r}: must be one of {DYNAMICS}"

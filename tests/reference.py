@@ -27,8 +27,7 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
     ctrl, obs = parts["controller"], parts["observer"]
     p = scenario.plant
     ctx = ctrl.CreateDefaultContext()
-    plan = ctx.get_discrete_state(1).CopyToVector()
-    meta = ctx.get_discrete_state(2).CopyToVector()
+    plan, meta = ctrl.plan_and_meta(ctx)
     y = np.concatenate([scenario.X0, scenario.observer.initial_estimate])
     delta = scenario.controller.delta
 

@@ -232,3 +232,36 @@ def test_wrong_argument_types():
         NmpcController({"N": 20}, MODEL)
     with pytest.raises(ValueError, match="model"):
         NmpcController(ControllerConfig(), ManipulatorParams())
+
+
+@pytest.mark.parametrize("tau", [0.01, 0.005])
+def test_computation_delay_applies_u_late(tau):
+    """u_i computed at t_i acts from t_i + τ; zero before the first one."""
+    from drake_ofnmpc.transcription import rk4_step
+
+    s = load_scenario("state_feedback", [f"controller.delay={tau}", "duration=0.1"])
+    r = simulate(s, log_substeps=10)
+    x = X0.copy()
+    edges = sorted(set(np.round(np.concatenate([r.t_samples, r.t_applied]), 12)))
+    edges = [e for e in edges if e <= 0.1] + [0.1]
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b - a <= 0:
+            continue
+        u = r.u_at(np.array([a]))
+        x = rk4_step(MODEL.f, x, u, b - a, 100)
+    np.testing.assert_allclose(r.X[-1], x, atol=1e-6)
+    assert r.u_at(np.array([0.0]))[0] == 0.0
+
+
+def test_delay_compensation_predicts_the_state():
+    c = controller(delay=0.01, delay_compensation=True)
+    ref = controller()
+    plan, meta = c.plan_and_meta(c.CreateDefaultContext())
+    x = np.array([0.3, 0.1, 0.2, -0.1])
+    u_during = np.array([3.0])
+    u, *_ = c.compute(x, plan, meta, u_during)
+    from drake_ofnmpc.transcription import rk4_step
+
+    x_pred = rk4_step(MODEL.f, x, u_during, 0.01, 1)
+    u_ref, *_ = ref.compute(x_pred, *ref.plan_and_meta(ref.CreateDefaultContext()))
+    np.testing.assert_allclose(u, u_ref, atol=1e-9)

@@ -1,0 +1,94 @@
+import numpy as np
+import pytest
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc.diagrams import DisturbanceSource, _add_noise
+from drake_ofnmpc.scenarios import UncertaintyConfig
+
+
+def noise_samples(unc, T=2.0, seed=None):
+    b = DiagramBuilder()
+    zero = b.AddSystem(ConstantVectorSource(np.zeros(1)))
+    y = _add_noise(b, zero.get_output_port(), unc)
+    log = LogVectorOutput(y, b, unc.noise_period)
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    d.SetRandomContext(ctx, RandomGenerator(unc.noise_seed if seed is None else seed))
+    sim.AdvanceTo(T)
+    return log.FindLog(ctx).data()[0]
+
+
+def test_white_noise_statistics_and_seed():
+    unc = UncertaintyConfig(noise_std=0.01, noise_period=1e-3, noise_seed=4)
+    a = noise_samples(unc)
+    assert len(a) > 1500
+    # std of 2000 Gaussian samples: within 10 % of noise_std (≈ 6 σ of the
+    # estimator's own spread, 1/√(2·2000) ≈ 1.6 %).
+    assert abs(np.std(a) - 0.01) < 1e-3 and abs(np.mean(a)) < 1e-3
+    np.testing.assert_array_equal(a, noise_samples(unc))  # same seed
+    assert not np.array_equal(a, noise_samples(unc, seed=5))
+
+
+def test_band_limited_noise_is_smoother():
+    white = noise_samples(UncertaintyConfig(noise_std=0.01, noise_seed=1))
+    bl = noise_samples(
+        UncertaintyConfig(noise_std=0.01, noise_seed=1, noise_bandwidth=50.0)
+    )
+    assert np.std(np.diff(bl)) < 0.2 * np.std(np.diff(white))
+    assert 0 < np.std(bl) < np.std(white)
+
+
+def test_disturbance_source_values():
+    d = DisturbanceSource(
+        UncertaintyConfig(
+            disturbance_offset=1.0,
+            disturbance_amplitude=2.0,
+            disturbance_frequency=3.0,
+            disturbance_start=0.5,
+        )
+    )
+    assert d.value(0.4) == 0.0
+    assert d.value(1.0) == pytest.approx(1.0 + 2.0 * np.sin(3.0))
+
+
+def test_disturbance_enters_the_plant():
+    """A constant torque d shifts the closed loop's equilibrium: the state
+    feedback NMPC has no integral action, so X(∞) ≠ 0 with d ≠ 0."""
+    nominal = simulate(load_scenario("state_feedback", ["duration=3"]))
+    dist = simulate(
+        load_scenario(
+            "state_feedback", ["duration=3", "uncertainty.disturbance_offset=2.0"]
+        )
+    )
+    assert np.abs(dist.X[-1] - nominal.X[-1]).max() > 0.05
+    assert np.all(np.abs(dist.u_samples) <= 20.0)
+
+
+def test_noisy_output_feedback_is_reproducible():
+    ov = [
+        "duration=0.05",
+        "uncertainty.noise_std=1e-4",
+        "uncertainty.noise_period=0.01",
+    ]
+    a = simulate(load_scenario("output_feedback", ov))
+    b = simulate(load_scenario("output_feedback", ov))
+    c = simulate(load_scenario("output_feedback", [*ov, "uncertainty.noise_seed=9"]))
+    np.testing.assert_array_equal(a.X, b.X)
+    assert np.abs(a.observer_state - c.observer_state).max() > 0
+
+
+def test_model_mismatch_runs_and_differs():
+    a = simulate(load_scenario("output_feedback", ["duration=0.5"]))
+    b = simulate(
+        load_scenario(
+            "output_feedback", ["duration=0.5", "model.k=110", "model.J_l=1.1"]
+        )
+    )
+    assert b.scenario.plant.k == 100.0 and b.scenario.model_params.k == 110.0
+    assert np.abs(a.X - b.X).max() > 1e-4
+    assert np.all(np.isfinite(b.u_samples)) and np.all(np.abs(b.u_samples) <= 20)
