@@ -117,12 +117,14 @@ def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
 
     # 4. Region of attraction on (z1, x1) with zero velocities.
     roa = {}
-    for kind, base in (("state", "state_feedback"), ("output", "output_feedback")):
+    # Both with the chapter-4 weights (Q = 8 I, R = 0.35), so that they differ
+    # only by the observer.
+    for kind, extra in (("state", ["observer=null"]), ("output", [])):
         say(f"region of attraction, {kind} feedback")
         g = {"X0": [[z, 0.0, x, 0.0] for z in cfg["roa"] for x in cfg["roa"]]}
         rr = run_sweep(
-            base,
-            [f"duration={cfg['roa_duration']}"],
+            "output_feedback",
+            [f"duration={cfg['roa_duration']}", *extra],
             g,
             out / f"roa_{kind}",
             jobs=jobs,
@@ -314,7 +316,7 @@ def _report_md(
         conv = sum(1 for r in rr if r.get("converged"))
         feas = sum(1 for r in rr if r.get("hard_feasible_at_0"))
         L.append(
-            f"- {kind} feedback: {conv}/{len(rr)} initial states (z1, x1) ∈ "
+            f"- {kind} feedback (Table 4.1 weights): {conv}/{len(rr)} initial states (z1, x1) ∈ "
             f"{cfg['roa']}² with zero velocities converge to ‖X‖ < 0.05 within "
             f"{cfg['roa_duration']:g} s; the hard problem is feasible at t = 0 "
             f"for {feas}/{len(rr)}. Figures: roa_{kind}/*.png."
