@@ -464,6 +464,53 @@ def _check_key(path: list[str], item: str) -> None:
         schema = _unwrap_optional(types[part])
 
 
+def _type_name(t) -> str:
+    return getattr(t, "__name__", None) or str(t).replace("typing.", "")
+
+
+def _check_types(data, schema, path: str = "") -> None:
+    """Checks YAML data against the schema's field types, so that a wrong
+    type is reported with the field's dotted name (Drake's own loader names
+    only the value)."""
+    schema = _unwrap_optional(schema)
+    if data is None:
+        return
+    types = _field_types(schema)
+    if types is not None:
+        if not isinstance(data, dict):
+            raise ValueError(f"{path or 'scenario'}: must be a mapping, got {data!r}")
+        for k, v in data.items():
+            where = f"{path}.{k}" if path else k
+            if k not in types:
+                raise ValueError(f"{where}: unknown key (known: {', '.join(types)})")
+            _check_types(v, types[k], where)
+        return
+    origin = typing.get_origin(schema)
+    if origin is list:
+        if not isinstance(data, list):
+            raise ValueError(f"{path} = {data!r}: must be a list")
+        (item,) = typing.get_args(schema)
+        for i, v in enumerate(data):
+            _check_types(v, item, f"{path}[{i}]")
+        return
+    if origin is dict:
+        if not isinstance(data, dict):
+            raise ValueError(f"{path} = {data!r}: must be a mapping")
+        return
+    if schema is bool:
+        ok = isinstance(data, bool)
+    elif schema is int:
+        ok = isinstance(data, int) and not isinstance(data, bool)
+    elif schema is float:
+        ok = isinstance(data, (int, float)) and not isinstance(data, bool)
+    elif schema is str:
+        ok = isinstance(data, str)
+    else:
+        ok = True
+    if not ok:
+        raise ValueError(f"{path} = {data!r}: must be of type {_type_name(schema)}")
+
+
 def _apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
     data = copy.deepcopy(data)
     for item in overrides:
@@ -512,6 +559,7 @@ def load_scenario(
         data = _merge(data, file_data)
     overrides = list(overrides)
     data = _apply_overrides(data, overrides)
+    _check_types(data, Scenario)
     text = yaml.safe_dump(data)
     overrides = list(overrides)
     try:
