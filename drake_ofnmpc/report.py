@@ -24,7 +24,7 @@ from .sweep import run_sweep
 from .verdicts import fit_order, stage_integrals, value_decrease
 
 FULL = dict(
-    e=[0.04, 0.02, 0.01],
+    e=[0.04, 0.02, 0.01, 0.005],
     delta=[0.02, 0.01, 0.005],
     sweep_duration=3.0,
     roa=[0.3, 0.6, 0.9, 1.2],
