@@ -4,6 +4,8 @@
     ofnmpc reproduce [--out DIR] [--quick] [--jobs N]
     ofnmpc sweep [--scenario NAME|FILE] --grid key=v1,v2,... [--grid ...]
                  [--set key=value ...] [--out DIR] [--jobs N]
+    ofnmpc montecarlo [--scenario NAME|FILE] [--n N] [--seed S] [--noise-std σ]
+                 [--disturbance D] [--mismatch f] [--x0-spread r] [--out DIR]
 
 Bad arguments (unknown scenario, bad --set/--grid keys or values, an
 unwritable output folder) print one line and exit with code 2, before
@@ -135,6 +137,30 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_montecarlo(args) -> int:
+    from .montecarlo import make_cases, run_montecarlo
+
+    kw = dict(
+        n=args.n,
+        seed=args.seed,
+        noise_std=args.noise_std,
+        disturbance=args.disturbance,
+        mismatch=args.mismatch,
+        x0_spread=args.x0_spread,
+    )
+    try:
+        _scenario(args.scenario, args.set)
+        make_cases(args.scenario, args.set, **kw)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    out = _writable_dir(args.out)
+    summary = run_montecarlo(
+        args.scenario, args.set, out, jobs=args.jobs, progress=_bar, **kw
+    )
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ofnmpc",
@@ -208,6 +234,50 @@ def build_parser() -> argparse.ArgumentParser:
         help="radius of the ball for the entry time (Theorem 4.2)",
     )
     s.set_defaults(func=cmd_sweep)
+    mc = sub.add_parser(
+        "montecarlo",
+        help="seeded random cases: noise, disturbance, model mismatch, initial states",
+        description="N seeded cases in parallel; distributions of "
+        "settling time, cost, max |u|, constraint violation, failures.",
+    )
+    mc.add_argument(
+        "--scenario",
+        default="output_feedback",
+        help=f"built-in name ({names}) or a YAML file",
+    )
+    mc.add_argument("--n", type=int, default=20, help="number of cases")
+    mc.add_argument("--seed", type=int, default=0, help="seed of the study")
+    mc.add_argument(
+        "--noise-std", type=float, default=0.0, help="measurement noise std [rad]"
+    )
+    mc.add_argument(
+        "--disturbance",
+        type=float,
+        default=0.0,
+        help="constant torque disturbance, uniform in ±D [N·m]",
+    )
+    mc.add_argument(
+        "--mismatch",
+        type=float,
+        default=0.0,
+        help="relative model error, each of J_l, J_r, Mgl, k in ±f",
+    )
+    mc.add_argument(
+        "--x0-spread",
+        type=float,
+        default=0.0,
+        help="z1(0), x1(0) shifted uniformly in ±r [rad]",
+    )
+    mc.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="fixed override (repeatable)",
+    )
+    mc.add_argument("--out", default="results/montecarlo", help="output folder")
+    mc.add_argument("--jobs", type=int, default=0, help="processes (0: all cores)")
+    mc.set_defaults(func=cmd_montecarlo)
     return p
 
 

@@ -201,3 +201,16 @@ def value_function_figure(path, t, V, margin, feasible):
     ax[1].legend()
     ax[1].grid(True, alpha=0.3)
     _save(fig, path)
+
+
+def histograms(path, rows: list[dict], metrics) -> None:
+    """One histogram per metric over the cases of a Monte Carlo study."""
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.0))
+    for ax, m in zip(np.atleast_1d(axes), metrics):
+        v = np.array([float(r[m]) if r.get(m) is not None else np.nan for r in rows])
+        v = v[np.isfinite(v)]
+        if v.size:
+            ax.hist(v, bins=min(20, max(3, v.size // 2)))
+        ax.set_title(m, fontsize=9)
+        ax.grid(True, alpha=0.3)
+    _save(fig, path)

@@ -74,6 +74,8 @@ def run_case(base: str, overrides: list[str], ball_radius: float = 0.05) -> dict
     m["ball_entry_time_s"] = ball_entry_time(r.t, r.X, ball_radius)
     m["hard_feasible_at_0"] = bool(r.diag("hard_feasible")[0] > 0.5)
     m["converged"] = bool(m["final_state_norm"] < ball_radius)
+    x_max = np.asarray(s.controller.x_max, float)
+    m["max_state_violation"] = float(np.max(np.maximum(np.abs(r.X) - x_max, 0.0)))
     if s.observer is not None:
         ref = simulate(dataclasses.replace(s, observer=None))
         m.update(error_vs_reference(r, ref))
@@ -117,12 +119,21 @@ def _clean(v):
 def run_sweep(
     base, fixed, grid, out, jobs: int = 0, ball_radius: float = 0.05, progress=None
 ) -> list[dict]:
-    """Runs every case not yet in out/cases; returns the rows of the table
-    (one dict per case: grid values then metrics), also written to
-    out/sweep.csv. `progress(done, total, case)` is called as cases finish."""
+    """Runs every case of the grid not yet in out/cases; returns the rows of
+    the table (grid values then metrics), also written to out/sweep.csv."""
+    rows = run_cases(base, expand(base, fixed, grid), out, jobs, ball_radius, progress)
+    write_table(Path(out) / "sweep.csv", rows)
+    return rows
+
+
+def run_cases(
+    base, cases, out, jobs: int = 0, ball_radius: float = 0.05, progress=None
+) -> list[dict]:
+    """Runs the cases ({'values', 'overrides'}) not yet finished in
+    out/cases, in parallel processes; `progress(done, total, case)` is called
+    as cases finish. Returns one row per case: its values, status, metrics."""
     out = Path(out)
     (out / "cases").mkdir(parents=True, exist_ok=True)
-    cases = expand(base, fixed, grid)
     todo = []
     for c in cases:
         c["path"] = out / "cases" / f"{case_id(base, c['overrides'])}.json"
@@ -162,7 +173,6 @@ def run_sweep(
             {k: v for k, v in rec["metrics"].items() if not isinstance(v, (dict, list))}
         )
         rows.append(row)
-    write_table(out / "sweep.csv", rows)
     return rows
 
 

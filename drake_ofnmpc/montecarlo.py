@@ -1,0 +1,146 @@
+"""Monte Carlo over noise, disturbance, model mismatch and initial states.
+
+Case i draws, from a generator seeded with `seed` (so the whole study is
+reproducible and resumable):
+- model parameters J_l, J_r, Mgl, k of the controller/observer model each
+  scaled by a factor uniform in [1 − mismatch, 1 + mismatch] (the plant
+  keeps the scenario's values);
+- a constant disturbance torque uniform in [−disturbance, disturbance];
+- X(0) with z1(0), x1(0) shifted by uniform [−x0_spread, x0_spread];
+- measurement noise of std noise_std with noise seed seed + i.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import write_json
+from .scenarios import load_scenario
+from .sweep import run_cases, write_table
+
+METRICS = (
+    "settling_time_s",
+    "cost",
+    "max_abs_u",
+    "max_state_violation",
+    "final_state_norm",
+)
+
+
+def make_cases(
+    base, fixed, n, seed=0, noise_std=0.0, disturbance=0.0, mismatch=0.0, x0_spread=0.0
+) -> list[dict]:
+    for name, v in (("n", n), ("seed", seed)):
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int)
+            or v < (1 if name == "n" else 0)
+        ):
+            raise ValueError(
+                f"montecarlo {name} = {v!r}: must be an integer "
+                f">= {1 if name == 'n' else 0}"
+            )
+    for name, v in (
+        ("noise_std", noise_std),
+        ("disturbance", disturbance),
+        ("mismatch", mismatch),
+        ("x0_spread", x0_spread),
+    ):
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"montecarlo {name} = {v!r}: must be a finite number >= 0")
+    if mismatch >= 1:
+        raise ValueError(f"montecarlo mismatch = {mismatch}: must be < 1")
+    sc = load_scenario(base, fixed)
+    rng = np.random.default_rng(seed)
+    cases = []
+    for i in range(n):
+        f = [float(v) for v in rng.uniform(1 - mismatch, 1 + mismatch, size=4)]
+        d = float(rng.uniform(-disturbance, disturbance))
+        dx = [float(v) for v in rng.uniform(-x0_spread, x0_spread, size=2)]
+        p = sc.plant
+        X0 = [float(v) for v in sc.X0]
+        X0[0] += dx[0]
+        X0[2] += dx[1]
+        values = {
+            "case": i,
+            "J_l": p.J_l * f[0],
+            "J_r": p.J_r * f[1],
+            "Mgl": p.Mgl * f[2],
+            "k": p.k * f[3],
+            "disturbance": d,
+            "z1_0": X0[0],
+            "x1_0": X0[2],
+        }
+        overrides = list(fixed) + [
+            f"model={{J_l: {values['J_l']!r}, J_r: {values['J_r']!r}, "
+            f"Mgl: {values['Mgl']!r}, k: {values['k']!r}}}",
+            f"uncertainty.disturbance_offset={d!r}",
+            f"X0=[{X0[0]!r}, {X0[1]!r}, {X0[2]!r}, {X0[3]!r}]",
+            f"uncertainty.noise_std={noise_std!r}",
+            f"uncertainty.noise_seed={seed + i}",
+        ]
+        load_scenario(base, overrides)  # validate before anything runs
+        cases.append({"values": values, "overrides": overrides})
+    return cases
+
+
+def run_montecarlo(
+    base,
+    fixed,
+    out,
+    n,
+    seed=0,
+    noise_std=0.0,
+    disturbance=0.0,
+    mismatch=0.0,
+    x0_spread=0.0,
+    jobs=0,
+    progress=None,
+) -> dict:
+    from .plots import histograms
+
+    out = Path(out)
+    cases = make_cases(
+        base, fixed, n, seed, noise_std, disturbance, mismatch, x0_spread
+    )
+    rows = run_cases(base, cases, out, jobs, progress=progress)
+    write_table(out / "montecarlo.csv", rows)
+    stats = {}
+    for m in METRICS:
+        v = np.array([float(r[m]) if r.get(m) is not None else np.nan for r in rows])
+        fin = v[np.isfinite(v)]
+        stats[m] = dict(
+            median=float(np.median(fin)) if fin.size else math.nan,
+            p5=float(np.percentile(fin, 5)) if fin.size else math.nan,
+            p95=float(np.percentile(fin, 95)) if fin.size else math.nan,
+            max=float(fin.max()) if fin.size else math.nan,
+            finite=int(fin.size),
+        )
+    counts = dict(
+        cases=len(rows),
+        errors=sum(r["status"] != "ok" for r in rows),
+        not_converged=sum(not r.get("converged") for r in rows),
+        with_solver_failures=sum((r.get("solve_failures") or 0) > 0 for r in rows),
+        solver_failures=int(sum(r.get("solve_failures") or 0 for r in rows)),
+        constraint_violations=sum(
+            (r.get("max_state_violation") or 0) > 1e-6 for r in rows
+        ),
+    )
+    summary = dict(
+        settings=dict(
+            base=str(base),
+            fixed=list(fixed),
+            n=n,
+            seed=seed,
+            noise_std=noise_std,
+            disturbance=disturbance,
+            mismatch=mismatch,
+            x0_spread=x0_spread,
+        ),
+        stats=stats,
+        counts=counts,
+    )
+    write_json(out / "montecarlo.json", summary)
+    histograms(out / "distributions.png", rows, METRICS)
+    return summary
