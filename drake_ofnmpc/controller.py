@@ -31,7 +31,7 @@ import time
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from .scenarios import ControllerConfig
+from .scenarios import ControllerConfig, FaultConfig
 from .sqp import SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
 from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet, rk4_step
@@ -124,6 +124,8 @@ class NmpcController(LeafSystem):
         self.solve_log: list[SolveRecord] = []
         self.force_failure = False
         """Test hook: when True every solve is treated as failed."""
+        self.failure_window = (0.0, 0.0)
+        """[start, end): solves at these times are treated as failed."""
 
         self._x_port = self.DeclareVectorInputPort("estimated_state", n)
         self._u_index = self.DeclareDiscreteState(m)
@@ -165,9 +167,10 @@ class NmpcController(LeafSystem):
         u = -self.terminal.K @ np.asarray(x, float)
         return np.clip(u, -self.config.u_max, self.config.u_max)
 
-    def compute(self, x, plan, meta, u_during=None):
+    def compute(self, x, plan, meta, u_during=None, fail=False):
         """One sample: (u, new plan, new meta, diagnostics, record info).
 
+        fail: treat this solve as failed (fault injection).
         u_during: the input that acts over the delay [t_i, t_i + τ) (used by
         the delay compensation). A pure function of its arguments (the OCP
         object is a workspace whose bounds and guess are overwritten at every
@@ -207,7 +210,7 @@ class NmpcController(LeafSystem):
                 x, z0, max(50, cfg.sqp_max_iterations), cfg.sqp_tolerance
             )
         wall = time.perf_counter() - t0
-        ok = res.success and not self.force_failure
+        ok = res.success and not (self.force_failure or fail)
         if ok:
             u = np.clip(res.U[0], -cfg.u_max, cfg.u_max)
             new_plan = res.z
@@ -257,7 +260,9 @@ class NmpcController(LeafSystem):
         plan = context.get_discrete_state(self._plan_index).get_value()
         meta = context.get_discrete_state(self._meta_index).get_value()
         u_during = self._input_during_delay(context) if self._tau > 0 else None
-        u, plan, meta, diag, wall, status = self.compute(x, plan, meta, u_during)
+        t = context.get_time()
+        fail = FaultConfig.active(t, *self.failure_window)
+        u, plan, meta, diag, wall, status = self.compute(x, plan, meta, u_during, fail)
         ds = state.get_mutable_discrete_state()
         target = self._u_index if self._tau == 0 else self._pending_index
         ds.get_mutable_vector(target).SetFromVector(u)

@@ -96,7 +96,10 @@ class ClosedLoopResult:
 
 def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
     model = PredictionModel.for_manipulator(scenario.model_params)
-    return NmpcController(scenario.controller, model, name=name)
+    ctrl = NmpcController(scenario.controller, model, name=name)
+    f = scenario.faults
+    ctrl.failure_window = (f.solver_failure_start, f.solver_failure_end)
+    return ctrl
 
 
 def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
@@ -137,6 +140,15 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
         y_port = plant.get_output_port_y()
         if unc.noise_std > 0:
             y_port = _add_noise(builder, y_port, unc)
+        f = scenario.faults
+        if (
+            f.measurement_nan_end > f.measurement_nan_start
+            or f.dropout_end > f.dropout_start
+        ):
+            ch = builder.AddSystem(MeasurementChannel(f))
+            builder.Connect(y_port, ch.get_input_port(0))
+            y_port = ch.get_output_port(0)
+            parts["measurement_channel"] = ch
         builder.Connect(y_port, obs.get_input_port_observed_system_output())
         builder.Connect(
             ctrl.get_output_port_control(), obs.get_input_port_observed_system_input()
@@ -181,6 +193,57 @@ class DisturbanceSource(LeafSystem):
 
     def _calc(self, context, output):
         output.SetAtIndex(0, self.value(context.get_time()))
+
+
+class MeasurementChannel(LeafSystem):
+    """The sensor between plant and observer, with injected faults.
+
+    Ports: `y` → `y_measured`, and `fault` (1 while a held value is output).
+    Every `period` the channel samples its mode: in the NaN window y reads
+    NaN, in the dropout window it is frozen; in both it outputs the last
+    finite, fresh value it stored, so the observer never integrates a NaN.
+    The mode changes only at these sample instants, where the integrator
+    stops anyway (a switch inside a step would make error control collapse).
+    A non-finite y outside the windows is replaced by the held value too."""
+
+    def __init__(self, faults, period: float = 1e-3):
+        LeafSystem.__init__(self)
+        self.faults = faults
+        self._y = self.DeclareVectorInputPort("y", 1)
+        self._held = self.DeclareDiscreteState(3)  # [held y, have one, faulty]
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._store)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, period, self._store)
+        self.DeclareVectorOutputPort("y_measured", 1, self._calc)
+        self.DeclareVectorOutputPort(
+            "fault",
+            1,
+            self._calc_fault,
+            prerequisites_of_calc={self.discrete_state_ticket(self._held)},
+        )
+        self.set_name("measurement_channel")
+
+    def _store(self, context, state):
+        t = context.get_time()
+        f = self.faults
+        y = float(self._y.Eval(context)[0])
+        held = context.get_discrete_state(self._held).get_value().copy()
+        faulty = f.active(t, f.measurement_nan_start, f.measurement_nan_end) or (
+            f.active(t, f.dropout_start, f.dropout_end)
+        )
+        if not faulty and math.isfinite(y):
+            held[0], held[1] = y, 1.0
+        held[2] = float(faulty)
+        state.get_mutable_discrete_state(self._held).SetFromVector(held)
+
+    def _calc(self, context, output):
+        held = context.get_discrete_state(self._held).get_value()
+        y = float(self._y.Eval(context)[0])
+        if held[2] or not math.isfinite(y):
+            y = held[0] if held[1] else 0.0
+        output.SetAtIndex(0, y)
+
+    def _calc_fault(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state(self._held).get_value()[2])
 
 
 def _add_noise(builder, y_port, unc):

@@ -315,6 +315,42 @@ class UncertaintyConfig:
 
 
 @dataclasses.dataclass
+class FaultConfig:
+    """Injected faults, each active on [start, end) (end <= start: never).
+
+    solver failure: every solve in the window is treated as failed (the
+    controller falls back); measurement NaN: y reads NaN; dropout: y freezes.
+    The measurement channel holds the last finite, fresh y whenever y is not
+    finite or dropped, so the observer never integrates a NaN."""
+
+    solver_failure_start: float = 0.0
+    solver_failure_end: float = 0.0
+    measurement_nan_start: float = 0.0
+    measurement_nan_end: float = 0.0
+    dropout_start: float = 0.0
+    dropout_end: float = 0.0
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+                raise ValueError(f"FaultConfig.{f.name} = {v!r}: must be a number")
+
+    @staticmethod
+    def active(t: float, start: float, end: float) -> bool:
+        """t ∈ [start, end), tolerant to the round-off of sample times."""
+        eps = 1e-9
+        return start - eps <= t < end - eps
+
+    @property
+    def any(self) -> bool:
+        return any(
+            getattr(self, f"{k}_end") > getattr(self, f"{k}_start")
+            for k in ("solver_failure", "measurement_nan", "dropout")
+        )
+
+
+@dataclasses.dataclass
 class Scenario:
     """One closed-loop experiment."""
 
@@ -340,6 +376,8 @@ class Scenario:
         default_factory=UncertaintyConfig
     )
     """Disturbance torque and measurement noise (none by default)."""
+    faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
+    """Injected faults (none by default)."""
 
     def validate(self) -> None:
         self.plant.validate()
@@ -350,6 +388,7 @@ class Scenario:
             self.observer.validate()
         _vector("Scenario", "X0", self.X0, 4)
         self.uncertainty.validate()
+        self.faults.validate()
         if self.dynamics not in DYNAMICS:
             raise ValueError(
                 f"Scenario.dynamics = {self.dynamics!r}: must be one of {DYNAMICS}"
