@@ -84,6 +84,18 @@ class ManipulatorParams:
             )
 
 
+def checked_params(owner: str, params) -> ManipulatorParams:
+    """`params` validated (None: Table 3.1), or a ValueError naming `owner`."""
+    if params is None:
+        return ManipulatorParams()
+    if not isinstance(params, ManipulatorParams):
+        raise ValueError(
+            f"{owner}: params must be a ManipulatorParams, got {type(params).__name__}"
+        )
+    params.validate()
+    return params
+
+
 def manipulator_dynamics(X, u, p: ManipulatorParams):
     """Returns X' = f(X, u) for any scalar type (float, AutoDiffXd, Expression).
 
@@ -192,15 +204,7 @@ def FlexibleJointManipulator_(T):
 
         def _construct(self, params=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            if params is None:
-                params = ManipulatorParams()
-            if not isinstance(params, ManipulatorParams):
-                raise ValueError(
-                    "FlexibleJointManipulator: params must be a ManipulatorParams, "
-                    f"got {type(params).__name__}"
-                )
-            params.validate()
-            self.params = params
+            self.params = checked_params("FlexibleJointManipulator", params)
             self._u_port = self.DeclareVectorInputPort("u", 1)
             self._d_port = self.DeclareVectorInputPort("disturbance", 1)
             self.DeclareContinuousState(BasicVector_[T](np.zeros(4)))
@@ -264,14 +268,9 @@ class SymbolicFlexibleJointManipulator(Diagram):
         self, params: ManipulatorParams | None = None, name: str = "manipulator"
     ):
         Diagram.__init__(self)
-        params = ManipulatorParams() if params is None else params
-        if not isinstance(params, ManipulatorParams):
-            raise ValueError(
-                "SymbolicFlexibleJointManipulator: params must be a "
-                f"ManipulatorParams, got {type(params).__name__}"
-            )
-        params.validate()
-        self.params = params
+        self.params = params = checked_params(
+            "SymbolicFlexibleJointManipulator", params
+        )
         X = np.array([Variable(n) for n in STATE_NAMES])
         u, d = Variable("u"), Variable("d")
         # Expressions, not Variables: np.sin dispatches to Expression.sin.
