@@ -542,6 +542,12 @@ def _check_types(data, schema, path: str = "") -> None:
         ok = isinstance(data, int) and not isinstance(data, bool)
     elif schema is float:
         ok = isinstance(data, (int, float)) and not isinstance(data, bool)
+        if isinstance(data, str):  # YAML 1.1 reads 1e-4 as a string;
+            try:  # Drake's loader parses it as a float, and so do we
+                float(data)
+                ok = True
+            except ValueError:
+                ok = False
     elif schema is str:
         ok = isinstance(data, str)
     else:

@@ -120,3 +120,9 @@ def test_dataclass_validate_direct():
         ControllerConfig().validate(n=3, m=1)
     Scenario().validate()
     assert math.isclose(ControllerConfig().interval, 0.01)
+
+
+def test_exponent_without_dot_is_a_float():
+    # YAML 1.1 (PyYAML) reads "1e-4" as a string; it must still work.
+    s = load_scenario("output_feedback", ["uncertainty.noise_std=1e-4"])
+    assert s.uncertainty.noise_std == 1e-4
