@@ -6,6 +6,7 @@ Writes, under OUT:
   value_function.png                 Lemma 3.1
   sweep_e_delta/                     Theorems 4.2, 4.3 (grid of e and δ)
   roa_state/, roa_output/            region of attraction grids (z1, x1)
+  robustness/                        noise × e, model mismatch, delay
   report.md                          tables and verdicts
 `report.md` is written last: a folder without it is not a finished report.
 """
@@ -19,6 +20,7 @@ import numpy as np
 from .analysis import write_json
 from .experiments import run_experiment_result
 from .plots import heatmap, value_function_figure
+from .robustness import robustness_study
 from .scenarios import load_scenario
 from .sweep import run_sweep
 from .verdicts import fit_order, stage_integrals, value_decrease
@@ -153,6 +155,9 @@ def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
         )
         roa[kind] = rr
 
+    # 5. Beyond the thesis: robustness to noise, mismatch, delay.
+    robustness_md = robustness_study(out / "robustness", quick, jobs, say)
+
     wall = time.perf_counter() - t_start
     verdicts = dict(
         lemma_3_1=lemma, order_e=order_e, order_delta=order_d, wall_s=wall, quick=quick
@@ -173,7 +178,7 @@ def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
         d_mid,
         e_mid,
     )
-    (out / "report.md").write_text(text)
+    (out / "report.md").write_text(text + "\n" + robustness_md)
     return verdicts
 
 

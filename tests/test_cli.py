@@ -151,6 +151,9 @@ def test_reproduce_quick(tmp_path):
         "Lemma 3.1",
         "Theorems 4.2 and 4.3",
         "Region of attraction",
+        "Robustness",
+        "Model mismatch",
+        "Computation delay",
     ):
         assert needle in text
     for f in (

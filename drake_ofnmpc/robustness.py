@@ -1,0 +1,177 @@
+"""Robustness study for the report (issue 7): noise × e, model mismatch,
+computation delay. Each part is a set of cases run with `sweep.run_cases`
+(parallel, resumable) on the output-feedback scenario of Table 4.1.
+
+- noise × e: held white noise of std σ (new sample every δ) on y, for
+  several e: the high-gain trade-off (small e recovers state feedback but
+  amplifies noise); the best e per noise level is the one of least cost.
+- mismatch: one model parameter at a time scaled by 0.8, 0.9, 1.1, 1.2 in
+  the controller's and observer's model; the plant keeps Table 3.1.
+- delay: τ ∈ {0, δ/2, δ}, with and without compensation.
+"""
+
+import math
+from pathlib import Path
+
+from .plots import heatmap
+from .sweep import run_cases
+
+FULL = dict(
+    duration=2.0,
+    noise=[0.0, 1e-5, 1e-4],
+    e=[0.04, 0.02, 0.01],
+    factors=[0.8, 0.9, 1.1, 1.2],
+    params=["J_l", "J_r", "Mgl", "k"],
+    delay_duration=3.0,
+)
+QUICK = dict(
+    duration=0.05,
+    noise=[0.0, 1e-4],
+    e=[0.02, 0.01],
+    factors=[0.9, 1.1],
+    params=["k"],
+    delay_duration=0.05,
+)
+
+
+def _num(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _fmt(v):
+    v = _num(v)
+    return "—" if not math.isfinite(v) else f"{v:.3g}"
+
+
+def robustness_study(out, quick=False, jobs=0, say=None) -> str:
+    """Runs the three parts under `out`; returns the report's markdown."""
+    cfg = QUICK if quick else FULL
+    out = Path(out)
+    say = say or (lambda msg: None)
+    base = "output_feedback"
+    L = ["## Robustness (beyond the thesis)\n"]
+
+    # 1. noise × e
+    say("robustness: noise × e")
+    cases = []
+    for sd in cfg["noise"]:
+        for e in cfg["e"]:
+            cases.append(
+                {
+                    "values": {"noise_std": sd, "e": e},
+                    "overrides": [
+                        f"duration={cfg['duration']}",
+                        f"observer.e={e}",
+                        f"uncertainty.noise_std={sd}",
+                        "uncertainty.noise_period=0.01",
+                    ],
+                }
+            )
+    rows = run_cases(base, cases, out / "noise_e", jobs)
+    heatmap(
+        out / "noise_e" / "cost.png",
+        rows,
+        "e",
+        "noise_std",
+        "cost",
+        "closed-loop cost against noise and e",
+        log=True,
+    )
+    L.append(
+        f"### Measurement noise and the observer gain e ({cfg['duration']:g} s, "
+        "held white noise, a new sample every δ)\n"
+    )
+    L.append("| noise std [rad] | e | cost | ‖X(T)‖ | max \\|u\\| | ball entry [s] |")
+    L.append("|---|---|---|---|---|---|")
+    for r in rows:
+        L.append(
+            f"| {r['noise_std']:g} | {r['e']:g} | {_fmt(r.get('cost'))} | "
+            f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} | "
+            f"{_fmt(r.get('ball_entry_time_s'))} |"
+        )
+    best = []
+    for sd in cfg["noise"]:
+        rr = [
+            r
+            for r in rows
+            if r["noise_std"] == sd and math.isfinite(_num(r.get("cost")))
+        ]
+        if rr:
+            b = min(rr, key=lambda r: _num(r["cost"]))
+            best.append(f"σ = {sd:g}: e = {b['e']:g} (cost {_fmt(b['cost'])})")
+    L.append(
+        "\nBest e per noise level (least cost): "
+        + "; ".join(best)
+        + ". Figure: noise_e/cost.png.\n"
+    )
+
+    # 2. model mismatch
+    say("robustness: model mismatch")
+    from .scenarios import load_scenario
+
+    nominal = load_scenario(base).plant
+    cases = [
+        {
+            "values": {"param": "none", "factor": 1.0},
+            "overrides": [f"duration={cfg['duration']}"],
+        }
+    ]
+    for p in cfg["params"]:
+        for f in cfg["factors"]:
+            cases.append(
+                {
+                    "values": {"param": p, "factor": f},
+                    "overrides": [
+                        f"duration={cfg['duration']}",
+                        f"model.{p}={getattr(nominal, p) * f!r}",
+                    ],
+                }
+            )
+    rows = run_cases(base, cases, out / "mismatch", jobs)
+    L.append(
+        f"### Model mismatch ({cfg['duration']:g} s; one parameter of the "
+        "controller's and observer's model scaled, plant as Table 3.1)\n"
+    )
+    L.append("| parameter | factor | cost | ‖X(T)‖ | max \\|u\\| | converged |")
+    L.append("|---|---|---|---|---|---|")
+    for r in rows:
+        L.append(
+            f"| {r['param']} | {r['factor']:g} | {_fmt(r.get('cost'))} | "
+            f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} | "
+            f"{'yes' if r.get('converged') else 'no'} |"
+        )
+
+    # 3. delay
+    say("robustness: computation delay")
+    cases = []
+    for tau_frac in (0.0, 0.5, 1.0):
+        for comp in (False,) if tau_frac == 0 else (False, True):
+            tau = 0.01 * tau_frac
+            cases.append(
+                {
+                    "values": {"delay": tau, "compensation": comp},
+                    "overrides": [
+                        f"duration={cfg['delay_duration']}",
+                        f"controller.delay={tau!r}",
+                        f"controller.delay_compensation={'true' if comp else 'false'}",
+                    ],
+                }
+            )
+    rows = run_cases(base, cases, out / "delay", jobs)
+    L.append(
+        f"\n### Computation delay ({cfg['delay_duration']:g} s; u_i applied at "
+        "t_i + τ; compensation predicts X over τ)\n"
+    )
+    L.append("| τ [s] | compensation | cost | settling [s] | ‖X(T)‖ | max \\|u\\| |")
+    L.append("|---|---|---|---|---|---|")
+    for r in rows:
+        L.append(
+            f"| {r['delay']:g} | {'yes' if r['compensation'] else 'no'} | "
+            f"{_fmt(r.get('cost'))} | {_fmt(r.get('settling_time_s'))} | "
+            f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} |"
+        )
+    L.append("")
+    return "\n".join(L)
