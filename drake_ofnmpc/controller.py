@@ -45,6 +45,7 @@ DIAGNOSTICS = (
     "fallback",  # 0 none, 1 shifted plan, 2 saturated LQR
     "invalid_state",  # 1 if estimated_state was not finite (last valid used)
     "over_budget",  # 1 if the solve took longer than time_budget_fraction·δ
+    "measurement_fault",  # the `measurement_fault` input at t_i (0 if unconnected)
 )
 """Layout of the `diagnostics` port."""
 
@@ -128,6 +129,8 @@ class NmpcController(LeafSystem):
         """[start, end): solves at these times are treated as failed."""
 
         self._x_port = self.DeclareVectorInputPort("estimated_state", n)
+        # Optional: a sensor's fault flag, reported on the diagnostics port.
+        self._fault_port = self.DeclareVectorInputPort("measurement_fault", 1)
         self._u_index = self.DeclareDiscreteState(m)
         self._tau = float(config.delay)
         # u computed at t_i, waiting to be applied at t_i + τ (only if τ > 0)
@@ -154,6 +157,9 @@ class NmpcController(LeafSystem):
     # ---------------------------------------------------------------- ports
     def get_input_port_estimated_state(self):
         return self._x_port
+
+    def get_input_port_measurement_fault(self):
+        return self._fault_port
 
     def get_output_port_control(self):
         return self._u_port
@@ -263,6 +269,10 @@ class NmpcController(LeafSystem):
         t = context.get_time()
         fail = FaultConfig.active(t, *self.failure_window)
         u, plan, meta, diag, wall, status = self.compute(x, plan, meta, u_during, fail)
+        if self._fault_port.HasValue(context):
+            diag[DIAGNOSTICS.index("measurement_fault")] = float(
+                self._fault_port.Eval(context)[0]
+            )
         ds = state.get_mutable_discrete_state()
         target = self._u_index if self._tau == 0 else self._pending_index
         ds.get_mutable_vector(target).SetFromVector(u)

@@ -148,6 +148,9 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
             ch = builder.AddSystem(MeasurementChannel(f))
             builder.Connect(y_port, ch.get_input_port(0))
             y_port = ch.get_output_port(0)
+            builder.Connect(
+                ch.get_output_port(1), ctrl.get_input_port_measurement_fault()
+            )
             parts["measurement_channel"] = ch
         builder.Connect(y_port, obs.get_input_port_observed_system_output())
         builder.Connect(

@@ -61,6 +61,15 @@ def test_measurement_faults_keep_the_observer_finite(kind):
     )
     check_loop(r)
     assert np.all(r.diag("invalid_state") == 0)  # the channel held y
+    # The diagnostics port says the measurement was faulty (held). At the
+    # window's edges the controller and the channel update at the same
+    # instant (to round-off), so the edge samples may show either value.
+    t = r.t_samples
+    inside = (t > 0.1 + 1e-6) & (t < 0.15 - 1e-6)
+    outside = (t < 0.1 - 1e-6) | (t > 0.15 + 1e-6)
+    assert inside.sum() == 4
+    assert np.all(r.diag("measurement_fault")[inside] == 1)
+    assert np.all(r.diag("measurement_fault")[outside] == 0)
 
 
 def test_channel_holds_last_good_value():
