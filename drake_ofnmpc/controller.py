@@ -181,6 +181,7 @@ class NmpcController(LeafSystem):
         the delay compensation). A pure function of its arguments (the OCP
         object is a workspace whose bounds and guess are overwritten at every
         call)."""
+        t0 = time.perf_counter()  # the whole sample: shift, solve, fallbacks
         n, cfg = self.n, self.config
         x = np.asarray(x, float).reshape(n)
         plan_valid, plan_age, have_last = bool(meta[0]), int(meta[1]), bool(meta[2])
@@ -197,25 +198,40 @@ class NmpcController(LeafSystem):
         diag[DIAGNOSTICS.index("invalid_state")] = float(invalid)
         if plan_valid:
             z0 = self.ocp.shifted(
-                plan, x, self._shift, self.terminal.K, resimulate=cfg.mode != "rti"
+                plan, x, self._shift, self.terminal.K, resimulate=False
             )
         else:
             z0 = None
-        t0 = time.perf_counter()
+        # the previous solution needed slacks: the hard QP is likely infeasible
+        hint = plan_valid and bool(
+            (self.ocp.slacks(plan) > self.ocp.feasibility_tol).any()
+        )
         if self.sqp is None:
             res = self.ocp.solve(x, z0)
         elif cfg.mode == "rti" and plan_valid:
-            res = self.sqp.solve(x, z0, max_iterations=1)
+            res = self.sqp.solve(
+                x, z0, max_iterations=1, defect_check=False, infeasible_hint=hint
+            )
         elif cfg.mode == "sqp" and plan_valid:
             res = self.sqp.solve(
-                x, z0, cfg.sqp_max_iterations, cfg.sqp_tolerance, self._budget
+                x,
+                z0,
+                cfg.sqp_max_iterations,
+                cfg.sqp_tolerance,
+                self._budget - (time.perf_counter() - t0),
+                defect_check=False,
+                infeasible_hint=hint,
             )
         else:
             # converged mode, or the first (cold) solve of the fast modes
             res = self.sqp.solve(
-                x, z0, max(50, cfg.sqp_max_iterations), cfg.sqp_tolerance
+                x,
+                z0,
+                max(50, cfg.sqp_max_iterations),
+                cfg.sqp_tolerance,
+                defect_check=False,
+                infeasible_hint=hint,
             )
-        wall = time.perf_counter() - t0
         ok = res.success and not (self.force_failure or fail)
         if ok:
             u = np.clip(res.U[0], -cfg.u_max, cfg.u_max)
@@ -248,6 +264,7 @@ class NmpcController(LeafSystem):
         diag[DIAGNOSTICS.index("cost")] = res.cost if ok else math.nan
         diag[DIAGNOSTICS.index("iterations")] = res.iterations
         diag[DIAGNOSTICS.index("fallback")] = fallback
+        wall = time.perf_counter() - t0
         diag[DIAGNOSTICS.index("over_budget")] = float(wall > self._budget)
         new_meta = np.concatenate(
             [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]

@@ -113,23 +113,6 @@ def manipulator_dynamics(X, u, p: ManipulatorParams):
     )
 
 
-def manipulator_dynamics_batch(X: np.ndarray, u: np.ndarray, p: ManipulatorParams):
-    """Vectorised float version of `manipulator_dynamics`.
-
-    X: (..., 4), u: (...). Same equations, evaluated on arrays of states at
-    once (used by the transcription's fast paths and by samplers).
-    """
-    X = np.asarray(X, dtype=float)
-    u = np.asarray(u, dtype=float)
-    out = np.empty(np.broadcast_shapes(X.shape, u.shape + (4,)))
-    z1, z2, x1, x2 = X[..., 0], X[..., 1], X[..., 2], X[..., 3]
-    out[..., 0] = z2
-    out[..., 1] = -(p.Mgl / p.J_l) * np.sin(z1) - (p.k / p.J_l) * (z1 - x1)
-    out[..., 2] = x2
-    out[..., 3] = (p.k / p.J_r) * (z1 - x1) + u / p.J_r
-    return out
-
-
 def manipulator_jacobians(X, u, p: ManipulatorParams):
     """Analytic (∂f/∂X (4×4), ∂f/∂u (4×1)) at float (X, u)."""
     z1 = float(X[0])
@@ -145,20 +128,40 @@ def manipulator_jacobians(X, u, p: ManipulatorParams):
     return A, B
 
 
-def manipulator_jacobians_batch(X: np.ndarray, u: np.ndarray, p: ManipulatorParams):
-    """Vectorised `manipulator_jacobians`: X (S, 4) -> A (S, 4, 4), B (S, 4, 1)."""
-    X = np.asarray(X, dtype=float)
-    S = X.shape[0]
-    A = np.zeros((S, 4, 4))
-    A[:, 0, 1] = 1.0
-    A[:, 1, 0] = -(p.Mgl / p.J_l) * np.cos(X[:, 0]) - p.k / p.J_l
-    A[:, 1, 2] = p.k / p.J_l
-    A[:, 2, 3] = 1.0
-    A[:, 3, 0] = p.k / p.J_r
-    A[:, 3, 2] = -p.k / p.J_r
-    B = np.zeros((S, 4, 1))
-    B[:, 3, 0] = 1.0 / p.J_r
-    return A, B
+def manipulator_batch_functions(p: ManipulatorParams):
+    """(f_batch, jac_batch) for the transcription's hot loop: X (S, 4),
+    U (S, 1) -> f (S, 4), and -> (A (S, 4, 4), B (S, 4, 1)). The same
+    equations as `manipulator_dynamics` / `manipulator_jacobians` (tests
+    check them against each other), with the parameters folded into
+    constants once: the linear part of f is one matrix product."""
+    a, b, g, c = p.k / p.J_l, p.k / p.J_r, p.Mgl / p.J_l, 1.0 / p.J_r
+    lin = np.array(
+        [
+            [0.0, -a, 0.0, b],
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, a, 0.0, -b],
+            [0.0, 0.0, 1.0, 0.0],
+        ]
+    )
+    A0 = lin.T.copy()
+    B0 = np.array([[0.0], [0.0], [0.0], [c]])
+
+    def f_batch(X, U):
+        out = X @ lin
+        out[:, 1] -= g * np.sin(X[:, 0])
+        out[:, 3] += c * U[:, 0]
+        return out
+
+    def jac_batch(X, U):
+        S = X.shape[0]
+        A = np.empty((S, 4, 4))
+        A[:] = A0
+        A[:, 1, 0] -= g * np.cos(X[:, 0])
+        B = np.empty((S, 4, 1))
+        B[:] = B0
+        return A, B
+
+    return f_batch, jac_batch
 
 
 def mechanical_energy(X, p: ManipulatorParams) -> float:

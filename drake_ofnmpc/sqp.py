@@ -30,6 +30,7 @@ import time
 import numpy as np
 from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
+from .dense_qp import solve_dense_qp
 from .transcription import MultipleShootingOCP, OcpResult, rk4_batch
 
 
@@ -41,6 +42,7 @@ class SqpSolver:
         ocp: MultipleShootingOCP,
         qp_options: dict | None = None,
         qp_solver: str = "clarabel",
+        fast_path: bool = True,
     ):
         self.ocp = ocp
         n, m, N = ocp.n, ocp.m, ocp.N
@@ -83,18 +85,169 @@ class SqpSolver:
         for k, v in {**defaults, **(qp_options or {})}.items():
             self._options.SetOption(self._solver.solver_id(), k, v)
         self._vars = qp.decision_variables()
+        # Condensed cost data for the unconstrained fast path.
+        self._Hx = ocp._Hx_stack
+        self._Rbar = np.kron(np.eye(N), ocp.h * ocp.R)
+        self.fast_path = bool(fast_path)
+        """Try the equality-constrained QP first (exact when no inequality
+        is active); False: always solve the full QP with the QP solver."""
+        self.fast_steps = 0
+        """QP steps solved in condensed form (no Clarabel call)."""
+        self.active_set_steps = 0
+        """... of which needed the active-set solver (some bound active)."""
+        self.qp_solves = 0
+        """QP steps solved by the QP solver (Clarabel or OSQP)."""
+        self._xmax_tiled = None if ocp.x_max is None else np.tile(ocp.x_max, N)
+        self._init_condensing()
 
     def _linearise(self, z):
+        """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k."""
         ocp = self.ocp
-        n, m, N = ocp.n, ocp.m, ocp.N
+        N, m = ocp.N, ocp.m
         X, U = ocp.split(z)
         U = U.reshape(N, m)
         Xp, Fx, Fu = rk4_batch(ocp.model, X[:-1], U, ocp.h, ocp.substeps, jac=True)
-        # All N blocks at once, then one in-place update per interval.
+        c = Xp - (Fx @ X[:-1, :, None])[:, :, 0] - (Fu @ U[:, :, None])[:, :, 0]
+        return Fx, Fu, c
+
+    def _update_qp(self, Fx, Fu, c):
+        """Writes the linearisation into the QP's equality constraints."""
+        n, N = self.ocp.n, self.ocp.N
         A = np.concatenate([-Fx, np.broadcast_to(np.eye(n), (N, n, n)), -Fu], axis=2)
-        b = Xp - np.einsum("kij,kj->ki", Fx, X[:-1]) - np.einsum("kij,kj->ki", Fu, U)
         for k in range(N):
-            self._dyn[k].evaluator().UpdateCoefficients(A[k], b[k])
+            self._dyn[k].evaluator().UpdateCoefficients(A[k], c[k])
+
+    def _condense(self, Fx, Fu, c):
+        """The equality-constrained part of the QP in the inputs alone.
+
+        With X_0 = x0 the dynamics give X_k = M_k [x0; U; 1], M_0 = [I 0 0],
+        M_{k+1} = Fx_k M_k + R_k, R_k = [0 (Fu_k in column block k) c_k].
+        The recursion is a composition of affine maps, evaluated as a
+        parallel prefix (log2 N batched products instead of N small ones).
+        The cost Σ X_k'H_k X_k + h Σ u_k'R u_k becomes
+        U'HU + 2U'(G x0 + g) + const. Returns (M (N·n × nc), H, G, g)."""
+        ocp = self.ocp
+        n, m, N = ocp.n, ocp.m, ocp.N
+        # C = [A | B]: the accumulated Fx products and the affine parts.
+        C = self._rhs
+        C[:, :, :n] = Fx
+        C[:, :, n:] = 0.0
+        C[self._bu_k, self._bu_i, self._bu_j] = Fu.reshape(-1)
+        C[:, :, -1] = c
+        d = 1
+        while d < N:
+            Cn = C[d:, :, :n] @ C[:-d]
+            Cn[:, :, n:] += C[d:, :, n:]
+            C[d:] = Cn
+            d *= 2
+        A, B = C[:, :, :n], C[:, :, n:]
+        B[:, :, :n] += A  # the x0 columns: (Fx_k ⋯ Fx_0) · I
+        M = B.reshape(N * n, -1).copy()
+        HM = (self._Hx[1:] @ B).reshape(N * n, -1)
+        W = M.T @ HM
+        iu = slice(n, n + N * m)
+        H = W[iu, iu] + self._Rbar
+        return M, H, W[iu, :n], W[iu, -1]
+
+    def _init_condensing(self):
+        ocp = self.ocp
+        n, m, N = ocp.n, ocp.m, ocp.N
+        self._rhs = np.zeros((N, n, 2 * n + N * m + 1))
+        k, i, j = np.meshgrid(np.arange(N), np.arange(n), np.arange(m), indexing="ij")
+        self._bu_k = k.reshape(-1)
+        self._bu_i = i.reshape(-1)
+        self._bu_j = (2 * n + k * m + j).reshape(-1)
+
+    def _condensed_step(self, Fx, Fu, c, x0):
+        """The QP's solution from its condensed form, or None.
+
+        The condensed QP in U: minimise U'HU + 2U'q subject to the input
+        bounds and the state and terminal-box bounds written in U (slacks at
+        zero). First the unconstrained minimiser is tried; if it violates a
+        bound, the dual active-set solver (`dense_qp`). Its KKT point is the
+        solution of the soft QP with all slacks zero exactly when every
+        slack's group of multipliers sums to at most the slack weight (the
+        exact-penalty condition); the ellipsoidal terminal set is checked at
+        the result. Otherwise (the hard QP infeasible, the penalty condition
+        fails, the ellipsoid binds) None: the caller solves the full QP with
+        Clarabel. R ≻ 0 makes the condensed QP strictly convex, so the point
+        returned is the QP's unique solution, as Clarabel would return it."""
+        ocp = self.ocp
+        n, N = ocp.n, ocp.N
+        M, H, G, g = self._condense(Fx, Fu, c)
+        q = G @ x0 + g
+        try:
+            Uf = -np.linalg.solve(H, q)
+        except np.linalg.LinAlgError:
+            return None
+        Gam = M[:, n:-1]
+        Xf = M[:, :n] @ x0 + M[:, -1]
+        X = Xf + Gam @ Uf
+        if not (np.isfinite(X).all() and self._within_bounds(X, Uf)):
+            C, lo, groups = self._condensed_constraints(Gam, Xf)
+            # Cap: the active set rarely exceeds a few constraints here; a
+            # long run means (near) infeasibility, which Clarabel handles.
+            out = solve_dense_qp(2.0 * H, 2.0 * q, C, lo, max_iter=2 * Uf.size + 10)
+            if out is None:
+                return None
+            Uf, lam, _ = out
+            if groups is not None and (groups @ lam > ocp.slack_weight).any():
+                return None
+            X = Xf + Gam @ Uf
+            self.active_set_steps += 1
+        X = X.reshape(N, n)
+        t = ocp.terminal
+        if t.kind == "ellipsoid" and X[-1] @ t.P @ X[-1] > t.alpha:
+            return None
+        z = np.zeros(ocp.nz)  # all slacks zero
+        z[ocp._sx] = np.concatenate([x0, X.reshape(-1)])
+        z[ocp._su] = Uf
+        return z
+
+    def _within_bounds(self, X, U):
+        ocp = self.ocp
+        if np.abs(U).max() > ocp.u_max:
+            return False
+        if ocp.x_max is not None and (np.abs(X) > self._xmax_tiled).any():
+            return False
+        t = ocp.terminal
+        return not (t.kind == "box" and (np.abs(X[-ocp.n :]) > t.box).any())
+
+    def _condensed_constraints(self, Gam, Xf):
+        """Rows C U ≥ lo of the hard QP in U, and the matrix that sums the
+        multipliers of each slack's rows (None for hard constraints)."""
+        ocp = self.ocp
+        n, N = ocp.n, ocp.N
+        nu = Gam.shape[1]
+        I = np.eye(nu)
+        rows = [I, -I]
+        lo = [np.full(nu, -ocp.u_max), np.full(nu, -ocp.u_max)]
+        if ocp.x_max is not None:
+            rows += [Gam, -Gam]
+            lo += [-self._xmax_tiled - Xf, -self._xmax_tiled + Xf]
+        t = ocp.terminal
+        if t.kind == "box":
+            rows += [Gam[-n:], -Gam[-n:]]
+            lo += [-t.box - Xf[-n:], -t.box + Xf[-n:]]
+        C = np.concatenate(rows)
+        lo = np.concatenate(lo)
+        if not ocp.soft:
+            return C, lo, None
+        groups = np.zeros((0, C.shape[0]))
+        nrow = 2 * nu
+        if ocp.x_max is not None:
+            # node k's slack covers rows k·n..k·n+n−1 of +Γ and of −Γ
+            g = np.kron(np.eye(N), np.ones((1, n)))
+            block = np.zeros((N, C.shape[0]))
+            block[:, nrow : nrow + N * n] = g
+            block[:, nrow + N * n : nrow + 2 * N * n] = g
+            groups = np.concatenate([groups, block])
+            nrow += 2 * N * n
+        if t.kind == "box":
+            block = np.zeros((1, C.shape[0]))
+            block[0, nrow : nrow + 2 * n] = 1.0
+            groups = np.concatenate([groups, block])
+        return C, lo, groups
 
     def solve(
         self,
@@ -103,9 +256,14 @@ class SqpSolver:
         max_iterations: int = 20,
         tol: float = 1e-8,
         time_budget: float = math.inf,
+        defect_check: bool = True,
+        infeasible_hint: bool = False,
     ) -> OcpResult:
         """Iterates from z0 until ‖Δz‖∞ ≤ tol, `max_iterations` QPs, or the
         time budget [s] is spent. max_iterations = 1 is the RTI step.
+        infeasible_hint: the hard problem is expected infeasible (e.g. the
+        previous solution needed slacks), so the first QP goes straight to
+        the QP solver. It changes the time taken, never the solution.
         Never raises on solver failure."""
         ocp = self.ocp
         x0 = np.asarray(x0, float).reshape(ocp.n)
@@ -118,18 +276,33 @@ class SqpSolver:
         step = math.inf
         try:
             while it < max_iterations:
-                self._linearise(z)
-                result = self._solver.Solve(self.qp, z, self._options)
+                Fx, Fu, c = self._linearise(z)
                 it += 1
-                if not result.is_success():
-                    ok = False
-                    status = f"QP failed: {result.get_solution_result()}"
-                    break
-                z_new = np.asarray(result.GetSolution(self._vars), float)
-                if not np.all(np.isfinite(z_new)):
+                # A solution that needed slacks predicts an infeasible hard
+                # QP: then the condensed solver (hard constraints) is skipped.
+                if it == 1:
+                    try_condensed = self.fast_path and not infeasible_hint
+                else:
+                    try_condensed = (
+                        self.fast_path
+                        and not (ocp.slacks(z) > ocp.feasibility_tol).any()
+                    )
+                z_new = self._condensed_step(Fx, Fu, c, x0) if try_condensed else None
+                if z_new is None:
+                    self._update_qp(Fx, Fu, c)
+                    result = self._solver.Solve(self.qp, z, self._options)
+                    self.qp_solves += 1
+                    if not result.is_success():
+                        ok = False
+                        status = f"QP failed: {result.get_solution_result()}"
+                        break
+                    z_new = np.asarray(result.GetSolution(self._vars), float)
+                else:
+                    self.fast_steps += 1
+                if not np.isfinite(z_new).all():
                     ok, status = False, "QP returned non-finite values"
                     break
-                step = float(np.max(np.abs(z_new - z)))
+                step = float(np.abs(z_new - z).max())
                 z = z_new
                 ok = True
                 if step <= tol:
@@ -143,4 +316,4 @@ class SqpSolver:
         except Exception as err:  # never crash the loop
             ok, status = False, f"exception: {err}"
         wall = time.perf_counter() - t0
-        return ocp.make_result(z, ok, status, it, wall, defect_check=True)
+        return ocp.make_result(z, ok, status, it, wall, defect_check=defect_check)

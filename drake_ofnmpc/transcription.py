@@ -61,24 +61,23 @@ class PredictionModel:
 
     @classmethod
     def for_manipulator(cls, params) -> "PredictionModel":
+        """The manipulator model with a snapshot of `params` (later changes
+        to the object do not affect this model)."""
         from .manipulator import (
+            manipulator_batch_functions,
             manipulator_dynamics,
-            manipulator_dynamics_batch,
             manipulator_jacobians,
-            manipulator_jacobians_batch,
         )
 
+        params = dataclasses.replace(params)
+        f_batch, jac_batch = manipulator_batch_functions(params)
         return cls(
             n=4,
             m=1,
             dynamics=lambda X, u: manipulator_dynamics(X, u[0], params),
             jacobians=lambda X, u: manipulator_jacobians(X, u[0], params),
-            dynamics_batch=lambda X, U: manipulator_dynamics_batch(
-                X, U[..., 0], params
-            ),
-            jacobians_batch=lambda X, U: manipulator_jacobians_batch(
-                X, U[..., 0], params
-            ),
+            dynamics_batch=f_batch,
+            jacobians_batch=jac_batch,
         )
 
     def f(self, X, u):
@@ -120,42 +119,49 @@ def rk4_step(f, X, u, h: float, substeps: int = 1):
 
 def rk4_batch(model: PredictionModel, X, U, h: float, substeps=1, jac=False):
     """RK4 steps of S intervals at once: X (S, n), U (S, m) -> X+ (S, n) and,
-    with jac=True, the exact step Jacobians Fx (S, n, n), Fu (S, n, m)."""
+    with jac=True, the exact step Jacobians Fx (S, n, n), Fu (S, n, m).
+
+    The Jacobian is the forward sensitivity of the RK4 recursion, with the
+    state and input directions carried together as one (S, n, n + m) block
+    per stage (three batched products per step)."""
     X = np.array(X, dtype=float)
     U = np.asarray(U, dtype=float)
     S, n = X.shape
+    m = U.shape[1]
     dt = h / substeps
-    if jac:
-        I = np.eye(n)
-        Sx = np.broadcast_to(I, (S, n, n)).copy()
-        Su = np.zeros((S, n, model.m))
+    F = None
     for _ in range(substeps):
         k1 = model.f_batch(X, U)
-        X2 = X + 0.5 * dt * k1
+        X2 = X + (0.5 * dt) * k1
         k2 = model.f_batch(X2, U)
-        X3 = X + 0.5 * dt * k2
+        X3 = X + (0.5 * dt) * k2
         k3 = model.f_batch(X3, U)
         X4 = X + dt * k3
         k4 = model.f_batch(X4, U)
         if jac:
-            A1, B1 = model.jac_batch(X, U)
-            A2, B2 = model.jac_batch(X2, U)
-            A3, B3 = model.jac_batch(X3, U)
-            A4, B4 = model.jac_batch(X4, U)
-            d1x, d1u = A1, B1
-            d2x = A2 + 0.5 * dt * (A2 @ d1x)
-            d2u = B2 + 0.5 * dt * (A2 @ d1u)
-            d3x = A3 + 0.5 * dt * (A3 @ d2x)
-            d3u = B3 + 0.5 * dt * (A3 @ d2u)
-            d4x = A4 + dt * (A4 @ d3x)
-            d4u = B4 + dt * (A4 @ d3u)
-            Fx = I + (dt / 6.0) * (d1x + 2 * d2x + 2 * d3x + d4x)
-            Fu = (dt / 6.0) * (d1u + 2 * d2u + 2 * d3u + d4u)
-            Su = Fx @ Su + Fu
-            Sx = Fx @ Sx
-        X = X + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            # All four stage Jacobians in one batched call.
+            A, B = model.jac_batch(
+                np.concatenate([X, X2, X3, X4]), np.concatenate([U, U, U, U])
+            )
+            D = np.concatenate([A, B], axis=2).reshape(4, S, n, n + m)
+            A = A.reshape(4, S, n, n)
+            # d_i = ∂k_i/∂(X, u) of this step, (S, n, n + m)
+            d1 = D[0]
+            d2 = D[1] + (0.5 * dt) * (A[1] @ d1)
+            d3 = D[2] + (0.5 * dt) * (A[2] @ d2)
+            d4 = D[3] + dt * (A[3] @ d3)
+            Fs = (dt / 6.0) * (d1 + 2.0 * (d2 + d3) + d4)
+            Fs[:, :, :n] += np.eye(n)
+            if F is None:
+                F = Fs
+            else:
+                # chain over substeps: ∂X+/∂(X0, u) = Fs_x ∂X/∂(X0,u) + [0 Fs_u]
+                Fn = Fs[:, :, :n] @ F
+                Fn[:, :, n:] += Fs[:, :, n:]
+                F = Fn
+        X = X + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
     if jac:
-        return X, Sx, Su
+        return X, F[:, :, :n], F[:, :, n:]
     return X
 
 
@@ -239,8 +245,10 @@ class MultipleShootingOCP:
         NLP and the QP of the SQP: z = [vec X, vec U, s_state, s_term]."""
         n, m, N, h = self.n, self.m, self.N, self.h
         prog = MathematicalProgram()
-        self.Xv = prog.NewContinuousVariables(N + 1, n, "X")
-        self.Uv = prog.NewContinuousVariables(N, m, "u")
+        # Flat, then reshaped row-major: z[:(N+1)n] is X node by node
+        # (a matrix of variables would be stored column-major).
+        self.Xv = prog.NewContinuousVariables((N + 1) * n, "X").reshape(N + 1, n)
+        self.Uv = prog.NewContinuousVariables(N * m, "u").reshape(N, m)
         # X_0 is data: a bounding box updated in place every sample.
         self._x0_binding = prog.AddBoundingBoxConstraint(
             np.zeros(n), np.zeros(n), self.Xv[0]
@@ -313,6 +321,10 @@ class MultipleShootingOCP:
             raise ValueError(
                 f"terminal.kind = {term.kind!r}: must be 'box', 'ellipsoid' or 'none'"
             )
+        self._Hx_stack = np.array(self._Hx)
+        self._H_dense = np.zeros(((N + 1) * n, (N + 1) * n))
+        for k in range(N + 1):
+            self._H_dense[k * n : (k + 1) * n, k * n : (k + 1) * n] = self._Hx[k]
         self.nz = prog.num_vars()
         self._ix = np.array(
             [prog.FindDecisionVariableIndices(self.Xv[k]) for k in range(N + 1)]
@@ -329,6 +341,18 @@ class MultipleShootingOCP:
             prog.FindDecisionVariableIndices(self.Tv)
             if self.Tv is not None
             else np.zeros(0, int)
+        )
+        # z = [vec X, vec U, slacks] in creation order: contiguous blocks.
+        nx, nu = (N + 1) * n, N * self.m
+        if not (
+            np.array_equal(self._ix.reshape(-1), np.arange(nx))
+            and np.array_equal(self._iu.reshape(-1), np.arange(nx, nx + nu))
+        ):
+            raise RuntimeError("unexpected decision-variable order")
+        self._sx, self._su, self._ss = (
+            slice(0, nx),
+            slice(nx, nx + nu),
+            slice(nx + nu, None),
         )
         self.base_program = prog  # shared part; NLP and QP are clones of it
 
@@ -457,12 +481,16 @@ class MultipleShootingOCP:
 
     # ----------------------------------------------------------- helpers
     def split(self, z):
+        """(X (N+1, n), U (N, m)) copies from the decision vector z."""
         z = np.asarray(z, float)
-        return z[self._ix], z[self._iu]
+        return (
+            z[self._sx].reshape(self.N + 1, self.n).copy(),
+            z[self._su].reshape(self.N, self.m).copy(),
+        )
 
     def slacks(self, z):
-        z = np.asarray(z, float)
-        return np.concatenate([z[self._is], z[self._it]])
+        """All slacks (state slacks, then the terminal one)."""
+        return np.asarray(z, float)[self._ss].copy()
 
     def predict(self, x0, U):
         """Node states of the discrete model from x0 under inputs U (N, m)."""
@@ -478,10 +506,10 @@ class MultipleShootingOCP:
         """Decision vector from node states and inputs (slacks set to the
         smallest feasible values)."""
         z = np.zeros(self.nz)
-        z[self._ix] = X
-        z[self._iu] = np.asarray(U).reshape(self.N, self.m)
+        z[self._sx] = np.asarray(X).reshape(-1)
+        z[self._su] = np.asarray(U).reshape(-1)
         if self.Sv is not None:
-            z[self._is] = np.maximum(0.0, np.abs(X[1:]) - self.x_max).max(axis=1)
+            z[self._is] = (np.abs(X[1:]) - self.x_max).max(axis=1).clip(0.0)
         if self.Tv is not None:
             z[self._it] = self._terminal_violation(X[-1])
         return z
@@ -489,7 +517,7 @@ class MultipleShootingOCP:
     def _terminal_violation(self, xN):
         t = self.terminal
         if t.kind == "box":
-            return np.array([max(0.0, float(np.max(np.abs(xN) - t.box)))])
+            return (np.abs(xN) - t.box).max(keepdims=True).clip(0.0)
         if t.kind == "ellipsoid":
             return np.array([max(0.0, xN @ t.P @ xN / t.alpha - 1.0)])
         return np.zeros(0)
@@ -522,9 +550,11 @@ class MultipleShootingOCP:
     def cost_of(self, z) -> float:
         z = np.asarray(z, float)
         X, U = self.split(z)
-        c = sum(float(X[k] @ self._Hx[k] @ X[k]) for k in range(self.N + 1))
-        c += self.h * float(np.einsum("ki,ij,kj->", U, self.R, U))
-        return c + self.slack_weight * float(np.sum(np.maximum(self.slacks(z), 0.0)))
+        U = U.reshape(self.N, self.m)
+        x = X.reshape(-1)
+        c = float(x @ self._H_dense @ x)
+        c += self.h * float(((U @ self.R) * U).sum())
+        return c + self.slack_weight * float(z[self._ss].clip(0.0).sum())
 
     # ------------------------------------------------------------- solve
     def solve(self, x0, z0=None) -> OcpResult:
@@ -547,7 +577,9 @@ class MultipleShootingOCP:
         except Exception as err:  # a solver must never crash the loop
             ok, z, status = False, np.full(self.nz, np.nan), f"exception: {err}"
         wall = time.perf_counter() - t0
-        return self.make_result(z, ok, status, self._read_iterations(), wall)
+        return self.make_result(
+            z, ok, status, self._read_iterations(), wall, defect_check=True
+        )
 
     def max_defect(self, z) -> float:
         X, U = self.split(z)
@@ -559,7 +591,7 @@ class MultipleShootingOCP:
     def make_result(self, z, ok, status, iterations, wall, defect_check=False):
         """OcpResult from a solver's z; non-finite values mark failure."""
         z = np.asarray(z, float)
-        if not np.all(np.isfinite(z)):
+        if not np.isfinite(z).all():
             ok = False
             status = status + " (non-finite solution)"
             z = np.where(np.isfinite(z), z, 0.0)
@@ -583,7 +615,7 @@ class MultipleShootingOCP:
             U=np.asarray(U).reshape(self.N, self.m),
             z=z,
             wall_s=wall,
-            max_defect=self.max_defect(z) if ok else math.nan,
+            max_defect=self.max_defect(z) if ok and defect_check else math.nan,
         )
 
     def _read_iterations(self) -> int:

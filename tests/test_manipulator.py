@@ -13,6 +13,7 @@ from drake_ofnmpc.manipulator import (
     FlexibleJointManipulator_,
     ManipulatorParams,
     ManipulatorState,
+    manipulator_batch_functions,
     manipulator_dynamics,
     manipulator_jacobians,
     mechanical_energy,
@@ -170,6 +171,20 @@ def test_dynamics_function_generic_numpy():
     np.testing.assert_allclose(
         manipulator_dynamics(X, 2.0, P), closed_form(X, 2.0, P), atol=1e-14
     )
+
+
+def test_batch_functions_equal_closed_form_and_jacobians():
+    pts = list(grid())
+    X = np.array([x for x, _ in pts])
+    U = np.array([[u] for _, u in pts])
+    f_batch, jac_batch = manipulator_batch_functions(P)
+    F = f_batch(X, U)
+    A, B = jac_batch(X, U)
+    for i, (x, u) in enumerate(pts):
+        np.testing.assert_allclose(F[i], closed_form(x, u, P), rtol=0, atol=1e-12)
+        Ai, Bi = manipulator_jacobians(x, u, P)
+        np.testing.assert_allclose(A[i], Ai, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(B[i], Bi, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("field", ["J_l", "J_r", "Mgl", "k"])

@@ -1,0 +1,105 @@
+"""A small dense QP solver for the condensed NMPC subproblem.
+
+    minimise ½ x'Hx + q'x   subject to   C x ≥ b,      H ≻ 0
+
+by the dual active-set method of Goldfarb & Idnani (Math. Programming 27,
+1983): start at the unconstrained minimiser, add the most violated
+constraint, and take primal/dual steps that keep the dual feasible, dropping
+a constraint whenever its multiplier would turn negative. For a strictly
+convex QP it terminates in finitely many steps with the optimum, or proves
+the QP infeasible. The projections are recomputed from H⁻¹ at every step
+(|active set| ≪ dimension here, so the O(n²·|A|) recomputation is cheaper in
+numpy than the factorisation updates of the original paper).
+
+`solve_dense_qp` never raises: it returns None when the QP is infeasible, on
+an iteration cap, or when the result fails its own KKT check, and the caller
+falls back to a general QP solver.
+"""
+
+import numpy as np
+
+
+def solve_dense_qp(H, q, C, b, tol: float = 1e-9, max_iter: int | None = None):
+    """(x, λ, iterations) with Hx + q = C'λ, λ ≥ 0, Cx ≥ b, λ'(Cx − b) = 0,
+    or None (infeasible, iteration cap, or KKT check failed).
+
+    tol: primal feasibility tolerance, relative to 1 + |b_i|."""
+    H = np.asarray(H, float)
+    q = np.asarray(q, float)
+    C = np.asarray(C, float).reshape(-1, q.size)
+    b = np.asarray(b, float).reshape(-1)
+    try:
+        Linv = np.linalg.inv(np.linalg.cholesky(H))
+    except np.linalg.LinAlgError:
+        return None
+    Hinv = Linv.T @ Linv
+    x = -Hinv @ q
+    active: list[int] = []
+    u = np.zeros(0)
+    scale = tol * (1.0 + np.abs(b))
+    cap = max_iter if max_iter is not None else 3 * b.size + 10
+    it = 0
+    while it < cap:
+        s = C @ x - b
+        p = int(np.argmin(s / scale)) if b.size else 0
+        if not b.size or s[p] >= -scale[p]:
+            break
+        n_p = C[p]
+        u_p = 0.0
+        while it < cap:
+            it += 1
+            if active:
+                Nmat = C[active].T
+                HiN = Hinv @ Nmat
+                try:
+                    Nstar = np.linalg.solve(Nmat.T @ HiN, HiN.T)
+                except np.linalg.LinAlgError:
+                    return None
+                r = Nstar @ n_p
+                z = Hinv @ n_p - HiN @ r
+            else:
+                r = np.zeros(0)
+                z = Hinv @ n_p
+            # partial step: the largest that keeps the multipliers ≥ 0
+            t1, k = np.inf, -1
+            pos = np.flatnonzero(r > 1e-12)
+            if pos.size:
+                ratios = u[pos] / r[pos]
+                j = int(np.argmin(ratios))
+                t1, k = float(ratios[j]), int(pos[j])
+            zn = float(z @ n_p)
+            violation = float(b[p] - n_p @ x)
+            t2 = violation / zn if zn > 1e-14 * (1.0 + n_p @ n_p) else np.inf
+            t = min(t1, t2)
+            if not np.isfinite(t):
+                return None  # infeasible
+            if np.isfinite(t2):
+                x = x + t * z
+            u = u - t * r
+            u_p += t
+            if t2 <= t1:
+                active.append(p)
+                u = np.append(u, u_p)
+                break
+            del active[k]
+            u = np.delete(u, k)
+        else:
+            return None
+    else:
+        return None
+    lam = np.zeros(b.size)
+    lam[active] = u
+    # The certificate: every KKT condition, checked at the returned point.
+    s = C @ x - b
+    grad = H @ x + q
+    stat = grad - C.T @ lam
+    gscale = 1.0 + np.abs(q).max() + np.abs(H).max() * (1.0 + np.abs(x).max())
+    if (
+        not np.isfinite(x).all()
+        or (s < -10 * scale).any()
+        or (lam < 0).any()
+        or np.abs(stat).max() > 1e-8 * gscale
+        or np.abs(lam * s).max() > 1e-8 * gscale * (1.0 + np.abs(s).max())
+    ):
+        return None
+    return x, lam, it
