@@ -291,6 +291,12 @@ def main(argv=None) -> int:
         return 2
 
 
+FASTEST_AGREEING_MODE = "rti"
+"""Measured (benchmarks/nmpc.py, tests/test_modes.py): on both thesis
+scenarios rti stays within max |Δx1| ≤ 1e-3 and max |Δu| ≤ 0.2 of the
+converged mode and is the fastest mode."""
+
+
 def example_main(
     scenario_name: str, description: str, default_duration: float, argv=None
 ) -> int:
@@ -302,7 +308,13 @@ def example_main(
     p.add_argument(
         "--duration", type=float, default=default_duration, help="simulated time [s]"
     )
-    p.add_argument("--mode", default="converged", choices=list(MODES))
+    p.add_argument(
+        "--mode",
+        default=FASTEST_AGREEING_MODE,
+        choices=list(MODES),
+        help=f"NMPC solve mode (default {FASTEST_AGREEING_MODE}: the fastest that "
+        "meets the agreement target with converged, tests/test_modes.py)",
+    )
     p.add_argument(
         "--set",
         action="append",

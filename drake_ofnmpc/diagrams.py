@@ -17,10 +17,12 @@ controller's own per-sample record gives u(t_i) exactly as applied
 
 Integration: `scenario.simulator` (a Drake SimulatorConfig) is applied as
 is. The output-feedback default is radau3 (L-stable, error-controlled) at
-accuracy 1e-5: the observer's error dynamics reach ~1e5 rad/s at e = 0.01,
-where explicit schemes are stability-limited (DRAKE_NOTES.md);
-tests/test_output_feedback.py checks the closed loop against scipy's Radau
-at rtol 1e-10.
+accuracy 1e-6: the observer's error dynamics reach ~1e5 rad/s at e = 0.01,
+where explicit schemes are stability-limited (DRAKE_NOTES.md). With
+`dynamics: symbolic` the observer integrates its peaking states in the
+coordinates w = c·sinh(s) (observer.py), so that Drake's absolute error
+control is relative while they peak; tests/test_output_feedback.py checks
+the closed loop against scipy's Radau at rtol 1e-7 (tests/reference.py).
 """
 
 import dataclasses
@@ -109,7 +111,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     loggers."""
     scenario.validate()
     builder = DiagramBuilder()
-    symbolic = scenario.dynamics == "symbolic"
+    symbolic = scenario.dynamics != "python"
     unc = scenario.uncertainty
     if symbolic:
         plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
@@ -133,10 +135,15 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
         )
     else:
         nf = manipulator_normal_form(scenario.model_params)
-        Observer = (
-            SymbolicExtendedHighGainObserver if symbolic else ExtendedHighGainObserver
-        )
-        obs = builder.AddSystem(Observer(nf, scenario.observer))
+        if scenario.dynamics == "symbolic":
+            obs = SymbolicExtendedHighGainObserver(nf, scenario.observer)
+        elif scenario.dynamics == "symbolic_raw":
+            obs = SymbolicExtendedHighGainObserver(
+                nf, scenario.observer, peaking_scales=None
+            )
+        else:
+            obs = ExtendedHighGainObserver(nf, scenario.observer)
+        obs = builder.AddSystem(obs)
         y_port = plant.get_output_port_y()
         if unc.noise_std > 0:
             y_port = _add_noise(builder, y_port, unc)
@@ -288,8 +295,9 @@ def simulate(
     plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
     if "observer" in parts:
         obs = parts["observer"]
-        obs.GetMyMutableContextFromRoot(context).SetContinuousState(
-            scenario.observer.initial_estimate
+        obs.set_observer_state(
+            obs.GetMyMutableContextFromRoot(context),
+            scenario.observer.initial_estimate,
         )
     ctrl = parts["controller"]
     ctrl.solve_log.clear()

@@ -40,8 +40,10 @@ import typing
 
 import numpy as np
 from pydrake.symbolic import Expression, Variable
+from pydrake.symbolic import cosh as sym_cosh
 from pydrake.symbolic import max as sym_max
 from pydrake.symbolic import min as sym_min
+from pydrake.symbolic import sinh as sym_sinh
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Demultiplexer,
@@ -297,6 +299,17 @@ class ExtendedHighGainObserver(LeafSystem):
         Jy[2 + r] = self._H2
         return J, Ju, Jy
 
+    def internal_state(self, w) -> np.ndarray:
+        """The continuous state for observer state w (the same coordinates)."""
+        return np.asarray(w, float).copy()
+
+    def observer_state(self, internal) -> np.ndarray:
+        return np.asarray(internal, float).copy()
+
+    def set_observer_state(self, context, w) -> None:
+        """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
+        context.SetContinuousState(self.internal_state(w))
+
     def saturated_estimate(self, w) -> np.ndarray:
         """(sat ẑ, sat x̂): what the controller sees (floats or Expressions)."""
         return np.array([saturate(w[i], self._sat_out[i]) for i in range(2 + self.r)])
@@ -325,6 +338,12 @@ class ExtendedHighGainObserver(LeafSystem):
         return np.linalg.eigvals(self.error_dynamics_matrix())
 
 
+PEAKING_SCALES = (10.0, 1000.0)
+"""Default scales c of the observer's peaking coordinates w = c·sinh(s),
+(x̂_2..x̂_r, σ̂): chosen by measurement against the scipy reference
+(benchmarks/integrators.py) on the Table 4.1 loop."""
+
+
 def _expr(e) -> Expression:
     return e if isinstance(e, Expression) else Expression(e)
 
@@ -337,16 +356,50 @@ class SymbolicExtendedHighGainObserver(Diagram):
     derivative evaluation, which is what the stiff integration needs."""
 
     def __init__(
-        self, normal_form: NormalForm, config: ObserverConfig, name: str = "observer"
+        self,
+        normal_form: NormalForm,
+        config: ObserverConfig,
+        name: str = "observer",
+        peaking_scales: tuple[float, float] | None = PEAKING_SCALES,
     ):
         Diagram.__init__(self)
         self.reference = ExtendedHighGainObserver(normal_form, config, name)
         r = self.reference.r
         self.nf, self.config, self.r = normal_form, config, r
-        w = np.array([Variable(f"w{i}") for i in range(r + 3)])
+        # Internal coordinates for the states that peak (x̂_2..x̂_r, σ̂): the
+        # exact change of variables w = c·sinh(s). Drake's error control is
+        # absolute (IntegratorBase::CalcStateChangeNorm; its weights are not
+        # settable from Python); in s it is absolute (≈ c·accuracy) for
+        # |w| ≲ c and relative while w peaks (σ̂ reaches ~2e6 at e = 0.01,
+        # where an absolute 1e-5 forced 1e-9 s steps).
+        # peaking_scales = (c for x̂_2..x̂_r, c for σ̂); None: raw states.
+        self.peaking_scale = np.full(r + 3, np.nan)
+        if peaking_scales is not None:
+            c_x, c_sigma = (float(v) for v in peaking_scales)
+            if not (c_x > 0 and c_sigma > 0 and math.isfinite(c_x * c_sigma)):
+                raise ValueError(
+                    f"peaking_scales = {peaking_scales!r}: must be two positive "
+                    "finite numbers, or None"
+                )
+            self.peaking_scale[3 : 2 + r] = c_x
+            self.peaking_scale[2 + r] = c_sigma
+        sv = np.array([Variable(f"s{i}") for i in range(r + 3)])
+        w = np.array(
+            [
+                sv[i] if np.isnan(c) else c * sym_sinh(sv[i])
+                for i, c in enumerate(self.peaking_scale)
+            ]
+        )
         u, y = Variable("u"), Variable("y")
-        dyn = self.reference.derivatives(w, u, y)
+        dyn_w = self.reference.derivatives(w, u, y)
+        dyn = np.array(
+            [
+                dyn_w[i] if np.isnan(c) else dyn_w[i] / (c * sym_cosh(sv[i]))
+                for i, c in enumerate(self.peaking_scale)
+            ]
+        )
         out = np.concatenate([self.reference.saturated_estimate(w), w])
+        w = sv
         b = DiagramBuilder()
         mux = b.AddSystem(Multiplexer([1, 1]))
         svs = b.AddSystem(
@@ -379,6 +432,24 @@ class SymbolicExtendedHighGainObserver(Diagram):
 
     def get_output_port_observer_state(self):
         return self.get_output_port(self._raw_port)
+
+    def internal_state(self, w) -> np.ndarray:
+        """The continuous state (internal coordinates) for observer state w."""
+        w = np.asarray(w, float).copy()
+        m = ~np.isnan(self.peaking_scale)
+        w[m] = np.arcsinh(w[m] / self.peaking_scale[m])
+        return w
+
+    def observer_state(self, internal) -> np.ndarray:
+        """Observer state (ẑ, x̂, σ̂) from the continuous state."""
+        s = np.asarray(internal, float).copy()
+        m = ~np.isnan(self.peaking_scale)
+        s[m] = self.peaking_scale[m] * np.sinh(s[m])
+        return s
+
+    def set_observer_state(self, context, w) -> None:
+        """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
+        context.SetContinuousState(self.internal_state(w))
 
     # The analysis helpers of the reference implementation.
     def derivatives(self, w, u, y):

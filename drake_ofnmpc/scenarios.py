@@ -26,7 +26,7 @@ SolverOption = typing.Union[int, float, str]
 TERMINAL_SETS = ("box", "ellipsoid", "none")
 SOLVERS = ("sqp", "ipopt", "nlopt")
 MODES = ("converged", "rti", "sqp")
-DYNAMICS = ("symbolic", "python")
+DYNAMICS = ("symbolic", "symbolic_raw", "python")
 
 
 def _matrix(owner: str, name: str, value, shape=None) -> np.ndarray:
@@ -371,7 +371,9 @@ class Scenario:
     """Integrator settings (Drake SimulatorConfig)."""
     dynamics: str = "symbolic"
     """How plant and observer are evaluated: 'symbolic' (the same equations
-    as Drake symbolic expressions, run in C++) or 'python' (LeafSystems)."""
+    as Drake symbolic expressions, run in C++; the observer's peaking states
+    in asinh coordinates), 'symbolic_raw' (the same without the change of
+    coordinates) or 'python' (LeafSystems, raw coordinates)."""
     uncertainty: UncertaintyConfig = dataclasses.field(
         default_factory=UncertaintyConfig
     )
@@ -425,7 +427,10 @@ def output_feedback_scenario() -> Scenario:
     # The observer is stiff (eigenvalues to ~1e5 rad/s at e = 0.01): an
     # L-stable implicit scheme with error control; see diagrams.py.
     sim.integration_scheme = "radau3"
-    sim.accuracy = 1e-5
+    # 1e-6 with the observer's peaking coordinates: X to ~1e-6 and X̂, u to
+    # ~5e-5 of the scipy reference in ~1.1-1.5 s for the 5 s loop
+    # (benchmarks/integrators.py).
+    sim.accuracy = 1e-6
     sim.max_step_size = 0.01
     sim.use_error_control = True
     sim.target_realtime_rate = 0.0

@@ -57,6 +57,7 @@ def test_state_feedback_example(tmp_path):
     ):
         assert k in s
     assert s["max_abs_u"] <= 20.0
+    assert s["mode"] == "rti"  # the default: fastest mode meeting the agreement target
 
 
 @pytest.mark.slow

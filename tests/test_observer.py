@@ -16,13 +16,19 @@ from drake_ofnmpc import (
     time_scale_separation,
 )
 from drake_ofnmpc.manipulator import SymbolicFlexibleJointManipulator
-from drake_ofnmpc.observer import SymbolicExtendedHighGainObserver, injection_matrices
+from drake_ofnmpc.observer import (
+    PEAKING_SCALES,
+    SymbolicExtendedHighGainObserver,
+    injection_matrices,
+)
 
 P = ManipulatorParams()
 NF = manipulator_normal_form(P)
 
 
-def open_loop(cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5, symbolic=True):
+def open_loop(
+    cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5, symbolic=True, scales=PEAKING_SCALES
+):
     """Plant + observer under u = amplitude·sin(3t), logged every 1 ms.
     symbolic: the C++ (SymbolicVectorSystem) versions of both, shown equal
     to the LeafSystems below; False: the LeafSystems themselves."""
@@ -31,7 +37,9 @@ def open_loop(cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5, symbolic=True):
         plant = b.AddSystem(SymbolicFlexibleJointManipulator(P))
         zero = b.AddSystem(ConstantVectorSource(np.zeros(1)))
         b.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
-        obs = b.AddSystem(SymbolicExtendedHighGainObserver(NF, cfg))
+        obs = b.AddSystem(
+            SymbolicExtendedHighGainObserver(NF, cfg, peaking_scales=scales)
+        )
     else:
         plant = b.AddSystem(FlexibleJointManipulator(P))
         obs = b.AddSystem(ExtendedHighGainObserver(NF, cfg))
@@ -51,7 +59,7 @@ def open_loop(cfg, X0, w0, T, amplitude=2.0, accuracy=1e-5, symbolic=True):
     ApplySimulatorConfig(sc, sim)
     ctx = sim.get_mutable_context()
     plant.GetMyMutableContextFromRoot(ctx).SetContinuousState(X0)
-    obs.GetMyMutableContextFromRoot(ctx).SetContinuousState(w0)
+    obs.set_observer_state(obs.GetMyMutableContextFromRoot(ctx), w0)
     sim.AdvanceTo(T)
     t = lx.FindLog(ctx).sample_times()
     return (
@@ -223,17 +231,93 @@ def test_symbolic_observer_matches_leaf_system():
             assert not fast.HasDirectFeedthrough(i, o)
     ctx = fast.CreateDefaultContext()
     rng = np.random.default_rng(11)
-    pts = [*rng.uniform(-2, 2, size=(6, 5)), np.array([6.0, -8.0, 0.1, 0.2, -95.0])]
+    pts = [
+        *rng.uniform(-2, 2, size=(6, 5)),
+        np.array([6.0, -8.0, 0.1, 0.2, -95.0]),
+        np.array([0.5, -3.0, 0.4, -3.2e3, 2.1e6]),  # peaking values
+    ]
     for w in pts:
         u, y = rng.uniform(-20, 20), rng.uniform(-1, 1)
-        ctx.SetContinuousState(w)
+        fast.set_observer_state(ctx, w)
         fast.get_input_port_observed_system_input().FixValue(ctx, [u])
         fast.get_input_port_observed_system_output().FixValue(ctx, [y])
         d = fast.EvalTimeDerivatives(ctx).CopyToVector()
-        np.testing.assert_allclose(d, ref.derivatives(w, u, y), rtol=1e-13, atol=1e-6)
-        np.testing.assert_array_equal(
-            fast.get_output_port_estimated_state().Eval(ctx), ref.saturated_estimate(w)
+        # internal coordinates s = asinh(w/c) for x̂2, σ̂: s' = w'/(c cosh s)
+        s = fast.internal_state(w)
+        c = fast.peaking_scale
+        dw = ref.derivatives(w, u, y)
+        expect = np.where(np.isnan(c), dw, dw / (c * np.cosh(s)))
+        np.testing.assert_allclose(fast.observer_state(s), w, rtol=1e-14)
+        np.testing.assert_allclose(d, expect, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            fast.get_output_port_estimated_state().Eval(ctx),
+            ref.saturated_estimate(w),
+            rtol=1e-14,
+            atol=1e-14,
         )
-        np.testing.assert_array_equal(
-            fast.get_output_port_observer_state().Eval(ctx), w
+        np.testing.assert_allclose(
+            fast.get_output_port_observer_state().Eval(ctx), w, rtol=1e-14, atol=1e-14
         )
+
+
+def test_peaking_coordinates_against_scipy_oracle():
+    """The observer's peaking coordinates (w = c·sinh(s) for x̂2, σ̂) through
+    the peaking of Table 4.1's initial error, open loop u = 2 sin 3t, 30 ms,
+    against scipy's Radau (rtol 1e-7, analytic Jacobian) in raw coordinates.
+
+    Measured: plant exact to 1e-12; observer error 1.1e-3 at 14 ms, when σ̂
+    falls through its saturation level 70 (a relative error on σ̂ shifts the
+    switch and ẑ follows), 1.1e-4 at 30 ms, decaying with the HGO. Raw
+    coordinates at 1e-6: 7e-6, but 8.4 s of wall time against 0.3 s
+    (benchmarks/integrators.py for the closed loop)."""
+    from scipy.integrate import solve_ivp
+
+    from drake_ofnmpc import manipulator_dynamics
+    from drake_ofnmpc.manipulator import manipulator_jacobians
+
+    cfg = ObserverConfig()
+    X0 = np.array([0.5, 0.0, 0.5, 0.0])
+    w0 = [0.9, 0.0, 0.9, 0.0, 0.0]
+    t, X, _, W = open_loop(cfg, X0, w0, 0.03, accuracy=1e-6)
+    obs = ExtendedHighGainObserver(NF, cfg)
+
+    def rhs(t, y):
+        u = 2.0 * np.sin(3 * t)
+        return np.concatenate(
+            [manipulator_dynamics(y[:4], u, P), obs.derivatives(y[4:], u, y[2])]
+        )
+
+    def jac(t, y):
+        u = 2.0 * np.sin(3 * t)
+        J = np.zeros((9, 9))
+        J[:4, :4] = manipulator_jacobians(y[:4], u, P)[0]
+        Jw, _, Jy = obs.jacobians(y[4:], u, y[2])
+        J[4:, 4:] = Jw
+        J[4:, 2] = Jy
+        return J
+
+    n = len(t)
+    ref = solve_ivp(
+        rhs,
+        (0, t[-1]),
+        np.concatenate([X0, w0]),
+        method="Radau",
+        rtol=1e-7,
+        atol=1e-9,
+        jac=jac,
+        t_eval=t,
+    )
+    Xs, Ws = ref.y.T[:, :4], ref.y.T[:, 4:]
+    assert np.abs(W[:, 4]).max() > 1e5  # σ̂ peaks (1.2e5 at the 1 ms sample)
+    np.testing.assert_allclose(X, Xs, atol=1e-8)
+    err = np.abs(W[:n, :4] - Ws[:, :4]).max(axis=1)
+    assert err.max() < 2e-3
+    assert err[-1] < 2e-4
+    # x̂2 peaks to ~3e3: relative accuracy there
+    np.testing.assert_allclose(W[:, 3], Ws[:, 3], rtol=1e-4, atol=2e-3)
+
+
+@pytest.mark.parametrize("bad", [(0.0, 1.0), (1.0, -2.0), (np.inf, 1.0)])
+def test_bad_peaking_scales(bad):
+    with pytest.raises(ValueError, match="peaking_scales"):
+        SymbolicExtendedHighGainObserver(NF, ObserverConfig(), peaking_scales=bad)

@@ -1,0 +1,96 @@
+"""The solve modes (converged, sqp, rti) on both thesis scenarios, closed loop.
+
+Agreement targets of issue 5: max |Δx1| ≤ 1e-3 and max |Δu| ≤ 0.2 against
+the converged mode; soft constraints and fallbacks behave alike in every
+mode; the condensed QP path gives the same loop as Clarabel alone.
+"""
+
+import functools
+
+import numpy as np
+import pytest
+
+from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc.analysis import closed_loop_cost
+from drake_ofnmpc.diagrams import make_controller
+
+SCENARIOS = ("state_feedback", "output_feedback")
+MODES = ("converged", "sqp", "rti")
+
+
+@functools.cache
+def run(name, mode, *extra):
+    return simulate(load_scenario(name, [f"controller.mode={mode}", *extra]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("mode", ["sqp", "rti"])
+def test_fast_modes_agree_with_converged(name, mode):
+    ref, r = run(name, "converged"), run(name, mode)
+    assert len(r.t) == len(ref.t)
+    assert np.abs(r.X[:, 2] - ref.X[:, 2]).max() <= 1e-3
+    assert np.abs(r.u_samples - ref.u_samples).max() <= 0.2
+    # measured: rti within 4 % of the converged closed-loop cost, sqp 1e-6
+    assert closed_loop_cost(r) == pytest.approx(closed_loop_cost(ref), rel=0.04)
+    assert r.diag("success").all() and (r.diag("fallback") == 0).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("mode", MODES)
+def test_soft_constraints_in_every_mode(name, mode):
+    """The thesis's initial states make the hard problem infeasible: every
+    mode solves the soft problem, flags it, and reaches hard feasibility."""
+    r = run(name, mode)
+    hard = r.diag("hard_feasible")
+    assert hard[0] == 0 and r.diag("max_slack")[0] > 1e-3
+    assert r.diag("success")[0] == 1
+    first = int(np.argmax(hard > 0))
+    assert first > 0 and hard[first:].all()
+    assert r.t_samples[first] < 0.5
+    assert np.abs(r.u_samples).max() <= 20.0 + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", MODES)
+def test_fallback_in_every_mode(mode):
+    """Injected solver failures on [0.5, 0.8): the shifted plan, then the
+    saturated LQR law; finite bounded inputs; the loop still converges."""
+    r = run(
+        "output_feedback",
+        mode,
+        "faults.solver_failure_start=0.5",
+        "faults.solver_failure_end=0.8",
+        "duration=2.0",
+    )
+    window = (r.t_samples >= 0.5 - 1e-9) & (r.t_samples < 0.8 - 1e-9)
+    fb = r.diag("fallback")
+    assert window.sum() == 30
+    assert (r.diag("success")[window] == 0).all()
+    assert (fb[window][:19] == 1).all() and (fb[window][20:] == 2).all()
+    assert (fb[~window] == 0).all()
+    assert np.isfinite(r.u_samples).all() and np.abs(r.u_samples).max() <= 20.0
+    assert np.linalg.norm(r.X[-1]) < 0.05
+
+
+def test_condensed_path_equals_clarabel_on_the_loop():
+    """The rti loop of Table 3.2 over 1 s with the condensed QP path (the
+    default) and with every QP solved by Clarabel: the same inputs to the
+    accuracy of Clarabel's interior point."""
+    s = load_scenario("state_feedback", ["controller.mode=rti", "duration=1.0"])
+    ctrl = make_controller(s)
+    xs = [np.array(s.X0, float)]
+    plan, meta = ctrl.plan_and_meta(ctrl.CreateDefaultContext())
+    ctrl2 = make_controller(s)
+    ctrl2.sqp.fast_path = False
+    plan2, meta2 = plan.copy(), meta.copy()
+    for _ in range(60):
+        x = xs[-1]
+        u, plan, meta, d, *_ = ctrl.compute(x, plan, meta)
+        u2, plan2, meta2, *_ = ctrl2.compute(x, plan2, meta2)
+        np.testing.assert_allclose(u, u2, atol=1e-5)
+        X, _ = ctrl.ocp.split(plan)
+        xs.append(X[1])  # the model's own prediction: a nominal loop
+    assert ctrl.sqp.fast_steps > 20 and ctrl.sqp.qp_solves > 0
+    assert ctrl2.sqp.fast_steps == 0
