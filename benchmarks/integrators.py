@@ -26,11 +26,16 @@ from reference import reference_closed_loop  # noqa: E402
 from drake_ofnmpc import load_scenario, simulate  # noqa: E402
 
 CASES = [
-    ("radau3", 1e-3, "symbolic"),
+    # symbolic: C++ equations, observer peaking states in asinh coordinates
     ("radau3", 1e-4, "symbolic"),
     ("radau3", 1e-5, "symbolic"),
     ("radau3", 1e-6, "symbolic"),
-    ("radau3", 1e-4, "python"),
+    ("radau3", 1e-7, "symbolic"),
+    # symbolic_raw: the same equations in the observer's own coordinates
+    ("radau3", 1e-4, "symbolic_raw"),
+    ("radau3", 1e-5, "symbolic_raw"),
+    ("radau3", 1e-6, "symbolic_raw"),
+    ("radau3", 1e-5, "python"),
     ("implicit_euler", 1e-4, "symbolic"),
     ("runge_kutta3", 1e-4, "symbolic"),
 ]

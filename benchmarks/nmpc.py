@@ -4,7 +4,9 @@
 
 For each scenario (state_feedback 10 s, output_feedback 5 s) and mode
 (converged, sqp, rti) the closed loop is simulated once; per-sample
-controller times exclude the first `--warmup` samples (the cold start).
+controller times (the whole `NmpcController.compute`: warm-start shift,
+linearisation, QP, fallbacks) exclude the first `--warmup` samples (the
+cold start).
 Agreement is against the converged mode of the same scenario: max |Δx1|
 over the trajectory, max |Δu| over the samples, closed-loop cost difference.
 The peer (benchmarks/casadi_peer.py: CasADi + Ipopt, exact Hessian,
@@ -103,6 +105,8 @@ def main(argv=None) -> int:
                 mode=mode,
                 **stats(r.solve_wall_s[args.warmup :] * 1e3),
                 iterations_median=float(np.median(r.diag("iterations"))),
+                # samples whose QPs all went the condensed way (no Clarabel)
+                condensed_fraction=float(np.mean(r.diag("qp_solver_calls") == 0)),
                 sim_wall_s=r.sim_wall_s,
                 max_dx1=float(np.abs(r.X[:n, 2] - ref.X[:n, 2]).max()),
                 max_du=float(np.abs(r.u_samples - ref.u_samples).max()),
@@ -138,9 +142,9 @@ def _markdown(report):
         f"{m['date']}, {m['machine']}, Python {m['python']}, single thread.",
         "",
         "| scenario | mode | median [ms] | p95 [ms] | max [ms] | iterations "
-        "| sim wall [s] | max Δx1 | max Δu | Δcost | failures "
+        "| condensed only | sim wall [s] | max Δx1 | max Δu | Δcost | failures "
         "| peer median / ours |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     peers = {r["scenario"]: r for r in report["rows"] if "peer" in r["mode"]}
     for r in report["rows"]:
@@ -154,13 +158,14 @@ def _markdown(report):
             lines.append(
                 f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
                 f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | {r['iterations_median']:.0f} "
-                f"| | | {r['max_du_same_state']:.1e} (same states) | | "
+                f"| | | | {r['max_du_same_state']:.1e} (same states) | | "
                 f"{r['failures']} | |"
             )
         else:
             lines.append(
                 f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
                 f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | {r['iterations_median']:.0f} "
+                f"| {r['condensed_fraction']:.1%} "
                 f"| {r['sim_wall_s']:.2f} | {r['max_dx1']:.1e} | {r['max_du']:.1e} | "
                 f"{r['cost_diff']:.1e} | {r['failures']} | {ratio} |"
             )

@@ -46,6 +46,7 @@ DIAGNOSTICS = (
     "invalid_state",  # 1 if estimated_state was not finite (last valid used)
     "over_budget",  # 1 if the solve took longer than time_budget_fraction·δ
     "measurement_fault",  # the `measurement_fault` input at t_i (0 if unconnected)
+    "qp_solver_calls",  # SQP modes: QPs sent to Clarabel (0: all solved condensed)
 )
 """Layout of the `diagnostics` port."""
 
@@ -186,7 +187,7 @@ class NmpcController(LeafSystem):
         x = np.asarray(x, float).reshape(n)
         plan_valid, plan_age, have_last = bool(meta[0]), int(meta[1]), bool(meta[2])
         last_x = np.asarray(meta[3 : 3 + n], float)
-        invalid = not np.all(np.isfinite(x))
+        invalid = not np.isfinite(x).all()
         if invalid:
             x = last_x if have_last else np.zeros(n)
         x_measured = x
@@ -234,7 +235,7 @@ class NmpcController(LeafSystem):
             )
         ok = res.success and not (self.force_failure or fail)
         if ok:
-            u = np.clip(res.U[0], -cfg.u_max, cfg.u_max)
+            u = res.U[0].clip(-cfg.u_max, cfg.u_max)
             new_plan = res.z
             new_meta_plan = (1.0, 0.0)
             fallback = 0
@@ -255,7 +256,7 @@ class NmpcController(LeafSystem):
                 fallback = 2
                 new_meta_plan = (0.0, 0.0)
             new_plan = plan
-        if not np.all(np.isfinite(u)):  # cannot happen; never emit NaN
+        if not np.isfinite(u).all():  # cannot happen; never emit NaN
             u = np.zeros(self.m)
             fallback = 2
         diag[DIAGNOSTICS.index("success")] = float(ok)
@@ -264,6 +265,7 @@ class NmpcController(LeafSystem):
         diag[DIAGNOSTICS.index("cost")] = res.cost if ok else math.nan
         diag[DIAGNOSTICS.index("iterations")] = res.iterations
         diag[DIAGNOSTICS.index("fallback")] = fallback
+        diag[DIAGNOSTICS.index("qp_solver_calls")] = res.qp_solver_calls
         wall = time.perf_counter() - t0
         diag[DIAGNOSTICS.index("over_budget")] = float(wall > self._budget)
         new_meta = np.concatenate(

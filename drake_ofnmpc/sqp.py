@@ -147,6 +147,7 @@ class SqpSolver:
         W = M.T @ HM
         iu = slice(n, n + N * m)
         H = W[iu, iu] + self._Rbar
+        self._W = W  # for the cost of the condensed solution
         return M, H, W[iu, :n], W[iu, -1]
 
     def _init_condensing(self):
@@ -174,6 +175,7 @@ class SqpSolver:
         returned is the QP's unique solution, as Clarabel would return it."""
         ocp = self.ocp
         n, N = ocp.n, ocp.N
+        self._cost = None
         M, H, G, g = self._condense(Fx, Fu, c)
         q = G @ x0 + g
         try:
@@ -200,8 +202,14 @@ class SqpSolver:
         if t.kind == "ellipsoid" and X[-1] @ t.P @ X[-1] > t.alpha:
             return None
         z = np.zeros(ocp.nz)  # all slacks zero
-        z[ocp._sx] = np.concatenate([x0, X.reshape(-1)])
+        z[:n] = x0
+        z[n : (N + 1) * n] = X.reshape(-1)
         z[ocp._su] = Uf
+        # the QP's cost there: Σ_{k≥1} X_k'H_k X_k (= v'Wv), inputs, node 0
+        v = np.concatenate([x0, Uf, [1.0]])
+        self._cost = float(
+            v @ (self._W @ v) + Uf @ (self._Rbar @ Uf) + x0 @ (self._Hx[0] @ x0)
+        )
         return z
 
     def _within_bounds(self, X, U):
@@ -274,6 +282,8 @@ class SqpSolver:
         t0 = time.perf_counter()
         ok, status, it = False, "not run", 0
         step = math.inf
+        cost = None
+        qp0 = self.qp_solves
         try:
             while it < max_iterations:
                 Fx, Fu, c = self._linearise(z)
@@ -288,6 +298,7 @@ class SqpSolver:
                         and not (ocp.slacks(z) > ocp.feasibility_tol).any()
                     )
                 z_new = self._condensed_step(Fx, Fu, c, x0) if try_condensed else None
+                cost = self._cost if z_new is not None else None
                 if z_new is None:
                     self._update_qp(Fx, Fu, c)
                     result = self._solver.Solve(self.qp, z, self._options)
@@ -316,4 +327,8 @@ class SqpSolver:
         except Exception as err:  # never crash the loop
             ok, status = False, f"exception: {err}"
         wall = time.perf_counter() - t0
-        return ocp.make_result(z, ok, status, it, wall, defect_check=defect_check)
+        res = ocp.make_result(
+            z, ok, status, it, wall, defect_check=defect_check, cost=cost
+        )
+        res.qp_solver_calls = self.qp_solves - qp0
+        return res

@@ -190,6 +190,8 @@ class OcpResult:
     z: np.ndarray
     wall_s: float
     max_defect: float = math.nan
+    qp_solver_calls: int = 0
+    """SQP: QPs that went to the QP solver (the rest were solved condensed)."""
     """Largest dynamics defect |X_{k+1} − F(X_k, u_k)| of the solution."""
 
 
@@ -542,17 +544,29 @@ class MultipleShootingOCP:
             if tail_gain is None:
                 uk = np.zeros(self.m)
             else:
-                uk = np.clip(-tail_gain @ X[k], -self.u_max, self.u_max)
+                uk = (-tail_gain @ X[k]).clip(-self.u_max, self.u_max)
             Unew[k] = uk
             X[k + 1] = rk4_step(self.model.f, X[k], uk, self.h, self.substeps)
-        return self.compose(X, Unew)
+        if resimulate:
+            return self.compose(X, Unew)
+        # The slacks of the guess: shifted with the plan, zero for the new
+        # tail (a guess only: the condensed QP fixes them, Clarabel starts
+        # from its own interior point).
+        out = np.zeros(self.nz)
+        out[self._sx] = X.reshape(-1)
+        out[self._su] = Unew.reshape(-1)
+        if self.Sv is not None:
+            ns = self.N
+            s_old = np.asarray(z, float)[self._ss][:ns]
+            out[self._ss.start : self._ss.start + keep] = s_old[shift:]
+        return out
 
     def cost_of(self, z) -> float:
         z = np.asarray(z, float)
-        X, U = self.split(z)
-        U = U.reshape(self.N, self.m)
-        x = X.reshape(-1)
-        c = float(x @ self._H_dense @ x)
+        nx = (self.N + 1) * self.n
+        x = z[:nx]
+        U = z[self._su].reshape(self.N, self.m)
+        c = float(x @ (self._H_dense @ x))
         c += self.h * float(((U @ self.R) * U).sum())
         return c + self.slack_weight * float(z[self._ss].clip(0.0).sum())
 
@@ -588,8 +602,11 @@ class MultipleShootingOCP:
         )
         return float(np.max(np.abs(X[1:] - Xp)))
 
-    def make_result(self, z, ok, status, iterations, wall, defect_check=False):
-        """OcpResult from a solver's z; non-finite values mark failure."""
+    def make_result(
+        self, z, ok, status, iterations, wall, defect_check=False, cost=None
+    ):
+        """OcpResult from a solver's z; non-finite values mark failure.
+        cost: the cost at z when the caller already has it."""
         z = np.asarray(z, float)
         if not np.isfinite(z).all():
             ok = False
@@ -608,7 +625,7 @@ class MultipleShootingOCP:
             success=bool(ok),
             hard_feasible=bool(hard),
             max_slack=max_slack,
-            cost=self.cost_of(z) if ok else math.nan,
+            cost=(self.cost_of(z) if cost is None else float(cost)) if ok else math.nan,
             iterations=int(iterations),
             status=status,
             X=X,
