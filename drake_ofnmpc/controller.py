@@ -199,7 +199,12 @@ class NmpcController(LeafSystem):
         diag[DIAGNOSTICS.index("invalid_state")] = float(invalid)
         if plan_valid:
             z0 = self.ocp.shifted(
-                plan, x, self._shift, self.terminal.K, resimulate=False
+                plan,
+                x,
+                self._shift,
+                self.terminal.K,
+                resimulate=False,
+                tail_states=self.sqp is None,  # the NLP solvers use all of it
             )
         else:
             z0 = None

@@ -17,7 +17,7 @@ controller's own per-sample record gives u(t_i) exactly as applied
 
 Integration: `scenario.simulator` (a Drake SimulatorConfig) is applied as
 is. The output-feedback default is radau3 (L-stable, error-controlled) at
-accuracy 1e-6: the observer's error dynamics reach ~1e5 rad/s at e = 0.01,
+accuracy 1e-5: the observer's error dynamics reach ~1e5 rad/s at e = 0.01,
 where explicit schemes are stability-limited (DRAKE_NOTES.md). With
 `dynamics: symbolic` the observer integrates its peaking states in the
 coordinates w = c·sinh(s) (observer.py), so that Drake's absolute error

@@ -427,10 +427,11 @@ def output_feedback_scenario() -> Scenario:
     # The observer is stiff (eigenvalues to ~1e5 rad/s at e = 0.01): an
     # L-stable implicit scheme with error control; see diagrams.py.
     sim.integration_scheme = "radau3"
-    # 1e-6 with the observer's peaking coordinates: X to ~1e-6 and X̂, u to
-    # ~5e-5 of the scipy reference in ~1.1-1.5 s for the 5 s loop
-    # (benchmarks/integrators.py).
-    sim.accuracy = 1e-6
+    # 1e-5 with the observer's peaking coordinates: X to ~1e-5 and X̂, u to
+    # ~8e-5 of the scipy reference (benchmarks/integrators.py). 1e-6 is
+    # more accurate on this loop but, from other initial states, radau3
+    # then crawls at ~1e-6 s steps for seconds (measured: > 60 s for 6 s).
+    sim.accuracy = 1e-5
     sim.max_step_size = 0.01
     sim.use_error_control = True
     sim.target_realtime_rate = 0.0

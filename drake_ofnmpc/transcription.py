@@ -524,12 +524,18 @@ class MultipleShootingOCP:
             return np.array([max(0.0, xN @ t.P @ xN / t.alpha - 1.0)])
         return np.zeros(0)
 
-    def shifted(self, z, x0, shift: int, tail_gain=None, resimulate=True):
+    def shifted(
+        self, z, x0, shift: int, tail_gain=None, resimulate=True, tail_states=True
+    ):
         """Warm start: the plan z shifted by `shift` intervals; the tail is
         extended with u = −K X clipped to U (K = tail_gain; zero if None).
         resimulate=True re-simulates the states from the new current state x0
         (a dynamically consistent guess); False keeps the shifted states
-        (the RTI linearisation point, independent of x0 but for X_0)."""
+        (the RTI linearisation point, independent of x0 but for X_0).
+        tail_states=False (with resimulate=False) holds the last state over
+        the new tail instead of simulating it: the Gauss–Newton QP
+        linearises interval k at (X_k, u_k) only, so X_N of the guess never
+        enters it (the SQP's first QP is the same either way)."""
         Xold, U = self.split(z)
         U = np.asarray(U).reshape(self.N, self.m)
         Unew = np.empty_like(U)
@@ -546,7 +552,10 @@ class MultipleShootingOCP:
             else:
                 uk = (-tail_gain @ X[k]).clip(-self.u_max, self.u_max)
             Unew[k] = uk
-            X[k + 1] = rk4_step(self.model.f, X[k], uk, self.h, self.substeps)
+            if resimulate or tail_states or k + 1 < self.N:
+                X[k + 1] = rk4_step(self.model.f, X[k], uk, self.h, self.substeps)
+            else:
+                X[k + 1] = X[k]
         if resimulate:
             return self.compose(X, Unew)
         # The slacks of the guess: shifted with the plan, zero for the new

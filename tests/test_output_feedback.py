@@ -33,7 +33,7 @@ def test_chapter4_closed_loop():
 
 @pytest.mark.slow
 def test_agrees_with_independent_tight_integration():
-    """Drake's closed loop (radau3, accuracy 1e-6, the scenario default)
+    """Drake's closed loop (radau3, accuracy 1e-5, the scenario default)
     against scipy Radau with the analytic Jacobian, inputs held between
     samples (tests/reference.py), over the whole 5 s: X and X̂ to 1e-4."""
     s = load_scenario("output_feedback")

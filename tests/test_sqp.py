@@ -51,3 +51,32 @@ def test_rti_step_from_converged_plan_stays_converged():
     rti = sqp.solve(x0, conv.z, 1)
     assert rti.iterations == 1
     np.testing.assert_allclose(rti.U, conv.U, atol=1e-8)
+
+
+@pytest.mark.parametrize("fast_path", [True, False])
+def test_guess_tail_state_does_not_enter_the_qp(fast_path):
+    """The Gauss–Newton QP linearises interval k at (X_k, u_k): the last node
+    of the warm start (simulated, or held) does not change the RTI step."""
+    ocp = MultipleShootingOCP(
+        MODEL,
+        np.eye(4),
+        [[1.0]],
+        0.2,
+        20,
+        20.0,
+        [1.5] * 4,
+        TerminalSet(),
+        None,
+        build_nlp=False,
+    )
+    sqp = SqpSolver(ocp)
+    sqp.fast_path = fast_path
+    x0 = np.array([0.4, 0.1, 0.3, 0.0])
+    z = sqp.solve(x0, None, 50).z
+    x1 = ocp.split(z)[0][1] + 1e-3
+    K = np.array([[1.0, 0.2, 2.0, 0.5]])
+    a = ocp.shifted(z, x1, 1, K, resimulate=False, tail_states=True)
+    b = ocp.shifted(z, x1, 1, K, resimulate=False, tail_states=False)
+    assert np.abs(a - b).max() > 1e-4  # the guesses differ in X_N
+    ra, rb = sqp.solve(x1, a, 1), sqp.solve(x1, b, 1)
+    np.testing.assert_allclose(ra.z, rb.z, atol=1e-9)
