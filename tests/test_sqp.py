@@ -9,18 +9,22 @@ from drake_ofnmpc.transcription import MultipleShootingOCP, PredictionModel, Ter
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 
 
-@pytest.mark.parametrize("kind", ["box", "ellipsoid", "none"])
-@pytest.mark.parametrize("x0", [[0.9, 0.0, 0.9, 0.0], [0.2, -0.3, 0.1, 0.4]])
-def test_sqp_agrees_with_ipopt(kind, x0):
+def terminal(kind):
+    """(terminal ingredients of Table 3.2's weights, the TerminalSet `kind`)."""
     ti = compute_terminal_ingredients(MODEL, np.eye(4), [[1.0]], 20.0, [1.5] * 4)
     term = {
         "box": TerminalSet("box", box=np.array([0.5, 1.0, 0.5, 1.0])),
         "ellipsoid": TerminalSet("ellipsoid", P=ti.P, alpha=ti.alpha),
         "none": TerminalSet(),
     }[kind]
-    ocp = MultipleShootingOCP(
-        MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, ti.P
-    )
+    return ti, term
+
+
+@pytest.mark.parametrize("kind", ["box", "ellipsoid", "none"])
+@pytest.mark.parametrize("x0", [[0.9, 0.0, 0.9, 0.0], [0.2, -0.3, 0.1, 0.4]])
+def test_sqp_agrees_with_ipopt(kind, x0):
+    ti, term = terminal(kind)
+    ocp = table_3_2_ocp(term, ti.P)
     x0 = np.array(x0)
     ip = ocp.solve(x0)
     sq = SqpSolver(ocp).solve(x0, None, 50, 1e-9)
@@ -32,19 +36,20 @@ def test_sqp_agrees_with_ipopt(kind, x0):
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-5, atol=1e-6)
 
 
-def test_rti_step_from_converged_plan_stays_converged():
-    ocp = MultipleShootingOCP(
-        MODEL,
-        np.eye(4),
-        [[1.0]],
-        0.2,
-        20,
-        20.0,
-        [1.5] * 4,
-        TerminalSet(),
-        None,
-        build_nlp=False,
+def table_3_2_ocp(term, P, **kw):
+    """The OCP with Table 3.2's weights, bounds, Tp and N."""
+    return MultipleShootingOCP(
+        MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, P, **kw
     )
+
+
+def box_free_ocp():
+    """No terminal set, no terminal penalty, QP only."""
+    return table_3_2_ocp(TerminalSet(), None, build_nlp=False)
+
+
+def test_rti_step_from_converged_plan_stays_converged():
+    ocp = box_free_ocp()
     sqp = SqpSolver(ocp)
     x0 = np.array([0.3, 0.0, 0.3, 0.0])
     conv = sqp.solve(x0, None, 50)
@@ -57,18 +62,7 @@ def test_rti_step_from_converged_plan_stays_converged():
 def test_guess_tail_state_does_not_enter_the_qp(fast_path):
     """The Gauss–Newton QP linearises interval k at (X_k, u_k): the last node
     of the warm start (simulated, or held) does not change the RTI step."""
-    ocp = MultipleShootingOCP(
-        MODEL,
-        np.eye(4),
-        [[1.0]],
-        0.2,
-        20,
-        20.0,
-        [1.5] * 4,
-        TerminalSet(),
-        None,
-        build_nlp=False,
-    )
+    ocp = box_free_ocp()
     sqp = SqpSolver(ocp)
     sqp.fast_path = fast_path
     x0 = np.array([0.4, 0.1, 0.3, 0.0])
@@ -80,3 +74,36 @@ def test_guess_tail_state_does_not_enter_the_qp(fast_path):
     assert np.abs(a - b).max() > 1e-4  # the guesses differ in X_N
     ra, rb = sqp.solve(x1, a, 1), sqp.solve(x1, b, 1)
     np.testing.assert_allclose(ra.z, rb.z, atol=1e-9)
+
+
+@pytest.mark.parametrize("soft", [True, False])
+@pytest.mark.parametrize("kind", ["box", "ellipsoid", "none"])
+def test_condensed_qp_equals_clarabel_qp(kind, soft):
+    """RTI steps from random states (many with active bounds): the condensed
+    path (unconstrained or active set) and the full QP in Clarabel give the
+    same step, to Clarabel's accuracy; the condensed path is taken for a
+    good share of them (with active input bounds among them)."""
+    ti, term = terminal(kind)
+    ocp = table_3_2_ocp(term, ti.P, soft=soft, build_nlp=False)
+    sqp = SqpSolver(ocp)
+    rng = np.random.default_rng(3)
+    used = active = 0
+    for i in range(25):
+        x = rng.uniform(-1.0, 1.0, 4) * (0.1 if i % 3 == 0 else 1.0)
+        conv = sqp.solve(x, None, 50)
+        x1 = x + rng.normal(0, 0.05, 4)
+        z0 = ocp.shifted(conv.z, x1, 1, ti.K, resimulate=False, tail_states=False)
+        f0, a0 = sqp.fast_steps, sqp.active_set_steps
+        sqp.fast_path = True
+        a = sqp.solve(x1, z0, 1)
+        sqp.fast_path = False
+        b = sqp.solve(x1, z0, 1)
+        if sqp.fast_steps > f0 and b.success:
+            used += 1
+            active += sqp.active_set_steps > a0
+            np.testing.assert_allclose(a.z, b.z, atol=1e-4)
+            np.testing.assert_allclose(a.U, b.U, atol=5e-5)
+            assert a.cost == pytest.approx(b.cost, rel=1e-6, abs=1e-8)
+    assert used >= 8
+    if kind == "none":  # measured: 4 of these need the active-set solver
+        assert active >= 1
