@@ -49,6 +49,17 @@ DIAGNOSTICS = (
     "qp_solver_calls",  # SQP modes: QPs sent to Clarabel (0: all solved condensed)
 )
 """Layout of the `diagnostics` port."""
+# indices into the diagnostics vector
+_D_SUCCESS = DIAGNOSTICS.index("success")
+_D_HARD_FEASIBLE = DIAGNOSTICS.index("hard_feasible")
+_D_MAX_SLACK = DIAGNOSTICS.index("max_slack")
+_D_COST = DIAGNOSTICS.index("cost")
+_D_ITERATIONS = DIAGNOSTICS.index("iterations")
+_D_FALLBACK = DIAGNOSTICS.index("fallback")
+_D_INVALID_STATE = DIAGNOSTICS.index("invalid_state")
+_D_OVER_BUDGET = DIAGNOSTICS.index("over_budget")
+_D_MEASUREMENT_FAULT = DIAGNOSTICS.index("measurement_fault")
+_D_QP_SOLVER_CALLS = DIAGNOSTICS.index("qp_solver_calls")
 
 
 @dataclasses.dataclass
@@ -196,7 +207,7 @@ class NmpcController(LeafSystem):
             steps = max(1, math.ceil(self._tau / self.ocp.h * self.ocp.substeps))
             x = rk4_step(self.model.f, x, np.asarray(u_during, float), self._tau, steps)
         diag = np.zeros(len(DIAGNOSTICS))
-        diag[DIAGNOSTICS.index("invalid_state")] = float(invalid)
+        diag[_D_INVALID_STATE] = float(invalid)
         if plan_valid:
             z0 = self.ocp.shifted(
                 plan,
@@ -264,15 +275,15 @@ class NmpcController(LeafSystem):
         if not np.isfinite(u).all():  # cannot happen; never emit NaN
             u = np.zeros(self.m)
             fallback = 2
-        diag[DIAGNOSTICS.index("success")] = float(ok)
-        diag[DIAGNOSTICS.index("hard_feasible")] = float(ok and res.hard_feasible)
-        diag[DIAGNOSTICS.index("max_slack")] = res.max_slack if ok else math.nan
-        diag[DIAGNOSTICS.index("cost")] = res.cost if ok else math.nan
-        diag[DIAGNOSTICS.index("iterations")] = res.iterations
-        diag[DIAGNOSTICS.index("fallback")] = fallback
-        diag[DIAGNOSTICS.index("qp_solver_calls")] = res.qp_solver_calls
+        diag[_D_SUCCESS] = float(ok)
+        diag[_D_HARD_FEASIBLE] = float(ok and res.hard_feasible)
+        diag[_D_MAX_SLACK] = res.max_slack if ok else math.nan
+        diag[_D_COST] = res.cost if ok else math.nan
+        diag[_D_ITERATIONS] = res.iterations
+        diag[_D_FALLBACK] = fallback
+        diag[_D_QP_SOLVER_CALLS] = res.qp_solver_calls
         wall = time.perf_counter() - t0
-        diag[DIAGNOSTICS.index("over_budget")] = float(wall > self._budget)
+        diag[_D_OVER_BUDGET] = float(wall > self._budget)
         new_meta = np.concatenate(
             [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]
         )
@@ -294,9 +305,7 @@ class NmpcController(LeafSystem):
         fail = FaultConfig.active(t, *self.failure_window)
         u, plan, meta, diag, wall, status = self.compute(x, plan, meta, u_during, fail)
         if self._fault_port.HasValue(context):
-            diag[DIAGNOSTICS.index("measurement_fault")] = float(
-                self._fault_port.Eval(context)[0]
-            )
+            diag[_D_MEASUREMENT_FAULT] = float(self._fault_port.Eval(context)[0])
         ds = state.get_mutable_discrete_state()
         target = self._u_index if self._tau == 0 else self._pending_index
         ds.get_mutable_vector(target).SetFromVector(u)

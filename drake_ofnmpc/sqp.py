@@ -128,19 +128,18 @@ class SqpSolver:
         U'HU + 2U'(G x0 + g) + const. Returns (M (N·n × nc), H, G, g)."""
         ocp = self.ocp
         n, m, N = ocp.n, ocp.m, ocp.N
-        # C = [A | B]: the accumulated Fx products and the affine parts.
-        C = self._rhs
-        C[:, :, :n] = Fx
-        C[:, :, n:] = 0.0
-        C[self._bu_k, self._bu_i, self._bu_j] = Fu.reshape(-1)
-        C[:, :, -1] = c
+        # A: the accumulated Fx products; B = [x0 | U | 1] columns of the
+        # affine parts (the x0 block is added at the end).
+        A = Fx.copy()
+        B = self._rhs
+        B[:] = 0.0
+        B[self._bu_k, self._bu_i, self._bu_j] = Fu.reshape(-1)
+        B[:, :, -1] = c
         d = 1
         while d < N:
-            Cn = C[d:, :, :n] @ C[:-d]
-            Cn[:, :, n:] += C[d:, :, n:]
-            C[d:] = Cn
+            B[d:] += A[d:] @ B[:-d]  # the right side is evaluated first
+            A[d:] = A[d:] @ A[:-d]
             d *= 2
-        A, B = C[:, :, :n], C[:, :, n:]
         B[:, :, :n] += A  # the x0 columns: (Fx_k ⋯ Fx_0) · I
         M = B.reshape(N * n, -1).copy()
         HM = (self._Hx[1:] @ B).reshape(N * n, -1)
@@ -153,11 +152,11 @@ class SqpSolver:
     def _init_condensing(self):
         ocp = self.ocp
         n, m, N = ocp.n, ocp.m, ocp.N
-        self._rhs = np.zeros((N, n, 2 * n + N * m + 1))
+        self._rhs = np.zeros((N, n, n + N * m + 1))
         k, i, j = np.meshgrid(np.arange(N), np.arange(n), np.arange(m), indexing="ij")
         self._bu_k = k.reshape(-1)
         self._bu_i = i.reshape(-1)
-        self._bu_j = (2 * n + k * m + j).reshape(-1)
+        self._bu_j = (n + k * m + j).reshape(-1)
 
     def _condensed_step(self, Fx, Fu, c, x0):
         """The QP's solution from its condensed form, or None.
@@ -278,8 +277,8 @@ class SqpSolver:
         if z0 is None:
             z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
         z = np.array(z0, float)
-        self._x0.evaluator().set_bounds(x0, x0)
         t0 = time.perf_counter()
+        x0_set = False
         ok, status, it = False, "not run", 0
         step = math.inf
         cost = None
@@ -300,6 +299,9 @@ class SqpSolver:
                 z_new = self._condensed_step(Fx, Fu, c, x0) if try_condensed else None
                 cost = self._cost if z_new is not None else None
                 if z_new is None:
+                    if not x0_set:
+                        self._x0.evaluator().set_bounds(x0, x0)
+                        x0_set = True
                     self._update_qp(Fx, Fu, c)
                     result = self._solver.Solve(self.qp, z, self._options)
                     self.qp_solves += 1
