@@ -17,11 +17,21 @@ iteration from the shifted previous plan is the real-time iteration (RTI) of
 Diehl et al. The ellipsoidal terminal constraint is kept exact in the QP, as a
 rotated second-order cone (Clarabel handles it natively).
 
+How each QP is solved (`fast_path`, on by default): first condensed onto
+the inputs (`_condense`: the states eliminated with the same Jacobians) and
+solved in U — the unconstrained minimiser if every bound holds, else the
+dual active-set solver of `dense_qp.py`, accepted with a KKT certificate
+and the exact-penalty condition, so that the point is the soft QP's
+solution with all slacks zero. Only when that fails (the hard QP
+infeasible, a slack would be positive, the ellipsoid binds) does the full
+QP above go to the QP solver. Both give the same solution (tests); the
+condensed path takes ~0.2 ms against ~2.5 ms (README, "NMPC speed").
+
 QP solver: Clarabel (interior point, accurate to ~1e-8), the default. OSQP is
 selectable (warm-started from the iterate) but measured poor here: the L1
 slack weight makes the QP ill-conditioned for ADMM (40 ms and 4e-5 error
 near the origin, iteration limit from X(0) of Table 3.2, against 2.5 ms for
-Clarabel, of which 0.8 ms is the linearisation).
+Clarabel).
 """
 
 import math
@@ -85,12 +95,12 @@ class SqpSolver:
         for k, v in {**defaults, **(qp_options or {})}.items():
             self._options.SetOption(self._solver.solver_id(), k, v)
         self._vars = qp.decision_variables()
-        # Condensed cost data for the unconstrained fast path.
+        # Cost data of the condensed QPs.
         self._Hx = ocp._Hx_stack
         self._Rbar = np.kron(np.eye(N), ocp.h * ocp.R)
         self.fast_path = bool(fast_path)
-        """Try the equality-constrained QP first (exact when no inequality
-        is active); False: always solve the full QP with the QP solver."""
+        """Solve each QP condensed first (unconstrained or active set, with
+        a KKT certificate); False: always the full QP in the QP solver."""
         self.fast_steps = 0
         """QP steps solved in condensed form (no Clarabel call)."""
         self.active_set_steps = 0
@@ -125,7 +135,8 @@ class SqpSolver:
         The recursion is a composition of affine maps, evaluated as a
         parallel prefix (log2 N batched products instead of N small ones).
         The cost Σ X_k'H_k X_k + h Σ u_k'R u_k becomes
-        U'HU + 2U'(G x0 + g) + const. Returns (M (N·n × nc), H, G, g)."""
+        U'HU + 2U'(G x0 + g) + const, with v = [x0; U; 1]:
+        Σ_{k≥1} X_k'H_k X_k = v'Wv. Returns (M (N·n × nc), H, G, g, W)."""
         ocp = self.ocp
         n, m, N = ocp.n, ocp.m, ocp.N
         # A: the accumulated Fx products; B = [x0 | U | 1] columns of the
@@ -146,8 +157,7 @@ class SqpSolver:
         W = M.T @ HM
         iu = slice(n, n + N * m)
         H = W[iu, iu] + self._Rbar
-        self._W = W  # for the cost of the condensed solution
-        return M, H, W[iu, :n], W[iu, -1]
+        return M, H, W[iu, :n], W[iu, -1], W
 
     def _init_condensing(self):
         ocp = self.ocp
@@ -159,7 +169,7 @@ class SqpSolver:
         self._bu_j = (n + k * m + j).reshape(-1)
 
     def _condensed_step(self, Fx, Fu, c, x0):
-        """The QP's solution from its condensed form, or None.
+        """(z, cost): the QP's solution from its condensed form, or None.
 
         The condensed QP in U: minimise U'HU + 2U'q subject to the input
         bounds and the state and terminal-box bounds written in U (slacks at
@@ -174,8 +184,7 @@ class SqpSolver:
         returned is the QP's unique solution, as Clarabel would return it."""
         ocp = self.ocp
         n, N = ocp.n, ocp.N
-        self._cost = None
-        M, H, G, g = self._condense(Fx, Fu, c)
+        M, H, G, g, W = self._condense(Fx, Fu, c)
         q = G @ x0 + g
         try:
             Uf = -np.linalg.solve(H, q)
@@ -206,10 +215,8 @@ class SqpSolver:
         z[ocp._su] = Uf
         # the QP's cost there: Σ_{k≥1} X_k'H_k X_k (= v'Wv), inputs, node 0
         v = np.concatenate([x0, Uf, [1.0]])
-        self._cost = float(
-            v @ (self._W @ v) + Uf @ (self._Rbar @ Uf) + x0 @ (self._Hx[0] @ x0)
-        )
-        return z
+        cost = float(v @ (W @ v) + Uf @ (self._Rbar @ Uf) + x0 @ (self._Hx[0] @ x0))
+        return z, cost
 
     def _within_bounds(self, X, U):
         ocp = self.ocp
@@ -296,8 +303,10 @@ class SqpSolver:
                         self.fast_path
                         and not (ocp.slacks(z) > ocp.feasibility_tol).any()
                     )
-                z_new = self._condensed_step(Fx, Fu, c, x0) if try_condensed else None
-                cost = self._cost if z_new is not None else None
+                step_cost = (
+                    self._condensed_step(Fx, Fu, c, x0) if try_condensed else None
+                )
+                z_new, cost = step_cost if step_cost is not None else (None, None)
                 if z_new is None:
                     if not x0_set:
                         self._x0.evaluator().set_bounds(x0, x0)
