@@ -131,7 +131,15 @@ class NmpcController(LeafSystem):
             solver_options=dict(config.solver_options) if use_nlp else {},
             build_nlp=use_nlp,
         )
-        self.sqp = None if use_nlp else SqpSolver(self.ocp, dict(config.solver_options))
+        self.sqp = (
+            None
+            if use_nlp
+            else SqpSolver(
+                self.ocp,
+                dict(config.solver_options),
+                fast_path=bool(config.condensed_qp),
+            )
+        )
         self._shift = config.shift
         self._budget = config.time_budget_fraction * config.delta
         self.solve_log: list[SolveRecord] = []

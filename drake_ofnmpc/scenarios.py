@@ -108,6 +108,11 @@ class ControllerConfig:
     (the independent reference) or 'nlopt'."""
     solver_options: dict[str, SolverOption] = dataclasses.field(default_factory=dict)
     """Options passed to the solver (names as the solver knows them)."""
+    condensed_qp: bool = True
+    """SQP modes: solve each QP condensed first (numpy, with a KKT
+    certificate; sqp.py) and send it to Clarabel through MathematicalProgram
+    only when that cannot certify it; False: every QP goes to Clarabel (same
+    solutions, ~4x slower per sample)."""
     sqp_max_iterations: int = 10
     """SQP: iteration cap."""
     sqp_tolerance: float = 1.0e-8

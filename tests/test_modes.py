@@ -74,6 +74,21 @@ def test_fallback_in_every_mode(mode):
     assert np.linalg.norm(r.X[-1]) < 0.05
 
 
+@pytest.mark.slow
+def test_condensed_qp_setting_gives_the_same_loop():
+    """controller.condensed_qp=false (every QP in Clarabel) and the default
+    give the same output-feedback loop, to Clarabel's accuracy."""
+    a = run("output_feedback", "rti", "duration=1.0")
+    b = run("output_feedback", "rti", "duration=1.0", "controller.condensed_qp=false")
+    calls = b.diag("qp_solver_calls")
+    assert (
+        calls[0] >= 1 and (calls[1:] == 1).all()
+    )  # the cold start: SQP to convergence
+    assert (a.diag("qp_solver_calls") == 0).mean() > 0.9
+    np.testing.assert_allclose(a.u_samples, b.u_samples, atol=1e-4)
+    np.testing.assert_allclose(a.X, b.X, atol=1e-5)
+
+
 def test_condensed_path_equals_clarabel_on_the_loop():
     """The rti loop of Table 3.2 over 1 s with the condensed QP path (the
     default) and with every QP solved by Clarabel: the same inputs to the
