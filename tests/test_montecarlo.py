@@ -8,26 +8,9 @@ from drake_ofnmpc.scenarios import load_scenario
 
 
 def test_cases_are_seeded_and_bounded():
-    a = make_cases(
-        "state_feedback",
-        [],
-        5,
-        seed=3,
-        mismatch=0.2,
-        disturbance=1.5,
-        x0_spread=0.1,
-        noise_std=1e-4,
-    )
-    b = make_cases(
-        "state_feedback",
-        [],
-        5,
-        seed=3,
-        mismatch=0.2,
-        disturbance=1.5,
-        x0_spread=0.1,
-        noise_std=1e-4,
-    )
+    spread = dict(mismatch=0.2, disturbance=1.5, x0_spread=0.1, noise_std=1e-4)
+    a = make_cases("state_feedback", [], 5, seed=3, **spread)
+    b = make_cases("state_feedback", [], 5, seed=3, **spread)
     c = make_cases("state_feedback", [], 5, seed=4, mismatch=0.2)
     assert [x["overrides"] for x in a] == [x["overrides"] for x in b]
     assert [x["overrides"] for x in a] != [x["overrides"] for x in c]
