@@ -259,7 +259,7 @@ class NmpcController(LeafSystem):
             )
         ok = res.success and not (self.force_failure or fail)
         if ok:
-            u = res.U[0].clip(-cfg.u_max, cfg.u_max)
+            u = np.minimum(np.maximum(res.U[0], -cfg.u_max), cfg.u_max)
             new_plan = res.z
             new_meta_plan = (1.0, 0.0)
             fallback = 0

@@ -62,7 +62,7 @@ def solve_dense_qp(H, q, C, b, tol: float = 1e-9, max_iter: int | None = None):
                 z = Hinv @ n_p
             # partial step: the largest that keeps the multipliers ≥ 0
             t1, k = np.inf, -1
-            pos = np.flatnonzero(r > 1e-12)
+            pos = np.flatnonzero(r > 1e-12) if r.size else r
             if pos.size:
                 ratios = u[pos] / r[pos]
                 j = int(np.argmin(ratios))

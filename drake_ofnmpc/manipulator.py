@@ -130,7 +130,7 @@ def manipulator_jacobians(X, u, p: ManipulatorParams):
 
 def manipulator_batch_functions(p: ManipulatorParams):
     """(f_batch, jac_batch) for the transcription's hot loop: X (S, 4),
-    U (S, 1) -> f (S, 4), and -> (A (S, 4, 4), B (S, 4, 1)). The same
+    U (S, 1) -> f (S, 4), and -> [∂f/∂X ∂f/∂u] (S, 4, 5). The same
     equations as `manipulator_dynamics` / `manipulator_jacobians` (tests
     check them against each other), with the parameters folded into
     constants once: the linear part of f is one matrix product."""
@@ -143,8 +143,9 @@ def manipulator_batch_functions(p: ManipulatorParams):
             [0.0, 0.0, 1.0, 0.0],
         ]
     )
-    A0 = lin.T.copy()
-    B0 = np.array([[0.0], [0.0], [0.0], [c]])
+    D0 = np.zeros((4, 5))
+    D0[:, :4] = lin.T
+    D0[3, 4] = c
 
     def f_batch(X, U):
         out = X @ lin
@@ -153,13 +154,10 @@ def manipulator_batch_functions(p: ManipulatorParams):
         return out
 
     def jac_batch(X, U):
-        S = X.shape[0]
-        A = np.empty((S, 4, 4))
-        A[:] = A0
-        A[:, 1, 0] -= g * np.cos(X[:, 0])
-        B = np.empty((S, 4, 1))
-        B[:] = B0
-        return A, B
+        D = np.empty((X.shape[0], 4, 5))
+        D[:] = D0
+        D[:, 1, 0] -= g * np.cos(X[:, 0])
+        return D
 
     return f_batch, jac_batch
 

@@ -7,7 +7,7 @@ at the current iterate (z̄):
 
     X_{k+1} − F_x,k X_k − F_u,k u_k = F(X̄_k, ū_k) − F_x,k X̄_k − F_u,k ū_k
 
-with the exact RK4 Jacobians F_x, F_u (`rk4_batch`). Each iteration updates
+with the exact RK4 Jacobians F_x, F_u (`rk4_linearise`). Each iteration updates
 these coefficients in place (`UpdateCoefficients`) and solves the QP in the
 absolute variables. The Hessian is the cost's own (exact: the cost is
 quadratic); the curvature of the dynamics is dropped (Gauss–Newton). A fixed
@@ -41,7 +41,7 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
 from .dense_qp import solve_dense_qp
-from .transcription import MultipleShootingOCP, OcpResult, rk4_batch
+from .transcription import MultipleShootingOCP, OcpResult, rk4_linearise
 
 
 class SqpSolver:
@@ -109,25 +109,30 @@ class SqpSolver:
         """QP steps solved by the QP solver (Clarabel or OSQP)."""
         self._xmax_tiled = None if ocp.x_max is None else np.tile(ocp.x_max, N)
         self._init_condensing()
+        self._init_constraint_rows()
 
     def _linearise(self, z):
-        """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k."""
+        """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k,
+        returned as (F = [Fx Fu] (N, n, n + m), c (N, n))."""
         ocp = self.ocp
-        N, m = ocp.N, ocp.m
-        X, U = ocp.split(z)
-        U = U.reshape(N, m)
-        Xp, Fx, Fu = rk4_batch(ocp.model, X[:-1], U, ocp.h, ocp.substeps, jac=True)
-        c = Xp - (Fx @ X[:-1, :, None])[:, :, 0] - (Fu @ U[:, :, None])[:, :, 0]
-        return Fx, Fu, c
+        N, n, m = ocp.N, ocp.n, ocp.m
+        XU = self._xu
+        XU[:, :n] = z[ocp._sx][: N * n].reshape(N, n)
+        XU[:, n:] = z[ocp._su].reshape(N, m)
+        Xp, F = rk4_linearise(ocp.model, XU[:, :n], XU[:, n:], ocp.h, ocp.substeps)
+        c = Xp - (F @ XU[:, :, None])[:, :, 0]
+        return F, c
 
-    def _update_qp(self, Fx, Fu, c):
+    def _update_qp(self, F, c):
         """Writes the linearisation into the QP's equality constraints."""
         n, N = self.ocp.n, self.ocp.N
-        A = np.concatenate([-Fx, np.broadcast_to(np.eye(n), (N, n, n)), -Fu], axis=2)
+        A = np.concatenate(
+            [-F[:, :, :n], np.broadcast_to(np.eye(n), (N, n, n)), -F[:, :, n:]], axis=2
+        )
         for k in range(N):
             self._dyn[k].evaluator().UpdateCoefficients(A[k], c[k])
 
-    def _condense(self, Fx, Fu, c):
+    def _condense(self, F, c):
         """The equality-constrained part of the QP in the inputs alone.
 
         With X_0 = x0 the dynamics give X_k = M_k [x0; U; 1], M_0 = [I 0 0],
@@ -136,15 +141,16 @@ class SqpSolver:
         parallel prefix (log2 N batched products instead of N small ones).
         The cost Σ X_k'H_k X_k + h Σ u_k'R u_k becomes
         U'HU + 2U'(G x0 + g) + const, with v = [x0; U; 1]:
-        Σ_{k≥1} X_k'H_k X_k = v'Wv. Returns (M (N·n × nc), H, G, g, W)."""
+        Σ_{k≥1} X_k'H_k X_k + h Σ u_k'R u_k = v'Wv. Returns
+        (M (N·n × nc), H, G, g, W); H, G, g are views into W."""
         ocp = self.ocp
         n, m, N = ocp.n, ocp.m, ocp.N
         # A: the accumulated Fx products; B = [x0 | U | 1] columns of the
         # affine parts (the x0 block is added at the end).
-        A = Fx.copy()
+        A = F[:, :, :n].copy()
         B = self._rhs
         B[:] = 0.0
-        B[self._bu_k, self._bu_i, self._bu_j] = Fu.reshape(-1)
+        B.reshape(-1)[self._bu_flat] = F[:, :, n:].reshape(-1)
         B[:, :, -1] = c
         d = 1
         while d < N:
@@ -152,23 +158,36 @@ class SqpSolver:
             A[d:] = A[d:] @ A[:-d]
             d *= 2
         B[:, :, :n] += A  # the x0 columns: (Fx_k ⋯ Fx_0) · I
-        M = B.reshape(N * n, -1).copy()
+        M = B.reshape(N * n, -1)  # a view of the work buffer: use before the next call
         HM = (self._Hx[1:] @ B).reshape(N * n, -1)
         W = M.T @ HM
         iu = slice(n, n + N * m)
-        H = W[iu, iu] + self._Rbar
-        return M, H, W[iu, :n], W[iu, -1], W
+        W[iu, iu] += self._Rbar  # now v'Wv = Σ_{k≥1} X_k'H_k X_k + h Σ u'Ru
+        return M, W[iu, iu], W[iu, :n], W[iu, -1], W
 
     def _init_condensing(self):
         ocp = self.ocp
         n, m, N = ocp.n, ocp.m, ocp.N
         self._rhs = np.zeros((N, n, n + N * m + 1))
         k, i, j = np.meshgrid(np.arange(N), np.arange(n), np.arange(m), indexing="ij")
-        self._bu_k = k.reshape(-1)
-        self._bu_i = i.reshape(-1)
-        self._bu_j = (n + k * m + j).reshape(-1)
+        # flat positions of Fu_k in B[k, :, block k]
+        self._bu_flat = np.ravel_multi_index(
+            (k.reshape(-1), i.reshape(-1), (n + k * m + j).reshape(-1)),
+            self._rhs.shape,
+        )
+        self._xu = np.zeros((N, n + m))
+        self._xu_check = np.zeros(N * (n + m))
+        self._v = np.zeros(n + N * m + 1)
+        self._v[-1] = 1.0
+        # |X_1..X_N| and |U| limits, the terminal box folded into X_N
+        lim_x = np.full((N, n), np.inf)
+        if ocp.x_max is not None:
+            lim_x[:] = ocp.x_max
+        if ocp.terminal.kind == "box":
+            lim_x[-1] = np.minimum(lim_x[-1], ocp.terminal.box)
+        self._lim = np.concatenate([lim_x.reshape(-1), np.full(N * m, ocp.u_max)])
 
-    def _condensed_step(self, Fx, Fu, c, x0):
+    def _condensed_step(self, F, c, x0):
         """(z, cost): the QP's solution from its condensed form, or None.
 
         The condensed QP in U: minimise U'HU + 2U'q subject to the input
@@ -184,7 +203,7 @@ class SqpSolver:
         returned is the QP's unique solution, as Clarabel would return it."""
         ocp = self.ocp
         n, N = ocp.n, ocp.N
-        M, H, G, g, W = self._condense(Fx, Fu, c)
+        M, H, G, g, W = self._condense(F, c)
         q = G @ x0 + g
         try:
             Uf = -np.linalg.solve(H, q)
@@ -193,7 +212,7 @@ class SqpSolver:
         Gam = M[:, n:-1]
         Xf = M[:, :n] @ x0 + M[:, -1]
         X = Xf + Gam @ Uf
-        if not (np.isfinite(X).all() and self._within_bounds(X, Uf)):
+        if not self._within_bounds(X, Uf):
             C, lo, groups = self._condensed_constraints(Gam, Xf)
             # Cap: the active set rarely exceeds a few constraints here; a
             # long run means (near) infeasibility, which Clarabel handles.
@@ -213,55 +232,78 @@ class SqpSolver:
         z[:n] = x0
         z[n : (N + 1) * n] = X.reshape(-1)
         z[ocp._su] = Uf
-        # the QP's cost there: Σ_{k≥1} X_k'H_k X_k (= v'Wv), inputs, node 0
-        v = np.concatenate([x0, Uf, [1.0]])
-        cost = float(v @ (W @ v) + Uf @ (self._Rbar @ Uf) + x0 @ (self._Hx[0] @ x0))
+        # the QP's cost there: v'Wv (nodes 1..N and inputs) and node 0
+        v = self._v
+        v[:n] = x0
+        v[n:-1] = Uf
+        cost = float(v @ (W @ v) + x0 @ (self._Hx[0] @ x0))
         return z, cost
 
     def _within_bounds(self, X, U):
-        ocp = self.ocp
-        if np.abs(U).max() > ocp.u_max:
-            return False
-        if ocp.x_max is not None and (np.abs(X) > self._xmax_tiled).any():
-            return False
-        t = ocp.terminal
-        return not (t.kind == "box" and (np.abs(X[-ocp.n :]) > t.box).any())
+        """Every input, state and terminal-box bound holds (False on NaN)."""
+        xu = self._xu_check
+        nx = X.size
+        xu[:nx] = X
+        xu[nx:] = U
+        np.abs(xu, out=xu)
+        return bool((xu <= self._lim).all())
 
     def _condensed_constraints(self, Gam, Xf):
         """Rows C U ≥ lo of the hard QP in U, and the matrix that sums the
-        multipliers of each slack's rows (None for hard constraints)."""
-        ocp = self.ocp
-        n, N = ocp.n, ocp.N
+        multipliers of each slack's rows (None for hard constraints). The
+        row layout is fixed (`_init_constraint_rows`): only the state rows
+        change with the linearisation."""
+        C, lo = self._C, self._lo
         nu = Gam.shape[1]
-        I = np.eye(nu)
-        rows = [I, -I]
-        lo = [np.full(nu, -ocp.u_max), np.full(nu, -ocp.u_max)]
-        if ocp.x_max is not None:
-            rows += [Gam, -Gam]
-            lo += [-self._xmax_tiled - Xf, -self._xmax_tiled + Xf]
-        t = ocp.terminal
-        if t.kind == "box":
-            rows += [Gam[-n:], -Gam[-n:]]
-            lo += [-t.box - Xf[-n:], -t.box + Xf[-n:]]
-        C = np.concatenate(rows)
-        lo = np.concatenate(lo)
+        r = 2 * nu
+        if self._state_rows:
+            nx = Gam.shape[0]
+            C[r : r + nx] = Gam
+            np.negative(Gam, out=C[r + nx : r + 2 * nx])
+            np.subtract(-self._xmax_tiled, Xf, out=lo[r : r + nx])
+            np.add(-self._xmax_tiled, Xf, out=lo[r + nx : r + 2 * nx])
+            r += 2 * nx
+        if self._box_rows:
+            n = self.ocp.n
+            box = self.ocp.terminal.box
+            C[r : r + n] = Gam[-n:]
+            np.negative(Gam[-n:], out=C[r + n : r + 2 * n])
+            np.subtract(-box, Xf[-n:], out=lo[r : r + n])
+            np.add(-box, Xf[-n:], out=lo[r + n : r + 2 * n])
+        return C, lo, self._groups
+
+    def _init_constraint_rows(self):
+        """Buffers for `_condensed_constraints`: rows ±I (inputs), ±Γ (node
+        states, if bounded), ±Γ_N (terminal box), and the slack groups."""
+        ocp = self.ocp
+        n, m, N = ocp.n, ocp.m, ocp.N
+        nu = N * m
+        self._state_rows = ocp.x_max is not None
+        self._box_rows = ocp.terminal.kind == "box"
+        rows = 2 * nu + 2 * N * n * self._state_rows + 2 * n * self._box_rows
+        self._C = np.zeros((rows, nu))
+        self._lo = np.zeros(rows)
+        self._C[:nu] = np.eye(nu)
+        self._C[nu : 2 * nu] = -np.eye(nu)
+        self._lo[: 2 * nu] = -ocp.u_max
+        self._groups = None
         if not ocp.soft:
-            return C, lo, None
-        groups = np.zeros((0, C.shape[0]))
-        nrow = 2 * nu
-        if ocp.x_max is not None:
+            return
+        groups = []
+        r = 2 * nu
+        if self._state_rows:
             # node k's slack covers rows k·n..k·n+n−1 of +Γ and of −Γ
             g = np.kron(np.eye(N), np.ones((1, n)))
-            block = np.zeros((N, C.shape[0]))
-            block[:, nrow : nrow + N * n] = g
-            block[:, nrow + N * n : nrow + 2 * N * n] = g
-            groups = np.concatenate([groups, block])
-            nrow += 2 * N * n
-        if t.kind == "box":
-            block = np.zeros((1, C.shape[0]))
-            block[0, nrow : nrow + 2 * n] = 1.0
-            groups = np.concatenate([groups, block])
-        return C, lo, groups
+            block = np.zeros((N, rows))
+            block[:, r : r + N * n] = g
+            block[:, r + N * n : r + 2 * N * n] = g
+            groups.append(block)
+            r += 2 * N * n
+        if self._box_rows:
+            block = np.zeros((1, rows))
+            block[0, r : r + 2 * n] = 1.0
+            groups.append(block)
+        self._groups = np.concatenate(groups) if groups else np.zeros((0, rows))
 
     def solve(
         self,
@@ -281,7 +323,7 @@ class SqpSolver:
         Never raises on solver failure."""
         ocp = self.ocp
         x0 = np.asarray(x0, float).reshape(ocp.n)
-        if z0 is None:
+        if z0 is None or not np.isfinite(z0).all():
             z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
         z = np.array(z0, float)
         t0 = time.perf_counter()
@@ -292,7 +334,7 @@ class SqpSolver:
         qp0 = self.qp_solves
         try:
             while it < max_iterations:
-                Fx, Fu, c = self._linearise(z)
+                F, c = self._linearise(z)
                 it += 1
                 # A solution that needed slacks predicts an infeasible hard
                 # QP: then the condensed solver (hard constraints) is skipped.
@@ -303,15 +345,13 @@ class SqpSolver:
                         self.fast_path
                         and not (ocp.slacks(z) > ocp.feasibility_tol).any()
                     )
-                step_cost = (
-                    self._condensed_step(Fx, Fu, c, x0) if try_condensed else None
-                )
+                step_cost = self._condensed_step(F, c, x0) if try_condensed else None
                 z_new, cost = step_cost if step_cost is not None else (None, None)
                 if z_new is None:
                     if not x0_set:
                         self._x0.evaluator().set_bounds(x0, x0)
                         x0_set = True
-                    self._update_qp(Fx, Fu, c)
+                    self._update_qp(F, c)
                     result = self._solver.Solve(self.qp, z, self._options)
                     self.qp_solves += 1
                     if not result.is_success():
@@ -321,10 +361,10 @@ class SqpSolver:
                     z_new = np.asarray(result.GetSolution(self._vars), float)
                 else:
                     self.fast_steps += 1
-                if not np.isfinite(z_new).all():
+                step = float(np.abs(z_new - z).max())  # z is finite
+                if not math.isfinite(step):
                     ok, status = False, "QP returned non-finite values"
                     break
-                step = float(np.abs(z_new - z).max())
                 z = z_new
                 ok = True
                 if step <= tol:

@@ -28,6 +28,7 @@ result: a solve depends only on its arguments.
 """
 
 import dataclasses
+import functools
 import math
 import os
 import re
@@ -57,7 +58,8 @@ class PredictionModel:
     dynamics_batch: typing.Callable | None = None
     """Optional vectorised f: X (S, n), U (S, m) -> (S, n) (floats)."""
     jacobians_batch: typing.Callable | None = None
-    """Optional vectorised Jacobians: -> (S, n, n), (S, n, m) (floats)."""
+    """Optional vectorised Jacobians: X (S, n), U (S, m) -> [∂f/∂X ∂f/∂u]
+    (S, n, n + m) (floats)."""
 
     @classmethod
     def for_manipulator(cls, params) -> "PredictionModel":
@@ -89,10 +91,10 @@ class PredictionModel:
         return np.array([np.asarray(self.f(x, u), float) for x, u in zip(X, U)])
 
     def jac_batch(self, X, U):
+        """[∂f/∂X ∂f/∂u] at each row of (X, U): (S, n, n + m)."""
         if self.jacobians_batch is not None:
             return self.jacobians_batch(X, U)
-        AB = [self.jac(x, u) for x, u in zip(X, U)]
-        return np.array([a for a, _ in AB]), np.array([b for _, b in AB])
+        return np.array([np.hstack(self.jac(x, u)) for x, u in zip(X, U)])
 
     def jac(self, X, u):
         if self.jacobians is not None:
@@ -119,50 +121,91 @@ def rk4_step(f, X, u, h: float, substeps: int = 1):
 
 def rk4_batch(model: PredictionModel, X, U, h: float, substeps=1, jac=False):
     """RK4 steps of S intervals at once: X (S, n), U (S, m) -> X+ (S, n) and,
-    with jac=True, the exact step Jacobians Fx (S, n, n), Fu (S, n, m).
+    with jac=True, the exact step Jacobians Fx (S, n, n), Fu (S, n, m)."""
+    if not jac:
+        return _rk4(model, np.array(X, dtype=float), np.asarray(U, float), h, substeps)
+    Xp, F = rk4_linearise(model, X, U, h, substeps)
+    n = Xp.shape[1]
+    return Xp, F[:, :, :n], F[:, :, n:]
 
-    The Jacobian is the forward sensitivity of the RK4 recursion, with the
-    state and input directions carried together as one (S, n, n + m) block
-    per stage (three batched products per step)."""
+
+def _rk4(model, X, U, h, substeps):
+    dt = h / substeps
+    for _ in range(substeps):
+        k1 = model.f_batch(X, U)
+        k2 = model.f_batch(X + (0.5 * dt) * k1, U)
+        k3 = model.f_batch(X + (0.5 * dt) * k2, U)
+        k4 = model.f_batch(X + dt * k3, U)
+        X = X + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    return X
+
+
+@functools.lru_cache(maxsize=8)
+def _eye_block(n: int, m: int) -> np.ndarray:
+    """[I 0] (n × (n + m)), read-only."""
+    e = np.zeros((n, n + m))
+    e[:, :n] = np.eye(n)
+    e.flags.writeable = False
+    return e
+
+
+def rk4_linearise(model: PredictionModel, X, U, h: float, substeps=1):
+    """RK4 steps of S intervals and their exact Jacobians in one block:
+    X (S, n), U (S, m) -> (X+ (S, n), F = [∂X+/∂X ∂X+/∂u] (S, n, n + m)).
+
+    F is the forward sensitivity of the RK4 recursion, with the state and
+    input directions carried together (three batched products per step);
+    the four stage Jacobians come from one `jac_batch` call."""
     X = np.array(X, dtype=float)
     U = np.asarray(U, dtype=float)
     S, n = X.shape
     m = U.shape[1]
     dt = h / substeps
+    U4 = np.concatenate([U, U, U, U])
+    eye = _eye_block(n, m)
     F = None
+    Xs = np.empty((4, S, n))  # the four stage points, for one Jacobian call
     for _ in range(substeps):
+        Xs[0] = X
         k1 = model.f_batch(X, U)
-        X2 = X + (0.5 * dt) * k1
-        k2 = model.f_batch(X2, U)
-        X3 = X + (0.5 * dt) * k2
-        k3 = model.f_batch(X3, U)
-        X4 = X + dt * k3
-        k4 = model.f_batch(X4, U)
-        if jac:
-            # All four stage Jacobians in one batched call.
-            A, B = model.jac_batch(
-                np.concatenate([X, X2, X3, X4]), np.concatenate([U, U, U, U])
-            )
-            D = np.concatenate([A, B], axis=2).reshape(4, S, n, n + m)
-            A = A.reshape(4, S, n, n)
-            # d_i = ∂k_i/∂(X, u) of this step, (S, n, n + m)
-            d1 = D[0]
-            d2 = D[1] + (0.5 * dt) * (A[1] @ d1)
-            d3 = D[2] + (0.5 * dt) * (A[2] @ d2)
-            d4 = D[3] + dt * (A[3] @ d3)
-            Fs = (dt / 6.0) * (d1 + 2.0 * (d2 + d3) + d4)
-            Fs[:, :, :n] += np.eye(n)
-            if F is None:
-                F = Fs
-            else:
-                # chain over substeps: ∂X+/∂(X0, u) = Fs_x ∂X/∂(X0,u) + [0 Fs_u]
-                Fn = Fs[:, :, :n] @ F
-                Fn[:, :, n:] += Fs[:, :, n:]
-                F = Fn
+        np.multiply(k1, 0.5 * dt, out=Xs[1])
+        Xs[1] += X
+        k2 = model.f_batch(Xs[1], U)
+        np.multiply(k2, 0.5 * dt, out=Xs[2])
+        Xs[2] += X
+        k3 = model.f_batch(Xs[2], U)
+        np.multiply(k3, dt, out=Xs[3])
+        Xs[3] += X
+        k4 = model.f_batch(Xs[3], U)
+        D = model.jac_batch(Xs.reshape(4 * S, n), U4).reshape(4, S, n, n + m)
+        A = D[:, :, :, :n]
+        # d_i = ∂k_i/∂(X, u) of this step, (S, n, n + m)
+        d1 = D[0]
+        d2 = A[1] @ d1
+        d2 *= 0.5 * dt
+        d2 += D[1]
+        d3 = A[2] @ d2
+        d3 *= 0.5 * dt
+        d3 += D[2]
+        d4 = A[3] @ d3
+        d4 *= dt
+        d4 += D[3]
+        d2 += d3
+        d2 *= 2.0
+        d2 += d1
+        d2 += d4
+        d2 *= dt / 6.0
+        d2 += eye
+        Fs = d2
+        if F is None:
+            F = Fs
+        else:
+            # chain over substeps: ∂X+/∂(X0, u) = Fs_x ∂X/∂(X0,u) + [0 Fs_u]
+            Fn = Fs[:, :, :n] @ F
+            Fn[:, :, n:] += Fs[:, :, n:]
+            F = Fn
         X = X + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-    if jac:
-        return X, F[:, :, :n], F[:, :, n:]
-    return X
+    return X, F
 
 
 @dataclasses.dataclass
@@ -550,7 +593,7 @@ class MultipleShootingOCP:
             if tail_gain is None:
                 uk = np.zeros(self.m)
             else:
-                uk = (-tail_gain @ X[k]).clip(-self.u_max, self.u_max)
+                uk = np.minimum(np.maximum(-tail_gain @ X[k], -self.u_max), self.u_max)
             Unew[k] = uk
             if resimulate or tail_states or k + 1 < self.N:
                 X[k + 1] = rk4_step(self.model.f, X[k], uk, self.h, self.substeps)

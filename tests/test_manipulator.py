@@ -179,7 +179,8 @@ def test_batch_functions_equal_closed_form_and_jacobians():
     U = np.array([[u] for _, u in pts])
     f_batch, jac_batch = manipulator_batch_functions(P)
     F = f_batch(X, U)
-    A, B = jac_batch(X, U)
+    D = jac_batch(X, U)
+    A, B = D[:, :, :4], D[:, :, 4:]
     for i, (x, u) in enumerate(pts):
         np.testing.assert_allclose(F[i], closed_form(x, u, P), rtol=0, atol=1e-12)
         Ai, Bi = manipulator_jacobians(x, u, P)

@@ -27,7 +27,10 @@ def test_sqp_agrees_with_ipopt(kind, x0):
     ocp = table_3_2_ocp(term, ti.P)
     x0 = np.array(x0)
     ip = ocp.solve(x0)
-    sq = SqpSolver(ocp).solve(x0, None, 50, 1e-9)
+    # tol 1e-7: where slacks are positive every QP goes to Clarabel, whose
+    # accuracy (~1e-8) leaves steps of up to 4e-8 at the fixed point
+    # (measured from x0 = (0.9, 0, 0.9, 0), ellipsoid); 1e-9 is below it.
+    sq = SqpSolver(ocp).solve(x0, None, 50, 1e-7)
     assert ip.success and sq.success and sq.status == "converged"
     assert sq.max_defect < 1e-9
     # Both are KKT points of the same NLP: inputs agree to solver tolerance
