@@ -278,6 +278,30 @@ def _add_noise(builder, y_port, unc):
     return add.get_output_port()
 
 
+def _advance_restarting(simulator: Simulator, delta: float, T: float) -> None:
+    """AdvanceTo(T), restarting the integrator at every sample t_k = kδ.
+
+    Drake's error-controlled integrators carry the last step size across
+    discrete events, and their step-size control never grows a step by less
+    than a factor 1.2 (IntegratorBase::CalcAdjustedStepSize). On the stiff
+    observer, radau3's error estimate (Radau3 against the implicit
+    trapezoid rule, both from inexact Newton solves) then sits just under
+    the tolerance at ~5-10 µs steps and the steps neither grow nor shrink
+    for hundreds of steps, where a step of 1e-3 s would pass (measured with
+    exact Newton solves: estimate 4e-6 at h = 1e-3 s, t = 0.085 s).
+    `IntegratorBase.Initialize()` between samples restarts the step-size
+    control from its initial step (max_step_size / 10). The sampled-data
+    semantics are unchanged: AdvanceTo(t_k) stops before the update at t_k,
+    which the next AdvanceTo performs first."""
+    integrator = simulator.get_mutable_integrator()
+    k = 1
+    while k * delta < T * (1.0 - 1e-12):
+        simulator.AdvanceTo(k * delta)
+        integrator.Initialize()
+        k += 1
+    simulator.AdvanceTo(T)
+
+
 def simulate(
     scenario: Scenario, duration: float | None = None, log_substeps: int = 1
 ) -> ClosedLoopResult:
@@ -303,7 +327,10 @@ def simulate(
     ctrl.solve_log.clear()
     t0 = time.perf_counter()
     simulator.Initialize()
-    simulator.AdvanceTo(T)
+    if scenario.restart_integrator:
+        _advance_restarting(simulator, scenario.controller.delta, T)
+    else:
+        simulator.AdvanceTo(T)
     wall = time.perf_counter() - t0
     log = parts["state_logger"].FindLog(context)
     t = log.sample_times()

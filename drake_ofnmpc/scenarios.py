@@ -374,6 +374,12 @@ class Scenario:
     """Simulated time [s]."""
     simulator: SimulatorConfig = dataclasses.field(default_factory=SimulatorConfig)
     """Integrator settings (Drake SimulatorConfig)."""
+    restart_integrator: bool = True
+    """Restart the integrator's step-size control at every controller
+    sample, where the held input jumps: the first step of each sample is
+    then the integrator's initial one (max_step_size / 10) instead of the
+    last step size carried over. Without it radau3 holds ~5-10 µs steps on
+    the output-feedback loop for stretches of ~50 ms (`simulate`)."""
     dynamics: str = "symbolic"
     """How plant and observer are evaluated: 'symbolic' (the same equations
     as Drake symbolic expressions, run in C++; the observer's peaking states
@@ -401,6 +407,11 @@ class Scenario:
                 f"Scenario.dynamics = {self.dynamics!r}: must be one of {DYNAMICS}"
             )
         require_positive_finite("Scenario", "duration", self.duration)
+        if not isinstance(self.restart_integrator, bool):
+            raise ValueError(
+                f"Scenario.restart_integrator = {self.restart_integrator!r}: "
+                "must be true or false"
+            )
 
     @property
     def model_params(self) -> ManipulatorParams:
