@@ -19,11 +19,18 @@ falls back to a general QP solver.
 import numpy as np
 
 
-def solve_dense_qp(H, q, C, b, tol: float = 1e-9, max_iter: int | None = None):
+def solve_dense_qp(
+    H, q, C, b, tol: float = 1e-9, max_iter: int | None = None, guess=None
+):
     """(x, λ, iterations) with Hx + q = C'λ, λ ≥ 0, Cx ≥ b, λ'(Cx − b) = 0,
     or None (infeasible, iteration cap, or KKT check failed).
 
-    tol: primal feasibility tolerance, relative to 1 + |b_i|."""
+    tol: primal feasibility tolerance, relative to 1 + |b_i|.
+    guess: row indices expected active (e.g. the previous solve's): the
+    equality-constrained QP on them is solved first and returned, with
+    iterations = 0, if it passes the KKT certificate; otherwise, or without
+    a guess, the dual active-set iteration runs from the unconstrained
+    minimiser. Either way the result carries the same certificate."""
     H = np.asarray(H, float)
     q = np.asarray(q, float)
     C = np.asarray(C, float).reshape(-1, q.size)
@@ -33,10 +40,14 @@ def solve_dense_qp(H, q, C, b, tol: float = 1e-9, max_iter: int | None = None):
     except np.linalg.LinAlgError:
         return None
     Hinv = Linv.T @ Linv
+    scale = tol * (1.0 + np.abs(b))
+    if guess is not None and len(guess):
+        out = _equality_qp(H, q, C, b, Hinv, list(guess), scale)
+        if out is not None:
+            return out[0], out[1], 0
     x = -Hinv @ q
     active: list[int] = []
     u = np.zeros(0)
-    scale = tol * (1.0 + np.abs(b))
     cap = max_iter if max_iter is not None else 3 * b.size + 10
     it = 0
     while it < cap:
@@ -89,17 +100,38 @@ def solve_dense_qp(H, q, C, b, tol: float = 1e-9, max_iter: int | None = None):
         return None
     lam = np.zeros(b.size)
     lam[active] = u
-    # The certificate: every KKT condition, checked at the returned point.
+    if not _certified(H, q, C, b, x, lam, scale):
+        return None
+    return x, lam, it
+
+
+def _equality_qp(H, q, C, b, Hinv, rows, scale):
+    """(x, λ) of the QP with rows `rows` of C x ≥ b held as equalities, if
+    it passes the KKT certificate of the inequality QP; else None."""
+    N = C[rows].T
+    HiN = Hinv @ N
+    try:
+        lam_a = np.linalg.solve(N.T @ HiN, b[rows] + HiN.T @ q)
+    except np.linalg.LinAlgError:
+        return None
+    x = HiN @ lam_a - Hinv @ q
+    lam = np.zeros(b.size)
+    lam[rows] = lam_a
+    if not _certified(H, q, C, b, x, lam, scale):
+        return None
+    return x, lam
+
+
+def _certified(H, q, C, b, x, lam, scale) -> bool:
+    """The certificate: every KKT condition, checked at (x, λ)."""
     s = C @ x - b
     grad = H @ x + q
     stat = grad - C.T @ lam
     gscale = 1.0 + np.abs(q).max() + np.abs(H).max() * (1.0 + np.abs(x).max())
-    if (
+    return not (
         not np.isfinite(x).all()
         or (s < -10 * scale).any()
         or (lam < 0).any()
         or np.abs(stat).max() > 1e-8 * gscale
         or np.abs(lam * s).max() > 1e-8 * gscale * (1.0 + np.abs(s).max())
-    ):
-        return None
-    return x, lam, it
+    )

@@ -279,20 +279,22 @@ def _add_noise(builder, y_port, unc):
 
 
 def _advance_restarting(simulator: Simulator, delta: float, T: float) -> None:
-    """AdvanceTo(T), restarting the integrator at every sample t_k = kδ.
+    """AdvanceTo(T), re-initialising the integrator at every sample t_k = kδ.
 
-    Drake's error-controlled integrators carry the last step size across
-    discrete events, and their step-size control never grows a step by less
-    than a factor 1.2 (IntegratorBase::CalcAdjustedStepSize). On the stiff
-    observer, radau3's error estimate (Radau3 against the implicit
-    trapezoid rule, both from inexact Newton solves) then sits just under
-    the tolerance at ~5-10 µs steps and the steps neither grow nor shrink
-    for hundreds of steps, where a step of 1e-3 s would pass (measured with
-    exact Newton solves: estimate 4e-6 at h = 1e-3 s, t = 0.085 s).
-    `IntegratorBase.Initialize()` between samples restarts the step-size
-    control from its initial step (max_step_size / 10). The sampled-data
-    semantics are unchanged: AdvanceTo(t_k) stops before the update at t_k,
-    which the next AdvanceTo performs first."""
+    Drake's implicit integrators reuse their Jacobian (and the factored
+    iteration matrix, even one built for another step size) until a Newton
+    iteration fails outright. On the stiff observer a stale Jacobian still
+    "converges", slowly, to Newton's tolerance (a fraction of the accuracy),
+    and radau3's error estimate (Radau3 against the implicit trapezoid rule,
+    both from these inexact solves) then sits just under the tolerance at
+    ~5-10 µs steps, which never grow again: the step-size control keeps a
+    step unless it may grow by 1.2x (IntegratorBase::CalcAdjustedStepSize).
+    With exact Newton solves the estimate at t = 0.085 s is 4e-6 at
+    h = 1e-3 s (measured). `IntegratorBase.Initialize()` discards the
+    Jacobian (RadauIntegrator::DoInitialize) and keeps the step size, so
+    every sample starts from a fresh Jacobian at the state where the input
+    jumps. The sampled-data semantics are unchanged: AdvanceTo(t_k) stops
+    before the update at t_k, which the next AdvanceTo performs first."""
     integrator = simulator.get_mutable_integrator()
     k = 1
     while k * delta < T * (1.0 - 1e-12):

@@ -375,11 +375,13 @@ class Scenario:
     simulator: SimulatorConfig = dataclasses.field(default_factory=SimulatorConfig)
     """Integrator settings (Drake SimulatorConfig)."""
     restart_integrator: bool = True
-    """Restart the integrator's step-size control at every controller
-    sample, where the held input jumps: the first step of each sample is
-    then the integrator's initial one (max_step_size / 10) instead of the
-    last step size carried over. Without it radau3 holds ~5-10 µs steps on
-    the output-feedback loop for stretches of ~50 ms (`simulate`)."""
+    """Re-initialise the integrator at every controller sample, where the
+    held input jumps (`IntegratorBase.Initialize()`; the step size carries
+    over): the implicit integrators then start each sample with a fresh
+    Jacobian instead of one reused from many steps back. Without it radau3
+    holds ~5-10 µs steps on the output-feedback loop for stretches of
+    ~50 ms, and over the region-of-attraction grid one 6-s case took 132 s
+    (see `simulate`)."""
     dynamics: str = "symbolic"
     """How plant and observer are evaluated: 'symbolic' (the same equations
     as Drake symbolic expressions, run in C++; the observer's peaking states
@@ -443,11 +445,11 @@ def output_feedback_scenario() -> Scenario:
     # The observer is stiff (eigenvalues to ~1e5 rad/s at e = 0.01): an
     # L-stable implicit scheme with error control; see diagrams.py.
     sim.integration_scheme = "radau3"
-    # 1e-5 with the observer's peaking coordinates: X to ~1e-5 and X̂, u to
-    # ~8e-5 of the scipy reference (benchmarks/integrators.py). 1e-6 is
-    # more accurate on this loop but, from other initial states, radau3
-    # then crawls at ~1e-6 s steps for seconds (measured: > 60 s for 6 s).
-    sim.accuracy = 1e-5
+    # 5e-6 with the observer's peaking coordinates and the integrator
+    # restarted at every sample (Scenario.restart_integrator): X to ~5e-6
+    # and X̂ to ~5e-5 of the scipy reference in the converged and rti loops
+    # (benchmarks/integrators.py); 1e-5 reaches 1e-4 in X̂ in the rti loop.
+    sim.accuracy = 5e-6
     sim.max_step_size = 0.01
     sim.use_error_control = True
     sim.target_realtime_rate = 0.0

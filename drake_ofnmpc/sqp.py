@@ -110,6 +110,7 @@ class SqpSolver:
         self._xmax_tiled = None if ocp.x_max is None else np.tile(ocp.x_max, N)
         self._init_condensing()
         self._init_constraint_rows()
+        self._active_guess = None
 
     def _linearise(self, z):
         """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k,
@@ -216,10 +217,21 @@ class SqpSolver:
             C, lo, groups = self._condensed_constraints(Gam, Xf)
             # Cap: the active set rarely exceeds a few constraints here; a
             # long run means (near) infeasibility, which Clarabel handles.
-            out = solve_dense_qp(2.0 * H, 2.0 * q, C, lo, max_iter=2 * Uf.size + 10)
+            # The rows active in the last condensed solve are tried first:
+            # the row layout is fixed, and the active set rarely changes
+            # from one sample to the next.
+            out = solve_dense_qp(
+                2.0 * H,
+                2.0 * q,
+                C,
+                lo,
+                max_iter=2 * Uf.size + 10,
+                guess=self._active_guess,
+            )
             if out is None:
                 return None
             Uf, lam, _ = out
+            self._active_guess = np.flatnonzero(lam > 0.0)
             if groups is not None and (groups @ lam > ocp.slack_weight).any():
                 return None
             X = Xf + Gam @ Uf

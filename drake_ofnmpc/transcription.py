@@ -579,6 +579,8 @@ class MultipleShootingOCP:
         the new tail instead of simulating it: the Gauss–Newton QP
         linearises interval k at (X_k, u_k) only, so X_N of the guess never
         enters it (the SQP's first QP is the same either way)."""
+        if shift == 1 and not (resimulate or tail_states):
+            return self._shifted_by_one(z, tail_gain)
         Xold, U = self.split(z)
         U = np.asarray(U).reshape(self.N, self.m)
         Unew = np.empty_like(U)
@@ -611,6 +613,28 @@ class MultipleShootingOCP:
             ns = self.N
             s_old = np.asarray(z, float)[self._ss][:ns]
             out[self._ss.start : self._ss.start + keep] = s_old[shift:]
+        return out
+
+    def _shifted_by_one(self, z, tail_gain):
+        """`shifted(shift=1, resimulate=False, tail_states=False)` on the flat
+        vector: states, inputs and state slacks moved by one node, X_N held,
+        the new last input from the clipped tail law at X_N."""
+        n, m, N = self.n, self.m, self.N
+        z = np.asarray(z, float)
+        out = np.zeros(self.nz)
+        nx = (N + 1) * n
+        out[: nx - n] = z[n:nx]
+        xN = z[nx - n : nx]
+        out[nx - n : nx] = xN
+        su = self._su.start
+        out[su : su + (N - 1) * m] = z[su + m : su + N * m]
+        if tail_gain is not None:
+            out[su + (N - 1) * m : su + N * m] = np.minimum(
+                np.maximum(-tail_gain @ xN, -self.u_max), self.u_max
+            )
+        if self.Sv is not None:
+            ss = self._ss.start
+            out[ss : ss + N - 1] = z[ss + 1 : ss + N]
         return out
 
     def cost_of(self, z) -> float:

@@ -134,6 +134,7 @@ def test_wrong_types_to_constructors():
         ("controller:\n  N: twenty\n", "N"),
         ("- a list\n", "mapping"),
         ("controller: [unclosed\n", "invalid YAML"),
+        ("restart_integrator: 3\n", "restart_integrator"),
     ],
 )
 def test_yaml_files(tmp_path, text, needle):

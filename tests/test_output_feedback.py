@@ -32,11 +32,14 @@ def test_chapter4_closed_loop():
 
 
 @pytest.mark.slow
-def test_agrees_with_independent_tight_integration():
-    """Drake's closed loop (radau3, accuracy 1e-5, the scenario default)
-    against scipy Radau with the analytic Jacobian, inputs held between
-    samples (tests/reference.py), over the whole 5 s: X and X̂ to 1e-4."""
-    s = load_scenario("output_feedback")
+@pytest.mark.parametrize("mode", ["converged", "rti"])
+def test_agrees_with_independent_tight_integration(mode):
+    """Drake's closed loop (the scenario's integrator settings: radau3,
+    accuracy 5e-6, restarted at every sample) against scipy Radau with the
+    analytic Jacobian, inputs held between samples and computed by the same
+    controller (tests/reference.py), over the whole 5 s: X and X̂ to 1e-4
+    (measured: 5e-6 and 5e-5 in both modes, u to 4e-5)."""
+    s = load_scenario("output_feedback", [f"controller.mode={mode}"])
     r = simulate(s)
     ts, Xr, Wr, Ur = reference_closed_loop(s, s.duration)
     idx = [int(np.argmin(np.abs(r.t - t))) for t in ts]
@@ -44,6 +47,20 @@ def test_agrees_with_independent_tight_integration():
     assert np.abs(r.X[idx] - Xr).max() < 1e-4
     assert np.abs(r.observer_state[idx, :4] - Wr[:, :4]).max() < 1e-4
     assert np.abs(r.u_samples[:, 0] - Ur).max() < 1e-3
+
+
+def test_integrator_restart_changes_only_integration_error():
+    """Re-initialising the integrator at every sample (the default) against
+    one uninterrupted AdvanceTo. Initialize() keeps the step size and drops
+    only what an implicit integrator reuses (its Jacobian): with the
+    explicit runge_kutta3 of the state-feedback loop the two runs are
+    identical, so the restart leaves the sampled-data semantics alone."""
+    s = load_scenario("state_feedback", ["duration=1.0"])
+    a = simulate(s)
+    b = simulate(dataclasses.replace(s, restart_integrator=False))
+    assert np.array_equal(a.t, b.t)
+    assert np.array_equal(a.X, b.X)
+    assert np.array_equal(a.u_samples, b.u_samples)
 
 
 def test_reference_is_converged():

@@ -75,6 +75,10 @@ def test_guess_tail_state_does_not_enter_the_qp(fast_path):
     a = ocp.shifted(z, x1, 1, K, resimulate=False, tail_states=True)
     b = ocp.shifted(z, x1, 1, K, resimulate=False, tail_states=False)
     assert np.abs(a - b).max() > 1e-4  # the guesses differ in X_N
+    # ... and only there (b comes from the flat shift-by-one path)
+    xN = slice(ocp.N * ocp.n, (ocp.N + 1) * ocp.n)
+    np.testing.assert_array_equal(np.delete(a, np.r_[xN]), np.delete(b, np.r_[xN]))
+    np.testing.assert_array_equal(b[xN], ocp.split(z)[0][-1])
     ra, rb = sqp.solve(x1, a, 1), sqp.solve(x1, b, 1)
     np.testing.assert_allclose(ra.z, rb.z, atol=1e-9)
 
