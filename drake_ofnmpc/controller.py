@@ -228,8 +228,9 @@ class NmpcController(LeafSystem):
         else:
             z0 = None
         # the previous solution needed slacks: the hard QP is likely infeasible
-        hint = plan_valid and bool(
-            (self.ocp.slacks(plan) > self.ocp.feasibility_tol).any()
+        slacks = np.asarray(plan, float)[self.ocp._ss]
+        hint = bool(
+            plan_valid and slacks.size and slacks.max() > self.ocp.feasibility_tol
         )
         if self.sqp is None:
             res = self.ocp.solve(x, z0)

@@ -210,10 +210,13 @@ class SqpSolver:
             Uf = -np.linalg.solve(H, q)
         except np.linalg.LinAlgError:
             return None
-        Gam = M[:, n:-1]
-        Xf = M[:, :n] @ x0 + M[:, -1]
-        X = Xf + Gam @ Uf
+        v = self._v  # [x0; U; 1]: X_1..X_N = M v
+        v[:n] = x0
+        v[n:-1] = Uf
+        X = M @ v
         if not self._within_bounds(X, Uf):
+            Gam = M[:, n:-1]
+            Xf = M[:, :n] @ x0 + M[:, -1]
             C, lo, groups = self._condensed_constraints(Gam, Xf)
             # Cap: the active set rarely exceeds a few constraints here; a
             # long run means (near) infeasibility, which Clarabel handles.
@@ -235,6 +238,7 @@ class SqpSolver:
             if groups is not None and (groups @ lam > ocp.slack_weight).any():
                 return None
             X = Xf + Gam @ Uf
+            v[n:-1] = Uf
             self.active_set_steps += 1
         X = X.reshape(N, n)
         t = ocp.terminal
@@ -245,9 +249,6 @@ class SqpSolver:
         z[n : (N + 1) * n] = X.reshape(-1)
         z[ocp._su] = Uf
         # the QP's cost there: v'Wv (nodes 1..N and inputs) and node 0
-        v = self._v
-        v[:n] = x0
-        v[n:-1] = Uf
         cost = float(v @ (W @ v) + x0 @ (self._Hx[0] @ x0))
         return z, cost
 
@@ -391,7 +392,7 @@ class SqpSolver:
             ok, status = False, f"exception: {err}"
         wall = time.perf_counter() - t0
         res = ocp.make_result(
-            z, ok, status, it, wall, defect_check=defect_check, cost=cost
+            z, ok, status, it, wall, defect_check=defect_check, cost=cost, owned=True
         )
         res.qp_solver_calls = self.qp_solves - qp0
         return res

@@ -679,17 +679,30 @@ class MultipleShootingOCP:
         return float(np.max(np.abs(X[1:] - Xp)))
 
     def make_result(
-        self, z, ok, status, iterations, wall, defect_check=False, cost=None
+        self,
+        z,
+        ok,
+        status,
+        iterations,
+        wall,
+        defect_check=False,
+        cost=None,
+        owned=False,
     ):
         """OcpResult from a solver's z; non-finite values mark failure.
-        cost: the cost at z when the caller already has it."""
+        cost: the cost at z when the caller already has it. owned: z is a
+        fresh array the result may keep (X and U are then views of it)."""
         z = np.asarray(z, float)
         if not np.isfinite(z).all():
             ok = False
             status = status + " (non-finite solution)"
             z = np.where(np.isfinite(z), z, 0.0)
-        X, U = self.split(z)
-        slack = self.slacks(z)
+        if owned:
+            X = z[self._sx].reshape(self.N + 1, self.n)
+            U = z[self._su].reshape(self.N, self.m)
+        else:
+            X, U = self.split(z)
+        slack = z[self._ss]
         max_slack = float(slack.max()) if slack.size else 0.0
         if not ok:
             hard = False
