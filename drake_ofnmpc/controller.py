@@ -15,7 +15,8 @@ Ports::
 
 All that influences a future update lives in the Context (the held u, the
 last plan, its age, the last valid state): a cloned Context gives identical
-updates. `solve_log` collects per-solve records (time, u, diagnostics, wall
+updates, but for the wall-clock entries of the diagnostics (`sample_time`,
+`feedback_time`, `over_budget`). `solve_log` collects per-solve records (time, u, diagnostics, wall
 time) for benchmarks and plots; it never feeds back into behaviour.
 
 Failures never raise mid-simulation and never emit NaN: if a solve fails (or
@@ -47,6 +48,8 @@ DIAGNOSTICS = (
     "over_budget",  # 1 if the solve took longer than time_budget_fraction·δ
     "measurement_fault",  # the `measurement_fault` input at t_i (0 if unconnected)
     "qp_solver_calls",  # SQP modes: QPs sent to Clarabel (0: all solved condensed)
+    "sample_time",  # wall time of the whole sample [s] (with the next preparation)
+    "feedback_time",  # wall time from reading X̂ to u [s] (rti split: feedback only)
 )
 """Layout of the `diagnostics` port."""
 # indices into the diagnostics vector
@@ -60,6 +63,8 @@ _D_INVALID_STATE = DIAGNOSTICS.index("invalid_state")
 _D_OVER_BUDGET = DIAGNOSTICS.index("over_budget")
 _D_MEASUREMENT_FAULT = DIAGNOSTICS.index("measurement_fault")
 _D_QP_SOLVER_CALLS = DIAGNOSTICS.index("qp_solver_calls")
+_D_SAMPLE_TIME = DIAGNOSTICS.index("sample_time")
+_D_FEEDBACK_TIME = DIAGNOSTICS.index("feedback_time")
 
 
 @dataclasses.dataclass
@@ -69,7 +74,10 @@ class SolveRecord:
     u: np.ndarray
     diagnostics: np.ndarray
     wall_s: float
+    """The whole sample (with the rti preparation of the next one)."""
     status: str
+    feedback_s: float = math.nan
+    """From reading X̂ to u (equal to wall_s without the rti split)."""
 
 
 class NmpcController(LeafSystem):
@@ -142,6 +150,11 @@ class NmpcController(LeafSystem):
         )
         self._shift = config.shift
         self._budget = config.time_budget_fraction * config.delta
+        self._rti_split = (
+            self.sqp is not None and config.mode == "rti" and config.rti_preparation
+        )
+        self._prep_plan = None
+        self._prep = None
         self.solve_log: list[SolveRecord] = []
         self.force_failure = False
         """Test hook: when True every solve is treated as failed."""
@@ -200,7 +213,8 @@ class NmpcController(LeafSystem):
         u_during: the input that acts over the delay [t_i, t_i + τ) (used by
         the delay compensation). A pure function of its arguments (the OCP
         object is a workspace whose bounds and guess are overwritten at every
-        call)."""
+        call; the rti preparation kept for the next call is a function of the
+        plan it returns, and is used only for that same plan)."""
         t0 = time.perf_counter()  # the whole sample: shift, solve, fallbacks
         n, cfg = self.n, self.config
         x = np.asarray(x, float).reshape(n)
@@ -216,15 +230,12 @@ class NmpcController(LeafSystem):
             x = rk4_step(self.model.f, x, np.asarray(u_during, float), self._tau, steps)
         diag = np.zeros(len(DIAGNOSTICS))
         diag[_D_INVALID_STATE] = float(invalid)
-        if plan_valid:
-            z0 = self.ocp.shifted(
-                plan,
-                x,
-                self._shift,
-                self.terminal.K,
-                resimulate=False,
-                tail_states=self.sqp is None,  # the NLP solvers use all of it
-            )
+        split = self._rti_split
+        prep = self._preparation_for(plan) if (split and plan_valid) else None
+        if plan_valid and prep is None:
+            z0 = self._warm_start(plan)
+            if split:  # no preparation was made for this plan: make it now
+                prep = self._keep_preparation(plan, self.sqp.prepare(z0))
         else:
             z0 = None
         # the previous solution needed slacks: the hard QP is likely infeasible
@@ -236,7 +247,12 @@ class NmpcController(LeafSystem):
             res = self.ocp.solve(x, z0)
         elif cfg.mode == "rti" and plan_valid:
             res = self.sqp.solve(
-                x, z0, max_iterations=1, defect_check=False, infeasible_hint=hint
+                x,
+                z0,
+                max_iterations=1,
+                defect_check=False,
+                infeasible_hint=hint,
+                prepared=prep,
             )
         elif cfg.mode == "sqp" and plan_valid:
             res = self.sqp.solve(
@@ -291,12 +307,45 @@ class NmpcController(LeafSystem):
         diag[_D_ITERATIONS] = res.iterations
         diag[_D_FALLBACK] = fallback
         diag[_D_QP_SOLVER_CALLS] = res.qp_solver_calls
+        feedback = time.perf_counter() - t0
+        if split and new_meta_plan[0] > 0.5 and new_plan is not plan:
+            # (a fallback keeps `plan`, whose preparation is kept already)
+            self._keep_preparation(
+                new_plan, self.sqp.prepare(self._warm_start(new_plan))
+            )
         wall = time.perf_counter() - t0
+        diag[_D_SAMPLE_TIME] = wall
+        diag[_D_FEEDBACK_TIME] = feedback
         diag[_D_OVER_BUDGET] = float(wall > self._budget)
         new_meta = np.concatenate(
             [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]
         )
         return u, new_plan, new_meta, diag, wall, res.status
+
+    def _warm_start(self, plan):
+        """The guess for the next solve: `plan` shifted by one sample."""
+        return self.ocp.shifted(
+            plan,
+            None,
+            self._shift,
+            self.terminal.K,
+            resimulate=False,
+            tail_states=self.sqp is None,  # the NLP solvers use all of it
+        )
+
+    def _preparation_for(self, plan):
+        """The rti preparation made for `plan`, if the last one was."""
+        key = self._prep_plan
+        if key is not None and key.shape == np.shape(plan) and (key == plan).all():
+            return self._prep
+        return None
+
+    def _keep_preparation(self, plan, prep):
+        """Keeps `prep` (the preparation phase for the sample after the one
+        that returned `plan`) until a call with another plan."""
+        self._prep_plan = np.array(plan, float)
+        self._prep = prep
+        return prep
 
     def _input_during_delay(self, context):
         """The input acting on [t_i, t_i + τ): the held u if τ < δ; with
@@ -323,7 +372,13 @@ class NmpcController(LeafSystem):
         ds.get_mutable_vector(self._diag_index).SetFromVector(diag)
         self.solve_log.append(
             SolveRecord(
-                context.get_time(), np.array(x), u.copy(), diag.copy(), wall, status
+                context.get_time(),
+                np.array(x),
+                u.copy(),
+                diag.copy(),
+                wall,
+                status,
+                float(diag[_D_FEEDBACK_TIME]),
             )
         )
         return EventStatus.Succeeded()

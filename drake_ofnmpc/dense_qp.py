@@ -20,7 +20,14 @@ import numpy as np
 
 
 def solve_dense_qp(
-    H, q, C, b, tol: float = 1e-9, max_iter: int | None = None, guess=None
+    H,
+    q,
+    C,
+    b,
+    tol: float = 1e-9,
+    max_iter: int | None = None,
+    guess=None,
+    Hinv=None,
 ):
     """(x, λ, iterations) with Hx + q = C'λ, λ ≥ 0, Cx ≥ b, λ'(Cx − b) = 0,
     or None (infeasible, iteration cap, or KKT check failed).
@@ -30,16 +37,20 @@ def solve_dense_qp(
     equality-constrained QP on them is solved first and returned, with
     iterations = 0, if it passes the KKT certificate; otherwise, or without
     a guess, the dual active-set iteration runs from the unconstrained
-    minimiser. Either way the result carries the same certificate."""
+    minimiser. Either way the result carries the same certificate.
+    Hinv: H⁻¹ when the caller has it (H is then taken as positive
+    definite); else it is formed here from a Cholesky factor, whose failure
+    returns None."""
     H = np.asarray(H, float)
     q = np.asarray(q, float)
     C = np.asarray(C, float).reshape(-1, q.size)
     b = np.asarray(b, float).reshape(-1)
-    try:
-        Linv = np.linalg.inv(np.linalg.cholesky(H))
-    except np.linalg.LinAlgError:
-        return None
-    Hinv = Linv.T @ Linv
+    if Hinv is None:
+        try:
+            Linv = np.linalg.inv(np.linalg.cholesky(H))
+        except np.linalg.LinAlgError:
+            return None
+        Hinv = Linv.T @ Linv
     scale = tol * (1.0 + np.abs(b))
     if guess is not None and len(guess):
         out = _equality_qp(H, q, C, b, Hinv, list(guess), scale)

@@ -75,7 +75,8 @@ class ClosedLoopResult:
     diagnostics: np.ndarray
     """Controller diagnostics per sample (columns: controller.DIAGNOSTICS)."""
     solve_wall_s: np.ndarray
-    """Wall time of each solve [s]."""
+    """Wall time of each controller sample [s] (with the rti preparation of
+    the next; the latency from X̂ to u is diag("feedback_time"))."""
     sim_wall_s: float
     """Wall time of the closed-loop simulation alone [s]."""
 

@@ -129,11 +129,12 @@ def manipulator_jacobians(X, u, p: ManipulatorParams):
 
 
 def manipulator_batch_functions(p: ManipulatorParams):
-    """(f_batch, jac_batch) for the transcription's hot loop: X (S, 4),
-    U (S, 1) -> f (S, 4), and -> [∂f/∂X ∂f/∂u] (S, 4, 5). The same
+    """(f_batch, jac_batch) for the transcription's hot loop, on stacked rows
+    XU = [X U] (S, 5): -> f (S, 4), and -> [∂f/∂X ∂f/∂u] (S, 4, 5). The same
     equations as `manipulator_dynamics` / `manipulator_jacobians` (tests
     check them against each other), with the parameters folded into
-    constants once: the linear part of f is one matrix product."""
+    constants once: the linear part of f, input included, is one matrix
+    product."""
     a, b, g, c = p.k / p.J_l, p.k / p.J_r, p.Mgl / p.J_l, 1.0 / p.J_r
     lin = np.array(
         [
@@ -141,22 +142,20 @@ def manipulator_batch_functions(p: ManipulatorParams):
             [1.0, 0.0, 0.0, 0.0],
             [0.0, a, 0.0, -b],
             [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, c],
         ]
     )
-    D0 = np.zeros((4, 5))
-    D0[:, :4] = lin.T
-    D0[3, 4] = c
+    D0 = lin.T.copy()
 
-    def f_batch(X, U):
-        out = X @ lin
-        out[:, 1] -= g * np.sin(X[:, 0])
-        out[:, 3] += c * U[:, 0]
+    def f_batch(XU):
+        out = XU @ lin
+        out[:, 1] -= g * np.sin(XU[:, 0])
         return out
 
-    def jac_batch(X, U):
-        D = np.empty((X.shape[0], 4, 5))
+    def jac_batch(XU):
+        D = np.empty((XU.shape[0], 4, 5))
         D[:] = D0
-        D[:, 1, 0] -= g * np.cos(X[:, 0])
+        D[:, 1, 0] -= g * np.cos(XU[:, 0])
         return D
 
     return f_batch, jac_batch

@@ -113,6 +113,13 @@ class ControllerConfig:
     certificate; sqp.py) and send it to Clarabel through MathematicalProgram
     only when that cannot certify it; False: every QP goes to Clarabel (same
     solutions, ~4x slower per sample)."""
+    rti_preparation: bool = True
+    """rti mode: split each sample into a feedback phase (from X̂ to u: the
+    condensed solve at the new state) and a preparation phase for the next
+    sample (warm-start shift, RK4 linearisation, condensing), run right
+    after u is computed, so the latency from measurement to u is only the
+    feedback phase. Same inputs as without the split (tests/test_modes.py);
+    the diagnostics port reports both times."""
     sqp_max_iterations: int = 10
     """SQP: iteration cap."""
     sqp_tolerance: float = 1.0e-8
@@ -184,6 +191,11 @@ class ControllerConfig:
                 f"{o}.solver = {self.solver!r}: must be one of {SOLVERS}; "
                 "licensed solvers (SNOPT) are never used"
             )
+        for flag in ("condensed_qp", "rti_preparation"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(
+                    f"{o}.{flag} = {getattr(self, flag)!r}: must be true or false"
+                )
         if not isinstance(self.sqp_max_iterations, int) or self.sqp_max_iterations < 1:
             raise ValueError(
                 f"{o}.sqp_max_iterations = {self.sqp_max_iterations!r}: must be an "

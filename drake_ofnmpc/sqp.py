@@ -34,6 +34,7 @@ near the origin, iteration limit from X(0) of Table 3.2, against 2.5 ms for
 Clarabel).
 """
 
+import dataclasses
 import math
 import time
 
@@ -42,6 +43,20 @@ from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
 from .dense_qp import solve_dense_qp
 from .transcription import MultipleShootingOCP, OcpResult, rk4_linearise
+
+
+@dataclasses.dataclass
+class RtiPreparation:
+    """The part of an RTI step that does not depend on the current state:
+    the linearisation at the guess z and its condensed form (`prepare`)."""
+
+    z: np.ndarray
+    F: np.ndarray
+    c: np.ndarray
+    condensed: tuple | None
+    """(M, H, H⁻¹, G, g, W) of `SqpSolver._condense`, owned; None without
+    the condensed path."""
+    wall_s: float
 
 
 class SqpSolver:
@@ -143,7 +158,8 @@ class SqpSolver:
         The cost Σ X_k'H_k X_k + h Σ u_k'R u_k becomes
         U'HU + 2U'(G x0 + g) + const, with v = [x0; U; 1]:
         Σ_{k≥1} X_k'H_k X_k + h Σ u_k'R u_k = v'Wv. Returns
-        (M (N·n × nc), H, G, g, W); H, G, g are views into W."""
+        (M (N·n × nc), H, H⁻¹ (None if singular), G, g, W); H, G, g are
+        views into W."""
         ocp = self.ocp
         n, m, N = ocp.n, ocp.m, ocp.N
         # A: the accumulated Fx products; B = [x0 | U | 1] columns of the
@@ -164,7 +180,12 @@ class SqpSolver:
         W = M.T @ HM
         iu = slice(n, n + N * m)
         W[iu, iu] += self._Rbar  # now v'Wv = Σ_{k≥1} X_k'H_k X_k + h Σ u'Ru
-        return M, W[iu, iu], W[iu, :n], W[iu, -1], W
+        H = W[iu, iu]
+        try:  # H ⪰ hR̄ ≻ 0: the inverse serves every solve of this QP
+            Hinv = np.linalg.inv(H)
+        except np.linalg.LinAlgError:
+            Hinv = None
+        return M, H, Hinv, W[iu, :n], W[iu, -1], W
 
     def _init_condensing(self):
         ocp = self.ocp
@@ -188,7 +209,21 @@ class SqpSolver:
             lim_x[-1] = np.minimum(lim_x[-1], ocp.terminal.box)
         self._lim = np.concatenate([lim_x.reshape(-1), np.full(N * m, ocp.u_max)])
 
-    def _condensed_step(self, F, c, x0):
+    def prepare(self, z0) -> RtiPreparation:
+        """The preparation phase of an RTI step from guess z0: everything
+        but what needs the current state (`solve(..., prepared=...)` does
+        the rest, the feedback phase). The result is the same as solving
+        from z0 directly."""
+        t0 = time.perf_counter()
+        z = np.array(z0, float)
+        F, c = self._linearise(z)
+        cond = None
+        if self.fast_path:
+            M, H, Hinv, G, g, W = self._condense(F, c)
+            cond = (M.copy(), H, Hinv, G, g, W)  # M: a view of the work buffer
+        return RtiPreparation(z, F, c, cond, time.perf_counter() - t0)
+
+    def _condensed_step(self, F, c, x0, condensed=None):
         """(z, cost): the QP's solution from its condensed form, or None.
 
         The condensed QP in U: minimise U'HU + 2U'q subject to the input
@@ -204,12 +239,12 @@ class SqpSolver:
         returned is the QP's unique solution, as Clarabel would return it."""
         ocp = self.ocp
         n, N = ocp.n, ocp.N
-        M, H, G, g, W = self._condense(F, c)
-        q = G @ x0 + g
-        try:
-            Uf = -np.linalg.solve(H, q)
-        except np.linalg.LinAlgError:
+        cond = condensed if condensed is not None else self._condense(F, c)
+        M, H, Hinv, G, g, W = cond
+        if Hinv is None:
             return None
+        q = G @ x0 + g
+        Uf = -(Hinv @ q)
         v = self._v  # [x0; U; 1]: X_1..X_N = M v
         v[:n] = x0
         v[n:-1] = Uf
@@ -230,6 +265,7 @@ class SqpSolver:
                 lo,
                 max_iter=2 * Uf.size + 10,
                 guess=self._active_guess,
+                Hinv=0.5 * Hinv,
             )
             if out is None:
                 return None
@@ -327,17 +363,23 @@ class SqpSolver:
         time_budget: float = math.inf,
         defect_check: bool = True,
         infeasible_hint: bool = False,
+        prepared: RtiPreparation | None = None,
     ) -> OcpResult:
         """Iterates from z0 until ‖Δz‖∞ ≤ tol, `max_iterations` QPs, or the
         time budget [s] is spent. max_iterations = 1 is the RTI step.
         infeasible_hint: the hard problem is expected infeasible (e.g. the
         previous solution needed slacks), so the first QP goes straight to
         the QP solver. It changes the time taken, never the solution.
-        Never raises on solver failure."""
+        prepared: `prepare(z0)` done beforehand (z0 is then ignored); the
+        first iteration uses its linearisation. Never raises on solver
+        failure."""
         ocp = self.ocp
         x0 = np.asarray(x0, float).reshape(ocp.n)
+        if prepared is not None:
+            z0 = prepared.z
         if z0 is None or not np.isfinite(z0).all():
             z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
+            prepared = None
         z = np.array(z0, float)
         t0 = time.perf_counter()
         x0_set = False
@@ -347,7 +389,11 @@ class SqpSolver:
         qp0 = self.qp_solves
         try:
             while it < max_iterations:
-                F, c = self._linearise(z)
+                if it == 0 and prepared is not None:
+                    F, c, cond = prepared.F, prepared.c, prepared.condensed
+                else:
+                    F, c = self._linearise(z)
+                    cond = None
                 it += 1
                 # A solution that needed slacks predicts an infeasible hard
                 # QP: then the condensed solver (hard constraints) is skipped.
@@ -358,7 +404,9 @@ class SqpSolver:
                         self.fast_path
                         and not (ocp.slacks(z) > ocp.feasibility_tol).any()
                     )
-                step_cost = self._condensed_step(F, c, x0) if try_condensed else None
+                step_cost = (
+                    self._condensed_step(F, c, x0, cond) if try_condensed else None
+                )
                 z_new, cost = step_cost if step_cost is not None else (None, None)
                 if z_new is None:
                     if not x0_set:

@@ -56,9 +56,10 @@ class PredictionModel:
     jacobians: typing.Callable | None = None
     """(X, u) -> (∂f/∂X (n×n), ∂f/∂u (n×m)) at floats; None: use AutoDiff."""
     dynamics_batch: typing.Callable | None = None
-    """Optional vectorised f: X (S, n), U (S, m) -> (S, n) (floats)."""
+    """Optional vectorised f on stacked rows XU = [X U] (S, n + m) -> (S, n)
+    (floats)."""
     jacobians_batch: typing.Callable | None = None
-    """Optional vectorised Jacobians: X (S, n), U (S, m) -> [∂f/∂X ∂f/∂u]
+    """Optional vectorised Jacobians: XU (S, n + m) -> [∂f/∂X ∂f/∂u]
     (S, n, n + m) (floats)."""
 
     @classmethod
@@ -86,15 +87,22 @@ class PredictionModel:
         return self.dynamics(X, u)
 
     def f_batch(self, X, U):
-        if self.dynamics_batch is not None:
-            return self.dynamics_batch(X, U)
-        return np.array([np.asarray(self.f(x, u), float) for x, u in zip(X, U)])
+        """f at each row of (X (S, n), U (S, m)): (S, n)."""
+        return self.f_batch_xu(np.hstack([X, U]))
 
-    def jac_batch(self, X, U):
-        """[∂f/∂X ∂f/∂u] at each row of (X, U): (S, n, n + m)."""
+    def f_batch_xu(self, XU):
+        """f at each row of XU = [X U] (S, n + m): (S, n)."""
+        if self.dynamics_batch is not None:
+            return self.dynamics_batch(XU)
+        n = self.n
+        return np.array([np.asarray(self.f(r[:n], r[n:]), float) for r in XU])
+
+    def jac_batch_xu(self, XU):
+        """[∂f/∂X ∂f/∂u] at each row of XU = [X U]: (S, n, n + m)."""
         if self.jacobians_batch is not None:
-            return self.jacobians_batch(X, U)
-        return np.array([np.hstack(self.jac(x, u)) for x, u in zip(X, U)])
+            return self.jacobians_batch(XU)
+        n = self.n
+        return np.array([np.hstack(self.jac(r[:n], r[n:])) for r in XU])
 
     def jac(self, X, u):
         if self.jacobians is not None:
@@ -131,11 +139,18 @@ def rk4_batch(model: PredictionModel, X, U, h: float, substeps=1, jac=False):
 
 def _rk4(model, X, U, h, substeps):
     dt = h / substeps
+    n = X.shape[1]
+    P = np.empty((X.shape[0], n + U.shape[1]))
+    P[:, n:] = U
     for _ in range(substeps):
-        k1 = model.f_batch(X, U)
-        k2 = model.f_batch(X + (0.5 * dt) * k1, U)
-        k3 = model.f_batch(X + (0.5 * dt) * k2, U)
-        k4 = model.f_batch(X + dt * k3, U)
+        P[:, :n] = X
+        k1 = model.f_batch_xu(P)
+        P[:, :n] = X + (0.5 * dt) * k1
+        k2 = model.f_batch_xu(P)
+        P[:, :n] = X + (0.5 * dt) * k2
+        k3 = model.f_batch_xu(P)
+        P[:, :n] = X + dt * k3
+        k4 = model.f_batch_xu(P)
         X = X + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
     return X
 
@@ -155,29 +170,30 @@ def rk4_linearise(model: PredictionModel, X, U, h: float, substeps=1):
 
     F is the forward sensitivity of the RK4 recursion, with the state and
     input directions carried together (three batched products per step);
-    the four stage Jacobians come from one `jac_batch` call."""
+    the four stage Jacobians come from one `jac_batch_xu` call. The stage
+    points are kept as stacked rows [X_i U] (the model's batch layout)."""
     X = np.array(X, dtype=float)
     U = np.asarray(U, dtype=float)
     S, n = X.shape
     m = U.shape[1]
     dt = h / substeps
-    U4 = np.concatenate([U, U, U, U])
     eye = _eye_block(n, m)
     F = None
-    Xs = np.empty((4, S, n))  # the four stage points, for one Jacobian call
+    P = np.empty((4, S, n + m))  # the four stage points [X_i U]
+    P[:, :, n:] = U
     for _ in range(substeps):
-        Xs[0] = X
-        k1 = model.f_batch(X, U)
-        np.multiply(k1, 0.5 * dt, out=Xs[1])
-        Xs[1] += X
-        k2 = model.f_batch(Xs[1], U)
-        np.multiply(k2, 0.5 * dt, out=Xs[2])
-        Xs[2] += X
-        k3 = model.f_batch(Xs[2], U)
-        np.multiply(k3, dt, out=Xs[3])
-        Xs[3] += X
-        k4 = model.f_batch(Xs[3], U)
-        D = model.jac_batch(Xs.reshape(4 * S, n), U4).reshape(4, S, n, n + m)
+        P[0, :, :n] = X
+        k1 = model.f_batch_xu(P[0])
+        np.multiply(k1, 0.5 * dt, out=P[1, :, :n])
+        P[1, :, :n] += X
+        k2 = model.f_batch_xu(P[1])
+        np.multiply(k2, 0.5 * dt, out=P[2, :, :n])
+        P[2, :, :n] += X
+        k3 = model.f_batch_xu(P[2])
+        np.multiply(k3, dt, out=P[3, :, :n])
+        P[3, :, :n] += X
+        k4 = model.f_batch_xu(P[3])
+        D = model.jac_batch_xu(P.reshape(4 * S, n + m)).reshape(4, S, n, n + m)
         A = D[:, :, :, :n]
         # d_i = ∂k_i/∂(X, u) of this step, (S, n, n + m)
         d1 = D[0]

@@ -48,6 +48,8 @@ CONTROLLER_CASES = [
     ("mode", ["fast", ""]),
     ("solver", ["snopt", "gurobi", "mosek"]),
     ("sqp_max_iterations", [0, -1, 2.5]),
+    ("condensed_qp", [1, "yes", None]),
+    ("rti_preparation", [0, "no"]),
     ("sqp_tolerance", [0.0, -1e-8]),
     ("time_budget_fraction", [0.0, math.inf]),
     ("delay", [-0.001, 0.02, math.nan]),

@@ -123,11 +123,13 @@ def test_clone_determinism():
     a, ua, da = step(c, x, ctx)
     b, ub, db = step(c, x, clone)
     np.testing.assert_array_equal(ua, ub)
+    clock = [DIAGNOSTICS.index(k) for k in ("sample_time", "feedback_time")]
     for g in range(a.num_discrete_state_groups()):
-        np.testing.assert_array_equal(
-            a.get_discrete_state(g).CopyToVector(),
-            b.get_discrete_state(g).CopyToVector(),
-        )
+        va = a.get_discrete_state(g).CopyToVector()
+        vb = b.get_discrete_state(g).CopyToVector()
+        if g == int(c._diag_index):  # the diagnostics: wall clock aside
+            va, vb = np.delete(va, clock), np.delete(vb, clock)
+        np.testing.assert_array_equal(va, vb)
 
 
 def test_forced_failure_uses_shifted_plan_then_lqr():

@@ -178,8 +178,8 @@ def test_batch_functions_equal_closed_form_and_jacobians():
     X = np.array([x for x, _ in pts])
     U = np.array([[u] for _, u in pts])
     f_batch, jac_batch = manipulator_batch_functions(P)
-    F = f_batch(X, U)
-    D = jac_batch(X, U)
+    F = f_batch(np.hstack([X, U]))
+    D = jac_batch(np.hstack([X, U]))
     A, B = D[:, :, :4], D[:, :, 4:]
     for i, (x, u) in enumerate(pts):
         np.testing.assert_allclose(F[i], closed_form(x, u, P), rtol=0, atol=1e-12)

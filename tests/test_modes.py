@@ -109,3 +109,38 @@ def test_condensed_path_equals_clarabel_on_the_loop():
         xs.append(X[1])  # the model's own prediction: a nominal loop
     assert ctrl.sqp.fast_steps > 20 and ctrl.sqp.qp_solves > 0
     assert ctrl2.sqp.fast_steps == 0
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_rti_preparation_split_gives_the_same_loop(name):
+    """The preparation/feedback split (controller.rti_preparation, the
+    default) moves work between samples, not results: the rti loop with and
+    without it is the same to the last bit, and the feedback phase (X̂ to u)
+    is part of the sample time reported next to it."""
+    a = run(name, "rti", "duration=1.0")
+    b = run(name, "rti", "duration=1.0", "controller.rti_preparation=false")
+    np.testing.assert_array_equal(a.u_samples, b.u_samples)
+    np.testing.assert_array_equal(a.X, b.X)
+    for r in (a, b):
+        fb, total = r.diag("feedback_time"), r.diag("sample_time")
+        assert (fb > 0).all() and (fb <= total).all()
+        np.testing.assert_array_equal(total, r.solve_wall_s)
+
+
+def test_rti_preparation_is_used_only_for_its_plan():
+    """A preparation is kept for the plan the sample returned; a call with
+    any other plan prepares afresh, so `compute` stays a function of its
+    arguments: the same result as a new controller's."""
+    s = load_scenario("state_feedback", ["controller.mode=rti"])
+    c = make_controller(s)
+    plan, meta = c.plan_and_meta(c.CreateDefaultContext())
+    x = np.array([0.3, 0.1, 0.2, 0.0])
+    _, plan_a, meta_a, *_ = c.compute(x, plan, meta)  # cold solve
+    _, plan_b, meta_b, *_ = c.compute(x * 0.9, plan_a, meta_a)  # prepared for a
+    assert c._prep is not None and np.array_equal(c._prep_plan, plan_b)
+    x2 = x * 0.8
+    u, plan_c, *_ = c.compute(x2, plan_a, meta_a)  # not the kept plan
+    fresh = make_controller(s)
+    u_f, plan_f, *_ = fresh.compute(x2, plan_a, meta_a)
+    np.testing.assert_allclose(u, u_f, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(plan_c, plan_f, rtol=0, atol=1e-12)
