@@ -5,8 +5,10 @@
 For each scenario (state_feedback 10 s, output_feedback 5 s) and mode
 (converged, sqp, rti) the closed loop is simulated once; per-sample
 controller times (the whole `NmpcController.compute`: warm-start shift,
-linearisation, QP, fallbacks) exclude the first `--warmup` samples (the
-cold start).
+linearisation, QP, fallbacks, and in rti the preparation of the next
+sample) exclude the first `--warmup` samples (the cold start); the latency
+columns are the feedback phase alone (from reading X̂ to u: in rti the
+condensed solve at the new state, otherwise the whole sample).
 Agreement is against the converged mode of the same scenario: max |Δx1|
 over the trajectory, max |Δu| over the samples, closed-loop cost difference.
 The peer (benchmarks/casadi_peer.py: CasADi + Ipopt, exact Hessian,
@@ -104,6 +106,12 @@ def main(argv=None) -> int:
                 scenario=name,
                 mode=mode,
                 **stats(r.solve_wall_s[args.warmup :] * 1e3),
+                **{
+                    f"latency_{k}": v
+                    for k, v in stats(
+                        r.diag("feedback_time")[args.warmup :] * 1e3
+                    ).items()
+                },
                 iterations_median=float(np.median(r.diag("iterations"))),
                 # samples whose QPs all went the condensed way (no Clarabel)
                 condensed_fraction=float(np.mean(r.diag("qp_solver_calls") == 0)),
@@ -141,10 +149,11 @@ def _markdown(report):
     lines = [
         f"{m['date']}, {m['machine']}, Python {m['python']}, single thread.",
         "",
-        "| scenario | mode | median [ms] | p95 [ms] | max [ms] | iterations "
+        "| scenario | mode | median [ms] | p95 [ms] | max [ms] "
+        "| latency median / p95 [ms] | iterations "
         "| condensed only | sim wall [s] | max Δx1 | max Δu | Δcost | failures "
         "| peer median / ours |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     peers = {r["scenario"]: r for r in report["rows"] if "peer" in r["mode"]}
     for r in report["rows"]:
@@ -157,14 +166,17 @@ def _markdown(report):
         if "peer" in r["mode"]:
             lines.append(
                 f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
-                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | {r['iterations_median']:.0f} "
+                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | "
+                f"| {r['iterations_median']:.0f} "
                 f"| | | | {r['max_du_same_state']:.1e} (same states) | | "
                 f"{r['failures']} | |"
             )
         else:
             lines.append(
                 f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
-                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | {r['iterations_median']:.0f} "
+                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | "
+                f"{r['latency_median_ms']:.2f} / {r['latency_p95_ms']:.2f} | "
+                f"{r['iterations_median']:.0f} "
                 f"| {r['condensed_fraction']:.1%} "
                 f"| {r['sim_wall_s']:.2f} | {r['max_dx1']:.1e} | {r['max_du']:.1e} | "
                 f"{r['cost_diff']:.1e} | {r['failures']} | {ratio} |"
