@@ -16,8 +16,9 @@ Ports::
 All that influences a future update lives in the Context (the held u, the
 last plan, its age, the last valid state): a cloned Context gives identical
 updates, but for the wall-clock entries of the diagnostics (`sample_time`,
-`feedback_time`, `over_budget`). `solve_log` collects per-solve records (time, u, diagnostics, wall
-time) for benchmarks and plots; it never feeds back into behaviour.
+`feedback_time`, `over_budget`). `solve_log` collects per-solve records
+(time, u, diagnostics, wall time) for benchmarks and plots; it never feeds
+back into behaviour.
 
 Failures never raise mid-simulation and never emit NaN: if a solve fails (or
 the state is not finite) the controller applies the shifted previous plan
@@ -239,7 +240,7 @@ class NmpcController(LeafSystem):
         else:
             z0 = None
         # the previous solution needed slacks: the hard QP is likely infeasible
-        slacks = np.asarray(plan, float)[self.ocp._ss]
+        slacks = self.ocp.slacks(plan)
         hint = bool(
             plan_valid and slacks.size and slacks.max() > self.ocp.feasibility_tol
         )

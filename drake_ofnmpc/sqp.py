@@ -27,6 +27,11 @@ infeasible, a slack would be positive, the ellipsoid binds) does the full
 QP above go to the QP solver. Both give the same solution (tests); the
 condensed path takes ~0.2 ms against ~2.5 ms (README, "NMPC speed").
 
+Real-time iteration in two phases: `prepare(z0)` does all that needs only
+the guess (linearisation, condensing, H⁻¹) and `solve(x0, prepared=...)`
+the rest once the state is known (the feedback phase, ~0.1 ms); the
+result is the same as `solve(x0, z0)`.
+
 QP solver: Clarabel (interior point, accurate to ~1e-8), the default. OSQP is
 selectable (warm-started from the iterate) but measured poor here: the L1
 slack weight makes the QP ill-conditioned for ADMM (40 ms and 4e-5 error
@@ -56,7 +61,6 @@ class RtiPreparation:
     condensed: tuple | None
     """(M, H, H⁻¹, G, g, W) of `SqpSolver._condense`, owned; None without
     the condensed path."""
-    wall_s: float
 
 
 class SqpSolver:
@@ -214,14 +218,13 @@ class SqpSolver:
         but what needs the current state (`solve(..., prepared=...)` does
         the rest, the feedback phase). The result is the same as solving
         from z0 directly."""
-        t0 = time.perf_counter()
         z = np.array(z0, float)
         F, c = self._linearise(z)
         cond = None
         if self.fast_path:
             M, H, Hinv, G, g, W = self._condense(F, c)
             cond = (M.copy(), H, Hinv, G, g, W)  # M: a view of the work buffer
-        return RtiPreparation(z, F, c, cond, time.perf_counter() - t0)
+        return RtiPreparation(z, F, c, cond)
 
     def _condensed_step(self, F, c, x0, condensed=None):
         """(z, cost): the QP's solution from its condensed form, or None.

@@ -25,32 +25,15 @@ def test_cases_are_seeded_and_bounded():
 
 def test_tiny_study_writes_distributions(tmp_path):
     out = tmp_path / "mc"
-    s = run_montecarlo(
-        "state_feedback",
-        ["duration=0.05"],
-        out,
-        n=3,
-        seed=1,
-        mismatch=0.1,
-        disturbance=1.0,
-        jobs=1,
-    )
+    study = dict(n=3, seed=1, mismatch=0.1, disturbance=1.0, jobs=1)
+    s = run_montecarlo("state_feedback", ["duration=0.05"], out, **study)
     assert s["counts"]["cases"] == 3 and s["counts"]["errors"] == 0
     assert s["stats"]["max_abs_u"]["max"] <= 20.0
     assert (out / "distributions.png").exists()
     assert json.loads((out / "montecarlo.json").read_text())["settings"]["n"] == 3
     # Resumable: a second call recomputes nothing and gives the same numbers.
     mtimes = sorted(p.stat().st_mtime_ns for p in (out / "cases").iterdir())
-    s2 = run_montecarlo(
-        "state_feedback",
-        ["duration=0.05"],
-        out,
-        n=3,
-        seed=1,
-        mismatch=0.1,
-        disturbance=1.0,
-        jobs=1,
-    )
+    s2 = run_montecarlo("state_feedback", ["duration=0.05"], out, **study)
     assert sorted(p.stat().st_mtime_ns for p in (out / "cases").iterdir()) == mtimes
     assert s2["stats"] == s["stats"]
 
