@@ -114,3 +114,30 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
     assert used >= 8
     if kind == "none":  # measured: 4 of these need the active-set solver
         assert active >= 1
+
+
+@pytest.mark.parametrize("kind", ["box", "ellipsoid", "none"])
+def test_prepared_rti_step_equals_the_direct_one(kind):
+    """`prepare(z0)` then `solve(x0, prepared=...)` (the RTI preparation and
+    feedback phases) gives the direct `solve(x0, z0)` to the last bit, at
+    states where the condensed step, the active-set solver and Clarabel are
+    each taken."""
+    ti, term = terminal(kind)
+    ocp = table_3_2_ocp(term, ti.P, build_nlp=False)
+    direct, split = SqpSolver(ocp), SqpSolver(ocp)
+    rng = np.random.default_rng(5)
+    paths = set()
+    for i in range(12):
+        x0 = rng.uniform(-1.0, 1.0, 4) * (0.1, 0.3, 0.6)[i % 3]
+        z0 = direct.solve(x0, None, 50).z
+        split.solve(x0, None, 50)  # the same history (active-set guesses)
+        x1 = x0 + rng.normal(0.0, 0.02, 4)
+        before = (direct.active_set_steps, direct.qp_solves)
+        a = direct.solve(x1, z0, 1, defect_check=False)
+        b = split.solve(x1, None, 1, defect_check=False, prepared=split.prepare(z0))
+        np.testing.assert_array_equal(a.z, b.z)
+        assert a.status == b.status and a.qp_solver_calls == b.qp_solver_calls
+        if direct.active_set_steps > before[0]:
+            paths.add("active set")
+        paths.add("clarabel" if direct.qp_solves > before[1] else "condensed")
+    assert paths == {"condensed", "active set", "clarabel"}
