@@ -327,10 +327,8 @@ class NmpcController(LeafSystem):
         """The guess for the next solve: `plan` shifted by one sample."""
         return self.ocp.shifted(
             plan,
-            None,
             self._shift,
             self.terminal.K,
-            resimulate=False,
             tail_states=self.sqp is None,  # the NLP solvers use all of it
         )
 

@@ -131,28 +131,12 @@ def rk4_batch(model: PredictionModel, X, U, h: float, substeps=1, jac=False):
     """RK4 steps of S intervals at once: X (S, n), U (S, m) -> X+ (S, n) and,
     with jac=True, the exact step Jacobians Fx (S, n, n), Fu (S, n, m)."""
     if not jac:
-        return _rk4(model, np.array(X, dtype=float), np.asarray(U, float), h, substeps)
+        return rk4_step(
+            model.f_batch, np.array(X, dtype=float), np.asarray(U, float), h, substeps
+        )
     Xp, F = rk4_linearise(model, X, U, h, substeps)
     n = Xp.shape[1]
     return Xp, F[:, :, :n], F[:, :, n:]
-
-
-def _rk4(model, X, U, h, substeps):
-    dt = h / substeps
-    n = X.shape[1]
-    P = np.empty((X.shape[0], n + U.shape[1]))
-    P[:, n:] = U
-    for _ in range(substeps):
-        P[:, :n] = X
-        k1 = model.f_batch_xu(P)
-        P[:, :n] = X + (0.5 * dt) * k1
-        k2 = model.f_batch_xu(P)
-        P[:, :n] = X + (0.5 * dt) * k2
-        k3 = model.f_batch_xu(P)
-        P[:, :n] = X + dt * k3
-        k4 = model.f_batch_xu(P)
-        X = X + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-    return X
 
 
 @functools.lru_cache(maxsize=8)
@@ -583,56 +567,44 @@ class MultipleShootingOCP:
             return np.array([max(0.0, xN @ t.P @ xN / t.alpha - 1.0)])
         return np.zeros(0)
 
-    def shifted(
-        self, z, x0, shift: int, tail_gain=None, resimulate=True, tail_states=True
-    ):
-        """Warm start: the plan z shifted by `shift` intervals; the tail is
-        extended with u = −K X clipped to U (K = tail_gain; zero if None).
-        resimulate=True re-simulates the states from the new current state x0
-        (a dynamically consistent guess); False keeps the shifted states
-        (the RTI linearisation point, independent of x0 but for X_0).
-        tail_states=False (with resimulate=False) holds the last state over
-        the new tail instead of simulating it: the Gauss–Newton QP
-        linearises interval k at (X_k, u_k) only, so X_N of the guess never
-        enters it (the SQP's first QP is the same either way)."""
-        if shift == 1 and not (resimulate or tail_states):
+    def shifted(self, z, shift: int, tail_gain=None, tail_states=True):
+        """Warm start: the plan z shifted by `shift` intervals, its states
+        kept (the RTI linearisation point); the tail is extended with
+        u = −K X clipped to U (K = tail_gain; zero if None) and its states
+        simulated. tail_states=False holds the last state over the new tail
+        instead: the Gauss–Newton QP linearises interval k at (X_k, u_k)
+        only, so X_N of the guess never enters it (the SQP's first QP is
+        the same either way). The state slacks shift with the plan, zero
+        for the new tail (a guess only: the condensed QP fixes them,
+        Clarabel starts from its own interior point)."""
+        if shift == 1 and not tail_states:
             return self._shifted_by_one(z, tail_gain)
         Xold, U = self.split(z)
-        U = np.asarray(U).reshape(self.N, self.m)
         Unew = np.empty_like(U)
         keep = self.N - shift
         Unew[:keep] = U[shift:]
-        if resimulate:
-            X = self.predict(x0, np.vstack([Unew[:keep], np.zeros((shift, self.m))]))
-        else:
-            X = np.empty_like(Xold)
-            X[: keep + 1] = Xold[shift:]
+        X = np.empty_like(Xold)
+        X[: keep + 1] = Xold[shift:]
         for k in range(keep, self.N):
             if tail_gain is None:
                 uk = np.zeros(self.m)
             else:
                 uk = np.minimum(np.maximum(-tail_gain @ X[k], -self.u_max), self.u_max)
             Unew[k] = uk
-            if resimulate or tail_states or k + 1 < self.N:
+            if tail_states or k + 1 < self.N:
                 X[k + 1] = rk4_step(self.model.f, X[k], uk, self.h, self.substeps)
             else:
                 X[k + 1] = X[k]
-        if resimulate:
-            return self.compose(X, Unew)
-        # The slacks of the guess: shifted with the plan, zero for the new
-        # tail (a guess only: the condensed QP fixes them, Clarabel starts
-        # from its own interior point).
         out = np.zeros(self.nz)
         out[self._sx] = X.reshape(-1)
         out[self._su] = Unew.reshape(-1)
         if self.Sv is not None:
-            ns = self.N
-            s_old = np.asarray(z, float)[self._ss][:ns]
+            s_old = np.asarray(z, float)[self._ss][: self.N]
             out[self._ss.start : self._ss.start + keep] = s_old[shift:]
         return out
 
     def _shifted_by_one(self, z, tail_gain):
-        """`shifted(shift=1, resimulate=False, tail_states=False)` on the flat
+        """`shifted(z, 1, tail_gain, tail_states=False)` on the flat
         vector: states, inputs and state slacks moved by one node, X_N held,
         the new last input from the clipped tail law at X_N."""
         n, m, N = self.n, self.m, self.N

@@ -72,8 +72,8 @@ def test_guess_tail_state_does_not_enter_the_qp(fast_path):
     z = sqp.solve(x0, None, 50).z
     x1 = ocp.split(z)[0][1] + 1e-3
     K = np.array([[1.0, 0.2, 2.0, 0.5]])
-    a = ocp.shifted(z, x1, 1, K, resimulate=False, tail_states=True)
-    b = ocp.shifted(z, x1, 1, K, resimulate=False, tail_states=False)
+    a = ocp.shifted(z, 1, K, tail_states=True)
+    b = ocp.shifted(z, 1, K, tail_states=False)
     assert np.abs(a - b).max() > 1e-4  # the guesses differ in X_N
     # ... and only there (b comes from the flat shift-by-one path)
     xN = slice(ocp.N * ocp.n, (ocp.N + 1) * ocp.n)
@@ -99,7 +99,7 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
         x = rng.uniform(-1.0, 1.0, 4) * (0.1 if i % 3 == 0 else 1.0)
         conv = sqp.solve(x, None, 50)
         x1 = x + rng.normal(0, 0.05, 4)
-        z0 = ocp.shifted(conv.z, x1, 1, ti.K, resimulate=False, tail_states=False)
+        z0 = ocp.shifted(conv.z, 1, ti.K, tail_states=False)
         f0, a0 = sqp.fast_steps, sqp.active_set_steps
         sqp.fast_path = True
         a = sqp.solve(x1, z0, 1)
