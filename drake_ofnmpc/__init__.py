@@ -1,6 +1,13 @@
 """drake_ofnmpc: output-feedback NMPC with extended high-gain observers, on Drake."""
 
-from .controller import DIAGNOSTICS, NmpcController
+try:
+    from importlib.metadata import version as _version
+
+    __version__ = _version("drake_ofnmpc")
+except Exception:  # pragma: no cover - not installed
+    __version__ = "0.0.0+unknown"
+
+from .controller import DIAGNOSTICS, SAMPLE_STATUS, NmpcController
 from .diagrams import ClosedLoopResult, build_closed_loop, make_controller, simulate
 from .manipulator import (
     STATE_NAMES,
@@ -34,6 +41,7 @@ __all__ = [
     "ClosedLoopResult",
     "ControllerConfig",
     "DIAGNOSTICS",
+    "SAMPLE_STATUS",
     "ExtendedHighGainObserver",
     "FlexibleJointManipulator",
     "FlexibleJointManipulator_",

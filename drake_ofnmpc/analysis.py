@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .controller import SAMPLE_STATUS
 from .diagrams import ClosedLoopResult
 
 STATE_COLUMNS = ("z1", "z2", "x1", "x2")
@@ -78,8 +79,15 @@ def summary(result: ClosedLoopResult) -> dict:
         "solve_ms_max": float(np.max(w)),
         "sim_wall_s": float(result.sim_wall_s),
     }
+    out["status"] = result.status
+    codes = result.diag("status").astype(int) if len(result.diagnostics) else []
+    out["sample_status_counts"] = {
+        name: int(np.sum(codes == i)) for i, name in enumerate(SAMPLE_STATUS)
+    }
     if result.observer_state is not None:
-        raw = np.max(np.abs(result.observer_state), axis=0)
+        # over every integrator step (the peaking lasts ~10 µs), not only
+        # at the logged sample instants
+        raw = np.asarray(result.state_peaks.get("observer", np.max(np.abs(result.observer_state), axis=0)))
         sat = np.max(np.abs(result.Xhat), axis=0)
         out["peak_raw_estimate"] = dict(
             zip(("zh1", "zh2", "xh1", "xh2", "sigmah"), map(float, raw))

@@ -1,56 +1,109 @@
 """The `ofnmpc` command line (also `python -m drake_ofnmpc`).
 
     ofnmpc run [--scenario NAME|FILE] [--set key=value ...] [--out DIR]
-    ofnmpc reproduce [--out DIR] [--quick] [--jobs N]
+               [--timeout S] [--force]
+    ofnmpc reproduce [--out DIR] [--quick] [--jobs N] [--force]
     ofnmpc sweep [--scenario NAME|FILE] --grid key=v1,v2,... [--grid ...]
-                 [--set key=value ...] [--out DIR] [--jobs N]
+                 [--set key=value ...] [--out DIR] [--jobs N] [--ball R]
+                 [--case-timeout S] [--force]
     ofnmpc montecarlo [--scenario NAME|FILE] [--n N] [--seed S] [--noise-std σ]
                  [--disturbance D] [--mismatch f] [--x0-spread r] [--out DIR]
+                 [--case-timeout S] [--force]
 
-Bad arguments (unknown scenario, bad --set/--grid keys or values, an
-unwritable output folder) print one line and exit with code 2, before
-anything is simulated. Results are written into a hidden staging folder and
-moved into place only when complete.
+Exit codes: 0 done; 2 bad arguments (one line naming the field, before
+anything is simulated or written); 3 a run that could not finish (its
+status is in summary.json: timeout, state_diverged, integration_failed)
+or, for sweep and montecarlo, at least one failed case (the rest are
+written); 130 interrupted (Ctrl-C; partial output removed).
+
+Output folders (--out): results are staged in a hidden folder and moved in
+only when complete. A folder that is not empty must be an earlier result
+of the same command (marked by a `.ofnmpc` file): `run` and `reproduce`
+then replace its contents whole, `sweep` and `montecarlo` resume from its
+`cases/`. Any other non-empty folder is refused unless `--force`, which
+deletes it first.
 """
 
 import argparse
 import json
+import math
 import os
 import shutil
 import sys
 from pathlib import Path
 
+from . import validation as V
 from .scenarios import BUILTIN_SCENARIOS, MODES, load_scenario
+
+MARKER = ".ofnmpc"
+"""File in every output folder: {"command": ...}."""
+EXIT_USAGE, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 2, 3, 130
 
 
 class UsageError(Exception):
     pass
 
 
-def _writable_dir(path) -> Path:
+def _output_dir(path, command: str, force: bool) -> Path:
+    """The output folder, checked before anything runs (see module doc)."""
+    if not isinstance(path, str) or not path.strip():
+        raise UsageError("--out: must be a folder path, not empty")
     out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {path!r}: exists and is not a folder")
+    resolved = out.resolve()
+    if resolved in (Path("/"), Path.home().resolve(), Path.cwd().resolve()):
+        raise UsageError(
+            f"--out {path!r}: refusing the root, home or current folder itself"
+        )
+    if out.is_dir() and any(out.iterdir()):
+        marker = out / MARKER
+        previous = None
+        try:
+            previous = json.loads(marker.read_text()).get("command")
+        except (OSError, ValueError, AttributeError):
+            previous = None
+        if previous != command:
+            if not force:
+                what = f"a result of `ofnmpc {previous}`" if previous else "not a result"
+                raise UsageError(
+                    f"--out {path!r}: not empty and {what} of `ofnmpc {command}`; "
+                    "choose another folder or pass --force to replace it"
+                )
+            shutil.rmtree(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".ofnmpc-probe-{os.getpid()}"
         probe.write_text("")
         probe.unlink()
     except OSError as err:
-        raise UsageError(f"output folder {str(out)!r} is not writable ({err.strerror})")
+        raise UsageError(f"--out {path!r}: not writable ({err.strerror})")
+    (out / MARKER).write_text(json.dumps({"command": command}) + "\n")
     return out
 
 
-def _staged(out: Path, work):
-    """Runs work(stage_dir) and moves its files into `out` only on success."""
+def _staged(out: Path, work, keep=()):
+    """Runs work(stage_dir); on success replaces the contents of `out`
+    (except the marker and the names in `keep`) with the stage's files; on
+    any failure or interrupt removes the stage and leaves `out` as it was."""
     stage = out / f".partial-{os.getpid()}"
     if stage.exists():
         shutil.rmtree(stage)
     stage.mkdir()
-    result = work(stage)
+    try:
+        result = work(stage)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    for item in out.iterdir():
+        if item.name in (MARKER, stage.name, *keep) or item.name.startswith(".partial-"):
+            continue
+        if item.is_dir():
+            shutil.rmtree(item)
+        else:
+            item.unlink()
     for item in stage.iterdir():
-        target = out / item.name
-        if target.is_dir():
-            shutil.rmtree(target)
-        os.replace(item, target)
+        os.replace(item, out / item.name)
     stage.rmdir()
     return result
 
@@ -62,20 +115,65 @@ def _scenario(name_or_file, overrides):
         raise UsageError(str(err)) from None
 
 
+def _json(data) -> str:
+    """JSON with NaN/inf as null (strict JSON)."""
+    from .sweep import _clean
+
+    return json.dumps(_clean(data), indent=2, allow_nan=False)
+
+
+def _nonneg_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= 0") from None
+    if v < 0 or v > 4096:
+        raise argparse.ArgumentTypeError(f"{v}: must be an integer in [0, 4096]")
+    return v
+
+
+def _positive_float(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a number > 0") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return v
+
+
+def _nonneg_float(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a number >= 0") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
+    return v
+
+
 def cmd_run(args) -> int:
     from .experiments import run_experiment
 
     scenario = _scenario(args.scenario, args.set)
-    out = _writable_dir(args.out)
-    summary = _staged(out, lambda stage: run_experiment(scenario, stage))
-    print(json.dumps(summary, indent=2))
+    out = _output_dir(args.out, "run", args.force)
+    limit = args.timeout if args.timeout is not None else math.inf
+    summary = _staged(out, lambda stage: run_experiment(scenario, stage, limit))
+    print(_json(summary))
+    if summary.get("status") != "ok":
+        print(
+            f"ofnmpc run: the run stopped early: {summary.get('status')} "
+            f"(results in {out})",
+            file=sys.stderr,
+        )
+        return EXIT_RUN_FAILED
     return 0
 
 
 def cmd_reproduce(args) -> int:
     from .report import reproduce
 
-    out = _writable_dir(args.out)
+    out = _output_dir(args.out, "reproduce", args.force)
     verdicts = _staged(
         out,
         lambda stage: reproduce(
@@ -102,7 +200,7 @@ def _bar(done, total, _case):
 
 def cmd_sweep(args) -> int:
     from .plots import heatmap
-    from .sweep import expand, parse_grid, run_sweep
+    from .sweep import expand, failed_count, parse_grid, run_sweep
 
     try:
         grid = parse_grid(args.grid)
@@ -110,31 +208,44 @@ def cmd_sweep(args) -> int:
         expand(args.scenario, args.set, grid)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    out = _writable_dir(args.out)
-    rows = run_sweep(
-        args.scenario,
-        args.set,
-        grid,
-        out,
-        jobs=args.jobs,
-        ball_radius=args.ball,
-        progress=_bar,
-    )
-    keys = list(grid)
-    if len(keys) == 2 and all(
-        isinstance(v, (int, float)) for k in keys for v in grid[k]
-    ):
-        for metric in (
-            "cost",
-            "settling_time_s",
-            "ball_entry_time_s",
-            "max_state_err_vs_sf",
-            "max_abs_u",
+    out = _output_dir(args.out, "sweep", args.force)
+    limit = args.case_timeout if args.case_timeout is not None else math.inf
+
+    def work(stage):
+        rows = run_sweep(
+            args.scenario,
+            args.set,
+            grid,
+            out,
+            jobs=args.jobs,
+            ball_radius=args.ball,
+            progress=_bar,
+            case_timeout=limit,
+        )
+        from .sweep import write_table
+
+        write_table(stage / "sweep.csv", rows)
+        keys = list(grid)
+        if len(keys) == 2 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool)
+            for k in keys
+            for v in grid[k]
         ):
-            if any(metric in r for r in rows):
-                heatmap(out / f"{metric}.png", rows, keys[0], keys[1], metric)
-    print(f"table: {out / 'sweep.csv'} ({len(rows)} cases)")
-    return 0
+            for metric in (
+                "cost",
+                "settling_time_s",
+                "ball_entry_time_s",
+                "max_state_err_vs_sf",
+                "max_abs_u",
+            ):
+                if any(metric in r for r in rows):
+                    heatmap(stage / f"{metric}.png", rows, keys[0], keys[1], metric)
+        return rows
+
+    rows = _staged(out, work, keep=("cases",))
+    failed = failed_count(rows)
+    print(f"table: {out / 'sweep.csv'} ({len(rows)} cases, {failed} failed)")
+    return EXIT_RUN_FAILED if failed else 0
 
 
 def cmd_montecarlo(args) -> int:
@@ -153,12 +264,24 @@ def cmd_montecarlo(args) -> int:
         make_cases(args.scenario, args.set, **kw)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    out = _writable_dir(args.out)
-    summary = run_montecarlo(
-        args.scenario, args.set, out, jobs=args.jobs, progress=_bar, **kw
+    out = _output_dir(args.out, "montecarlo", args.force)
+    limit = args.case_timeout if args.case_timeout is not None else math.inf
+    summary = _staged(
+        out,
+        lambda stage: run_montecarlo(
+            args.scenario,
+            args.set,
+            out,
+            jobs=args.jobs,
+            progress=_bar,
+            case_timeout=limit,
+            stage=stage,
+            **kw,
+        ),
+        keep=("cases",),
     )
-    print(json.dumps(summary, indent=2))
-    return 0
+    print(_json(summary))
+    return EXIT_RUN_FAILED if summary["counts"]["errors"] else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -186,6 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="override, e.g. observer.e=0.005 (repeatable)",
     )
     r.add_argument("--out", default="results/run", help="output folder")
+    r.add_argument(
+        "--timeout",
+        type=_positive_float,
+        default=None,
+        help="wall-clock limit [s] of each simulation (exit 3 past it)",
+    )
     r.set_defaults(func=cmd_run)
     q = sub.add_parser(
         "reproduce",
@@ -198,7 +327,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="tiny grids and 0.05 s horizons (a smoke test, not a result)",
     )
-    q.add_argument("--jobs", type=int, default=0, help="processes (0: all cores)")
+    q.add_argument(
+        "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
+    )
     q.set_defaults(func=cmd_reproduce)
     s = sub.add_parser(
         "sweep",
@@ -226,10 +357,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="fixed override (repeatable)",
     )
     s.add_argument("--out", default="results/sweep", help="output folder")
-    s.add_argument("--jobs", type=int, default=0, help="processes (0: all cores)")
+    s.add_argument(
+        "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
+    )
+    s.add_argument(
+        "--case-timeout",
+        type=_positive_float,
+        default=None,
+        help="wall-clock limit [s] of each simulation of a case (then failed)",
+    )
     s.add_argument(
         "--ball",
-        type=float,
+        type=_positive_float,
         default=0.05,
         help="radius of the ball for the entry time (Theorem 4.2)",
     )
@@ -246,25 +385,25 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"built-in name ({names}) or a YAML file",
     )
     mc.add_argument("--n", type=int, default=20, help="number of cases")
-    mc.add_argument("--seed", type=int, default=0, help="seed of the study")
+    mc.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the study")
     mc.add_argument(
-        "--noise-std", type=float, default=0.0, help="measurement noise std [rad]"
+        "--noise-std", type=_nonneg_float, default=0.0, help="measurement noise std [rad]"
     )
     mc.add_argument(
         "--disturbance",
-        type=float,
+        type=_nonneg_float,
         default=0.0,
         help="constant torque disturbance, uniform in ±D [N·m]",
     )
     mc.add_argument(
         "--mismatch",
-        type=float,
+        type=_nonneg_float,
         default=0.0,
         help="relative model error, each of J_l, J_r, Mgl, k in ±f",
     )
     mc.add_argument(
         "--x0-spread",
-        type=float,
+        type=_nonneg_float,
         default=0.0,
         help="z1(0), x1(0) shifted uniformly in ±r [rad]",
     )
@@ -276,19 +415,39 @@ def build_parser() -> argparse.ArgumentParser:
         help="fixed override (repeatable)",
     )
     mc.add_argument("--out", default="results/montecarlo", help="output folder")
-    mc.add_argument("--jobs", type=int, default=0, help="processes (0: all cores)")
+    mc.add_argument(
+        "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
+    )
+    mc.add_argument(
+        "--case-timeout",
+        type=_positive_float,
+        default=None,
+        help="wall-clock limit [s] of each simulation of a case (then failed)",
+    )
     mc.set_defaults(func=cmd_montecarlo)
     return p
 
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    for sp in parser._subparsers._group_actions[0].choices.values():
+        sp.add_argument(
+            "--force",
+            action="store_true",
+            help="replace a non-empty --out folder that is not a result of this command",
+        )
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # argparse: --help (0) or a bad option (2)
+        return int(exit_.code or 0)
     try:
         return args.func(args)
     except UsageError as err:
         print(f"ofnmpc {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"ofnmpc {args.command}: interrupted; partial output removed", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 FASTEST_AGREEING_MODE = "rti"
@@ -328,12 +487,13 @@ def example_main(
             scenario_name,
             [f"controller.mode={args.mode}", f"duration={args.duration}", *args.set],
         )
-        out = _writable_dir(args.out)
+        out = _output_dir(args.out, "run", True)
     except UsageError as err:
         print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(json.dumps(run_experiment(scenario, out), indent=2))
-    return 0
+        return EXIT_USAGE
+    summary = _staged(out, lambda stage: run_experiment(scenario, stage))
+    print(_json(summary))
+    return 0 if summary.get("status") == "ok" else EXIT_RUN_FAILED
 
 
 if __name__ == "__main__":

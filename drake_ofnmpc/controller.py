@@ -36,10 +36,23 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from .scenarios import ControllerConfig, FaultConfig
 from .sqp import SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
+from .validation import MAX_MAGNITUDE as MAX_STATE
 from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet, rk4_step
 
+SAMPLE_STATUS = (
+    "converged",  # SQP fixed point ‖Δz‖∞ ≤ sqp_tolerance, or the NLP solver's success
+    "rti_step",  # rti mode: the sample's one QP solved (the mode's criterion)
+    "iteration_cap",  # sqp_max_iterations reached first (its u is applied)
+    "time_budget",  # sqp mode: time_budget_fraction·δ spent first (u applied)
+    "solver_failure",  # QP/NLP failed or returned non-finite values: fallback
+    "injected_failure",  # a fault window (FaultConfig) declared it failed: fallback
+    "invalid_input",  # estimated_state not finite or beyond 1e6: last valid used
+)
+"""Codes of the `status` diagnostic, one per sample (index = code)."""
+
 DIAGNOSTICS = (
-    "success",  # 1 if the solve met its mode's criterion
+    "success",  # 1 iff status is converged or rti_step (the mode's criterion)
+    "status",  # index into SAMPLE_STATUS
     "hard_feasible",  # 1 if every slack ≤ feasibility_tol
     "max_slack",  # largest slack of the solution
     "cost",  # V estimate: optimal cost of the solved problem (NaN on failure)
@@ -55,6 +68,7 @@ DIAGNOSTICS = (
 """Layout of the `diagnostics` port."""
 # indices into the diagnostics vector
 _D_SUCCESS = DIAGNOSTICS.index("success")
+_D_STATUS = DIAGNOSTICS.index("status")
 _D_HARD_FEASIBLE = DIAGNOSTICS.index("hard_feasible")
 _D_MAX_SLACK = DIAGNOSTICS.index("max_slack")
 _D_COST = DIAGNOSTICS.index("cost")
@@ -66,6 +80,14 @@ _D_MEASUREMENT_FAULT = DIAGNOSTICS.index("measurement_fault")
 _D_QP_SOLVER_CALLS = DIAGNOSTICS.index("qp_solver_calls")
 _D_SAMPLE_TIME = DIAGNOSTICS.index("sample_time")
 _D_FEEDBACK_TIME = DIAGNOSTICS.index("feedback_time")
+
+
+_STATUS_OF = {
+    "converged": "converged",
+    "rti step": "rti_step",
+    "iteration cap": "iteration_cap",
+    "time budget reached": "time_budget",
+}
 
 
 @dataclasses.dataclass
@@ -221,7 +243,7 @@ class NmpcController(LeafSystem):
         x = np.asarray(x, float).reshape(n)
         plan_valid, plan_age, have_last = bool(meta[0]), int(meta[1]), bool(meta[2])
         last_x = np.asarray(meta[3 : 3 + n], float)
-        invalid = not np.isfinite(x).all()
+        invalid = not np.isfinite(x).all() or np.abs(x).max() > MAX_STATE
         if invalid:
             x = last_x if have_last else np.zeros(n)
         x_measured = x
@@ -275,7 +297,8 @@ class NmpcController(LeafSystem):
                 defect_check=False,
                 infeasible_hint=hint,
             )
-        ok = res.success and not (self.force_failure or fail)
+        injected = bool(self.force_failure or fail)
+        ok = res.usable and not injected
         if ok:
             u = np.minimum(np.maximum(res.U[0], -cfg.u_max), cfg.u_max)
             new_plan = res.z
@@ -301,7 +324,18 @@ class NmpcController(LeafSystem):
         if not np.isfinite(u).all():  # cannot happen; never emit NaN
             u = np.zeros(self.m)
             fallback = 2
-        diag[_D_SUCCESS] = float(ok)
+        if invalid:
+            code = "invalid_input"
+        elif injected:
+            code = "injected_failure"
+        elif not ok:
+            code = "solver_failure"
+        else:
+            code = _STATUS_OF.get(res.status, "converged" if res.success else None)
+            if code is None:
+                code = "converged" if res.success else "solver_failure"
+        diag[_D_STATUS] = SAMPLE_STATUS.index(code)
+        diag[_D_SUCCESS] = float(code in ("converged", "rti_step"))
         diag[_D_HARD_FEASIBLE] = float(ok and res.hard_feasible)
         diag[_D_MAX_SLACK] = res.max_slack if ok else math.nan
         diag[_D_COST] = res.cost if ok else math.nan

@@ -31,8 +31,8 @@ import time
 
 import numpy as np
 from pydrake.common import RandomDistribution, RandomGenerator
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
@@ -49,7 +49,9 @@ from .observer import (
     SymbolicExtendedHighGainObserver,
     manipulator_normal_form,
 )
+from . import validation as V
 from .scenarios import Scenario
+from .validation import MAX_MAGNITUDE
 from .transcription import PredictionModel
 
 
@@ -79,6 +81,18 @@ class ClosedLoopResult:
     the next; the latency from X̂ to u is diag("feedback_time"))."""
     sim_wall_s: float
     """Wall time of the closed-loop simulation alone [s]."""
+    status: str = "ok"
+    state_peaks: dict = dataclasses.field(default_factory=dict)
+    """Peak |value| of each plant state ('plant') and raw observer estimate
+    ('observer') over every integrator step, not only the logged instants."""
+    """'ok' (the run reached its duration), or why it stopped early:
+    'timeout' (the wall-clock limit), 'state_diverged' (a state not finite
+    or beyond 1e6), 'integration_failed: ...' (the integrator gave up, e.g.
+    its step size collapsed). The arrays then end where the run stopped."""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
 
     @property
     def t_applied(self) -> np.ndarray:
@@ -178,6 +192,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     lp.set_name("state_logger")
     parts["state_logger"] = lp
     diagram = builder.Build()
+    parts["_diagram"] = diagram
     diagram.set_name(
         "state_feedback_loop" if scenario.observer is None else "output_feedback_loop"
     )
@@ -279,7 +294,34 @@ def _add_noise(builder, y_port, unc):
     return add.get_output_port()
 
 
-def _advance_restarting(simulator: Simulator, delta: float, T: float) -> None:
+class _RunMonitor:
+    """Simulator monitor, called after every integrator step (it adds no
+    stops, so it never changes the integration). It keeps the peak |value|
+    of every continuous state over all steps, and stops the run cleanly
+    (EventStatus.ReachedTermination) on a wall-clock limit, a plant state
+    beyond MAX_MAGNITUDE or any state that is not finite, before Drake can
+    abort on it."""
+
+    def __init__(self, plant, wall_limit: float):
+        self.plant = plant
+        self.deadline = time.perf_counter() + wall_limit
+        self.reason = None
+        self.peak = None
+
+    def __call__(self, context):
+        x = np.abs(context.get_continuous_state_vector().CopyToVector())
+        self.peak = x if self.peak is None else np.maximum(self.peak, x)
+        xp = self.plant.GetMyContextFromRoot(context).get_continuous_state_vector()
+        if not np.isfinite(x).all() or np.abs(xp.CopyToVector()).max() > MAX_MAGNITUDE:
+            self.reason = "state_diverged"
+        elif time.perf_counter() > self.deadline:
+            self.reason = "timeout"
+        else:
+            return EventStatus.DidNothing()
+        return EventStatus.ReachedTermination(None, self.reason)
+
+
+def restart_at_samples(simulator: Simulator, delta: float, T: float, stop=None) -> None:
     """AdvanceTo(T), re-initialising the integrator at every sample t_k = kδ.
 
     Drake's implicit integrators reuse their Jacobian (and the factored
@@ -290,27 +332,59 @@ def _advance_restarting(simulator: Simulator, delta: float, T: float) -> None:
     both from these inexact solves) then sits just under the tolerance at
     ~5-10 µs steps, which never grow again: the step-size control keeps a
     step unless it may grow by 1.2x (IntegratorBase::CalcAdjustedStepSize).
-    With exact Newton solves the estimate at t = 0.085 s is 4e-6 at
-    h = 1e-3 s (measured). `IntegratorBase.Initialize()` discards the
-    Jacobian (RadauIntegrator::DoInitialize) and keeps the step size, so
-    every sample starts from a fresh Jacobian at the state where the input
-    jumps. The sampled-data semantics are unchanged: AdvanceTo(t_k) stops
-    before the update at t_k, which the next AdvanceTo performs first."""
+    `IntegratorBase.Initialize()` discards the Jacobian
+    (RadauIntegrator::DoInitialize) and keeps the step size, so every sample
+    starts from a fresh Jacobian at the state where the input jumps
+    (docs/theory.md §6). The sampled-data semantics are unchanged:
+    AdvanceTo(t_k) stops before the update at t_k, which the next AdvanceTo
+    performs first. stop(): checked after each sample; True ends the run."""
     integrator = simulator.get_mutable_integrator()
     k = 1
     while k * delta < T * (1.0 - 1e-12):
-        simulator.AdvanceTo(k * delta)
+        status = simulator.AdvanceTo(k * delta)
+        if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+            return
+        if stop is not None and stop():
+            return
         integrator.Initialize()
         k += 1
     simulator.AdvanceTo(T)
 
 
 def simulate(
-    scenario: Scenario, duration: float | None = None, log_substeps: int = 1
+    scenario: Scenario,
+    duration: float | None = None,
+    wall_limit: float = math.inf,
 ) -> ClosedLoopResult:
-    """Builds and runs the closed loop of `scenario` for `duration` seconds."""
-    diagram, parts = build_closed_loop(scenario, log_substeps)
-    T = scenario.duration if duration is None else float(duration)
+    """Builds and runs the closed loop of `scenario` for `duration` seconds
+    (None: scenario.duration).
+
+    Logging: the loggers publish at the sample instants t_i = iδ only, where
+    the integrator stops for the controller update anyway, so logging never
+    adds a step boundary and never changes the closed loop (finer logging
+    would: Drake's integrators stop at every publish time). The peak of
+    every state over all integrator steps is kept in `state_peaks`.
+    wall_limit [s]: the run stops with status 'timeout' past it. A run that
+    cannot continue stops with its reason in `status`; it never raises for
+    it (bad arguments raise ValueError before anything is built)."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(
+            f"simulate: scenario must be a Scenario, got {type(scenario).__name__}"
+        )
+    scenario.validate()
+    if duration is None:
+        T = scenario.duration
+    else:
+        T = V.positive("simulate", "duration", duration, hi=1e5)
+    if T / scenario.controller.delta > V.MAX_SAMPLES:
+        raise ValueError(
+            f"simulate.duration = {T:g}: {T / scenario.controller.delta:.3g} "
+            f"samples, must be ≤ {V.MAX_SAMPLES}"
+        )
+    wall_limit = V.number(
+        "simulate", "wall_limit", wall_limit, 0.0, math.inf, True, allow_inf=True
+    )
+    diagram, parts = build_closed_loop(scenario, 1)
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -328,12 +402,21 @@ def simulate(
         )
     ctrl = parts["controller"]
     ctrl.solve_log.clear()
+    monitor = _RunMonitor(plant, wall_limit)
+    simulator.set_monitor(monitor)
+    status = "ok"
     t0 = time.perf_counter()
-    simulator.Initialize()
-    if scenario.restart_integrator:
-        _advance_restarting(simulator, scenario.controller.delta, T)
-    else:
-        simulator.AdvanceTo(T)
+    try:
+        simulator.Initialize()
+        if scenario.restart_integrator:
+            restart_at_samples(simulator, scenario.controller.delta, T)
+        else:
+            simulator.AdvanceTo(T)
+    except RuntimeError as err:
+        msg = str(err).strip().splitlines()[0] if str(err).strip() else "RuntimeError"
+        status = f"integration_failed: {msg[:200]}"
+    if monitor.reason is not None:
+        status = monitor.reason
     wall = time.perf_counter() - t0
     log = parts["state_logger"].FindLog(context)
     t = log.sample_times()
@@ -355,4 +438,32 @@ def simulate(
         diagnostics=np.array([r.diagnostics for r in recs]),
         solve_wall_s=np.array([r.wall_s for r in recs]),
         sim_wall_s=wall,
+        status=status,
+        state_peaks=_peaks(parts, monitor.peak),
     )
+
+
+def _peaks(parts, peak) -> dict:
+    """{'plant': peak |X| per state, 'observer': peak per raw estimate}
+    over every integrator step (observer states in the estimate's own
+    coordinates, whatever coordinates the observer integrates in)."""
+    if peak is None:
+        return {}
+    out = {}
+    # the continuous state of the diagram is the concatenation of its
+    # subsystems' states, in the order of the diagram's systems
+    offset = 0
+    diagram_systems = parts["_diagram"].GetSystems()
+    for sys in diagram_systems:
+        k = sys.num_continuous_states()
+        if k:
+            if sys is parts["plant"]:
+                out["plant"] = peak[offset : offset + k].tolist()
+            elif sys is parts.get("observer"):
+                seg = peak[offset : offset + k]
+                obs = parts["observer"]
+                out["observer"] = (
+                    obs.raw_peak(seg).tolist() if hasattr(obs, "raw_peak") else seg.tolist()
+                )
+            offset += k
+    return out

@@ -17,12 +17,12 @@ from .plots import output_feedback_figures, state_feedback_figures
 from .scenarios import Scenario, save_scenario
 
 
-def run_experiment_result(scenario: Scenario, out, log_substeps: int = 10):
+def run_experiment_result(scenario: Scenario, out, wall_limit: float = float("inf")):
     """Simulates `scenario`, writes its files to `out`; returns
     (result, summary dict). summary.json is written last."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    result = simulate(scenario, log_substeps=log_substeps)
+    result = simulate(scenario, wall_limit=wall_limit)
     s = summary(result)
     ref = None
     if scenario.observer is None:
@@ -31,7 +31,7 @@ def run_experiment_result(scenario: Scenario, out, log_substeps: int = 10):
         twin = dataclasses.replace(
             scenario, name="state_feedback_reference", observer=None
         )
-        ref = simulate(twin, log_substeps=log_substeps)
+        ref = simulate(twin, wall_limit=wall_limit)
         s.update(error_vs_reference(result, ref))
         output_feedback_figures(result, ref, out)
     write_trajectory_csv(out / "trajectory.csv", result, ref)
@@ -41,8 +41,8 @@ def run_experiment_result(scenario: Scenario, out, log_substeps: int = 10):
     return result, s
 
 
-def run_experiment(scenario: Scenario, out, log_substeps: int = 10) -> dict:
-    return run_experiment_result(scenario, out, log_substeps)[1]
+def run_experiment(scenario: Scenario, out, wall_limit: float = float("inf")) -> dict:
+    return run_experiment_result(scenario, out, wall_limit)[1]
 
 
 def write_npz(path, result: ClosedLoopResult, ref: ClosedLoopResult | None) -> None:

@@ -44,19 +44,6 @@ ManipulatorState = namedview("ManipulatorState", list(STATE_NAMES))
 """Named view of X: `ManipulatorState(x).z1` etc."""
 
 
-def require_positive_finite(owner: str, name: str, value) -> float:
-    """Returns float(value) or raises a ValueError naming `owner.name`."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{owner}.{name} = {value!r}: must be a finite number > 0"
-        ) from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{owner}.{name} = {value!r}: must be a finite number > 0")
-    return v
-
-
 @dataclasses.dataclass
 class ManipulatorParams:
     """Physical parameters (Table 3.1)."""
@@ -74,13 +61,11 @@ class ManipulatorParams:
         self.validate()
 
     def validate(self) -> None:
+        from . import validation as V
+
         for f in dataclasses.fields(self):
             setattr(
-                self,
-                f.name,
-                require_positive_finite(
-                    "ManipulatorParams", f.name, getattr(self, f.name)
-                ),
+                self, f.name, V.positive("ManipulatorParams", f.name, getattr(self, f.name))
             )
 
 
@@ -274,7 +259,10 @@ class SymbolicFlexibleJointManipulator(Diagram):
         X = np.array([Variable(n) for n in STATE_NAMES])
         u, d = Variable("u"), Variable("d")
         # Expressions, not Variables: np.sin dispatches to Expression.sin.
-        f = manipulator_dynamics(np.array([Expression(v) for v in X]), u + d, params)
+        with np.errstate(invalid="ignore"):  # numpy's object loop for np.sin
+            f = manipulator_dynamics(
+                np.array([Expression(v) for v in X]), u + d, params
+            )
         b = DiagramBuilder()
         mux = b.AddSystem(Multiplexer([1, 1]))
         svs = b.AddSystem(

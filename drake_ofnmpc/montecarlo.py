@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .analysis import write_json
+from . import validation as V
 from .scenarios import load_scenario
 from .sweep import run_cases, write_table
 
@@ -51,6 +52,30 @@ def make_cases(
             raise ValueError(f"montecarlo {name} = {v!r}: must be a finite number >= 0")
     if mismatch >= 1:
         raise ValueError(f"montecarlo mismatch = {mismatch}: must be < 1")
+    V.number("montecarlo", "x0_spread", x0_spread, 0.0, 10.0)
+    V.number("montecarlo", "disturbance", disturbance, 0.0, V.MAX_MAGNITUDE)
+    V.number("montecarlo", "noise_std", noise_std, 0.0, V.MAX_NOISE_STD)
+    V.integer("montecarlo", "n", n, 1, 1_000_000)
+    V.integer("montecarlo", "seed", seed, 0, V.MAX_SEED - 1_000_000)
+    # The study varies only what it is asked to; a fixed --set of a varied
+    # field is refused (never silently replaced).
+    varied = []
+    if mismatch > 0:
+        varied.append(("model", "--mismatch"))
+    if disturbance > 0:
+        varied.append(("uncertainty.disturbance_offset", "--disturbance"))
+    if noise_std > 0:
+        varied += [
+            ("uncertainty.noise_std", "--noise-std"),
+            ("uncertainty.noise_seed", "--noise-std"),
+        ]
+    for item in fixed:
+        key = str(item).split("=", 1)[0].strip()
+        for field, option in varied:
+            if key == field or key.startswith(field + "."):
+                raise ValueError(
+                    f"--set {key}: montecarlo {option} varies {field}; drop one of them"
+                )
     sc = load_scenario(base, fixed)
     rng = np.random.default_rng(seed)
     cases = []
@@ -58,7 +83,7 @@ def make_cases(
         f = [float(v) for v in rng.uniform(1 - mismatch, 1 + mismatch, size=4)]
         d = float(rng.uniform(-disturbance, disturbance))
         dx = [float(v) for v in rng.uniform(-x0_spread, x0_spread, size=2)]
-        p = sc.plant
+        p = sc.model_params  # the user's model (model.k=... honoured), scaled
         X0 = [float(v) for v in sc.X0]
         X0[0] += dx[0]
         X0[2] += dx[1]
@@ -68,18 +93,25 @@ def make_cases(
             "J_r": p.J_r * f[1],
             "Mgl": p.Mgl * f[2],
             "k": p.k * f[3],
-            "disturbance": d,
+            "disturbance": d + sc.uncertainty.disturbance_offset * (disturbance == 0),
             "z1_0": X0[0],
             "x1_0": X0[2],
         }
-        overrides = list(fixed) + [
-            f"model={{J_l: {values['J_l']!r}, J_r: {values['J_r']!r}, "
-            f"Mgl: {values['Mgl']!r}, k: {values['k']!r}}}",
-            f"uncertainty.disturbance_offset={d!r}",
-            f"X0=[{X0[0]!r}, {X0[1]!r}, {X0[2]!r}, {X0[3]!r}]",
-            f"uncertainty.noise_std={noise_std!r}",
-            f"uncertainty.noise_seed={seed + i}",
-        ]
+        overrides = list(fixed)
+        if mismatch > 0:
+            overrides.append(
+                f"model={{J_l: {values['J_l']!r}, J_r: {values['J_r']!r}, "
+                f"Mgl: {values['Mgl']!r}, k: {values['k']!r}}}"
+            )
+        if disturbance > 0:
+            overrides.append(f"uncertainty.disturbance_offset={d!r}")
+        if x0_spread > 0:
+            overrides.append(f"X0=[{X0[0]!r}, {X0[1]!r}, {X0[2]!r}, {X0[3]!r}]")
+        if noise_std > 0:
+            overrides += [
+                f"uncertainty.noise_std={noise_std!r}",
+                f"uncertainty.noise_seed={seed + i}",
+            ]
         load_scenario(base, overrides)  # validate before anything runs
         cases.append({"values": values, "overrides": overrides})
     return cases
@@ -97,15 +129,20 @@ def run_montecarlo(
     x0_spread=0.0,
     jobs=0,
     progress=None,
+    case_timeout=math.inf,
+    stage=None,
 ) -> dict:
+    """Runs the study; cases are kept under out/cases (resumable), the
+    tables and figures are written to `stage` (default: out)."""
     from .plots import histograms
 
     out = Path(out)
     cases = make_cases(
         base, fixed, n, seed, noise_std, disturbance, mismatch, x0_spread
     )
-    rows = run_cases(base, cases, out, jobs, progress=progress)
-    write_table(out / "montecarlo.csv", rows)
+    rows = run_cases(base, cases, out, jobs, progress=progress, case_timeout=case_timeout)
+    dest = Path(stage) if stage is not None else out
+    write_table(dest / "montecarlo.csv", rows)
     stats = {}
     for m in METRICS:
         v = np.array([float(r[m]) if r.get(m) is not None else np.nan for r in rows])
@@ -141,6 +178,6 @@ def run_montecarlo(
         stats=stats,
         counts=counts,
     )
-    write_json(out / "montecarlo.json", summary)
-    histograms(out / "distributions.png", rows, METRICS)
+    write_json(dest / "montecarlo.json", summary)
+    histograms(dest / "distributions.png", rows, METRICS)
     return summary

@@ -310,6 +310,11 @@ class ExtendedHighGainObserver(LeafSystem):
         """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
         context.SetContinuousState(self.internal_state(w))
 
+    def raw_peak(self, internal_abs) -> np.ndarray:
+        """|observer state| from |continuous state| (w = c·sinh(s) is odd
+        and monotone, so peaks map to peaks)."""
+        return np.abs(self.observer_state(internal_abs))
+
     def saturated_estimate(self, w) -> np.ndarray:
         """(sat ẑ, sat x̂): what the controller sees (floats or Expressions)."""
         return np.array([saturate(w[i], self._sat_out[i]) for i in range(2 + self.r)])
@@ -450,6 +455,11 @@ class SymbolicExtendedHighGainObserver(Diagram):
     def set_observer_state(self, context, w) -> None:
         """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
         context.SetContinuousState(self.internal_state(w))
+
+    def raw_peak(self, internal_abs) -> np.ndarray:
+        """|observer state| from |continuous state| (w = c·sinh(s) is odd
+        and monotone, so peaks map to peaks)."""
+        return np.abs(self.observer_state(internal_abs))
 
     # The analysis helpers of the reference implementation.
     def derivatives(self, w, u, y):

@@ -17,9 +17,10 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from .manipulator import ManipulatorParams, require_positive_finite
+from . import validation as V
+from .manipulator import ManipulatorParams
 
 SolverOption = typing.Union[int, float, str]
 
@@ -27,41 +28,29 @@ TERMINAL_SETS = ("box", "ellipsoid", "none")
 SOLVERS = ("sqp", "ipopt", "nlopt")
 MODES = ("converged", "rti", "sqp")
 DYNAMICS = ("symbolic", "symbolic_raw", "python")
+INTEGRATION_SCHEMES = tuple(GetIntegrationSchemes())
+_UNION = (typing.Union, types.UnionType)
 
 
-def _matrix(owner: str, name: str, value, shape=None) -> np.ndarray:
-    try:
-        M = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} = {value!r}: must be a matrix of numbers")
-    if M.ndim == 0:
-        M = M.reshape(1, 1)
-    if M.ndim != 2 or M.shape[0] != M.shape[1]:
+def validate_simulator_config(cfg) -> None:
+    """A Drake SimulatorConfig that cannot hang or abort the simulation:
+    a known scheme, 0 < accuracy ≤ 1 (NaN would turn error control off),
+    max_step_size in [1e-9, 1e3] (0 never advances), start_time 0 (the
+    controller samples at t_i = iδ from 0)."""
+    o = "simulator"
+    if not isinstance(cfg, SimulatorConfig):
+        raise ValueError(f"{o} = {V.show(cfg)}: must be a SimulatorConfig")
+    V.choice(o, "integration_scheme", cfg.integration_scheme, INTEGRATION_SCHEMES)
+    V.number(o, "accuracy", cfg.accuracy, 1e-14, 1.0, lo_open=False)
+    V.number(o, "max_step_size", cfg.max_step_size, 1e-9, 1e3)
+    if not V.is_number(cfg.start_time) or cfg.start_time != 0:
         raise ValueError(
-            f"{owner}.{name} has shape {M.shape}: must be a square matrix "
-            "(a list of rows)"
+            f"{o}.start_time = {V.show(cfg.start_time)}: must be 0 (the controller "
+            "samples at t_i = iδ from 0)"
         )
-    if shape is not None and M.shape != shape:
-        raise ValueError(f"{owner}.{name} has shape {M.shape}: must be {shape}")
-    if not np.all(np.isfinite(M)):
-        raise ValueError(f"{owner}.{name} = {value!r}: entries must be finite")
-    if not np.allclose(M, M.T, rtol=0, atol=1e-12 * max(1.0, np.abs(M).max())):
-        raise ValueError(f"{owner}.{name} = {value!r}: must be symmetric")
-    return M
-
-
-def _vector(owner: str, name: str, value, n=None, positive=False) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} = {value!r}: must be a list of numbers")
-    if n is not None and v.size != n:
-        raise ValueError(f"{owner}.{name} has {v.size} entries: must have {n}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{owner}.{name} = {value!r}: entries must be finite")
-    if positive and np.any(v <= 0):
-        raise ValueError(f"{owner}.{name} = {value!r}: entries must be > 0")
-    return v
+    V.number(o, "target_realtime_rate", cfg.target_realtime_rate, 0.0, 1e6)
+    V.flag(o, "use_error_control", cfg.use_error_control)
+    V.flag(o, "publish_every_time_step", cfg.publish_every_time_step)
 
 
 @dataclasses.dataclass
@@ -133,84 +122,63 @@ class ControllerConfig:
     """Predict the state over the delay with the model before solving."""
 
     def validate(self, n: int | None = None, m: int | None = None) -> None:
+        """Raises a ValueError naming the first bad field (docs/limits.md)."""
         o = "ControllerConfig"
-        Q = _matrix(o, "Q", self.Q)
-        R = _matrix(o, "R", self.R)
-        if n is not None and Q.shape != (n, n):
-            raise ValueError(f"{o}.Q has shape {Q.shape}: the model has {n} states")
-        if m is not None and R.shape != (m, m):
-            raise ValueError(f"{o}.R has shape {R.shape}: the model has {m} inputs")
-        if np.linalg.eigvalsh(Q).min() < -1e-12:
-            raise ValueError(f"{o}.Q = {self.Q}: must be positive semidefinite")
-        if np.linalg.eigvalsh(R).min() <= 0:
-            raise ValueError(f"{o}.R = {self.R}: must be positive definite")
-        require_positive_finite(o, "Tp", self.Tp)
-        require_positive_finite(o, "delta", self.delta)
-        if isinstance(self.N, bool) or not isinstance(self.N, (int, np.integer)):
-            raise ValueError(f"{o}.N = {self.N!r}: must be an integer >= 1")
-        if self.N < 1:
-            raise ValueError(f"{o}.N = {self.N}: must be an integer >= 1")
-        if (
-            not isinstance(self.rk4_substeps, (int, np.integer))
-            or self.rk4_substeps < 1
-        ):
+        Q = V.matrix(o, "Q", self.Q, n, definite="semi")
+        R = V.matrix(o, "R", self.R, m, definite="positive")
+        nx = Q.shape[0]
+        Tp = V.positive(o, "Tp", self.Tp)
+        delta = V.positive(o, "delta", self.delta)
+        N = V.integer(o, "N", self.N, 1, V.MAX_HORIZON_NODES)
+        sub = V.integer(o, "rk4_substeps", self.rk4_substeps, 1, V.MAX_RK4_STEPS)
+        if N * sub > V.MAX_RK4_STEPS:
             raise ValueError(
-                f"{o}.rk4_substeps = {self.rk4_substeps!r}: must be an integer >= 1"
+                f"{o}.N × rk4_substeps = {N} × {sub}: must be ≤ {V.MAX_RK4_STEPS}"
             )
-        h = self.Tp / self.N
-        ratio = self.delta / h
+        h = Tp / N
+        ratio = delta / h
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             raise ValueError(
-                f"{o}.delta = {self.delta}: must be an integer multiple of the "
-                f"interval length Tp/N = {h:g} s (Tp = {self.Tp}, N = {self.N})"
+                f"{o}.delta = {V.show(self.delta)}: must be an integer multiple of "
+                f"the interval length Tp/N = {h:g} s (Tp = {Tp:g}, N = {N})"
             )
-        if round(ratio) > self.N:
+        if round(ratio) > N:
             raise ValueError(
-                f"{o}.delta = {self.delta}: must not exceed the horizon Tp = {self.Tp}"
+                f"{o}.delta = {V.show(self.delta)}: must not exceed the horizon "
+                f"Tp = {Tp:g}"
             )
-        require_positive_finite(o, "u_max", self.u_max)
-        nx = Q.shape[0]
-        _vector(o, "x_max", self.x_max, nx, positive=True)
-        if self.terminal_set not in TERMINAL_SETS:
+        V.positive(o, "u_max", self.u_max)
+        V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
+        V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
+        V.vector(o, "terminal_box", self.terminal_box, nx, positive=True, min_positive=1e-6)
+        V.flag(o, "terminal_penalty", self.terminal_penalty)
+        V.number(o, "kappa_fraction", self.kappa_fraction, 0.0, 1.0, True, True)
+        V.flag(o, "soft_constraints", self.soft_constraints)
+        V.positive(o, "slack_weight", self.slack_weight, hi=1e8)
+        V.number(o, "feasibility_tol", self.feasibility_tol, 0.0, 1.0, lo_open=True)
+        V.choice(o, "mode", self.mode, MODES)
+        if not isinstance(self.solver, str) or self.solver not in SOLVERS:
             raise ValueError(
-                f"{o}.terminal_set = {self.terminal_set!r}: must be one of "
-                f"{TERMINAL_SETS}"
+                f"{o}.solver = {V.show(self.solver)}: must be one of "
+                f"{', '.join(SOLVERS)}; licensed solvers (SNOPT) are never used"
             )
-        _vector(o, "terminal_box", self.terminal_box, nx, positive=True)
-        k = float(self.kappa_fraction)
-        if not (math.isfinite(k) and 0.0 < k < 1.0):
+        if not isinstance(self.solver_options, dict) or not all(
+            isinstance(k, str)
+            and (V.is_number(v) or isinstance(v, str))
+            and not isinstance(v, bool)
+            for k, v in self.solver_options.items()
+        ):
             raise ValueError(
-                f"{o}.kappa_fraction = {self.kappa_fraction!r}: must be in (0, 1)"
+                f"{o}.solver_options = {V.show(self.solver_options)}: must map "
+                "option names to numbers or strings"
             )
-        require_positive_finite(o, "slack_weight", self.slack_weight)
-        require_positive_finite(o, "feasibility_tol", self.feasibility_tol)
-        if self.mode not in MODES:
-            raise ValueError(f"{o}.mode = {self.mode!r}: must be one of {MODES}")
-        if self.solver not in SOLVERS:
-            raise ValueError(
-                f"{o}.solver = {self.solver!r}: must be one of {SOLVERS}; "
-                "licensed solvers (SNOPT) are never used"
-            )
-        for flag in ("condensed_qp", "rti_preparation"):
-            if not isinstance(getattr(self, flag), bool):
-                raise ValueError(
-                    f"{o}.{flag} = {getattr(self, flag)!r}: must be true or false"
-                )
-        if not isinstance(self.sqp_max_iterations, int) or self.sqp_max_iterations < 1:
-            raise ValueError(
-                f"{o}.sqp_max_iterations = {self.sqp_max_iterations!r}: must be an "
-                "integer >= 1"
-            )
-        require_positive_finite(o, "sqp_tolerance", self.sqp_tolerance)
-        require_positive_finite(o, "time_budget_fraction", self.time_budget_fraction)
-        try:
-            tau = float(self.delay)
-        except (TypeError, ValueError):
-            tau = math.nan
-        if not (0.0 <= tau <= self.delta * (1 + 1e-12)):
-            raise ValueError(
-                f"{o}.delay = {self.delay!r}: must be in [0, delta] = [0, {self.delta}]"
-            )
+        V.flag(o, "condensed_qp", self.condensed_qp)
+        V.flag(o, "rti_preparation", self.rti_preparation)
+        V.integer(o, "sqp_max_iterations", self.sqp_max_iterations, 1, 1000)
+        V.number(o, "sqp_tolerance", self.sqp_tolerance, 1e-14, 1.0)
+        V.number(o, "time_budget_fraction", self.time_budget_fraction, 0.0, 1e3, True)
+        V.number(o, "delay", self.delay, 0.0, delta * (1 + 1e-12))
+        V.flag(o, "delay_compensation", self.delay_compensation)
 
     @property
     def effective_solver(self) -> str:
@@ -255,20 +223,17 @@ class ObserverConfig:
     """(ẑ1, ẑ2, x̂1, x̂2, σ̂)(0)."""
 
     def validate(self, r: int = 2) -> None:
-        """r: relative degree of the observed system (the manipulator: 2)."""
+        """r: relative degree of the observed system (the manipulator: 2).
+        Raises a ValueError naming the first bad field (docs/limits.md)."""
         o = "ObserverConfig"
-        require_positive_finite(o, "e", self.e)
-        _vector(o, "alpha", self.alpha, 2)
-        _vector(o, "beta", self.beta, r + 1)
-        for name in ("sat_z1", "sat_z2", "sat_sigma", "sat_x1", "sat_x2"):
-            v = getattr(self, name)
-            try:
-                v = float(v)
-            except (TypeError, ValueError):
-                v = float("nan")
-            if math.isnan(v) or v <= 0:
-                raise ValueError(f"{o}.{name} = {getattr(self, name)!r}: must be > 0")
-        _vector(o, "initial_estimate", self.initial_estimate, r + 3)
+        V.number(o, "e", self.e, V.MIN_OBSERVER_E, 1.0)
+        V.hurwitz(o, "alpha", self.alpha, 2)
+        V.hurwitz(o, "beta", self.beta, r + 1)
+        for name in ("sat_z1", "sat_z2", "sat_sigma"):
+            V.positive(o, name, getattr(self, name))
+        for name in ("sat_x1", "sat_x2"):
+            V.positive(o, name, getattr(self, name), allow_inf=True)
+        V.vector(o, "initial_estimate", self.initial_estimate, r + 3)
 
 
 @dataclasses.dataclass
@@ -300,29 +265,17 @@ class UncertaintyConfig:
     """Seed of the noise (runs are reproducible)."""
 
     def validate(self) -> None:
+        """Raises a ValueError naming the first bad field (docs/limits.md)."""
         o = "UncertaintyConfig"
-        for name in (
-            "disturbance_offset",
-            "disturbance_amplitude",
-            "disturbance_frequency",
-            "disturbance_start",
-        ):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{o}.{name} = {v!r}: must be a finite number")
-        for name in ("noise_std", "noise_bandwidth"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"{o}.{name} = {v!r}: must be a finite number >= 0")
-        require_positive_finite(o, "noise_period", self.noise_period)
-        if (
-            isinstance(self.noise_seed, bool)
-            or not isinstance(self.noise_seed, int)
-            or self.noise_seed < 0
-        ):
-            raise ValueError(
-                f"{o}.noise_seed = {self.noise_seed!r}: must be an integer >= 0"
-            )
+        M = V.MAX_MAGNITUDE
+        V.number(o, "disturbance_offset", self.disturbance_offset, -M, M)
+        V.number(o, "disturbance_amplitude", self.disturbance_amplitude, -M, M)
+        V.number(o, "disturbance_frequency", self.disturbance_frequency, -M, M)
+        V.number(o, "disturbance_start", self.disturbance_start, -M, M)
+        V.number(o, "noise_std", self.noise_std, 0.0, V.MAX_NOISE_STD)
+        V.number(o, "noise_bandwidth", self.noise_bandwidth, 0.0, M)
+        V.number(o, "noise_period", self.noise_period, 1e-6, M)
+        V.integer(o, "noise_seed", self.noise_seed, 0, V.MAX_SEED)
 
     @property
     def active(self) -> bool:
@@ -349,9 +302,7 @@ class FaultConfig:
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                raise ValueError(f"FaultConfig.{f.name} = {v!r}: must be a number")
+            V.number("FaultConfig", f.name, getattr(self, f.name), -1e9, 1e9)
 
     @staticmethod
     def active(t: float, start: float, end: float) -> bool:
@@ -407,24 +358,47 @@ class Scenario:
     """Injected faults (none by default)."""
 
     def validate(self) -> None:
+        """Every field, and the resources the run will take (docs/limits.md);
+        raises a ValueError naming the first problem."""
+        o = "Scenario"
+        V.text(o, "name", self.name)
+        if not isinstance(self.plant, ManipulatorParams):
+            raise ValueError(f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams")
         self.plant.validate()
         if self.model is not None:
+            if not isinstance(self.model, ManipulatorParams):
+                raise ValueError(
+                    f"{o}.model = {V.show(self.model)}: must be ManipulatorParams or null"
+                )
             self.model.validate()
+        if not isinstance(self.controller, ControllerConfig):
+            raise ValueError(f"{o}.controller = {V.show(self.controller)}: must be ControllerConfig")
         self.controller.validate(n=4, m=1)
         if self.observer is not None:
+            if not isinstance(self.observer, ObserverConfig):
+                raise ValueError(
+                    f"{o}.observer = {V.show(self.observer)}: must be ObserverConfig or null"
+                )
             self.observer.validate()
-        _vector("Scenario", "X0", self.X0, 4)
+        V.vector(o, "X0", self.X0, 4)
         self.uncertainty.validate()
         self.faults.validate()
-        if self.dynamics not in DYNAMICS:
+        V.choice(o, "dynamics", self.dynamics, DYNAMICS)
+        duration = V.positive(o, "duration", self.duration, hi=1e5)
+        V.flag(o, "restart_integrator", self.restart_integrator)
+        validate_simulator_config(self.simulator)
+        samples = duration / self.controller.delta
+        if samples > V.MAX_SAMPLES:
             raise ValueError(
-                f"Scenario.dynamics = {self.dynamics!r}: must be one of {DYNAMICS}"
+                f"{o}.duration / controller.delta = {samples:.3g} samples: must be "
+                f"≤ {V.MAX_SAMPLES}"
             )
-        require_positive_finite("Scenario", "duration", self.duration)
-        if not isinstance(self.restart_integrator, bool):
+        noise = self.uncertainty
+        if noise.noise_std > 0 and duration / noise.noise_period > V.MAX_SAMPLES * 10:
             raise ValueError(
-                f"Scenario.restart_integrator = {self.restart_integrator!r}: "
-                "must be true or false"
+                f"{o}.duration / uncertainty.noise_period = "
+                f"{duration / noise.noise_period:.3g} noise samples: must be "
+                f"≤ {V.MAX_SAMPLES * 10}"
             )
 
     @property
@@ -493,20 +467,86 @@ def save_scenario(scenario: Scenario, path) -> None:
     Path(path).write_text(scenario_to_yaml(scenario))
 
 
-def _parse_override(item: str) -> tuple[list[str], typing.Any]:
-    import yaml  # PyYAML ships with drake
+class _StrictLoader(__import__("yaml").SafeLoader):
+    """PyYAML's safe loader, refusing duplicate keys (which it would
+    silently resolve to the last)."""
 
+
+def _construct_mapping(loader, node, deep=False):
+    import yaml
+
+    keys = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            dup = key in keys
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"unhashable key {V.show(key)}", key_node.start_mark
+            ) from None
+        if dup:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {V.show(key)}", key_node.start_mark
+            )
+        keys.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_constructor(
+    __import__("yaml").resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
+)
+
+
+def _yaml_error_line(err) -> str:
+    """One line from a PyYAML error: the problem and where."""
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    mark = getattr(err, "problem_mark", None)
+    where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+    return f"{problem}{where}"
+
+
+def _numeric_strings(value):
+    """YAML 1.1 reads 1e-4 (no dot) as a string; Drake's loader, and we,
+    read it as the float it spells."""
+    if isinstance(value, str):
+        try:
+            f = float(value)
+        except ValueError:
+            return value
+        low = value.strip().lower()
+        if low in ("nan", "inf", "+inf", "-inf", "infinity", "-infinity"):
+            return value  # YAML spells these .nan / .inf
+        return f
+    if isinstance(value, list):
+        return [_numeric_strings(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _numeric_strings(v) for k, v in value.items()}
+    return value
+
+
+def parse_value(text: str, what: str):
+    """A YAML scalar or flow value from the command line; ValueError if it
+    does not parse (named by `what`)."""
+    import yaml
+
+    try:
+        value = yaml.load(text, Loader=_StrictLoader)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{what}: value is not valid YAML ({_yaml_error_line(err)})")
+    V.count_nodes(value)
+    return _numeric_strings(value)
+
+
+def _parse_override(item) -> tuple[list[str], typing.Any]:
+    if not isinstance(item, str):
+        raise ValueError(f"override {V.show(item)}: must be a 'key=value' string")
     if "=" not in item:
-        raise ValueError(f"override {item!r}: must be key=value (dotted key)")
+        raise ValueError(f"override {V.show(item)}: must be key=value (dotted key)")
     key, text = item.split("=", 1)
     key = key.strip()
-    if not key:
-        raise ValueError(f"override {item!r}: empty key")
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f"override {item!r}: value is not valid YAML ({err})")
-    return key.split("."), value
+    if not key or any(not part for part in key.split(".")):
+        raise ValueError(f"override {V.show(item)}: empty key")
+    return key.split("."), parse_value(text, f"override {V.show(item)}")
 
 
 def _field_types(schema) -> dict[str, typing.Any] | None:
@@ -540,6 +580,8 @@ def _check_key(path: list[str], item: str) -> None:
 
 
 def _type_name(t) -> str:
+    if typing.get_origin(t) in _UNION:
+        return " or ".join(_type_name(a) for a in typing.get_args(t))
     return getattr(t, "__name__", None) or str(t).replace("typing.", "")
 
 
@@ -553,7 +595,9 @@ def _check_types(data, schema, path: str = "") -> None:
     types = _field_types(schema)
     if types is not None:
         if not isinstance(data, dict):
-            raise ValueError(f"{path or 'scenario'}: must be a mapping, got {data!r}")
+            raise ValueError(
+                f"{path or 'scenario'}: must be a mapping, got {V.show(data)}"
+            )
         for k, v in data.items():
             where = f"{path}.{k}" if path else k
             if k not in types:
@@ -563,14 +607,18 @@ def _check_types(data, schema, path: str = "") -> None:
     origin = typing.get_origin(schema)
     if origin is list:
         if not isinstance(data, list):
-            raise ValueError(f"{path} = {data!r}: must be a list")
+            raise ValueError(f"{path} = {V.show(data)}: must be a list")
         (item,) = typing.get_args(schema)
         for i, v in enumerate(data):
             _check_types(v, item, f"{path}[{i}]")
         return
     if origin is dict:
         if not isinstance(data, dict):
-            raise ValueError(f"{path} = {data!r}: must be a mapping")
+            raise ValueError(f"{path} = {V.show(data)}: must be a mapping")
+        for k, v in data.items():
+            if not isinstance(k, str):
+                raise ValueError(f"{path}: key {V.show(k)} must be a string")
+            _check_types(v, typing.get_args(schema)[1], f"{path}.{k}")
         return
     if schema is bool:
         ok = isinstance(data, bool)
@@ -586,10 +634,22 @@ def _check_types(data, schema, path: str = "") -> None:
                 ok = False
     elif schema is str:
         ok = isinstance(data, str)
+    elif typing.get_origin(schema) in _UNION:
+        ok = any(_type_ok(data, a) for a in typing.get_args(schema))
     else:
         ok = True
     if not ok:
-        raise ValueError(f"{path} = {data!r}: must be of type {_type_name(schema)}")
+        raise ValueError(
+            f"{path} = {V.show(data)}: must be of type {_type_name(schema)}"
+        )
+
+
+def _type_ok(data, t) -> bool:
+    try:
+        _check_types(data, t)
+    except ValueError:
+        return False
+    return True
 
 
 def _apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
@@ -598,12 +658,32 @@ def _apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
         path, value = _parse_override(item)
         _check_key(path, item)
         node = data
-        for part in path[:-1]:
+        for i, part in enumerate(path[:-1]):
             if node.get(part) is None:
                 node[part] = {}
             node = node[part]
+            if not isinstance(node, dict):
+                raise ValueError(
+                    f"override {V.show(item)}: {'.'.join(path[: i + 1])} is "
+                    f"{V.show(node)}, not a mapping (set it as a whole or drop "
+                    "the earlier override)"
+                )
         node[path[-1]] = value
     return data
+
+
+def _overrides_list(overrides) -> list:
+    if isinstance(overrides, (str, bytes)):
+        raise ValueError(
+            f"overrides = {V.show(overrides)}: must be a list of 'key=value' "
+            "strings, not one string"
+        )
+    try:
+        return list(overrides)
+    except TypeError:
+        raise ValueError(
+            f"overrides = {V.show(overrides)}: must be a list of 'key=value' strings"
+        ) from None
 
 
 def load_scenario(
@@ -617,37 +697,59 @@ def load_scenario(
     """
     import yaml
 
+    overrides = _overrides_list(overrides)
+    if not isinstance(name_or_file, (str, Path)):
+        raise ValueError(
+            f"scenario = {V.show(name_or_file)}: must be a built-in name or a path"
+        )
     key = str(name_or_file)
     if key in BUILTIN_SCENARIOS:
-        base = BUILTIN_SCENARIOS[key]()
-        data = yaml.safe_load(scenario_to_yaml(base))
+        data = yaml.safe_load(scenario_to_yaml(BUILTIN_SCENARIOS[key]()))
     else:
         path = Path(key)
-        if not path.is_file():
+        if not key or not path.is_file():
             raise ValueError(
-                f"scenario {key!r}: not a built-in name "
+                f"scenario {V.show(key)}: not a built-in name "
                 f"({', '.join(BUILTIN_SCENARIOS)}) nor an existing YAML file"
             )
+        if path.stat().st_size > 1_000_000:
+            raise ValueError(f"scenario file {key}: larger than 1 MB, refused")
         try:
-            file_data = yaml.safe_load(path.read_text()) or {}
+            file_text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ValueError(f"scenario file {key}: not a UTF-8 text file") from None
+        except OSError as err:
+            raise ValueError(f"scenario file {key}: cannot be read ({err.strerror})")
+        try:
+            file_data = yaml.load(file_text, Loader=_StrictLoader)
         except yaml.YAMLError as err:
-            raise ValueError(f"scenario file {key}: invalid YAML ({err})") from None
+            raise ValueError(
+                f"scenario file {key}: invalid YAML ({_yaml_error_line(err)})"
+            ) from None
+        if file_data is None:
+            file_data = {}
         if not isinstance(file_data, dict):
             raise ValueError(f"scenario file {key}: must hold a mapping")
-        base_name = file_data.get("name")
+        V.count_nodes(file_data)
+        file_data = _numeric_strings(file_data)
+        base_name = file_data.get("name", "state_feedback")
+        if not isinstance(base_name, str):
+            raise ValueError(
+                f"scenario file {key}: name = {V.show(base_name)}: must be a string"
+            )
         base_fn = BUILTIN_SCENARIOS.get(base_name, state_feedback_scenario)
         data = yaml.safe_load(scenario_to_yaml(base_fn()))
+        _check_types(file_data, Scenario)
         data = _merge(data, file_data)
-    overrides = list(overrides)
     data = _apply_overrides(data, overrides)
     _check_types(data, Scenario)
     text = yaml.safe_dump(data)
-    overrides = list(overrides)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, ValueError, TypeError) as err:
-        where = f" with overrides {overrides}" if overrides else ""
-        raise ValueError(f"scenario {key!r}{where}: {err}") from None
+        where = f" with overrides {V.show(overrides)}" if overrides else ""
+        msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"scenario {V.show(key)}{where}: {msg[:200]}") from None
     scenario.validate()
     return scenario
 

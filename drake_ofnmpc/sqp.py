@@ -47,6 +47,7 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
 from .dense_qp import solve_dense_qp
+from .validation import MAX_MAGNITUDE as MAX_STATE
 from .transcription import MultipleShootingOCP, OcpResult, rk4_linearise
 
 
@@ -378,6 +379,10 @@ class SqpSolver:
         failure."""
         ocp = self.ocp
         x0 = np.asarray(x0, float).reshape(ocp.n)
+        if not np.isfinite(x0).all() or np.abs(x0).max() > MAX_STATE:
+            # never hand a non-finite or overflowing state to the QP solvers
+            z = ocp.compose(np.zeros((ocp.N + 1, ocp.n)), np.zeros((ocp.N, ocp.m)))
+            return ocp.make_result(z, False, "invalid initial state", 0, 0.0)
         if prepared is not None:
             z0 = prepared.z
         if z0 is None or not np.isfinite(z0).all():
@@ -443,7 +448,15 @@ class SqpSolver:
             ok, status = False, f"exception: {err}"
         wall = time.perf_counter() - t0
         res = ocp.make_result(
-            z, ok, status, it, wall, defect_check=defect_check, cost=cost, owned=True
+            z,
+            ok,
+            status,
+            it,
+            wall,
+            defect_check=defect_check,
+            cost=cost,
+            owned=True,
+            converged=status in ("converged", "rti step"),
         )
         res.qp_solver_calls = self.qp_solves - qp0
         return res

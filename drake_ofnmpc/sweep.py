@@ -1,8 +1,13 @@
 """Parameter sweeps: grids of scenario overrides run in parallel processes.
 
 A case is a base scenario (built-in name or YAML file) plus overrides; its
-result is one JSON file under `out/cases/`, named by a hash of the case, so a
-sweep interrupted and run again skips the finished cases. When the grid
+result is one JSON file under `out/cases/`, named by a hash of what
+determines it: the resolved scenario (every field, after the file and the
+overrides are applied), the ball radius and the package version. A sweep
+interrupted and run again skips the cases finished with status "ok"; an
+edited scenario file or another `--ball` gives new keys, so nothing stale is
+reused; failed cases and case files that do not parse or carry another key
+are run again. When the grid
 varies `controller.delta` and not `controller.N`, N = round(Tp/δ) is set
 with it (one input interval per sample, as in the thesis).
 """
@@ -22,24 +27,65 @@ import numpy as np
 
 from .analysis import error_vs_reference, summary
 from .diagrams import simulate
-from .scenarios import load_scenario
+from . import __version__
+from . import validation as V
+from .scenarios import load_scenario, parse_value, scenario_to_yaml
 from .verdicts import ball_entry_time, max_error_after
 
 
-def parse_grid(items) -> dict[str, list]:
-    """['observer.e=0.005,0.01', ...] -> {'observer.e': [0.005, 0.01], ...}."""
-    import yaml
+def _split_top_level(text: str) -> list[str]:
+    """Splits on commas outside brackets/braces/quotes: 'a,[1,2],b' ->
+    ['a', '[1,2]', 'b']."""
+    parts, depth, quote, cur = [], 0, None, []
+    for ch in text:
+        if quote:
+            quote = None if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append("".join(cur))
+            cur = []
+            continue
+        cur.append(ch)
+    parts.append("".join(cur))
+    if depth != 0 or quote:
+        raise ValueError(f"--grid value {V.show(text)}: unbalanced brackets or quotes")
+    return parts
 
+
+def parse_grid(items) -> dict[str, list]:
+    """['observer.e=0.005,0.01', 'observer.alpha=[15,6],[10,6]', ...] ->
+    {'observer.e': [0.005, 0.01], 'observer.alpha': [[15, 6], [10, 6]]}.
+    Values are YAML (1e-2 is read as the number it spells); commas inside
+    brackets belong to the value. A repeated key is an error."""
     grid = {}
     for item in items:
-        if "=" not in item:
-            raise ValueError(f"--grid {item!r}: must be key=v1,v2,...")
+        if not isinstance(item, str) or "=" not in item:
+            raise ValueError(f"--grid {V.show(item)}: must be key=v1,v2,...")
         key, vals = item.split("=", 1)
-        values = [yaml.safe_load(v) for v in vals.split(",") if v.strip()]
+        key = key.strip()
+        if not key:
+            raise ValueError(f"--grid {V.show(item)}: empty key")
+        if key in grid:
+            raise ValueError(f"--grid {key}: given twice (give all values in one --grid)")
+        values = [
+            parse_value(v.strip(), f"--grid {V.show(item)}")
+            for v in _split_top_level(vals)
+            if v.strip()
+        ]
         if not values:
-            raise ValueError(f"--grid {item!r}: no values")
-        grid[key.strip()] = values
+            raise ValueError(f"--grid {V.show(item)}: no values")
+        grid[key] = values
     return grid
+
+
+def _override_text(value) -> str:
+    """A grid value as override text that parses back to the same value."""
+    return json.dumps(value) if isinstance(value, (list, dict, str)) else repr(value)
 
 
 def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
@@ -49,59 +95,98 @@ def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
     cases = []
     for combo in itertools.product(*(grid[k] for k in keys)):
         values = dict(zip(keys, combo))
-        overrides = list(fixed) + [f"{k}={v}" for k, v in values.items()]
+        overrides = list(fixed) + [f"{k}={_override_text(v)}" for k, v in values.items()]
         if "controller.delta" in values and "controller.N" not in values:
             sc = load_scenario(base, fixed)
-            overrides.append(
-                f"controller.N={max(1, round(sc.controller.Tp / values['controller.delta']))}"
-            )
+            delta = V.positive("--grid", "controller.delta", values["controller.delta"])
+            overrides.append(f"controller.N={max(1, round(sc.controller.Tp / delta))}")
         load_scenario(base, overrides)  # raises ValueError naming the problem
         cases.append({"values": values, "overrides": overrides})
     return cases
 
 
-def case_id(base: str, overrides: list[str]) -> str:
-    text = json.dumps([str(base), list(overrides)])
-    return hashlib.sha1(text.encode()).hexdigest()[:16]
+def case_key(scenario, ball_radius: float) -> str:
+    """The content key of a case: hash of the resolved scenario (its YAML),
+    the ball radius, the package version and the case format."""
+    text = json.dumps(
+        [scenario_to_yaml(scenario), float(ball_radius), __version__, CASE_FORMAT]
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def run_case(base: str, overrides: list[str], ball_radius: float = 0.05) -> dict:
-    """One closed loop (and, for output feedback, its state-feedback twin)."""
+CASE_FORMAT = 2
+"""Version of what run_case computes; bump when it changes."""
+
+
+def run_case(
+    base: str,
+    overrides: list[str],
+    ball_radius: float = 0.05,
+    wall_limit: float = math.inf,
+) -> dict:
+    """One closed loop (and, for output feedback, its state-feedback twin),
+    with the same simulation as `ofnmpc run` (`simulate` logs at the
+    samples only, so nothing about logging can differ). Convergence here is
+    entering and ending in the ball ‖X‖₂ < ball_radius ("converged" below
+    names that criterion)."""
     s = load_scenario(base, overrides)
-    r = simulate(s)
+    r = simulate(s, wall_limit=wall_limit)
     m = summary(r)
     m["ball_radius"] = ball_radius
     m["ball_entry_time_s"] = ball_entry_time(r.t, r.X, ball_radius)
-    m["hard_feasible_at_0"] = bool(r.diag("hard_feasible")[0] > 0.5)
-    m["converged"] = bool(m["final_state_norm"] < ball_radius)
+    m["hard_feasible_at_0"] = bool(
+        len(r.diagnostics) and r.diag("hard_feasible")[0] > 0.5
+    )
+    m["converged"] = bool(r.ok and m["final_state_norm"] < ball_radius)
+    m["convergence_criterion"] = f"run completed and ||X(T)||_2 < {ball_radius:g}"
     x_max = np.asarray(s.controller.x_max, float)
     m["max_state_violation"] = float(np.max(np.maximum(np.abs(r.X) - x_max, 0.0)))
-    if s.observer is not None:
-        ref = simulate(dataclasses.replace(s, observer=None))
+    if s.observer is not None and r.ok:
+        ref = simulate(dataclasses.replace(s, observer=None), wall_limit=wall_limit)
         m.update(error_vs_reference(r, ref))
         m["max_state_err_vs_sf"] = max_error_after(r.t, r.X, ref.X, 0.0)
         m["max_state_err_vs_sf_after_0.5s"] = max_error_after(r.t, r.X, ref.X, 0.5)
-        m["sf_converged"] = bool(np.linalg.norm(ref.X[-1]) < ball_radius)
+        m["sf_converged"] = bool(ref.ok and np.linalg.norm(ref.X[-1]) < ball_radius)
+        if not ref.ok:
+            m["status"] = f"state-feedback twin: {ref.status}"
     return m
 
 
 def _worker(args):
-    base, overrides, ball, path = args
+    base, overrides, ball, path, key, wall_limit = args
     try:
-        metrics = run_case(base, overrides, ball)
-        status = "ok"
+        metrics = run_case(base, overrides, ball, wall_limit)
+        status = metrics.get("status", "ok")
+        if status != "ok":
+            status = f"failed: {status}"
     except Exception as err:  # a failing case is recorded, not fatal
-        metrics, status = {"error": f"{type(err).__name__}: {err}"}, "error"
+        msg = str(err).splitlines()[0][:300] if str(err) else ""
+        metrics, status = {"error": f"{type(err).__name__}: {msg}"}, "failed: error"
     record = {
+        "key": key,
         "base": str(base),
         "overrides": overrides,
-        "status": status,
+        "status": "ok" if status == "ok" else status,
         "metrics": metrics,
     }
-    tmp = Path(str(path) + ".tmp")
+    tmp = Path(str(path) + f".tmp-{os.getpid()}")
     tmp.write_text(json.dumps(_clean(record), indent=1))
     os.replace(tmp, path)  # a case file exists only when complete
     return str(path)
+
+
+def _read_record(path, key):
+    """The stored record if it parses, carries `key` and finished "ok";
+    else None (the case is run again)."""
+    try:
+        rec = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(rec, dict) or rec.get("key") != key:
+        return None
+    if rec.get("status") != "ok" or not isinstance(rec.get("metrics"), dict):
+        return None
+    return rec
 
 
 def _clean(v):
@@ -117,56 +202,81 @@ def _clean(v):
 
 
 def run_sweep(
-    base, fixed, grid, out, jobs: int = 0, ball_radius: float = 0.05, progress=None
+    base,
+    fixed,
+    grid,
+    out,
+    jobs: int = 0,
+    ball_radius: float = 0.05,
+    progress=None,
+    case_timeout: float = math.inf,
 ) -> list[dict]:
     """Runs every case of the grid not yet in out/cases; returns the rows of
     the table (grid values then metrics), also written to out/sweep.csv."""
-    rows = run_cases(base, expand(base, fixed, grid), out, jobs, ball_radius, progress)
+    rows = run_cases(
+        base, expand(base, fixed, grid), out, jobs, ball_radius, progress, case_timeout
+    )
     write_table(Path(out) / "sweep.csv", rows)
     return rows
 
 
 def run_cases(
-    base, cases, out, jobs: int = 0, ball_radius: float = 0.05, progress=None
+    base,
+    cases,
+    out,
+    jobs: int = 0,
+    ball_radius: float = 0.05,
+    progress=None,
+    case_timeout: float = math.inf,
 ) -> list[dict]:
     """Runs the cases ({'values', 'overrides'}) not yet finished in
     out/cases, in parallel processes; `progress(done, total, case)` is called
-    as cases finish. Returns one row per case: its values, status, metrics."""
+    as cases finish. Returns one row per case: its values, status, metrics.
+    case_timeout [s]: wall-clock limit of each simulation of a case."""
+    V.positive("run_cases", "ball_radius", ball_radius)
+    jobs = V.integer("run_cases", "jobs", jobs, 0, 4096)
     out = Path(out)
     (out / "cases").mkdir(parents=True, exist_ok=True)
     todo = []
     for c in cases:
-        c["path"] = out / "cases" / f"{case_id(base, c['overrides'])}.json"
-        if not c["path"].exists():
+        c["key"] = case_key(load_scenario(base, c["overrides"]), ball_radius)
+        c["path"] = out / "cases" / f"{c['key']}.json"
+        c["record"] = _read_record(c["path"], c["key"])
+        if c["record"] is None:
             todo.append(c)
     total, done = len(cases), len(cases) - len(todo)
     if progress:
         progress(done, total, None)
     jobs = jobs or min(len(todo), os.cpu_count() or 1) or 1
+
+    def args(c):
+        return (base, c["overrides"], ball_radius, c["path"], c["key"], case_timeout)
+
     if todo:
         if jobs == 1:
             for c in todo:
-                _worker((base, c["overrides"], ball_radius, c["path"]))
+                _worker(args(c))
                 done += 1
                 if progress:
                     progress(done, total, c)
         else:
             ctx = multiprocessing.get_context("spawn")
             with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as ex:
-                futs = {
-                    ex.submit(
-                        _worker, (base, c["overrides"], ball_radius, c["path"])
-                    ): c
-                    for c in todo
-                }
+                futs = {ex.submit(_worker, args(c)): c for c in todo}
                 for f in cf.as_completed(futs):
-                    f.result()
+                    try:
+                        f.result()
+                    except cf.process.BrokenProcessPool:
+                        pass  # recorded below as failed: the case file is absent
                     done += 1
                     if progress:
                         progress(done, total, futs[f])
     rows = []
     for c in cases:
-        rec = json.loads(c["path"].read_text())
+        try:
+            rec = json.loads(c["path"].read_text())
+        except (OSError, ValueError):
+            rec = {"status": "failed: worker died", "metrics": {}}
         row = dict(c["values"])
         row["status"] = rec["status"]
         row.update(
@@ -174,6 +284,10 @@ def run_cases(
         )
         rows.append(row)
     return rows
+
+
+def failed_count(rows) -> int:
+    return sum(r.get("status") != "ok" for r in rows)
 
 
 def write_table(path, rows: list[dict]) -> None:

@@ -133,11 +133,28 @@ def compute_terminal_ingredients(
     samples: int = 2000,
     seed: int = 0,
 ) -> TerminalIngredients:
-    """The QIH ingredients of SPEC §2 for `model` (a PredictionModel)."""
+    """The QIH ingredients (docs/theory.md §3) for `model` (a PredictionModel)."""
+    from . import validation as V
+
+    o = "compute_terminal_ingredients"
     n, m = model.n, model.m
-    Q = np.asarray(Q, float).reshape(n, n)
-    R = np.asarray(R, float).reshape(m, m)
+    Q = V.matrix(o, "Q", Q, n, definite="semi")
+    R = V.matrix(o, "R", R, m, definite="positive")
+    u_max = V.positive(o, "u_max", u_max)
+    if x_max is not None:
+        x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
+    V.number(o, "kappa_fraction", kappa_fraction, 0.0, 1.0, True, True)
+    V.integer(o, "samples", samples, 1, 10**7)
+    f0 = np.asarray(model.f(np.zeros(n), np.zeros(m)), float)
+    if not np.all(np.isfinite(f0)) or np.abs(f0).max() > 1e-9:
+        raise ValueError(
+            f"{o}: f(0, 0) = {V.show(f0.tolist())}: the origin must be an "
+            "equilibrium of the model (f(0, 0) = 0), around which the terminal "
+            "ingredients are computed"
+        )
     A, B = model.jac(np.zeros(n), np.zeros(m))
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise ValueError(f"{o}: the model's Jacobians at the origin are not finite")
     K, _ = lqr(A, B, Q, R)
     A_K = A - B @ K
     decay = -np.max(np.linalg.eigvals(A_K).real)

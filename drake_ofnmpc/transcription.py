@@ -37,6 +37,10 @@ import time
 import typing
 
 import numpy as np
+
+from . import validation as V
+from .validation import MAX_MAGNITUDE
+
 from pydrake.solvers import (
     IpoptSolver,
     MathematicalProgram,
@@ -217,12 +221,27 @@ class TerminalSet:
     P: np.ndarray | None = None
     alpha: float = math.inf
 
+    def __post_init__(self):
+        o = "TerminalSet"
+        V.choice(o, "kind", self.kind, ("box", "ellipsoid", "none"))
+        if self.kind == "box":
+            if self.box is None:
+                raise ValueError(f"{o}.box = None: kind 'box' needs half-widths")
+            self.box = V.vector(o, "box", self.box, positive=True, min_positive=1e-6)
+        elif self.kind == "ellipsoid":
+            if self.P is None:
+                raise ValueError(f"{o}.P = None: kind 'ellipsoid' needs P")
+            self.P = V.matrix(o, "P", self.P, definite="positive")
+            self.alpha = V.positive(o, "alpha", self.alpha)
+
 
 @dataclasses.dataclass
 class OcpResult:
     """One solve. `z` is the full decision vector (warm start of the next)."""
 
     success: bool
+    """The solve met its criterion (an SQP fixed point, the NLP solver's
+    own success, or, for one real-time iteration, its QP solved)."""
     hard_feasible: bool
     max_slack: float
     cost: float
@@ -233,9 +252,17 @@ class OcpResult:
     z: np.ndarray
     wall_s: float
     max_defect: float = math.nan
+    """Largest dynamics defect |X_{k+1} − F(X_k, u_k)| of the solution."""
     qp_solver_calls: int = 0
     """SQP: QPs that went to the QP solver (the rest were solved condensed)."""
-    """Largest dynamics defect |X_{k+1} − F(X_k, u_k)| of the solution."""
+    usable: bool | None = None
+    """z is the solution of the last QP solved (finite), so its inputs may
+    be applied, even if `success` is false (iteration cap, time budget).
+    None: the same as `success`."""
+
+    def __post_init__(self):
+        if self.usable is None:
+            self.usable = bool(self.success)
 
 
 class MultipleShootingOCP:
@@ -260,7 +287,40 @@ class MultipleShootingOCP:
         solver_options: dict | None = None,
         build_nlp: bool = True,
     ):
+        o = "MultipleShootingOCP"
+        if not isinstance(model, PredictionModel):
+            raise ValueError(
+                f"{o}: model must be a PredictionModel, got {type(model).__name__}"
+            )
         n, m = model.n, model.m
+        Q = V.matrix(o, "Q", Q, n, definite="semi")
+        R = V.matrix(o, "R", R, m, definite="positive")
+        Tp = V.positive(o, "Tp", Tp)
+        N = V.integer(o, "N", N, 1, V.MAX_HORIZON_NODES)
+        substeps = V.integer(o, "substeps", substeps, 1, V.MAX_RK4_STEPS)
+        if N * substeps > V.MAX_RK4_STEPS:
+            raise ValueError(
+                f"{o}: N × substeps = {N} × {substeps} must be ≤ {V.MAX_RK4_STEPS}"
+            )
+        u_max = V.positive(o, "u_max", u_max)
+        if x_max is not None:
+            x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
+        if terminal is not None and not isinstance(terminal, TerminalSet):
+            raise ValueError(
+                f"{o}: terminal must be a TerminalSet, got {type(terminal).__name__}"
+            )
+        if terminal_penalty is not None:
+            terminal_penalty = V.matrix(
+                o, "terminal_penalty", terminal_penalty, n, definite="semi"
+            )
+        V.flag(o, "soft", soft)
+        V.positive(o, "slack_weight", slack_weight, hi=1e8)
+        V.number(o, "feasibility_tol", feasibility_tol, 0.0, 1.0, lo_open=True)
+        V.flag(o, "build_nlp", build_nlp)
+        if solver_options is not None and not isinstance(solver_options, dict):
+            raise ValueError(
+                f"{o}.solver_options = {V.show(solver_options)}: must be a dict"
+            )
         self.model, self.n, self.m, self.N = model, n, m, int(N)
         self.Tp, self.h, self.substeps = float(Tp), float(Tp) / N, int(substeps)
         self.Q = np.asarray(Q, dtype=float).reshape(n, n)
@@ -641,6 +701,9 @@ class MultipleShootingOCP:
         x0 = np.asarray(x0, float).reshape(self.n)
         if self.nlp is None:
             raise RuntimeError("this OCP was built without its NLP (build_nlp=False)")
+        if not np.isfinite(x0).all() or np.abs(x0).max() > MAX_MAGNITUDE:
+            z = self.compose(np.zeros((self.N + 1, self.n)), np.zeros((self.N, self.m)))
+            return self.make_result(z, False, "invalid initial state", 0, 0.0)
         self._x0_nlp.evaluator().set_bounds(x0, x0)
         if z0 is None:
             z0 = self.compose(np.tile(x0, (self.N + 1, 1)), np.zeros((self.N, self.m)))
@@ -676,8 +739,10 @@ class MultipleShootingOCP:
         defect_check=False,
         cost=None,
         owned=False,
+        converged=None,
     ):
         """OcpResult from a solver's z; non-finite values mark failure.
+        ok: z is usable; converged: the solve met its criterion (None: = ok).
         cost: the cost at z when the caller already has it. owned: z is a
         fresh array the result may keep (X and U are then views of it)."""
         z = np.asarray(z, float)
@@ -698,8 +763,10 @@ class MultipleShootingOCP:
             hard = max_slack <= self.feasibility_tol
         else:
             hard = True
+        converged = ok if converged is None else (converged and ok)
         return OcpResult(
-            success=bool(ok),
+            success=bool(converged),
+            usable=bool(ok),
             hard_feasible=bool(hard),
             max_slack=max_slack,
             cost=(self.cost_of(z) if cost is None else float(cost)) if ok else math.nan,

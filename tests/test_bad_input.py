@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drake_ofnmpc import (
-    DIAGNOSTICS,
+    DIAGNOSTICS, SAMPLE_STATUS,
     ControllerConfig,
     ExtendedHighGainObserver,
     FlexibleJointManipulator,
@@ -181,9 +181,13 @@ def test_controller_output_always_finite_and_bounded(x, rti):
     assert np.all(np.isfinite(u)) and abs(u[0]) <= 20.0
     assert np.all(np.isfinite(plan2)) and np.all(np.isfinite(meta2))
     assert d["invalid_state"] == float(not np.all(np.isfinite(x)))
-    if d["success"]:
-        assert d["fallback"] == 0 and np.isfinite(d["cost"])
+    status = SAMPLE_STATUS[int(d["status"])]
+    if status == "invalid_input":
+        assert d["invalid_state"] == 1 and d["success"] == 0
+    if d["fallback"] == 0:  # a solution was applied: its own u, before any clip
+        assert np.isfinite(d["cost"])
         if d["hard_feasible"]:
             assert d["max_slack"] <= c.config.feasibility_tol
     else:
-        assert d["fallback"] in (1, 2) and d["hard_feasible"] == 0
+        assert status in ("solver_failure", "injected_failure")
+        assert d["hard_feasible"] == 0 and d["success"] == 0

@@ -49,7 +49,7 @@ def test_ports_and_no_feedthrough():
 
 def test_sampled_data_zero_order_hold():
     s = load_scenario("state_feedback")
-    r = simulate(s, duration=0.1, log_substeps=10)
+    r = simulate(s, duration=0.1)
     assert np.allclose(np.diff(r.t_samples), 0.01)
     assert r.t_samples[0] == 0.0 and len(r.t_samples) == 11
     # u(0) is computed from X(0): the same as a standalone solve at X0.
@@ -242,7 +242,7 @@ def test_computation_delay_applies_u_late(tau):
     from drake_ofnmpc.transcription import rk4_step
 
     s = load_scenario("state_feedback", [f"controller.delay={tau}", "duration=0.1"])
-    r = simulate(s, log_substeps=10)
+    r = simulate(s)
     x = X0.copy()
     edges = sorted(set(np.round(np.concatenate([r.t_samples, r.t_applied]), 12)))
     edges = [e for e in edges if e <= 0.1] + [0.1]

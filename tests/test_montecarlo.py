@@ -41,10 +41,10 @@ def test_tiny_study_writes_distributions(tmp_path):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["--n", "0"], "n"),
-        (["--mismatch", "1.5"], "mismatch"),
-        (["--noise-std", "-1"], "noise_std"),
-        (["--disturbance", "nan"], "disturbance"),
+        (["--n", "0"], "montecarlo.n = 0"),
+        (["--mismatch", "1.5"], "mismatch = 1.5"),
+        (["--noise-std", "-1"], "--noise-std: '-1'"),
+        (["--disturbance", "nan"], "--disturbance: 'nan'"),
     ],
 )
 def test_bad_arguments(tmp_path, capsys, argv, needle):

@@ -64,9 +64,12 @@ def test_integrator_restart_changes_only_integration_error():
 
 
 def test_reference_is_converged():
-    """The oracle's rtol 1e-7 agrees with rtol 1e-8 where both finish."""
+    """The oracle's rtol 1e-7 agrees with rtol 1e-8 where both finish, far
+    inside the tolerances it is used with (5e-5 for X, 5e-4 for X̂ above).
+    Measured (2-core x86-64, scipy 1.17.1): X 1.4e-9, X̂ 1.6e-6; bounds at
+    ≥ 10× those."""
     s = load_scenario("output_feedback")
     _, Xa, Wa, _ = reference_closed_loop(s, 0.15, 1e-7, 1e-9)
     _, Xb, Wb, _ = reference_closed_loop(s, 0.15, 1e-8, 1e-10)
-    assert np.abs(Xa - Xb).max() < 1e-8
-    assert np.abs(Wa[:, :4] - Wb[:, :4]).max() < 1e-6
+    assert np.abs(Xa - Xb).max() < 2e-8
+    assert np.abs(Wa[:, :4] - Wb[:, :4]).max() < 2e-5

@@ -116,7 +116,7 @@ def test_dataclass_validate_direct():
     with pytest.raises(ValueError, match="sat_sigma"):
         ObserverConfig(sat_sigma=float("nan")).validate()
     ControllerConfig().validate(n=4, m=1)
-    with pytest.raises(ValueError, match="the model has 3 states"):
+    with pytest.raises(ValueError, match=r"must be \(3, 3\)"):
         ControllerConfig().validate(n=3, m=1)
     Scenario().validate()
     assert math.isclose(ControllerConfig().interval, 0.01)

@@ -1,0 +1,223 @@
+"""One validation layer for every entry point (YAML, ``--set``, Python).
+
+Every check raises a `ValueError` whose message names the parameter
+(``owner.name``), shows its value (truncated: user data is never embedded
+unbounded) and says what is allowed. bool is never accepted as a number,
+strings are never accepted as numbers (the YAML loaders turn ``1e-4`` into a
+float before this layer sees it).
+
+Limits (docs/limits.md states them for users): magnitudes that would
+overflow the model or make the simulation meaningless are refused with the
+limit named, so that no finite input can reach a non-finite state inside
+Drake, where a failure aborts the process instead of raising.
+"""
+
+import math
+import numbers
+
+import numpy as np
+
+MAX_MAGNITUDE = 1.0e6
+"""Largest |value| of a state, parameter, bound, weight or disturbance."""
+MAX_NOISE_STD = 10.0
+"""Largest measurement-noise standard deviation [rad]."""
+MAX_HORIZON_NODES = 1000
+"""Largest N (input intervals of the horizon)."""
+MAX_RK4_STEPS = 10_000
+"""Largest N × rk4_substeps (RK4 steps of one prediction)."""
+MAX_SAMPLES = 1_000_000
+"""Largest duration/δ (controller samples of one run)."""
+MAX_LOG_POINTS = 10_000_000
+"""Largest number of logged time points of one run."""
+MAX_SEED = 2**32 - 1
+"""Largest seed (Drake's RandomGenerator takes 32-bit seeds)."""
+MIN_OBSERVER_E = 1.0e-4
+"""Smallest high-gain parameter e (the EHGO gain β3/e^(r+1) stays ≤ 1e12·β3)."""
+MAX_YAML_NODES = 100_000
+"""Largest number of values in a scenario file, aliases counted expanded."""
+
+_REPR_LIMIT = 60
+
+
+def show(value) -> str:
+    """repr(value), truncated to a bounded length."""
+    try:
+        text = repr(value)
+    except Exception:  # a hostile __repr__
+        text = f"<{type(value).__name__}>"
+    if len(text) > _REPR_LIMIT:
+        text = text[: _REPR_LIMIT - 3] + "..."
+    return text
+
+
+def _fail(owner, name, value, allowed) -> ValueError:
+    where = f"{owner}.{name}" if owner else name
+    return ValueError(f"{where} = {show(value)}: {allowed}")
+
+
+def is_number(value) -> bool:
+    """A real number that is not a bool (numpy scalars included)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def number(
+    owner,
+    name,
+    value,
+    lo=-math.inf,
+    hi=math.inf,
+    lo_open=False,
+    hi_open=False,
+    allow_inf=False,
+) -> float:
+    """float(value) if it is a finite number in the interval, else a
+    ValueError naming it. allow_inf: +inf is accepted (e.g. "no saturation")."""
+    lb = "(" if lo_open else "["
+    rb = ")" if hi_open else "]"
+    allowed = f"must be a {'' if allow_inf else 'finite '}number in {lb}{lo:g}, {hi:g}{rb}"
+    if not is_number(value):
+        raise _fail(owner, name, value, allowed)
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not (allow_inf and v > 0)):
+        raise _fail(owner, name, value, allowed)
+    if math.isinf(v):
+        return v
+    if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
+        raise _fail(owner, name, value, allowed)
+    return v
+
+
+def positive(owner, name, value, hi=MAX_MAGNITUDE, allow_inf=False) -> float:
+    """A finite number in (0, hi]."""
+    return number(owner, name, value, 0.0, hi, lo_open=True, allow_inf=allow_inf)
+
+
+def integer(owner, name, value, lo=0, hi=None) -> int:
+    """An int (not a bool) in [lo, hi]."""
+    allowed = f"must be an integer in [{lo}, {hi if hi is not None else '∞'}]"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, np.integer)
+    ):
+        raise _fail(owner, name, value, allowed)
+    v = int(value)
+    if v < lo or (hi is not None and v > hi):
+        raise _fail(owner, name, value, allowed)
+    return v
+
+
+def flag(owner, name, value) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise _fail(owner, name, value, "must be true or false")
+    return bool(value)
+
+
+def choice(owner, name, value, options) -> str:
+    if not isinstance(value, str) or value not in options:
+        raise _fail(owner, name, value, f"must be one of {', '.join(options)}")
+    return value
+
+
+def text(owner, name, value, max_len=200) -> str:
+    if not isinstance(value, str) or not value or len(value) > max_len:
+        raise _fail(owner, name, value, f"must be a non-empty string of ≤ {max_len} characters")
+    return value
+
+
+def _numeric_array(owner, name, value, what):
+    try:
+        arr = np.array(value, dtype=object)
+    except Exception:
+        raise _fail(owner, name, value, f"must be {what}") from None
+    flat = arr.reshape(-1) if arr.ndim else [arr.item()]
+    if arr.ndim and arr.size and any(not is_number(v) for v in flat):
+        raise _fail(owner, name, value, f"must be {what}")
+    if not arr.ndim and not is_number(arr.item()):
+        raise _fail(owner, name, value, f"must be {what}")
+    return np.array(arr, dtype=float)
+
+
+def vector(
+    owner,
+    name,
+    value,
+    n=None,
+    positive=False,
+    max_abs=MAX_MAGNITUDE,
+    min_positive=0.0,
+) -> np.ndarray:
+    """A 1-D list of finite numbers (length n if given), each ≤ max_abs in
+    magnitude (and > min_positive if `positive`)."""
+    v = _numeric_array(owner, name, value, "a list of numbers").reshape(-1)
+    if n is not None and v.size != n:
+        raise _fail(owner, name, value, f"must have {n} entries, not {v.size}")
+    if not np.all(np.isfinite(v)):
+        raise _fail(owner, name, value, "entries must be finite")
+    if np.any(np.abs(v) > max_abs):
+        raise _fail(owner, name, value, f"entries must be ≤ {max_abs:g} in magnitude")
+    if positive and np.any(v <= min_positive):
+        raise _fail(owner, name, value, f"entries must be > {min_positive:g}")
+    return v
+
+
+def matrix(owner, name, value, n=None, definite=None, max_abs=MAX_MAGNITUDE):
+    """A square symmetric matrix of finite numbers (n × n if given).
+    definite: None, 'semi' (positive semidefinite) or 'positive'."""
+    M = _numeric_array(owner, name, value, "a matrix of numbers (a list of rows)")
+    if M.ndim == 0:
+        M = M.reshape(1, 1)
+    if M.ndim != 2 or M.shape[0] != M.shape[1]:
+        raise _fail(owner, name, value, f"has shape {M.shape}: must be square")
+    if n is not None and M.shape != (n, n):
+        raise _fail(owner, name, value, f"has shape {M.shape}: must be ({n}, {n})")
+    if not np.all(np.isfinite(M)):
+        raise _fail(owner, name, value, "entries must be finite")
+    if np.any(np.abs(M) > max_abs):
+        raise _fail(owner, name, value, f"entries must be ≤ {max_abs:g} in magnitude")
+    scale = max(1.0, float(np.abs(M).max(initial=0.0)))
+    if not np.allclose(M, M.T, rtol=0, atol=1e-12 * scale):
+        raise _fail(owner, name, value, "must be symmetric")
+    if definite is not None and M.size:
+        lam = np.linalg.eigvalsh(0.5 * (M + M.T))
+        if definite == "semi" and lam.min() < -1e-12 * scale:
+            raise _fail(owner, name, value, "must be positive semidefinite")
+        if definite == "positive" and lam.min() <= 1e-12 * scale:
+            raise _fail(owner, name, value, "must be positive definite")
+    return M
+
+
+def hurwitz(owner, name, value, n) -> np.ndarray:
+    """Coefficients c of s^n + c1 s^(n-1) + ... + cn, all roots in Re s < 0."""
+    c = vector(owner, name, value, n)
+    roots = np.roots(np.concatenate([[1.0], c]))
+    if not np.all(roots.real < 0):
+        worst = roots[np.argmax(roots.real)]
+        raise _fail(
+            owner,
+            name,
+            value,
+            f"s^{n} + ... must be Hurwitz (a root at {worst.real:.3g}"
+            f"{worst.imag:+.3g}j has Re ≥ 0)",
+        )
+    return c
+
+
+def count_nodes(data, limit=MAX_YAML_NODES) -> int:
+    """Number of values in nested lists/dicts, aliases counted once per use
+    (so a YAML alias bomb is measured as it would expand); stops and raises
+    a ValueError past `limit`."""
+    count = 0
+    stack = [data]
+    while stack:
+        node = stack.pop()
+        count += 1
+        if count > limit:
+            raise ValueError(
+                f"scenario data has more than {limit} values (aliases expanded): "
+                "refused"
+            )
+        if isinstance(node, dict):
+            stack.extend(node.keys())
+            stack.extend(node.values())
+        elif isinstance(node, (list, tuple)):
+            stack.extend(node)
+    return count
