@@ -59,6 +59,11 @@ def hard_feasible_from(result: ClosedLoopResult) -> float:
     return float(result.t_samples[i])
 
 
+def _nanmax(v) -> float:
+    v = np.asarray(v, float)
+    return float(np.nanmax(v)) if np.isfinite(v).any() else math.nan
+
+
 def summary(result: ClosedLoopResult) -> dict:
     w = result.solve_wall_s * 1e3
     cfg = result.scenario.controller
@@ -69,10 +74,12 @@ def summary(result: ClosedLoopResult) -> dict:
         "duration_s": float(result.t[-1]),
         "settling_time_s": settling_time(result.t, result.X),
         "max_abs_u": float(np.max(np.abs(result.u_samples))),
+        "max_abs_u_plan": _nanmax(result.diag("max_abs_u_plan")),
         "cost": closed_loop_cost(result),
         "hard_feasible_from_s": hard_feasible_from(result),
         "hard_feasible_fraction": float(np.mean(result.diag("hard_feasible"))),
-        "solve_failures": int(np.sum(result.diag("success") < 0.5)),
+        "solve_failures": int(np.sum(result.diag("fallback") > 0)),
+        "samples_not_converged": int(np.sum(result.diag("success") < 0.5)),
         "final_state_norm": float(np.linalg.norm(result.X[-1])),
         "solve_ms_median": float(np.median(w)),
         "solve_ms_p95": float(np.percentile(w, 95)),

@@ -64,6 +64,7 @@ DIAGNOSTICS = (
     "qp_solver_calls",  # SQP modes: QPs sent to Clarabel (0: all solved condensed)
     "sample_time",  # wall time of the whole sample [s] (with the next preparation)
     "feedback_time",  # wall time from reading X̂ to u [s] (rti split: feedback only)
+    "max_abs_u_plan",  # max |U| of the solution applied, before any clip (NaN: fallback)
 )
 """Layout of the `diagnostics` port."""
 # indices into the diagnostics vector
@@ -80,6 +81,7 @@ _D_MEASUREMENT_FAULT = DIAGNOSTICS.index("measurement_fault")
 _D_QP_SOLVER_CALLS = DIAGNOSTICS.index("qp_solver_calls")
 _D_SAMPLE_TIME = DIAGNOSTICS.index("sample_time")
 _D_FEEDBACK_TIME = DIAGNOSTICS.index("feedback_time")
+_D_MAX_ABS_U_PLAN = DIAGNOSTICS.index("max_abs_u_plan")
 
 
 _STATUS_OF = {
@@ -342,6 +344,7 @@ class NmpcController(LeafSystem):
         diag[_D_ITERATIONS] = res.iterations
         diag[_D_FALLBACK] = fallback
         diag[_D_QP_SOLVER_CALLS] = res.qp_solver_calls
+        diag[_D_MAX_ABS_U_PLAN] = float(np.abs(res.U).max()) if ok else math.nan
         feedback = time.perf_counter() - t0
         if split and new_meta_plan[0] > 0.5 and new_plan is not plan:
             # (a fallback keeps `plan`, whose preparation is kept already)

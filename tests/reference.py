@@ -21,6 +21,27 @@ from drake_ofnmpc.diagrams import build_closed_loop
 from drake_ofnmpc.manipulator import manipulator_jacobians
 
 
+def thesis_plant(t, X, u, J_l=1.0, J_r=1.0, Mgl=9.8, k=100.0):
+    """Eqs 3.3-3.8 written out here, independently of the package."""
+    z1, z2, x1, x2 = X
+    return [
+        z2,
+        -(Mgl / J_l) * np.sin(z1) - (k / J_l) * (z1 - x1),
+        x2,
+        (k / J_r) * (z1 - x1) + u / J_r,
+    ]
+
+
+def integrate_plant(x0, t0, t1, u, rtol=1e-11, atol=1e-12):
+    """The plant state at t1 from x0 at t0 under the constant input u
+    (scipy DOP853 on `thesis_plant`)."""
+    sol = solve_ivp(
+        thesis_plant, (t0, t1), np.asarray(x0, float), args=(float(u),),
+        method="DOP853", rtol=rtol, atol=atol,
+    )
+    return sol.y[:, -1]
+
+
 def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 1e-9):
     """Returns (t_samples, X at t_samples, observer state at t_samples, u)."""
     _, parts = build_closed_loop(scenario)

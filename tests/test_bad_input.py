@@ -2,6 +2,7 @@
 each raises a clear error that names the parameter."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -29,7 +30,7 @@ BAD_NUMBERS = [0.0, -1.0, math.nan, math.inf, -math.inf, "abc", None, [1.0]]
 @pytest.mark.parametrize("field", ["J_l", "J_r", "Mgl", "k"])
 @pytest.mark.parametrize("bad", BAD_NUMBERS)
 def test_manipulator_params(field, bad):
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=re.escape(f"ManipulatorParams.{field} =")):
         ManipulatorParams(**{field: bad})
 
 
@@ -73,9 +74,10 @@ CONTROLLER_CASES = [
 def test_controller_config(field, bad):
     cfg = ControllerConfig()
     setattr(cfg, field, bad)
-    with pytest.raises(ValueError, match=field):
+    needle = re.escape(f"ControllerConfig.{field} =")
+    with pytest.raises(ValueError, match=needle):
         cfg.validate(n=4, m=1)
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=needle):
         NmpcController(cfg, PredictionModel.for_manipulator(ManipulatorParams()))
 
 
@@ -94,7 +96,7 @@ OBSERVER_CASES = [
 def test_observer_config(field, bad):
     cfg = ObserverConfig()
     setattr(cfg, field, bad)
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=re.escape(f"ObserverConfig.{field} =")):
         ExtendedHighGainObserver(manipulator_normal_form(ManipulatorParams()), cfg)
 
 
@@ -114,7 +116,7 @@ def test_observer_config(field, bad):
 def test_uncertainty_config(field, bad):
     cfg = UncertaintyConfig()
     setattr(cfg, field, bad)
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=re.escape(f"UncertaintyConfig.{field} =")):
         cfg.validate()
 
 
@@ -133,7 +135,7 @@ def test_wrong_types_to_constructors():
         ("controller:\n  nokey: 1\n", "nokey"),
         ("nokey: 1\n", "nokey"),
         ("observer:\n  e: -1\n", "ObserverConfig.e"),
-        ("controller:\n  N: twenty\n", "N"),
+        ("controller:\n  N: twenty\n", "controller.N = 'twenty'"),
         ("- a list\n", "mapping"),
         ("controller: [unclosed\n", "invalid YAML"),
         ("restart_integrator: 3\n", "restart_integrator"),
@@ -149,12 +151,12 @@ def test_yaml_files(tmp_path, text, needle):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["run", "--set", "plant.k=inf"], "k"),
-        (["run", "--set", "X0=[1, 2, nan, 0]"], "X0"),
-        (["run", "--set", "duration=-1"], "duration"),
-        (["run", "--set", "dynamics=fortran"], "dynamics"),
-        (["run", "--set", "uncertainty.noise_std=-1"], "noise_std"),
-        (["sweep", "--grid", "controller.N=0,10"], "N"),
+        (["run", "--set", "plant.k=inf"], "ManipulatorParams.k = inf"),
+        (["run", "--set", "X0=[1, 2, nan, 0]"], "Scenario.X0 = "),
+        (["run", "--set", "duration=-1"], "Scenario.duration = -1"),
+        (["run", "--set", "dynamics=fortran"], "Scenario.dynamics = 'fortran'"),
+        (["run", "--set", "uncertainty.noise_std=-1"], "UncertaintyConfig.noise_std = -1"),
+        (["sweep", "--grid", "controller.N=0,10"], "ControllerConfig.N = 0"),
     ],
 )
 def test_cli_options(tmp_path, capsys, argv, needle):
@@ -178,13 +180,16 @@ def test_controller_output_always_finite_and_bounded(x, rti):
     plan, meta = c.plan_and_meta(c.CreateDefaultContext())
     u, plan2, meta2, diag, _, _ = c.compute(np.array(x), plan, meta)
     d = dict(zip(DIAGNOSTICS, diag))
-    assert np.all(np.isfinite(u)) and abs(u[0]) <= 20.0
+    assert np.all(np.isfinite(u))
     assert np.all(np.isfinite(plan2)) and np.all(np.isfinite(meta2))
     assert d["invalid_state"] == float(not np.all(np.isfinite(x)))
     status = SAMPLE_STATUS[int(d["status"])]
     if status == "invalid_input":
         assert d["invalid_state"] == 1 and d["success"] == 0
     if d["fallback"] == 0:  # a solution was applied: its own u, before any clip
+        _, U = c.ocp.split(plan2)
+        assert np.abs(U).max() <= 20.0 + 1e-6
+        np.testing.assert_allclose(u, np.clip(U[0], -20, 20), rtol=0, atol=1e-12)
         assert np.isfinite(d["cost"])
         if d["hard_feasible"]:
             assert d["max_slack"] <= c.config.feasibility_tol

@@ -8,8 +8,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from pydrake.solvers import ClarabelSolver, IpoptSolver, NloptSolver, SnoptSolver
+from reference import integrate_plant
+from scipy.linalg import solve_continuous_are
+
 from drake_ofnmpc import (
     DIAGNOSTICS,
+    SAMPLE_STATUS,
     ControllerConfig,
     ManipulatorParams,
     NmpcController,
@@ -55,13 +60,13 @@ def test_sampled_data_zero_order_hold():
     # u(0) is computed from X(0): the same as a standalone solve at X0.
     _, u0, _ = step(controller(), X0)
     np.testing.assert_allclose(r.u_samples[0], u0, atol=1e-9)
-    # Between samples the plant sees exactly the held value: re-simulating the
-    # plant open loop with the sampled inputs reproduces X at the log times.
-    from drake_ofnmpc.transcription import rk4_step
-
+    # Between samples the plant sees exactly the held value: an independent
+    # integration (scipy DOP853 on the thesis equations, tests/reference.py)
+    # of the plant open loop under the held inputs reproduces X at the
+    # samples (runge_kutta3 at accuracy 1e-8: measured 1.4e-8; bound 1e-6).
     x = X0.copy()
     for i in range(10):
-        x = rk4_step(MODEL.f, x, r.u_samples[i], 0.01, 200)
+        x = integrate_plant(x, r.t_samples[i], r.t_samples[i + 1], r.u_samples[i, 0])
         j = np.argmin(np.abs(r.t - r.t_samples[i + 1]))
         np.testing.assert_allclose(r.X[j], x, atol=1e-6)
 
@@ -90,7 +95,10 @@ def test_input_bounds_and_predicted_state_bounds():
     rng = np.random.default_rng(5)
     for x in [X0, *rng.uniform(-1.4, 1.4, size=(6, 4))]:
         ctx, u, d = step(c, x, None)
-        assert abs(u[0]) <= 20.0
+        _, U = c.plan_from_context(ctx)
+        # the solution's own inputs, not the clipped output (QP tolerance)
+        assert np.abs(U).max() <= 20.0 + 1e-6
+        assert d["max_abs_u_plan"] == pytest.approx(np.abs(U).max(), abs=1e-12)
         if d["hard_feasible"]:
             X, _ = c.plan_from_context(ctx)
             assert np.all(np.abs(X[1:]) <= 1.5 + 1e-6)
@@ -115,21 +123,33 @@ def test_warm_start_needs_no_more_iterations_than_cold():
         X, _ = c.plan_from_context(ctx)
 
 
-def test_clone_determinism():
-    c = controller()
-    ctx, _, _ = step(c, X0)
-    clone = ctx.Clone()
-    x = np.array([0.85, -0.4, 0.8, -1.0])
-    a, ua, da = step(c, x, ctx)
-    b, ub, db = step(c, x, clone)
-    np.testing.assert_array_equal(ua, ub)
+@pytest.mark.parametrize("mode", ["converged", "rti"])
+def test_clone_gives_the_same_update_to_round_off(mode):
+    """The Context holds all that determines an update; what the controller
+    keeps outside it (the active-set guess of the condensed QP, the rti
+    preparation, keyed by the plan it was made for) changes only the path to
+    the same QP solution. Two controllers with different histories, given
+    copies of one Context, agree to round-off (measured 1.8e-15 on 2 of 13
+    active-set samples; bound 1e-12), the wall-clock entries aside."""
+    a_ctrl, b_ctrl = controller(mode=mode), controller(mode=mode)
+    rng = np.random.default_rng(11)
+    plan, meta = b_ctrl.plan_and_meta(b_ctrl.CreateDefaultContext())
+    for x in rng.uniform(-1.2, 1.2, size=(8, 4)):  # only b_ctrl has a history
+        _, plan, meta, *_ = b_ctrl.compute(x, plan, meta)
+    ctx, _, _ = step(a_ctrl, X0)
     clock = [DIAGNOSTICS.index(k) for k in ("sample_time", "feedback_time")]
-    for g in range(a.num_discrete_state_groups()):
-        va = a.get_discrete_state(g).CopyToVector()
-        vb = b.get_discrete_state(g).CopyToVector()
-        if g == int(c._diag_index):  # the diagnostics: wall clock aside
-            va, vb = np.delete(va, clock), np.delete(vb, clock)
-        np.testing.assert_array_equal(va, vb)
+    for x in [np.array([0.85, -0.4, 0.8, -1.0]), *rng.uniform(-1, 1, (4, 4))]:
+        plan, meta = a_ctrl.plan_and_meta(ctx)
+        ub, plan_b, meta_b, diag_b, *_ = b_ctrl.compute(x, plan, meta)
+        ctx, ua, _ = step(a_ctrl, x, ctx.Clone())
+        plan_a, meta_a = a_ctrl.plan_and_meta(ctx)
+        diag_a = a_ctrl.get_output_port_diagnostics().Eval(ctx)
+        np.testing.assert_allclose(ua, ub, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(plan_a, plan_b, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(meta_a, meta_b, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            np.delete(diag_a, clock), np.delete(diag_b, clock), rtol=0, atol=1e-12
+        )
 
 
 def test_forced_failure_uses_shifted_plan_then_lqr():
@@ -143,15 +163,29 @@ def test_forced_failure_uses_shifted_plan_then_lqr():
     for _ in range(19):
         ctx, u, d = step(c, np.array([0.3, 0.0, 0.3, 0.0]), ctx)
     assert d["fallback"] == 2
-    np.testing.assert_allclose(u, c.lqr_input([0.3, 0.0, 0.3, 0.0]))
-    assert abs(u[0]) <= 20 and np.isfinite(u[0])
+    assert SAMPLE_STATUS[int(d["status"])] == "injected_failure"
+    # The LQR law of the linearisation at 0, from scipy's Riccati solver:
+    # u = clip(−R⁻¹BᵀP x) (independent of the package's own LQR).
+    A = np.array([[0, 1, 0, 0], [-109.8, 0, 100, 0], [0, 0, 0, 1], [100, 0, -100, 0]])
+    B = np.array([[0.0], [0.0], [0.0], [1.0]])
+    P = solve_continuous_are(A, B, np.eye(4), np.eye(1))
+    x = np.array([0.3, 0.0, 0.3, 0.0])
+    np.testing.assert_allclose(u, np.clip(-(B.T @ P) @ x, -20, 20), rtol=1e-8)
 
 
-def test_non_finite_state_uses_last_valid_one():
+@pytest.mark.parametrize("bad", [[np.nan, 0.0, np.inf, 0.0], [1e308] * 4, [2e6, 0, 0, 0]])
+def test_invalid_state_uses_last_valid_one(bad):
+    """A state that is not finite or beyond 1e6: the sample solves from the
+    last valid state instead, the same update as that state gives."""
     c = controller()
-    ctx, u_good, _ = step(c, np.array([0.3, 0.0, 0.3, 0.0]))
-    ctx, u, d = step(c, np.array([np.nan, 0.0, np.inf, 0.0]), ctx)
-    assert d["invalid_state"] == 1 and np.all(np.isfinite(u)) and abs(u[0]) <= 20
+    x_good = np.array([0.3, 0.0, 0.3, 0.0])
+    ctx, _, _ = step(c, x_good)
+    before = ctx.Clone()
+    _, u, d = step(c, np.array(bad), ctx)
+    _, u_ref, d_ref = step(c, x_good, before)
+    assert d["invalid_state"] == 1 and d_ref["invalid_state"] == 0
+    assert SAMPLE_STATUS[int(d["status"])] == "invalid_input" and d["success"] == 0
+    np.testing.assert_allclose(u, u_ref, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("mode", ["rti", "sqp"])
@@ -178,29 +212,20 @@ def test_ipopt_solver_selectable():
     np.testing.assert_allclose(u, u2, atol=1e-4)
 
 
-def test_never_needs_snopt():
-    """With SNOPT made unusable, everything still builds and solves."""
-    code = """
-import pydrake.solvers as s
-class _No:
-    def __init__(self, *a, **k):
-        raise RuntimeError("SNOPT disabled for this test")
-s.SnoptSolver = _No
-import numpy as np
-from drake_ofnmpc import ControllerConfig, ManipulatorParams, NmpcController
-from drake_ofnmpc import PredictionModel, load_scenario, simulate
-m = PredictionModel.for_manipulator(ManipulatorParams())
-for solver in ("sqp", "ipopt"):
-    c = NmpcController(ControllerConfig(solver=solver), m)
-r = simulate(load_scenario("state_feedback"), duration=0.05)
-assert r.diag("success").all()
-print("ok")
-"""
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300
-    )
-    assert out.returncode == 0, out.stderr
-    assert "ok" in out.stdout
+@pytest.mark.parametrize("solver", ["sqp", "ipopt", "nlopt"])
+def test_never_needs_snopt(solver):
+    """Every solve is done by a free solver: the solver ids of the programs
+    actually solved are Clarabel (the SQP's QPs), Ipopt or NLopt, never
+    SNOPT, and no code path names SNOPT or lets Drake choose a solver."""
+    c = controller(solver=solver)
+    free = {ClarabelSolver.id(), IpoptSolver.id(), NloptSolver.id()}
+    if c.sqp is not None:
+        assert c.sqp._solver.solver_id() == ClarabelSolver.id()
+        res = c.sqp._solver.Solve(c.sqp.qp)  # the QP the SQP solves
+    else:
+        assert c.ocp._solver.solver_id() in free
+        res = c.ocp._solver.Solve(c.ocp.nlp)
+    assert res.get_solver_id() in free and res.get_solver_id() != SnoptSolver.id()
     import pathlib
 
     import drake_ofnmpc
@@ -238,20 +263,25 @@ def test_wrong_argument_types():
 
 @pytest.mark.parametrize("tau", [0.01, 0.005])
 def test_computation_delay_applies_u_late(tau):
-    """u_i computed at t_i acts from t_i + τ; zero before the first one."""
-    from drake_ofnmpc.transcription import rk4_step
-
+    """u_i computed at t_i acts from t_i + τ; zero before the first one. An
+    independent integration (scipy DOP853, tests/reference.py) with u_i
+    switched in at t_i + τ reproduces X(0.1) (bound 1e-6; measured ~1e-8);
+    switched in at t_i it does not (measured difference > 1e-3)."""
     s = load_scenario("state_feedback", [f"controller.delay={tau}", "duration=0.1"])
     r = simulate(s)
-    x = X0.copy()
-    edges = sorted(set(np.round(np.concatenate([r.t_samples, r.t_applied]), 12)))
-    edges = [e for e in edges if e <= 0.1] + [0.1]
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b - a <= 0:
-            continue
-        u = r.u_at(np.array([a]))
-        x = rk4_step(MODEL.f, x, u, b - a, 100)
-    np.testing.assert_allclose(r.X[-1], x, atol=1e-6)
+
+    def replay(offset):
+        x, t, u = X0.copy(), 0.0, 0.0
+        for ti, ui in zip(r.t_samples, r.u_samples[:, 0]):
+            ta = min(ti + offset, 0.1)
+            if ta > t:
+                x = integrate_plant(x, t, ta, u)
+                t = ta
+            u = ui
+        return integrate_plant(x, t, 0.1, u) if t < 0.1 else x
+
+    np.testing.assert_allclose(r.X[-1], replay(tau), atol=1e-6)
+    assert np.abs(r.X[-1] - replay(0.0)).max() > 1e-3
     assert r.u_at(np.array([0.0]))[0] == 0.0
 
 
@@ -262,8 +292,12 @@ def test_delay_compensation_predicts_the_state():
     x = np.array([0.3, 0.1, 0.2, -0.1])
     u_during = np.array([3.0])
     u, *_ = c.compute(x, plan, meta, u_during)
-    from drake_ofnmpc.transcription import rk4_step
-
-    x_pred = rk4_step(MODEL.f, x, u_during, 0.01, 1)
+    # the exact state after the delay (scipy, tests/reference.py); the
+    # controller predicts it with one RK4 step (error O(τ⁵), measured 2e-8 in
+    # the state), so its u equals the undelayed solve from the exact state
+    # to 1e-5 (measured 4e-7), and differs from the solve at x unpredicted.
+    x_pred = integrate_plant(x, 0.0, 0.01, u_during[0])
     u_ref, *_ = ref.compute(x_pred, *ref.plan_and_meta(ref.CreateDefaultContext()))
-    np.testing.assert_allclose(u, u_ref, atol=1e-9)
+    u_now, *_ = ref.compute(x, *ref.plan_and_meta(ref.CreateDefaultContext()))
+    np.testing.assert_allclose(u, u_ref, atol=1e-5)
+    assert abs(u[0] - u_now[0]) > 1e-2

@@ -56,7 +56,7 @@ def test_state_feedback_example(tmp_path):
         "sim_wall_s",
     ):
         assert k in s
-    assert s["max_abs_u"] <= 20.0
+    assert s["status"] == "ok" and s["max_abs_u_plan"] <= 20.0 + 1e-6
     assert s["mode"] == "rti"  # the default: fastest mode meeting the agreement target
 
 

@@ -15,8 +15,11 @@ from drake_ofnmpc.scenarios import FaultConfig
 
 
 def check_loop(r):
-    assert np.all(np.isfinite(r.X))
-    assert np.all(np.isfinite(r.u_samples)) and np.all(np.abs(r.u_samples) <= 20.0)
+    assert r.ok and np.all(np.isfinite(r.X))
+    assert np.all(np.isfinite(r.u_samples))
+    # the solutions' own inputs (not the clipped output) within the bound
+    plan_u = r.diag("max_abs_u_plan")
+    assert np.all(np.nan_to_num(plan_u) <= 20.0 + 1e-6)
     if r.observer_state is not None:
         assert np.all(np.isfinite(r.observer_state))
 

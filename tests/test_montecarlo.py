@@ -1,10 +1,13 @@
 import json
 
+import numpy as np
+
 import pytest
 
 from drake_ofnmpc.cli import main
 from drake_ofnmpc.montecarlo import make_cases, run_montecarlo
 from drake_ofnmpc.scenarios import load_scenario
+from drake_ofnmpc.sweep import read_table
 
 
 def test_cases_are_seeded_and_bounded():
@@ -28,7 +31,11 @@ def test_tiny_study_writes_distributions(tmp_path):
     study = dict(n=3, seed=1, mismatch=0.1, disturbance=1.0, jobs=1)
     s = run_montecarlo("state_feedback", ["duration=0.05"], out, **study)
     assert s["counts"]["cases"] == 3 and s["counts"]["errors"] == 0
-    assert s["stats"]["max_abs_u"]["max"] <= 20.0
+    # the statistics are those of the per-case table (recomputed here)
+    rows = read_table(out / "montecarlo.csv")
+    cost = np.array([float(r["cost"]) for r in rows])
+    assert s["stats"]["cost"]["median"] == pytest.approx(np.median(cost), rel=1e-12)
+    assert s["stats"]["cost"]["max"] == pytest.approx(cost.max(), rel=1e-12)
     assert (out / "distributions.png").exists()
     assert json.loads((out / "montecarlo.json").read_text())["settings"]["n"] == 3
     # Resumable: a second call recomputes nothing and gives the same numbers.
@@ -41,7 +48,7 @@ def test_tiny_study_writes_distributions(tmp_path):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["--n", "0"], "montecarlo.n = 0"),
+        (["--n", "0"], "montecarlo n = 0"),
         (["--mismatch", "1.5"], "mismatch = 1.5"),
         (["--noise-std", "-1"], "--noise-std: '-1'"),
         (["--disturbance", "nan"], "--disturbance: 'nan'"),

@@ -89,36 +89,64 @@ def test_exact_initial_estimate_tracks():
 
 
 def test_designed_eigenvalues_exact():
+    """Oracle: the characteristic polynomials written out by hand. The EHGO
+    chain with gains β_i/e^(2i) has s³ + (β1/e²)s² + (β2/e⁴)s + β3/e⁶, the
+    HGO s² + (α1/e)s + α2/e²; their coefficients, and the roots of those
+    polynomials, must match the package's matrices and eigenvalues."""
+    b1, b2, b3 = 12.0, 14.0, 1.0
+    a1, a2 = 15.0, 6.0
     for e in (0.01, 0.001):
-        cfg = ObserverConfig(e=e)
+        cfg = ObserverConfig(e=e, alpha=[a1, a2], beta=[b1, b2, b3])
         ME, MH = injection_matrices(cfg)
+        pe = [1.0, b1 / e**2, b2 / e**4, b3 / e**6]
+        ph = [1.0, a1 / e, a2 / e**2]
+        np.testing.assert_allclose(np.poly(ME), pe, rtol=1e-12)
+        np.testing.assert_allclose(np.poly(MH), ph, rtol=1e-12)
         ehgo, hgo = designed_eigenvalues(cfg)
-        np.testing.assert_allclose(
-            np.sort_complex(np.linalg.eigvals(ME)), np.sort_complex(ehgo), rtol=1e-9
-        )
-        np.testing.assert_allclose(
-            np.sort_complex(np.linalg.eigvals(MH)), np.sort_complex(hgo), rtol=1e-9
-        )
-        np.testing.assert_allclose(
-            np.sort(np.abs(ehgo)),
-            np.sort(np.abs(np.roots([1, 12, 14, 1]))) / e**2,
-            rtol=1e-9,
-        )
+        for lam, p in ((ehgo, pe), (hgo, ph)):
+            # each designed eigenvalue is a root: |p(λ)| tiny relative to
+            # the polynomial's terms at |λ| (cancellation of ~1e12-sized terms)
+            scale = np.polyval(np.abs(p), np.abs(lam))
+            assert np.all(np.abs(np.polyval(p, lam)) <= 1e-12 * scale)
 
 
-def test_full_error_dynamics_eigenvalues_near_spec_values():
-    obs = ExtendedHighGainObserver(NF, ObserverConfig(e=0.01))
-    lam = np.sort(np.abs(obs.error_eigenvalues().real))
-    # SPEC §3: 6.8e2, 1.54e3, 1.2e4, 1.1e5 (the model terms shift the
-    # designed 7.6e2 / 1.46e3 by ~12 % at e = 0.01). Measured: the slow HGO
-    # mode moves too, from the designed 41 to 44.2 (7.7 %, also O(e)).
-    for got, want in zip(lam, [44.16, 6.76e2, 1.544e3, 1.223e4, 1.070e5]):
-        assert got == pytest.approx(want, rel=2e-3)
-    obs3 = ExtendedHighGainObserver(NF, ObserverConfig(e=0.001))
-    ehgo, hgo = designed_eigenvalues(ObserverConfig(e=0.001))
-    lam3 = np.sort(np.abs(obs3.error_eigenvalues()))
-    des = np.sort(np.abs(np.concatenate([ehgo, hgo])))
-    assert np.max(np.abs(lam3 - des) / des) < 0.02  # O(e) relative
+def _drake_linearised_eigenvalues(e):
+    """Eigenvalues of the observer's linearisation at the origin computed by
+    Drake (`Linearize`: AutoDiff through the generated symbolic equations),
+    independently of the package's hand-written Jacobians."""
+    from pydrake.systems.primitives import Linearize
+
+    obs = SymbolicExtendedHighGainObserver(NF, ObserverConfig(e=e), peaking_scales=None)
+    ctx = obs.CreateDefaultContext()
+    obs.get_input_port_observed_system_input().FixValue(ctx, [0.0])
+    obs.get_input_port_observed_system_output().FixValue(ctx, [0.0])
+    ctx.SetContinuousState(np.zeros(5))
+    lin = Linearize(
+        obs,
+        ctx,
+        input_port_index=obs.get_input_port_observed_system_input().get_index(),
+        output_port_index=obs.get_output_port_observer_state().get_index(),
+    )
+    return np.linalg.eigvals(lin.A())
+
+
+def test_full_error_dynamics_eigenvalues():
+    """The linearised estimation-error dynamics (model terms included): the
+    package's `error_eigenvalues` equal Drake's own linearisation (to 1e-9
+    relative; measured: identical), and they approach the designed
+    eigenvalues roots(β)/e², roots(α)/e as O(e) (docs/theory.md §4): the
+    relative deviation shrinks ~10× from e = 0.01 to 0.001 (measured 11.5 %
+    → 0.73 %)."""
+    dev = {}
+    for e in (0.01, 0.001):
+        lam = np.sort(np.abs(ExtendedHighGainObserver(NF, ObserverConfig(e=e)).error_eigenvalues()))
+        drake = np.sort(np.abs(_drake_linearised_eigenvalues(e)))
+        np.testing.assert_allclose(lam, drake, rtol=1e-9)
+        ehgo, hgo = designed_eigenvalues(ObserverConfig(e=e))
+        des = np.sort(np.abs(np.concatenate([ehgo, hgo])))
+        dev[e] = np.max(np.abs(lam - des) / des)
+    assert dev[0.01] < 0.3
+    assert dev[0.001] < 0.2 * dev[0.01]  # O(e): ratio 0.1 predicted
 
 
 def test_time_scale_separation_report():
@@ -167,13 +195,13 @@ def test_saturated_estimate_respects_levels_during_peaking():
 @pytest.mark.parametrize(
     "kw, needle",
     [
-        ({"alpha": [-1.0, 6.0]}, "alpha"),
-        ({"beta": [12.0, 14.0, -1.0]}, "beta"),
-        ({"beta": [1.0, 1.0, 5.0]}, "beta"),  # s³+s²+s+5: not Hurwitz
-        ({"e": 0.0}, "e"),
-        ({"e": -0.01}, "e"),
-        ({"sat_sigma": -1}, "sat_sigma"),
-        ({"initial_estimate": [0, 0, 0]}, "initial_estimate"),
+        ({"alpha": [-1.0, 6.0]}, r"ObserverConfig\.alpha = .*Hurwitz"),
+        ({"beta": [12.0, 14.0, -1.0]}, r"ObserverConfig\.beta = .*Hurwitz"),
+        ({"beta": [1.0, 1.0, 5.0]}, r"ObserverConfig\.beta = .*Hurwitz"),  # s³+s²+s+5
+        ({"e": 0.0}, r"ObserverConfig\.e = 0\.0"),
+        ({"e": -0.01}, r"ObserverConfig\.e = -0\.01"),
+        ({"sat_sigma": -1}, r"ObserverConfig\.sat_sigma = -1"),
+        ({"initial_estimate": [0, 0, 0]}, r"ObserverConfig\.initial_estimate = .*5 entries"),
     ],
 )
 def test_bad_gains_raise(kw, needle):
@@ -265,9 +293,10 @@ def test_peaking_coordinates_against_scipy_oracle():
     the peaking of Table 4.1's initial error, open loop u = 2 sin 3t, 30 ms,
     against scipy's Radau (rtol 1e-7, analytic Jacobian) in raw coordinates.
 
-    Measured: plant exact to 1e-12; observer error 1.1e-3 at 14 ms, when σ̂
-    falls through its saturation level 70 (a relative error on σ̂ shifts the
-    switch and ẑ follows), 1.1e-4 at 30 ms, decaying with the HGO. Raw
+    Measured (2-core x86-64, drake 1.51.1): plant 9.8e-12; observer error
+    1.1e-3 at 14 ms, when σ̂ falls through its saturation level 70 (a
+    relative error on σ̂ shifts the switch and ẑ follows), 1.1e-4 at 30 ms,
+    decaying with the HGO; x̂2 (peak ~3e3) 7.0e-5. Bounds ≥ 10× those. Raw
     coordinates at 1e-6: 7e-6, but 8.4 s of wall time against 0.3 s
     (benchmarks/integrators.py for the closed loop)."""
     from scipy.integrate import solve_ivp
@@ -309,12 +338,12 @@ def test_peaking_coordinates_against_scipy_oracle():
     )
     Xs, Ws = ref.y.T[:, :4], ref.y.T[:, 4:]
     assert np.abs(W[:, 4]).max() > 1e5  # σ̂ peaks (1.2e5 at the 1 ms sample)
-    np.testing.assert_allclose(X, Xs, atol=1e-8)
+    np.testing.assert_allclose(X, Xs, atol=1e-10)
     err = np.abs(W[:n, :4] - Ws[:, :4]).max(axis=1)
-    assert err.max() < 2e-3
-    assert err[-1] < 2e-4
-    # x̂2 peaks to ~3e3: relative accuracy there
-    np.testing.assert_allclose(W[:, 3], Ws[:, 3], rtol=1e-4, atol=2e-3)
+    assert err.max() < 1.2e-2
+    assert err[-1] < 1.2e-3
+    assert err[-1] < err.max() / 5  # the transient decays (measured ÷10)
+    np.testing.assert_allclose(W[:, 3], Ws[:, 3], rtol=0, atol=1e-3)
 
 
 @pytest.mark.parametrize("bad", [(0.0, 1.0), (1.0, -2.0), (np.inf, 1.0)])

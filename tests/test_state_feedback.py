@@ -1,5 +1,8 @@
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+
+from reference import thesis_plant
 
 from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.analysis import summary
@@ -9,13 +12,36 @@ from drake_ofnmpc.analysis import summary
 def test_chapter3_closed_loop_converges_within_bounds():
     s = load_scenario("state_feedback")
     r = simulate(s, duration=12.0)
-    assert np.all(np.abs(r.u_samples) <= 20.0)
+    # The solver's own inputs (before any clip) respect |u| ≤ 20 up to the
+    # QP solvers' feasibility tolerance (Clarabel ~1e-8): 1e-6.
+    assert np.nanmax(r.diag("max_abs_u_plan")) <= 20.0 + 1e-6
+    # The ball ‖X‖ < 0.05 is entered before 8 s (measured 5.71 s) and never
+    # left again.
     norms = np.linalg.norm(r.X, axis=1)
-    below = r.t[norms < 0.05]
-    assert below.size and below[0] < 15.0
-    assert norms[-1] < 0.05
+    inside = norms < 0.05
+    first = int(np.argmax(inside))
+    assert inside[first] and r.t[first] < 8.0 and inside[first:].all()
     assert r.diag("success").all()
     sm = summary(r)
     # Hard problem infeasible at X(0) (SPEC §2 finding), feasible later.
     assert r.diag("hard_feasible")[0] == 0
     assert 0.0 < sm["hard_feasible_from_s"] < 2.0
+
+
+def test_plant_receives_the_held_inputs():
+    """The plant integrates exactly the zero-order hold of the logged inputs:
+    scipy's DOP853 (rtol 1e-11) on eqs 3.3-3.8 written out above, driven by
+    u_samples held on each [t_i, t_{i+1}), reproduces X at every sample to
+    1e-6 (Drake's runge_kutta3 at accuracy 1e-8; measured 1.4e-8)."""
+    s = load_scenario("state_feedback", ["duration=1.0"])
+    r = simulate(s)
+    x = np.array(s.X0, float)
+    for i, (t0, u) in enumerate(zip(r.t_samples, r.u_samples[:, 0])):
+        sol = solve_ivp(
+            thesis_plant, (t0, t0 + s.controller.delta), x, args=(u,),
+            method="DOP853", rtol=1e-11, atol=1e-12,
+        )
+        x = sol.y[:, -1]
+        j = int(np.argmin(np.abs(r.t - (t0 + s.controller.delta))))
+        if abs(r.t[j] - (t0 + s.controller.delta)) < 1e-9:
+            np.testing.assert_allclose(r.X[j], x, atol=1e-6)

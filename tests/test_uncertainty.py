@@ -66,7 +66,8 @@ def test_disturbance_enters_the_plant():
         )
     )
     assert np.abs(dist.X[-1] - nominal.X[-1]).max() > 0.05
-    assert np.all(np.abs(dist.u_samples) <= 20.0)
+    # the solver's own inputs (before any clip) within the bound
+    assert dist.ok and np.nanmax(dist.diag("max_abs_u_plan")) <= 20.0 + 1e-6
 
 
 def test_noisy_output_feedback_is_reproducible():
@@ -91,4 +92,5 @@ def test_model_mismatch_runs_and_differs():
     )
     assert b.scenario.plant.k == 100.0 and b.scenario.model_params.k == 110.0
     assert np.abs(a.X - b.X).max() > 1e-4
-    assert np.all(np.isfinite(b.u_samples)) and np.all(np.abs(b.u_samples) <= 20)
+    assert b.ok and np.all(np.isfinite(b.u_samples))
+    assert np.nanmax(b.diag("max_abs_u_plan")) <= 20.0 + 1e-6
