@@ -23,7 +23,15 @@ from .plots import heatmap, value_function_figure
 from .robustness import robustness_study
 from .scenarios import load_scenario
 from .sweep import run_sweep
-from .verdicts import fit_order, stage_integrals, value_decrease
+from .verdicts import (
+    LEMMA_ABS_TOL,
+    LEMMA_REL_TOL,
+    classify_trend,
+    fit_order,
+    lemma_tolerance,
+    stage_integrals,
+    value_decrease,
+)
 
 FULL = dict(
     e=[0.04, 0.02, 0.01, 0.005],
@@ -75,7 +83,7 @@ def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
     )
     V = sf_res.diag("cost")
     feas = sf_res.diag("hard_feasible") > 0.5
-    tol = 1e-6 + 1e-4 * float(np.nanmax(np.abs(V))) * c.delta
+    tol = lemma_tolerance(V, feas)
     lemma = value_decrease(V, S_int, feas, tol)
     margin = V[1 : len(S_int) + 1] - V[: len(S_int)] + S_int
     value_function_figure(out / "value_function.png", sf_res.t_samples, V, margin, feas)
@@ -183,14 +191,7 @@ def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
 
 
 def _trend(fit, name) -> str:
-    p, r2 = _num(fit["order"]), _num(fit["r2"])
-    if not math.isfinite(p):
-        return f"cannot be fitted in {name}"
-    if p > 0.2 and r2 > 0.8:
-        return f"shrinks as {name} → 0 (order {p:.2f})"
-    if p < -0.2 and r2 > 0.8:
-        return f"grows as {name} → 0 (order {p:.2f})"
-    return f"shows no clear trend in {name} (order {p:.2f}, R² {r2:.2f})"
+    return classify_trend(fit, name)[1]
 
 
 def _num(v):
@@ -275,7 +276,9 @@ def _report_md(
     L.append(
         f"Along the state-feedback loop, on the {lemma['intervals_checked']} of "
         f"{lemma['intervals_total']} sample intervals whose both ends are hard "
-        f"feasible, ΔV + ∫S ≤ {lemma['tolerance']:.2g} holds on "
+        f"feasible, ΔV + ∫S ≤ tol = {lemma['tolerance']:.2g} (tol = "
+        f"{LEMMA_ABS_TOL:g} + {LEMMA_REL_TOL:g}·max V over the hard-feasible "
+        "samples, where V has no slack penalty) holds on "
         f"{_fmt(100 * lemma['holds_fraction'] if lemma['intervals_checked'] else None)}"
         f" % of them (max ΔV + ∫S = {_fmt(lemma['max_margin'])}). Where the "
         "hard problem is infeasible (soft solution, slacks > 0) the max is "

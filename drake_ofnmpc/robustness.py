@@ -1,4 +1,4 @@
-"""Robustness study for the report (issue 7): noise × e, model mismatch,
+"""Robustness study for the report: noise × e, model mismatch,
 computation delay. Each part is a set of cases run with `sweep.run_cases`
 (parallel, resumable) on the output-feedback scenario of Table 4.1.
 
@@ -143,6 +143,10 @@ def robustness_study(out, quick=False, jobs=0, say=None) -> str:
             f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} | "
             f"{'yes' if r.get('converged') else 'no'} |"
         )
+    L.append(
+        "\nconverged: the run completed and ‖X(T)‖₂ < 0.05 (the sweep's ball "
+        "criterion).\n"
+    )
 
     # 3. delay
     say("robustness: computation delay")

@@ -1,4 +1,4 @@
-"""Numerical checks of the thesis's claims (SPEC §5), as pure functions.
+"""Numerical checks of the thesis's claims (docs/theory.md §7), as pure functions.
 
 - Lemma 3.1: V(X(t_{i+1})) − V(X(t_i)) ≤ −∫_{t_i}^{t_{i+1}} S dτ along the
   nominal state-feedback loop, where the hard problem is feasible.
@@ -75,6 +75,54 @@ def max_error_after(t, X, Xs, t0: float) -> float:
     return float(
         np.linalg.norm(np.asarray(X)[:n][m] - np.asarray(Xs)[:n][m], axis=1).max()
     )
+
+
+TREND_MIN_ORDER = 0.1
+"""|p| at or above which a fitted err ≈ C·h^p counts as a trend."""
+TREND_MIN_R2 = 0.8
+"""R² of the log-log fit at or above which a trend counts as established."""
+TREND_MIN_POINTS = 3
+"""Fewest finite points for a trend verdict."""
+
+
+def classify_trend(fit: dict, name: str) -> tuple[str, str]:
+    """(kind, sentence) for a `fit_order` result: kind is 'shrinks', 'grows',
+    'flat' or 'undetermined', by the stated criterion: a trend is
+    |p| ≥ TREND_MIN_ORDER with R² ≥ TREND_MIN_R2 over ≥ TREND_MIN_POINTS
+    points; |p| < TREND_MIN_ORDER with R² ≥ TREND_MIN_R2 is flat; anything
+    else is undetermined. The sentence names the criterion."""
+    p, r2, k = fit.get("order"), fit.get("r2"), fit.get("points", 0)
+    crit = (
+        f"criterion: |p| ≥ {TREND_MIN_ORDER:g} with R² ≥ {TREND_MIN_R2:g} over "
+        f"≥ {TREND_MIN_POINTS} points"
+    )
+    if p is None or not math.isfinite(p) or k < TREND_MIN_POINTS:
+        return "undetermined", f"cannot be fitted in {name} ({k} points; {crit})"
+    if not (r2 is not None and math.isfinite(r2) and r2 >= TREND_MIN_R2):
+        return (
+            "undetermined",
+            f"shows no consistent power law in {name} (p = {p:.2f}, R² = {r2:.2f}; {crit})",
+        )
+    if abs(p) < TREND_MIN_ORDER:
+        return "flat", f"does not change with {name} (p = {p:.2f}, R² = {r2:.2f}; {crit})"
+    if p > 0:
+        return "shrinks", f"shrinks as {name} → 0 with order p = {p:.2f} (R² = {r2:.2f}; {crit})"
+    return "grows", f"grows as {name} → 0 with order p = {p:.2f} (R² = {r2:.2f}; {crit})"
+
+
+LEMMA_REL_TOL = 1e-4
+"""Lemma 3.1 is counted as holding on an interval when ΔV + ∫S ≤ tol with
+tol = LEMMA_ABS_TOL + LEMMA_REL_TOL·max V over the hard-feasible samples
+(where V is the cost of the unsoftened problem: no slack penalty in it)."""
+LEMMA_ABS_TOL = 1e-6
+
+
+def lemma_tolerance(V, feasible) -> float:
+    """The tolerance of `value_decrease` (see LEMMA_REL_TOL)."""
+    V = np.asarray(V, float)
+    feas = np.asarray(feasible, bool) & np.isfinite(V)
+    scale = float(np.abs(V[feas]).max()) if feas.any() else 0.0
+    return LEMMA_ABS_TOL + LEMMA_REL_TOL * scale
 
 
 def fit_order(h, err) -> dict:
