@@ -1,6 +1,6 @@
-"""Integrator study for the stiff output-feedback loop (issue 4, item 3).
+"""Integrator study for the stiff output-feedback loop.
 
-    python benchmarks/integrators.py [--duration 5] [--out results/bench]
+    python benchmarks/integrators.py [--duration 5] [--out docs/benchmarks]
 
 For each Drake integration scheme, accuracy, observer coordinates and
 integrator restart (Scenario.restart_integrator), simulates the Table 4.1
@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from reference import reference_closed_loop  # noqa: E402
 
 from drake_ofnmpc import load_scenario, simulate  # noqa: E402
+from drake_ofnmpc.provenance import header  # noqa: E402
 
 CASES = [
     # (scheme, accuracy, dynamics, restart the integrator at every sample)
@@ -48,7 +49,9 @@ MODES = ("converged", "rti")
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=5.0)
-    p.add_argument("--out", default="results/bench")
+    p.add_argument(
+        "--out", default="docs/benchmarks", help="folder of the .md/.json tables"
+    )
     p.add_argument(
         "--timeout",
         type=float,
@@ -135,7 +138,7 @@ def main(argv=None) -> int:
                 f"{r['max_err_X']:.1e} | {r['max_err_Xhat']:.1e} | "
                 f"{r['max_err_u']:.1e} |"
             )
-    (out / "integrators.md").write_text("\n".join(lines) + "\n")
+    (out / "integrators.md").write_text(header() + "\n" + "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -1,6 +1,6 @@
 """NMPC speed: every solve mode on both thesis scenarios, and the CasADi peer.
 
-    pip install -e ".[bench]" && python benchmarks/nmpc.py [--out results/bench]
+    pip install -e ".[bench]" && python benchmarks/nmpc.py [--out docs/benchmarks]
 
 For each scenario (state_feedback 10 s, output_feedback 5 s) and mode
 (converged, sqp, rti) the closed loop is simulated once; per-sample
@@ -29,6 +29,7 @@ import numpy as np
 from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.analysis import closed_loop_cost
 from drake_ofnmpc.diagrams import make_controller
+from drake_ofnmpc.provenance import header, info
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -74,7 +75,9 @@ def peer_times(scenario, states, warmup):
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results/bench")
+    p.add_argument(
+        "--out", default="docs/benchmarks", help="folder of the .md/.json tables"
+    )
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument(
         "--duration-scale",
@@ -90,6 +93,7 @@ def main(argv=None) -> int:
             machine=f"{platform.machine()}, {platform.processor()}",
             python=platform.python_version(),
             date=time.strftime("%Y-%m-%d"),
+            provenance=info(" ".join(["python", *sys.argv])),
         ),
         rows=[],
     )
@@ -119,7 +123,8 @@ def main(argv=None) -> int:
                 max_dx1=float(np.abs(r.X[:n, 2] - ref.X[:n, 2]).max()),
                 max_du=float(np.abs(r.u_samples - ref.u_samples).max()),
                 cost_diff=closed_loop_cost(r) - closed_loop_cost(ref),
-                failures=int(np.sum(r.diag("success") < 0.5)),
+                failures=int(np.sum(r.diag("fallback") > 0)),
+                not_converged=int(np.sum(r.diag("success") < 0.5)),
             )
             report["rows"].append(row)
             print(row, flush=True)
@@ -139,7 +144,7 @@ def main(argv=None) -> int:
             print(peer_row, flush=True)
     (out / "nmpc.json").write_text(json.dumps(report, indent=2))
     md = _markdown(report)
-    (out / "nmpc.md").write_text(md)
+    (out / "nmpc.md").write_text(header() + "\n" + md)
     print(md)
     return 0
 

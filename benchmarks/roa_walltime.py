@@ -1,7 +1,7 @@
 """Wall time of the output-feedback loop over the region-of-attraction grid,
 with and without the per-sample integrator restart.
 
-    python benchmarks/roa_walltime.py [--accuracy 1e-5] [--out results/bench]
+    python benchmarks/roa_walltime.py [--accuracy 1e-5] [--out docs/benchmarks]
 
 The grid of `ofnmpc reproduce` (report.FULL: z1, x1 ∈ {0.3, 0.6, 0.9, 1.2},
 zero velocities, 6 s, the output-feedback scenario in its converged mode),
@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc.provenance import header
 from drake_ofnmpc.report import FULL
 
 
@@ -32,7 +33,9 @@ def main(argv=None) -> int:
         default=None,
         help="integrator accuracy (default: the scenario's)",
     )
-    p.add_argument("--out", default="results/bench")
+    p.add_argument(
+        "--out", default="docs/benchmarks", help="folder of the .md/.json tables"
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,7 +93,7 @@ def main(argv=None) -> int:
             f"{r['total_s']:.1f} | {r['min_s']:.2f} | {r['median_s']:.2f} | "
             f"{r['max_s']:.2f} |"
         )
-    (out / "roa_walltime.md").write_text("\n".join(lines) + "\n")
+    (out / "roa_walltime.md").write_text(header() + "\n" + "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -94,7 +94,11 @@ def summary(result: ClosedLoopResult) -> dict:
     if result.observer_state is not None:
         # over every integrator step (the peaking lasts ~10 µs), not only
         # at the logged sample instants
-        raw = np.asarray(result.state_peaks.get("observer", np.max(np.abs(result.observer_state), axis=0)))
+        raw = np.asarray(
+            result.state_peaks.get(
+                "observer", np.max(np.abs(result.observer_state), axis=0)
+            )
+        )
         sat = np.max(np.abs(result.Xhat), axis=0)
         out["peak_raw_estimate"] = dict(
             zip(("zh1", "zh2", "xh1", "xh2", "sigmah"), map(float, raw))

@@ -32,7 +32,6 @@ import shutil
 import sys
 from pathlib import Path
 
-from . import validation as V
 from .scenarios import BUILTIN_SCENARIOS, MODES, load_scenario
 
 MARKER = ".ofnmpc"
@@ -65,7 +64,9 @@ def _output_dir(path, command: str, force: bool) -> Path:
             previous = None
         if previous != command:
             if not force:
-                what = f"a result of `ofnmpc {previous}`" if previous else "not a result"
+                what = (
+                    f"a result of `ofnmpc {previous}`" if previous else "not a result"
+                )
                 raise UsageError(
                     f"--out {path!r}: not empty and {what} of `ofnmpc {command}`; "
                     "choose another folder or pass --force to replace it"
@@ -96,7 +97,9 @@ def _staged(out: Path, work, keep=()):
         shutil.rmtree(stage, ignore_errors=True)
         raise
     for item in out.iterdir():
-        if item.name in (MARKER, stage.name, *keep) or item.name.startswith(".partial-"):
+        if item.name in (MARKER, stage.name, *keep) or item.name.startswith(
+            ".partial-"
+        ):
             continue
         if item.is_dir():
             shutil.rmtree(item)
@@ -387,7 +390,10 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--n", type=int, default=20, help="number of cases")
     mc.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the study")
     mc.add_argument(
-        "--noise-std", type=_nonneg_float, default=0.0, help="measurement noise std [rad]"
+        "--noise-std",
+        type=_nonneg_float,
+        default=0.0,
+        help="measurement noise std [rad]",
     )
     mc.add_argument(
         "--disturbance",
@@ -446,7 +452,10 @@ def main(argv=None) -> int:
         print(f"ofnmpc {args.command}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"ofnmpc {args.command}: interrupted; partial output removed", file=sys.stderr)
+        print(
+            f"ofnmpc {args.command}: interrupted; partial output removed",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
 
 

@@ -1,4 +1,4 @@
-"""Sampled-data QIH-NMPC as a Drake discrete-update system (eq 3.2, SPEC §2).
+"""Sampled-data QIH-NMPC as a Drake discrete-update system (eq 3.2, docs/theory.md §2).
 
 At t_0 = 0 (initialization event) and every t_i = iδ (periodic event, offset
 δ) the controller reads `estimated_state`, solves the OCP warm-started from
@@ -36,8 +36,8 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from .scenarios import ControllerConfig, FaultConfig
 from .sqp import SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
-from .validation import MAX_MAGNITUDE as MAX_STATE
 from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet, rk4_step
+from .validation import MAX_MAGNITUDE as MAX_STATE
 
 SAMPLE_STATUS = (
     "converged",  # SQP fixed point ‖Δz‖∞ ≤ sqp_tolerance, or the NLP solver's success

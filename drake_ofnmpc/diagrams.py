@@ -18,7 +18,7 @@ controller's own per-sample record gives u(t_i) exactly as applied
 Integration: `scenario.simulator` (a Drake SimulatorConfig) is applied as
 is. The output-feedback default is radau3 (L-stable, error-controlled) at
 accuracy 1e-5: the observer's error dynamics reach ~1e5 rad/s at e = 0.01,
-where explicit schemes are stability-limited (DRAKE_NOTES.md). With
+where explicit schemes are stability-limited (docs/theory.md §4). With
 `dynamics: symbolic` the observer integrates its peaking states in the
 coordinates w = c·sinh(s) (observer.py), so that Drake's absolute error
 control is relative while they peak; tests/test_output_feedback.py checks
@@ -42,6 +42,7 @@ from pydrake.systems.primitives import (
     RandomSource,
 )
 
+from . import validation as V
 from .controller import DIAGNOSTICS, NmpcController
 from .manipulator import FlexibleJointManipulator, SymbolicFlexibleJointManipulator
 from .observer import (
@@ -49,10 +50,9 @@ from .observer import (
     SymbolicExtendedHighGainObserver,
     manipulator_normal_form,
 )
-from . import validation as V
 from .scenarios import Scenario
-from .validation import MAX_MAGNITUDE
 from .transcription import PredictionModel
+from .validation import MAX_MAGNITUDE
 
 
 @dataclasses.dataclass
@@ -463,7 +463,9 @@ def _peaks(parts, peak) -> dict:
                 seg = peak[offset : offset + k]
                 obs = parts["observer"]
                 out["observer"] = (
-                    obs.raw_peak(seg).tolist() if hasattr(obs, "raw_peak") else seg.tolist()
+                    obs.raw_peak(seg).tolist()
+                    if hasattr(obs, "raw_peak")
+                    else seg.tolist()
                 )
             offset += k
     return out

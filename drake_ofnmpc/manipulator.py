@@ -38,7 +38,7 @@ except ImportError:  # pragma: no cover
     from pydrake.systems.framework import namedview  # type: ignore
 
 STATE_NAMES = ("z1", "z2", "x1", "x2")
-"""State order used everywhere in the project (SPEC §1)."""
+"""State order used everywhere in the project (docs/theory.md §1)."""
 
 ManipulatorState = namedview("ManipulatorState", list(STATE_NAMES))
 """Named view of X: `ManipulatorState(x).z1` etc."""
@@ -65,7 +65,9 @@ class ManipulatorParams:
 
         for f in dataclasses.fields(self):
             setattr(
-                self, f.name, V.positive("ManipulatorParams", f.name, getattr(self, f.name))
+                self,
+                f.name,
+                V.positive("ManipulatorParams", f.name, getattr(self, f.name)),
             )
 
 
@@ -184,7 +186,7 @@ def FlexibleJointManipulator_(T):
                          └──────────────────────────┘
 
         `disturbance` (an additive torque [N·m]) is optional: unconnected, it
-        is zero. Neither output has direct feedthrough. Implements SPEC §1.
+        is zero. Neither output has direct feedthrough. Implements docs/theory.md §1.
         """
 
         def _construct(self, params=None, converter=None):

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import write_json
 from . import validation as V
+from .analysis import write_json
 from .scenarios import load_scenario
 from .sweep import run_cases, write_table
 
@@ -140,7 +140,9 @@ def run_montecarlo(
     cases = make_cases(
         base, fixed, n, seed, noise_std, disturbance, mismatch, x0_spread
     )
-    rows = run_cases(base, cases, out, jobs, progress=progress, case_timeout=case_timeout)
+    rows = run_cases(
+        base, cases, out, jobs, progress=progress, case_timeout=case_timeout
+    )
     dest = Path(stage) if stage is not None else out
     write_table(dest / "montecarlo.csv", rows)
     stats = {}

@@ -1,4 +1,4 @@
-"""Extended high-gain + high-gain observer (thesis sections 4.2, 4.5; SPEC §3).
+"""Extended high-gain + high-gain observer (thesis sections 4.2, 4.5; docs/theory.md §4).
 
 Class of systems (section 4.2), relative degree r, internal state z ∈ R²::
 
@@ -16,7 +16,7 @@ from the virtual output z1 ≈ sat(σ̂)/c_σ. With e > 0::
 
 For the manipulator (r = 2, section 4.5) φ, a and c_σ come from the plant's
 one model, `manipulator_dynamics` (`manipulator_normal_form`); this gives the
-x̂2 equation with −(k/J_r) x̂1, the sign SPEC §3 corrects.
+x̂2 equation with −(k/J_r) x̂1, the sign docs/theory.md §8 corrects.
 
 The estimate the controller sees is saturated against peaking:
 (sat(ẑ1), sat(ẑ2), sat(x̂1), sat(x̂2)) with the levels of ObserverConfig.
@@ -28,10 +28,10 @@ Ports::
     observed_system_output (y) ──►│ ExtendedHighGainObserver├──► observer_state
                                   └─────────────────────────┘
 
-`estimated_state` (SPEC order, saturated) and `observer_state` (raw
+`estimated_state` (state order of docs/theory.md §1, saturated) and `observer_state` (raw
 (ẑ, x̂, σ̂)) depend only on the observer's state: no direct feedthrough.
 The system is float-only: Drake's implicit integrators take their Jacobian by
-finite differences from Python in any case (DRAKE_NOTES.md).
+finite differences for a Python LeafSystem in any case.
 """
 
 import dataclasses

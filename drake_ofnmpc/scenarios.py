@@ -1,4 +1,4 @@
-"""The thesis's scenarios as typed configuration (SPEC §4, Tables 3.1, 3.2, 4.1).
+"""The thesis's scenarios as typed configuration (docs/theory.md §5, Tables 3.1, 3.2, 4.1).
 
 A `Scenario` holds everything one closed-loop run needs: the true plant's
 parameters, the model parameters the controller and observer are built from
@@ -125,7 +125,7 @@ class ControllerConfig:
         """Raises a ValueError naming the first bad field (docs/limits.md)."""
         o = "ControllerConfig"
         Q = V.matrix(o, "Q", self.Q, n, definite="semi")
-        R = V.matrix(o, "R", self.R, m, definite="positive")
+        V.matrix(o, "R", self.R, m, definite="positive")
         nx = Q.shape[0]
         Tp = V.positive(o, "Tp", self.Tp)
         delta = V.positive(o, "delta", self.delta)
@@ -150,7 +150,9 @@ class ControllerConfig:
         V.positive(o, "u_max", self.u_max)
         V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
-        V.vector(o, "terminal_box", self.terminal_box, nx, positive=True, min_positive=1e-6)
+        V.vector(
+            o, "terminal_box", self.terminal_box, nx, positive=True, min_positive=1e-6
+        )
         V.flag(o, "terminal_penalty", self.terminal_penalty)
         V.number(o, "kappa_fraction", self.kappa_fraction, 0.0, 1.0, True, True)
         V.flag(o, "soft_constraints", self.soft_constraints)
@@ -199,7 +201,7 @@ class ControllerConfig:
 
 @dataclasses.dataclass
 class ObserverConfig:
-    """Extended high-gain + high-gain observer settings (SPEC §3, Table 4.1)."""
+    """Extended high-gain + high-gain observer settings (docs/theory.md §4, Table 4.1)."""
 
     e: float = 0.01
     """High-gain parameter e > 0 (EHGO ~ 1/e², HGO ~ 1/e)."""
@@ -238,7 +240,7 @@ class ObserverConfig:
 
 @dataclasses.dataclass
 class UncertaintyConfig:
-    """Disturbance and measurement noise acting on the true plant (issue 7).
+    """Disturbance and measurement noise acting on the true plant.
 
     d(t) = disturbance_offset + disturbance_amplitude·sin(disturbance_frequency·t)
     for t ≥ disturbance_start (else 0), added to the plant's torque. The
@@ -363,7 +365,9 @@ class Scenario:
         o = "Scenario"
         V.text(o, "name", self.name)
         if not isinstance(self.plant, ManipulatorParams):
-            raise ValueError(f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams")
+            raise ValueError(
+                f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams"
+            )
         self.plant.validate()
         if self.model is not None:
             if not isinstance(self.model, ManipulatorParams):
@@ -372,7 +376,9 @@ class Scenario:
                 )
             self.model.validate()
         if not isinstance(self.controller, ControllerConfig):
-            raise ValueError(f"{o}.controller = {V.show(self.controller)}: must be ControllerConfig")
+            raise ValueError(
+                f"{o}.controller = {V.show(self.controller)}: must be ControllerConfig"
+            )
         self.controller.validate(n=4, m=1)
         if self.observer is not None:
             if not isinstance(self.observer, ObserverConfig):

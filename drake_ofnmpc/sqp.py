@@ -47,8 +47,8 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
 from .dense_qp import solve_dense_qp
-from .validation import MAX_MAGNITUDE as MAX_STATE
 from .transcription import MultipleShootingOCP, OcpResult, rk4_linearise
+from .validation import MAX_MAGNITUDE as MAX_STATE
 
 
 @dataclasses.dataclass

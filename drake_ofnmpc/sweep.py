@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import error_vs_reference, summary
-from .diagrams import simulate
 from . import __version__
 from . import validation as V
+from .analysis import error_vs_reference, summary
+from .diagrams import simulate
 from .scenarios import load_scenario, parse_value, scenario_to_yaml
 from .verdicts import ball_entry_time, max_error_after
 
@@ -71,7 +71,9 @@ def parse_grid(items) -> dict[str, list]:
         if not key:
             raise ValueError(f"--grid {V.show(item)}: empty key")
         if key in grid:
-            raise ValueError(f"--grid {key}: given twice (give all values in one --grid)")
+            raise ValueError(
+                f"--grid {key}: given twice (give all values in one --grid)"
+            )
         values = [
             parse_value(v.strip(), f"--grid {V.show(item)}")
             for v in _split_top_level(vals)
@@ -95,7 +97,9 @@ def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
     cases = []
     for combo in itertools.product(*(grid[k] for k in keys)):
         values = dict(zip(keys, combo))
-        overrides = list(fixed) + [f"{k}={_override_text(v)}" for k, v in values.items()]
+        overrides = list(fixed) + [
+            f"{k}={_override_text(v)}" for k, v in values.items()
+        ]
         if "controller.delta" in values and "controller.N" not in values:
             sc = load_scenario(base, fixed)
             delta = V.positive("--grid", "controller.delta", values["controller.delta"])

@@ -1,4 +1,4 @@
-"""Quasi-infinite-horizon terminal ingredients (Chen & Allgöwer 1998; SPEC §2).
+"""Quasi-infinite-horizon terminal ingredients (Chen & Allgöwer 1998; docs/theory.md §3).
 
 Offline, for a model f with f(0, 0) = 0:
 

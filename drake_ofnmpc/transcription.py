@@ -1,4 +1,4 @@
-"""Multiple-shooting transcription of the finite-horizon OCP (eq 3.2, SPEC §2).
+"""Multiple-shooting transcription of the finite-horizon OCP (eq 3.2, docs/theory.md §2).
 
 Discretisation
 --------------
@@ -37,16 +37,15 @@ import time
 import typing
 
 import numpy as np
-
-from . import validation as V
-from .validation import MAX_MAGNITUDE
-
 from pydrake.solvers import (
     IpoptSolver,
     MathematicalProgram,
     NloptSolver,
     SolverOptions,
 )
+
+from . import validation as V
+from .validation import MAX_MAGNITUDE
 
 
 @dataclasses.dataclass

@@ -74,7 +74,9 @@ def number(
     ValueError naming it. allow_inf: +inf is accepted (e.g. "no saturation")."""
     lb = "(" if lo_open else "["
     rb = ")" if hi_open else "]"
-    allowed = f"must be a {'' if allow_inf else 'finite '}number in {lb}{lo:g}, {hi:g}{rb}"
+    allowed = (
+        f"must be a {'' if allow_inf else 'finite '}number in {lb}{lo:g}, {hi:g}{rb}"
+    )
     if not is_number(value):
         raise _fail(owner, name, value, allowed)
     v = float(value)
@@ -95,9 +97,7 @@ def positive(owner, name, value, hi=MAX_MAGNITUDE, allow_inf=False) -> float:
 def integer(owner, name, value, lo=0, hi=None) -> int:
     """An int (not a bool) in [lo, hi]."""
     allowed = f"must be an integer in [{lo}, {hi if hi is not None else '∞'}]"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-        value, (int, np.integer)
-    ):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise _fail(owner, name, value, allowed)
     v = int(value)
     if v < lo or (hi is not None and v > hi):
@@ -119,7 +119,9 @@ def choice(owner, name, value, options) -> str:
 
 def text(owner, name, value, max_len=200) -> str:
     if not isinstance(value, str) or not value or len(value) > max_len:
-        raise _fail(owner, name, value, f"must be a non-empty string of ≤ {max_len} characters")
+        raise _fail(
+            owner, name, value, f"must be a non-empty string of ≤ {max_len} characters"
+        )
     return value
 
 

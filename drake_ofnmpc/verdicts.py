@@ -104,10 +104,19 @@ def classify_trend(fit: dict, name: str) -> tuple[str, str]:
             f"shows no consistent power law in {name} (p = {p:.2f}, R² = {r2:.2f}; {crit})",
         )
     if abs(p) < TREND_MIN_ORDER:
-        return "flat", f"does not change with {name} (p = {p:.2f}, R² = {r2:.2f}; {crit})"
+        return (
+            "flat",
+            f"does not change with {name} (p = {p:.2f}, R² = {r2:.2f}; {crit})",
+        )
     if p > 0:
-        return "shrinks", f"shrinks as {name} → 0 with order p = {p:.2f} (R² = {r2:.2f}; {crit})"
-    return "grows", f"grows as {name} → 0 with order p = {p:.2f} (R² = {r2:.2f}; {crit})"
+        return (
+            "shrinks",
+            f"shrinks as {name} → 0 with order p = {p:.2f} (R² = {r2:.2f}; {crit})",
+        )
+    return (
+        "grows",
+        f"grows as {name} → 0 with order p = {p:.2f} (R² = {r2:.2f}; {crit})",
+    )
 
 
 LEMMA_REL_TOL = 1e-4

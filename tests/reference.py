@@ -36,8 +36,13 @@ def integrate_plant(x0, t0, t1, u, rtol=1e-11, atol=1e-12):
     """The plant state at t1 from x0 at t0 under the constant input u
     (scipy DOP853 on `thesis_plant`)."""
     sol = solve_ivp(
-        thesis_plant, (t0, t1), np.asarray(x0, float), args=(float(u),),
-        method="DOP853", rtol=rtol, atol=atol,
+        thesis_plant,
+        (t0, t1),
+        np.asarray(x0, float),
+        args=(float(u),),
+        method="DOP853",
+        rtol=rtol,
+        atol=atol,
     )
     return sol.y[:, -1]
 

@@ -10,7 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drake_ofnmpc import (
-    DIAGNOSTICS, SAMPLE_STATUS,
+    DIAGNOSTICS,
+    SAMPLE_STATUS,
     ControllerConfig,
     ExtendedHighGainObserver,
     FlexibleJointManipulator,
@@ -155,7 +156,10 @@ def test_yaml_files(tmp_path, text, needle):
         (["run", "--set", "X0=[1, 2, nan, 0]"], "Scenario.X0 = "),
         (["run", "--set", "duration=-1"], "Scenario.duration = -1"),
         (["run", "--set", "dynamics=fortran"], "Scenario.dynamics = 'fortran'"),
-        (["run", "--set", "uncertainty.noise_std=-1"], "UncertaintyConfig.noise_std = -1"),
+        (
+            ["run", "--set", "uncertainty.noise_std=-1"],
+            "UncertaintyConfig.noise_std = -1",
+        ),
         (["sweep", "--grid", "controller.N=0,10"], "ControllerConfig.N = 0"),
     ],
 )

@@ -1,14 +1,11 @@
 import dataclasses
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from pydrake.solvers import ClarabelSolver, IpoptSolver, NloptSolver, SnoptSolver
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
-
-from pydrake.solvers import ClarabelSolver, IpoptSolver, NloptSolver, SnoptSolver
 from reference import integrate_plant
 from scipy.linalg import solve_continuous_are
 
@@ -173,7 +170,9 @@ def test_forced_failure_uses_shifted_plan_then_lqr():
     np.testing.assert_allclose(u, np.clip(-(B.T @ P) @ x, -20, 20), rtol=1e-8)
 
 
-@pytest.mark.parametrize("bad", [[np.nan, 0.0, np.inf, 0.0], [1e308] * 4, [2e6, 0, 0, 0]])
+@pytest.mark.parametrize(
+    "bad", [[np.nan, 0.0, np.inf, 0.0], [1e308] * 4, [2e6, 0, 0, 0]]
+)
 def test_invalid_state_uses_last_valid_one(bad):
     """A state that is not finite or beyond 1e6: the sample solves from the
     last valid state instead, the same update as that state gives."""

@@ -72,7 +72,7 @@ def open_loop(
 
 def test_normal_form_from_plant_model():
     assert NF.r == 2 and NF.c_sigma == pytest.approx(P.k / P.J_r, rel=1e-15)
-    # x2' = c_σ z1 + a(x, u): a = −(k/J_r) x1 + u/J_r (the sign SPEC §3 fixes).
+    # x2' = c_σ z1 + a(x, u): a = −(k/J_r) x1 + u/J_r (the sign docs/theory.md §8 corrects).
     assert NF.a(np.array([0.3, 0.0]), 2.0) == pytest.approx(-100 * 0.3 + 2.0)
     assert NF.phi(np.array([0.2, 0.0]), np.array([0.1, 0.0])) == pytest.approx(
         -9.8 * np.sin(0.2) - 100 * (0.2 - 0.1)
@@ -139,7 +139,11 @@ def test_full_error_dynamics_eigenvalues():
     → 0.73 %)."""
     dev = {}
     for e in (0.01, 0.001):
-        lam = np.sort(np.abs(ExtendedHighGainObserver(NF, ObserverConfig(e=e)).error_eigenvalues()))
+        lam = np.sort(
+            np.abs(
+                ExtendedHighGainObserver(NF, ObserverConfig(e=e)).error_eigenvalues()
+            )
+        )
         drake = np.sort(np.abs(_drake_linearised_eigenvalues(e)))
         np.testing.assert_allclose(lam, drake, rtol=1e-9)
         ehgo, hgo = designed_eigenvalues(ObserverConfig(e=e))
@@ -201,7 +205,10 @@ def test_saturated_estimate_respects_levels_during_peaking():
         ({"e": 0.0}, r"ObserverConfig\.e = 0\.0"),
         ({"e": -0.01}, r"ObserverConfig\.e = -0\.01"),
         ({"sat_sigma": -1}, r"ObserverConfig\.sat_sigma = -1"),
-        ({"initial_estimate": [0, 0, 0]}, r"ObserverConfig\.initial_estimate = .*5 entries"),
+        (
+            {"initial_estimate": [0, 0, 0]},
+            r"ObserverConfig\.initial_estimate = .*5 entries",
+        ),
     ],
 )
 def test_bad_gains_raise(kw, needle):

@@ -78,10 +78,16 @@ def test_file_plus_overrides(tmp_path):
         ("controller.N=0", r"ControllerConfig\.N = 0: must be an integer"),
         ("controller.N=abc", r"controller\.N = 'abc': must be of type int"),
         ("controller.Tp=-1", r"ControllerConfig\.Tp = -1"),
-        ("controller.delta=0.015", r"ControllerConfig\.delta = 0\.015: must be an integer multiple"),
+        (
+            "controller.delta=0.015",
+            r"ControllerConfig\.delta = 0\.015: must be an integer multiple",
+        ),
         ("controller.delta=0.5", r"ControllerConfig\.delta = 0\.5: must not exceed"),
         ("controller.Q=[[1,0],[0,1]]", r"ControllerConfig\.Q = .*must be \(4, 4\)"),
-        ("controller.Q=[[1,0,0,0],[0,-1,0,0],[0,0,1,0],[0,0,0,1]]", r"ControllerConfig\.Q = .*semidefinite"),
+        (
+            "controller.Q=[[1,0,0,0],[0,-1,0,0],[0,0,1,0],[0,0,0,1]]",
+            r"ControllerConfig\.Q = .*semidefinite",
+        ),
         ("controller.R=[[0]]", r"ControllerConfig\.R = .*positive definite"),
         ("controller.u_max=0", r"ControllerConfig\.u_max = 0"),
         ("controller.x_max=[1,1,1]", r"ControllerConfig\.x_max = .*4 entries"),

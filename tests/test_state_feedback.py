@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from reference import thesis_plant
+from scipy.integrate import solve_ivp
 
 from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.analysis import summary
@@ -23,7 +22,7 @@ def test_chapter3_closed_loop_converges_within_bounds():
     assert inside[first] and r.t[first] < 8.0 and inside[first:].all()
     assert r.diag("success").all()
     sm = summary(r)
-    # Hard problem infeasible at X(0) (SPEC §2 finding), feasible later.
+    # Hard problem infeasible at X(0) (docs/theory.md §8), feasible later.
     assert r.diag("hard_feasible")[0] == 0
     assert 0.0 < sm["hard_feasible_from_s"] < 2.0
 
@@ -36,10 +35,15 @@ def test_plant_receives_the_held_inputs():
     s = load_scenario("state_feedback", ["duration=1.0"])
     r = simulate(s)
     x = np.array(s.X0, float)
-    for i, (t0, u) in enumerate(zip(r.t_samples, r.u_samples[:, 0])):
+    for t0, u in zip(r.t_samples, r.u_samples[:, 0]):
         sol = solve_ivp(
-            thesis_plant, (t0, t0 + s.controller.delta), x, args=(u,),
-            method="DOP853", rtol=1e-11, atol=1e-12,
+            thesis_plant,
+            (t0, t0 + s.controller.delta),
+            x,
+            args=(u,),
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-12,
         )
         x = sol.y[:, -1]
         j = int(np.argmin(np.abs(r.t - (t0 + s.controller.delta))))

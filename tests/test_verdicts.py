@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pytest
 from pydrake.math import DiscreteAlgebraicRiccatiEquation
 
 from drake_ofnmpc.verdicts import (
@@ -79,4 +80,34 @@ def test_ball_entry_and_error_after():
     Xs = X + 0.1 * np.exp(-t)[:, None]
     assert (
         abs(max_error_after(t, X, Xs, 1.0) - 0.1 * math.sqrt(2) * math.exp(-1)) < 1e-3
+    )
+
+
+def test_trend_classification_follows_the_stated_criterion():
+    """p = −0.184 with R² = 0.999 is a trend (growth as e → 0) by the stated
+    criterion (|p| ≥ 0.1, R² ≥ 0.8, ≥ 3 points), not 'no clear trend'."""
+    from drake_ofnmpc.verdicts import classify_trend
+
+    h = np.array([0.04, 0.02, 0.01, 0.005])
+    grows = fit_order(h, 3.0 * h**-0.184)
+    assert classify_trend(grows, "e")[0] == "grows"
+    assert "criterion" in classify_trend(grows, "e")[1]
+    assert classify_trend(fit_order(h, 2.0 * h**1.0), "e")[0] == "shrinks"
+    assert classify_trend(fit_order(h, 0.5 + 0 * h), "e")[0] == "flat"
+    noisy = fit_order(h, np.array([1.0, 0.1, 2.0, 0.05]))
+    assert classify_trend(noisy, "e")[0] == "undetermined"
+    two = fit_order(h[:2], h[:2])
+    assert classify_trend(two, "e")[0] == "undetermined"
+
+
+def test_lemma_tolerance_ignores_slack_penalties():
+    """The tolerance scales with V on hard-feasible samples only: a soft
+    solution's V (with an L1 slack penalty of weight 1e4) does not inflate
+    it."""
+    from drake_ofnmpc.verdicts import LEMMA_ABS_TOL, LEMMA_REL_TOL, lemma_tolerance
+
+    V = np.array([5e3, 4.0, 3.0, 2.5])  # the first sample needed slacks
+    feas = np.array([False, True, True, True])
+    assert lemma_tolerance(V, feas) == pytest.approx(
+        LEMMA_ABS_TOL + LEMMA_REL_TOL * 4.0
     )
