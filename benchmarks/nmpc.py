@@ -152,7 +152,7 @@ def main(argv=None) -> int:
 def _markdown(report):
     m = report["meta"]
     lines = [
-        f"{m['date']}, {m['machine']}, Python {m['python']}, single thread.",
+        "Single thread, after the warm-up samples.",
         "",
         "| scenario | mode | median [ms] | p95 [ms] | max [ms] "
         "| latency median / p95 [ms] | iterations "

@@ -43,6 +43,14 @@ class UsageError(Exception):
     pass
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block), exit code 2."""
+
+    def error(self, message):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
 def _output_dir(path, command: str, force: bool) -> Path:
     """The output folder, checked before anything runs (see module doc)."""
     if not isinstance(path, str) or not path.strip():
@@ -111,9 +119,17 @@ def _staged(out: Path, work, keep=()):
     return result
 
 
-def _scenario(name_or_file, overrides):
+def _scenario(name_or_file, overrides, build=False):
+    """The validated scenario; build: also build its closed loop once (the
+    terminal ingredients and the observer), so that nothing fails after
+    staging."""
     try:
-        return load_scenario(name_or_file, overrides)
+        scenario = load_scenario(name_or_file, overrides)
+        if build:
+            from .diagrams import check_buildable
+
+            check_buildable(scenario)
+        return scenario
     except ValueError as err:
         raise UsageError(str(err)) from None
 
@@ -158,7 +174,7 @@ def _nonneg_float(text):
 def cmd_run(args) -> int:
     from .experiments import run_experiment
 
-    scenario = _scenario(args.scenario, args.set)
+    scenario = _scenario(args.scenario, args.set, build=True)
     out = _output_dir(args.out, "run", args.force)
     limit = args.timeout if args.timeout is not None else math.inf
     summary = _staged(out, lambda stage: run_experiment(scenario, stage, limit))
@@ -288,7 +304,7 @@ def cmd_montecarlo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="ofnmpc",
         description="Output-feedback NMPC with high-gain observers on Drake.",
     )
@@ -495,6 +511,7 @@ def example_main(
         scenario = _scenario(
             scenario_name,
             [f"controller.mode={args.mode}", f"duration={args.duration}", *args.set],
+            build=True,
         )
         out = _output_dir(args.out, "run", True)
     except UsageError as err:

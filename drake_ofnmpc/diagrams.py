@@ -199,6 +199,21 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     return diagram, parts
 
 
+def check_buildable(scenario: Scenario) -> None:
+    """Builds the closed loop once and discards it: a scenario whose blocks
+    cannot be built (e.g. terminal ingredients that do not exist for these
+    weights and bounds) gives a ValueError here, before anything runs."""
+    try:
+        build_closed_loop(scenario)
+    except ValueError:
+        raise
+    except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:
+        msg = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
+        raise ValueError(
+            f"scenario {scenario.name!r}: the closed loop cannot be built: {msg}"
+        ) from None
+
+
 class DisturbanceSource(LeafSystem):
     """d(t) = offset + amplitude·sin(frequency·t) for t ≥ start, else 0
     (UncertaintyConfig). Output port `disturbance`."""

@@ -25,15 +25,21 @@ def run_experiment_result(scenario: Scenario, out, wall_limit: float = float("in
     result = simulate(scenario, wall_limit=wall_limit)
     s = summary(result)
     ref = None
-    if scenario.observer is None:
+    if scenario.observer is None or not result.ok:
+        # (a run that stopped early gets its own figures, without a twin)
         state_feedback_figures(result, out)
     else:
         twin = dataclasses.replace(
             scenario, name="state_feedback_reference", observer=None
         )
         ref = simulate(twin, wall_limit=wall_limit)
-        s.update(error_vs_reference(result, ref))
-        output_feedback_figures(result, ref, out)
+        if ref.ok:
+            s.update(error_vs_reference(result, ref))
+            output_feedback_figures(result, ref, out)
+        else:
+            s["status"] = f"state-feedback twin: {ref.status}"
+            state_feedback_figures(result, out)
+            ref = None
     write_trajectory_csv(out / "trajectory.csv", result, ref)
     write_npz(out / "trajectory.npz", result, ref)
     save_scenario(scenario, out / "scenario.yaml")

@@ -89,11 +89,14 @@ def manipulator_dynamics(X, u, p: ManipulatorParams):
     X: length-4 sequence (z1, z2, x1, x2); u: scalar torque [N·m].
     """
     z1, z2, x1, x2 = X[0], X[1], X[2], X[3]
+    # np.sin dispatches to AutoDiffXd.sin / Expression.sin on objects (numpy's
+    # object loop then reports a spurious "invalid value": silenced)
+    with np.errstate(invalid="ignore"):
+        s1 = np.sin(z1)
     return np.array(
         [
             z2,
-            # np.sin dispatches to AutoDiffXd.sin / Expression.sin on objects
-            -(p.Mgl / p.J_l) * np.sin(z1) - (p.k / p.J_l) * (z1 - x1),
+            -(p.Mgl / p.J_l) * s1 - (p.k / p.J_l) * (z1 - x1),
             x2,
             (p.k / p.J_r) * (z1 - x1) + u / p.J_r,
         ]

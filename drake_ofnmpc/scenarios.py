@@ -147,7 +147,7 @@ class ControllerConfig:
                 f"{o}.delta = {V.show(self.delta)}: must not exceed the horizon "
                 f"Tp = {Tp:g}"
             )
-        V.positive(o, "u_max", self.u_max)
+        V.number(o, "u_max", self.u_max, 1e-6, V.MAX_MAGNITUDE)
         V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
         V.vector(

@@ -102,7 +102,7 @@ def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
         ]
         if "controller.delta" in values and "controller.N" not in values:
             sc = load_scenario(base, fixed)
-            delta = V.positive("--grid", "controller.delta", values["controller.delta"])
+            delta = V.positive("", "--grid controller.delta", values["controller.delta"])
             overrides.append(f"controller.N={max(1, round(sc.controller.Tp / delta))}")
         load_scenario(base, overrides)  # raises ValueError naming the problem
         cases.append({"values": values, "overrides": overrides})
@@ -177,6 +177,13 @@ def _worker(args):
     tmp.write_text(json.dumps(_clean(record), indent=1))
     os.replace(tmp, path)  # a case file exists only when complete
     return str(path)
+
+
+def _ignore_sigint():
+    """Workers leave Ctrl-C to the client, which stops them."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _read_record(path, key):
@@ -265,7 +272,10 @@ def run_cases(
                     progress(done, total, c)
         else:
             ctx = multiprocessing.get_context("spawn")
-            with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as ex:
+            ex = cf.ProcessPoolExecutor(
+                max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint
+            )
+            try:
                 futs = {ex.submit(_worker, args(c)): c for c in todo}
                 for f in cf.as_completed(futs):
                     try:
@@ -275,6 +285,12 @@ def run_cases(
                     done += 1
                     if progress:
                         progress(done, total, futs[f])
+            except BaseException:  # Ctrl-C: stop the workers, keep finished cases
+                for proc in list(getattr(ex, "_processes", {}).values()):
+                    proc.terminate()
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
+            ex.shutdown(wait=True)
     rows = []
     for c in cases:
         try:
@@ -282,10 +298,14 @@ def run_cases(
         except (OSError, ValueError):
             rec = {"status": "failed: worker died", "metrics": {}}
         row = dict(c["values"])
-        row["status"] = rec["status"]
         row.update(
-            {k: v for k, v in rec["metrics"].items() if not isinstance(v, (dict, list))}
+            {
+                ("run_status" if k == "status" else k): v
+                for k, v in rec["metrics"].items()
+                if not isinstance(v, (dict, list))
+            }
         )
+        row["status"] = rec["status"]
         rows.append(row)
     return rows
 

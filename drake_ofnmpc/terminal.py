@@ -140,7 +140,7 @@ def compute_terminal_ingredients(
     n, m = model.n, model.m
     Q = V.matrix(o, "Q", Q, n, definite="semi")
     R = V.matrix(o, "R", R, m, definite="positive")
-    u_max = V.positive(o, "u_max", u_max)
+    u_max = V.number(o, "u_max", u_max, 1e-6, V.MAX_MAGNITUDE)
     if x_max is not None:
         x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
     V.number(o, "kappa_fraction", kappa_fraction, 0.0, 1.0, True, True)

@@ -301,7 +301,7 @@ class MultipleShootingOCP:
             raise ValueError(
                 f"{o}: N × substeps = {N} × {substeps} must be ≤ {V.MAX_RK4_STEPS}"
             )
-        u_max = V.positive(o, "u_max", u_max)
+        u_max = V.number(o, "u_max", u_max, 1e-6, V.MAX_MAGNITUDE)
         if x_max is not None:
             x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
         if terminal is not None and not isinstance(terminal, TerminalSet):

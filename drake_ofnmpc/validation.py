@@ -21,8 +21,10 @@ MAX_MAGNITUDE = 1.0e6
 """Largest |value| of a state, parameter, bound, weight or disturbance."""
 MAX_NOISE_STD = 10.0
 """Largest measurement-noise standard deviation [rad]."""
-MAX_HORIZON_NODES = 1000
-"""Largest N (input intervals of the horizon)."""
+MAX_HORIZON_NODES = 200
+"""Largest N (input intervals of the horizon): the first (cold) solve at
+N = 200 takes ~1 s on a 2-core x86-64 machine, at N = 400 ~7 s, and one
+controller sample cannot be interrupted by the wall-clock limit."""
 MAX_RK4_STEPS = 10_000
 """Largest N × rk4_substeps (RK4 steps of one prediction)."""
 MAX_SAMPLES = 1_000_000
