@@ -82,6 +82,9 @@ class ClosedLoopResult:
     sim_wall_s: float
     """Wall time of the closed-loop simulation alone [s]."""
     status: str = "ok"
+    integrator_steps: int = 0
+    """Integrator steps taken over the run (a deterministic measure of the
+    integration's cost)."""
     state_peaks: dict = dataclasses.field(default_factory=dict)
     """Peak |value| of each plant state ('plant') and raw observer estimate
     ('observer') over every integrator step, not only the logged instants."""
@@ -352,18 +355,23 @@ def restart_at_samples(simulator: Simulator, delta: float, T: float, stop=None) 
     starts from a fresh Jacobian at the state where the input jumps
     (docs/theory.md §6). The sampled-data semantics are unchanged:
     AdvanceTo(t_k) stops before the update at t_k, which the next AdvanceTo
-    performs first. stop(): checked after each sample; True ends the run."""
+    performs first. stop(): checked after each sample; True ends the run.
+    Returns the number of integrator steps taken (Initialize() resets the
+    integrator's own statistics, so they are summed here)."""
     integrator = simulator.get_mutable_integrator()
+    steps = 0
     k = 1
     while k * delta < T * (1.0 - 1e-12):
         status = simulator.AdvanceTo(k * delta)
+        steps += integrator.get_num_steps_taken()
         if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
-            return
+            return steps
         if stop is not None and stop():
-            return
+            return steps
         integrator.Initialize()
         k += 1
     simulator.AdvanceTo(T)
+    return steps + integrator.get_num_steps_taken()
 
 
 def simulate(
@@ -420,13 +428,15 @@ def simulate(
     monitor = _RunMonitor(plant, wall_limit)
     simulator.set_monitor(monitor)
     status = "ok"
+    steps = 0
     t0 = time.perf_counter()
     try:
         simulator.Initialize()
         if scenario.restart_integrator:
-            restart_at_samples(simulator, scenario.controller.delta, T)
+            steps = restart_at_samples(simulator, scenario.controller.delta, T)
         else:
             simulator.AdvanceTo(T)
+            steps = simulator.get_integrator().get_num_steps_taken()
     except RuntimeError as err:
         msg = str(err).strip().splitlines()[0] if str(err).strip() else "RuntimeError"
         status = f"integration_failed: {msg[:200]}"
@@ -455,6 +465,7 @@ def simulate(
         sim_wall_s=wall,
         status=status,
         state_peaks=_peaks(parts, monitor.peak),
+        integrator_steps=int(steps),
     )
 
 

@@ -77,3 +77,15 @@ def test_reference_is_converged():
     _, Xb, Wb, _ = reference_closed_loop(s, 0.15, 1e-8, 1e-10)
     assert np.abs(Xa - Xb).max() < 2e-8
     assert np.abs(Wa[:, :4] - Wb[:, :4]).max() < 2e-5
+
+
+def test_integrator_restart_cuts_the_stiff_loops_steps():
+    """What the restart is for: on the stiff output-feedback loop a fresh
+    Jacobian at every sample lets radau3 take ~5x fewer steps (a
+    deterministic count, not a timing). Measured over 1 s: 1880 steps with
+    the restart, 9327 without (ratio 0.20); bound 0.5."""
+    s = load_scenario("output_feedback", ["duration=1.0"])
+    a = simulate(s)
+    b = simulate(dataclasses.replace(s, restart_integrator=False))
+    assert a.integrator_steps > 0
+    assert a.integrator_steps < 0.5 * b.integrator_steps

@@ -1,0 +1,155 @@
+"""Mutation check: apply deliberate breakages one at a time and run the
+tests that should catch each; every mutant must make at least one fail.
+
+    python tools/mutants.py            # all mutants (~10 min on 2 cores)
+    python tools/mutants.py --list     # names only
+    python tools/mutants.py NAME ...   # some of them
+
+Each mutant replaces one exact snippet of the package source (which must
+occur exactly once), runs its test selection with pytest, prints the tests
+that failed, and restores the file, also on Ctrl-C. Exit code 1 if any
+mutant survives. Needs the `test` extra.
+"""
+
+import argparse
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PKG = ROOT / "drake_ofnmpc"
+
+# (name, file, original, mutated, tests)
+MUTANTS = [
+    (
+        "observer-misprinted-sign",  # the thesis's "+ (k/J_r) x̂1" in x̂2'
+        "observer.py",
+        "return f(np.array([0.0, 0.0, x[0], x[1]]), u, params)[3]",
+        "return f(np.array([0.0, 0.0, -x[0], x[1]]), u, params)[3]",
+        ["tests/test_observer.py", "tests/test_output_feedback.py"],
+    ),
+    (
+        "terminal-penalty-dropped",
+        "transcription.py",
+        "                Hk = Hk + self.P\n",
+        "                Hk = Hk + 0.0 * self.P\n",
+        ["tests/test_transcription.py", "tests/test_terminal.py", "tests/test_controller.py"],
+    ),
+    (
+        "sqp-one-iteration",
+        "sqp.py",
+        "            while it < max_iterations:",
+        "            while it < min(max_iterations, 1):",
+        ["tests/test_sqp.py", "tests/test_controller.py"],
+    ),
+    (
+        "slacks-ignored",  # hard feasibility reported whatever the slacks
+        "transcription.py",
+        "            hard = max_slack <= self.feasibility_tol",
+        "            hard = True",
+        ["tests/test_controller.py", "tests/test_state_feedback.py"],
+    ),
+    (
+        "zoh-replaced-by-feedthrough",
+        "controller.py",
+        '        self._u_port = self.DeclareStateOutputPort("control", self._u_index)',
+        '        self._u_port = self.DeclareVectorOutputPort("control", m, '
+        "lambda c, o: o.SetFromVector(self.lqr_input(self._x_port.Eval(c))))",
+        ["tests/test_controller.py"],
+    ),
+    (
+        "integrator-restart-removed",
+        "diagrams.py",
+        "        integrator.Initialize()\n",
+        "        pass\n",
+        ["tests/test_output_feedback.py"],
+    ),
+    (
+        "Q-and-R-swapped",
+        "controller.py",
+        "                model, Q, R, config.u_max, config.x_max, config.kappa_fraction",
+        "                model, R, Q, config.u_max, config.x_max, config.kappa_fraction",
+        ["tests/test_controller.py"],
+    ),
+    (
+        "lqr-fallback-sign-flipped",
+        "controller.py",
+        "        u = -self.terminal.K @ np.asarray(x, float)",
+        "        u = self.terminal.K @ np.asarray(x, float)",
+        ["tests/test_controller.py"],
+    ),
+    (
+        "l1-weight-divided-by-1e4",
+        "transcription.py",
+        "        self.slack_weight = float(slack_weight)",
+        "        self.slack_weight = float(slack_weight) / 1e4",
+        ["tests/test_sqp.py", "tests/test_controller.py", "tests/test_transcription.py"],
+    ),
+    (
+        "sweep-ignores-a-grid-key",
+        "sweep.py",
+        '            f"{k}={_override_text(v)}" for k, v in values.items()',
+        '            f"{k}={_override_text(v)}" for k, v in list(values.items())[:-1]',
+        ["tests/test_cli.py", "tests/test_hostile.py"],
+    ),
+    (
+        "clip-instead-of-constraint",  # the QP's input bound dropped, u clipped
+        "transcription.py",
+        "            -self.u_max * np.ones(N * m),\n            self.u_max * np.ones(N * m),",
+        "            -1e9 * np.ones(N * m),\n            1e9 * np.ones(N * m),",
+        ["tests/test_controller.py", "tests/test_state_feedback.py"],
+    ),
+    (
+        "hurwitz-check-removed",
+        "validation.py",
+        "    if not np.all(roots.real < 0):",
+        "    if False:",
+        ["tests/test_observer.py", "tests/test_hostile.py"],
+    ),
+]
+
+
+def run(mutant) -> tuple[bool, list[str], float]:
+    name, rel, old, new, tests = mutant
+    path = PKG / rel
+    src = path.read_text()
+    if src.count(old) != 1:
+        raise SystemExit(f"mutant {name}: the snippet occurs {src.count(old)} times in {rel}")
+    t0 = time.perf_counter()
+    try:
+        path.write_text(src.replace(old, new))
+        p = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+             "--maxfail=3", *tests],
+            cwd=ROOT, capture_output=True, text=True,
+        )
+    finally:
+        path.write_text(src)
+    failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", p.stdout, re.M)
+    caught = p.returncode != 0
+    return caught, failed, time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("names", nargs="*", help="mutants to run (default: all)")
+    ap.add_argument("--list", action="store_true")
+    args = ap.parse_args(argv)
+    chosen = [m for m in MUTANTS if not args.names or m[0] in args.names]
+    if args.list:
+        print("\n".join(m[0] for m in MUTANTS))
+        return 0
+    survived = 0
+    for m in chosen:
+        caught, failed, wall = run(m)
+        survived += not caught
+        verdict = "caught" if caught else "SURVIVED"
+        print(f"{m[0]:32s} {verdict:9s} {wall:6.1f} s  {', '.join(failed) or '-'}", flush=True)
+    print(f"{len(chosen) - survived}/{len(chosen)} mutants caught")
+    return 1 if survived else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
