@@ -150,7 +150,6 @@ def main(argv=None) -> int:
 
 
 def _markdown(report):
-    m = report["meta"]
     lines = [
         "Single thread, after the warm-up samples.",
         "",

@@ -190,9 +190,12 @@ def cmd_run(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .report import reproduce
+    from .report import publish, reproduce
 
     out = _output_dir(args.out, "reproduce", args.force)
+    command = "ofnmpc reproduce" + (" --quick" if args.quick else "")
+    if args.publish:
+        command += f" --publish {args.publish}"
     verdicts = _staged(
         out,
         lambda stage: reproduce(
@@ -200,8 +203,11 @@ def cmd_reproduce(args) -> int:
             quick=args.quick,
             jobs=args.jobs,
             progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+            command=command,
         ),
     )
+    if args.publish:
+        publish(out, args.publish)
     print(f"report: {out / 'report.md'} ({verdicts['wall_s']:.0f} s)")
     return 0
 
@@ -348,6 +354,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
+    )
+    q.add_argument(
+        "--publish",
+        metavar="DOCS",
+        default=None,
+        help="also copy report.md and the README's figures into DOCS (e.g. docs)",
     )
     q.set_defaults(func=cmd_reproduce)
     s = sub.add_parser(

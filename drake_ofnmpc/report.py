@@ -20,6 +20,7 @@ import numpy as np
 from .analysis import write_json
 from .experiments import run_experiment_result
 from .plots import heatmap, value_function_figure
+from .provenance import header
 from .robustness import robustness_study
 from .scenarios import load_scenario
 from .sweep import run_sweep
@@ -61,7 +62,35 @@ def _fmt(v, spec=".3g"):
     return format(v, spec) if isinstance(v, (int, float)) else str(v)
 
 
-def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
+PUBLISHED_FIGURES = {
+    "sf_rotor_angle.png": "state_feedback/rotor_angle.png",
+    "sf_torque.png": "state_feedback/torque.png",
+    "of_rotor_angle.png": "output_feedback/rotor_angle.png",
+    "of_torque.png": "output_feedback/torque.png",
+    "of_error_link_angle.png": "output_feedback/error_link_angle.png",
+    "of_error_rotor_angle.png": "output_feedback/error_rotor_angle.png",
+    "value_function.png": "value_function.png",
+    "noise_e_cost.png": "robustness/noise_e/cost.png",
+}
+"""docs/figures/<name> ← <report folder>/<path>, for `publish`."""
+
+
+def publish(report_dir, docs_dir) -> None:
+    """Copies report.md and the README's figures from a finished report
+    folder into docs_dir (docs/report.md, docs/figures/)."""
+    import shutil
+
+    report_dir, docs_dir = Path(report_dir), Path(docs_dir)
+    (docs_dir / "figures").mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(report_dir / "report.md", docs_dir / "report.md")
+    for name, rel in PUBLISHED_FIGURES.items():
+        if (report_dir / rel).exists():
+            shutil.copyfile(report_dir / rel, docs_dir / "figures" / name)
+
+
+def reproduce(
+    out, quick: bool = False, jobs: int = 0, progress=None, command=None
+) -> dict:
     cfg = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -186,7 +215,8 @@ def reproduce(out, quick: bool = False, jobs: int = 0, progress=None) -> dict:
         d_mid,
         e_mid,
     )
-    (out / "report.md").write_text(text + "\n" + robustness_md)
+    cmd = command or ("ofnmpc reproduce" + (" --quick" if quick else ""))
+    (out / "report.md").write_text(header(cmd) + "\n" + text + "\n" + robustness_md)
     return verdicts
 
 

@@ -102,7 +102,9 @@ def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
         ]
         if "controller.delta" in values and "controller.N" not in values:
             sc = load_scenario(base, fixed)
-            delta = V.positive("", "--grid controller.delta", values["controller.delta"])
+            delta = V.positive(
+                "", "--grid controller.delta", values["controller.delta"]
+            )
             overrides.append(f"controller.N={max(1, round(sc.controller.Tp / delta))}")
         load_scenario(base, overrides)  # raises ValueError naming the problem
         cases.append({"values": values, "overrides": overrides})

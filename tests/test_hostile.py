@@ -71,7 +71,10 @@ RUN_REFUSED = [
     ("plant.k=1e300", "ManipulatorParams.k = 1e+300"),
     ("controller.u_max=1e300", "ControllerConfig.u_max = 1e+300"),
     ("controller.x_max=[1e-300,1,1,1]", "ControllerConfig.x_max = [1e-300"),
-    ("uncertainty.noise_seed=18446744073709551616", "noise_seed = 18446744073709551616"),
+    (
+        "uncertainty.noise_seed=18446744073709551616",
+        "noise_seed = 18446744073709551616",
+    ),
     ("uncertainty.noise_seed=4294967296", "noise_seed = 4294967296"),
     ("controller.terminal_penalty=maybe", "controller.terminal_penalty = 'maybe'"),
     ("controller.sqp_max_iterations=true", "controller.sqp_max_iterations = True"),
@@ -138,11 +141,17 @@ def test_binary_and_alias_bomb_files(tmp_path, capsys):
     "argv, needle",
     [
         (["sweep", "--grid", "observer.e=[0.01"], "unbalanced"),
-        (["sweep", "--grid", "observer.e=0.01", "--grid", "observer.e=0.02"], "given twice"),
+        (
+            ["sweep", "--grid", "observer.e=0.01", "--grid", "observer.e=0.02"],
+            "given twice",
+        ),
         (["sweep", "--grid", "observer.e=0.01", "--jobs", "-1"], "--jobs"),
         (["sweep", "--grid", "observer.e=0.01", "--ball", "-1"], "--ball"),
         (["sweep", "--grid", "observer.e=0.01", "--ball", "nan"], "--ball"),
-        (["sweep", "--grid", "controller.delta=1e-2,abc"], "--grid controller.delta = 'abc'"),
+        (
+            ["sweep", "--grid", "controller.delta=1e-2,abc"],
+            "--grid controller.delta = 'abc'",
+        ),
         (["montecarlo", "--x0-spread", "1e308"], "montecarlo.x0_spread = 1e+308"),
         (["run", "--timeout", "0"], "--timeout"),
         (["montecarlo", "--seed", "-1"], "--seed"),
@@ -170,13 +179,23 @@ def test_out_folder_rules(tmp_path, capsys):
     assert main(["run", "--set", "duration=0.02", "--out", str(foreign)]) == 2
     assert "not empty and not a result" in capsys.readouterr().err
     assert (foreign / "precious.txt").exists()
-    assert main(["run", "--set", "duration=0.02", "--out", str(foreign), "--force"]) == 0
+    assert (
+        main(["run", "--set", "duration=0.02", "--out", str(foreign), "--force"]) == 0
+    )
     assert not (foreign / "precious.txt").exists()
     # a previous `run` result: replaced whole (the OF figures do not linger
     # beside a state-feedback result)
     assert (foreign / "error_link_angle.png").exists()
     rc = main(
-        ["run", "--scenario", "state_feedback", "--set", "duration=0.02", "--out", str(foreign)]
+        [
+            "run",
+            "--scenario",
+            "state_feedback",
+            "--set",
+            "duration=0.02",
+            "--out",
+            str(foreign),
+        ]
     )
     assert rc == 0 and not (foreign / "error_link_angle.png").exists()
     # a sweep folder is not a run folder
@@ -197,17 +216,41 @@ def test_stdout_json_is_strict(tmp_path, capsys):
 @pytest.mark.parametrize(
     "call, needle",
     [
-        (lambda: simulate(load_scenario("state_feedback"), duration=-1), "simulate.duration = -1"),
-        (lambda: simulate(load_scenario("state_feedback"), duration=math.nan), "simulate.duration = nan"),
-        (lambda: simulate(load_scenario("state_feedback"), wall_limit=-1), "simulate.wall_limit = -1"),
+        (
+            lambda: simulate(load_scenario("state_feedback"), duration=-1),
+            "simulate.duration = -1",
+        ),
+        (
+            lambda: simulate(load_scenario("state_feedback"), duration=math.nan),
+            "simulate.duration = nan",
+        ),
+        (
+            lambda: simulate(load_scenario("state_feedback"), wall_limit=-1),
+            "simulate.wall_limit = -1",
+        ),
         (lambda: simulate("state_feedback"), "simulate: scenario must be a Scenario"),
-        (lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], 0.2, 20, math.nan), "MultipleShootingOCP.u_max = nan"),
-        (lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], -1, 20, 20.0), "MultipleShootingOCP.Tp = -1"),
-        (lambda: MultipleShootingOCP(MODEL, -np.eye(4), [[1.0]], 0.2, 20, 20.0), "MultipleShootingOCP.Q = "),
-        (lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], 0.2, 10**6, 20.0), "MultipleShootingOCP.N = 1000000"),
+        (
+            lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], 0.2, 20, math.nan),
+            "MultipleShootingOCP.u_max = nan",
+        ),
+        (
+            lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], -1, 20, 20.0),
+            "MultipleShootingOCP.Tp = -1",
+        ),
+        (
+            lambda: MultipleShootingOCP(MODEL, -np.eye(4), [[1.0]], 0.2, 20, 20.0),
+            "MultipleShootingOCP.Q = ",
+        ),
+        (
+            lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], 0.2, 10**6, 20.0),
+            "MultipleShootingOCP.N = 1000000",
+        ),
         (lambda: TerminalSet("circle"), "TerminalSet.kind = 'circle'"),
         (lambda: TerminalSet("box"), "TerminalSet.box = None"),
-        (lambda: compute_terminal_ingredients(MODEL, np.eye(4), [[1.0]], -1), "compute_terminal_ingredients.u_max = -1"),
+        (
+            lambda: compute_terminal_ingredients(MODEL, np.eye(4), [[1.0]], -1),
+            "compute_terminal_ingredients.u_max = -1",
+        ),
         (lambda: load_scenario("output_feedback", "observer.e=0.02"), "not one string"),
         (lambda: load_scenario("output_feedback", [5]), "override 5"),
         (lambda: load_scenario(None), "scenario = None"),
@@ -238,8 +281,12 @@ def test_controller_config_types(field, bad):
 
 
 def test_model_without_equilibrium_at_the_origin_refused():
-    shifted = PredictionModel(n=1, m=1, dynamics=lambda X, u: np.array([-X[0] + u[0] + 1.0]))
-    with pytest.raises(ValueError, match=r"f\(0, 0\) = \[1\.0\]: the origin must be an equilibrium"):
+    shifted = PredictionModel(
+        n=1, m=1, dynamics=lambda X, u: np.array([-X[0] + u[0] + 1.0])
+    )
+    with pytest.raises(
+        ValueError, match=r"f\(0, 0\) = \[1\.0\]: the origin must be an equilibrium"
+    ):
         compute_terminal_ingredients(shifted, [[1.0]], [[1.0]], 1.0)
 
 
@@ -264,7 +311,8 @@ def _ofnmpc(*argv, timeout=120):
 
 
 @pytest.mark.parametrize(
-    "override", ["X0=[1e300,0,1e300,0]", "uncertainty.noise_std=1e300", "simulator.start_time=5"]
+    "override",
+    ["X0=[1e300,0,1e300,0]", "uncertainty.noise_std=1e300", "simulator.start_time=5"],
 )
 def test_former_crashes_exit_2(tmp_path, override):
     """These used to end the process with a segmentation fault or Drake's
@@ -277,10 +325,14 @@ def test_diverging_run_stops_cleanly_with_exit_3(tmp_path):
     """X(0) = (1e4, 0, 1e4, 0) is within the limits, but the integrator's step
     size collapses: the run stops, says why in summary.json, exits 3."""
     out = tmp_path / "o"
-    p = _ofnmpc("run", "--set", "X0=[1e4,0,1e4,0]", "--set", "duration=0.5", "--out", str(out))
+    p = _ofnmpc(
+        "run", "--set", "X0=[1e4,0,1e4,0]", "--set", "duration=0.5", "--out", str(out)
+    )
     assert p.returncode == 3, p.stderr
     s = json.loads((out / "summary.json").read_text())
-    assert s["status"].startswith("integration_failed") or s["status"] == "state_diverged"
+    assert (
+        s["status"].startswith("integration_failed") or s["status"] == "state_diverged"
+    )
     assert not any(x.name.startswith(".partial") for x in out.iterdir())
 
 
@@ -296,7 +348,16 @@ def test_timeout_stops_the_run_with_exit_3(tmp_path):
 def test_ctrl_c_exits_130_and_leaves_nothing_behind(tmp_path):
     out = tmp_path / "o"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "drake_ofnmpc", "run", "--set", "duration=100", "--out", str(out)],
+        [
+            sys.executable,
+            "-m",
+            "drake_ofnmpc",
+            "run",
+            "--set",
+            "duration=100",
+            "--out",
+            str(out),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -308,15 +369,28 @@ def test_ctrl_c_exits_130_and_leaves_nothing_behind(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["ofnmpc run: interrupted; partial output removed"]
+    assert err.strip().splitlines() == [
+        "ofnmpc run: interrupted; partial output removed"
+    ]
     assert not any(out.glob(".partial-*"))
     assert not (out / "summary.json").exists()
 
 
 def test_sweep_with_failed_cases_exits_3_and_retries_them(tmp_path, capsys):
     out = tmp_path / "sw"
-    argv = ["sweep", "--scenario", "state_feedback", "--grid", "observer.e=0.01,0.02",
-            "--set", "observer=null", "--set", "duration=0.05", "--out", str(out)]
+    argv = [
+        "sweep",
+        "--scenario",
+        "state_feedback",
+        "--grid",
+        "observer.e=0.01,0.02",
+        "--set",
+        "observer=null",
+        "--set",
+        "duration=0.05",
+        "--out",
+        str(out),
+    ]
     assert main([*argv, "--case-timeout", "1e-9", "--jobs", "1"]) == 3
     rows = list(open(out / "sweep.csv"))
     assert len(rows) == 3 and all("failed: timeout" in r for r in rows[1:])
@@ -337,7 +411,9 @@ def test_cases_keyed_by_content_not_path(tmp_path):
     a = run_cases(str(f), cases(), tmp_path / "s", jobs=1)
     f.write_text("name: state_feedback\nduration: 0.05\n")
     b = run_cases(str(f), cases(), tmp_path / "s", jobs=1)
-    assert a[0]["duration_s"] == pytest.approx(0.03) and b[0]["duration_s"] == pytest.approx(0.05)
+    assert a[0]["duration_s"] == pytest.approx(0.03) and b[0][
+        "duration_s"
+    ] == pytest.approx(0.05)
     c = run_cases(str(f), cases(), tmp_path / "s", jobs=1, ball_radius=0.5)
     assert c[0]["ball_radius"] == 0.5
     files = sorted((tmp_path / "s" / "cases").glob("*.json"))
@@ -361,8 +437,12 @@ def test_sweep_case_equals_run(tmp_path):
 
 
 def test_montecarlo_honours_or_refuses_user_values():
-    fixed = ["model.k=110", "uncertainty.disturbance_offset=0.5", "X0=[0.4,0,0.4,0]",
-             "uncertainty.noise_seed=7"]
+    fixed = [
+        "model.k=110",
+        "uncertainty.disturbance_offset=0.5",
+        "X0=[0.4,0,0.4,0]",
+        "uncertainty.noise_seed=7",
+    ]
     for case in make_cases("output_feedback", fixed, 3, seed=1):
         s = load_scenario("output_feedback", case["overrides"])
         assert s.model_params.k == 110 and s.uncertainty.disturbance_offset == 0.5
@@ -388,7 +468,9 @@ def test_seeds_beyond_32_bits_refused():
 
 KEYS = {
     "duration": st.one_of(st.floats(-1, 0.05), st.just(math.nan), st.just(0.02)),
-    "X0": st.lists(st.one_of(st.floats(-1e7, 1e7), st.just(math.inf)), min_size=3, max_size=5),
+    "X0": st.lists(
+        st.one_of(st.floats(-1e7, 1e7), st.just(math.inf)), min_size=3, max_size=5
+    ),
     "plant.k": st.one_of(st.floats(-1e7, 1e7), st.just(math.nan), st.text(max_size=3)),
     "controller.N": st.one_of(st.integers(-5, 3000), st.booleans(), st.floats(0, 30)),
     "controller.delta": st.sampled_from([0.01, 0.02, 0.0, -0.01, 0.015, 1e300]),
@@ -417,15 +499,27 @@ def _yaml(v):
 PROPERTY_RUNS = int(os.environ.get("PROPERTY_RUNS", "60"))
 
 
-@settings(max_examples=PROPERTY_RUNS, deadline=None, suppress_health_check=list(HealthCheck))
-@given(st.dictionaries(st.sampled_from(sorted(KEYS)), st.none(), max_size=4).flatmap(
-    lambda d: st.fixed_dictionaries({k: KEYS[k] for k in d})
-))
+@settings(
+    max_examples=PROPERTY_RUNS, deadline=None, suppress_health_check=list(HealthCheck)
+)
+@given(
+    st.dictionaries(st.sampled_from(sorted(KEYS)), st.none(), max_size=4).flatmap(
+        lambda d: st.fixed_dictionaries({k: KEYS[k] for k in d})
+    )
+)
 def test_property_random_overrides(tmp_path_factory, overrides):
     """Any overrides: exit code 0, 2 or 3, in bounded time (the duration is
     capped at 0.05 s and the wall clock at 5 s per simulation), and finite outputs when 0."""
     out = tmp_path_factory.mktemp("p") / "o"
-    argv = ["run", "--scenario", "state_feedback", "--set", "duration=0.02", "--timeout", "5"]
+    argv = [
+        "run",
+        "--scenario",
+        "state_feedback",
+        "--set",
+        "duration=0.02",
+        "--timeout",
+        "5",
+    ]
     for k, v in overrides.items():
         argv += ["--set", f"{k}={_yaml(v)}"]
     t0 = time.perf_counter()

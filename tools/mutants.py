@@ -1,7 +1,7 @@
 """Mutation check: apply deliberate breakages one at a time and run the
 tests that should catch each; every mutant must make at least one fail.
 
-    python tools/mutants.py            # all mutants (~10 min on 2 cores)
+    python tools/mutants.py            # all mutants (~1-2 min on 2 cores)
     python tools/mutants.py --list     # names only
     python tools/mutants.py NAME ...   # some of them
 
@@ -35,7 +35,11 @@ MUTANTS = [
         "transcription.py",
         "                Hk = Hk + self.P\n",
         "                Hk = Hk + 0.0 * self.P\n",
-        ["tests/test_transcription.py", "tests/test_terminal.py", "tests/test_controller.py"],
+        [
+            "tests/test_transcription.py",
+            "tests/test_terminal.py",
+            "tests/test_controller.py",
+        ],
     ),
     (
         "sqp-one-iteration",
@@ -85,7 +89,11 @@ MUTANTS = [
         "transcription.py",
         "        self.slack_weight = float(slack_weight)",
         "        self.slack_weight = float(slack_weight) / 1e4",
-        ["tests/test_sqp.py", "tests/test_controller.py", "tests/test_transcription.py"],
+        [
+            "tests/test_sqp.py",
+            "tests/test_controller.py",
+            "tests/test_transcription.py",
+        ],
     ),
     (
         "sweep-ignores-a-grid-key",
@@ -116,14 +124,26 @@ def run(mutant) -> tuple[bool, list[str], float]:
     path = PKG / rel
     src = path.read_text()
     if src.count(old) != 1:
-        raise SystemExit(f"mutant {name}: the snippet occurs {src.count(old)} times in {rel}")
+        raise SystemExit(
+            f"mutant {name}: the snippet occurs {src.count(old)} times in {rel}"
+        )
     t0 = time.perf_counter()
     try:
         path.write_text(src.replace(old, new))
         p = subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-             "--maxfail=3", *tests],
-            cwd=ROOT, capture_output=True, text=True,
+            [
+                sys.executable,
+                "-m",
+                "pytest",
+                "-q",
+                "-p",
+                "no:cacheprovider",
+                "--maxfail=3",
+                *tests,
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
         )
     finally:
         path.write_text(src)
@@ -146,7 +166,10 @@ def main(argv=None) -> int:
         caught, failed, wall = run(m)
         survived += not caught
         verdict = "caught" if caught else "SURVIVED"
-        print(f"{m[0]:32s} {verdict:9s} {wall:6.1f} s  {', '.join(failed) or '-'}", flush=True)
+        print(
+            f"{m[0]:32s} {verdict:9s} {wall:6.1f} s  {', '.join(failed) or '-'}",
+            flush=True,
+        )
     print(f"{len(chosen) - survived}/{len(chosen)} mutants caught")
     return 1 if survived else 0
 

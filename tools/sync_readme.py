@@ -1,0 +1,49 @@
+"""Copies generated tables into the README.
+
+The README quotes files that the benchmarks and `ofnmpc reproduce` write
+under docs/ (each with its provenance header) between markers
+
+    <!-- quote docs/benchmarks/nmpc.md -->
+    ...
+    <!-- end quote -->
+
+    python tools/sync_readme.py          # rewrite the quoted blocks
+    python tools/sync_readme.py --check  # exit 1 if a block is out of date
+
+tests/test_docs.py runs the check, so a hand-edited number fails the suite.
+"""
+
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BLOCK = re.compile(r"(<!-- quote (\S+) -->\n)(.*?)(<!-- end quote -->)", re.S)
+
+
+def synced(text: str) -> str:
+    def repl(m):
+        src = (ROOT / m.group(2)).read_text()
+        return m.group(1) + src.rstrip("\n") + "\n" + m.group(4)
+
+    return BLOCK.sub(repl, text)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    new = synced(text)
+    if "--check" in argv:
+        if new != text:
+            print(
+                "README.md: quoted blocks differ from their files; run tools/sync_readme.py"
+            )
+            return 1
+        return 0
+    readme.write_text(new)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
