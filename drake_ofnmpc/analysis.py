@@ -126,6 +126,19 @@ def error_vs_reference(result: ClosedLoopResult, ref: ClosedLoopResult) -> dict:
 def write_trajectory_csv(path, result: ClosedLoopResult, ref=None) -> None:
     cols = ["t", *STATE_COLUMNS, "u"]
     data = [result.t, *result.X.T, result.u_at(result.t)]
+    # the per-sample status (the log is at the sample instants; a row with
+    # no sample of its own, e.g. the end of the run, has -1)
+    status = np.full(len(result.t), -1.0)
+    if len(result.t_samples):
+        idx = np.clip(
+            np.searchsorted(result.t_samples, result.t - 1e-9),
+            0,
+            len(result.t_samples) - 1,
+        )
+        own = np.abs(result.t_samples[idx] - result.t) < 1e-9
+        status[own] = result.diag("status")[idx[own]]
+    cols.append("status")
+    data.append(status)
     if result.observer_state is not None:
         cols += ["zh1", "zh2", "xh1", "xh2", "sigmah"]
         data += list(result.observer_state.T)

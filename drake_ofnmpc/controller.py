@@ -13,12 +13,24 @@ Ports::
                         │                ├──► diagnostics  (see DIAGNOSTICS)
                         └────────────────┘
 
-All that influences a future update lives in the Context (the held u, the
-last plan, its age, the last valid state): a cloned Context gives identical
-updates, but for the wall-clock entries of the diagnostics (`sample_time`,
-`feedback_time`, `over_budget`). `solve_log` collects per-solve records
-(time, u, diagnostics, wall time) for benchmarks and plots; it never feeds
-back into behaviour.
+What determines an update lives in the Context (the held u, the last plan,
+its age, the last valid state). Two things are kept outside it and change
+only the path to the same QP solution, not the solution: the condensed
+QP's active-set guess and the rti preparation (used only for the plan it
+was made from). So a cloned Context gives the same update to round-off —
+1e-12, tests/test_controller.py; measured 1.8e-15 on 2 of 13 active-set
+samples — but for the wall-clock entries of the diagnostics
+(`sample_time`, `feedback_time`, `over_budget`). `solve_log` collects
+per-sample records (time, u, diagnostics, wall time) for benchmarks and
+plots; it is cleared by the initialization event and never feeds back into
+behaviour.
+
+Event order at a sample t_i (Drake: unrestricted updates, then publishes):
+the update reads `estimated_state` at t_i and writes the new u into the
+discrete state; a logger or other system that publishes at t_i (a
+periodic publish event) sees the u computed at t_i, while a system
+evaluating `control` during the integration step that ends at t_i sees
+the previous u.
 
 Failures never raise mid-simulation and never emit NaN: if a solve fails (or
 the state is not finite) the controller applies the shifted previous plan
@@ -199,7 +211,7 @@ class NmpcController(LeafSystem):
         self._diag_index = self.DeclareDiscreteState(len(DIAGNOSTICS))
         self._u_port = self.DeclareStateOutputPort("control", self._u_index)
         self._diag_port = self.DeclareStateOutputPort("diagnostics", self._diag_index)
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             config.delta, config.delta, self._update
         )
@@ -389,6 +401,10 @@ class NmpcController(LeafSystem):
         if self._tau >= self.config.delta * (1 - 1e-12):
             return context.get_discrete_state(self._pending_index).get_value()
         return context.get_discrete_state(self._u_index).get_value()
+
+    def _initialize(self, context, state):
+        self.solve_log.clear()  # a new simulation starts a new record
+        return self._update(context, state)
 
     def _update(self, context, state):
         x = self._x_port.Eval(context)

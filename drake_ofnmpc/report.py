@@ -116,6 +116,26 @@ def reproduce(
     lemma = value_decrease(V, S_int, feas, tol)
     margin = V[1 : len(S_int) + 1] - V[: len(S_int)] + S_int
     value_function_figure(out / "value_function.png", sf_res.t_samples, V, margin, feas)
+    lemma["violations_at_s"] = _violation_times(sf_res.t_samples, margin, feas, tol)
+    # The lemma's hypothesis is a QIH terminal region; the thesis's box is
+    # not one. The same loop with the QIH ellipsoid Ω_α:
+    say("Lemma 3.1 with the QIH terminal ellipsoid")
+    sfe = load_scenario(
+        "state_feedback",
+        [f"duration={cfg['sf_duration']}", "controller.terminal_set=ellipsoid"],
+    )
+    from .diagrams import simulate
+
+    re_ = simulate(sfe)
+    S_e = stage_integrals(re_.t, re_.X, re_.t_samples, re_.u_samples, c.Q, c.R)
+    V_e, feas_e = re_.diag("cost"), re_.diag("hard_feasible") > 0.5
+    tol_e = lemma_tolerance(V_e, feas_e)
+    lemma_e = value_decrease(V_e, S_e, feas_e, tol_e)
+    n_e = len(S_e)
+    lemma_e["violations_at_s"] = _violation_times(
+        re_.t_samples, V_e[1 : n_e + 1] - V_e[:n_e] + S_e, feas_e, tol_e
+    )
+    lemma["with_ellipsoid"] = lemma_e
 
     # 3. Theorems 4.2 and 4.3: grid of e and δ.
     say("sweep over e and δ (Theorems 4.2, 4.3)")
@@ -220,6 +240,30 @@ def reproduce(
     return verdicts
 
 
+def _violation_times(t_samples, margin, feas, tol) -> list:
+    n = len(margin)
+    both = feas[:n] & feas[1 : n + 1]
+    return [float(t) for t in t_samples[:n][both & (margin > tol)]]
+
+
+def _lemma_sentence(lemma, what) -> str:
+    if not lemma["intervals_checked"]:
+        return f"{what}: **not checkable** (no interval is hard feasible at both ends)."
+    where = lemma.get("violations_at_s") or []
+    span = f" (at t = {where[0]:.2f}–{where[-1]:.2f} s)" if where else ""
+    verdict = (
+        "**holds** wherever its hypothesis (hard feasibility) holds"
+        if lemma["holds"]
+        else f"**does not hold** on {len(where)} interval(s){span}"
+    )
+    return (
+        f"{what}: ΔV + ∫S ≤ tol = {lemma['tolerance']:.2g} on "
+        f"{_fmt(100 * lemma['holds_fraction'])} % of the "
+        f"{lemma['intervals_checked']} hard-feasible intervals (max ΔV + ∫S = "
+        f"{_fmt(lemma['max_margin'])}): {verdict}."
+    )
+
+
 def _trend(fit, name) -> str:
     return classify_trend(fit, name)[1]
 
@@ -304,23 +348,25 @@ def _report_md(
     L.append("## Verdicts\n")
     L.append("### Lemma 3.1 (value function decrease)\n")
     L.append(
-        f"Along the state-feedback loop, on the {lemma['intervals_checked']} of "
-        f"{lemma['intervals_total']} sample intervals whose both ends are hard "
-        f"feasible, ΔV + ∫S ≤ tol = {lemma['tolerance']:.2g} (tol = "
-        f"{LEMMA_ABS_TOL:g} + {LEMMA_REL_TOL:g}·max V over the hard-feasible "
-        "samples, where V has no slack penalty) holds on "
-        f"{_fmt(100 * lemma['holds_fraction'] if lemma['intervals_checked'] else None)}"
-        f" % of them (max ΔV + ∫S = {_fmt(lemma['max_margin'])}). Where the "
-        "hard problem is infeasible (soft solution, slacks > 0) the max is "
-        f"{_fmt(lemma['max_margin_where_infeasible'])}. Verdict: "
-        + (
-            "**not checkable**: no interval is hard feasible at both ends."
-            if not lemma["intervals_checked"]
-            else "**holds** where its hypothesis (feasibility) holds."
-            if lemma["holds"]
-            else "**does not hold everywhere** it should; see value_function.png."
-        )
+        f"Along the state-feedback loop, on the sample intervals whose both ends "
+        f"are hard feasible ({lemma['intervals_checked']} of "
+        f"{lemma['intervals_total']}), with tol = {LEMMA_ABS_TOL:g} + "
+        f"{LEMMA_REL_TOL:g}·max V over the hard-feasible samples (where V has no "
+        "slack penalty). Where the hard problem is infeasible (soft solution, "
+        f"slacks > 0) the max of ΔV + ∫S is "
+        f"{_fmt(lemma['max_margin_where_infeasible'])}.\n"
     )
+    L.append("- " + _lemma_sentence(lemma, "With the thesis's terminal box"))
+    le = lemma.get("with_ellipsoid")
+    if le is not None:
+        L.append("- " + _lemma_sentence(le, "With the QIH terminal ellipsoid Ω_α"))
+        if le["holds"] and not lemma["holds"]:
+            L.append(
+                "\nThe lemma's proof needs a terminal region on which the local "
+                "LQR law keeps feasibility and the terminal penalty decreases "
+                "(docs/theory.md §3); Ω_α is such a region, the thesis's box is "
+                "not, and it is with the box that the decrease fails."
+            )
     L.append("\n### Theorems 4.2 and 4.3 (practical stability, trajectory recovery)\n")
     L.append(
         "max_t ‖X − X_s‖ (X_s: state feedback with the same δ, Q, R, X(0)); "

@@ -300,3 +300,20 @@ def test_delay_compensation_predicts_the_state():
     u_now, *_ = ref.compute(x, *ref.plan_and_meta(ref.CreateDefaultContext()))
     np.testing.assert_allclose(u, u_ref, atol=1e-5)
     assert abs(u[0] - u_now[0]) > 1e-2
+
+
+def test_solve_log_restarts_with_each_simulation():
+    """The initialization event clears `solve_log`: a second Initialize of
+    a simulator holds only that run's samples."""
+    b = DiagramBuilder()
+    c = b.AddSystem(controller())
+    src = b.AddSystem(ConstantVectorSource(X0))
+    b.Connect(src.get_output_port(), c.get_input_port_estimated_state())
+    d = b.Build()
+    sim = Simulator(d)
+    sim.AdvanceTo(0.05)
+    assert len(c.solve_log) == 5  # AdvanceTo(t) stops before the update at t
+    sim.get_mutable_context().SetTime(0.0)
+    sim.Initialize()
+    sim.AdvanceTo(0.02)
+    assert [r.t for r in c.solve_log] == pytest.approx([0.0, 0.01])

@@ -49,3 +49,22 @@ def test_plant_receives_the_held_inputs():
         j = int(np.argmin(np.abs(r.t - (t0 + s.controller.delta))))
         if abs(r.t[j] - (t0 + s.controller.delta)) < 1e-9:
             np.testing.assert_allclose(r.X[j], x, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_lemma_3_1_holds_with_the_qih_terminal_region():
+    """Lemma 3.1 (docs/theory.md §7) along the 10 s loop with the QIH
+    ellipsoid Ω_α as terminal set: ΔV + ∫S ≤ 0 on every interval whose ends
+    are hard feasible (measured max −1.5e-7, against the tolerance 3.3e-3
+    of the report). The thesis's box is not a QIH region; there the
+    decrease fails on a few intervals near t = 0.45 s (docs/report.md)."""
+    from drake_ofnmpc.verdicts import lemma_tolerance, stage_integrals, value_decrease
+
+    s = load_scenario("state_feedback", ["controller.terminal_set=ellipsoid"])
+    r = simulate(s)
+    c = s.controller
+    S = stage_integrals(r.t, r.X, r.t_samples, r.u_samples, c.Q, c.R)
+    V, feas = r.diag("cost"), r.diag("hard_feasible") > 0.5
+    res = value_decrease(V, S, feas, lemma_tolerance(V, feas))
+    assert res["intervals_checked"] > 900 and res["holds"]
+    assert res["max_margin"] < 1e-4
