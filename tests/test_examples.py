@@ -41,8 +41,8 @@ def test_state_feedback_example(tmp_path):
         assert (tmp_path / f).stat().st_size > 0
     with open(tmp_path / "trajectory.csv") as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == ["t", "z1", "z2", "x1", "x2", "u"]
-    assert len(rows) - 1 >= 30
+    assert rows[0] == ["t", "z1", "z2", "x1", "x2", "u", "status"]
+    assert len(rows) - 1 == 31  # the samples 0, 0.01, ..., 0.3
     s = json.loads((tmp_path / "summary.json").read_text())
     for k in (
         "settling_time_s",
@@ -73,6 +73,7 @@ def test_output_feedback_example(tmp_path):
         "x1",
         "x2",
         "u",
+        "status",
         "zh1",
         "zh2",
         "xh1",
@@ -99,4 +100,4 @@ def test_output_feedback_example(tmp_path):
 
 def test_bad_arguments_exit_2(tmp_path):
     out = run("state_feedback.py", tmp_path, "--set", "controller.N=0")
-    assert out.returncode == 2 and "controller" in out.stderr.lower()
+    assert out.returncode == 2 and "ControllerConfig.N = 0" in out.stderr
