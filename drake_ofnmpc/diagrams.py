@@ -39,6 +39,7 @@ from pydrake.systems.primitives import (
     FirstOrderLowPassFilter,
     Gain,
     LogVectorOutput,
+    MatrixGain,
     RandomSource,
 )
 
@@ -122,8 +123,15 @@ def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
     return ctrl
 
 
-def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
+def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     """Diagram for the scenario: output feedback iff scenario.observer is set.
+
+    The diagram exports the output ports `state` (the true X), `control`
+    (u), `diagnostics` and, in output feedback, `estimated_state` (X̂), so
+    that other systems (a visualizer, a logger) can be attached. meshcat: a
+    pydrake Meshcat to draw the loop in while it runs (the true
+    configuration, and the estimated one translucent); its frames are
+    published at the samples, so it never changes the integration.
 
     Returns (diagram, parts) with parts a dict of the named subsystems and
     loggers."""
@@ -131,7 +139,11 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     builder = DiagramBuilder()
     symbolic = scenario.dynamics != "python"
     unc = scenario.uncertainty
-    if symbolic:
+    if scenario.plant_model == "multibody":
+        from .multibody import MultibodyFlexibleJointManipulator
+
+        plant = builder.AddSystem(MultibodyFlexibleJointManipulator(scenario.plant))
+    elif symbolic:
         plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
     else:
         plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
@@ -139,7 +151,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     if unc.disturbance_offset or unc.disturbance_amplitude:
         dist = builder.AddSystem(DisturbanceSource(unc))
         builder.Connect(dist.get_output_port(), plant.get_input_port_disturbance())
-    elif symbolic:
+    elif symbolic or scenario.plant_model == "multibody":
         zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
         zero.set_name("no_disturbance")
         builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
@@ -194,6 +206,37 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1):
     lp = LogVectorOutput(plant.get_output_port_state(), builder, period)
     lp.set_name("state_logger")
     parts["state_logger"] = lp
+    builder.ExportOutput(plant.get_output_port_state(), "state")
+    builder.ExportOutput(ctrl.get_output_port_control(), "control")
+    builder.ExportOutput(ctrl.get_output_port_diagnostics(), "diagnostics")
+    if "observer" in parts:
+        builder.ExportOutput(
+            parts["observer"].get_output_port_estimated_state(), "estimated_state"
+        )
+    if meshcat is not None:
+        from pydrake.systems.primitives import Multiplexer
+
+        from .multibody import AnimationScene
+
+        scene = AnimationScene(
+            meshcat, estimate="observer" in parts, period=scenario.controller.delta
+        )
+        sub = builder.AddSystem(scene.diagram)
+        sub.set_name("meshcat_scene")
+        mux = builder.AddSystem(Multiplexer([4, 4]))
+        mux.set_name("true_and_estimated_state")
+        builder.Connect(plant.get_output_port_state(), mux.get_input_port(0))
+        est = (
+            parts["observer"].get_output_port_estimated_state()
+            if "observer" in parts
+            else plant.get_output_port_state()
+        )
+        builder.Connect(est, mux.get_input_port(1))
+        to_q = builder.AddSystem(MatrixGain(scene._Q))
+        to_q.set_name("scene_positions")
+        builder.Connect(mux.get_output_port(0), to_q.get_input_port())
+        builder.Connect(to_q.get_output_port(), sub.get_input_port(0))
+        parts["scene"] = scene
     diagram = builder.Build()
     parts["_diagram"] = diagram
     diagram.set_name(
@@ -378,6 +421,7 @@ def simulate(
     scenario: Scenario,
     duration: float | None = None,
     wall_limit: float = math.inf,
+    meshcat=None,
 ) -> ClosedLoopResult:
     """Builds and runs the closed loop of `scenario` for `duration` seconds
     (None: scenario.duration).
@@ -389,7 +433,9 @@ def simulate(
     every state over all integrator steps is kept in `state_peaks`.
     wall_limit [s]: the run stops with status 'timeout' past it. A run that
     cannot continue stops with its reason in `status`; it never raises for
-    it (bad arguments raise ValueError before anything is built)."""
+    it (bad arguments raise ValueError before anything is built).
+    meshcat: draw the loop live in this pydrake Meshcat (see
+    `build_closed_loop`; set simulator.target_realtime_rate to watch it)."""
     if not isinstance(scenario, Scenario):
         raise ValueError(
             f"simulate: scenario must be a Scenario, got {type(scenario).__name__}"
@@ -407,7 +453,7 @@ def simulate(
     wall_limit = V.number(
         "simulate", "wall_limit", wall_limit, 0.0, math.inf, True, allow_inf=True
     )
-    diagram, parts = build_closed_loop(scenario, 1)
+    diagram, parts = build_closed_loop(scenario, 1, meshcat=meshcat)
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -416,7 +462,10 @@ def simulate(
             context, RandomGenerator(scenario.uncertainty.noise_seed)
         )
     plant = parts["plant"]
-    plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
+    if hasattr(plant, "set_state"):  # its state is not X (multibody)
+        plant.set_state(plant.GetMyMutableContextFromRoot(context), scenario.X0)
+    else:
+        plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
     if "observer" in parts:
         obs = parts["observer"]
         obs.set_observer_state(

@@ -28,6 +28,7 @@ TERMINAL_SETS = ("box", "ellipsoid", "none")
 SOLVERS = ("sqp", "ipopt", "nlopt")
 MODES = ("converged", "rti", "sqp")
 DYNAMICS = ("symbolic", "symbolic_raw", "python")
+PLANT_MODELS = ("closed_form", "multibody")
 INTEGRATION_SCHEMES = tuple(GetIntegrationSchemes())
 _UNION = (typing.Union, types.UnionType)
 
@@ -352,6 +353,11 @@ class Scenario:
     as Drake symbolic expressions, run in C++; the observer's peaking states
     in asinh coordinates), 'symbolic_raw' (the same without the change of
     coordinates) or 'python' (LeafSystems, raw coordinates)."""
+    plant_model: str = "closed_form"
+    """The true plant: 'closed_form' (the equations of docs/theory.md §1, as
+    `dynamics` says) or 'multibody' (Drake's MultibodyPlant of the package's
+    SDF model, `multibody.MultibodyFlexibleJointManipulator`; the
+    controller and observer keep their model)."""
     uncertainty: UncertaintyConfig = dataclasses.field(
         default_factory=UncertaintyConfig
     )
@@ -390,6 +396,7 @@ class Scenario:
         self.uncertainty.validate()
         self.faults.validate()
         V.choice(o, "dynamics", self.dynamics, DYNAMICS)
+        V.choice(o, "plant_model", self.plant_model, PLANT_MODELS)
         duration = V.positive(o, "duration", self.duration, hi=1e5)
         V.flag(o, "restart_integrator", self.restart_integrator)
         validate_simulator_config(self.simulator)
