@@ -30,6 +30,7 @@ import math
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 
 from .scenarios import BUILTIN_SCENARIOS, MODES, load_scenario
@@ -177,8 +178,35 @@ def cmd_run(args) -> int:
     scenario = _scenario(args.scenario, args.set, build=True)
     out = _output_dir(args.out, "run", args.force)
     limit = args.timeout if args.timeout is not None else math.inf
-    summary = _staged(out, lambda stage: run_experiment(scenario, stage, limit))
+    meshcat = None
+    if args.meshcat:
+        from .experiments import shared_meshcat
+
+        meshcat = shared_meshcat()
+        print(
+            f"ofnmpc run: Meshcat at {meshcat.web_url()}", file=sys.stderr, flush=True
+        )
+        if not any(o.startswith("simulator.target_realtime_rate=") for o in args.set):
+            scenario.simulator.target_realtime_rate = 1.0  # watchable live
+    summary = _staged(
+        out,
+        lambda stage: run_experiment(
+            scenario, stage, limit, animation=not args.no_animation, meshcat=meshcat
+        ),
+    )
     print(_json(summary))
+    if meshcat is not None and sys.stdin.isatty():
+        print(
+            f"ofnmpc run: serving {meshcat.web_url()} (the recording can be "
+            "replayed there); Ctrl-C to exit",
+            file=sys.stderr,
+            flush=True,
+        )
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
     if summary.get("status") != "ok":
         print(
             f"ofnmpc run: the run stopped early: {summary.get('status')} "
@@ -334,6 +362,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="override, e.g. observer.e=0.005 (repeatable)",
     )
     r.add_argument("--out", default="results/run", help="output folder")
+    r.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="draw the run live in Meshcat (prints the URL; real time)",
+    )
+    r.add_argument(
+        "--no-animation",
+        action="store_true",
+        help="do not write animation.html",
+    )
     r.add_argument(
         "--timeout",
         type=_positive_float,

@@ -3,10 +3,14 @@
 `run_experiment` simulates a scenario — for output feedback also the
 state-feedback twin with the same Q, R, δ and true X(0) — and writes figures
 (PNG), `trajectory.csv`, `trajectory.npz`, `summary.json` and the exact
-`scenario.yaml` used, so that the run can be repeated.
+`scenario.yaml` used, so that the run can be repeated — and
+`animation.html`, a self-contained Meshcat recording of the manipulator
+(the true configuration, and in output feedback the estimated one
+translucent), replayed from the log after the run.
 """
 
 import dataclasses
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,13 +20,53 @@ from .diagrams import ClosedLoopResult, simulate
 from .plots import output_feedback_figures, state_feedback_figures
 from .scenarios import Scenario, save_scenario
 
+_MESHCAT = None
 
-def run_experiment_result(scenario: Scenario, out, wall_limit: float = float("inf")):
+
+def shared_meshcat():
+    """One pydrake Meshcat (a server on loopback) for the process: each
+    Meshcat starts its own server thread and port."""
+    global _MESHCAT
+    if _MESHCAT is None:
+        from pydrake.geometry import Meshcat
+
+        _MESHCAT = Meshcat()
+    return _MESHCAT
+
+
+def write_animation(result: ClosedLoopResult, path, meshcat=None) -> float:
+    """Writes the run as a self-contained Meshcat page (animation.html);
+    returns the wall time it took [s]."""
+    from .multibody import AnimationScene
+
+    t0 = time.perf_counter()
+    meshcat = meshcat or shared_meshcat()
+    meshcat.Delete()
+    meshcat.DeleteRecording()
+    scene = AnimationScene(
+        meshcat,
+        estimate=result.Xhat is not None,
+        period=result.scenario.controller.delta,
+    )
+    scene.record(result.t, result.X, result.Xhat)
+    scene.write_html(path)
+    return time.perf_counter() - t0
+
+
+def run_experiment_result(
+    scenario: Scenario,
+    out,
+    wall_limit: float = float("inf"),
+    animation: bool = True,
+    meshcat=None,
+):
     """Simulates `scenario`, writes its files to `out`; returns
-    (result, summary dict). summary.json is written last."""
+    (result, summary dict). summary.json is written last. animation: also
+    write animation.html; meshcat: draw the run live in it as well."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    result = simulate(scenario, wall_limit=wall_limit)
+    t_start = time.perf_counter()
+    result = simulate(scenario, wall_limit=wall_limit, meshcat=meshcat)
     s = summary(result)
     ref = None
     if scenario.observer is None or not result.ok:
@@ -43,12 +87,21 @@ def run_experiment_result(scenario: Scenario, out, wall_limit: float = float("in
     write_trajectory_csv(out / "trajectory.csv", result, ref)
     write_npz(out / "trajectory.npz", result, ref)
     save_scenario(scenario, out / "scenario.yaml")
+    if animation:
+        s["animation_wall_s"] = write_animation(result, out / "animation.html", meshcat)
+    s["run_wall_s"] = time.perf_counter() - t_start
     write_json(out / "summary.json", s)
     return result, s
 
 
-def run_experiment(scenario: Scenario, out, wall_limit: float = float("inf")) -> dict:
-    return run_experiment_result(scenario, out, wall_limit)[1]
+def run_experiment(
+    scenario: Scenario,
+    out,
+    wall_limit: float = float("inf"),
+    animation: bool = True,
+    meshcat=None,
+) -> dict:
+    return run_experiment_result(scenario, out, wall_limit, animation, meshcat)[1]
 
 
 def write_npz(path, result: ClosedLoopResult, ref: ClosedLoopResult | None) -> None:

@@ -79,7 +79,9 @@ def flexible_joint_sdf(
     return ET.tostring(root, encoding="unicode")
 
 
-def add_flexible_joint(plant: MultibodyPlant, params=None, name="flexible_joint", alpha=1.0):
+def add_flexible_joint(
+    plant: MultibodyPlant, params=None, name="flexible_joint", alpha=1.0
+):
     """Parses the model into `plant` (not finalized); returns its instance."""
     (instance,) = Parser(plant).AddModelsFromString(
         flexible_joint_sdf(params, name, alpha), "sdf"
@@ -89,7 +91,12 @@ def add_flexible_joint(plant: MultibodyPlant, params=None, name="flexible_joint"
 
 # q = (θr, φ = θl − θr), v = q'; X = (z1, z2, x1, x2) = (θl, θl', θr, θr')
 _X_FROM_Q = np.array(
-    [[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+    [
+        [1.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 1.0],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+    ]
 )
 _Q_FROM_X = np.linalg.inv(_X_FROM_Q)
 
@@ -102,7 +109,9 @@ class MultibodyFlexibleJointManipulator(Diagram):
     `y` (θr) and `state` X = (θl, θl', θr, θr'). Its continuous state is the
     plant's (θr, φ, θr', φ'), φ = θl − θr: write X with `set_state`."""
 
-    def __init__(self, params: ManipulatorParams | None = None, name: str = "manipulator"):
+    def __init__(
+        self, params: ManipulatorParams | None = None, name: str = "manipulator"
+    ):
         Diagram.__init__(self)
         self.params = checked_params("MultibodyFlexibleJointManipulator", params)
         b = DiagramBuilder()
@@ -172,7 +181,9 @@ class AnimationScene:
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         self.true = add_flexible_joint(plant, name="true_state")
         self.est = (
-            add_flexible_joint(plant, name="estimated_state", alpha=0.3) if estimate else None
+            add_flexible_joint(plant, name="estimated_state", alpha=0.3)
+            if estimate
+            else None
         )
         plant.Finalize()
         to_pose = b.AddSystem(MultibodyPositionToGeometryPose(plant))
@@ -203,12 +214,18 @@ class AnimationScene:
             self._Q[jl, off + 0] = 1.0
             self._Q[jl, off + 2] = -1.0
         self.meshcat.Set2dRenderMode(
-            X_WC=RigidTransform([0.0, -1.0, 0.0]), xmin=-1.6, xmax=1.6, ymin=-1.5, ymax=0.8
+            X_WC=RigidTransform([0.0, -1.0, 0.0]),
+            xmin=-1.6,
+            xmax=1.6,
+            ymin=-1.5,
+            ymax=0.8,
         )
 
     def positions(self, X, Xhat=None) -> np.ndarray:
         Xhat = X if Xhat is None else Xhat
-        return self._Q @ np.concatenate([np.asarray(X, float)[:4], np.asarray(Xhat, float)[:4]])
+        return self._Q @ np.concatenate(
+            [np.asarray(X, float)[:4], np.asarray(Xhat, float)[:4]]
+        )
 
     def record(self, t, X, Xhat=None) -> None:
         """A recording of the configurations (X[i], Xhat[i]) at times t[i]

@@ -345,6 +345,13 @@ def _report_md(
         "output_feedback/rotor_angle.png (4.1), torque.png (4.2), "
         "error_link_angle.png (4.3), error_rotor_angle.png (4.4).\n"
     )
+    L.append(
+        "Animations (Meshcat recordings, self-contained pages that open from "
+        "disk; the estimated configuration translucent): "
+        "[state feedback](state_feedback/animation.html), "
+        "[output feedback](output_feedback/animation.html) — in the folder "
+        "`ofnmpc reproduce` writes.\n"
+    )
     L.append("## Verdicts\n")
     L.append("### Lemma 3.1 (value function decrease)\n")
     L.append(

@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_ofnmpc import ManipulatorParams, load_scenario, manipulator_dynamics, simulate
+from drake_ofnmpc import (
+    ManipulatorParams,
+    load_scenario,
+    manipulator_dynamics,
+    simulate,
+)
 from drake_ofnmpc.multibody import (
     GRAVITY,
     MultibodyFlexibleJointManipulator,

@@ -110,6 +110,20 @@ MUTANTS = [
         ["tests/test_controller.py", "tests/test_state_feedback.py"],
     ),
     (
+        "animation-frozen",  # every frame shows the first configuration
+        "multibody.py",
+        "            port.FixValue(ctx, self.positions(X[i], None if Xhat is None else Xhat[i]))",
+        "            port.FixValue(ctx, self.positions(X[0], None if Xhat is None else Xhat[0]))",
+        ["tests/test_animation.py"],
+    ),
+    (
+        "multibody-spring-dropped",
+        "multibody.py",
+        '            dyn.find("spring_stiffness").text = repr(p.k)',
+        '            dyn.find("spring_stiffness").text = repr(0.0 * p.k)',
+        ["tests/test_multibody.py"],
+    ),
+    (
         "hurwitz-check-removed",
         "validation.py",
         "    if not np.all(roots.real < 0):",

@@ -1,0 +1,114 @@
+"""The animation a run writes, checked in a real browser (headless
+Chromium): the link is drawn where it should be, and it moves."""
+
+import json
+import re
+import subprocess
+import sys
+import time
+import urllib.request
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from drake_ofnmpc.browser import find_chromium, screenshot
+from drake_ofnmpc.cli import main
+
+needs_chromium = pytest.mark.skipif(
+    find_chromium() is None,
+    reason="headless Chromium not found: install Debian's `chromium` package",
+)
+
+
+def orange(png):
+    """Mask of the link's colour (diffuse 1.0, 0.55, 0.0, shaded)."""
+    img = mpimg.imread(png)[..., :3]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (r > 0.6) & (g > 0.25) & (g < 0.75) & (b < 0.25) & (r - g > 0.2)
+
+
+def blue(png):
+    img = mpimg.imread(png)[..., :3]
+    return (img[..., 2] > 0.55) & (img[..., 0] < 0.3)
+
+
+def test_run_writes_a_self_contained_animation(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "--set", "duration=0.3", "--out", str(out)]) == 0
+    html = (out / "animation.html").read_text()
+    assert len(html) > 100_000 and "<script" in html
+    # self-contained: no script, style or image tag loads from a URL
+    assert not re.search(r"<(script|img|iframe)[^>]*\bsrc=[\"']?(https?:)?//", html)
+    assert not re.search(r"<link[^>]*\bhref=[\"']?(https?:)?//", html)
+    s = json.loads((out / "summary.json").read_text())
+    assert 0 < s["animation_wall_s"] < s["run_wall_s"]
+    assert (
+        main(
+            [
+                "run",
+                "--set",
+                "duration=0.05",
+                "--no-animation",
+                "--out",
+                str(tmp_path / "n"),
+            ]
+        )
+        == 0
+    )
+    assert not (tmp_path / "n" / "animation.html").exists()
+
+
+@needs_chromium
+def test_animation_draws_the_arm_and_moves(tmp_path):
+    """Two screenshots of the page at different times: the rotor disc (blue)
+    is drawn, the link (orange) is drawn below the rotor's centre (it hangs
+    within ±90° of the downward vertical along the whole run), and the two
+    frames differ, so a blank or frozen page fails."""
+    out = tmp_path / "run"
+    assert main(["run", "--set", "duration=2.0", "--out", str(out)]) == 0
+    a = orange(screenshot(out / "animation.html", tmp_path / "a.png", 200))
+    b = orange(screenshot(out / "animation.html", tmp_path / "b.png", 900))
+    disc = blue(tmp_path / "a.png")
+    assert disc.sum() > 2000, "the rotor is not drawn"
+    cy = np.nonzero(disc)[0].mean()  # image row of the rotor's centre
+    for m in (a, b):
+        assert m.sum() > 1000, "the link is not drawn"
+        rows = np.nonzero(m)[0]
+        assert np.median(rows) > cy, "the link is not below the rotor axis"
+    moved = np.logical_xor(a, b).sum()
+    assert moved > 200, "the link did not move between the two instants"
+
+
+def test_meshcat_serves_live(tmp_path):
+    """`ofnmpc run --meshcat` prints the URL and serves the page while it
+    runs (in real time)."""
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "drake_ofnmpc",
+            "run",
+            "--meshcat",
+            "--no-animation",
+            "--set",
+            "duration=4",
+            "--out",
+            str(tmp_path / "live"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    url = None
+    t0 = time.time()
+    while url is None and time.time() - t0 < 60:
+        line = proc.stderr.readline()
+        if "Meshcat at " in line:
+            url = line.split("Meshcat at ", 1)[1].strip()
+    assert url and url.startswith("http://localhost:")
+    page = urllib.request.urlopen(url, timeout=10).read()
+    assert b"<html" in page.lower() or b"<!doctype" in page.lower()
+    assert proc.poll() is None  # still running: live, not after the fact
+    proc.communicate(timeout=120)
+    assert proc.returncode == 0
