@@ -33,6 +33,7 @@ from .scenarios import (
     save_scenario,
 )
 from .sqp import SqpSolver
+from .system_model import SystemModel
 from .terminal import TerminalIngredients, compute_terminal_ingredients
 from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet
 
@@ -55,6 +56,7 @@ __all__ = [
     "STATE_NAMES",
     "Scenario",
     "SqpSolver",
+    "SystemModel",
     "TerminalIngredients",
     "TerminalSet",
     "build_closed_loop",

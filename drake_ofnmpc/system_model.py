@@ -1,0 +1,202 @@
+"""A model of the class, written once: the library derives the rest.
+
+A user writes the dynamics X' = f(X, u) once, generic over the scalar type
+(float, AutoDiffXd, symbolic Expression — numpy and `pydrake.math`
+functions dispatch on all three), and optionally the output map y = h(X):
+
+    def cart_pole(X, u):
+        x, th, xd, thd = X
+        ...
+        return np.array([xd, thd, xdd, thdd])
+
+    model = SystemModel(cart_pole, n=4, m=1, name="cart_pole")
+
+`SystemModel` traces f once with Drake symbolic variables, differentiates
+it symbolically (`pydrake.symbolic.Jacobian`) and generates vectorised
+numpy code for f and [∂f/∂X ∂f/∂u] on stacked rows (`symbolic_codegen`):
+the fast path of the SQP/RTI solvers, with no hand-written derivatives.
+`prediction_model()` gives the controller's model, `plant()` the plant as
+a Drake `SymbolicVectorSystem`. It checks, with errors that name the
+problem: the dynamics evaluate on symbolic scalars (not `math.*`), have n
+entries, vanish at the origin (f(0, 0) = 0: the controller regulates to
+the origin), and have finite derivatives.
+"""
+
+import numpy as np
+from pydrake.symbolic import Expression, Jacobian, Variable
+
+from . import validation as V
+from .symbolic_codegen import UnsupportedExpression, batch_function
+
+_SCALAR_HINT = (
+    "write it with numpy or pydrake.math functions (np.sin, np.cos, ...), "
+    "not math.* (they accept floats only, and the model is also evaluated "
+    "on AutoDiffXd and symbolic scalars)"
+)
+
+
+def _names(owner, what, names, k, default):
+    if names is None:
+        return [f"{default}{i}" for i in range(k)]
+    names = list(names)
+    if len(names) != k or not all(isinstance(s, str) and s for s in names):
+        raise ValueError(
+            f"{owner}.{what} = {V.show(names)}: must be {k} non-empty strings"
+        )
+    return names
+
+
+class SystemModel:
+    """X' = f(X, u), y = h(X), written once; everything else derived."""
+
+    def __init__(
+        self,
+        dynamics,
+        n: int,
+        m: int,
+        output=None,
+        p: int | None = None,
+        name: str = "model",
+        state_names=None,
+        input_names=None,
+    ):
+        o = f"SystemModel({name!r})" if isinstance(name, str) else "SystemModel"
+        V.text(o, "name", name)
+        self.name = name
+        self.n = V.integer(o, "n", n, 1, 1000)
+        self.m = V.integer(o, "m", m, 1, 1000)
+        if not callable(dynamics):
+            raise ValueError(
+                f"{o}.dynamics = {V.show(dynamics)}: must be a function f(X, u)"
+            )
+        if output is not None and not callable(output):
+            raise ValueError(f"{o}.output = {V.show(output)}: must be a function h(X)")
+        self.dynamics = dynamics
+        self.output = output
+        self.state_names = _names(o, "state_names", state_names, self.n, "x")
+        self.input_names = _names(o, "input_names", input_names, self.m, "u")
+        self._X = [Variable(s) for s in self.state_names]
+        self._U = [Variable(s) for s in self.input_names]
+        XU = self._X + self._U
+        self.f_expr = self._trace(
+            o,
+            "dynamics",
+            lambda: dynamics(self._sym(self._X), self._sym(self._U)),
+            self.n,
+        )
+        self.jac_expr = Jacobian(self.f_expr, XU)
+        try:
+            self.f_batch = batch_function(self.f_expr, XU, f"{name}.f")
+            self.jac_batch = batch_function(self.jac_expr, XU, f"{name}.jacobian")
+        except UnsupportedExpression as err:
+            raise ValueError(
+                f"{o}: f or its derivative contains what the code generator does "
+                f"not translate ({err}): comparisons come from abs, min, max or "
+                "if-then-else; write f with smooth functions"
+            ) from None
+        if output is None:
+            self.p = self.n if p is None else p
+            self.h_expr = np.array([Expression(v) for v in self._X])
+        else:
+            pp = None if p is None else V.integer(o, "p", p, 1, 1000)
+            self.h_expr = self._trace(
+                o, "output", lambda: output(self._sym(self._X)), pp
+            )
+            self.p = len(self.h_expr)
+        self._check(o)
+
+    @staticmethod
+    def _sym(variables):
+        return np.array([Expression(v) for v in variables], dtype=object)
+
+    def _trace(self, o, what, call, k):
+        try:
+            with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
+                value = call()
+        except TypeError as err:
+            msg = str(err).splitlines()[0][:160]
+            raise ValueError(
+                f"{o}.{what}: cannot be evaluated on symbolic scalars ({msg}); "
+                + _SCALAR_HINT
+            ) from None
+        try:
+            arr = np.asarray(value, dtype=object).reshape(-1)
+        except Exception:
+            raise ValueError(
+                f"{o}.{what}: must return a vector, got {V.show(value)}"
+            ) from None
+        if k is not None and arr.size != k:
+            raise ValueError(f"{o}.{what}: returns {arr.size} entries, must return {k}")
+        out = []
+        for e in arr:
+            if isinstance(e, Expression):
+                out.append(e)
+            elif isinstance(e, Variable) or V.is_number(e):
+                out.append(Expression(e))
+            else:
+                raise ValueError(
+                    f"{o}.{what}: an entry is {type(e).__name__}, not a scalar "
+                    "expression; " + _SCALAR_HINT
+                )
+        return np.array(out, dtype=object)
+
+    def _check(self, o):
+        with np.errstate(all="ignore"):  # non-finite values are reported below
+            self._check_values(o)
+
+    def _check_values(self, o):
+        zero = np.zeros(self.n + self.m)
+        f0 = self.f_batch(zero)
+        if not np.all(np.isfinite(f0)) or np.abs(f0).max() > 1e-9:
+            raise ValueError(
+                f"{o}: f(0, 0) = {V.show(np.round(f0, 12).tolist())}: the origin must "
+                "be an equilibrium (f(0, 0) = 0); shift the coordinates (and the "
+                "input) so that the set point is the origin"
+            )
+        rng = np.random.default_rng(0)
+        pts = np.vstack([zero, rng.uniform(-1.0, 1.0, size=(16, self.n + self.m))])
+        J = self.jac_batch(pts)
+        bad = ~np.isfinite(J).all(axis=(1, 2))
+        if bad[0]:
+            raise ValueError(f"{o}: the derivatives of f at the origin are not finite")
+        if bad.any():
+            x = pts[np.argmax(bad)]
+            raise ValueError(
+                f"{o}: the derivatives of f are not finite at (X, u) = "
+                f"{V.show(np.round(x, 3).tolist())}"
+            )
+
+    # ------------------------------------------------------------ derived
+    def f(self, X, u):
+        """f at one point, any scalar type (the user's own function)."""
+        return self.dynamics(X, u)
+
+    def jacobians(self, X, u):
+        """(∂f/∂X, ∂f/∂u) at one float point (generated code)."""
+        J = self.jac_batch(np.concatenate([np.asarray(X, float), np.asarray(u, float)]))
+        return J[:, : self.n], J[:, self.n :]
+
+    def prediction_model(self):
+        """The controller's model: the user's f for the NLP solvers (AutoDiff),
+        the generated batch functions for the SQP/RTI fast path."""
+        from .transcription import PredictionModel
+
+        return PredictionModel(
+            n=self.n,
+            m=self.m,
+            dynamics=self.dynamics,
+            jacobians=self.jacobians,
+            dynamics_batch=self.f_batch,
+            jacobians_batch=self.jac_batch,
+        )
+
+    def plant(self, name: str | None = None):
+        """The model as a Drake system (a SymbolicVectorSystem evaluated in
+        C++): input port u (m), state X (n), output y = h(X) (p)."""
+        from pydrake.systems.primitives import SymbolicVectorSystem
+
+        sys_ = SymbolicVectorSystem(
+            state=self._X, input=self._U, dynamics=self.f_expr, output=self.h_expr
+        )
+        sys_.set_name(name or self.name)
+        return sys_

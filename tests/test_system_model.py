@@ -1,0 +1,167 @@
+"""The model interface: one f in, the derivatives and the plant derived.
+Oracles: Drake's AutoDiff of the user's own function, the manipulator's
+closed form, scipy's integration of the user's function."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.systems.analysis import Simulator
+from scipy.integrate import solve_ivp
+
+from drake_ofnmpc import (
+    ManipulatorParams,
+    PredictionModel,
+    SystemModel,
+    manipulator_dynamics,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "examples"))
+from custom_system import cart_pole  # noqa: E402
+
+P = ManipulatorParams()
+
+
+def manipulator_model():
+    return SystemModel(
+        lambda X, u: manipulator_dynamics(X, u[0], P),
+        4,
+        1,
+        output=lambda X: [X[2]],
+        name="flexible_joint",
+    )
+
+
+@pytest.mark.parametrize(
+    "f, n, m",
+    [(cart_pole, 4, 1), (lambda X, u: manipulator_dynamics(X, u[0], P), 4, 1)],
+)
+def test_generated_jacobians_equal_autodiff(f, n, m):
+    """The generated [∂f/∂X ∂f/∂u] equals Drake's AutoDiff of the user's
+    function at random points, one at a time and stacked (bound 1e-12;
+    measured 1.8e-15)."""
+    model = SystemModel(f, n, m)
+    rng = np.random.default_rng(4)
+    XU = rng.uniform(-2, 2, size=(30, n + m))
+    J = model.jac_batch(XU)
+    F = model.f_batch(XU)
+    for i, xu in enumerate(XU):
+        ad = InitializeAutoDiff(xu).ravel()
+        fa = np.array(f(ad[:n], ad[n:]))
+        np.testing.assert_allclose(J[i], ExtractGradient(fa), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(F[i], [v.value() for v in fa], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(model.jac_batch(xu), J[i], rtol=0, atol=0)
+
+
+def test_manipulator_through_the_interface_equals_the_closed_form():
+    model = manipulator_model()
+    hand = PredictionModel.for_manipulator(P)
+    XU = np.random.default_rng(5).uniform(-2, 2, size=(40, 5))
+    np.testing.assert_allclose(
+        model.f_batch(XU), hand.f_batch_xu(XU), rtol=0, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        model.jac_batch(XU), hand.jac_batch_xu(XU), rtol=0, atol=1e-12
+    )
+    assert model.p == 1
+
+
+def test_plant_system_integrates_the_users_function():
+    """The generated Drake plant (SymbolicVectorSystem) against scipy on the
+    user's own function, open loop with u = 1: to 1e-6 (Drake's default
+    integrator at accuracy 1e-9; measured ~1e-9)."""
+    model = SystemModel(cart_pole, 4, 1, name="cart_pole")
+    plant = model.plant()
+    sim = Simulator(plant)
+    sim.get_mutable_integrator().set_target_accuracy(1e-9)
+    ctx = sim.get_mutable_context()
+    plant.get_input_port(0).FixValue(ctx, [1.0])
+    x0 = [0.1, 0.2, 0.0, 0.0]
+    ctx.SetContinuousState(x0)
+    sim.AdvanceTo(0.5)
+    ref = solve_ivp(
+        lambda t, x: cart_pole(x, [1.0]),
+        (0, 0.5),
+        x0,
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        ctx.get_continuous_state_vector().CopyToVector(), ref.y[:, -1], atol=1e-6
+    )
+    assert plant.get_name() == "cart_pole"
+
+
+def _math_sin(X, u):
+    return np.array([X[1], -math.sin(X[0]) + u[0]])
+
+
+@pytest.mark.parametrize(
+    "kw, needle",
+    [
+        (dict(dynamics=_math_sin, n=2, m=1), "not math.*"),
+        (
+            dict(
+                dynamics=lambda X, u: np.array([X[1], -np.sin(X[0]) + u[0] + 1.0]),
+                n=2,
+                m=1,
+            ),
+            "f(0, 0) = [0.0, 1.0]: the origin must be an equilibrium",
+        ),
+        (
+            dict(dynamics=lambda X, u: np.array([X[1]]), n=2, m=1),
+            "returns 1 entries, must return 2",
+        ),
+        (
+            dict(
+                dynamics=lambda X, u: np.array(
+                    [X[1], np.sqrt(X[0] + 0.5) - np.sqrt(0.5) + u[0]]
+                ),
+                n=2,
+                m=1,
+            ),
+            "the derivatives of f are not finite at (X, u) = [-",
+        ),
+        (
+            dict(
+                dynamics=lambda X, u: np.array([X[1], X[0] ** (1 / 3) + u[0]]), n=2, m=1
+            ),
+            "the derivatives of f at the origin are not finite",
+        ),
+        (
+            dict(
+                dynamics=lambda X, u: np.array([X[1], -np.abs(X[0]) * X[0] + u[0]]),
+                n=2,
+                m=1,
+            ),
+            "write f with smooth functions",
+        ),
+        (dict(dynamics="f", n=2, m=1), "must be a function"),
+        (dict(dynamics=lambda X, u: X, n=0, m=1), ".n = 0"),
+        (dict(dynamics=lambda X, u: X, n=2, m=1, state_names=["a"]), "state_names"),
+    ],
+)
+def test_rejections_name_the_problem(kw, needle):
+    with pytest.raises(ValueError) as err:
+        SystemModel(**kw)
+    assert needle in str(err.value)
+
+
+@pytest.mark.slow
+def test_custom_system_example_converges():
+    """examples/custom_system.py: the cart-pole from (0.5, 0.3, 0, 0) to
+    ‖X‖ < 0.05 in 4 s (exit 0), every sample successful."""
+    p = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "custom_system.py")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert '"all_succeeded": true' in p.stdout
