@@ -22,7 +22,7 @@ from drake_ofnmpc import ControllerConfig, NmpcController, SystemModel
 
 def cart_pole(X, u, mc=1.0, mp=0.1, l=0.5, g=9.81):
     """X = (cart position, pole angle from upright, their rates); u = force."""
-    x, th, xd, thd = X[0], X[1], X[2], X[3]
+    _x, th, xd, thd = X[0], X[1], X[2], X[3]  # the force acts on the cart
     s, c = np.sin(th), np.cos(th)
     den = mc + mp * s * s
     xdd = (u[0] + mp * s * l * thd * thd - mp * g * s * c) / den
