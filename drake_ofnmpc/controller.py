@@ -45,6 +45,7 @@ import time
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from . import validation as V
 from .scenarios import ControllerConfig, FaultConfig
 from .sqp import SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
@@ -125,7 +126,7 @@ class NmpcController(LeafSystem):
         config: ControllerConfig,
         model: PredictionModel,
         terminal: TerminalIngredients | None = None,
-        name: str = "nmpc",
+        name: str | None = None,
     ):
         LeafSystem.__init__(self)
         if not isinstance(config, ControllerConfig):
@@ -222,7 +223,17 @@ class NmpcController(LeafSystem):
             self.DeclarePeriodicUnrestrictedUpdateEvent(
                 config.delta, self._tau, self._apply_pending
             )
-        self.set_name(name)
+        self.set_name(V.system_name("NmpcController", name, "nmpc"))
+
+    def Clone(self):
+        """A new controller with the same configuration, model, terminal
+        ingredients, fault window and name (Drake's C++ Clone cannot copy a
+        Python system: this one builds it afresh)."""
+        c = NmpcController(
+            dataclasses.replace(self.config), self.model, self.terminal, self.get_name()
+        )
+        c.failure_window = tuple(self.failure_window)
+        return c
 
     # ---------------------------------------------------------------- ports
     def get_input_port_estimated_state(self):

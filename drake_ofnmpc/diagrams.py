@@ -166,13 +166,15 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     else:
         nf = manipulator_normal_form(scenario.model_params)
         if scenario.dynamics == "symbolic":
-            obs = SymbolicExtendedHighGainObserver(nf, scenario.observer)
+            obs = SymbolicExtendedHighGainObserver(
+                nf, scenario.observer, name="observer"
+            )
         elif scenario.dynamics == "symbolic_raw":
             obs = SymbolicExtendedHighGainObserver(
-                nf, scenario.observer, peaking_scales=None
+                nf, scenario.observer, peaking_scales=None, name="observer"
             )
         else:
-            obs = ExtendedHighGainObserver(nf, scenario.observer)
+            obs = ExtendedHighGainObserver(nf, scenario.observer, name="observer")
         obs = builder.AddSystem(obs)
         y_port = plant.get_output_port_y()
         if unc.noise_std > 0:

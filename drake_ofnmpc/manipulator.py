@@ -192,7 +192,9 @@ def FlexibleJointManipulator_(T):
         is zero. Neither output has direct feedthrough. Implements docs/theory.md §1.
         """
 
-        def _construct(self, params=None, converter=None):
+        def _construct(self, params=None, name=None, converter=None):
+            from . import validation as V
+
             LeafSystem_[T].__init__(self, converter)
             self.params = checked_params("FlexibleJointManipulator", params)
             self._u_port = self.DeclareVectorInputPort("u", 1)
@@ -207,11 +209,16 @@ def FlexibleJointManipulator_(T):
             self._state_port = self.DeclareStateOutputPort(
                 "state", ContinuousStateIndex(0)
             )
-            self.set_name("manipulator")
+            self.set_name(
+                V.system_name("FlexibleJointManipulator", name, "manipulator")
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
-                self, params=dataclasses.replace(other.params), converter=converter
+                self,
+                params=dataclasses.replace(other.params),
+                name=other.get_name(),
+                converter=converter,
             )
 
         def _calc_y(self, context, output):
@@ -255,7 +262,7 @@ class SymbolicFlexibleJointManipulator(Diagram):
     when the scenario has none)."""
 
     def __init__(
-        self, params: ManipulatorParams | None = None, name: str = "manipulator"
+        self, params: ManipulatorParams | None = None, name: str | None = None
     ):
         Diagram.__init__(self)
         self.params = params = checked_params(
@@ -287,7 +294,9 @@ class SymbolicFlexibleJointManipulator(Diagram):
         self._y = b.ExportOutput(C.get_output_port(), "y")
         self._x = b.ExportOutput(svs.get_output_port(), "state")
         b.BuildInto(self)
-        self.set_name(name)
+        from . import validation as V
+
+        self.set_name(V.system_name(type(self).__name__, name, "manipulator"))
 
     def get_input_port_u(self):
         return self.get_input_port(self._u)

@@ -135,7 +135,9 @@ class MultibodyFlexibleJointManipulator(Diagram):
         self._yp = b.ExportOutput(to_y.get_output_port(), "y")
         self._xp = b.ExportOutput(to_x.get_output_port(), "state")
         b.BuildInto(self)
-        self.set_name(name)
+        from . import validation as V
+
+        self.set_name(V.system_name(type(self).__name__, name, "manipulator"))
 
     def get_input_port_u(self):
         return self.get_input_port(self._u)

@@ -51,6 +51,7 @@ from pydrake.systems.primitives import (
     SymbolicVectorSystem,
 )
 
+from . import validation as V
 from .manipulator import ManipulatorParams, manipulator_dynamics, manipulator_jacobians
 from .scenarios import ObserverConfig
 
@@ -187,7 +188,10 @@ class ExtendedHighGainObserver(LeafSystem):
     """EHGO + HGO of section 4.2 as a continuous-state Drake system."""
 
     def __init__(
-        self, normal_form: NormalForm, config: ObserverConfig, name: str = "observer"
+        self,
+        normal_form: NormalForm,
+        config: ObserverConfig,
+        name: str | None = None,
     ):
         LeafSystem.__init__(self)
         if not isinstance(config, ObserverConfig):
@@ -232,7 +236,7 @@ class ExtendedHighGainObserver(LeafSystem):
             self._calc_raw,
             prerequisites_of_calc={self.xc_ticket()},
         )
-        self.set_name(name)
+        self.set_name(V.system_name(type(self).__name__, name, "observer"))
 
     # ---------------------------------------------------------------- ports
     def get_input_port_observed_system_input(self):
@@ -364,7 +368,7 @@ class SymbolicExtendedHighGainObserver(Diagram):
         self,
         normal_form: NormalForm,
         config: ObserverConfig,
-        name: str = "observer",
+        name: str | None = None,
         peaking_scales: tuple[float, float] | None = PEAKING_SCALES,
     ):
         Diagram.__init__(self)
@@ -424,7 +428,7 @@ class SymbolicExtendedHighGainObserver(Diagram):
         self._xhat_port = b.ExportOutput(demux.get_output_port(0), "estimated_state")
         self._raw_port = b.ExportOutput(demux.get_output_port(1), "observer_state")
         b.BuildInto(self)
-        self.set_name(name)
+        self.set_name(V.system_name(type(self).__name__, name, "observer"))
 
     def get_input_port_observed_system_input(self):
         return self.get_input_port(self._u_port)

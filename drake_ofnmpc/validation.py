@@ -205,6 +205,20 @@ def hurwitz(owner, name, value, n) -> np.ndarray:
     return c
 
 
+_NAME_COUNTS: dict[str, int] = {}
+
+
+def system_name(owner, name, base: str) -> str:
+    """`name` checked, or (None) a default unique in the process: base,
+    base_1, base_2, ... — two systems built with default names can share
+    a Diagram (Drake aborts the process on duplicate names)."""
+    if name is not None:
+        return text(owner, "name", name)
+    k = _NAME_COUNTS.get(base, 0)
+    _NAME_COUNTS[base] = k + 1
+    return base if k == 0 else f"{base}_{k}"
+
+
 def count_nodes(data, limit=MAX_YAML_NODES) -> int:
     """Number of values in nested lists/dicts, aliases counted once per use
     (so a YAML alias bomb is measured as it would expand); stops and raises

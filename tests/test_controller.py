@@ -1,4 +1,5 @@
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -43,7 +44,7 @@ def step(ctrl, x, context=None):
 
 def test_ports_and_no_feedthrough():
     c = controller()
-    assert c.get_name() == "nmpc"
+    assert re.fullmatch(r"nmpc(_[0-9]+)?", c.get_name())  # a unique default name
     assert c.get_output_port_control().size() == 1
     assert c.get_output_port_diagnostics().size() == len(DIAGNOSTICS)
     assert not c.HasDirectFeedthrough(0, 0) and not c.HasDirectFeedthrough(0, 1)
@@ -317,3 +318,33 @@ def test_solve_log_restarts_with_each_simulation():
     sim.Initialize()
     sim.AdvanceTo(0.02)
     assert [r.t for r in c.solve_log] == pytest.approx([0.0, 0.01])
+
+
+def test_two_instances_in_one_diagram_and_cloning():
+    """Default names are unique (nmpc, nmpc_1, ...), so two controllers and
+    two plants built with them share a diagram (Drake aborts the process on
+    duplicate names); Clone gives a controller that computes the same u."""
+    from drake_ofnmpc import FlexibleJointManipulator
+
+    b = DiagramBuilder()
+    c1, c2 = b.AddSystem(controller()), b.AddSystem(controller())
+    p1, p2 = (
+        b.AddSystem(FlexibleJointManipulator()),
+        b.AddSystem(FlexibleJointManipulator()),
+    )
+    assert len({c1.get_name(), c2.get_name()}) == 2
+    assert len({p1.get_name(), p2.get_name()}) == 2
+    for c, p in ((c1, p1), (c2, p2)):
+        b.Connect(p.get_output_port_state(), c.get_input_port_estimated_state())
+        b.Connect(c.get_output_port_control(), p.get_input_port_u())
+        src = b.AddSystem(ConstantVectorSource([0.0]))
+        b.Connect(src.get_output_port(), p.get_input_port_disturbance())
+    d = b.Build()
+    assert len(d.GetSystems()) == 6
+    clone = c1.Clone()
+    assert clone is not c1 and clone.get_name() == c1.get_name()
+    _, u_a, _ = step(c1, X0)
+    _, u_b, _ = step(clone, X0)
+    np.testing.assert_allclose(u_a, u_b, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="NmpcController.name = ''"):
+        controller().__class__(ControllerConfig(), MODEL, name="")

@@ -1,4 +1,5 @@
 import math
+import re
 
 import numpy as np
 import pytest
@@ -162,7 +163,7 @@ def test_no_direct_feedthrough_and_named_view():
             assert not plant.HasDirectFeedthrough(i, o)
     s = ManipulatorState([1.0, 2.0, 3.0, 4.0])
     assert (s.z1, s.z2, s.x1, s.x2) == (1.0, 2.0, 3.0, 4.0)
-    assert plant.get_name() == "manipulator"
+    assert re.fullmatch(r"manipulator(_[0-9]+)?", plant.get_name())  # unique default
     assert plant.get_output_port_y().get_name() == "y"
 
 
@@ -204,7 +205,7 @@ def test_symbolic_plant_matches_leaf_system():
     from drake_ofnmpc.manipulator import SymbolicFlexibleJointManipulator
 
     fast = SymbolicFlexibleJointManipulator(P)
-    assert fast.get_name() == "manipulator"
+    assert re.fullmatch(r"manipulator(_[0-9]+)?", fast.get_name())
     assert [fast.get_input_port(i).get_name() for i in range(2)] == ["u", "disturbance"]
     for i in range(2):
         for o in range(2):

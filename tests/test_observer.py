@@ -1,4 +1,5 @@
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -260,7 +261,7 @@ def test_symbolic_observer_matches_leaf_system():
     cfg = ObserverConfig()
     ref = ExtendedHighGainObserver(NF, cfg)
     fast = SymbolicExtendedHighGainObserver(NF, cfg)
-    assert fast.get_name() == "observer"
+    assert re.fullmatch(r"observer(_[0-9]+)?", fast.get_name())
     for i in range(2):
         for o in range(2):
             assert not fast.HasDirectFeedthrough(i, o)
