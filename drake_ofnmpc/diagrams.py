@@ -247,6 +247,65 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     return diagram, parts
 
 
+def add_output_feedback(
+    builder,
+    model,
+    controller_config,
+    observer_config,
+    plant=None,
+    name: str = "",
+    normal_form=None,
+):
+    """Adds an output-feedback loop of a `SystemModel` to `builder`: the
+    plant (`model.plant()` unless given; it needs ports `u` and `y`), the
+    extended high-gain observer of its normal form (C++ evaluation, peaking
+    coordinates) and the NMPC controller on its prediction model, wired as
+    in docs/theory.md §4:
+
+        plant.y → observer;  nmpc.control → plant.u, observer;  observer.X̂ → nmpc
+
+    Returns {'plant', 'observer', 'controller'}, every system named with the
+    prefix `name` (unique defaults without it). Write the initial estimate
+    with `observer.set_observer_state(observer_context,
+    observer_config.initial_estimate)` (the observer may integrate in
+    other coordinates, so do not write its continuous state directly)."""
+    from .observer import SymbolicExtendedHighGainObserver
+
+    nf = normal_form if normal_form is not None else model.normal_form()
+    observer_config.validate(r=nf.r)
+    pre = f"{name}_" if name else ""
+    if plant is None:
+        plant = model.plant(f"{pre}plant" if name else None)
+    plant = builder.AddSystem(plant) if not _in_builder(builder, plant) else plant
+    obs = builder.AddSystem(
+        SymbolicExtendedHighGainObserver(
+            nf, observer_config, name=f"{pre}observer" if name else None
+        )
+    )
+    ctrl = builder.AddSystem(
+        NmpcController(
+            controller_config,
+            model.prediction_model(),
+            name=f"{pre}nmpc" if name else None,
+        )
+    )
+    builder.Connect(
+        plant.get_output_port_y(), obs.get_input_port_observed_system_output()
+    )
+    builder.Connect(ctrl.get_output_port_control(), plant.get_input_port_u())
+    builder.Connect(
+        ctrl.get_output_port_control(), obs.get_input_port_observed_system_input()
+    )
+    builder.Connect(
+        obs.get_output_port_estimated_state(), ctrl.get_input_port_estimated_state()
+    )
+    return {"plant": plant, "observer": obs, "controller": ctrl}
+
+
+def _in_builder(builder, system) -> bool:
+    return any(s is system for s in builder.GetSystems())
+
+
 def check_buildable(scenario: Scenario) -> None:
     """Builds the closed loop once and discards it: a scenario whose blocks
     cannot be built (e.g. terminal ingredients that do not exist for these

@@ -151,9 +151,15 @@ class ControllerConfig:
         V.number(o, "u_max", self.u_max, 1e-6, V.MAX_MAGNITUDE)
         V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
-        V.vector(
-            o, "terminal_box", self.terminal_box, nx, positive=True, min_positive=1e-6
-        )
+        if self.terminal_set == "box":  # (sized by the model only when used)
+            V.vector(
+                o,
+                "terminal_box",
+                self.terminal_box,
+                nx,
+                positive=True,
+                min_positive=1e-6,
+            )
         V.flag(o, "terminal_penalty", self.terminal_penalty)
         V.number(o, "kappa_fraction", self.kappa_fraction, 0.0, 1.0, True, True)
         V.flag(o, "soft_constraints", self.soft_constraints)

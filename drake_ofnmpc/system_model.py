@@ -190,13 +190,133 @@ class SystemModel:
             jacobians_batch=self.jac_batch,
         )
 
-    def plant(self, name: str | None = None):
-        """The model as a Drake system (a SymbolicVectorSystem evaluated in
-        C++): input port u (m), state X (n), output y = h(X) (p)."""
-        from pydrake.systems.primitives import SymbolicVectorSystem
+    def normal_form(self, r: int | None = None):
+        """The observer's normal form (docs/theory.md §4) for a single-output
+        model of the class whose states are ordered X = (z1, z2, x1, …, x_r)
+        with y = x1: z1' = z2, z2' = φ(z, x) (no u), x_i' = x_{i+1},
+        x_r' = c_σ z1 + a(x, u) with c_σ a non-zero constant. Checked on the
+        generated derivatives at random points; a ValueError names the
+        condition that fails."""
+        from .observer import NormalForm
 
-        sys_ = SymbolicVectorSystem(
-            state=self._X, input=self._U, dynamics=self.f_expr, output=self.h_expr
+        o = f"SystemModel({self.name!r}).normal_form"
+        r = self.n - 2 if r is None else V.integer(o, "r", r, 1, 1000)
+        if self.n != 2 + r:
+            raise ValueError(
+                f"{o}: n = {self.n} states, must be 2 + r = {2 + r} "
+                "(z1, z2, x1, …, x_r): the class has a 2-dimensional internal state"
+            )
+        if self.m != 1:
+            raise ValueError(f"{o}: m = {self.m}: the observer takes one input")
+        if self.output is not None:
+            y0 = self.h_expr
+            if len(y0) != 1 or not (y0[0] - Expression(self._X[2])).Expand().EqualTo(0):
+                raise ValueError(f"{o}: the output must be y = x1 (the third state)")
+        rng = np.random.default_rng(1)
+        pts = rng.uniform(-1.0, 1.0, size=(32, self.n + 1))
+        with np.errstate(all="ignore"):
+            F = self.f_batch(pts)
+            J = self.jac_batch(pts)
+        tol = 1e-9
+
+        def fail(what):
+            raise ValueError(f"{o}: not of the class (docs/theory.md §4): {what}")
+
+        if np.abs(F[:, 0] - pts[:, 1]).max() > tol:
+            fail("z1' must equal z2 (state 1's derivative is state 2)")
+        if np.abs(J[:, 1, self.n]).max() > tol:
+            fail("z2' = φ(z, x) must not depend on u")
+        for i in range(r - 1):
+            if np.abs(F[:, 2 + i] - pts[:, 3 + i]).max() > tol:
+                fail(
+                    f"x{i + 1}' must equal x{i + 2} (the output's chain of integrators)"
+                )
+        xr = 1 + r
+        dz1 = J[:, xr, 0]
+        if np.abs(dz1 - dz1[0]).max() > tol * max(1.0, abs(dz1[0])) or dz1[0] == 0:
+            fail(f"x{r}' must be affine in z1 with a constant, non-zero coefficient")
+        if np.abs(J[:, xr, 1]).max() > tol:
+            fail(f"x{r}' must not depend on z2")
+        c_sigma = float(dz1[0])
+        f, n = self.dynamics, self.n
+
+        def phi(z, x):
+            X = np.array([z[0], z[1], *x], dtype=object)
+            return f(X, np.array([0.0 * z[0]], dtype=object))[1]
+
+        def a(x, u):
+            X = np.array([0.0 * x[0], 0.0 * x[0], *x], dtype=object)
+            return f(X, np.array([u], dtype=object))[xr]
+
+        def phi_gradient(z, x):
+            A = np.concatenate([np.asarray(z, float), np.asarray(x, float), [0.0]])
+            return self.jac_batch(A)[1, :n]
+
+        def a_gradient(x, u):
+            A = np.concatenate([[0.0, 0.0], np.asarray(x, float), [float(u)]])
+            return self.jac_batch(A)[xr, 2:]
+
+        return NormalForm(
+            r=r,
+            phi=phi,
+            a=a,
+            c_sigma=c_sigma,
+            phi_gradient=phi_gradient,
+            a_gradient=a_gradient,
         )
-        sys_.set_name(name or self.name)
-        return sys_
+
+    def plant(self, name: str | None = None):
+        """The model as a Drake system (`ModelPlant`: SymbolicVectorSystems
+        evaluated in C++): input port `u` (m), output ports `state` (X, n;
+        port 0) and `y` (h(X), p; port 1)."""
+        return ModelPlant(self, V.system_name("SystemModel.plant", name, self.name))
+
+
+class ModelPlant:
+    """Placeholder replaced below (the Diagram subclass needs pydrake)."""
+
+
+def _model_plant_class():
+    from pydrake.systems.framework import Diagram, DiagramBuilder
+    from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
+
+    class ModelPlant(Diagram):
+        """A SystemModel as a Drake system: `u` → `state` (X), `y` (h(X)).
+        Its continuous state is X (SetContinuousState on its context)."""
+
+        def __init__(self, model: "SystemModel", name: str):
+            Diagram.__init__(self)
+            b = DiagramBuilder()
+            # one system with output [X; h(X)], split (a stateless
+            # SymbolicVectorSystem cannot sit in a continuous diagram)
+            dyn = b.AddSystem(
+                SymbolicVectorSystem(
+                    state=model._X,
+                    input=model._U,
+                    dynamics=model.f_expr,
+                    output=[*(Expression(v) for v in model._X), *model.h_expr],
+                )
+            )
+            dyn.set_name(f"{model.name}_dynamics")
+            split = b.AddSystem(Demultiplexer([model.n, model.p]))
+            split.set_name(f"{model.name}_outputs")
+            b.Connect(dyn.get_output_port(), split.get_input_port())
+            self._u = b.ExportInput(dyn.get_input_port(), "u")
+            self._x = b.ExportOutput(split.get_output_port(0), "state")
+            self._y = b.ExportOutput(split.get_output_port(1), "y")
+            b.BuildInto(self)
+            self.set_name(name)
+
+        def get_input_port_u(self):
+            return self.get_input_port(self._u)
+
+        def get_output_port_state(self):
+            return self.get_output_port(self._x)
+
+        def get_output_port_y(self):
+            return self.get_output_port(self._y)
+
+    return ModelPlant
+
+
+ModelPlant = _model_plant_class()  # noqa: F811

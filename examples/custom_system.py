@@ -1,23 +1,25 @@
-"""Bring your own system: a cart-pole under state-feedback NMPC, from scratch.
+"""Bring your own system, from scratch: a cart-pole under state-feedback
+NMPC, and a relative-degree-3 system of the class under output feedback.
 
-    python examples/custom_system.py [--duration 4] [--mode rti]
+    python examples/custom_system.py [--loop state|output] [--mode rti]
 
 The dynamics are written once, with numpy functions (they are evaluated on
 floats, AutoDiffXd and symbolic expressions); `SystemModel` derives the
-vectorised f and Jacobians for the fast SQP/RTI path and the plant as a
-Drake system. The pole is upright at θ = 0, so the origin is the
-equilibrium the controller regulates to.
+vectorised f and Jacobians for the fast SQP/RTI path, the plant as a Drake
+system and, for output feedback, the observer's normal form. The origin is
+the equilibrium the controller regulates to (the cart-pole's pole upright).
 """
 
 import argparse
 import json
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_ofnmpc import ControllerConfig, NmpcController, SystemModel
+from drake_ofnmpc import ControllerConfig, NmpcController, ObserverConfig, SystemModel
+from drake_ofnmpc.diagrams import add_output_feedback, restart_at_samples
 
 
 def cart_pole(X, u, mc=1.0, mp=0.1, l=0.5, g=9.81):
@@ -30,11 +32,63 @@ def cart_pole(X, u, mc=1.0, mp=0.1, l=0.5, g=9.81):
     return np.array([xd, thd, xdd, thdd])
 
 
+def chain3(X, u):
+    """Relative degree 3 from u to y = x1, internal state (z1, z2):
+    z1' = z2, z2' = φ(z, x), x1' = x2, x2' = x3, x3' = c_σ z1 + a(x, u)."""
+    z1, z2, x1, x2, x3 = X[0], X[1], X[2], X[3], X[4]
+    return np.array([z2, -np.sin(z1) - (z1 - x1), x2, x3, (z1 - x1) - x3 + u[0]])
+
+
+def output_feedback(mode: str, duration: float) -> dict:
+    model = SystemModel(chain3, n=5, m=1, output=lambda X: [X[2]], name="chain3")
+    config = ControllerConfig(
+        Q=np.eye(5).tolist(),
+        R=[[0.1]],
+        Tp=1.0,
+        N=20,
+        delta=0.05,
+        u_max=10.0,
+        x_max=[3.0] * 5,
+        terminal_set="ellipsoid",
+        mode=mode,
+    )
+    observer = ObserverConfig(  # r = 3: four EHGO gains, (s + 1)^4
+        e=0.05, beta=[4.0, 6.0, 4.0, 1.0], initial_estimate=[0.0] * 6, sat_sigma=20.0
+    )
+    builder = DiagramBuilder()
+    loop = add_output_feedback(builder, model, config, observer)
+    logger = LogVectorOutput(
+        loop["plant"].get_output_port_state(), builder, config.delta
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(
+        SimulatorConfig(integration_scheme="radau3", accuracy=1e-6, max_step_size=0.01),
+        simulator,
+    )
+    context = simulator.get_mutable_context()
+    loop["plant"].GetMyMutableContextFromRoot(context).SetContinuousState(
+        [0.3, 0.0, 0.2, 0.0, 0.0]
+    )
+    obs = loop["observer"]
+    obs.set_observer_state(
+        obs.GetMyMutableContextFromRoot(context), observer.initial_estimate
+    )
+    simulator.Initialize()
+    restart_at_samples(simulator, config.delta, duration)  # stiff observer
+    return logger.FindLog(context).data().T, loop["controller"].solve_log
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--duration", type=float, default=4.0)
+    p.add_argument("--loop", default="state", choices=["state", "output"])
+    p.add_argument("--duration", type=float, default=None)
     p.add_argument("--mode", default="rti", choices=["converged", "rti", "sqp"])
     args = p.parse_args(argv)
+    if args.loop == "output":
+        X, log = output_feedback(args.mode, args.duration or 10.0)
+        return report(X, log)
+    args.duration = args.duration or 4.0
 
     model = SystemModel(cart_pole, n=4, m=1, name="cart_pole")
     config = ControllerConfig(
@@ -51,9 +105,11 @@ def main(argv=None) -> int:
     builder = DiagramBuilder()
     plant = builder.AddSystem(model.plant())
     nmpc = builder.AddSystem(NmpcController(config, model.prediction_model()))
-    builder.Connect(plant.get_output_port(0), nmpc.get_input_port_estimated_state())
-    builder.Connect(nmpc.get_output_port_control(), plant.get_input_port(0))
-    logger = LogVectorOutput(plant.get_output_port(0), builder, config.delta)
+    builder.Connect(
+        plant.get_output_port_state(), nmpc.get_input_port_estimated_state()
+    )
+    builder.Connect(nmpc.get_output_port_control(), plant.get_input_port_u())
+    logger = LogVectorOutput(plant.get_output_port_state(), builder, config.delta)
     diagram = builder.Build()
 
     simulator = Simulator(diagram)
@@ -61,20 +117,19 @@ def main(argv=None) -> int:
     plant.GetMyMutableContextFromRoot(context).SetContinuousState([0.5, 0.3, 0.0, 0.0])
     simulator.AdvanceTo(args.duration)
 
-    X = logger.FindLog(context).data().T
-    walls = np.array([r.wall_s for r in nmpc.solve_log]) * 1e3
-    print(
-        json.dumps(
-            {
-                "final_state": X[-1].round(6).tolist(),
-                "max_abs_angle": float(np.abs(X[:, 1]).max()),
-                "sample_ms_median": float(np.median(walls)),
-                "all_succeeded": bool(all(r.diagnostics[0] for r in nmpc.solve_log)),
-            },
-            indent=2,
-        )
-    )
-    return 0 if np.linalg.norm(X[-1]) < 0.05 else 3
+    return report(logger.FindLog(context).data().T, nmpc.solve_log)
+
+
+def report(X, log) -> int:
+    walls = np.array([r.wall_s for r in log]) * 1e3
+    summary = {
+        "final_state": X[-1].round(6).tolist(),
+        "final_norm": float(np.linalg.norm(X[-1])),
+        "sample_ms_median": float(np.median(walls)),
+        "all_succeeded": bool(all(r.diagnostics[0] for r in log)),
+    }
+    print(json.dumps(summary, indent=2))
+    return 0 if summary["final_norm"] < 0.05 else 3
 
 
 if __name__ == "__main__":

@@ -95,7 +95,9 @@ def test_plant_system_integrates_the_users_function():
     np.testing.assert_allclose(
         ctx.get_continuous_state_vector().CopyToVector(), ref.y[:, -1], atol=1e-6
     )
-    assert plant.get_name() == "cart_pole"
+    assert plant.get_name().startswith("cart_pole")
+    X = plant.get_output_port_state().Eval(ctx)
+    np.testing.assert_allclose(plant.get_output_port_y().Eval(ctx), X, atol=0)  # h = X
 
 
 def _math_sin(X, u):
@@ -153,12 +155,62 @@ def test_rejections_name_the_problem(kw, needle):
     assert needle in str(err.value)
 
 
+def test_normal_form_of_the_manipulator_equals_the_hand_derived_one():
+    """SystemModel.normal_form() of the manipulator (derived from f alone)
+    against manipulator_normal_form (written from docs/theory.md §4): the
+    same c_σ, φ, a and gradients at random points."""
+    from drake_ofnmpc import manipulator_normal_form
+
+    nf = manipulator_model().normal_form()
+    ref = manipulator_normal_form(P)
+    assert nf.r == 2 and nf.c_sigma == pytest.approx(ref.c_sigma, rel=1e-14)
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        z, x, u = rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2), rng.uniform(-20, 20)
+        assert nf.phi(z, x) == pytest.approx(ref.phi(z, x), abs=1e-12)
+        assert nf.a(x, u) == pytest.approx(ref.a(x, u), abs=1e-12)
+        np.testing.assert_allclose(nf.grad_phi(z, x), ref.grad_phi(z, x), atol=1e-12)
+        np.testing.assert_allclose(nf.grad_a(x, u), ref.grad_a(x, u), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "f, needle",
+    [
+        (
+            lambda X, u: np.array([X[1] + X[2], -X[0], X[3], X[0] + u[0]]),
+            "z1' must equal z2",
+        ),
+        (
+            lambda X, u: np.array([X[1], -X[0] + u[0], X[3], X[0] + u[0]]),
+            "must not depend on u",
+        ),
+        (lambda X, u: np.array([X[1], -X[0], X[3], X[0] ** 3 + u[0]]), "affine in z1"),
+        (
+            lambda X, u: np.array([X[1], -X[0], X[3], u[0] - X[2]]),
+            "non-zero coefficient",
+        ),
+        (
+            lambda X, u: np.array([X[1], -X[0], X[3] + X[1], X[0] + u[0]]),
+            "x1' must equal x2",
+        ),
+    ],
+)
+def test_normal_form_rejects_systems_outside_the_class(f, needle):
+    with pytest.raises(ValueError, match="not of the class") as err:
+        SystemModel(f, 4, 1).normal_form()
+    assert needle in str(err.value)
+
+
 @pytest.mark.slow
-def test_custom_system_example_converges():
-    """examples/custom_system.py: the cart-pole from (0.5, 0.3, 0, 0) to
-    ‖X‖ < 0.05 in 4 s (exit 0), every sample successful."""
+@pytest.mark.parametrize("loop", ["state", "output"])
+def test_custom_system_example_converges(loop):
+    """examples/custom_system.py: the cart-pole under state feedback from
+    (0.5, 0.3, 0, 0), and the relative-degree-3 system under output feedback
+    (the observer of its derived normal form) from (0.3, 0, 0.2, 0, 0) with
+    a zero initial estimate, both to ‖X‖ < 0.05 (exit 0; measured 0.019 and
+    0.019), every sample successful."""
     p = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "custom_system.py")],
+        [sys.executable, str(ROOT / "examples" / "custom_system.py"), "--loop", loop],
         capture_output=True,
         text=True,
         timeout=300,

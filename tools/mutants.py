@@ -124,6 +124,20 @@ MUTANTS = [
         ["tests/test_multibody.py"],
     ),
     (
+        "codegen-sin-as-cos",
+        "symbolic_codegen.py",
+        '    ExpressionKind.Sin: "np.sin",',
+        '    ExpressionKind.Sin: "np.cos",',
+        ["tests/test_system_model.py"],
+    ),
+    (
+        "normal-form-chain-unchecked",
+        "system_model.py",
+        "        if np.abs(F[:, 0] - pts[:, 1]).max() > tol:",
+        "        if False:",
+        ["tests/test_system_model.py"],
+    ),
+    (
         "hurwitz-check-removed",
         "validation.py",
         "    if not np.all(roots.real < 0):",
