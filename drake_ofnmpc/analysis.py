@@ -22,6 +22,18 @@ from .diagrams import ClosedLoopResult
 STATE_COLUMNS = ("z1", "z2", "x1", "x2")
 
 
+def state_columns(scenario) -> list[str]:
+    """The state names of the scenario's system (the manipulator's, or the
+    user model's state_names)."""
+    model = scenario.system_model()
+    return list(STATE_COLUMNS) if model is None else list(model.state_names)
+
+
+def observer_columns(r: int) -> list[str]:
+    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂) as column names."""
+    return ["zh1", "zh2", *(f"xh{i + 1}" for i in range(r)), "sigmah"]
+
+
 def settling_time(t, X, band: float = 0.02) -> float:
     X = np.asarray(X)
     ref = np.max(np.abs(X[0]))
@@ -100,12 +112,9 @@ def summary(result: ClosedLoopResult) -> dict:
             )
         )
         sat = np.max(np.abs(result.Xhat), axis=0)
-        out["peak_raw_estimate"] = dict(
-            zip(("zh1", "zh2", "xh1", "xh2", "sigmah"), map(float, raw))
-        )
-        out["peak_saturated_estimate"] = dict(
-            zip(("zh1", "zh2", "xh1", "xh2"), map(float, sat))
-        )
+        names = observer_columns(len(raw) - 3)
+        out["peak_raw_estimate"] = dict(zip(names, map(float, raw)))
+        out["peak_saturated_estimate"] = dict(zip(names[:-1], map(float, sat)))
     return out
 
 
@@ -124,7 +133,8 @@ def error_vs_reference(result: ClosedLoopResult, ref: ClosedLoopResult) -> dict:
 
 
 def write_trajectory_csv(path, result: ClosedLoopResult, ref=None) -> None:
-    cols = ["t", *STATE_COLUMNS, "u"]
+    names = state_columns(result.scenario)
+    cols = ["t", *names, "u"]
     data = [result.t, *result.X.T, result.u_at(result.t)]
     # the per-sample status (the log is at the sample instants; a row with
     # no sample of its own, e.g. the end of the run, has -1)
@@ -140,11 +150,11 @@ def write_trajectory_csv(path, result: ClosedLoopResult, ref=None) -> None:
     cols.append("status")
     data.append(status)
     if result.observer_state is not None:
-        cols += ["zh1", "zh2", "xh1", "xh2", "sigmah"]
+        cols += observer_columns(result.observer_state.shape[1] - 3)
         data += list(result.observer_state.T)
     if ref is not None:
         n = len(result.t)
-        cols += [f"{c}_sf" for c in STATE_COLUMNS] + ["u_sf"]
+        cols += [f"{c}_sf" for c in names] + ["u_sf"]
         data += list(ref.X[:n].T) + [ref.u_at(result.t)]
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)

@@ -116,7 +116,11 @@ class ClosedLoopResult:
 
 
 def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
-    model = PredictionModel.for_manipulator(scenario.model_params)
+    user = scenario.system_model()
+    if user is not None:
+        model = user.prediction_model()
+    else:
+        model = PredictionModel.for_manipulator(scenario.model_params)
     ctrl = NmpcController(scenario.controller, model, name=name)
     f = scenario.faults
     ctrl.failure_window = (f.solver_failure_start, f.solver_failure_end)
@@ -139,7 +143,10 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     builder = DiagramBuilder()
     symbolic = scenario.dynamics != "python"
     unc = scenario.uncertainty
-    if scenario.plant_model == "multibody":
+    user = scenario.system_model()
+    if user is not None:
+        plant = builder.AddSystem(user.plant("plant"))
+    elif scenario.plant_model == "multibody":
         from .multibody import MultibodyFlexibleJointManipulator
 
         plant = builder.AddSystem(MultibodyFlexibleJointManipulator(scenario.plant))
@@ -147,8 +154,10 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
     else:
         plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
-    plant.set_name("manipulator")
-    if unc.disturbance_offset or unc.disturbance_amplitude:
+    plant.set_name("manipulator" if user is None else "plant")
+    if user is not None:
+        pass  # validated: a user system has no disturbance input
+    elif unc.disturbance_offset or unc.disturbance_amplitude:
         dist = builder.AddSystem(DisturbanceSource(unc))
         builder.Connect(dist.get_output_port(), plant.get_input_port_disturbance())
     elif symbolic or scenario.plant_model == "multibody":
@@ -164,7 +173,10 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
             plant.get_output_port_state(), ctrl.get_input_port_estimated_state()
         )
     else:
-        nf = manipulator_normal_form(scenario.model_params)
+        if user is not None:
+            nf = user.normal_form()
+        else:
+            nf = manipulator_normal_form(scenario.model_params)
         if scenario.dynamics == "symbolic":
             obs = SymbolicExtendedHighGainObserver(
                 nf, scenario.observer, name="observer"
@@ -215,7 +227,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         builder.ExportOutput(
             parts["observer"].get_output_port_estimated_state(), "estimated_state"
         )
-    if meshcat is not None:
+    if meshcat is not None and user is None:
         from pydrake.systems.primitives import Multiplexer
 
         from .multibody import AnimationScene

@@ -17,7 +17,7 @@ import numpy as np
 
 from .analysis import error_vs_reference, summary, write_json, write_trajectory_csv
 from .diagrams import ClosedLoopResult, simulate
-from .plots import output_feedback_figures, state_feedback_figures
+from .plots import output_feedback_figures, state_feedback_figures, system_figures
 from .scenarios import Scenario, save_scenario
 
 _MESHCAT = None
@@ -69,7 +69,21 @@ def run_experiment_result(
     result = simulate(scenario, wall_limit=wall_limit, meshcat=meshcat)
     s = summary(result)
     ref = None
-    if scenario.observer is None or not result.ok:
+    user = scenario.system != "flexible_joint"
+    if user:  # figures for any system; the animation needs the manipulator's SDF
+        animation = False
+        if scenario.observer is not None and result.ok:
+            twin = dataclasses.replace(
+                scenario, name=f"{scenario.name}_sf", observer=None
+            )
+            ref = simulate(twin, wall_limit=wall_limit)
+            if ref.ok:
+                s.update(error_vs_reference(result, ref))
+            else:
+                s["status"] = f"state-feedback twin: {ref.status}"
+                ref = None
+        system_figures(result, ref, out)
+    elif scenario.observer is None or not result.ok:
         # (a run that stopped early gets its own figures, without a twin)
         state_feedback_figures(result, out)
     else:

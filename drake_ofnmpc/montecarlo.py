@@ -77,6 +77,11 @@ def make_cases(
                     f"--set {key}: montecarlo {option} varies {field}; drop one of them"
                 )
     sc = load_scenario(base, fixed)
+    if sc.system != "flexible_joint" and mismatch > 0:
+        raise ValueError(
+            f"montecarlo --mismatch: scales the manipulator's parameters; system "
+            f"{sc.system!r} has none (vary it in its own module)"
+        )
     rng = np.random.default_rng(seed)
     cases = []
     for i in range(n):
@@ -106,7 +111,7 @@ def make_cases(
         if disturbance > 0:
             overrides.append(f"uncertainty.disturbance_offset={d!r}")
         if x0_spread > 0:
-            overrides.append(f"X0=[{X0[0]!r}, {X0[1]!r}, {X0[2]!r}, {X0[3]!r}]")
+            overrides.append("X0=[" + ", ".join(repr(v) for v in X0) + "]")
         if noise_std > 0:
             overrides += [
                 f"uncertainty.noise_std={noise_std!r}",

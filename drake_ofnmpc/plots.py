@@ -214,3 +214,51 @@ def histograms(path, rows: list[dict], metrics) -> None:
         ax.set_title(m, fontsize=9)
         ax.grid(True, alpha=0.3)
     _save(fig, path)
+
+
+def system_figures(result: ClosedLoopResult, ref: ClosedLoopResult | None, out: Path):
+    """Figures for any system: every state (states.png; with the
+    state-feedback twin dashed in output feedback), the held input
+    (input.png), feasibility, and in output feedback the estimation error
+    of every state (estimation_error.png)."""
+    from .analysis import state_columns
+
+    out = Path(out)
+    names = state_columns(result.scenario)
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    for j, name in enumerate(names):
+        (line,) = ax.plot(result.t, result.X[:, j], label=name)
+        if ref is not None:
+            n = min(len(ref.t), len(result.t))
+            ax.plot(ref.t[:n], ref.X[:n, j], "--", color=line.get_color(), lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("state")
+    title = result.scenario.name + (
+        " (dashed: state feedback)" if ref is not None else ""
+    )
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, out / "states.png")
+    _line(
+        out / "input.png",
+        result.t_samples,
+        [result.u_samples[:, i] for i in range(result.u_samples.shape[1])],
+        [f"u{i + 1}" for i in range(result.u_samples.shape[1])],
+        "u",
+        f"Input, {result.scenario.name}",
+        step=True,
+    )
+    _feasibility(out / "feasibility.png", result)
+    files = [out / "states.png", out / "input.png", out / "feasibility.png"]
+    if result.Xhat is not None:
+        _line(
+            out / "estimation_error.png",
+            result.t,
+            [result.X[:, j] - result.Xhat[:, j] for j in range(len(names))],
+            [f"{name} − estimate" for name in names],
+            "error",
+            "Estimation error (saturated estimate)",
+        )
+        files.append(out / "estimation_error.png")
+    return files

@@ -72,8 +72,9 @@ class ControllerConfig:
     """RK4 steps per interval in the prediction (multiple shooting)."""
     u_max: float = 20.0
     """Input bound |u| ≤ u_max [N·m] (hard)."""
-    x_max: list[float] = dataclasses.field(default_factory=lambda: [1.5] * 4)
-    """State bounds |X_j| ≤ x_max[j] at the nodes after the initial one."""
+    x_max: list[float] | None = dataclasses.field(default_factory=lambda: [1.5] * 4)
+    """State bounds |X_j| ≤ x_max[j] at the nodes after the initial one
+    (null: none)."""
     terminal_set: str = "box"
     """'box' (thesis section 3.6), 'ellipsoid' (QIH Ω_α), or 'none'."""
     terminal_box: list[float] = dataclasses.field(
@@ -149,7 +150,8 @@ class ControllerConfig:
                 f"Tp = {Tp:g}"
             )
         V.number(o, "u_max", self.u_max, 1e-6, V.MAX_MAGNITUDE)
-        V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
+        if self.x_max is not None:
+            V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
         if self.terminal_set == "box":  # (sized by the model only when used)
             V.vector(
@@ -333,6 +335,15 @@ class Scenario:
 
     name: str = "state_feedback"
     """Label used in reports and file names."""
+    system: str = "flexible_joint"
+    """The system: 'flexible_joint' (the manipulator of docs/theory.md §1,
+    with `plant` and `model` parameters), or a user's model as
+    'package.module:function' or 'path/to/file.py:function' (relative to
+    the scenario file), the function returning a `SystemModel`. For a user
+    model the controller's and observer's defaults follow its size (Q = I_n,
+    R = I_m, no state bounds, the QIH ellipsoid as terminal set, a zero
+    initial estimate) and output feedback needs its states ordered
+    (z1, z2, x1, …, x_r) with y = x1 (`SystemModel.normal_form`)."""
     plant: ManipulatorParams = dataclasses.field(default_factory=ManipulatorParams)
     """True plant parameters (Table 3.1)."""
     model: ManipulatorParams | None = None
@@ -376,6 +387,9 @@ class Scenario:
         raises a ValueError naming the first problem."""
         o = "Scenario"
         V.text(o, "name", self.name)
+        V.text(o, "system", self.system, max_len=500)
+        if self.system != "flexible_joint":
+            return self._validate_user_system()
         if not isinstance(self.plant, ManipulatorParams):
             raise ValueError(
                 f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams"
@@ -420,9 +434,151 @@ class Scenario:
                 f"≤ {V.MAX_SAMPLES * 10}"
             )
 
+    def _validate_user_system(self) -> None:
+        o = "Scenario"
+        model = self.system_model()
+        if self.plant != ManipulatorParams() or self.model is not None:
+            raise ValueError(
+                f"{o}.plant/model: the manipulator's parameters do not apply to "
+                f"system {self.system!r} (model mismatch: give the plant as another "
+                "system)"
+            )
+        if self.dynamics == "python" or self.plant_model != "closed_form":
+            raise ValueError(
+                f"{o}.dynamics/plant_model: system {self.system!r} runs as its "
+                "generated Drake system (dynamics symbolic, plant_model closed_form)"
+            )
+        u = self.uncertainty
+        if u.disturbance_offset or u.disturbance_amplitude:
+            raise ValueError(
+                f"{o}.uncertainty.disturbance_*: system {self.system!r} has no "
+                "disturbance input"
+            )
+        self.controller.validate(n=model.n, m=model.m)
+        if self.observer is not None:
+            nf = model.normal_form()
+            if model.p != 1:
+                raise ValueError(
+                    f"{o}.observer: needs one output, the model has {model.p}"
+                )
+            self.observer.validate(r=nf.r)
+        V.vector(o, "X0", self.X0, model.n)
+        self.uncertainty.validate()
+        self.faults.validate()
+        V.choice(o, "dynamics", self.dynamics, DYNAMICS)
+        duration = V.positive(o, "duration", self.duration, hi=1e5)
+        V.flag(o, "restart_integrator", self.restart_integrator)
+        validate_simulator_config(self.simulator)
+        if duration / self.controller.delta > V.MAX_SAMPLES:
+            raise ValueError(
+                f"{o}.duration / controller.delta = "
+                f"{duration / self.controller.delta:.3g} samples: must be ≤ {V.MAX_SAMPLES}"
+            )
+
+    def system_model(self):
+        """The SystemModel of a user system (None for 'flexible_joint')."""
+        if self.system == "flexible_joint":
+            return None
+        return resolve_system(self.system)
+
     @property
     def model_params(self) -> ManipulatorParams:
         return self.plant if self.model is None else self.model
+
+
+_SYSTEMS: dict = {}
+
+
+def resolve_system(spec: str, base_dir=None):
+    """The SystemModel named by 'package.module:function' or
+    'path/to/file.py:function' (a relative path is taken from base_dir, then
+    the current folder); cached per process. ValueError naming the problem."""
+    import importlib
+    import importlib.util
+
+    from .system_model import SystemModel
+
+    o = "Scenario.system"
+    if not isinstance(spec, str) or spec.count(":") != 1:
+        raise ValueError(
+            f"{o} = {V.show(spec)}: must be 'flexible_joint', "
+            "'package.module:function' or 'file.py:function'"
+        )
+    key = (spec, str(base_dir))
+    if key in _SYSTEMS:
+        return _SYSTEMS[key]
+    mod_name, fn_name = spec.split(":")
+    try:
+        if mod_name.endswith(".py"):
+            path = Path(mod_name)
+            if not path.is_absolute():
+                cands = [Path(base_dir) / path] if base_dir else []
+                cands.append(Path.cwd() / path)
+                path = next((c for c in cands if c.is_file()), cands[-1])
+            if not path.is_file():
+                raise ValueError(f"{o} = {V.show(spec)}: no file {path}")
+            ms = importlib.util.spec_from_file_location(
+                f"_ofnmpc_user_{path.stem}", path
+            )
+            module = importlib.util.module_from_spec(ms)
+            ms.loader.exec_module(module)
+        else:
+            module = importlib.import_module(mod_name)
+    except ValueError:
+        raise
+    except Exception as err:
+        msg = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
+        raise ValueError(
+            f"{o} = {V.show(spec)}: cannot import {mod_name!r} ({msg})"
+        ) from None
+    fn = getattr(module, fn_name, None)
+    if not callable(fn):
+        raise ValueError(
+            f"{o} = {V.show(spec)}: {mod_name!r} has no function {fn_name!r}"
+        )
+    try:
+        model = fn()
+    except ValueError:
+        raise
+    except Exception as err:
+        msg = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
+        raise ValueError(
+            f"{o} = {V.show(spec)}: {fn_name}() raised {type(err).__name__}: {msg}"
+        ) from None
+    if not isinstance(model, SystemModel):
+        raise ValueError(
+            f"{o} = {V.show(spec)}: {fn_name}() returned {type(model).__name__}, "
+            "must return a SystemModel"
+        )
+    _SYSTEMS[key] = model
+    return model
+
+
+def user_system_scenario(spec: str, base_dir=None) -> Scenario:
+    """Defaults for a user's system, sized by its model: Q = I_n, R = I_m, no
+    state bounds, the QIH ellipsoid with its penalty, X0 = 0, radau3 at 1e-6
+    (the observer is stiff), 5 s."""
+    model = resolve_system(spec, base_dir)
+    sim = SimulatorConfig()
+    sim.integration_scheme = "radau3"
+    sim.accuracy = 1e-6
+    sim.max_step_size = 0.01
+    sim.target_realtime_rate = 0.0
+    return Scenario(
+        name=model.name,
+        system=spec,
+        controller=ControllerConfig(
+            Q=np.eye(model.n).tolist(),
+            R=np.eye(model.m).tolist(),
+            x_max=None,
+            terminal_set="ellipsoid",
+            terminal_box=[1.0] * model.n,
+        ),
+        observer=None,
+        X0=[0.0] * model.n,
+        duration=5.0,
+        simulator=sim,
+    )
 
 
 def state_feedback_scenario() -> Scenario:
@@ -756,12 +912,35 @@ def load_scenario(
             raise ValueError(
                 f"scenario file {key}: name = {V.show(base_name)}: must be a string"
             )
-        base_fn = BUILTIN_SCENARIOS.get(base_name, state_feedback_scenario)
-        data = yaml.safe_load(scenario_to_yaml(base_fn()))
         _check_types(file_data, Scenario)
+        system = file_data.get("system", "flexible_joint")
+        base_dir = str(path.resolve().parent)
+        if isinstance(system, str) and system.count(":") == 1:
+            mod, fn = system.split(":")
+            if mod.endswith(".py") and not Path(mod).is_absolute():
+                if (Path(base_dir) / mod).is_file():  # relative to the file
+                    system = f"{(Path(base_dir) / mod).resolve()}:{fn}"
+                    file_data = {**file_data, "system": system}
+        if system != "flexible_joint":
+            base = user_system_scenario(system, base_dir)
+            obs = file_data.get("observer")
+            if isinstance(obs, dict) and "initial_estimate" not in obs:
+                # the stated rule: a zero initial estimate unless given
+                nf_r = resolve_system(system, base_dir).n - 2
+                file_data = dict(file_data)
+                file_data["observer"] = {**obs, "initial_estimate": [0.0] * (nf_r + 3)}
+        else:
+            base = BUILTIN_SCENARIOS.get(base_name, state_feedback_scenario)()
+        data = yaml.safe_load(scenario_to_yaml(base))
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)
     _check_types(data, Scenario)
+    # Drake's YAML cannot say "null" for a field whose default is a value:
+    # for a user system, x_max given nowhere means no state bounds.
+    user_no_xmax = data.get("system", "flexible_joint") != "flexible_joint" and not (
+        isinstance(data.get("controller"), dict)
+        and "x_max" in (file_controller_keys(name_or_file) | _override_keys(overrides))
+    )
     text = yaml.safe_dump(data)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
@@ -769,8 +948,31 @@ def load_scenario(
         where = f" with overrides {V.show(overrides)}" if overrides else ""
         msg = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ValueError(f"scenario {V.show(key)}{where}: {msg[:200]}") from None
+    if user_no_xmax:
+        scenario.controller.x_max = None
     scenario.validate()
     return scenario
+
+
+def file_controller_keys(name_or_file) -> set:
+    """The controller keys a scenario file sets (empty for built-ins)."""
+    import yaml
+
+    p = Path(str(name_or_file))
+    if str(name_or_file) in BUILTIN_SCENARIOS or not p.is_file():
+        return set()
+    data = yaml.load(p.read_text(encoding="utf-8"), Loader=_StrictLoader) or {}
+    ctrl = data.get("controller") if isinstance(data, dict) else None
+    return set(ctrl) if isinstance(ctrl, dict) else set()
+
+
+def _override_keys(overrides) -> set:
+    keys = set()
+    for item in overrides:
+        k = str(item).split("=", 1)[0].strip()
+        if k.startswith("controller."):
+            keys.add(k.split(".")[1])
+    return keys
 
 
 def _merge(base: dict, top: dict) -> dict:

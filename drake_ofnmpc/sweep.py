@@ -145,8 +145,11 @@ def run_case(
     )
     m["converged"] = bool(r.ok and m["final_state_norm"] < ball_radius)
     m["convergence_criterion"] = f"run completed and ||X(T)||_2 < {ball_radius:g}"
-    x_max = np.asarray(s.controller.x_max, float)
-    m["max_state_violation"] = float(np.max(np.maximum(np.abs(r.X) - x_max, 0.0)))
+    if s.controller.x_max is None:
+        m["max_state_violation"] = 0.0
+    else:
+        x_max = np.asarray(s.controller.x_max, float)
+        m["max_state_violation"] = float(np.max(np.maximum(np.abs(r.X) - x_max, 0.0)))
     if s.observer is not None and r.ok:
         ref = simulate(dataclasses.replace(s, observer=None), wall_limit=wall_limit)
         m.update(error_vs_reference(r, ref))

@@ -242,11 +242,13 @@ class SystemModel:
 
         def phi(z, x):
             X = np.array([z[0], z[1], *x], dtype=object)
-            return f(X, np.array([0.0 * z[0]], dtype=object))[1]
+            with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
+                return f(X, np.array([0.0 * z[0]], dtype=object))[1]
 
         def a(x, u):
             X = np.array([0.0 * x[0], 0.0 * x[0], *x], dtype=object)
-            return f(X, np.array([u], dtype=object))[xr]
+            with np.errstate(all="ignore"):
+                return f(X, np.array([u], dtype=object))[xr]
 
         def phi_gradient(z, x):
             A = np.concatenate([np.asarray(z, float), np.asarray(x, float), [0.0]])

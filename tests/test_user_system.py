@@ -1,0 +1,185 @@
+"""A user's system through every layer from YAML: `system:
+file.py:function` in a scenario file, run by every CLI subcommand, and
+from Python through load_scenario/simulate; bad references refused."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+MODULE = """
+import sys
+sys.path.insert(0, {examples!r})
+from custom_system import cart_pole, chain3
+from drake_ofnmpc import SystemModel
+
+def make_chain3():
+    return SystemModel(chain3, n=5, m=1, output=lambda X: [X[2]], name="chain3")
+
+def make_cart_pole():
+    return SystemModel(cart_pole, n=4, m=1, name="cart_pole")
+
+def not_a_model():
+    return 42
+"""
+
+CHAIN3 = """system: mysys.py:make_chain3
+name: chain3_of
+X0: [0.3, 0.0, 0.2, 0.0, 0.0]
+duration: 10.0
+controller: {R: [[0.1]], Tp: 1.0, N: 20, delta: 0.05, u_max: 10.0, mode: rti}
+observer: {e: 0.05, beta: [4.0, 6.0, 4.0, 1.0], sat_sigma: 20.0}
+"""
+
+CART_POLE = """system: mysys.py:make_cart_pole
+X0: [0.5, 0.3, 0.0, 0.0]
+duration: 4.0
+controller:
+  Q: [[1, 0, 0, 0], [0, 10, 0, 0], [0, 0, 0.1, 0], [0, 0, 0, 0.1]]
+  R: [[0.1]]
+  {Tp: 1.0, N: 25, delta: 0.04, u_max: 10.0, x_max: [2.0, 1.0, 5.0, 10.0], mode: rti}
+"""
+
+
+@pytest.fixture
+def user_dir(tmp_path):
+    (tmp_path / "mysys.py").write_text(MODULE.format(examples=str(ROOT / "examples")))
+    (tmp_path / "chain3.yaml").write_text(CHAIN3)
+    cp = CART_POLE.replace(
+        "  {Tp: 1.0, N: 25, delta: 0.04, u_max: 10.0, x_max: [2.0, 1.0, 5.0, 10.0], mode: rti}\n",
+        "  Tp: 1.0\n  N: 25\n  delta: 0.04\n  u_max: 10.0\n  x_max: [2.0, 1.0, 5.0, 10.0]\n  mode: rti\n",
+    )
+    (tmp_path / "cartpole.yaml").write_text(cp)
+    return tmp_path
+
+
+def test_defaults_follow_the_model(user_dir):
+    s = load_scenario(str(user_dir / "chain3.yaml"))
+    assert (
+        s.system.endswith("mysys.py:make_chain3")
+        and Path(s.system.split(":")[0]).is_absolute()
+    )
+    assert np.array_equal(s.controller.Q, np.eye(5))  # Q = I_n by default
+    assert s.controller.x_max is None and s.controller.terminal_set == "ellipsoid"
+    assert s.observer.initial_estimate == [0.0] * 6  # zero unless given
+
+
+@pytest.mark.parametrize("yaml_file", ["chain3.yaml", "cartpole.yaml"])
+def test_user_systems_converge_from_yaml(user_dir, yaml_file):
+    """Both loops reach ‖X‖ < 0.05 (measured 0.018 and 0.020)."""
+    r = simulate(load_scenario(str(user_dir / yaml_file)))
+    assert r.ok and r.diag("success").all()
+    assert np.linalg.norm(r.X[-1]) < 0.05
+
+
+def test_every_cli_subcommand_on_a_user_system(user_dir):
+    y = str(user_dir / "chain3.yaml")
+    out = user_dir / "results"
+    assert (
+        main(
+            ["run", "--scenario", y, "--set", "duration=1.0", "--out", str(out / "run")]
+        )
+        == 0
+    )
+    s = json.loads((out / "run" / "summary.json").read_text())
+    assert s["status"] == "ok" and "max_err_vs_sf_after_0.5s" in s
+    for f in ("states.png", "input.png", "estimation_error.png", "trajectory.csv"):
+        assert (out / "run" / f).exists(), f
+    header = (out / "run" / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[:8] == ["t", "x0", "x1", "x2", "x3", "x4", "u", "status"]
+    assert "xh3" in header  # r = 3: x̂1..x̂3
+    assert (
+        main(
+            [
+                "sweep",
+                "--scenario",
+                y,
+                "--grid",
+                "observer.e=0.05,0.04",
+                "--set",
+                "duration=0.5",
+                "--jobs",
+                "1",
+                "--out",
+                str(out / "sweep"),
+            ]
+        )
+        == 0
+    )
+    assert len((out / "sweep" / "sweep.csv").read_text().splitlines()) == 3
+    assert (
+        main(
+            [
+                "montecarlo",
+                "--scenario",
+                y,
+                "--n",
+                "2",
+                "--x0-spread",
+                "0.05",
+                "--set",
+                "duration=0.5",
+                "--jobs",
+                "1",
+                "--out",
+                str(out / "mc"),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "montecarlo",
+                "--scenario",
+                y,
+                "--n",
+                "2",
+                "--mismatch",
+                "0.1",
+                "--out",
+                str(out / "mc2"),
+            ]
+        )
+        == 2
+    )
+
+
+@pytest.mark.parametrize(
+    "system, needle",
+    [
+        ("mysys.py:nothing", "has no function 'nothing'"),
+        ("mysys.py:not_a_model", "returned int, must return a SystemModel"),
+        ("nosuchfile.py:f", "no file"),
+        ("no.such.module:f", "cannot import 'no.such.module'"),
+        ("flexible", "must be 'flexible_joint'"),
+    ],
+)
+def test_bad_system_references_are_refused(user_dir, capsys, system, needle):
+    p = user_dir / "bad.yaml"
+    p.write_text(CHAIN3.replace("mysys.py:make_chain3", system))
+    assert main(["run", "--scenario", str(p), "--out", str(user_dir / "o")]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_manipulator_only_settings_are_refused_for_user_systems(user_dir, capsys):
+    y = str(user_dir / "cartpole.yaml")
+    for ov, needle in (
+        ("plant.k=110", "do not apply to system"),
+        ("uncertainty.disturbance_offset=1", "has no disturbance input"),
+        ("X0=[1,2,3]", "Scenario.X0 = [1.0, 2.0, 3.0]: must have 4 entries"),
+    ):
+        assert (
+            main(["run", "--scenario", y, "--set", ov, "--out", str(user_dir / "o")])
+            == 2
+        )
+        assert needle in capsys.readouterr().err
+    shutil.rmtree(user_dir / "o", ignore_errors=True)
