@@ -8,18 +8,27 @@ except Exception:  # pragma: no cover - not installed
     __version__ = "0.0.0+unknown"
 
 from .controller import DIAGNOSTICS, SAMPLE_STATUS, NmpcController
-from .diagrams import ClosedLoopResult, build_closed_loop, make_controller, simulate
+from .diagrams import (
+    ClosedLoopResult,
+    add_output_feedback,
+    build_closed_loop,
+    make_controller,
+    restart_at_samples,
+    simulate,
+)
 from .manipulator import (
     STATE_NAMES,
     FlexibleJointManipulator,
     FlexibleJointManipulator_,
     ManipulatorParams,
     ManipulatorState,
+    SymbolicFlexibleJointManipulator,
     manipulator_dynamics,
 )
 from .observer import (
     ExtendedHighGainObserver,
     NormalForm,
+    SymbolicExtendedHighGainObserver,
     designed_eigenvalues,
     manipulator_normal_form,
     time_scale_separation,
@@ -54,6 +63,10 @@ __all__ = [
     "ObserverConfig",
     "PredictionModel",
     "STATE_NAMES",
+    "SymbolicExtendedHighGainObserver",
+    "SymbolicFlexibleJointManipulator",
+    "add_output_feedback",
+    "restart_at_samples",
     "Scenario",
     "SqpSolver",
     "SystemModel",
