@@ -96,6 +96,7 @@ def test_meshcat_serves_live(tmp_path):
             "--out",
             str(tmp_path / "live"),
         ],
+        stdin=subprocess.DEVNULL,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

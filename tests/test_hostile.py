@@ -358,6 +358,7 @@ def test_ctrl_c_exits_130_and_leaves_nothing_behind(tmp_path):
             "--out",
             str(out),
         ],
+        stdin=subprocess.DEVNULL,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
