@@ -166,6 +166,87 @@ class SystemModel:
                 f"{V.show(np.round(x, 3).tolist())}"
             )
 
+    @classmethod
+    def from_system(
+        cls,
+        system,
+        name: str | None = None,
+        input_port: int = 0,
+        output_port: int | None = None,
+    ):
+        """A model from a scalar-convertible Drake System with continuous
+        state X and one vector input port u: f and h are read from the
+        system itself (its time derivatives and, if given, an output port),
+        converted to symbolic once; the user's dynamics for the NLP solvers
+        evaluate the system's AutoDiffXd and float versions."""
+        from pydrake.autodiffutils import AutoDiffXd
+        from pydrake.symbolic import Expression as Expr
+
+        o = "SystemModel.from_system"
+        try:
+            sym = system.ToSymbolic()
+            ad = system.ToAutoDiffXd()
+        except Exception as err:
+            raise ValueError(
+                f"{o}: {system.get_name() or type(system).__name__} is not scalar-"
+                f"convertible ({str(err).splitlines()[0][:120]}): write f(X, u) instead"
+            ) from None
+        n = system.num_continuous_states()
+        if n < 1 or system.num_discrete_state_groups() or system.num_abstract_states():
+            raise ValueError(f"{o}: the system must have continuous state only (n ≥ 1)")
+        if not 0 <= input_port < system.num_input_ports():
+            raise ValueError(
+                f"{o}.input_port = {input_port}: the system has "
+                f"{system.num_input_ports()} input ports"
+            )
+        m = system.get_input_port(input_port).size()
+        versions = {float: system, AutoDiffXd: ad, Expr: sym}
+        contexts = {k: s.CreateDefaultContext() for k, s in versions.items()}
+
+        def kind(v):
+            return type(np.asarray(v, dtype=object).reshape(-1)[0])
+
+        def evaluate(X, u, what):
+            k = kind(
+                np.concatenate(
+                    [
+                        np.asarray(X, dtype=object).reshape(-1),
+                        np.asarray(u, dtype=object).reshape(-1),
+                    ]
+                )
+            )
+            k = (
+                Expr
+                if k in (Expr, Variable)
+                else (AutoDiffXd if k is AutoDiffXd else float)
+            )
+            s, ctx = versions[k], contexts[k]
+            X = np.asarray(X, dtype=object if k is not float else float).reshape(-1)
+            u = np.asarray(u, dtype=object if k is not float else float).reshape(-1)
+            if k is Expr:
+                X = np.array(
+                    [v if isinstance(v, Expr) else Expr(v) for v in X], dtype=object
+                )
+                u = np.array(
+                    [v if isinstance(v, Expr) else Expr(v) for v in u], dtype=object
+                )
+            ctx.SetContinuousState(X)
+            s.get_input_port(input_port).FixValue(ctx, u)
+            if what == "f":
+                return s.EvalTimeDerivatives(ctx).CopyToVector()
+            return s.get_output_port(output_port).Eval(ctx)
+
+        output = (
+            None if output_port is None else (lambda X: evaluate(X, np.zeros(m), "h"))
+        )
+        return cls(
+            lambda X, u: evaluate(X, u, "f"),
+            n,
+            m,
+            output=output,
+            name=name or system.get_name() or type(system).__name__,
+        )
+
     # ------------------------------------------------------------ derived
     def f(self, X, u):
         """f at one point, any scalar type (the user's own function)."""

@@ -217,3 +217,46 @@ def test_custom_system_example_converges(loop):
     )
     assert p.returncode == 0, p.stdout + p.stderr
     assert '"all_succeeded": true' in p.stdout
+
+
+def test_model_from_a_scalar_convertible_drake_system():
+    """SystemModel.from_system on Drake's PendulumPlant: the generated
+    Jacobians equal Drake's own first-order Taylor approximation of the
+    system at random states (to 1e-12), the model drives an NMPC, and a
+    Python system without scalar conversion is refused by name."""
+    from pydrake.examples import PendulumPlant
+    from pydrake.systems.framework import LeafSystem
+    from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+    from drake_ofnmpc import ControllerConfig, NmpcController
+
+    plant = PendulumPlant()
+    model = SystemModel.from_system(plant, name="pendulum")
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        x, u = rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 1)
+        ctx.SetContinuousState(x)
+        plant.get_input_port(0).FixValue(ctx, u)
+        lin = FirstOrderTaylorApproximation(plant, ctx)
+        A, B = model.jacobians(x, u)
+        np.testing.assert_allclose(A, lin.A(), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(B, lin.B(), rtol=0, atol=1e-12)
+    c = NmpcController(
+        ControllerConfig(
+            Q=np.eye(2).tolist(), R=[[1.0]], x_max=None, terminal_set="ellipsoid"
+        ),
+        model.prediction_model(),
+    )
+    plan, meta = c.plan_and_meta(c.CreateDefaultContext())
+    u, *_, status = c.compute(np.array([0.5, 0.0]), plan, meta)
+    assert status == "converged" and np.isfinite(u).all()
+
+    class NotConvertible(LeafSystem):
+        def __init__(self):
+            LeafSystem.__init__(self)
+            self.DeclareContinuousState(1)
+            self.DeclareVectorInputPort("u", 1)
+
+    with pytest.raises(ValueError, match="is not scalar-convertible"):
+        SystemModel.from_system(NotConvertible())
