@@ -89,6 +89,14 @@ class ControllerConfig:
     """Soften state and terminal constraints with an exact L1 penalty."""
     slack_weight: float = 1.0e4
     """L1 weight of the slacks (exact-penalty weight)."""
+    soft_state: bool | None = None
+    """Soften the state box (null: as soft_constraints)."""
+    soft_terminal: bool | None = None
+    """Soften the terminal set (null: as soft_constraints)."""
+    state_slack_weight: float | None = None
+    """L1 weight of the state-box slacks (null: slack_weight)."""
+    terminal_slack_weight: float | None = None
+    """L1 weight of the terminal slack (null: slack_weight)."""
     feasibility_tol: float = 1.0e-5
     """Max slack below which the hard problem counts as feasible."""
     mode: str = "converged"
@@ -166,6 +174,12 @@ class ControllerConfig:
         V.number(o, "kappa_fraction", self.kappa_fraction, 0.0, 1.0, True, True)
         V.flag(o, "soft_constraints", self.soft_constraints)
         V.positive(o, "slack_weight", self.slack_weight, hi=1e8)
+        for name in ("soft_state", "soft_terminal"):
+            if getattr(self, name) is not None:
+                V.flag(o, name, getattr(self, name))
+        for name in ("state_slack_weight", "terminal_slack_weight"):
+            if getattr(self, name) is not None:
+                V.positive(o, name, getattr(self, name), hi=1e8)
         V.number(o, "feasibility_tol", self.feasibility_tol, 0.0, 1.0, lo_open=True)
         V.choice(o, "mode", self.mode, MODES)
         if not isinstance(self.solver, str) or self.solver not in SOLVERS:
@@ -190,6 +204,24 @@ class ControllerConfig:
         V.number(o, "time_budget_fraction", self.time_budget_fraction, 0.0, 1e3, True)
         V.number(o, "delay", self.delay, 0.0, delta * (1 + 1e-12))
         V.flag(o, "delay_compensation", self.delay_compensation)
+
+    @property
+    def softening(self) -> tuple[tuple[bool, bool], tuple[float, float]]:
+        """((soft state box, soft terminal set), (their L1 weights)), each
+        group's own setting or the common one."""
+        soft = (
+            self.soft_constraints if self.soft_state is None else self.soft_state,
+            self.soft_constraints if self.soft_terminal is None else self.soft_terminal,
+        )
+        w = (
+            self.slack_weight
+            if self.state_slack_weight is None
+            else self.state_slack_weight,
+            self.slack_weight
+            if self.terminal_slack_weight is None
+            else self.terminal_slack_weight,
+        )
+        return tuple(bool(v) for v in soft), tuple(float(v) for v in w)
 
     @property
     def effective_solver(self) -> str:

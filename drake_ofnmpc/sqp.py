@@ -90,12 +90,13 @@ class SqpSolver:
             # P/α = L L', the rotated Lorentz cone (1 + s)·1 ≥ ‖L'X_N‖².
             t = ocp.terminal
             L = np.linalg.cholesky(np.asarray(t.P, float) / t.alpha)
-            ns = 1 if ocp.soft else 0
+            soft = ocp.soft_terminal
+            ns = 1 if soft else 0
             A = np.zeros((2 + n, n + ns))
             A[2:, :n] = L.T
-            if ocp.soft:
+            if soft:
                 A[0, n] = 1.0
-            vars_e = np.concatenate([ocp.Xv[N], ocp.Tv]) if ocp.soft else ocp.Xv[N]
+            vars_e = np.concatenate([ocp.Xv[N], ocp.Tv]) if soft else ocp.Xv[N]
             b = np.zeros(2 + n)
             b[0] = 1.0
             b[1] = 1.0
@@ -275,7 +276,7 @@ class SqpSolver:
                 return None
             Uf, lam, _ = out
             self._active_guess = np.flatnonzero(lam > 0.0)
-            if groups is not None and (groups @ lam > ocp.slack_weight).any():
+            if groups is not None and (groups @ lam > self._group_w).any():
                 return None
             X = Xf + Gam @ Uf
             v[n:-1] = Uf
@@ -340,23 +341,29 @@ class SqpSolver:
         self._C[nu : 2 * nu] = -np.eye(nu)
         self._lo[: 2 * nu] = -ocp.u_max
         self._groups = None
+        self._group_w = np.zeros(0)
         if not ocp.soft:
             return
-        groups = []
+        # the softened groups (a hard group's rows stay hard constraints)
+        groups, weights = [], []
         r = 2 * nu
         if self._state_rows:
-            # node k's slack covers rows k·n..k·n+n−1 of +Γ and of −Γ
-            g = np.kron(np.eye(N), np.ones((1, n)))
-            block = np.zeros((N, rows))
-            block[:, r : r + N * n] = g
-            block[:, r + N * n : r + 2 * N * n] = g
-            groups.append(block)
+            if ocp.soft_state:
+                # node k's slack covers rows k·n..k·n+n−1 of +Γ and of −Γ
+                g = np.kron(np.eye(N), np.ones((1, n)))
+                block = np.zeros((N, rows))
+                block[:, r : r + N * n] = g
+                block[:, r + N * n : r + 2 * N * n] = g
+                groups.append(block)
+                weights.append(np.full(N, ocp.state_slack_weight))
             r += 2 * N * n
-        if self._box_rows:
+        if self._box_rows and ocp.soft_terminal:
             block = np.zeros((1, rows))
             block[0, r : r + 2 * n] = 1.0
             groups.append(block)
+            weights.append(np.full(1, ocp.terminal_slack_weight))
         self._groups = np.concatenate(groups) if groups else np.zeros((0, rows))
+        self._group_w = np.concatenate(weights) if weights else np.zeros(0)
 
     def solve(
         self,

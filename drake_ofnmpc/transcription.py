@@ -312,8 +312,22 @@ class MultipleShootingOCP:
             terminal_penalty = V.matrix(
                 o, "terminal_penalty", terminal_penalty, n, definite="semi"
             )
-        V.flag(o, "soft", soft)
-        V.positive(o, "slack_weight", slack_weight, hi=1e8)
+        # soft / slack_weight: one value for both constraint groups, or a
+        # pair (state box, terminal set)
+        soft_pair = tuple(soft) if isinstance(soft, (tuple, list)) else (soft, soft)
+        weight_pair = (
+            tuple(slack_weight)
+            if isinstance(slack_weight, (tuple, list))
+            else (slack_weight, slack_weight)
+        )
+        if len(soft_pair) != 2 or len(weight_pair) != 2:
+            raise ValueError(
+                f"{o}.soft/slack_weight: one value or a pair (state box, terminal set)"
+            )
+        for v in soft_pair:
+            V.flag(o, "soft", v)
+        for v in weight_pair:
+            V.positive(o, "slack_weight", v, hi=1e8)
         V.number(o, "feasibility_tol", feasibility_tol, 0.0, 1.0, lo_open=True)
         V.flag(o, "build_nlp", build_nlp)
         if solver_options is not None and not isinstance(solver_options, dict):
@@ -332,8 +346,12 @@ class MultipleShootingOCP:
             if terminal_penalty is None
             else np.asarray(terminal_penalty, float).reshape(n, n)
         )
-        self.soft = bool(soft)
-        self.slack_weight = float(slack_weight)
+        self.soft_state, self.soft_terminal = (bool(v) for v in soft_pair)
+        self.soft = self.soft_state or self.soft_terminal  # any group softened
+        self.state_slack_weight, self.terminal_slack_weight = (
+            float(v) for v in weight_pair
+        )
+        self.slack_weight = max(self.state_slack_weight, self.terminal_slack_weight)
         self.feasibility_tol = float(feasibility_tol)
         self.solver_name = solver
         self._ipopt_log = None
@@ -382,7 +400,7 @@ class MultipleShootingOCP:
         self.Tv = None
         ones = np.ones((n, 1))
         if self.x_max is not None:
-            if self.soft:
+            if self.soft_state:
                 self.Sv = prog.NewContinuousVariables(N, "s_state")
                 I = np.eye(n)
                 for k in range(1, N + 1):
@@ -394,7 +412,7 @@ class MultipleShootingOCP:
                         np.hstack([I, ones]), -self.x_max, np.full(n, np.inf), xs
                     )
                 prog.AddBoundingBoxConstraint(0, np.inf, self.Sv)
-                prog.AddLinearCost(self.slack_weight * np.ones(N), 0.0, self.Sv)
+                prog.AddLinearCost(self.state_slack_weight * np.ones(N), 0.0, self.Sv)
             else:
                 for k in range(1, N + 1):
                     prog.AddBoundingBoxConstraint(-self.x_max, self.x_max, self.Xv[k])
@@ -402,7 +420,7 @@ class MultipleShootingOCP:
         self._ellipsoid_binding = None
         if term.kind == "box":
             b = np.asarray(term.box, float).reshape(n)
-            if self.soft:
+            if self.soft_terminal:
                 self.Tv = prog.NewContinuousVariables(1, "s_term")
                 I = np.eye(n)
                 xs = np.concatenate([self.Xv[N], self.Tv])
@@ -413,14 +431,18 @@ class MultipleShootingOCP:
                     np.hstack([I, ones]), -b, np.full(n, np.inf), xs
                 )
                 prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
-                prog.AddLinearCost(self.slack_weight * np.ones(1), 0.0, self.Tv)
+                prog.AddLinearCost(
+                    self.terminal_slack_weight * np.ones(1), 0.0, self.Tv
+                )
             else:
                 prog.AddBoundingBoxConstraint(-b, b, self.Xv[N])
         elif term.kind == "ellipsoid":
-            if self.soft:
+            if self.soft_terminal:
                 self.Tv = prog.NewContinuousVariables(1, "s_term")
                 prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
-                prog.AddLinearCost(self.slack_weight * np.ones(1), 0.0, self.Tv)
+                prog.AddLinearCost(
+                    self.terminal_slack_weight * np.ones(1), 0.0, self.Tv
+                )
         elif term.kind != "none":
             raise ValueError(
                 f"terminal.kind = {term.kind!r}: must be 'box', 'ellipsoid' or 'none'"
@@ -459,6 +481,13 @@ class MultipleShootingOCP:
             slice(nx + nu, None),
         )
         self.base_program = prog  # shared part; NLP and QP are clones of it
+        # the L1 weight of each slack, in the order of z[_ss]: state nodes, terminal
+        self._slack_w = np.concatenate(
+            [
+                np.full(0 if self.Sv is None else N, self.state_slack_weight),
+                np.full(0 if self.Tv is None else 1, self.terminal_slack_weight),
+            ]
+        )
 
     def _build_nlp(self):
         """The NLP: the shared part plus the nonlinear constraints."""
@@ -476,7 +505,7 @@ class MultipleShootingOCP:
         if term.kind == "ellipsoid":
             Pa = np.asarray(term.P, float).reshape(n, n) / term.alpha
             xN = self.Xv[N]
-            if self.soft:
+            if self.soft_terminal:
                 # X_N'(P/α)X_N − s ≤ 1: the slack is a relative violation.
                 prog.AddConstraint(xN.dot(Pa).dot(xN) - self.Tv[0], -np.inf, 1.0)
             else:
@@ -691,7 +720,7 @@ class MultipleShootingOCP:
         U = z[self._su].reshape(self.N, self.m)
         c = float(x @ (self._H_dense @ x))
         c += self.h * float(((U @ self.R) * U).sum())
-        return c + self.slack_weight * float(z[self._ss].clip(0.0).sum())
+        return c + float(self._slack_w @ z[self._ss].clip(0.0))
 
     # ------------------------------------------------------------- solve
     def solve(self, x0, z0=None) -> OcpResult:

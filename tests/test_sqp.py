@@ -148,3 +148,49 @@ def test_prepared_rti_step_equals_the_direct_one(kind):
             paths.add("active set")
         paths.add("clarabel" if direct.qp_solves > before[1] else "condensed")
     assert paths == {"condensed", "active set", "clarabel"}
+
+
+@pytest.mark.parametrize(
+    "soft, weights",
+    [
+        ((False, True), (1e4, 1e4)),
+        ((True, True), (1e4, 3e2)),
+        ((True, False), (1e4, 1e4)),
+    ],
+)
+def test_softening_per_constraint_group(soft, weights):
+    """Each group (state box, terminal set) hard or soft with its own L1
+    weight. From Table 3.2's X(0) the hard terminal box is unreachable: with
+    it hard the problem is infeasible and no solver returns a usable
+    solution; with it soft only its slack is positive. SQP and Ipopt agree
+    on the same OCP (costs to 1e-6 relative, as in test_sqp_agrees_with_ipopt)
+    and the cost charges each slack at its own group's weight."""
+    ti, term = terminal("box")
+    ocp = table_3_2_ocp(term, ti.P, soft=soft, slack_weight=weights)
+    x0 = np.array([0.9, 0.0, 0.9, 0.0])
+    sq = SqpSolver(ocp).solve(x0, None, 50, 5e-7)
+    ip = ocp.solve(x0)
+    if not soft[1]:
+        assert not sq.usable and not sq.success
+        assert not ip.success
+        return
+    assert sq.success and ip.success and not sq.hard_feasible
+    np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
+    s = ocp.slacks(sq.z)
+    n_state = ocp.N if soft[0] else 0
+    assert s.size == n_state + 1 and s[-1] > 1e-3  # the terminal slack is used
+    X, U = ocp.split(sq.z)
+    if not soft[0]:  # the state box is hard: it holds exactly (QP tolerance)
+        assert np.abs(X[1:]).max() <= 1.5 + 1e-7
+    # the cost, recomputed here: trapezoid state cost, terminal penalty,
+    # input cost, and w_state·Σ s_state + w_terminal·s_terminal
+    h = ocp.h
+    Qs = np.einsum("ij,jk,ik->i", X, np.eye(4), X)
+    stage = h * (Qs[1:-1].sum() + 0.5 * (Qs[0] + Qs[-1])) + h * float((U**2).sum())
+    cost = (
+        stage
+        + X[-1] @ ti.P @ X[-1]
+        + weights[0] * s[:n_state].sum()
+        + weights[1] * s[-1]
+    )
+    assert sq.cost == pytest.approx(cost, rel=1e-9)

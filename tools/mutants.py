@@ -87,8 +87,8 @@ MUTANTS = [
     (
         "l1-weight-divided-by-1e4",
         "transcription.py",
-        "        self.slack_weight = float(slack_weight)",
-        "        self.slack_weight = float(slack_weight) / 1e4",
+        "            float(v) for v in weight_pair\n",
+        "            float(v) / 1e4 for v in weight_pair\n",
         [
             "tests/test_sqp.py",
             "tests/test_controller.py",
@@ -136,6 +136,13 @@ MUTANTS = [
         "        if np.abs(F[:, 0] - pts[:, 1]).max() > tol:",
         "        if False:",
         ["tests/test_system_model.py"],
+    ),
+    (
+        "slack-weights-per-group-ignored",  # every slack charged the state weight
+        "transcription.py",
+        "                np.full(0 if self.Tv is None else 1, self.terminal_slack_weight),",
+        "                np.full(0 if self.Tv is None else 1, self.state_slack_weight),",
+        ["tests/test_sqp.py"],
     ),
     (
         "hurwitz-check-removed",
