@@ -1,8 +1,8 @@
-"""The model interface's fast path: a user model with no hand-written
-derivatives (the cart-pole of examples/custom_system.py) against the
-manipulator's hand-written batch functions and its own model through the
-interface, in the rti and converged modes (controller samples on the
-nominal loop, after warm-up), and the one-off derivation time.
+"""The model interface's fast path: a user model (the cart-pole of
+examples/custom_system.py) against the manipulator (itself defined through
+the interface, `flexible_joint_model`), in the rti and converged modes
+(controller samples on the nominal loop, after warm-up), and the one-off
+derivation time.
 
     python benchmarks/models.py [--samples 200] [--out docs/benchmarks]
 """
@@ -22,7 +22,6 @@ from drake_ofnmpc import (  # noqa: E402
     ControllerConfig,
     ManipulatorParams,
     NmpcController,
-    PredictionModel,
     SystemModel,
     manipulator_dynamics,
 )
@@ -53,25 +52,18 @@ def models():
     mi_cfg = dict()  # Table 3.2
     return [
         (
-            "cart_pole (derived)",
+            "cart_pole",
             cp.prediction_model(),
             cp_cfg,
             [0.5, 0.3, 0.0, 0.0],
             t_cp,
         ),
         (
-            "manipulator (derived)",
+            "manipulator",
             mi.prediction_model(),
             mi_cfg,
             [0.9, 0.0, 0.9, 0.0],
             t_mi,
-        ),
-        (
-            "manipulator (hand-written)",
-            PredictionModel.for_manipulator(P),
-            mi_cfg,
-            [0.9, 0.0, 0.9, 0.0],
-            None,
         ),
     ]
 

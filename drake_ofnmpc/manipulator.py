@@ -12,7 +12,9 @@ In normal form, with the state X = (z1, z2, x1, x2) = (θl, θl', θr, θr'):
     y   = x1
 
 `manipulator_dynamics` is the one implementation of these equations: the
-plant system, the NMPC's prediction model and the observer all call it.
+plant system, the NMPC's prediction model and the observer all call it,
+and `flexible_joint_model` derives the Jacobians and the fast batch
+functions from it (docs/theory.md §1).
 The additive torque disturbance d enters only the true plant (robustness
 studies); the prediction model sees d = 0.
 """
@@ -103,52 +105,34 @@ def manipulator_dynamics(X, u, p: ManipulatorParams):
     )
 
 
+_MODELS: dict = {}
+
+
+def flexible_joint_model(params: ManipulatorParams | None = None):
+    """The manipulator through the model interface (`SystemModel`):
+    `manipulator_dynamics` is its one f; its Jacobians, its batch functions
+    for the SQP/RTI fast path and its normal form are generated from it.
+    One model per parameter set (cached)."""
+    from .system_model import SystemModel
+
+    p = dataclasses.replace(checked_params("flexible_joint_model", params))
+    key = dataclasses.astuple(p)
+    if key not in _MODELS:
+        _MODELS[key] = SystemModel(
+            lambda X, u: manipulator_dynamics(X, u[0], p),
+            4,
+            1,
+            output=lambda X: [X[2]],
+            name="flexible_joint",
+            state_names=list(STATE_NAMES),
+        )
+    return _MODELS[key]
+
+
 def manipulator_jacobians(X, u, p: ManipulatorParams):
-    """Analytic (∂f/∂X (4×4), ∂f/∂u (4×1)) at float (X, u)."""
-    z1 = float(X[0])
-    A = np.array(
-        [
-            [0.0, 1.0, 0.0, 0.0],
-            [-(p.Mgl / p.J_l) * math.cos(z1) - p.k / p.J_l, 0.0, p.k / p.J_l, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-            [p.k / p.J_r, 0.0, -p.k / p.J_r, 0.0],
-        ]
-    )
-    B = np.array([[0.0], [0.0], [0.0], [1.0 / p.J_r]])
-    return A, B
-
-
-def manipulator_batch_functions(p: ManipulatorParams):
-    """(f_batch, jac_batch) for the transcription's hot loop, on stacked rows
-    XU = [X U] (S, 5): -> f (S, 4), and -> [∂f/∂X ∂f/∂u] (S, 4, 5). The same
-    equations as `manipulator_dynamics` / `manipulator_jacobians` (tests
-    check them against each other), with the parameters folded into
-    constants once: the linear part of f, input included, is one matrix
-    product."""
-    a, b, g, c = p.k / p.J_l, p.k / p.J_r, p.Mgl / p.J_l, 1.0 / p.J_r
-    lin = np.array(
-        [
-            [0.0, -a, 0.0, b],
-            [1.0, 0.0, 0.0, 0.0],
-            [0.0, a, 0.0, -b],
-            [0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, c],
-        ]
-    )
-    D0 = lin.T.copy()
-
-    def f_batch(XU):
-        out = XU @ lin
-        out[:, 1] -= g * np.sin(XU[:, 0])
-        return out
-
-    def jac_batch(XU):
-        D = np.empty((XU.shape[0], 4, 5))
-        D[:] = D0
-        D[:, 1, 0] -= g * np.cos(XU[:, 0])
-        return D
-
-    return f_batch, jac_batch
+    """(∂f/∂X (4×4), ∂f/∂u (4×1)) at float (X, u), generated from
+    `manipulator_dynamics` (`flexible_joint_model`)."""
+    return flexible_joint_model(p).jacobians(np.asarray(X, float), [float(u)])
 
 
 def mechanical_energy(X, p: ManipulatorParams) -> float:

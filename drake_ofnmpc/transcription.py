@@ -69,22 +69,9 @@ class PredictionModel:
     def for_manipulator(cls, params) -> "PredictionModel":
         """The manipulator model with a snapshot of `params` (later changes
         to the object do not affect this model)."""
-        from .manipulator import (
-            manipulator_batch_functions,
-            manipulator_dynamics,
-            manipulator_jacobians,
-        )
+        from .manipulator import flexible_joint_model
 
-        params = dataclasses.replace(params)
-        f_batch, jac_batch = manipulator_batch_functions(params)
-        return cls(
-            n=4,
-            m=1,
-            dynamics=lambda X, u: manipulator_dynamics(X, u[0], params),
-            jacobians=lambda X, u: manipulator_jacobians(X, u[0], params),
-            dynamics_batch=f_batch,
-            jacobians_batch=jac_batch,
-        )
+        return flexible_joint_model(params).prediction_model()
 
     def f(self, X, u):
         return self.dynamics(X, u)

@@ -18,7 +18,6 @@ from scipy.integrate import solve_ivp
 
 from drake_ofnmpc import manipulator_dynamics
 from drake_ofnmpc.diagrams import build_closed_loop
-from drake_ofnmpc.manipulator import manipulator_jacobians
 
 
 def thesis_plant(t, X, u, J_l=1.0, J_r=1.0, Mgl=9.8, k=100.0):
@@ -30,6 +29,19 @@ def thesis_plant(t, X, u, J_l=1.0, J_r=1.0, Mgl=9.8, k=100.0):
         x2,
         (k / J_r) * (z1 - x1) + u / J_r,
     ]
+
+
+def thesis_plant_jacobian(X, J_l=1.0, J_r=1.0, Mgl=9.8, k=100.0):
+    """∂(eqs 3.3-3.8)/∂X, written out here, independently of the package."""
+    z1 = X[0]
+    return np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-(Mgl / J_l) * np.cos(z1) - k / J_l, 0.0, k / J_l, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [k / J_r, 0.0, -k / J_r, 0.0],
+        ]
+    )
 
 
 def integrate_plant(x0, t0, t1, u, rtol=1e-11, atol=1e-12):
@@ -64,7 +76,7 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
 
     def jac(t, y, u):
         J = np.zeros((9, 9))
-        J[:4, :4] = manipulator_jacobians(y[:4], u, p)[0]
+        J[:4, :4] = thesis_plant_jacobian(y[:4], p.J_l, p.J_r, p.Mgl, p.k)
         Jw, _, Jy = obs.jacobians(y[4:], u, y[2])
         J[4:, 4:] = Jw
         J[4:, 2] = Jy  # the observer reads y = x1

@@ -14,7 +14,6 @@ from drake_ofnmpc.manipulator import (
     FlexibleJointManipulator_,
     ManipulatorParams,
     ManipulatorState,
-    manipulator_batch_functions,
     manipulator_dynamics,
     manipulator_jacobians,
     mechanical_energy,
@@ -175,18 +174,27 @@ def test_dynamics_function_generic_numpy():
 
 
 def test_batch_functions_equal_closed_form_and_jacobians():
+    """The manipulator through the model interface: its generated batch
+    functions equal the closed form written out in this file and the
+    Jacobian written out in tests/reference.py, to round-off."""
+    from reference import thesis_plant_jacobian
+
+    from drake_ofnmpc.manipulator import flexible_joint_model
+
     pts = list(grid())
     X = np.array([x for x, _ in pts])
     U = np.array([[u] for _, u in pts])
-    f_batch, jac_batch = manipulator_batch_functions(P)
-    F = f_batch(np.hstack([X, U]))
-    D = jac_batch(np.hstack([X, U]))
+    model = flexible_joint_model(P)
+    F = model.f_batch(np.hstack([X, U]))
+    D = model.jac_batch(np.hstack([X, U]))
     A, B = D[:, :, :4], D[:, :, 4:]
     for i, (x, u) in enumerate(pts):
         np.testing.assert_allclose(F[i], closed_form(x, u, P), rtol=0, atol=1e-12)
-        Ai, Bi = manipulator_jacobians(x, u, P)
-        np.testing.assert_allclose(A[i], Ai, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(B[i], Bi, rtol=0, atol=1e-12)
+        Aref = thesis_plant_jacobian(x, P.J_l, P.J_r, P.Mgl, P.k)
+        np.testing.assert_allclose(A[i], Aref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            B[i], [[0.0], [0.0], [0.0], [1.0 / P.J_r]], rtol=0, atol=1e-15
+        )
 
 
 @pytest.mark.parametrize("field", ["J_l", "J_r", "Mgl", "k"])

@@ -307,10 +307,10 @@ def test_peaking_coordinates_against_scipy_oracle():
     decaying with the HGO; x̂2 (peak ~3e3) 7.0e-5. Bounds ≥ 10× those. Raw
     coordinates at 1e-6: 7e-6, but 8.4 s of wall time against 0.3 s
     (benchmarks/integrators.py for the closed loop)."""
+    from reference import thesis_plant_jacobian
     from scipy.integrate import solve_ivp
 
     from drake_ofnmpc import manipulator_dynamics
-    from drake_ofnmpc.manipulator import manipulator_jacobians
 
     cfg = ObserverConfig()
     X0 = np.array([0.5, 0.0, 0.5, 0.0])
@@ -327,7 +327,7 @@ def test_peaking_coordinates_against_scipy_oracle():
     def jac(t, y):
         u = 2.0 * np.sin(3 * t)
         J = np.zeros((9, 9))
-        J[:4, :4] = manipulator_jacobians(y[:4], u, P)[0]
+        J[:4, :4] = thesis_plant_jacobian(y[:4], P.J_l, P.J_r, P.Mgl, P.k)
         Jw, _, Jy = obs.jacobians(y[4:], u, y[2])
         J[4:, 4:] = Jw
         J[4:, 2] = Jy
