@@ -217,10 +217,11 @@ class ExtendedHighGainObserver(LeafSystem):
         self._H0 = np.array([config.alpha[0] / e, config.alpha[1] / e**2])
         self._H1 = np.array([config.beta[i] / e ** (2 * (i + 1)) for i in range(r)])
         self._H2 = config.beta[r] / e ** (2 * (r + 1))
-        self._sat_out = np.array(
-            [config.sat_z1, config.sat_z2, config.sat_x1, config.sat_x2]
-            + [np.inf] * (r - 2)
-        )[: 2 + r]
+        if config.sat_x is not None:
+            sat_x = [float(v) for v in config.sat_x]
+        else:
+            sat_x = ([config.sat_x1, config.sat_x2] + [np.inf] * max(0, r - 2))[:r]
+        self._sat_out = np.array([config.sat_z1, config.sat_z2, *sat_x])
         self._u_port = self.DeclareVectorInputPort("observed_system_input", 1)
         self._y_port = self.DeclareVectorInputPort("observed_system_output", 1)
         self.DeclareContinuousState(r + 3)

@@ -260,6 +260,10 @@ class ObserverConfig:
     """Saturation level of x̂1 seen by the controller (thesis: none)."""
     sat_x2: float = math.inf
     """Saturation level of x̂2 seen by the controller (thesis: none)."""
+    sat_x: list[float] | None = None
+    """Saturation levels of x̂1, …, x̂r seen by the controller, one per
+    estimate (r = the relative degree); null: sat_x1, sat_x2 and none for
+    x̂3, …"""
     initial_estimate: list[float] = dataclasses.field(
         default_factory=lambda: [0.9, 0.0, 0.9, 0.0, 0.0]
     )
@@ -276,6 +280,14 @@ class ObserverConfig:
             V.positive(o, name, getattr(self, name))
         for name in ("sat_x1", "sat_x2"):
             V.positive(o, name, getattr(self, name), allow_inf=True)
+        if self.sat_x is not None:
+            ok = isinstance(self.sat_x, (list, tuple)) and len(self.sat_x) == r
+            ok = ok and all(V.is_number(v) and v > 0 for v in self.sat_x)
+            if not ok:
+                raise ValueError(
+                    f"{o}.sat_x = {V.show(self.sat_x)}: must be {r} levels > 0 "
+                    "(inf: no saturation), one per x̂1, …, x̂r"
+                )
         V.vector(o, "initial_estimate", self.initial_estimate, r + 3)
 
 

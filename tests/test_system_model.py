@@ -260,3 +260,28 @@ def test_model_from_a_scalar_convertible_drake_system():
 
     with pytest.raises(ValueError, match="is not scalar-convertible"):
         SystemModel.from_system(NotConvertible())
+
+
+def test_a_saturation_level_for_every_estimate():
+    """ObserverConfig.sat_x: one level per x̂1, …, x̂r (here r = 3), applied
+    to what the controller sees; a wrong number of levels is refused."""
+    from custom_system import chain3
+
+    from drake_ofnmpc import ExtendedHighGainObserver, ObserverConfig
+
+    model = SystemModel(chain3, 5, 1, output=lambda X: [X[2]])
+    cfg = ObserverConfig(
+        e=0.05,
+        beta=[4.0, 6.0, 4.0, 1.0],
+        initial_estimate=[0.0] * 6,
+        sat_x=[math.inf, 1.5, 0.5],
+    )
+    obs = ExtendedHighGainObserver(model.normal_form(), cfg)
+    w = np.array([0.0, 9.0, 3.0, -2.0, 3.0, 0.0])  # (ẑ1, ẑ2, x̂1, x̂2, x̂3, σ̂)
+    np.testing.assert_array_equal(obs.saturated_estimate(w), [0.0, 5.0, 3.0, -1.5, 0.5])
+    with pytest.raises(
+        ValueError, match="ObserverConfig.sat_x = \\[1.0, 1.0\\]: must be 3 levels"
+    ):
+        ObserverConfig(
+            beta=[4.0, 6.0, 4.0, 1.0], initial_estimate=[0.0] * 6, sat_x=[1.0, 1.0]
+        ).validate(r=3)
