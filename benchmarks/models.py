@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-from custom_system import cart_pole  # noqa: E402
+from custom_system import CART_POLE_CONTROLLER, cart_pole  # noqa: E402
 
 from drake_ofnmpc import (  # noqa: E402
     ControllerConfig,
@@ -39,16 +39,7 @@ def models():
         lambda X, u: manipulator_dynamics(X, u[0], P), 4, 1, name="flexible_joint"
     )
     t_mi = time.perf_counter() - t0
-    cp_cfg = dict(
-        Q=np.diag([1.0, 10.0, 0.1, 0.1]).tolist(),
-        R=[[0.1]],
-        Tp=1.0,
-        N=25,
-        delta=0.04,
-        u_max=10.0,
-        x_max=[2.0, 1.0, 5.0, 10.0],
-        terminal_set="ellipsoid",
-    )
+    cp_cfg = CART_POLE_CONTROLLER
     mi_cfg = dict()  # Table 3.2
     return [
         (

@@ -152,24 +152,28 @@ def _nonneg_int(text):
     return v
 
 
-def _positive_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a number > 0") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
-    return v
+def _finite_float(strict: bool):
+    """argparse type: a finite number > 0 (strict) or >= 0."""
+    bound = "> 0" if strict else ">= 0"
+
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: must be a number {bound}"
+            ) from None
+        if not (math.isfinite(v) and (v > 0 if strict else v >= 0)):
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: must be a finite number {bound}"
+            )
+        return v
+
+    return parse
 
 
-def _nonneg_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a number >= 0") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
-    return v
+_positive_float = _finite_float(strict=True)
+_nonneg_float = _finite_float(strict=False)
 
 
 def cmd_run(args) -> int:

@@ -238,7 +238,24 @@ FlexibleJointManipulator = FlexibleJointManipulator_[None]
 """Default (float) instantiation."""
 
 
-class SymbolicFlexibleJointManipulator(Diagram):
+class PlantPorts:
+    """The ports every manipulator plant has, by name: inputs `u` and
+    `disturbance`, outputs `y` and `state` (indices in _u, _d, _y, _x)."""
+
+    def get_input_port_u(self):
+        return self.get_input_port(self._u)
+
+    def get_input_port_disturbance(self):
+        return self.get_input_port(self._d)
+
+    def get_output_port_y(self):
+        return self.get_output_port(self._y)
+
+    def get_output_port_state(self):
+        return self.get_output_port(self._x)
+
+
+class SymbolicFlexibleJointManipulator(PlantPorts, Diagram):
     """The same plant evaluated in C++: `manipulator_dynamics` on symbolic
     variables, once, in a SymbolicVectorSystem. Same ports and accessors as
     FlexibleJointManipulator (`u`, `disturbance` → `y`, `state`); here
@@ -281,15 +298,3 @@ class SymbolicFlexibleJointManipulator(Diagram):
         from . import validation as V
 
         self.set_name(V.system_name(type(self).__name__, name, "manipulator"))
-
-    def get_input_port_u(self):
-        return self.get_input_port(self._u)
-
-    def get_input_port_disturbance(self):
-        return self.get_input_port(self._d)
-
-    def get_output_port_y(self):
-        return self.get_output_port(self._y)
-
-    def get_output_port_state(self):
-        return self.get_output_port(self._x)

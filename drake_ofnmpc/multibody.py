@@ -28,7 +28,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain
 
-from .manipulator import ManipulatorParams, checked_params
+from .manipulator import ManipulatorParams, PlantPorts, checked_params
 
 GRAVITY = 9.8
 """[m/s²] of the multibody model: Table 3.1's M g l = 9.8 N·m is m·g·l
@@ -101,7 +101,7 @@ _X_FROM_Q = np.array(
 _Q_FROM_X = np.linalg.inv(_X_FROM_Q)
 
 
-class MultibodyFlexibleJointManipulator(Diagram):
+class MultibodyFlexibleJointManipulator(PlantPorts, Diagram):
     """The single-link manipulator simulated by Drake's MultibodyPlant (a
     truth plant for model-mismatch studies, `Scenario.plant_model:
     multibody`). Same ports as the closed-form plants: inputs `u` and
@@ -132,24 +132,12 @@ class MultibodyFlexibleJointManipulator(Diagram):
         b.Connect(plant.get_state_output_port(), to_y.get_input_port())
         self._u = b.ExportInput(add.get_input_port(0), "u")
         self._d = b.ExportInput(add.get_input_port(1), "disturbance")
-        self._yp = b.ExportOutput(to_y.get_output_port(), "y")
-        self._xp = b.ExportOutput(to_x.get_output_port(), "state")
+        self._y = b.ExportOutput(to_y.get_output_port(), "y")
+        self._x = b.ExportOutput(to_x.get_output_port(), "state")
         b.BuildInto(self)
         from . import validation as V
 
         self.set_name(V.system_name(type(self).__name__, name, "manipulator"))
-
-    def get_input_port_u(self):
-        return self.get_input_port(self._u)
-
-    def get_input_port_disturbance(self):
-        return self.get_input_port(self._d)
-
-    def get_output_port_y(self):
-        return self.get_output_port(self._yp)
-
-    def get_output_port_state(self):
-        return self.get_output_port(self._xp)
 
     def set_state(self, context, X) -> None:
         """Writes X = (z1, z2, x1, x2) into this system's context."""

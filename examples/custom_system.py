@@ -32,6 +32,18 @@ def cart_pole(X, u, mc=1.0, mp=0.1, l=0.5, g=9.81):
     return np.array([xd, thd, xdd, thdd])
 
 
+CART_POLE_CONTROLLER = dict(
+    Q=np.diag([1.0, 10.0, 0.1, 0.1]).tolist(),
+    R=[[0.1]],
+    Tp=1.0,
+    N=25,
+    delta=0.04,
+    u_max=10.0,
+    x_max=[2.0, 1.0, 5.0, 10.0],
+    terminal_set="ellipsoid",
+)
+
+
 def chain3(X, u):
     """Relative degree 3 from u to y = x1, internal state (z1, z2):
     z1' = z2, z2' = φ(z, x), x1' = x2, x2' = x3, x3' = c_σ z1 + a(x, u)."""
@@ -91,17 +103,7 @@ def main(argv=None) -> int:
     args.duration = args.duration or 4.0
 
     model = SystemModel(cart_pole, n=4, m=1, name="cart_pole")
-    config = ControllerConfig(
-        Q=np.diag([1.0, 10.0, 0.1, 0.1]).tolist(),
-        R=[[0.1]],
-        Tp=1.0,
-        N=25,
-        delta=0.04,
-        u_max=10.0,
-        x_max=[2.0, 1.0, 5.0, 10.0],
-        terminal_set="ellipsoid",
-        mode=args.mode,
-    )
+    config = ControllerConfig(**CART_POLE_CONTROLLER, mode=args.mode)
     builder = DiagramBuilder()
     plant = builder.AddSystem(model.plant())
     nmpc = builder.AddSystem(NmpcController(config, model.prediction_model()))
