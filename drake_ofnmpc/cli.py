@@ -341,6 +341,19 @@ def cmd_montecarlo(args) -> int:
     return EXIT_RUN_FAILED if summary["counts"]["errors"] else 0
 
 
+def _study_options(p) -> None:
+    """--jobs and --case-timeout, shared by the study commands."""
+    p.add_argument(
+        "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
+    )
+    p.add_argument(
+        "--case-timeout",
+        type=_positive_float,
+        default=None,
+        help="wall-clock limit [s] of each simulation of a case (then failed)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="ofnmpc",
@@ -430,15 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="fixed override (repeatable)",
     )
     s.add_argument("--out", default="results/sweep", help="output folder")
-    s.add_argument(
-        "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
-    )
-    s.add_argument(
-        "--case-timeout",
-        type=_positive_float,
-        default=None,
-        help="wall-clock limit [s] of each simulation of a case (then failed)",
-    )
+    _study_options(s)
     s.add_argument(
         "--ball",
         type=_positive_float,
@@ -491,15 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="fixed override (repeatable)",
     )
     mc.add_argument("--out", default="results/montecarlo", help="output folder")
-    mc.add_argument(
-        "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
-    )
-    mc.add_argument(
-        "--case-timeout",
-        type=_positive_float,
-        default=None,
-        help="wall-clock limit [s] of each simulation of a case (then failed)",
-    )
+    _study_options(mc)
     mc.set_defaults(func=cmd_montecarlo)
     return p
 
