@@ -33,6 +33,7 @@ import sys
 import time
 from pathlib import Path
 
+from .progress import CaseProgress
 from .scenarios import BUILTIN_SCENARIOS, MODES, load_scenario
 
 MARKER = ".ofnmpc"
@@ -236,23 +237,13 @@ def cmd_reproduce(args) -> int:
             jobs=args.jobs,
             progress=lambda msg: print(msg, file=sys.stderr, flush=True),
             command=command,
+            case_progress=CaseProgress,
         ),
     )
     if args.publish:
         publish(out, args.publish)
     print(f"report: {out / 'report.md'} ({verdicts['wall_s']:.0f} s)")
     return 0
-
-
-def _bar(done, total, _case):
-    w = 30
-    k = int(w * done / max(total, 1))
-    print(
-        f"\r[{'#' * k}{'.' * (w - k)}] {done}/{total}",
-        end="" if done < total else "\n",
-        file=sys.stderr,
-        flush=True,
-    )
 
 
 def cmd_sweep(args) -> int:
@@ -267,6 +258,7 @@ def cmd_sweep(args) -> int:
         raise UsageError(str(err)) from None
     out = _output_dir(args.out, "sweep", args.force)
     limit = args.case_timeout if args.case_timeout is not None else math.inf
+    bar = CaseProgress("sweep")
 
     def work(stage):
         rows = run_sweep(
@@ -276,7 +268,7 @@ def cmd_sweep(args) -> int:
             out,
             jobs=args.jobs,
             ball_radius=args.ball,
-            progress=_bar,
+            progress=bar,
             case_timeout=limit,
         )
         from .sweep import write_table
@@ -301,6 +293,10 @@ def cmd_sweep(args) -> int:
 
     rows = _staged(out, work, keep=("cases",))
     failed = failed_count(rows)
+    print(
+        f"ofnmpc sweep: {len(rows)} cases, {failed} failed, {bar.elapsed():.1f} s",
+        file=sys.stderr,
+    )
     print(f"table: {out / 'sweep.csv'} ({len(rows)} cases, {failed} failed)")
     return EXIT_RUN_FAILED if failed else 0
 
@@ -323,6 +319,7 @@ def cmd_montecarlo(args) -> int:
         raise UsageError(str(err)) from None
     out = _output_dir(args.out, "montecarlo", args.force)
     limit = args.case_timeout if args.case_timeout is not None else math.inf
+    bar = CaseProgress("montecarlo")
     summary = _staged(
         out,
         lambda stage: run_montecarlo(
@@ -330,7 +327,7 @@ def cmd_montecarlo(args) -> int:
             args.set,
             out,
             jobs=args.jobs,
-            progress=_bar,
+            progress=bar,
             case_timeout=limit,
             stage=stage,
             **kw,
@@ -338,7 +335,13 @@ def cmd_montecarlo(args) -> int:
         keep=("cases",),
     )
     print(_json(summary))
-    return EXIT_RUN_FAILED if summary["counts"]["errors"] else 0
+    c = summary["counts"]
+    print(
+        f"ofnmpc montecarlo: {c['cases']} cases, {c['errors']} failed, "
+        f"{bar.elapsed():.1f} s",
+        file=sys.stderr,
+    )
+    return EXIT_RUN_FAILED if c["errors"] else 0
 
 
 def _study_options(p) -> None:

@@ -89,8 +89,16 @@ def publish(report_dir, docs_dir) -> None:
 
 
 def reproduce(
-    out, quick: bool = False, jobs: int = 0, progress=None, command=None
+    out,
+    quick: bool = False,
+    jobs: int = 0,
+    progress=None,
+    command=None,
+    case_progress=None,
 ) -> dict:
+    """The whole reproduction into `out`. progress(msg): stage messages;
+    case_progress(label): a progress(done, total, case) callback per study
+    (e.g. progress.CaseProgress: a bar on a terminal, silent otherwise)."""
     cfg = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -146,7 +154,7 @@ def reproduce(
         grid,
         out / "sweep_e_delta",
         jobs=jobs,
-        progress=lambda d, n, _: say(f"  e/δ case {d}/{n}"),
+        progress=case_progress("e/δ sweep") if case_progress else None,
     )
     for metric in (
         "max_state_err_vs_sf",
@@ -187,7 +195,7 @@ def reproduce(
             g,
             out / f"roa_{kind}",
             jobs=jobs,
-            progress=lambda d, n, _: say(f"  ROA case {d}/{n}"),
+            progress=case_progress(f"ROA, {kind} feedback") if case_progress else None,
         )
         for r in rr:
             x0 = r["X0"]

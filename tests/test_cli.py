@@ -105,7 +105,7 @@ def test_tiny_sweep_resumes_and_matches_single_runs(tmp_path, capsys):
     mtimes = {p.name: p.stat().st_mtime_ns for p in (out / "cases").iterdir()}
     assert main(argv) == 0
     assert {p.name: p.stat().st_mtime_ns for p in (out / "cases").iterdir()} == mtimes
-    assert "4/4" in capsys.readouterr().err
+    assert "ofnmpc sweep: 4 cases, 0 failed" in capsys.readouterr().err
     row = next(
         r
         for r in table
@@ -165,3 +165,41 @@ def test_reproduce_quick(tmp_path):
         "verdicts.json",
     ):
         assert (out / f).exists(), f
+
+
+def test_progress_is_quiet_off_a_terminal_and_ends_with_one_line(tmp_path, capsys):
+    """Off a terminal a study prints no bar, only its final line (cases,
+    failures, wall time); on a terminal CaseProgress draws a tqdm bar with
+    the counts."""
+    import io
+
+    from drake_ofnmpc.progress import CaseProgress
+
+    argv = [
+        "sweep",
+        "--scenario",
+        "state_feedback",
+        "--grid",
+        "controller.R=[[1.0]],[[2.0]]",
+        "--set",
+        "duration=0.03",
+        "--jobs",
+        "1",
+        "--out",
+        str(tmp_path / "s"),
+    ]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ofnmpc sweep: 2 cases, 0 failed, ")
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    bar = CaseProgress("sweep", stream=tty)
+    for done in range(4):
+        bar(done, 3, None)
+    assert "3/3" in tty.getvalue() and "case" in tty.getvalue()
