@@ -501,17 +501,17 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--out", default="results/montecarlo", help="output folder")
     _study_options(mc)
     mc.set_defaults(func=cmd_montecarlo)
+    for cmd in (r, q, s, mc):
+        cmd.add_argument(
+            "--force",
+            action="store_true",
+            help="replace a non-empty --out folder that is not a result of this command",
+        )
     return p
 
 
 def main(argv=None) -> int:
     parser = build_parser()
-    for sp in parser._subparsers._group_actions[0].choices.values():
-        sp.add_argument(
-            "--force",
-            action="store_true",
-            help="replace a non-empty --out folder that is not a result of this command",
-        )
     try:
         args = parser.parse_args(argv)
     except SystemExit as exit_:  # argparse: --help (0) or a bad option (2)

@@ -355,10 +355,10 @@ class NmpcController(LeafSystem):
             code = "injected_failure"
         elif not ok:
             code = "solver_failure"
-        else:
-            code = _STATUS_OF.get(res.status, "converged" if res.success else None)
-            if code is None:
-                code = "converged" if res.success else "solver_failure"
+        else:  # a usable solution: the SQP's status, or the NLP solver's success
+            code = _STATUS_OF.get(res.status) or (
+                "converged" if res.success else "solver_failure"
+            )
         diag[_D_STATUS] = SAMPLE_STATUS.index(code)
         diag[_D_SUCCESS] = float(code in ("converged", "rti_step"))
         diag[_D_HARD_FEASIBLE] = float(ok and res.hard_feasible)

@@ -246,13 +246,12 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
             else plant.get_output_port_state()
         )
         builder.Connect(est, mux.get_input_port(1))
-        to_q = builder.AddSystem(MatrixGain(scene._Q))
+        to_q = builder.AddSystem(MatrixGain(scene.positions_matrix))
         to_q.set_name("scene_positions")
         builder.Connect(mux.get_output_port(0), to_q.get_input_port())
         builder.Connect(to_q.get_output_port(), sub.get_input_port(0))
         parts["scene"] = scene
     diagram = builder.Build()
-    parts["_diagram"] = diagram
     diagram.set_name(
         "state_feedback_loop" if scenario.observer is None else "output_feedback_loop"
     )
@@ -316,6 +315,15 @@ def add_output_feedback(
 
 def _in_builder(builder, system) -> bool:
     return any(s is system for s in builder.GetSystems())
+
+
+def simulate_state_feedback_twin(
+    scenario: Scenario, wall_limit: float = math.inf
+) -> "ClosedLoopResult":
+    """The state-feedback loop with the same controller, δ, Q, R and true
+    X(0) as an output-feedback scenario: its reference X_s (docs/theory.md §7)."""
+    twin = dataclasses.replace(scenario, name="state_feedback_reference", observer=None)
+    return simulate(twin, wall_limit=wall_limit)
 
 
 def check_buildable(scenario: Scenario) -> None:
@@ -455,7 +463,7 @@ class _RunMonitor:
         return EventStatus.ReachedTermination(None, self.reason)
 
 
-def restart_at_samples(simulator: Simulator, delta: float, T: float, stop=None) -> None:
+def restart_at_samples(simulator: Simulator, delta: float, T: float) -> int:
     """AdvanceTo(T), re-initialising the integrator at every sample t_k = kδ.
 
     Drake's implicit integrators reuse their Jacobian (and the factored
@@ -471,8 +479,7 @@ def restart_at_samples(simulator: Simulator, delta: float, T: float, stop=None) 
     starts from a fresh Jacobian at the state where the input jumps
     (docs/theory.md §6). The sampled-data semantics are unchanged:
     AdvanceTo(t_k) stops before the update at t_k, which the next AdvanceTo
-    performs first. stop(): checked after each sample; True ends the run.
-    Returns the number of integrator steps taken (Initialize() resets the
+    performs first. A monitor's termination ends the run early. Returns the number of integrator steps taken (Initialize() resets the
     integrator's own statistics, so they are summed here)."""
     integrator = simulator.get_mutable_integrator()
     steps = 0
@@ -481,8 +488,6 @@ def restart_at_samples(simulator: Simulator, delta: float, T: float, stop=None) 
         status = simulator.AdvanceTo(k * delta)
         steps += integrator.get_num_steps_taken()
         if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
-            return steps
-        if stop is not None and stop():
             return steps
         integrator.Initialize()
         k += 1
@@ -586,12 +591,12 @@ def simulate(
         solve_wall_s=np.array([r.wall_s for r in recs]),
         sim_wall_s=wall,
         status=status,
-        state_peaks=_peaks(parts, monitor.peak),
+        state_peaks=_peaks(diagram, parts, monitor.peak),
         integrator_steps=int(steps),
     )
 
 
-def _peaks(parts, peak) -> dict:
+def _peaks(diagram, parts, peak) -> dict:
     """{'plant': peak |X| per state, 'observer': peak per raw estimate}
     over every integrator step (observer states in the estimate's own
     coordinates, whatever coordinates the observer integrates in)."""
@@ -601,8 +606,7 @@ def _peaks(parts, peak) -> dict:
     # the continuous state of the diagram is the concatenation of its
     # subsystems' states, in the order of the diagram's systems
     offset = 0
-    diagram_systems = parts["_diagram"].GetSystems()
-    for sys in diagram_systems:
+    for sys in diagram.GetSystems():
         k = sys.num_continuous_states()
         if k:
             if sys is parts["plant"]:

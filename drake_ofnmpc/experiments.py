@@ -9,14 +9,13 @@ state-feedback twin with the same Q, R, δ and true X(0) — and writes figures
 translucent), replayed from the log after the run.
 """
 
-import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
 
 from .analysis import error_vs_reference, summary, write_json, write_trajectory_csv
-from .diagrams import ClosedLoopResult, simulate
+from .diagrams import ClosedLoopResult, simulate, simulate_state_feedback_twin
 from .plots import output_feedback_figures, state_feedback_figures, system_figures
 from .scenarios import Scenario, save_scenario
 
@@ -69,35 +68,21 @@ def run_experiment_result(
     result = simulate(scenario, wall_limit=wall_limit, meshcat=meshcat)
     s = summary(result)
     ref = None
-    user = scenario.system != "flexible_joint"
-    if user:  # figures for any system; the animation needs the manipulator's SDF
-        animation = False
-        if scenario.observer is not None and result.ok:
-            twin = dataclasses.replace(
-                scenario, name=f"{scenario.name}_sf", observer=None
-            )
-            ref = simulate(twin, wall_limit=wall_limit)
-            if ref.ok:
-                s.update(error_vs_reference(result, ref))
-            else:
-                s["status"] = f"state-feedback twin: {ref.status}"
-                ref = None
-        system_figures(result, ref, out)
-    elif scenario.observer is None or not result.ok:
-        # (a run that stopped early gets its own figures, without a twin)
-        state_feedback_figures(result, out)
-    else:
-        twin = dataclasses.replace(
-            scenario, name="state_feedback_reference", observer=None
-        )
-        ref = simulate(twin, wall_limit=wall_limit)
+    if scenario.observer is not None and result.ok:
+        ref = simulate_state_feedback_twin(scenario, wall_limit)
         if ref.ok:
             s.update(error_vs_reference(result, ref))
-            output_feedback_figures(result, ref, out)
         else:
             s["status"] = f"state-feedback twin: {ref.status}"
-            state_feedback_figures(result, out)
             ref = None
+    if scenario.system != "flexible_joint":
+        # figures for any system; the animation needs the manipulator's SDF
+        animation = False
+        system_figures(result, ref, out)
+    elif ref is not None:
+        output_feedback_figures(result, ref, out)
+    else:  # state feedback, or a run (or twin) that stopped early
+        state_feedback_figures(result, out)
     write_trajectory_csv(out / "trajectory.csv", result, ref)
     write_npz(out / "trajectory.npz", result, ref)
     save_scenario(scenario, out / "scenario.yaml")

@@ -98,7 +98,8 @@ def make_cases(
             "J_r": p.J_r * f[1],
             "Mgl": p.Mgl * f[2],
             "k": p.k * f[3],
-            "disturbance": d + sc.uncertainty.disturbance_offset * (disturbance == 0),
+            # the drawn torque, or the scenario's own when none is drawn
+            "disturbance": d if disturbance > 0 else sc.uncertainty.disturbance_offset,
             "z1_0": X0[0],
             "x1_0": X0[2],
         }

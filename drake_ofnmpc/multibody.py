@@ -193,16 +193,17 @@ class AnimationScene:
         self.diagram = b.Build()
         self.plant = plant
         # q of the scene from (X, X̂): θr and φ = θl − θr of each copy
+        # (public: build_closed_loop feeds the same map in the live loop)
         nq = plant.num_positions()
-        self._Q = np.zeros((nq, 8))
+        self.positions_matrix = np.zeros((nq, 8))
         for inst, off in ((self.true, 0), (self.est, 4)):
             if inst is None:
                 continue
             jr = plant.GetJointByName("rotor_joint", inst).position_start()
             jl = plant.GetJointByName("link_joint", inst).position_start()
-            self._Q[jr, off + 2] = 1.0
-            self._Q[jl, off + 0] = 1.0
-            self._Q[jl, off + 2] = -1.0
+            self.positions_matrix[jr, off + 2] = 1.0
+            self.positions_matrix[jl, off + 0] = 1.0
+            self.positions_matrix[jl, off + 2] = -1.0
         self.meshcat.Set2dRenderMode(
             X_WC=RigidTransform([0.0, -1.0, 0.0]),
             xmin=-1.6,
@@ -213,7 +214,7 @@ class AnimationScene:
 
     def positions(self, X, Xhat=None) -> np.ndarray:
         Xhat = X if Xhat is None else Xhat
-        return self._Q @ np.concatenate(
+        return self.positions_matrix @ np.concatenate(
             [np.asarray(X, float)[:4], np.asarray(Xhat, float)[:4]]
         )
 

@@ -432,31 +432,32 @@ class Scenario:
         o = "Scenario"
         V.text(o, "name", self.name)
         V.text(o, "system", self.system, max_len=500)
-        if self.system != "flexible_joint":
-            return self._validate_user_system()
-        if not isinstance(self.plant, ManipulatorParams):
-            raise ValueError(
-                f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams"
-            )
-        self.plant.validate()
-        if self.model is not None:
-            if not isinstance(self.model, ManipulatorParams):
-                raise ValueError(
-                    f"{o}.model = {V.show(self.model)}: must be ManipulatorParams or null"
-                )
-            self.model.validate()
+        model = self.system_model()
+        if model is None:
+            self._validate_manipulator(o)
+            n, m = 4, 1
+        else:
+            self._validate_user_system(o)
+            n, m = model.n, model.m
         if not isinstance(self.controller, ControllerConfig):
             raise ValueError(
                 f"{o}.controller = {V.show(self.controller)}: must be ControllerConfig"
             )
-        self.controller.validate(n=4, m=1)
+        self.controller.validate(n=n, m=m)
         if self.observer is not None:
             if not isinstance(self.observer, ObserverConfig):
                 raise ValueError(
                     f"{o}.observer = {V.show(self.observer)}: must be ObserverConfig or null"
                 )
-            self.observer.validate()
-        V.vector(o, "X0", self.X0, 4)
+            r = 2
+            if model is not None:
+                r = model.normal_form().r
+                if model.p != 1:
+                    raise ValueError(
+                        f"{o}.observer: needs one output, the model has {model.p}"
+                    )
+            self.observer.validate(r=r)
+        V.vector(o, "X0", self.X0, n)
         self.uncertainty.validate()
         self.faults.validate()
         V.choice(o, "dynamics", self.dynamics, DYNAMICS)
@@ -478,9 +479,22 @@ class Scenario:
                 f"≤ {V.MAX_SAMPLES * 10}"
             )
 
-    def _validate_user_system(self) -> None:
-        o = "Scenario"
-        model = self.system_model()
+    def _validate_manipulator(self, o) -> None:
+        """The manipulator's own parameters (plant, model)."""
+        if not isinstance(self.plant, ManipulatorParams):
+            raise ValueError(
+                f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams"
+            )
+        self.plant.validate()
+        if self.model is not None:
+            if not isinstance(self.model, ManipulatorParams):
+                raise ValueError(
+                    f"{o}.model = {V.show(self.model)}: must be ManipulatorParams or null"
+                )
+            self.model.validate()
+
+    def _validate_user_system(self, o) -> None:
+        """What does not apply to a user's system is refused."""
         if self.plant != ManipulatorParams() or self.model is not None:
             raise ValueError(
                 f"{o}.plant/model: the manipulator's parameters do not apply to "
@@ -497,26 +511,6 @@ class Scenario:
             raise ValueError(
                 f"{o}.uncertainty.disturbance_*: system {self.system!r} has no "
                 "disturbance input"
-            )
-        self.controller.validate(n=model.n, m=model.m)
-        if self.observer is not None:
-            nf = model.normal_form()
-            if model.p != 1:
-                raise ValueError(
-                    f"{o}.observer: needs one output, the model has {model.p}"
-                )
-            self.observer.validate(r=nf.r)
-        V.vector(o, "X0", self.X0, model.n)
-        self.uncertainty.validate()
-        self.faults.validate()
-        V.choice(o, "dynamics", self.dynamics, DYNAMICS)
-        duration = V.positive(o, "duration", self.duration, hi=1e5)
-        V.flag(o, "restart_integrator", self.restart_integrator)
-        validate_simulator_config(self.simulator)
-        if duration / self.controller.delta > V.MAX_SAMPLES:
-            raise ValueError(
-                f"{o}.duration / controller.delta = "
-                f"{duration / self.controller.delta:.3g} samples: must be ≤ {V.MAX_SAMPLES}"
             )
 
     def system_model(self):
@@ -922,6 +916,7 @@ def load_scenario(
             f"scenario = {V.show(name_or_file)}: must be a built-in name or a path"
         )
     key = str(name_or_file)
+    given_controller_keys = set()  # controller fields the file sets
     if key in BUILTIN_SCENARIOS:
         data = yaml.safe_load(scenario_to_yaml(BUILTIN_SCENARIOS[key]()))
     else:
@@ -957,6 +952,8 @@ def load_scenario(
                 f"scenario file {key}: name = {V.show(base_name)}: must be a string"
             )
         _check_types(file_data, Scenario)
+        if isinstance(file_data.get("controller"), dict):
+            given_controller_keys = set(file_data["controller"])
         system = file_data.get("system", "flexible_joint")
         base_dir = str(path.resolve().parent)
         if isinstance(system, str) and system.count(":") == 1:
@@ -981,9 +978,8 @@ def load_scenario(
     _check_types(data, Scenario)
     # Drake's YAML cannot say "null" for a field whose default is a value:
     # for a user system, x_max given nowhere means no state bounds.
-    user_no_xmax = data.get("system", "flexible_joint") != "flexible_joint" and not (
-        isinstance(data.get("controller"), dict)
-        and "x_max" in (file_controller_keys(name_or_file) | _override_keys(overrides))
+    user_no_xmax = data.get("system", "flexible_joint") != "flexible_joint" and (
+        "x_max" not in given_controller_keys | _override_keys(overrides)
     )
     text = yaml.safe_dump(data)
     try:
@@ -996,18 +992,6 @@ def load_scenario(
         scenario.controller.x_max = None
     scenario.validate()
     return scenario
-
-
-def file_controller_keys(name_or_file) -> set:
-    """The controller keys a scenario file sets (empty for built-ins)."""
-    import yaml
-
-    p = Path(str(name_or_file))
-    if str(name_or_file) in BUILTIN_SCENARIOS or not p.is_file():
-        return set()
-    data = yaml.load(p.read_text(encoding="utf-8"), Loader=_StrictLoader) or {}
-    ctrl = data.get("controller") if isinstance(data, dict) else None
-    return set(ctrl) if isinstance(ctrl, dict) else set()
 
 
 def _override_keys(overrides) -> set:

@@ -14,7 +14,6 @@ with it (one input interval per sample, as in the thesis).
 
 import concurrent.futures as cf
 import csv
-import dataclasses
 import hashlib
 import itertools
 import json
@@ -28,7 +27,7 @@ import numpy as np
 from . import __version__
 from . import validation as V
 from .analysis import error_vs_reference, summary
-from .diagrams import simulate
+from .diagrams import simulate, simulate_state_feedback_twin
 from .scenarios import load_scenario, parse_value, scenario_to_yaml
 from .verdicts import ball_entry_time, max_error_after
 
@@ -151,7 +150,7 @@ def run_case(
         x_max = np.asarray(s.controller.x_max, float)
         m["max_state_violation"] = float(np.max(np.maximum(np.abs(r.X) - x_max, 0.0)))
     if s.observer is not None and r.ok:
-        ref = simulate(dataclasses.replace(s, observer=None), wall_limit=wall_limit)
+        ref = simulate_state_feedback_twin(s, wall_limit)
         m.update(error_vs_reference(r, ref))
         m["max_state_err_vs_sf"] = max_error_after(r.t, r.X, ref.X, 0.0)
         m["max_state_err_vs_sf_after_0.5s"] = max_error_after(r.t, r.X, ref.X, 0.5)

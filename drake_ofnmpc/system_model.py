@@ -24,6 +24,8 @@ the origin), and have finite derivatives.
 
 import numpy as np
 from pydrake.symbolic import Expression, Jacobian, Variable
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
 
 from . import validation as V
 from .symbolic_codegen import UnsupportedExpression, batch_function
@@ -355,51 +357,38 @@ class SystemModel:
         return ModelPlant(self, V.system_name("SystemModel.plant", name, self.name))
 
 
-class ModelPlant:
-    """Placeholder replaced below (the Diagram subclass needs pydrake)."""
+class ModelPlant(Diagram):
+    """A SystemModel as a Drake system: `u` → `state` (X), `y` (h(X)).
+    Its continuous state is X (SetContinuousState on its context)."""
 
-
-def _model_plant_class():
-    from pydrake.systems.framework import Diagram, DiagramBuilder
-    from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
-
-    class ModelPlant(Diagram):
-        """A SystemModel as a Drake system: `u` → `state` (X), `y` (h(X)).
-        Its continuous state is X (SetContinuousState on its context)."""
-
-        def __init__(self, model: "SystemModel", name: str):
-            Diagram.__init__(self)
-            b = DiagramBuilder()
-            # one system with output [X; h(X)], split (a stateless
-            # SymbolicVectorSystem cannot sit in a continuous diagram)
-            dyn = b.AddSystem(
-                SymbolicVectorSystem(
-                    state=model._X,
-                    input=model._U,
-                    dynamics=model.f_expr,
-                    output=[*(Expression(v) for v in model._X), *model.h_expr],
-                )
+    def __init__(self, model: SystemModel, name: str):
+        Diagram.__init__(self)
+        b = DiagramBuilder()
+        # one system with output [X; h(X)], split (a stateless
+        # SymbolicVectorSystem cannot sit in a continuous diagram)
+        dyn = b.AddSystem(
+            SymbolicVectorSystem(
+                state=model._X,
+                input=model._U,
+                dynamics=model.f_expr,
+                output=[*(Expression(v) for v in model._X), *model.h_expr],
             )
-            dyn.set_name(f"{model.name}_dynamics")
-            split = b.AddSystem(Demultiplexer([model.n, model.p]))
-            split.set_name(f"{model.name}_outputs")
-            b.Connect(dyn.get_output_port(), split.get_input_port())
-            self._u = b.ExportInput(dyn.get_input_port(), "u")
-            self._x = b.ExportOutput(split.get_output_port(0), "state")
-            self._y = b.ExportOutput(split.get_output_port(1), "y")
-            b.BuildInto(self)
-            self.set_name(name)
+        )
+        dyn.set_name(f"{model.name}_dynamics")
+        split = b.AddSystem(Demultiplexer([model.n, model.p]))
+        split.set_name(f"{model.name}_outputs")
+        b.Connect(dyn.get_output_port(), split.get_input_port())
+        self._u = b.ExportInput(dyn.get_input_port(), "u")
+        self._x = b.ExportOutput(split.get_output_port(0), "state")
+        self._y = b.ExportOutput(split.get_output_port(1), "y")
+        b.BuildInto(self)
+        self.set_name(name)
 
-        def get_input_port_u(self):
-            return self.get_input_port(self._u)
+    def get_input_port_u(self):
+        return self.get_input_port(self._u)
 
-        def get_output_port_state(self):
-            return self.get_output_port(self._x)
+    def get_output_port_state(self):
+        return self.get_output_port(self._x)
 
-        def get_output_port_y(self):
-            return self.get_output_port(self._y)
-
-    return ModelPlant
-
-
-ModelPlant = _model_plant_class()  # noqa: F811
+    def get_output_port_y(self):
+        return self.get_output_port(self._y)

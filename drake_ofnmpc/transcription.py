@@ -338,7 +338,6 @@ class MultipleShootingOCP:
         self.state_slack_weight, self.terminal_slack_weight = (
             float(v) for v in weight_pair
         )
-        self.slack_weight = max(self.state_slack_weight, self.terminal_slack_weight)
         self.feasibility_tol = float(feasibility_tol)
         self.solver_name = solver
         self._ipopt_log = None
