@@ -183,7 +183,12 @@ def run(mutant) -> tuple[bool, list[str], float]:
     finally:
         path.write_text(src)
     failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", p.stdout, re.M)
-    caught = p.returncode != 0
+    # caught = a test failed (or errored): a pytest run that broke before
+    # running any test says nothing about the mutant
+    caught = p.returncode != 0 and bool(failed)
+    if p.returncode != 0 and not failed:
+        tail = (p.stdout + p.stderr).strip().splitlines()[-3:]
+        raise SystemExit(f"mutant {name}: pytest did not run the tests: {tail}")
     return caught, failed, time.perf_counter() - t0
 
 
