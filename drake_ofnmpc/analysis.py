@@ -29,9 +29,25 @@ def state_columns(scenario) -> list[str]:
     return list(STATE_COLUMNS) if model is None else list(model.state_names)
 
 
-def observer_columns(r: int) -> list[str]:
-    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂) as column names."""
-    return ["zh1", "zh2", *(f"xh{i + 1}" for i in range(r)), "sigmah"]
+def observer_columns(r: int, m: int = 1) -> list[str]:
+    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂) as column names; for m channels each block
+    is m wide, its entries suffixed _1 … _m."""
+    blocks = ["zh1", "zh2", *(f"xh{i + 1}" for i in range(r)), "sigmah"]
+    if m == 1:
+        return blocks
+    return [f"{b}_{i + 1}" for b in blocks for i in range(m)]
+
+
+def channels(scenario) -> int:
+    """Number of input/output channels m of the scenario's system."""
+    model = scenario.system_model()
+    return 1 if model is None else model.m
+
+
+def position_columns(scenario) -> list[int]:
+    """Indices of the blocks z1 and x1 (for the arms: link and rotor angles)."""
+    m = channels(scenario)
+    return [*range(m), *range(2 * m, 3 * m)]
 
 
 def settling_time(t, X, band: float = 0.02) -> float:
@@ -112,16 +128,19 @@ def summary(result: ClosedLoopResult) -> dict:
             )
         )
         sat = np.max(np.abs(result.Xhat), axis=0)
-        names = observer_columns(len(raw) - 3)
+        m = channels(result.scenario)
+        names = observer_columns(len(raw) // m - 3, m)
         out["peak_raw_estimate"] = dict(zip(names, map(float, raw)))
-        out["peak_saturated_estimate"] = dict(zip(names[:-1], map(float, sat)))
+        out["peak_saturated_estimate"] = dict(zip(names[: len(sat)], map(float, sat)))
     return out
 
 
 def error_vs_reference(result: ClosedLoopResult, ref: ClosedLoopResult) -> dict:
-    """max over link and rotor angle of |X − X_ref| after 0.5 s, 2 s, 4 s."""
+    """max over the link and rotor angles (blocks z1, x1) of |X − X_ref|
+    after 0.5 s, 2 s, 4 s."""
     n = min(len(result.t), len(ref.t))
-    err = np.abs(result.X[:n, [0, 2]] - ref.X[:n, [0, 2]]).max(axis=1)
+    cols = position_columns(result.scenario)
+    err = np.abs(result.X[:n, cols] - ref.X[:n, cols]).max(axis=1)
     t = result.t[:n]
     out = {}
     for key, t0 in (("0.5s", 0.5), ("2s", 2.0), ("4s", 4.0)):
@@ -134,8 +153,10 @@ def error_vs_reference(result: ClosedLoopResult, ref: ClosedLoopResult) -> dict:
 
 def write_trajectory_csv(path, result: ClosedLoopResult, ref=None) -> None:
     names = state_columns(result.scenario)
-    cols = ["t", *names, "u"]
-    data = [result.t, *result.X.T, result.u_at(result.t)]
+    m = result.u_samples.shape[1] if result.u_samples.ndim == 2 else 1
+    u_names = ["u"] if m == 1 else [f"u{i + 1}" for i in range(m)]
+    cols = ["t", *names, *u_names]
+    data = [result.t, *result.X.T, *result.u_at(result.t).T]
     # the per-sample status (the log is at the sample instants; a row with
     # no sample of its own, e.g. the end of the run, has -1)
     status = np.full(len(result.t), -1.0)
@@ -150,12 +171,13 @@ def write_trajectory_csv(path, result: ClosedLoopResult, ref=None) -> None:
     cols.append("status")
     data.append(status)
     if result.observer_state is not None:
-        cols += observer_columns(result.observer_state.shape[1] - 3)
+        m = channels(result.scenario)
+        cols += observer_columns(result.observer_state.shape[1] // m - 3, m)
         data += list(result.observer_state.T)
     if ref is not None:
         n = len(result.t)
-        cols += [f"{c}_sf" for c in names] + ["u_sf"]
-        data += list(ref.X[:n].T) + [ref.u_at(result.t)]
+        cols += [f"{c}_sf" for c in names] + [f"{c}_sf" for c in u_names]
+        data += list(ref.X[:n].T) + list(ref.u_at(result.t).T)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)

@@ -287,9 +287,8 @@ class NmpcController(LeafSystem):
         else:
             z0 = None
         # the previous solution needed slacks: the hard QP is likely infeasible
-        slacks = self.ocp.slacks(plan)
         hint = bool(
-            plan_valid and slacks.size and slacks.max() > self.ocp.feasibility_tol
+            plan_valid and self.sqp is not None and self.sqp.needs_full_qp(plan)
         )
         if self.sqp is None:
             res = self.ocp.solve(x, z0)

@@ -104,12 +104,12 @@ class ClosedLoopResult:
         return self.t_samples + self.scenario.controller.delay
 
     def u_at(self, t: np.ndarray) -> np.ndarray:
-        """The input acting at times t (zero-order hold of u_samples from
-        t_applied; zero before the first one acts)."""
+        """The input acting at times t, shape (len(t), m) (zero-order hold
+        of u_samples from t_applied; zero before the first one acts)."""
         t = np.asarray(t)
         idx = np.searchsorted(self.t_applied, t + 1e-12, side="right") - 1
-        u = self.u_samples[np.clip(idx, 0, len(self.u_samples) - 1), 0]
-        return np.where(idx >= 0, u, 0.0)
+        u = self.u_samples[np.clip(idx, 0, len(self.u_samples) - 1)]
+        return np.where((idx >= 0)[:, None], u, 0.0)
 
     def diag(self, name: str) -> np.ndarray:
         return self.diagnostics[:, DIAGNOSTICS.index(name)]
@@ -448,11 +448,20 @@ class _RunMonitor:
         self.plant = plant
         self.deadline = time.perf_counter() + wall_limit
         self.reason = None
-        self.peak = None
+        self.lo = self.hi = None
+
+    @property
+    def peak(self):
+        """(least, greatest) value of every continuous state, or None."""
+        return None if self.lo is None else (self.lo, self.hi)
 
     def __call__(self, context):
-        x = np.abs(context.get_continuous_state_vector().CopyToVector())
-        self.peak = x if self.peak is None else np.maximum(self.peak, x)
+        x = context.get_continuous_state_vector().CopyToVector()
+        if self.lo is None:
+            self.lo, self.hi = x.copy(), x.copy()
+        else:
+            np.minimum(self.lo, x, out=self.lo)
+            np.maximum(self.hi, x, out=self.hi)
         xp = self.plant.GetMyContextFromRoot(context).get_continuous_state_vector()
         if not np.isfinite(x).all() or np.abs(xp.CopyToVector()).max() > MAX_MAGNITUDE:
             self.reason = "state_diverged"
@@ -599,9 +608,11 @@ def simulate(
 def _peaks(diagram, parts, peak) -> dict:
     """{'plant': peak |X| per state, 'observer': peak per raw estimate}
     over every integrator step (observer states in the estimate's own
-    coordinates, whatever coordinates the observer integrates in)."""
+    coordinates, whatever coordinates the observer integrates in); peak:
+    the (least, greatest) value of every continuous state."""
     if peak is None:
         return {}
+    lo, hi = peak
     out = {}
     # the continuous state of the diagram is the concatenation of its
     # subsystems' states, in the order of the diagram's systems
@@ -609,15 +620,10 @@ def _peaks(diagram, parts, peak) -> dict:
     for sys in diagram.GetSystems():
         k = sys.num_continuous_states()
         if k:
+            a, b = lo[offset : offset + k], hi[offset : offset + k]
             if sys is parts["plant"]:
-                out["plant"] = peak[offset : offset + k].tolist()
+                out["plant"] = np.maximum(np.abs(a), np.abs(b)).tolist()
             elif sys is parts.get("observer"):
-                seg = peak[offset : offset + k]
-                obs = parts["observer"]
-                out["observer"] = (
-                    obs.raw_peak(seg).tolist()
-                    if hasattr(obs, "raw_peak")
-                    else seg.tolist()
-                )
+                out["observer"] = parts["observer"].raw_peak(a, b).tolist()
             offset += k
     return out

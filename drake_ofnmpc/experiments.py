@@ -16,7 +16,12 @@ import numpy as np
 
 from .analysis import error_vs_reference, summary, write_json, write_trajectory_csv
 from .diagrams import ClosedLoopResult, simulate, simulate_state_feedback_twin
-from .plots import output_feedback_figures, state_feedback_figures, system_figures
+from .plots import (
+    output_feedback_figures,
+    state_feedback_figures,
+    system_figures,
+    two_link_figures,
+)
 from .scenarios import Scenario, save_scenario
 
 _MESHCAT = None
@@ -75,7 +80,10 @@ def run_experiment_result(
         else:
             s["status"] = f"state-feedback twin: {ref.status}"
             ref = None
-    if scenario.system != "flexible_joint":
+    if scenario.system == "two_link":
+        animation = False
+        two_link_figures(result, ref, out)
+    elif scenario.system != "flexible_joint":
         # figures for any system; the animation needs the manipulator's SDF
         animation = False
         system_figures(result, ref, out)

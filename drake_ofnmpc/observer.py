@@ -52,83 +52,71 @@ from pydrake.systems.primitives import (
 )
 
 from . import validation as V
-from .manipulator import ManipulatorParams, manipulator_dynamics, manipulator_jacobians
+from .manipulator import ManipulatorParams
 from .scenarios import ObserverConfig
 
 
 @dataclasses.dataclass
 class NormalForm:
-    """A system of the class of section 4.2 (internal state of dimension 2)."""
+    """A system of the class of section 4.2 with m output channels, each of
+    relative degree r, and an internal state of dimension 2 per channel
+    (docs/theory.md §4). Vectors are in block order: z = (z1, z2) with
+    z1, z2 ∈ R^m, x = (x_1, …, x_r) with x_i ∈ R^m, u ∈ R^m, y = x_1."""
 
     r: int
-    """Relative degree (length of x)."""
+    """Relative degree of every channel (x_i ∈ R^m, i = 1 … r)."""
     phi: typing.Callable
-    """φ(z, x) -> float: z2' = φ(z, x)."""
+    """φ(z, x) -> R^m (a float for m = 1): z2' = φ(z, x)."""
     a: typing.Callable
-    """a(x, u) -> float: x_r' = c_σ z1 + a(x, u)."""
-    c_sigma: float
-    """σ = c_σ z1 (≠ 0)."""
+    """a(x, u) -> R^m, u ∈ R^m: x_r' = C_σ z1 + a(x, u)."""
+    c_sigma: typing.Any
+    """C_σ: σ = C_σ z1 (an invertible m×m matrix; a non-zero float for m = 1)."""
     phi_gradient: typing.Callable | None = None
-    """(z, x) -> ∂φ/∂(z, x), shape (2 + r,); None: central differences."""
+    """(z, x) -> ∂φ/∂(z, x), shape (m, (2 + r)·m); None: central differences."""
     a_gradient: typing.Callable | None = None
-    """(x, u) -> ∂a/∂(x, u), shape (r + 1,); None: central differences."""
+    """(x, u) -> ∂a/∂(x, u), shape (m, (r + 1)·m); None: central differences."""
+    m: int = 1
+    """Number of output channels (= inputs)."""
+
+    @property
+    def C(self) -> np.ndarray:
+        """C_σ as an m×m array."""
+        return np.asarray(self.c_sigma, float).reshape(self.m, self.m)
 
     def grad_phi(self, z, x) -> np.ndarray:
         if self.phi_gradient is not None:
-            return np.asarray(self.phi_gradient(z, x), float)
+            return np.asarray(self.phi_gradient(z, x), float).reshape(self.m, -1)
         v = np.concatenate([z, x]).astype(float)
-        return _central_gradient(lambda w: self.phi(w[:2], w[2:]), v)
+        k = 2 * self.m
+        return _central_jacobian(lambda w: self.phi(w[:k], w[k:]), v, self.m)
 
     def grad_a(self, x, u) -> np.ndarray:
         if self.a_gradient is not None:
-            return np.asarray(self.a_gradient(x, u), float)
-        v = np.concatenate([x, [u]]).astype(float)
-        return _central_gradient(lambda w: self.a(w[:-1], w[-1]), v)
+            return np.asarray(self.a_gradient(x, u), float).reshape(self.m, -1)
+        v = np.concatenate([x, np.atleast_1d(u)]).astype(float)
+        k = self.r * self.m
+        return _central_jacobian(lambda w: self.a(w[:k], w[k:]), v, self.m)
 
 
-def _central_gradient(fun, v, eps=1e-6) -> np.ndarray:
-    g = np.empty(v.size)
+def _central_jacobian(fun, v, rows: int, eps=1e-6) -> np.ndarray:
+    J = np.empty((rows, v.size))
     for j in range(v.size):
         d = np.zeros(v.size)
         d[j] = eps
-        g[j] = (fun(v + d) - fun(v - d)) / (2 * eps)
-    return g
+        J[:, j] = (
+            np.atleast_1d(fun(v + d)).astype(float)
+            - np.atleast_1d(fun(v - d)).astype(float)
+        ) / (2 * eps)
+    return J
 
 
 def manipulator_normal_form(params: ManipulatorParams) -> NormalForm:
-    """The manipulator in the form of section 4.2, from `manipulator_dynamics`.
+    """The manipulator in the form of section 4.2, derived from its one model
+    (`flexible_joint_model(params).normal_form()`): φ(z, x) = f_z2, a(x, u)
+    = f_x2 with z1 = 0, c_σ = ∂f_x2/∂z1 = k/J_r (f_x2 is affine in z1)."""
+    from .manipulator import flexible_joint_model
 
-    φ(z, x) = f_z2(z, x, u) (independent of u); a(x, u) = f_x2 with z1 = 0;
-    c_σ = ∂f_x2/∂z1 = k/J_r (f_x2 is affine in z1)."""
-    f = manipulator_dynamics
-
-    def phi(z, x):
-        return f(np.array([z[0], z[1], x[0], x[1]]), 0.0, params)[1]
-
-    def a(x, u):
-        return f(np.array([0.0, 0.0, x[0], x[1]]), u, params)[3]
-
-    c_sigma = float(
-        f(np.array([1.0, 0.0, 0.0, 0.0]), 0.0, params)[3]
-        - f(np.zeros(4), 0.0, params)[3]
-    )
-
-    def phi_gradient(z, x):
-        A, _ = manipulator_jacobians([z[0], z[1], x[0], x[1]], 0.0, params)
-        return A[1]
-
-    def a_gradient(x, u):
-        A, B = manipulator_jacobians([0.0, 0.0, x[0], x[1]], u, params)
-        return np.array([A[3, 2], A[3, 3], B[3, 0]])
-
-    return NormalForm(
-        r=2,
-        phi=phi,
-        a=a,
-        c_sigma=c_sigma,
-        phi_gradient=phi_gradient,
-        a_gradient=a_gradient,
-    )
+    return flexible_joint_model(params).normal_form()
 
 
 def saturate(v, level: float):
@@ -158,14 +146,25 @@ def _check_hurwitz(name: str, coeffs) -> None:
         )
 
 
-def validate_gains(config: ObserverConfig, r: int = 2) -> None:
-    config.validate(r)
+def saturate_vector(v, levels):
+    """sat applied entry by entry, each with its own level."""
+    return np.array(
+        [saturate(x, lv) for x, lv in zip(v, levels)],
+        dtype=object
+        if any(isinstance(x, (Expression, Variable)) for x in v)
+        else float,
+    )
+
+
+def validate_gains(config: ObserverConfig, r: int = 2, m: int = 1) -> None:
+    config.validate(r, m)
     _check_hurwitz("alpha", config.alpha)
     _check_hurwitz("beta", config.beta)
 
 
 def designed_eigenvalues(config: ObserverConfig):
-    """(EHGO, HGO) designed eigenvalues: roots(β)/e², roots(α)/e."""
+    """(EHGO, HGO) designed eigenvalues of one channel: roots(β)/e²,
+    roots(α)/e (every channel has the same)."""
     e = config.e
     ehgo = np.roots(np.concatenate([[1.0], config.beta])) / e**2
     hgo = np.roots(np.concatenate([[1.0], config.alpha])) / e
@@ -173,7 +172,8 @@ def designed_eigenvalues(config: ObserverConfig):
 
 
 def injection_matrices(config: ObserverConfig):
-    """The output-injection chains: EHGO A − H C (r+1 × r+1) and HGO (2×2)."""
+    """One channel's output-injection chains: EHGO A − H C (r+1 × r+1) and
+    HGO (2×2)."""
     e = config.e
     beta = np.asarray(config.beta, float)
     r1 = len(beta)
@@ -184,8 +184,23 @@ def injection_matrices(config: ObserverConfig):
     return ME, MH
 
 
+def saturation_levels(config: ObserverConfig, r: int, m: int = 1) -> np.ndarray:
+    """The level of every observer state (ẑ1, ẑ2, x̂1, …, x̂_r, σ̂; each
+    block m wide): `config.saturation` if given, else the per-channel
+    levels sat_z1, sat_z2, sat_x (or sat_x1, sat_x2), sat_sigma."""
+    if config.saturation is not None:
+        return np.array([float(v) for v in config.saturation])
+    if config.sat_x is not None:
+        sat_x = [float(v) for v in config.sat_x]
+    else:
+        sat_x = ([config.sat_x1, config.sat_x2] + [np.inf] * max(0, r - 2))[:r]
+    per_block = [config.sat_z1, config.sat_z2, *sat_x, config.sat_sigma]
+    return np.repeat(np.array(per_block, float), m)
+
+
 class ExtendedHighGainObserver(LeafSystem):
-    """EHGO + HGO of section 4.2 as a continuous-state Drake system."""
+    """EHGO + HGO of section 4.2 as a continuous-state Drake system, one
+    EHGO per output channel and one HGO on the internal state z ∈ R^{2m}."""
 
     def __init__(
         self,
@@ -207,33 +222,55 @@ class ExtendedHighGainObserver(LeafSystem):
         r = int(normal_form.r)
         if r < 1:
             raise ValueError(f"NormalForm.r = {normal_form.r}: must be >= 1")
-        if not np.isfinite(normal_form.c_sigma) or normal_form.c_sigma == 0:
+        m = int(normal_form.m)
+        if m < 1:
+            raise ValueError(f"NormalForm.m = {normal_form.m}: must be >= 1")
+        try:
+            C = normal_form.C
+        except ValueError:
             raise ValueError(
-                f"NormalForm.c_sigma = {normal_form.c_sigma}: must be finite and ≠ 0"
+                f"NormalForm.c_sigma = {V.show(normal_form.c_sigma)}: must be an "
+                f"{m}×{m} matrix (a number for m = 1)"
+            ) from None
+        if (
+            not np.all(np.isfinite(C))
+            or np.linalg.matrix_rank(C) < m
+            or np.linalg.cond(C) > 1e12
+        ):
+            raise ValueError(
+                f"NormalForm.c_sigma = {V.show(C.tolist())}: must be finite and "
+                "invertible (σ = C_σ z1 must determine z1)"
             )
-        validate_gains(config, r)
-        self.nf, self.config, self.r = normal_form, config, r
+        validate_gains(config, r, m)
+        self.nf, self.config, self.r, self.m = normal_form, config, r, m
+        self.n_state = m * (r + 3)
+        """Size of the observer state (ẑ, x̂, σ̂)."""
+        self._C = C
+        diag = np.allclose(C, np.diag(np.diag(C)), rtol=0.0, atol=0.0)
+        self._c_diag = np.diag(C).copy() if diag else None
+        self._C_inv = np.linalg.inv(C)
         e = config.e
         self._H0 = np.array([config.alpha[0] / e, config.alpha[1] / e**2])
         self._H1 = np.array([config.beta[i] / e ** (2 * (i + 1)) for i in range(r)])
         self._H2 = config.beta[r] / e ** (2 * (r + 1))
-        if config.sat_x is not None:
-            sat_x = [float(v) for v in config.sat_x]
-        else:
-            sat_x = ([config.sat_x1, config.sat_x2] + [np.inf] * max(0, r - 2))[:r]
-        self._sat_out = np.array([config.sat_z1, config.sat_z2, *sat_x])
-        self._u_port = self.DeclareVectorInputPort("observed_system_input", 1)
-        self._y_port = self.DeclareVectorInputPort("observed_system_output", 1)
-        self.DeclareContinuousState(r + 3)
+        sat = saturation_levels(config, r, m)
+        self._sat_out = sat[: m * (2 + r)]
+        self._sat_z2 = sat[m : 2 * m]
+        self._sat_sigma = sat[m * (2 + r) :]
+        self._u_port = self.DeclareVectorInputPort("observed_system_input", m)
+        self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
+        # the default Context holds the config's initial estimate
+        initial = self._checked_state(config.initial_estimate)
+        self.DeclareContinuousState(BasicVector(initial))
         self._xhat_port = self.DeclareVectorOutputPort(
             "estimated_state",
-            2 + r,
+            m * (2 + r),
             self._calc_estimate,
             prerequisites_of_calc={self.xc_ticket()},
         )
         self._raw_port = self.DeclareVectorOutputPort(
             "observer_state",
-            r + 3,
+            self.n_state,
             self._calc_raw,
             prerequisites_of_calc={self.xc_ticket()},
         )
@@ -253,60 +290,99 @@ class ExtendedHighGainObserver(LeafSystem):
         return self._raw_port
 
     # ------------------------------------------------------------ equations
-    def derivatives(self, w, u: float, y: float) -> np.ndarray:
-        """(ẑ, x̂, σ̂)' for observer state w, input u and output y."""
-        cfg, nf, r = self.config, self.nf, self.r
-        z = w[0:2]
-        x = w[2 : 2 + r]
-        sigma = w[2 + r]
-        innov_z = saturate(sigma, cfg.sat_sigma) / nf.c_sigma - z[0]
-        innov_y = y - x[0]
-        d = [z[1] + self._H0[0] * innov_z, nf.phi(z, x) + self._H0[1] * innov_z]
-        for i in range(r - 1):
-            d.append(x[i + 1] + self._H1[i] * innov_y)
-        d.append(sigma + nf.a(x, u) + self._H1[r - 1] * innov_y)
-        d.append(nf.c_sigma * saturate(z[1], cfg.sat_z2) + self._H2 * innov_y)
-        return np.array(d)
+    def _virtual_output(self, sigma_sat):
+        """C_σ⁻¹ sat(σ̂): the HGO's measurement of z1."""
+        if self._c_diag is not None:
+            return np.array([s / c for s, c in zip(sigma_sat, self._c_diag)])
+        return self._C_inv @ sigma_sat
 
-    def jacobians(self, w, u: float, y: float):
-        """Analytic (∂w'/∂w, ∂w'/∂u, ∂w'/∂y) of `derivatives` (a saturated
-        signal has zero derivative while it saturates)."""
-        cfg, nf, r = self.config, self.nf, self.r
-        nw = r + 3
-        z, x, sigma = w[0:2], w[2 : 2 + r], w[2 + r]
-        ds = 1.0 if abs(sigma) < cfg.sat_sigma else 0.0
-        dz2 = 1.0 if abs(z[1]) < cfg.sat_z2 else 0.0
-        J = np.zeros((nw, nw))
-        Ju = np.zeros(nw)
-        Jy = np.zeros(nw)
-        # innov_z = sat(σ)/c − z1 ; innov_y = y − x1
-        dinnov_z = np.zeros(nw)
-        dinnov_z[0] = -1.0
-        dinnov_z[2 + r] = ds / nf.c_sigma
-        dinnov_y = np.zeros(nw)
-        dinnov_y[2] = -1.0
-        J[0, 1] = 1.0
-        J[0] += self._H0[0] * dinnov_z
-        J[1, : 2 + r] = nf.grad_phi(z, x)
-        J[1] += self._H0[1] * dinnov_z
+    def _sigma_drive(self, z2_sat):
+        """C_σ sat(ẑ2): σ̂'s model term (σ' = C_σ z1' = C_σ z2)."""
+        if self._c_diag is not None:
+            return np.array([c * s for s, c in zip(z2_sat, self._c_diag)])
+        return self._C @ z2_sat
+
+    def derivatives(self, w, u, y) -> np.ndarray:
+        """(ẑ, x̂, σ̂)' for observer state w, input u ∈ R^m and output y ∈ R^m
+        (floats or symbolic Expressions)."""
+        nf, r, m = self.nf, self.r, self.m
+        w = np.asarray(w).reshape(-1)
+        u = np.asarray(u).reshape(-1)
+        y = np.asarray(y).reshape(-1)
+        z1, z2 = w[0:m], w[m : 2 * m]
+        x = w[2 * m : (2 + r) * m]
+        sigma = w[(2 + r) * m :]
+        innov_z = self._virtual_output(saturate_vector(sigma, self._sat_sigma)) - z1
+        innov_y = y - x[0:m]
+        phi = np.asarray(nf.phi(w[: 2 * m], x)).reshape(-1)
+        a = np.asarray(nf.a(x, u)).reshape(-1)
+        d = [z2 + self._H0[0] * innov_z, phi + self._H0[1] * innov_z]
         for i in range(r - 1):
-            J[2 + i, 3 + i] = 1.0
-            J[2 + i] += self._H1[i] * dinnov_y
-            Jy[2 + i] = self._H1[i]
+            d.append(x[(i + 1) * m : (i + 2) * m] + self._H1[i] * innov_y)
+        d.append(sigma + a + self._H1[r - 1] * innov_y)
+        d.append(
+            self._sigma_drive(saturate_vector(z2, self._sat_z2)) + self._H2 * innov_y
+        )
+        return np.concatenate(d)
+
+    def jacobians(self, w, u, y):
+        """Analytic (∂w'/∂w, ∂w'/∂u, ∂w'/∂y) of `derivatives`, shapes
+        (n_w, n_w), (n_w, m), (n_w, m) (a saturated signal has zero
+        derivative while it saturates)."""
+        nf, r, m = self.nf, self.r, self.m
+        nw = self.n_state
+        w = np.asarray(w, float).reshape(-1)
+        u = np.asarray(u, float).reshape(-1)
+        I = np.eye(m)
+        Z1, Z2 = slice(0, m), slice(m, 2 * m)
+
+        def X(i):  # block x_{i+1}, i = 0 … r − 1
+            return slice((2 + i) * m, (3 + i) * m)
+
+        S = slice((2 + r) * m, nw)
+        z2, x, sigma = w[Z2], w[2 * m : (2 + r) * m], w[S]
+        ds = (np.abs(sigma) < self._sat_sigma).astype(float)
+        dz2 = (np.abs(z2) < self._sat_z2).astype(float)
+        J = np.zeros((nw, nw))
+        Ju = np.zeros((nw, m))
+        Jy = np.zeros((nw, m))
+        # innov_z = C⁻¹ sat(σ) − z1 ; innov_y = y − x_1
+        dinnov_z = np.zeros((m, nw))
+        dinnov_z[:, Z1] = -I
+        dinnov_z[:, S] = self._C_inv * ds[None, :]
+        dinnov_y = np.zeros((m, nw))
+        dinnov_y[:, X(0)] = -I
+        J[Z1, Z2] = I
+        J[Z1] += self._H0[0] * dinnov_z
+        J[Z2, : (2 + r) * m] = nf.grad_phi(w[: 2 * m], x)
+        J[Z2] += self._H0[1] * dinnov_z
+        for i in range(r - 1):
+            J[X(i), X(i + 1)] = I
+            J[X(i)] += self._H1[i] * dinnov_y
+            Jy[X(i)] = self._H1[i] * I
         ga = nf.grad_a(x, u)
-        J[1 + r, 2 : 2 + r] += ga[:r]
-        J[1 + r, 2 + r] += 1.0
-        J[1 + r] += self._H1[r - 1] * dinnov_y
-        Ju[1 + r] = ga[r]
-        Jy[1 + r] = self._H1[r - 1]
-        J[2 + r, 1] = nf.c_sigma * dz2
-        J[2 + r] += self._H2 * dinnov_y
-        Jy[2 + r] = self._H2
+        J[X(r - 1), 2 * m : (2 + r) * m] += ga[:, : r * m]
+        J[X(r - 1), S] += I
+        J[X(r - 1)] += self._H1[r - 1] * dinnov_y
+        Ju[X(r - 1)] = ga[:, r * m :]
+        Jy[X(r - 1)] = self._H1[r - 1] * I
+        J[S, Z2] = self._C * dz2[None, :]
+        J[S] += self._H2 * dinnov_y
+        Jy[S] = self._H2 * I
         return J, Ju, Jy
 
     def internal_state(self, w) -> np.ndarray:
         """The continuous state for observer state w (the same coordinates)."""
-        return np.asarray(w, float).copy()
+        return self._checked_state(w).copy()
+
+    def _checked_state(self, w) -> np.ndarray:
+        w = np.asarray(w, float).reshape(-1)
+        if w.size != self.n_state:
+            raise ValueError(
+                f"{type(self).__name__}: observer state has {w.size} entries, must have "
+                f"{self.n_state} (ẑ1, ẑ2, x̂1, …, x̂_r, σ̂; each {self.m} wide)"
+            )
+        return w
 
     def observer_state(self, internal) -> np.ndarray:
         return np.asarray(internal, float).copy()
@@ -315,19 +391,20 @@ class ExtendedHighGainObserver(LeafSystem):
         """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
         context.SetContinuousState(self.internal_state(w))
 
-    def raw_peak(self, internal_abs) -> np.ndarray:
-        """|observer state| from |continuous state| (w = c·sinh(s) is odd
-        and monotone, so peaks map to peaks)."""
-        return np.abs(self.observer_state(internal_abs))
+    def raw_peak(self, internal_min, internal_max) -> np.ndarray:
+        """Peak |observer state| from the least and the greatest value of
+        each continuous state."""
+        return np.maximum(np.abs(internal_min), np.abs(internal_max))
 
     def saturated_estimate(self, w) -> np.ndarray:
         """(sat ẑ, sat x̂): what the controller sees (floats or Expressions)."""
-        return np.array([saturate(w[i], self._sat_out[i]) for i in range(2 + self.r)])
+        k = self.m * (2 + self.r)
+        return saturate_vector(np.asarray(w).reshape(-1)[:k], self._sat_out)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         w = context.get_continuous_state_vector().CopyToVector()
-        u = self._u_port.Eval(context)[0]
-        y = self._y_port.Eval(context)[0]
+        u = self._u_port.Eval(context)
+        y = self._y_port.Eval(context)
         derivatives.get_mutable_vector().SetFromVector(self.derivatives(w, u, y))
 
     def _calc_estimate(self, context, output: BasicVector):
@@ -342,10 +419,16 @@ class ExtendedHighGainObserver(LeafSystem):
         """∂(observer')/∂w at the origin (u = y = 0): with an exact model and
         inactive saturations this is the linearised estimation-error dynamics
         (ε' = f(X) − G(X_ext − ε, y) ⇒ ∂ε'/∂ε = ∂G/∂w)."""
-        return self.jacobians(np.zeros(self.r + 3), 0.0, 0.0)[0]
+        zero = np.zeros(self.m)
+        return self.jacobians(np.zeros(self.n_state), zero, zero)[0]
 
     def error_eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.error_dynamics_matrix())
+
+    def channel_indices(self, i: int) -> np.ndarray:
+        """Indices of channel i's states (ẑ1_i, ẑ2_i, x̂1_i, …, x̂r_i, σ̂_i)
+        in the observer state."""
+        return np.arange(self.r + 3) * self.m + i
 
 
 PEAKING_SCALES = (10.0, 1000.0)
@@ -363,7 +446,13 @@ class SymbolicExtendedHighGainObserver(Diagram):
     Drake symbolic expressions from `ExtendedHighGainObserver.derivatives`
     (the one implementation) and run in a SymbolicVectorSystem. Same ports
     and accessors as `ExtendedHighGainObserver`; ~30x cheaper per
-    derivative evaluation, which is what the stiff integration needs."""
+    derivative evaluation, which is what the stiff integration needs.
+
+    Its continuous state s is in internal coordinates, w = g(s + s₀) with
+    g the identity or c·sinh (peaking states) and s₀ = g⁻¹(the config's
+    initial estimate), so that the default Context holds the initial
+    estimate (s = 0). Read and write the estimate with `observer_state`,
+    `set_observer_state`, never the continuous state directly."""
 
     def __init__(
         self,
@@ -374,8 +463,10 @@ class SymbolicExtendedHighGainObserver(Diagram):
     ):
         Diagram.__init__(self)
         self.reference = ExtendedHighGainObserver(normal_form, config, name)
-        r = self.reference.r
-        self.nf, self.config, self.r = normal_form, config, r
+        ref = self.reference
+        r, m, nw = ref.r, ref.m, ref.n_state
+        self.nf, self.config, self.r, self.m = normal_form, config, r, m
+        self.n_state = nw
         # Internal coordinates for the states that peak (x̂_2..x̂_r, σ̂): the
         # exact change of variables w = c·sinh(s). Drake's error control is
         # absolute (IntegratorBase::CalcStateChangeNorm; its weights are not
@@ -383,45 +474,55 @@ class SymbolicExtendedHighGainObserver(Diagram):
         # |w| ≲ c and relative while w peaks (σ̂ reaches ~2e6 at e = 0.01,
         # where an absolute 1e-5 forced 1e-9 s steps).
         # peaking_scales = (c for x̂_2..x̂_r, c for σ̂); None: raw states.
-        self.peaking_scale = np.full(r + 3, np.nan)
+        self.peaking_scale = np.full(nw, np.nan)
         if peaking_scales is not None:
-            c_x, c_sigma = (float(v) for v in peaking_scales)
+            try:
+                c_x, c_sigma = (float(v) for v in peaking_scales)
+            except (TypeError, ValueError):
+                c_x = c_sigma = math.nan
             if not (c_x > 0 and c_sigma > 0 and math.isfinite(c_x * c_sigma)):
                 raise ValueError(
                     f"peaking_scales = {peaking_scales!r}: must be two positive "
                     "finite numbers, or None"
                 )
-            self.peaking_scale[3 : 2 + r] = c_x
-            self.peaking_scale[2 + r] = c_sigma
-        sv = np.array([Variable(f"s{i}") for i in range(r + 3)])
+            self.peaking_scale[3 * m : (2 + r) * m] = c_x
+            self.peaking_scale[(2 + r) * m :] = c_sigma
+        self._scaled = ~np.isnan(self.peaking_scale)
+        self._offset = np.zeros(nw)
+        self._offset = self._to_internal(ref._checked_state(config.initial_estimate))
+        sv = np.array([Variable(f"s{i}") for i in range(nw)])
+        arg = [sv[i] + o if o != 0.0 else sv[i] for i, o in enumerate(self._offset)]
         w = np.array(
             [
-                sv[i] if np.isnan(c) else c * sym_sinh(sv[i])
+                arg[i] if np.isnan(c) else c * sym_sinh(arg[i])
                 for i, c in enumerate(self.peaking_scale)
             ]
         )
-        u, y = Variable("u"), Variable("y")
-        dyn_w = self.reference.derivatives(w, u, y)
+        u = np.array([Variable(f"u{i}") for i in range(m)])
+        y = np.array([Variable(f"y{i}") for i in range(m)])
+        with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
+            dyn_w = ref.derivatives(w, u, y)
         dyn = np.array(
             [
-                dyn_w[i] if np.isnan(c) else dyn_w[i] / (c * sym_cosh(sv[i]))
+                dyn_w[i] if np.isnan(c) else dyn_w[i] / (c * sym_cosh(arg[i]))
                 for i, c in enumerate(self.peaking_scale)
             ]
         )
-        out = np.concatenate([self.reference.saturated_estimate(w), w])
-        w = sv
+        out = np.concatenate([ref.saturated_estimate(w), w])
         b = DiagramBuilder()
-        mux = b.AddSystem(Multiplexer([1, 1]))
+        mux = b.AddSystem(Multiplexer([m, m]))
+        mux.set_name("observer_inputs")
         svs = b.AddSystem(
             SymbolicVectorSystem(
-                state=w,
-                input=[u, y],
+                state=sv,
+                input=[*u, *y],
                 dynamics=[_expr(e) for e in dyn],
                 output=[_expr(e) for e in out],
             )
         )
         svs.set_name("observer_equations")
-        demux = b.AddSystem(Demultiplexer([2 + r, r + 3]))
+        demux = b.AddSystem(Demultiplexer([(2 + r) * m, nw]))
+        demux.set_name("observer_outputs")
         b.Connect(mux.get_output_port(0), svs.get_input_port())
         b.Connect(svs.get_output_port(), demux.get_input_port(0))
         self._u_port = b.ExportInput(mux.get_input_port(0), "observed_system_input")
@@ -443,28 +544,43 @@ class SymbolicExtendedHighGainObserver(Diagram):
     def get_output_port_observer_state(self):
         return self.get_output_port(self._raw_port)
 
+    def _to_internal(self, w) -> np.ndarray:
+        v = np.asarray(w, float).copy()
+        k = self._scaled
+        v[k] = np.arcsinh(v[k] / self.peaking_scale[k])
+        return v - self._offset
+
     def internal_state(self, w) -> np.ndarray:
         """The continuous state (internal coordinates) for observer state w."""
-        w = np.asarray(w, float).copy()
-        m = ~np.isnan(self.peaking_scale)
-        w[m] = np.arcsinh(w[m] / self.peaking_scale[m])
-        return w
+        return self._to_internal(self.reference._checked_state(w))
 
     def observer_state(self, internal) -> np.ndarray:
         """Observer state (ẑ, x̂, σ̂) from the continuous state."""
-        s = np.asarray(internal, float).copy()
-        m = ~np.isnan(self.peaking_scale)
-        s[m] = self.peaking_scale[m] * np.sinh(s[m])
-        return s
+        v = np.asarray(internal, float) + self._offset
+        k = self._scaled
+        v[k] = self.peaking_scale[k] * np.sinh(v[k])
+        return v
 
     def set_observer_state(self, context, w) -> None:
         """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
         context.SetContinuousState(self.internal_state(w))
 
-    def raw_peak(self, internal_abs) -> np.ndarray:
-        """|observer state| from |continuous state| (w = c·sinh(s) is odd
-        and monotone, so peaks map to peaks)."""
-        return np.abs(self.observer_state(internal_abs))
+    def raw_peak(self, internal_min, internal_max) -> np.ndarray:
+        """Peak |observer state| from the least and the greatest value of
+        each continuous state (w is monotone in each internal coordinate)."""
+        return np.maximum(
+            np.abs(self.observer_state(internal_min)),
+            np.abs(self.observer_state(internal_max)),
+        )
+
+    def error_eigenvalues(self) -> np.ndarray:
+        return self.reference.error_eigenvalues()
+
+    def error_dynamics_matrix(self) -> np.ndarray:
+        return self.reference.error_dynamics_matrix()
+
+    def channel_indices(self, i: int) -> np.ndarray:
+        return self.reference.channel_indices(i)
 
     # The analysis helpers of the reference implementation.
     def derivatives(self, w, u, y):

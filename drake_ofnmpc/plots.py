@@ -262,3 +262,66 @@ def system_figures(result: ClosedLoopResult, ref: ClosedLoopResult | None, out: 
         )
         files.append(out / "estimation_error.png")
     return files
+
+
+def _pairs(path, result, ref, cols, labels, ylabel, title):
+    """Selected states over t, with the state-feedback twin dashed."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for j, lab in zip(cols, labels):
+        (line,) = ax.plot(result.t, result.X[:, j], label=lab)
+        if ref is not None:
+            n = min(len(ref.t), len(result.t))
+            ax.plot(ref.t[:n], ref.X[:n, j], "--", color=line.get_color(), lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title + (" (dashed: state feedback)" if ref is not None else ""))
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def two_link_figures(
+    result: ClosedLoopResult, ref: ClosedLoopResult | None, out: Path
+) -> list[Path]:
+    """The two-link arm (docs/theory.md §9): link angles q (link_angles.png),
+    rotor angles θ (rotor_angles.png), both torques (torques.png),
+    feasibility, and in output feedback the estimation error of each
+    channel (estimation_error.png: channel i's q_i, q̇_i, θ_i, θ̇_i)."""
+    out = Path(out)
+    name = result.scenario.name
+    files = [out / "link_angles.png", out / "rotor_angles.png", out / "torques.png"]
+    _pairs(
+        files[0], result, ref, [0, 1], ["q1", "q2"], "q [rad]", f"Link angles, {name}"
+    )
+    _pairs(
+        files[1], result, ref, [4, 5], ["θ1", "θ2"], "θ [rad]", f"Rotor angles, {name}"
+    )
+    _line(
+        files[2],
+        result.t_samples,
+        [result.u_samples[:, 0], result.u_samples[:, 1]],
+        ["u1", "u2"],
+        "u [N·m]",
+        f"Torques, {name}",
+        step=True,
+    )
+    _feasibility(out / "feasibility.png", result)
+    files.append(out / "feasibility.png")
+    if result.Xhat is not None:
+        fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.4), sharex=True)
+        labels = ("q", "q̇", "θ", "θ̇")
+        for i, ax in enumerate(axes):
+            for b, lab in enumerate(labels):
+                j = 2 * b + i
+                ax.plot(
+                    result.t, result.X[:, j] - result.Xhat[:, j], label=f"{lab}{i + 1}"
+                )
+            ax.set_ylabel(f"channel {i + 1} error")
+            ax.set_yscale("symlog", linthresh=1e-4)
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8, ncol=4)
+        axes[0].set_title(f"Estimation error (saturated estimate), {name}")
+        axes[-1].set_xlabel("t [s]")
+        _save(fig, out / "estimation_error.png")
+        files.append(out / "estimation_error.png")
+    return files

@@ -264,14 +264,22 @@ class ObserverConfig:
     """Saturation levels of x̂1, …, x̂r seen by the controller, one per
     estimate (r = the relative degree); null: sat_x1, sat_x2 and none for
     x̂3, …"""
+    saturation: list[float] | None = None
+    """One level per observer state, in its order (ẑ1, ẑ2, x̂1, …, x̂r, σ̂;
+    each block m wide for m output channels): the ẑ and x̂ levels bound the
+    estimate the controller sees, ẑ2's and σ̂'s also the observer's own
+    sat(ẑ2) and sat(σ̂); inf: no saturation. null: the per-channel levels
+    sat_z1, sat_z2, sat_x (or sat_x1, sat_x2) and sat_sigma, for every
+    channel."""
     initial_estimate: list[float] = dataclasses.field(
         default_factory=lambda: [0.9, 0.0, 0.9, 0.0, 0.0]
     )
-    """(ẑ1, ẑ2, x̂1, x̂2, σ̂)(0)."""
+    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂)(0), each block m wide."""
 
-    def validate(self, r: int = 2) -> None:
-        """r: relative degree of the observed system (the manipulator: 2).
-        Raises a ValueError naming the first bad field (docs/limits.md)."""
+    def validate(self, r: int = 2, m: int = 1) -> None:
+        """r: relative degree of each output channel, m: number of channels
+        (the manipulator: r = 2, m = 1). Raises a ValueError naming the
+        first bad field (docs/limits.md)."""
         o = "ObserverConfig"
         V.number(o, "e", self.e, V.MIN_OBSERVER_E, 1.0)
         V.hurwitz(o, "alpha", self.alpha, 2)
@@ -288,7 +296,18 @@ class ObserverConfig:
                     f"{o}.sat_x = {V.show(self.sat_x)}: must be {r} levels > 0 "
                     "(inf: no saturation), one per x̂1, …, x̂r"
                 )
-        V.vector(o, "initial_estimate", self.initial_estimate, r + 3)
+        k = m * (r + 3)
+        if self.saturation is not None:
+            ok = isinstance(self.saturation, (list, tuple))
+            ok = ok and len(self.saturation) == k
+            ok = ok and all(V.is_number(v) and v > 0 for v in self.saturation)
+            if not ok:
+                raise ValueError(
+                    f"{o}.saturation = {V.show(self.saturation)}: must be {k} levels "
+                    f"> 0 (inf: none), one per observer state (ẑ1, ẑ2, x̂1, …, x̂{r}, "
+                    f"σ̂; each {m} wide)"
+                )
+        V.vector(o, "initial_estimate", self.initial_estimate, k)
 
 
 @dataclasses.dataclass
@@ -381,7 +400,8 @@ class Scenario:
     """Label used in reports and file names."""
     system: str = "flexible_joint"
     """The system: 'flexible_joint' (the manipulator of docs/theory.md §1,
-    with `plant` and `model` parameters), or a user's model as
+    with `plant` and `model` parameters), 'two_link' (the two-link arm of
+    docs/theory.md §9, m = 2), or a user's model as
     'package.module:function' or 'path/to/file.py:function' (relative to
     the scenario file), the function returning a `SystemModel`. For a user
     model the controller's and observer's defaults follow its size (Q = I_n,
@@ -449,14 +469,16 @@ class Scenario:
                 raise ValueError(
                     f"{o}.observer = {V.show(self.observer)}: must be ObserverConfig or null"
                 )
-            r = 2
+            r, m_out = 2, 1
             if model is not None:
-                r = model.normal_form().r
-                if model.p != 1:
+                nf = model.normal_form()
+                r, m_out = nf.r, nf.m
+                if model.p != nf.m:
                     raise ValueError(
-                        f"{o}.observer: needs one output, the model has {model.p}"
+                        f"{o}.observer: needs {nf.m} outputs (y = x_1), the model "
+                        f"has {model.p}"
                     )
-            self.observer.validate(r=r)
+            self.observer.validate(r=r, m=m_out)
         V.vector(o, "X0", self.X0, n)
         self.uncertainty.validate()
         self.faults.validate()
@@ -526,6 +548,12 @@ class Scenario:
 
 _SYSTEMS: dict = {}
 
+BUILTIN_SYSTEMS: dict[str, str] = {
+    "two_link": "drake_ofnmpc.two_link:two_link_model",
+}
+"""Systems of the package that run through the model interface, by name
+(docs/theory.md §9: the two-link flexible-joint arm, m = 2)."""
+
 
 def resolve_system(spec: str, base_dir=None):
     """The SystemModel named by 'package.module:function' or
@@ -537,10 +565,13 @@ def resolve_system(spec: str, base_dir=None):
     from .system_model import SystemModel
 
     o = "Scenario.system"
+    if isinstance(spec, str) and spec in BUILTIN_SYSTEMS:
+        spec = BUILTIN_SYSTEMS[spec]
     if not isinstance(spec, str) or spec.count(":") != 1:
         raise ValueError(
-            f"{o} = {V.show(spec)}: must be 'flexible_joint', "
-            "'package.module:function' or 'file.py:function'"
+            f"{o} = {V.show(spec)}: must be 'flexible_joint', a built-in system "
+            f"({', '.join(BUILTIN_SYSTEMS)}), 'package.module:function' or "
+            "'file.py:function'"
         )
     key = (spec, str(base_dir))
     if key in _SYSTEMS:
@@ -666,9 +697,57 @@ def output_feedback_scenario() -> Scenario:
     )
 
 
+def two_link_scenario() -> Scenario:
+    """The two-link flexible-joint arm (docs/theory.md §9) under state
+    feedback: δ = 0.01 s, Tp = 0.2 s, N = 20, Q = 8·I₈, R = 0.35·I₂,
+    |u_i| ≤ 20 N·m, |q_i|, |θ_i| ≤ 1.5 rad, |q̇_i|, |θ̇_i| ≤ 5 rad/s, the QIH
+    ellipsoid with its penalty, constraints softened; 5 s from
+    X(0) = (0.5, −0.5, 0, 0, 0.5, −0.5, 0, 0)."""
+    sim = SimulatorConfig()
+    sim.integration_scheme = "runge_kutta3"
+    sim.accuracy = 1e-8
+    sim.max_step_size = 0.01
+    sim.use_error_control = True
+    sim.target_realtime_rate = 0.0
+    sim.publish_every_time_step = False
+    return Scenario(
+        name="two_link",
+        system="two_link",
+        controller=ControllerConfig(
+            Q=(8.0 * np.eye(8)).tolist(),
+            R=(0.35 * np.eye(2)).tolist(),
+            x_max=[1.5, 1.5, 5.0, 5.0, 1.5, 1.5, 5.0, 5.0],
+            terminal_set="ellipsoid",
+            terminal_box=[1.0] * 8,
+        ),
+        observer=None,
+        X0=[0.5, -0.5, 0.0, 0.0, 0.5, -0.5, 0.0, 0.0],
+        duration=5.0,
+        simulator=sim,
+    )
+
+
+def two_link_output_feedback_scenario() -> Scenario:
+    """`two_link_scenario` from the rotor encoders y = (θ1, θ2): one
+    extended high-gain observer per channel (e = 0.01, α = (15, 6),
+    β = (12, 14, 1), the single link's saturation levels per channel),
+    (ẑ, x̂)(0) = (0.8, −0.2, 0, 0, 0.8, −0.2, 0, 0), σ̂(0) = 0; radau3 at
+    5e-6 as for the single link's output feedback."""
+    s = two_link_scenario()
+    s.name = "two_link_output_feedback"
+    s.observer = ObserverConfig(
+        initial_estimate=[0.8, -0.2, 0.0, 0.0, 0.8, -0.2, 0.0, 0.0, 0.0, 0.0]
+    )
+    s.simulator.integration_scheme = "radau3"
+    s.simulator.accuracy = 5e-6
+    return s
+
+
 BUILTIN_SCENARIOS: dict[str, typing.Callable[[], Scenario]] = {
     "state_feedback": state_feedback_scenario,
     "output_feedback": output_feedback_scenario,
+    "two_link": two_link_scenario,
+    "two_link_output_feedback": two_link_output_feedback_scenario,
 }
 
 
@@ -917,6 +996,7 @@ def load_scenario(
         )
     key = str(name_or_file)
     given_controller_keys = set()  # controller fields the file sets
+    user_defaults = False  # the base is `user_system_scenario`
     if key in BUILTIN_SCENARIOS:
         data = yaml.safe_load(scenario_to_yaml(BUILTIN_SCENARIOS[key]()))
     else:
@@ -962,23 +1042,31 @@ def load_scenario(
                 if (Path(base_dir) / mod).is_file():  # relative to the file
                     system = f"{(Path(base_dir) / mod).resolve()}:{fn}"
                     file_data = {**file_data, "system": system}
-        if system != "flexible_joint":
+        builtin = BUILTIN_SCENARIOS.get(base_name)
+        builtin = builtin() if builtin is not None else None
+        if builtin is not None and builtin.system == system:
+            base = builtin  # e.g. a file on top of 'two_link'
+        elif system != "flexible_joint":
+            user_defaults = True
             base = user_system_scenario(system, base_dir)
             obs = file_data.get("observer")
             if isinstance(obs, dict) and "initial_estimate" not in obs:
                 # the stated rule: a zero initial estimate unless given
-                nf_r = resolve_system(system, base_dir).n - 2
+                um = resolve_system(system, base_dir)
                 file_data = dict(file_data)
-                file_data["observer"] = {**obs, "initial_estimate": [0.0] * (nf_r + 3)}
+                file_data["observer"] = {
+                    **obs,
+                    "initial_estimate": [0.0] * (um.n + um.m),  # m(r + 3)
+                }
         else:
-            base = BUILTIN_SCENARIOS.get(base_name, state_feedback_scenario)()
+            base = state_feedback_scenario()
         data = yaml.safe_load(scenario_to_yaml(base))
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)
     _check_types(data, Scenario)
     # Drake's YAML cannot say "null" for a field whose default is a value:
     # for a user system, x_max given nowhere means no state bounds.
-    user_no_xmax = data.get("system", "flexible_joint") != "flexible_joint" and (
+    user_no_xmax = user_defaults and (
         "x_max" not in given_controller_keys | _override_keys(overrides)
     )
     text = yaml.safe_dump(data)

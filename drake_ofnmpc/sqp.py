@@ -22,9 +22,11 @@ the inputs (`_condense`: the states eliminated with the same Jacobians) and
 solved in U — the unconstrained minimiser if every bound holds, else the
 dual active-set solver of `dense_qp.py`, accepted with a KKT certificate
 and the exact-penalty condition, so that the point is the soft QP's
-solution with all slacks zero. Only when that fails (the hard QP
-infeasible, a slack would be positive, the ellipsoid binds) does the full
-QP above go to the QP solver. Both give the same solution (tests); the
+solution with all slacks zero. A violated soft terminal
+ellipsoid is handled there too, with its penalty's curvature kept
+(`_soft_ellipsoid_step`). Only when that fails (the hard QP infeasible, a
+state slack would be positive, the solution lies on the ellipsoid's
+boundary) does the full QP above go to the QP solver. Both give the same solution (tests); the
 condensed path takes ~0.2 ms against ~2.5 ms (README, "NMPC speed").
 
 Real-time iteration in two phases: `prepare(z0)` does all that needs only
@@ -128,6 +130,8 @@ class SqpSolver:
         """... of which needed the active-set solver (some bound active)."""
         self.qp_solves = 0
         """QP steps solved by the QP solver (Clarabel or OSQP)."""
+        self.soft_terminal_steps = 0
+        """... condensed steps whose soft terminal ellipsoid is violated."""
         self._xmax_tiled = None if ocp.x_max is None else np.tile(ocp.x_max, N)
         self._init_condensing()
         self._init_constraint_rows()
@@ -283,15 +287,92 @@ class SqpSolver:
             self.active_set_steps += 1
         X = X.reshape(N, n)
         t = ocp.terminal
+        s_term = 0.0
         if t.kind == "ellipsoid" and X[-1] @ t.P @ X[-1] > t.alpha:
-            return None
-        z = np.zeros(ocp.nz)  # all slacks zero
+            if not ocp.soft_terminal:
+                return None
+            out = self._soft_ellipsoid_step(M, H, q, x0)
+            if out is None:
+                return None
+            Uf, X, s_term = out
+            v[n:-1] = Uf
+        z = np.zeros(ocp.nz)  # all slacks zero (but the terminal one)
         z[:n] = x0
         z[n : (N + 1) * n] = X.reshape(-1)
         z[ocp._su] = Uf
         # the QP's cost there: v'Wv (nodes 1..N and inputs) and node 0
         cost = float(v @ (W @ v) + x0 @ (self._Hx[0] @ x0))
+        if s_term > 0.0:
+            z[ocp._it] = s_term
+            cost += ocp.terminal_slack_weight * s_term
         return z, cost
+
+    def _soft_ellipsoid_step(self, M, H, q, x0):
+        """The condensed QP when the softened terminal ellipsoid is violated
+        at the solution: (U, X (N, n), s) or None.
+
+        The soft terminal constraint ‖L'X_N‖² ≤ 1 + s, s ≥ 0 with weight w
+        (LL' = P/α) adds w·max(0, X_N'(P/α)X_N − 1) to the QP's cost. Its
+        minimiser with that term replaced by w·(X_N'(P/α)X_N − 1), a QP in
+        U with the curvature w·Γ_N'(P/α)Γ_N kept, is the soft QP's solution
+        whenever it leaves the ellipsoid violated (s > 0): max(0, g) ≥ g
+        everywhere, with equality there. If it lands inside, the solution is
+        on the boundary: None, and the caller solves the cone program."""
+        ocp = self.ocp
+        n, N = ocp.n, ocp.N
+        t = ocp.terminal
+        w = ocp.terminal_slack_weight
+        Pa = np.asarray(t.P, float) / t.alpha
+        GN = M[-n:, n:-1]  # X_N = Γ_N U + X̄_N
+        XbN = M[-n:, :n] @ x0 + M[-n:, -1]
+        PG = Pa @ GN
+        H2 = H + w * (GN.T @ PG)
+        q2 = q + w * (PG.T @ XbN)
+        try:
+            H2inv = np.linalg.inv(H2)
+        except np.linalg.LinAlgError:
+            return None
+        U = -(H2inv @ q2)
+        v = self._v
+        v[n:-1] = U
+        X = M @ v
+        if not self._within_bounds(X, U):
+            Gam = M[:, n:-1]
+            Xf = M[:, :n] @ x0 + M[:, -1]
+            C, lo, groups = self._condensed_constraints(Gam, Xf)
+            out = solve_dense_qp(
+                2.0 * H2,
+                2.0 * q2,
+                C,
+                lo,
+                max_iter=2 * U.size + 10,
+                guess=self._active_guess,
+                Hinv=0.5 * H2inv,
+            )
+            if out is None:
+                return None
+            U, lam, _ = out
+            self._active_guess = np.flatnonzero(lam > 0.0)
+            if groups is not None and (groups @ lam > self._group_w).any():
+                return None
+            X = Xf + Gam @ U
+            self.active_set_steps += 1
+        X = X.reshape(N, n)
+        s = float(X[-1] @ Pa @ X[-1]) - 1.0
+        if not s > 0.0:
+            return None
+        self.soft_terminal_steps += 1
+        return U, X, s
+
+    def needs_full_qp(self, z) -> bool:
+        """Plan z carries slacks that the condensed path cannot produce (a
+        state-box or terminal-box slack > feasibility_tol): the next QP is
+        then likely to need the QP solver (a hint; never changes results)."""
+        ocp = self.ocp
+        sl = ocp.slacks(z)
+        if ocp.terminal.kind == "ellipsoid" and ocp.Tv is not None:
+            sl = sl[:-1]  # the condensed path handles the soft ellipsoid
+        return bool(sl.size and sl.max() > ocp.feasibility_tol)
 
     def _within_bounds(self, X, U):
         """Every input, state and terminal-box bound holds (False on NaN)."""
@@ -415,10 +496,7 @@ class SqpSolver:
                 if it == 1:
                     try_condensed = self.fast_path and not infeasible_hint
                 else:
-                    try_condensed = (
-                        self.fast_path
-                        and not (ocp.slacks(z) > ocp.feasibility_tol).any()
-                    )
+                    try_condensed = self.fast_path and not self.needs_full_qp(z)
                 step_cost = (
                     self._condensed_step(F, c, x0, cond) if try_condensed else None
                 )

@@ -274,29 +274,43 @@ class SystemModel:
         )
 
     def normal_form(self, r: int | None = None):
-        """The observer's normal form (docs/theory.md §4) for a single-output
-        model of the class whose states are ordered X = (z1, z2, x1, …, x_r)
-        with y = x1: z1' = z2, z2' = φ(z, x) (no u), x_i' = x_{i+1},
-        x_r' = c_σ z1 + a(x, u) with c_σ a non-zero constant. Checked on the
-        generated derivatives at random points; a ValueError names the
-        condition that fails."""
+        """The observer's normal form (docs/theory.md §4) for a model of the
+        class with m = `self.m` output channels of relative degree r, whose
+        states are ordered in blocks of m, X = (z1, z2, x_1, …, x_r), with
+        y = x_1: z1' = z2, z2' = φ(z, x) (no u), x_i' = x_{i+1},
+        x_r' = C_σ z1 + a(x, u) with C_σ a constant invertible m×m matrix.
+        Checked on the generated derivatives at random points; a ValueError
+        names the condition that fails."""
         from .observer import NormalForm
 
         o = f"SystemModel({self.name!r}).normal_form"
-        r = self.n - 2 if r is None else V.integer(o, "r", r, 1, 1000)
-        if self.n != 2 + r:
+        m, n = self.m, self.n
+        if r is None:
+            if n % m or n // m < 3:
+                raise ValueError(
+                    f"{o}: n = {n} states for m = {m} channels: must be (2 + r)·m "
+                    "(blocks z1, z2, x_1, …, x_r of m states each)"
+                )
+            r = n // m - 2
+        r = V.integer(o, "r", r, 1, 1000)
+        if n != (2 + r) * m:
             raise ValueError(
-                f"{o}: n = {self.n} states, must be 2 + r = {2 + r} "
-                "(z1, z2, x1, …, x_r): the class has a 2-dimensional internal state"
+                f"{o}: n = {n} states, must be (2 + r)·m = {(2 + r) * m} "
+                "(z1, z2, x_1, …, x_r, each m wide): the class has an internal "
+                "state of dimension 2 per channel"
             )
-        if self.m != 1:
-            raise ValueError(f"{o}: m = {self.m}: the observer takes one input")
         if self.output is not None:
-            y0 = self.h_expr
-            if len(y0) != 1 or not (y0[0] - Expression(self._X[2])).Expand().EqualTo(0):
-                raise ValueError(f"{o}: the output must be y = x1 (the third state)")
+            h = self.h_expr
+            ok = len(h) == m and all(
+                (h[i] - Expression(self._X[2 * m + i])).Expand().EqualTo(0)
+                for i in range(m)
+            )
+            if not ok:
+                raise ValueError(
+                    f"{o}: the output must be y = x_1 (states {2 * m + 1}…{3 * m})"
+                )
         rng = np.random.default_rng(1)
-        pts = rng.uniform(-1.0, 1.0, size=(32, self.n + 1))
+        pts = rng.uniform(-1.0, 1.0, size=(32, n + m))
         with np.errstate(all="ignore"):
             F = self.f_batch(pts)
             J = self.jac_batch(pts)
@@ -305,49 +319,78 @@ class SystemModel:
         def fail(what):
             raise ValueError(f"{o}: not of the class (docs/theory.md §4): {what}")
 
-        if np.abs(F[:, 0] - pts[:, 1]).max() > tol:
-            fail("z1' must equal z2 (state 1's derivative is state 2)")
-        if np.abs(J[:, 1, self.n]).max() > tol:
+        def block(i):  # state block i (0: z1, 1: z2, 2: x_1, …)
+            return slice(i * m, (i + 1) * m)
+
+        if np.abs(F[:, block(0)] - pts[:, block(1)]).max() > tol:
+            fail("z1' must equal z2 (the derivative of state block 1 is block 2)")
+        if np.abs(J[:, block(1), n:]).max() > tol:
             fail("z2' = φ(z, x) must not depend on u")
         for i in range(r - 1):
-            if np.abs(F[:, 2 + i] - pts[:, 3 + i]).max() > tol:
+            if np.abs(F[:, block(2 + i)] - pts[:, block(3 + i)]).max() > tol:
                 fail(
                     f"x{i + 1}' must equal x{i + 2} (the output's chain of integrators)"
                 )
-        xr = 1 + r
-        dz1 = J[:, xr, 0]
-        if np.abs(dz1 - dz1[0]).max() > tol * max(1.0, abs(dz1[0])) or dz1[0] == 0:
-            fail(f"x{r}' must be affine in z1 with a constant, non-zero coefficient")
-        if np.abs(J[:, xr, 1]).max() > tol:
+        xr = block(1 + r)
+        C = J[:, xr, block(0)]
+        if np.abs(C - C[0]).max() > tol * max(1.0, np.abs(C[0]).max()):
+            fail(f"x{r}' must be affine in z1 (a constant coefficient C_σ)")
+        C = C[0]
+        if np.linalg.matrix_rank(C) < m or np.linalg.cond(C) > 1e12:
+            fail(
+                f"x{r}' = C_σ z1 + a(x, u) needs a non-zero coefficient C_σ "
+                "(an invertible matrix for m > 1), got "
+                f"{V.show(np.round(C, 9).tolist())}"
+            )
+        if np.abs(J[:, xr, block(1)]).max() > tol:
             fail(f"x{r}' must not depend on z2")
-        c_sigma = float(dz1[0])
-        f, n = self.dynamics, self.n
+        f = self.dynamics
+        rows_phi = np.arange(m, 2 * m)
+        rows_a = np.arange((1 + r) * m, (2 + r) * m)
+
+        def scalar(v):
+            v = np.asarray(v).reshape(-1)
+            return v[0] if m == 1 else v
 
         def phi(z, x):
-            X = np.array([z[0], z[1], *x], dtype=object)
+            z = np.asarray(z).reshape(-1)
+            X = np.array([*z, *np.asarray(x).reshape(-1)], dtype=object)
             with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
-                return f(X, np.array([0.0 * z[0]], dtype=object))[1]
+                return scalar(
+                    np.asarray(f(X, np.array([0.0 * z[0]] * m, dtype=object)))[rows_phi]
+                )
 
         def a(x, u):
-            X = np.array([0.0 * x[0], 0.0 * x[0], *x], dtype=object)
+            x = np.asarray(x).reshape(-1)
+            X = np.array([*([0.0 * x[0]] * (2 * m)), *x], dtype=object)
+            u = np.asarray(u, dtype=object).reshape(-1)
             with np.errstate(all="ignore"):
-                return f(X, np.array([u], dtype=object))[xr]
+                return scalar(np.asarray(f(X, u))[rows_a])
 
         def phi_gradient(z, x):
-            A = np.concatenate([np.asarray(z, float), np.asarray(x, float), [0.0]])
-            return self.jac_batch(A)[1, :n]
+            A = np.concatenate(
+                [np.asarray(z, float).reshape(-1), np.asarray(x, float).reshape(-1)]
+            )
+            return self.jac_batch(np.concatenate([A, np.zeros(m)]))[rows_phi, :n]
 
         def a_gradient(x, u):
-            A = np.concatenate([[0.0, 0.0], np.asarray(x, float), [float(u)]])
-            return self.jac_batch(A)[xr, 2:]
+            A = np.concatenate(
+                [
+                    np.zeros(2 * m),
+                    np.asarray(x, float).reshape(-1),
+                    np.asarray(u, float).reshape(-1),
+                ]
+            )
+            return self.jac_batch(A)[rows_a, 2 * m :]
 
         return NormalForm(
             r=r,
             phi=phi,
             a=a,
-            c_sigma=c_sigma,
+            c_sigma=float(C[0, 0]) if m == 1 else C,
             phi_gradient=phi_gradient,
             a_gradient=a_gradient,
+            m=m,
         )
 
     def plant(self, name: str | None = None):

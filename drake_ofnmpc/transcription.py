@@ -491,11 +491,13 @@ class MultipleShootingOCP:
         if term.kind == "ellipsoid":
             Pa = np.asarray(term.P, float).reshape(n, n) / term.alpha
             xN = self.Xv[N]
+            with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
+                quad = xN.dot(Pa).dot(xN)
             if self.soft_terminal:
                 # X_N'(P/α)X_N − s ≤ 1: the slack is a relative violation.
-                prog.AddConstraint(xN.dot(Pa).dot(xN) - self.Tv[0], -np.inf, 1.0)
+                prog.AddConstraint(quad - self.Tv[0], -np.inf, 1.0)
             else:
-                prog.AddConstraint(xN.dot(Pa).dot(xN), -np.inf, 1.0)
+                prog.AddConstraint(quad, -np.inf, 1.0)
         self._x0_nlp = self.find_x0_binding(prog)
 
     def find_x0_binding(self, prog):

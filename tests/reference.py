@@ -78,6 +78,7 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
         J = np.zeros((9, 9))
         J[:4, :4] = thesis_plant_jacobian(y[:4], p.J_l, p.J_r, p.Mgl, p.k)
         Jw, _, Jy = obs.jacobians(y[4:], u, y[2])
+        Jy = Jy[:, 0]
         J[4:, 4:] = Jw
         J[4:, 2] = Jy  # the observer reads y = x1
         return J

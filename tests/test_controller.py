@@ -282,7 +282,7 @@ def test_computation_delay_applies_u_late(tau):
 
     np.testing.assert_allclose(r.X[-1], replay(tau), atol=1e-6)
     assert np.abs(r.X[-1] - replay(0.0)).max() > 1e-3
-    assert r.u_at(np.array([0.0]))[0] == 0.0
+    assert r.u_at(np.array([0.0]))[0, 0] == 0.0
 
 
 def test_delay_compensation_predicts_the_state():

@@ -121,7 +121,7 @@ def _drake_linearised_eigenvalues(e):
     ctx = obs.CreateDefaultContext()
     obs.get_input_port_observed_system_input().FixValue(ctx, [0.0])
     obs.get_input_port_observed_system_output().FixValue(ctx, [0.0])
-    ctx.SetContinuousState(np.zeros(5))
+    obs.set_observer_state(ctx, np.zeros(5))
     lin = Linearize(
         obs,
         ctx,
@@ -247,8 +247,8 @@ def test_analytic_jacobians_match_finite_differences():
         # w' is affine in u: a large step avoids round-off against ~1e9 terms
         fdu = (obs.derivatives(w, u + 0.5, y) - obs.derivatives(w, u - 0.5, y)) / 1.0
         fdy = (obs.derivatives(w, u, y + 1e-6) - obs.derivatives(w, u, y - 1e-6)) / 2e-6
-        np.testing.assert_allclose(Ju, fdu, atol=1e-6)
-        np.testing.assert_allclose(Jy / scale, fdy / scale, atol=1e-6)
+        np.testing.assert_allclose(Ju[:, 0], fdu, atol=1e-6)
+        np.testing.assert_allclose(Jy[:, 0] / scale, fdy / scale, atol=1e-6)
     # Generic path (no analytic gradients supplied) gives the same matrix.
     generic = dataclasses.replace(NF, phi_gradient=None, a_gradient=None)
     obs2 = ExtendedHighGainObserver(generic, ObserverConfig())
@@ -329,6 +329,7 @@ def test_peaking_coordinates_against_scipy_oracle():
         J = np.zeros((9, 9))
         J[:4, :4] = thesis_plant_jacobian(y[:4], P.J_l, P.J_r, P.Mgl, P.k)
         Jw, _, Jy = obs.jacobians(y[4:], u, y[2])
+        Jy = Jy[:, 0]
         J[4:, 4:] = Jw
         J[4:, 2] = Jy
         return J

@@ -98,12 +98,14 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
     sqp = SqpSolver(ocp)
     rng = np.random.default_rng(3)
     used = active = 0
+    soft_cases = []
     for i in range(25):
         x = rng.uniform(-1.0, 1.0, 4) * (0.1 if i % 3 == 0 else 1.0)
         conv = sqp.solve(x, None, 50)
         x1 = x + rng.normal(0, 0.05, 4)
         z0 = ocp.shifted(conv.z, 1, ti.K, tail_states=False)
         f0, a0 = sqp.fast_steps, sqp.active_set_steps
+        e0 = sqp.soft_terminal_steps
         sqp.fast_path = True
         a = sqp.solve(x1, z0, 1)
         sqp.fast_path = False
@@ -111,15 +113,27 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
         if sqp.fast_steps > f0 and b.success:
             used += 1
             active += sqp.active_set_steps > a0
-            # measured: z and U to 6.5e-9, cost to 6.4e-10 relative
-            # (Clarabel's interior point at its default 1e-8 tolerances)
-            np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-7)
+            if sqp.soft_terminal_steps > e0:
+                # the soft ellipsoid violated: the condensed step is the exact
+                # minimiser, so its cost is no higher than Clarabel's (which
+                # is feasible for the same QP); z only to the interior
+                # point's accuracy in the cost's flat directions (eigenvalue
+                # ~h·R = 0.01 against the 1e4-weighted cone): measured 6.4e-5
+                soft_cases.append(i)
+                assert a.cost <= b.cost * (1 + 1e-12) + 1e-12
+                np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-3)
+            else:
+                # measured: z and U to 6.5e-9, cost to 6.4e-10 relative
+                # (Clarabel's interior point at its default 1e-8 tolerances)
+                np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-7)
             assert a.cost == pytest.approx(b.cost, rel=1e-8, abs=1e-10)
     # coverage: the comparison ran on the condensed path, and (without a
     # terminal set, where input bounds bind) on the active-set solver
     assert used >= 1
     if kind == "none":
         assert active >= 1
+    if kind == "ellipsoid" and soft:  # the soft-ellipsoid branch was compared
+        assert soft_cases
 
 
 @pytest.mark.parametrize("kind", ["box", "ellipsoid", "none"])
