@@ -81,7 +81,7 @@ class TwoLinkParams:
         for name in ("l1", "l2", "J1", "J2", "k1", "k2"):
             setattr(self, name, V.positive(o, name, getattr(self, name), hi=1e6))
         for name in ("m1", "m2", "lc1", "lc2", "I1", "I2", "g0"):
-            setattr(self, name, V.number(o, name, getattr(self, name), 0.0, 1e6, True))
+            setattr(self, name, V.number(o, name, getattr(self, name), 0.0, 1e6))
         a1, a2, a3 = self.inertia_coefficients()
         # det M(q) = a3 (a1 − a3) − a2² cos² q2, least at q2 = 0
         det = a3 * (a1 - a3) - a2**2

@@ -104,3 +104,109 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
         U.append(float(u[0]))
     Y = np.array(Y)
     return np.arange(n + 1) * delta, Y[:, :4], Y[:, 4:], np.array(U)
+
+
+def two_link_plant(
+    t,
+    X,
+    u,
+    m1=1.0,
+    m2=1.0,
+    l1=1.0,
+    lc1=0.5,
+    lc2=0.5,
+    I1=1 / 12,
+    I2=1 / 12,
+    J=(1.0, 1.0),
+    k=(100.0, 100.0),
+    g0=9.81,
+):
+    """The two-link flexible-joint arm (Spong's reduced model) written out
+    here from the Lagrangian, independently of the package: link kinetic
+    energy from the centre-of-mass velocities, M q'' + C q' + g = K(θ − q),
+    J θ'' = u − K(θ − q); q'' from numpy.linalg.solve."""
+    q1, q2, v1, v2, t1, t2, w1, w2 = X
+    c2, s2 = np.cos(q2), np.sin(q2)
+    M = np.array(
+        [
+            [
+                I1 + I2 + m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2),
+                I2 + m2 * (lc2**2 + l1 * lc2 * c2),
+            ],
+            [I2 + m2 * (lc2**2 + l1 * lc2 * c2), I2 + m2 * lc2**2],
+        ]
+    )
+    h = m2 * l1 * lc2 * s2
+    Cv = np.array([-h * (2 * v1 * v2 + v2**2), h * v1**2])
+    g = g0 * np.array(
+        [
+            (m1 * lc1 + m2 * l1) * np.sin(q1) + m2 * lc2 * np.sin(q1 + q2),
+            m2 * lc2 * np.sin(q1 + q2),
+        ]
+    )
+    tau = np.array([k[0] * (t1 - q1), k[1] * (t2 - q2)])
+    qdd = np.linalg.solve(M, tau - Cv - g)
+    u = np.asarray(u, float).reshape(2)
+    return np.array(
+        [v1, v2, qdd[0], qdd[1], w1, w2, (u[0] - tau[0]) / J[0], (u[1] - tau[1]) / J[1]]
+    )
+
+
+def _fd_jacobian(fun, x, eps=1e-7):
+    J = np.empty((x.size, x.size))
+    for j in range(x.size):
+        d = np.zeros(x.size)
+        d[j] = eps * max(1.0, abs(x[j]))
+        J[:, j] = (fun(x + d) - fun(x - d)) / (2 * d[j])
+    return J
+
+
+def reference_closed_loop_model(scenario, T, plant, rtol=1e-7, atol=1e-9):
+    """As `reference_closed_loop` for a system of the model interface with
+    m channels: `plant(t, X, u)` the test's own equations, y = x_1 (the
+    states m·2 … m·3 − 1), the observer's equations from the package's
+    observer (the system under test's controller and observer logic, not
+    its integration). Returns (t_samples, X, observer state, U (n, m))."""
+    _, parts = build_closed_loop(scenario)
+    ctrl, obs = parts["controller"], parts["observer"]
+    m = obs.m
+    nx = len(scenario.X0)
+    iy = np.arange(2 * m, 3 * m)
+    ctx = ctrl.CreateDefaultContext()
+    plan, meta = ctrl.plan_and_meta(ctx)
+    y = np.concatenate([scenario.X0, scenario.observer.initial_estimate])
+    delta = scenario.controller.delta
+
+    def rhs(t, y, u):
+        return np.concatenate([plant(t, y[:nx], u), obs.derivatives(y[nx:], u, y[iy])])
+
+    def jac(t, y, u):
+        J = np.zeros((y.size, y.size))
+        J[:nx, :nx] = _fd_jacobian(lambda x: plant(t, x, u), y[:nx])
+        Jw, _, Jy = obs.jacobians(y[nx:], u, y[iy])
+        J[nx:, nx:] = Jw
+        J[nx:, iy] = Jy
+        return J
+
+    n = int(round(T / delta))
+    Y, U = [y.copy()], []
+    for i in range(n):
+        u, plan, meta, *_ = ctrl.compute(obs.saturated_estimate(y[nx:]), plan, meta)
+        u = np.asarray(u, float).copy()
+        sol = solve_ivp(
+            rhs,
+            (i * delta, (i + 1) * delta),
+            y,
+            method="Radau",
+            rtol=rtol,
+            atol=atol,
+            args=(u,),
+            jac=jac,
+        )
+        if not sol.success:
+            raise RuntimeError(f"reference integration failed: {sol.message}")
+        y = sol.y[:, -1]
+        Y.append(y.copy())
+        U.append(u)
+    Y = np.array(Y)
+    return np.arange(n + 1) * delta, Y[:, :nx], Y[:, nx:], np.array(U)
