@@ -91,7 +91,7 @@ def test_power_balance_along_trajectories():
     X0 = np.array([0.7, -0.4, 0.5, -1.0, 0.2, 0.3, 0.0, 1.0])
     for u in (np.zeros(2), np.array([3.0, -2.0])):
 
-        def rhs(t, Y):
+        def rhs(t, Y, u=u):
             X = Y[:8]
             return [*two_link_dynamics(X, u, p), X[6] * u[0] + X[7] * u[1]]
 
