@@ -34,10 +34,12 @@ def solve_dense_qp(
 
     tol: primal feasibility tolerance, relative to 1 + |b_i|.
     guess: row indices expected active (e.g. the previous solve's): the
-    equality-constrained QP on them is solved first and returned, with
-    iterations = 0, if it passes the KKT certificate; otherwise, or without
-    a guess, the dual active-set iteration runs from the unconstrained
-    minimiser. Either way the result carries the same certificate.
+    equality-constrained QP on them is solved first and repaired by
+    primal-dual active-set steps (`_warm_active_set`); its point is
+    returned, with iterations = 0, if it passes the KKT certificate;
+    otherwise, or without a guess, the dual active-set iteration runs from
+    the unconstrained minimiser. Either way the result carries the same
+    certificate.
     Hinv: H⁻¹ when the caller has it (H is then taken as positive
     definite); else it is formed here from a Cholesky factor, whose failure
     returns None."""
@@ -53,7 +55,7 @@ def solve_dense_qp(
         Hinv = Linv.T @ Linv
     scale = tol * (1.0 + np.abs(b))
     if guess is not None and len(guess):
-        out = _equality_qp(H, q, C, b, Hinv, list(guess), scale)
+        out = _warm_active_set(H, q, C, b, Hinv, list(guess), scale)
         if out is not None:
             return out[0], out[1], 0
     x = -Hinv @ q
@@ -116,21 +118,35 @@ def solve_dense_qp(
     return x, lam, it
 
 
-def _equality_qp(H, q, C, b, Hinv, rows, scale):
-    """(x, λ) of the QP with rows `rows` of C x ≥ b held as equalities, if
-    it passes the KKT certificate of the inequality QP; else None."""
-    N = C[rows].T
-    HiN = Hinv @ N
-    try:
-        lam_a = np.linalg.solve(N.T @ HiN, b[rows] + HiN.T @ q)
-    except np.linalg.LinAlgError:
-        return None
-    x = HiN @ lam_a - Hinv @ q
-    lam = np.zeros(b.size)
-    lam[rows] = lam_a
-    if not _certified(H, q, C, b, x, lam, scale):
-        return None
-    return x, lam
+def _warm_active_set(H, q, C, b, Hinv, rows, scale, repairs: int = 12):
+    """From a guessed active set, primal-dual active-set repairs (Bergounioux,
+    Ito & Kunisch's strategy: keep the rows with positive multipliers, add
+    the violated ones, re-solve the equality QP) until the set stops
+    changing and the point passes the KKT certificate; (x, λ) or None. The
+    guess of the previous sample is usually a row or two away, where the
+    dual active-set iteration from the unconstrained minimiser would add
+    every active row again."""
+    rows = sorted(set(int(r) for r in rows))
+    for _ in range(repairs):
+        N = C[rows].T
+        HiN = Hinv @ N
+        try:
+            lam_a = np.linalg.solve(N.T @ HiN, b[rows] + HiN.T @ q)
+        except np.linalg.LinAlgError:
+            return None
+        x = HiN @ lam_a - Hinv @ q
+        lam = np.zeros(b.size)
+        lam[rows] = lam_a
+        s = C @ x - b
+        keep = [r for r, v in zip(rows, lam_a) if v > 0.0]
+        add = np.flatnonzero(s < -scale)
+        new = sorted(set(keep) | set(int(i) for i in add))
+        if new == rows:
+            return (x, lam) if _certified(H, q, C, b, x, lam, scale) else None
+        if not new:
+            return None
+        rows = new
+    return None
 
 
 def _certified(H, q, C, b, x, lam, scale) -> bool:

@@ -22,11 +22,11 @@ the inputs (`_condense`: the states eliminated with the same Jacobians) and
 solved in U — the unconstrained minimiser if every bound holds, else the
 dual active-set solver of `dense_qp.py`, accepted with a KKT certificate
 and the exact-penalty condition, so that the point is the soft QP's
-solution with all slacks zero. A violated soft terminal
-ellipsoid is handled there too, with its penalty's curvature kept
-(`_soft_ellipsoid_step`). Only when that fails (the hard QP infeasible, a
-state slack would be positive, the solution lies on the ellipsoid's
-boundary) does the full QP above go to the QP solver. Both give the same solution (tests); the
+solution with all slacks zero. A soft terminal ellipsoid
+that binds is handled there too, violated (its penalty's curvature kept)
+or on its boundary (a one-dimensional search for its multiplier;
+`_soft_ellipsoid_step`). Only when that fails (the hard QP infeasible, a
+state slack would be positive) does the full QP above go to the QP solver. Both give the same solution (tests); the
 condensed path takes ~0.2 ms against ~2.5 ms (README, "NMPC speed").
 
 Real-time iteration in two phases: `prepare(z0)` does all that needs only
@@ -132,10 +132,14 @@ class SqpSolver:
         """QP steps solved by the QP solver (Clarabel or OSQP)."""
         self.soft_terminal_steps = 0
         """... condensed steps whose soft terminal ellipsoid is violated."""
+        self.boundary_terminal_steps = 0
+        """... condensed steps on the terminal ellipsoid's boundary."""
         self._xmax_tiled = None if ocp.x_max is None else np.tile(ocp.x_max, N)
         self._init_condensing()
         self._init_constraint_rows()
         self._active_guess = None
+        self._active_guess_soft = None  # of the soft-ellipsoid QP
+        self._soft_last = False  # the last condensed step violated it
 
     def _linearise(self, z):
         """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k,
@@ -253,8 +257,19 @@ class SqpSolver:
         if Hinv is None:
             return None
         q = G @ x0 + g
-        Uf = -(Hinv @ q)
         v = self._v  # [x0; U; 1]: X_1..X_N = M v
+        v[:n] = x0
+        t = ocp.terminal
+        soft_ellipsoid = t.kind == "ellipsoid" and ocp.soft_terminal
+        if soft_ellipsoid and self._soft_last:
+            # the last step violated the ellipsoid: try that QP first (its
+            # solution, when it stays violated, is the soft QP's solution
+            # whatever the plain QP would give)
+            out = self._soft_ellipsoid_step(M, H, q, x0)
+            if out is not None:
+                return self._condensed_result(x0, *out, W)
+        self._soft_last = False
+        Uf = -(Hinv @ q)
         v[:n] = x0
         v[n:-1] = Uf
         X = M @ v
@@ -286,54 +301,57 @@ class SqpSolver:
             v[n:-1] = Uf
             self.active_set_steps += 1
         X = X.reshape(N, n)
-        t = ocp.terminal
-        s_term = 0.0
         if t.kind == "ellipsoid" and X[-1] @ t.P @ X[-1] > t.alpha:
-            if not ocp.soft_terminal:
+            if not soft_ellipsoid:
                 return None
-            out = self._soft_ellipsoid_step(M, H, q, x0)
+            g0 = float(X[-1] @ t.P @ X[-1]) / t.alpha - 1.0
+            out = self._soft_ellipsoid_step(M, H, q, x0, g0)
             if out is None:
                 return None
-            Uf, X, s_term = out
-            v[n:-1] = Uf
-        z = np.zeros(ocp.nz)  # all slacks zero (but the terminal one)
+            return self._condensed_result(x0, *out, W)
+        return self._condensed_result(x0, Uf, X, 0.0, W)
+
+    def _condensed_result(self, x0, U, X, s_term, W):
+        """(z, cost) of a condensed step: inputs U, node states X_1..X_N
+        (N, n), the terminal slack s_term (all other slacks zero)."""
+        ocp = self.ocp
+        n, N = ocp.n, ocp.N
+        v = self._v
+        v[:n] = x0
+        v[n:-1] = U
+        z = np.zeros(ocp.nz)
         z[:n] = x0
         z[n : (N + 1) * n] = X.reshape(-1)
-        z[ocp._su] = Uf
+        z[ocp._su] = U
         # the QP's cost there: v'Wv (nodes 1..N and inputs) and node 0
         cost = float(v @ (W @ v) + x0 @ (self._Hx[0] @ x0))
         if s_term > 0.0:
             z[ocp._it] = s_term
             cost += ocp.terminal_slack_weight * s_term
+        self._soft_last = s_term > 0.0
         return z, cost
 
-    def _soft_ellipsoid_step(self, M, H, q, x0):
-        """The condensed QP when the softened terminal ellipsoid is violated
-        at the solution: (U, X (N, n), s) or None.
-
-        The soft terminal constraint ‖L'X_N‖² ≤ 1 + s, s ≥ 0 with weight w
-        (LL' = P/α) adds w·max(0, X_N'(P/α)X_N − 1) to the QP's cost. Its
-        minimiser with that term replaced by w·(X_N'(P/α)X_N − 1), a QP in
-        U with the curvature w·Γ_N'(P/α)Γ_N kept, is the soft QP's solution
-        whenever it leaves the ellipsoid violated (s > 0): max(0, g) ≥ g
-        everywhere, with equality there. If it lands inside, the solution is
-        on the boundary: None, and the caller solves the cone program."""
+    def _penalised_qp(self, M, H, q, x0, mu):
+        """The condensed QP with μ·(X_N'(P/α)X_N − 1) added to its cost,
+        under the input and (hard) state bounds: (U, X (N, n), g) with
+        g = X_N'(P/α)X_N − 1, or None (no certified solution, or a state
+        bound whose multipliers break the exact-penalty condition)."""
         ocp = self.ocp
         n, N = ocp.n, ocp.N
         t = ocp.terminal
-        w = ocp.terminal_slack_weight
         Pa = np.asarray(t.P, float) / t.alpha
         GN = M[-n:, n:-1]  # X_N = Γ_N U + X̄_N
         XbN = M[-n:, :n] @ x0 + M[-n:, -1]
         PG = Pa @ GN
-        H2 = H + w * (GN.T @ PG)
-        q2 = q + w * (PG.T @ XbN)
+        H2 = H + mu * (GN.T @ PG)
+        q2 = q + mu * (PG.T @ XbN)
         try:
             H2inv = np.linalg.inv(H2)
         except np.linalg.LinAlgError:
             return None
         U = -(H2inv @ q2)
         v = self._v
+        v[:n] = x0
         v[n:-1] = U
         X = M @ v
         if not self._within_bounds(X, U):
@@ -346,23 +364,83 @@ class SqpSolver:
                 C,
                 lo,
                 max_iter=2 * U.size + 10,
-                guess=self._active_guess,
+                guess=self._active_guess_soft,
                 Hinv=0.5 * H2inv,
             )
             if out is None:
                 return None
             U, lam, _ = out
-            self._active_guess = np.flatnonzero(lam > 0.0)
+            self._active_guess_soft = np.flatnonzero(lam > 0.0)
             if groups is not None and (groups @ lam > self._group_w).any():
                 return None
             X = Xf + Gam @ U
             self.active_set_steps += 1
         X = X.reshape(N, n)
-        s = float(X[-1] @ Pa @ X[-1]) - 1.0
-        if not s > 0.0:
+        return U, X, float(X[-1] @ Pa @ X[-1]) - 1.0
+
+    def _soft_ellipsoid_step(self, M, H, q, x0, g0=None):
+        """The condensed QP when the softened terminal ellipsoid is violated
+        by the plain QP's solution: (U, X (N, n), s) or None.
+
+        The soft terminal constraint ‖L'X_N‖² ≤ 1 + s, s ≥ 0 with weight w
+        (LL' = P/α) adds w·max(0, g), g = X_N'(P/α)X_N − 1, to the QP's
+        cost. Its minimiser with w·g in place of that term (a QP in U with
+        the curvature w·Γ_N'(P/α)Γ_N kept) is the soft QP's solution
+        whenever it leaves g > 0: max(0, g) ≥ g everywhere, with equality
+        there. If it lands inside (g ≤ 0) while the plain QP's solution is
+        outside (g0 > 0, given), the solution lies on the boundary g = 0
+        with a multiplier μ ∈ (0, w): the QP with μ·g added has a solution
+        g(μ) that is continuous and non-increasing in μ, and the root of
+        g(μ) = 0 (safeguarded secant, Illinois) is the hard-ellipsoid
+        problem's KKT point with multiplier μ ≤ w, hence the soft problem's
+        solution with s = 0. s = 0 is returned for it; None if no root is
+        found to |g| ≤ 1e-10."""
+        w = self.ocp.terminal_slack_weight
+        hi = self._penalised_qp(M, H, q, x0, w)
+        if hi is None:
             return None
-        self.soft_terminal_steps += 1
-        return U, X, s
+        if hi[2] > 0.0:
+            self.soft_terminal_steps += 1
+            return hi
+        if g0 is None or not g0 > 0.0:
+            return None
+
+        # The secant runs on φ = 1 − 1/‖L'X_N‖ = 1 − (1 + g)^(−1/2) (as in
+        # Moré & Sorensen's trust-region iteration) against log μ: the
+        # multiplier ranges over decades below w, and where input bounds
+        # bind g(μ) is flat over most of them. Bracket [a, b] in log μ with
+        # φ > 0 at a (μ → 0: the plain QP's g0) and φ ≤ 0 at b (μ = w).
+        def phi(g):
+            return 1.0 - 1.0 / math.sqrt(max(1.0 + g, 1e-300))
+
+        a, fa, b, fb = math.log(w) - 30.0, phi(g0), math.log(w), phi(hi[2])
+        side = 0
+        for _ in range(60):
+            t_mu = b - fb * (b - a) / (fb - fa)
+            if not a < t_mu < b:
+                t_mu = 0.5 * (a + b)
+            mu = math.exp(t_mu)
+            out = self._penalised_qp(M, H, q, x0, mu)
+            if out is None:
+                return None
+            g = out[2]
+            if abs(g) <= 1e-10:
+                self.boundary_terminal_steps += 1
+                return out[0], out[1], 0.0
+            f = phi(g)
+            if f > 0.0:
+                a, fa = t_mu, f
+                if side == 1:
+                    fb *= 0.5  # Illinois: the retained end's value halved
+                side = 1
+            else:
+                b, fb = t_mu, f
+                if side == -1:
+                    fa *= 0.5
+                side = -1
+            if b - a <= 1e-13:
+                break
+        return None
 
     def needs_full_qp(self, z) -> bool:
         """Plan z carries slacks that the condensed path cannot produce (a

@@ -80,3 +80,25 @@ def test_indefinite_hessian_returns_none():
     assert (
         solve_dense_qp(np.diag([1.0, -1.0]), np.zeros(2), np.zeros((0, 2)), []) is None
     )
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_wrong_guesses_give_the_same_solution(seed):
+    """A guessed active set a few rows away from the true one (rows
+    dropped, others added) is repaired or rejected, never accepted wrong:
+    the result equals the solve without a guess and Clarabel's."""
+    rng = np.random.default_rng(100 + seed)
+    n, m = int(rng.integers(4, 30)), int(rng.integers(10, 80))
+    H, q, C, b = random_qp(rng, n, m)
+    ref = solve_dense_qp(H, q, C, b)
+    ok, xc = clarabel(H, q, C, b)
+    assert ok and ref is not None
+    active = np.flatnonzero(ref[1] > 0)
+    inactive = np.setdiff1d(np.arange(m), active)
+    drop = rng.choice(active, size=min(2, active.size), replace=False)
+    add = rng.choice(inactive, size=min(2, inactive.size), replace=False)
+    for guess in (np.setdiff1d(active, drop), np.union1d(active, add), add):
+        out = solve_dense_qp(H, q, C, b, guess=guess)
+        assert out is not None
+        np.testing.assert_allclose(out[0], ref[0], atol=1e-9 * (1 + np.abs(xc).max()))
+        np.testing.assert_allclose(out[0], xc, atol=1e-7 * (1 + np.abs(xc).max()))

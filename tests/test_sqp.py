@@ -105,7 +105,7 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
         x1 = x + rng.normal(0, 0.05, 4)
         z0 = ocp.shifted(conv.z, 1, ti.K, tail_states=False)
         f0, a0 = sqp.fast_steps, sqp.active_set_steps
-        e0 = sqp.soft_terminal_steps
+        e0 = sqp.soft_terminal_steps + sqp.boundary_terminal_steps
         sqp.fast_path = True
         a = sqp.solve(x1, z0, 1)
         sqp.fast_path = False
@@ -113,7 +113,7 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
         if sqp.fast_steps > f0 and b.success:
             used += 1
             active += sqp.active_set_steps > a0
-            if sqp.soft_terminal_steps > e0:
+            if sqp.soft_terminal_steps + sqp.boundary_terminal_steps > e0:
                 # the soft ellipsoid violated: the condensed step is the exact
                 # minimiser, so its cost is no higher than Clarabel's (which
                 # is feasible for the same QP); z only to the interior

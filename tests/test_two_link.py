@@ -332,11 +332,11 @@ def test_terminal_ingredients_n8_m2():
 def test_two_input_condensed_qp_equals_clarabel():
     """RTI steps of the arm's OCP from random states (input bounds active
     on many): the condensed path (unconstrained, active set, or the soft
-    ellipsoid with its curvature) against the full QP in Clarabel. Costs
-    agree to 1e-8 relative. Where no slack is positive, z agrees to 1e-7
-    (measured 2.3e-9). Where the soft ellipsoid is violated, Clarabel's
-    interior point is accurate in cost but not in the cost's flat
-    directions (measured 6.9e-4 in z), so the check is the one strong
+    ellipsoid violated with its curvature, or on its boundary) against the
+    full QP in Clarabel. Costs agree to 1e-8 relative. Where the ellipsoid
+    does not bind, z agrees to 1e-7 (measured 2.3e-9). Where it binds,
+    Clarabel's interior point is accurate in cost but not in the cost's
+    flat directions (measured 5e-4 in z), so the check is the one strong
     convexity gives: our step is the exact minimiser, so Clarabel's (a
     feasible point of the same QP) costs no less, and
     ‖U_ours − U_clarabel‖² ≤ (cost_clarabel − cost_ours)/λ_min(hR) (the
@@ -351,13 +351,14 @@ def test_two_input_condensed_qp_equals_clarabel():
     sqp = SqpSolver(ocp)
     lam = (c.Tp / c.N) * np.linalg.eigvalsh(np.asarray(c.R)).min()
     rng = np.random.default_rng(5)
-    compared = active = soft_cases = 0
+    compared = active = soft_cases = boundary = 0
     for i in range(30):
         x = rng.uniform(-0.3, 0.3, 8) * (0.2 if i % 3 == 0 else 1.0)
         conv = sqp.solve(x, None, 50)
         x1 = x + rng.normal(0, 0.02, 8)
         z0 = ocp.shifted(conv.z, 1, ctrl.terminal.K, tail_states=False)
         f0, a0, e0 = sqp.fast_steps, sqp.active_set_steps, sqp.soft_terminal_steps
+        b0 = sqp.boundary_terminal_steps
         sqp.fast_path = True
         a = sqp.solve(x1, z0, 1)
         sqp.fast_path = False
@@ -365,8 +366,9 @@ def test_two_input_condensed_qp_equals_clarabel():
         if sqp.fast_steps > f0 and b.success:
             compared += 1
             active += sqp.active_set_steps > a0
+            boundary += sqp.boundary_terminal_steps > b0
             assert a.cost == pytest.approx(b.cost, rel=1e-8)
-            if sqp.soft_terminal_steps > e0:
+            if sqp.soft_terminal_steps > e0 or sqp.boundary_terminal_steps > b0:
                 soft_cases += 1
                 slack = 1e-12 * abs(b.cost)
                 assert a.cost <= b.cost + slack
@@ -374,8 +376,9 @@ def test_two_input_condensed_qp_equals_clarabel():
                 assert np.sum((a.U - b.U) ** 2) <= gap / lam
             else:
                 np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-7)
-    # coverage (measured 17 compared, 10 with the active set, 10 soft)
-    assert compared >= 10 and active >= 3 and soft_cases >= 3
+    # coverage (measured 22 compared, 15 with the active set, 15 with the
+    # ellipsoid binding, 5 of them on its boundary)
+    assert compared >= 10 and active >= 3 and soft_cases >= 3 and boundary >= 1
 
 
 def test_scenarios_refuse_wrong_sizes():
