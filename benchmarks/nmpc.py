@@ -1,18 +1,21 @@
-"""NMPC speed: every solve mode on both thesis scenarios, and the CasADi peer.
+"""NMPC speed: every solve mode on the thesis scenarios and the two-link arm's, and the CasADi peer.
 
     pip install -e ".[bench]" && python benchmarks/nmpc.py [--out docs/benchmarks]
 
-For each scenario (state_feedback 10 s, output_feedback 5 s) and mode
+For each scenario (state_feedback 10 s, output_feedback 5 s, and the
+two-link arm's two_link and two_link_output_feedback, 5 s each) and mode
 (converged, sqp, rti) the closed loop is simulated once; per-sample
 controller times (the whole `NmpcController.compute`: warm-start shift,
 linearisation, QP, fallbacks, and in rti the preparation of the next
 sample) exclude the first `--warmup` samples (the cold start); the latency
 columns are the feedback phase alone (from reading X̂ to u: in rti the
 condensed solve at the new state, otherwise the whole sample).
-Agreement is against the converged mode of the same scenario: max |Δx1|
-over the trajectory, max |Δu| over the samples, closed-loop cost difference.
+Agreement is against the converged mode of the same scenario: max |Δ| of
+the link and rotor angles over the trajectory, max |Δu| over the samples,
+closed-loop cost difference.
 The peer (benchmarks/casadi_peer.py: CasADi + Ipopt, exact Hessian,
-warm-started) solves the same OCP at the states the converged loop visited,
+warm-started; for the arm built from the model's own symbolic f) solves
+the same OCP at the states the converged loop visited,
 so its per-sample times are directly comparable. Writes nmpc.json and
 nmpc.md.
 """
@@ -27,11 +30,19 @@ from pathlib import Path
 import numpy as np
 
 from drake_ofnmpc import load_scenario, simulate
-from drake_ofnmpc.analysis import closed_loop_cost
+from drake_ofnmpc.analysis import closed_loop_cost, position_columns
 from drake_ofnmpc.diagrams import make_controller
 from drake_ofnmpc.provenance import header, info
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+SCENARIOS = [
+    "state_feedback",
+    "output_feedback",
+    "two_link",
+    "two_link_output_feedback",
+]
 
 
 def stats(ms):
@@ -45,24 +56,39 @@ def stats(ms):
 
 def peer_times(scenario, states, warmup):
     try:
-        from casadi_peer import CasadiOcp
+        from casadi_peer import CasadiModelOcp, CasadiOcp
     except ImportError:
         return None
     c = scenario.controller
     ctrl = make_controller(scenario)
-    ocp = CasadiOcp(
-        scenario.model_params,
-        c.Q,
-        c.R,
-        c.Tp,
-        c.N,
-        c.u_max,
-        c.x_max,
-        c.terminal_box,
-        ctrl.terminal.P,
-        c.rk4_substeps,
-        c.slack_weight,
-    )
+    if scenario.system == "flexible_joint":
+        ocp = CasadiOcp(
+            scenario.model_params,
+            c.Q,
+            c.R,
+            c.Tp,
+            c.N,
+            c.u_max,
+            c.x_max,
+            c.terminal_box,
+            ctrl.terminal.P,
+            c.rk4_substeps,
+            c.slack_weight,
+        )
+    else:  # a model of the interface, with the QIH ellipsoid
+        ocp = CasadiModelOcp(
+            scenario.system_model(),
+            c.Q,
+            c.R,
+            c.Tp,
+            c.N,
+            c.u_max,
+            c.x_max,
+            ctrl.terminal.P,
+            ctrl.terminal.alpha,
+            c.rk4_substeps,
+            c.slack_weight,
+        )
     out = [ocp.solve(x) for x in states]
     walls = [o[1] * 1e3 for o in out][warmup:]
     return dict(
@@ -85,6 +111,12 @@ def main(argv=None) -> int:
         default=1.0,
         help="fraction of each scenario's duration to simulate",
     )
+    p.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=SCENARIOS,
+        help="built-in scenarios to measure",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -97,7 +129,7 @@ def main(argv=None) -> int:
         ),
         rows=[],
     )
-    for name in ("state_feedback", "output_feedback"):
+    for name in args.scenarios:
         runs = {}
         for mode in ("converged", "sqp", "rti"):
             s = load_scenario(name, [f"controller.mode={mode}"])
@@ -106,6 +138,7 @@ def main(argv=None) -> int:
             runs[mode] = r
             ref = runs["converged"]
             n = min(len(r.t), len(ref.t))
+            cols = position_columns(s)
             row = dict(
                 scenario=name,
                 mode=mode,
@@ -120,7 +153,7 @@ def main(argv=None) -> int:
                 # samples whose QPs all went the condensed way (no Clarabel)
                 condensed_fraction=float(np.mean(r.diag("qp_solver_calls") == 0)),
                 sim_wall_s=r.sim_wall_s,
-                max_dx1=float(np.abs(r.X[:n, 2] - ref.X[:n, 2]).max()),
+                max_dangle=float(np.abs(r.X[:n, cols] - ref.X[:n, cols]).max()),
                 max_du=float(np.abs(r.u_samples - ref.u_samples).max()),
                 cost_diff=closed_loop_cost(r) - closed_loop_cost(ref),
                 failures=int(np.sum(r.diag("fallback") > 0)),
@@ -138,7 +171,9 @@ def main(argv=None) -> int:
                 scenario=name,
                 mode="casadi+ipopt (peer)",
                 **peer,
-                max_du_same_state=float(np.abs(u - ref.u_samples[: len(u), 0]).max()),
+                max_du_same_state=float(
+                    np.abs(u.reshape(len(u), -1) - ref.u_samples[: len(u)]).max()
+                ),
             )
             report["rows"].append(peer_row)
             print(peer_row, flush=True)
@@ -155,7 +190,7 @@ def _markdown(report):
         "",
         "| scenario | mode | median [ms] | p95 [ms] | max [ms] "
         "| latency median / p95 [ms] | iterations "
-        "| condensed only | sim wall [s] | max Δx1 | max Δu | Δcost | failures "
+        "| condensed only | sim wall [s] | max Δangle | max Δu | Δcost | failures "
         "| peer median / ours |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -182,7 +217,7 @@ def _markdown(report):
                 f"{r['latency_median_ms']:.2f} / {r['latency_p95_ms']:.2f} | "
                 f"{r['iterations_median']:.0f} "
                 f"| {r['condensed_fraction']:.1%} "
-                f"| {r['sim_wall_s']:.2f} | {r['max_dx1']:.1e} | {r['max_du']:.1e} | "
+                f"| {r['sim_wall_s']:.2f} | {r['max_dangle']:.1e} | {r['max_du']:.1e} | "
                 f"{r['cost_diff']:.1e} | {r['failures']} | {ratio} |"
             )
     return "\n".join(lines) + "\n"

@@ -7,6 +7,8 @@ Writes, under OUT:
   sweep_e_delta/                     Theorems 4.2, 4.3 (grid of e and δ)
   roa_state/, roa_output/            region of attraction grids (z1, x1)
   robustness/                        noise × e, model mismatch, delay
+  two_link/, two_link_output_feedback/, two_link_sweep_e/
+                                     the MIMO arm: runs and the e sweep
   report.md                          tables and verdicts
 `report.md` is written last: a folder without it is not a finished report.
 """
@@ -42,6 +44,8 @@ FULL = dict(
     roa_duration=6.0,
     sf_duration=10.0,
     of_duration=5.0,
+    mimo_e=[0.02, 0.01, 0.005],
+    mimo_duration=5.0,
 )
 QUICK = dict(
     e=[0.02, 0.01],
@@ -51,6 +55,8 @@ QUICK = dict(
     roa_duration=0.05,
     sf_duration=0.05,
     of_duration=0.05,
+    mimo_e=[0.02, 0.01],
+    mimo_duration=0.05,
 )
 
 
@@ -71,6 +77,10 @@ PUBLISHED_FIGURES = {
     "of_error_rotor_angle.png": "output_feedback/error_rotor_angle.png",
     "value_function.png": "value_function.png",
     "noise_e_cost.png": "robustness/noise_e/cost.png",
+    "two_link_link_angles.png": "two_link_output_feedback/link_angles.png",
+    "two_link_torques.png": "two_link_output_feedback/torques.png",
+    "two_link_estimation_error.png": "two_link_output_feedback/estimation_error.png",
+    "two_link_feasibility.png": "two_link_output_feedback/feasibility.png",
 }
 """docs/figures/<name> ← <report folder>/<path>, for `publish`."""
 
@@ -223,6 +233,9 @@ def reproduce(
     # 5. Beyond the thesis: robustness to noise, mismatch, delay.
     robustness_md = robustness_study(out / "robustness", quick, jobs, say)
 
+    # 6. Beyond the thesis: MIMO, the two-link arm (docs/theory.md §9).
+    mimo_md = mimo_study(out, cfg, jobs, say, case_progress)
+
     wall = time.perf_counter() - t_start
     verdicts = dict(
         lemma_3_1=lemma, order_e=order_e, order_delta=order_d, wall_s=wall, quick=quick
@@ -244,8 +257,93 @@ def reproduce(
         e_mid,
     )
     cmd = command or ("ofnmpc reproduce" + (" --quick" if quick else ""))
-    (out / "report.md").write_text(header(cmd) + "\n" + text + "\n" + robustness_md)
+    (out / "report.md").write_text(
+        header(cmd) + "\n" + text + "\n" + robustness_md + "\n" + mimo_md
+    )
     return verdicts
+
+
+def mimo_study(out, cfg, jobs, say, case_progress=None) -> str:
+    """The two-link arm (m = 2): its state- and output-feedback runs, the
+    OF−SF gap over e with its observed order, hard feasibility over time
+    and solve times; returns the report's section (markdown)."""
+    out = Path(out)
+    say("two-link arm (MIMO): state feedback")
+    sf = load_scenario("two_link", [f"duration={cfg['mimo_duration']}"])
+    sf_res, sf_sum = run_experiment_result(sf, out / "two_link")
+    say("two-link arm (MIMO): output feedback and its state-feedback twin")
+    of = load_scenario("two_link_output_feedback", [f"duration={cfg['mimo_duration']}"])
+    of_res, of_sum = run_experiment_result(of, out / "two_link_output_feedback")
+    say("two-link arm: sweep over e")
+    rows = run_sweep(
+        "two_link_output_feedback",
+        [f"duration={cfg['mimo_duration']}"],
+        {"observer.e": cfg["mimo_e"]},
+        out / "two_link_sweep_e",
+        jobs=jobs,
+        progress=case_progress("two-link e sweep") if case_progress else None,
+    )
+    order = fit_order(
+        [r["observer.e"] for r in rows],
+        [_num(r.get("max_state_err_vs_sf")) for r in rows],
+    )
+    c, o = of.controller, of.observer
+    L = ["## Beyond the thesis: MIMO, the two-link flexible-joint arm\n"]
+    L.append(
+        "The class with m = 2 (docs/theory.md §9): a planar two-link arm, each "
+        "joint driven through a spring by a rotor, y = (θ1, θ2); one extended "
+        "high-gain observer per channel and a high-gain observer on "
+        f"z = (q, q̇) ∈ R⁴. δ = {c.delta} s, Tp = {c.Tp} s, N = {c.N}, "
+        f"Q = {c.Q[0][0]:g}·I₈, R = {c.R[0][0]:g}·I₂, |u_i| ≤ {c.u_max:g} N·m, "
+        f"state box {c.x_max}, terminal set the QIH ellipsoid; X(0) = {of.X0}; "
+        f"e = {o.e}, α = {o.alpha}, β = {o.beta}, X̂(0) = {o.initial_estimate}.\n"
+    )
+    L.append("| | state feedback | output feedback |")
+    L.append("|---|---|---|")
+    for k, label in (
+        ("final_state_norm", "‖X(T)‖"),
+        ("settling_time_s", "settling time [s] (2 % band)"),
+        ("max_abs_u_plan", "max \\|u_i\\| of the plans [N·m]"),
+        ("cost", "cost ∫X'QX + u'Ru"),
+        ("hard_feasible_from_s", "hard problem feasible from [s]"),
+        ("hard_feasible_fraction", "fraction of samples hard feasible"),
+        ("samples_not_converged", "samples not converged"),
+        ("solve_ms_median", "solve median [ms]"),
+        ("solve_ms_p95", "solve p95 [ms]"),
+        ("solve_ms_max", "solve max [ms]"),
+    ):
+        L.append(f"| {label} | {_fmt(sf_sum.get(k))} | {_fmt(of_sum.get(k))} |")
+    for k in ("max_err_vs_sf_after_0.5s", "max_err_vs_sf_after_2s"):
+        L.append(f"| {k} (link, rotor angles) | — | {_fmt(of_sum.get(k))} |")
+    L.append(
+        "\nOF−SF gap over e (max_t ‖X − X_s‖ over the whole state, velocities "
+        "and the observer's peaking transient included; and the largest gap in "
+        "the link and rotor angles after 2 s):\n"
+    )
+    L.append(
+        "| e | max ‖X − X_s‖ | after 0.5 s | angles after 2 s | ball entry [s] "
+        "| status |"
+    )
+    L.append("|---|---|---|---|---|---|")
+    for r in rows:
+        L.append(
+            f"| {r['observer.e']} | {_fmt(_num(r.get('max_state_err_vs_sf')))} | "
+            f"{_fmt(_num(r.get('max_state_err_vs_sf_after_0.5s')))} | "
+            f"{_fmt(_num(r.get('max_err_vs_sf_after_2s')))} | "
+            f"{_fmt(_num(r.get('ball_entry_time_s')))} | {r['status']} |"
+        )
+    L.append(
+        f"\nObserved order in e: err ≈ C·e^p with p = {_fmt(order['order'])} "
+        f"(R² {_fmt(order['r2'])}): the error {_trend(order, 'e')}. "
+        f"Hard feasibility: the hard problem is feasible from "
+        f"t = {_fmt(of_sum.get('hard_feasible_from_s'))} s on in output feedback "
+        f"({_fmt(sf_sum.get('hard_feasible_from_s'))} s in state feedback); "
+        "before that the softened terminal ellipsoid binds. Figures: "
+        "two_link*/link_angles.png, rotor_angles.png, torques.png, "
+        "estimation_error.png (per channel), feasibility.png.\n"
+    )
+    write_json(out / "two_link_verdicts.json", {"order_e": order})
+    return "\n".join(L)
 
 
 def _violation_times(t_samples, margin, feas, tol) -> list:

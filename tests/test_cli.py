@@ -154,6 +154,7 @@ def test_reproduce_quick(tmp_path):
         "Robustness",
         "Model mismatch",
         "Computation delay",
+        "MIMO, the two-link flexible-joint arm",
     ):
         assert needle in text
     for f in (
@@ -163,6 +164,8 @@ def test_reproduce_quick(tmp_path):
         "sweep_e_delta/sweep.csv",
         "roa_state/converged.png",
         "verdicts.json",
+        "two_link_output_feedback/estimation_error.png",
+        "two_link_sweep_e/sweep.csv",
     ):
         assert (out / f).exists(), f
 
