@@ -227,17 +227,21 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         builder.ExportOutput(
             parts["observer"].get_output_port_estimated_state(), "estimated_state"
         )
-    if meshcat is not None and user is None:
+    if meshcat is not None and scenario.system in ("flexible_joint", "two_link"):
         from pydrake.systems.primitives import Multiplexer
 
         from .multibody import AnimationScene
 
         scene = AnimationScene(
-            meshcat, estimate="observer" in parts, period=scenario.controller.delta
+            meshcat,
+            estimate="observer" in parts,
+            period=scenario.controller.delta,
+            system=scenario.system,
+            params=scenario.plant if user is None else None,
         )
         sub = builder.AddSystem(scene.diagram)
         sub.set_name("meshcat_scene")
-        mux = builder.AddSystem(Multiplexer([4, 4]))
+        mux = builder.AddSystem(Multiplexer([scene.n, scene.n]))
         mux.set_name("true_and_estimated_state")
         builder.Connect(plant.get_output_port_state(), mux.get_input_port(0))
         est = (

@@ -47,10 +47,13 @@ def write_animation(result: ClosedLoopResult, path, meshcat=None) -> float:
     meshcat = meshcat or shared_meshcat()
     meshcat.Delete()
     meshcat.DeleteRecording()
+    sc = result.scenario
     scene = AnimationScene(
         meshcat,
         estimate=result.Xhat is not None,
-        period=result.scenario.controller.delta,
+        period=sc.controller.delta,
+        system=sc.system,
+        params=sc.plant if sc.system == "flexible_joint" else None,
     )
     scene.record(result.t, result.X, result.Xhat)
     scene.write_html(path)
@@ -81,7 +84,6 @@ def run_experiment_result(
             s["status"] = f"state-feedback twin: {ref.status}"
             ref = None
     if scenario.system == "two_link":
-        animation = False
         two_link_figures(result, ref, out)
     elif scenario.system != "flexible_joint":
         # figures for any system; the animation needs the manipulator's SDF

@@ -156,7 +156,14 @@ class AnimationScene:
     the time between recorded frames [s] (the recording's frame rate is
     1/period; the logs are at the controller's samples, period δ)."""
 
-    def __init__(self, meshcat=None, estimate=True, period: float = 0.01):
+    def __init__(
+        self,
+        meshcat=None,
+        estimate=True,
+        period: float = 0.01,
+        system: str = "flexible_joint",
+        params=None,
+    ):
         from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
         from pydrake.math import RigidTransform
         from pydrake.systems.rendering import MultibodyPositionToGeometryPose
@@ -169,12 +176,27 @@ class AnimationScene:
         # geometry only: the plant is not simulated, only its geometry posed
         plant = MultibodyPlant(0.0)
         plant.RegisterAsSourceForSceneGraph(scene_graph)
-        self.true = add_flexible_joint(plant, name="true_state")
-        self.est = (
-            add_flexible_joint(plant, name="estimated_state", alpha=0.3)
-            if estimate
-            else None
-        )
+        if system not in ("flexible_joint", "two_link"):
+            raise ValueError(
+                f"AnimationScene.system = {system!r}: must be 'flexible_joint' or "
+                "'two_link'"
+            )
+        self.system = system
+        if system == "two_link":
+            from .two_link import two_link_sdf
+
+            def add(name, alpha=1.0):
+                (inst,) = Parser(plant).AddModelsFromString(
+                    two_link_sdf(params, name, alpha), "sdf"
+                )
+                return inst
+        else:
+
+            def add(name, alpha=1.0):
+                return add_flexible_joint(plant, params, name=name, alpha=alpha)
+
+        self.true = add("true_state")
+        self.est = add("estimated_state", alpha=0.3) if estimate else None
         plant.Finalize()
         to_pose = b.AddSystem(MultibodyPositionToGeometryPose(plant))
         self._plant_keepalive = plant
@@ -192,30 +214,40 @@ class AnimationScene:
         self._q_port = b.ExportInput(to_pose.get_input_port(), "positions")
         self.diagram = b.Build()
         self.plant = plant
-        # q of the scene from (X, X̂): θr and φ = θl − θr of each copy
-        # (public: build_closed_loop feeds the same map in the live loop)
+        # q of the scene from (X, X̂) (public: build_closed_loop feeds the
+        # same map in the live loop). The manipulator: θr and φ = θl − θr of
+        # each copy; the arm: its link angles (q1, q2) = X[0:2].
         nq = plant.num_positions()
-        self.positions_matrix = np.zeros((nq, 8))
-        for inst, off in ((self.true, 0), (self.est, 4)):
+        self.n = 8 if system == "two_link" else 4
+        """Length of the state X each copy is drawn from."""
+        self.positions_matrix = np.zeros((nq, 2 * self.n))
+        for inst, off in ((self.true, 0), (self.est, self.n)):
             if inst is None:
+                continue
+            if system == "two_link":
+                for i, joint in enumerate(("joint1", "joint2")):
+                    j = plant.GetJointByName(joint, inst).position_start()
+                    self.positions_matrix[j, off + i] = 1.0
                 continue
             jr = plant.GetJointByName("rotor_joint", inst).position_start()
             jl = plant.GetJointByName("link_joint", inst).position_start()
             self.positions_matrix[jr, off + 2] = 1.0
             self.positions_matrix[jl, off + 0] = 1.0
             self.positions_matrix[jl, off + 2] = -1.0
+        reach = 2.2 if system == "two_link" else 1.6
         self.meshcat.Set2dRenderMode(
             X_WC=RigidTransform([0.0, -1.0, 0.0]),
-            xmin=-1.6,
-            xmax=1.6,
-            ymin=-1.5,
+            xmin=-reach,
+            xmax=reach,
+            ymin=-reach + 0.1 if system == "two_link" else -1.5,
             ymax=0.8,
         )
 
     def positions(self, X, Xhat=None) -> np.ndarray:
         Xhat = X if Xhat is None else Xhat
+        n = self.n
         return self.positions_matrix @ np.concatenate(
-            [np.asarray(X, float)[:4], np.asarray(Xhat, float)[:4]]
+            [np.asarray(X, float)[:n], np.asarray(Xhat, float)[:n]]
         )
 
     def record(self, t, X, Xhat=None) -> None:

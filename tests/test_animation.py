@@ -80,6 +80,47 @@ def test_animation_draws_the_arm_and_moves(tmp_path):
     assert moved > 200, "the link did not move between the two instants"
 
 
+def green(png):
+    """Mask of the second link's colour (diffuse 0.2, 0.7, 0.3, shaded)."""
+    img = mpimg.imread(png)[..., :3]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (g > 0.35) & (r < 0.3) & (b < 0.4) & (g - r > 0.15)
+
+
+@needs_chromium
+def test_two_link_animation_draws_both_links_and_moves(tmp_path):
+    """The two-link arm's page: link 1 (orange) and link 2 (green) are
+    drawn, link 2 hangs below link 1's joint (both links hang within ±90°
+    of the downward vertical over the run), and the frames at two instants
+    differ."""
+    out = tmp_path / "arm"
+    assert (
+        main(
+            [
+                "run",
+                "--scenario",
+                "two_link",
+                "--set",
+                "duration=1.0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    pa, pb = tmp_path / "a.png", tmp_path / "b.png"
+    screenshot(out / "animation.html", pa, 100)
+    screenshot(out / "animation.html", pb, 800)
+    for png in (pa, pb):
+        o, g = orange(png), green(png)
+        assert o.sum() > 1000, "link 1 is not drawn"
+        assert g.sum() > 1000, "link 2 is not drawn"
+        top = np.nonzero(o)[0].min()  # joint 1 is link 1's highest point
+        assert np.median(np.nonzero(g)[0]) > top, "link 2 is not below joint 1"
+    moved = np.logical_xor(orange(pa), orange(pb)).sum()
+    assert moved > 200, "the arm did not move between the two instants"
+
+
 def test_meshcat_serves_live(tmp_path):
     """`ofnmpc run --meshcat` prints the URL and serves the page while it
     runs (in real time)."""
