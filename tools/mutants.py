@@ -25,9 +25,9 @@ PKG = ROOT / "drake_ofnmpc"
 MUTANTS = [
     (
         "observer-misprinted-sign",  # the thesis's "+ (k/J_r) x̂1" in x̂2'
-        "observer.py",
-        "return f(np.array([0.0, 0.0, x[0], x[1]]), u, params)[3]",
-        "return f(np.array([0.0, 0.0, -x[0], x[1]]), u, params)[3]",
+        "system_model.py",
+        "            X = np.array([*([0.0 * x[0]] * (2 * m)), *x], dtype=object)",
+        "            X = np.array([*([0.0 * x[0]] * (2 * m)), *(-x[:m]), *x[m:]], dtype=object)",
         ["tests/test_observer.py", "tests/test_output_feedback.py"],
     ),
     (
@@ -133,7 +133,7 @@ MUTANTS = [
     (
         "normal-form-chain-unchecked",
         "system_model.py",
-        "        if np.abs(F[:, 0] - pts[:, 1]).max() > tol:",
+        "        if np.abs(F[:, block(0)] - pts[:, block(1)]).max() > tol:",
         "        if False:",
         ["tests/test_system_model.py"],
     ),
@@ -143,6 +143,23 @@ MUTANTS = [
         "                np.full(0 if self.Tv is None else 1, self.terminal_slack_weight),",
         "                np.full(0 if self.Tv is None else 1, self.state_slack_weight),",
         ["tests/test_sqp.py"],
+    ),
+    (
+        "mimo-channels-crossed",  # each EHGO fed the other channel's output
+        "observer.py",
+        "        innov_y = y - x[0:m]",
+        "        innov_y = y[::-1] - x[0:m]",
+        [  # (the closed loops with crossed channels run away slowly)
+            "tests/test_two_link.py::test_m1_through_the_mimo_paths_gives_the_single_link",
+            "tests/test_two_link.py::test_channel_eigenvalues_against_drake_linearize",
+        ],
+    ),
+    (
+        "soft-ellipsoid-curvature-dropped",
+        "sqp.py",
+        "        H2 = H + mu * (GN.T @ PG)",
+        "        H2 = H",
+        ["tests/test_sqp.py", "tests/test_two_link.py"],
     ),
     (
         "hurwitz-check-removed",
