@@ -1,6 +1,6 @@
 """The peer everyone knows: the same OCP in CasADi + Ipopt (bench extra).
 
-Same transcription as drake_ofnmpc.transcription: multiple shooting, RK4
+Same transcription as drake_ofnmpc.control.transcription: multiple shooting, RK4
 with M substeps per interval, trapezoid state cost, exact input cost,
 terminal penalty X_N'PX_N, hard |u| ≤ u_max, state and terminal-box
 constraints softened with one slack per node and an L1 weight. Ipopt with

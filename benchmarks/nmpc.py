@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from drake_ofnmpc import load_scenario, simulate
-from drake_ofnmpc.analysis import closed_loop_cost, position_columns
-from drake_ofnmpc.diagrams import make_controller
 from drake_ofnmpc.provenance import header, info
+from drake_ofnmpc.studies.analysis import closed_loop_cost, position_columns
+from drake_ofnmpc.systems.diagrams import make_controller
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

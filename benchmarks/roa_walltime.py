@@ -22,7 +22,7 @@ import numpy as np
 
 from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.provenance import header
-from drake_ofnmpc.report import FULL
+from drake_ofnmpc.studies.report import FULL
 
 
 def main(argv=None) -> int:

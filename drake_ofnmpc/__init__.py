@@ -7,16 +7,19 @@ try:
 except Exception:  # pragma: no cover - not installed
     __version__ = "0.0.0+unknown"
 
-from .controller import DIAGNOSTICS, SAMPLE_STATUS, NmpcController
-from .diagrams import (
-    ClosedLoopResult,
-    add_output_feedback,
-    build_closed_loop,
-    make_controller,
-    restart_at_samples,
-    simulate,
+from .control.controller import DIAGNOSTICS, SAMPLE_STATUS, NmpcController
+from .control.sqp import SqpSolver
+from .control.terminal import TerminalIngredients, compute_terminal_ingredients
+from .control.transcription import MultipleShootingOCP, TerminalSet
+from .estimation.observer import (
+    ExtendedHighGainObserver,
+    NormalForm,
+    SymbolicExtendedHighGainObserver,
+    designed_eigenvalues,
+    manipulator_normal_form,
+    time_scale_separation,
 )
-from .manipulator import (
+from .models.flexible_joint import (
     STATE_NAMES,
     FlexibleJointManipulator,
     FlexibleJointManipulator_,
@@ -25,15 +28,16 @@ from .manipulator import (
     SymbolicFlexibleJointManipulator,
     manipulator_dynamics,
 )
-from .observer import (
-    ExtendedHighGainObserver,
-    NormalForm,
-    SymbolicExtendedHighGainObserver,
-    designed_eigenvalues,
-    manipulator_normal_form,
-    time_scale_separation,
+from .models.interface import PredictionModel, SystemModel
+from .systems.diagrams import (
+    ClosedLoopResult,
+    add_output_feedback,
+    build_closed_loop,
+    make_controller,
+    restart_at_samples,
+    simulate,
 )
-from .scenarios import (
+from .systems.scenario import (
     BUILTIN_SCENARIOS,
     ControllerConfig,
     ObserverConfig,
@@ -41,10 +45,6 @@ from .scenarios import (
     load_scenario,
     save_scenario,
 )
-from .sqp import SqpSolver
-from .system_model import SystemModel
-from .terminal import TerminalIngredients, compute_terminal_ingredients
-from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet
 
 __all__ = [
     "BUILTIN_SCENARIOS",

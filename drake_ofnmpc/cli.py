@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 from .progress import CaseProgress
-from .scenarios import BUILTIN_SCENARIOS, MODES, load_scenario
+from .systems.scenario import BUILTIN_SCENARIOS, MODES, load_scenario
 
 MARKER = ".ofnmpc"
 """File in every output folder: {"command": ...}."""
@@ -128,7 +128,7 @@ def _scenario(name_or_file, overrides, build=False):
     try:
         scenario = load_scenario(name_or_file, overrides)
         if build:
-            from .diagrams import check_buildable
+            from .systems.diagrams import check_buildable
 
             check_buildable(scenario)
         return scenario
@@ -138,9 +138,9 @@ def _scenario(name_or_file, overrides, build=False):
 
 def _json(data) -> str:
     """JSON with NaN/inf as null (strict JSON)."""
-    from .sweep import _clean
+    from .studies.sweep import clean_json
 
-    return json.dumps(_clean(data), indent=2, allow_nan=False)
+    return json.dumps(clean_json(data), indent=2, allow_nan=False)
 
 
 def _nonneg_int(text):
@@ -178,14 +178,14 @@ _nonneg_float = _finite_float(strict=False)
 
 
 def cmd_run(args) -> int:
-    from .experiments import run_experiment
+    from .studies.experiments import run_experiment
 
     scenario = _scenario(args.scenario, args.set, build=True)
     out = _output_dir(args.out, "run", args.force)
     limit = args.timeout if args.timeout is not None else math.inf
     meshcat = None
     if args.meshcat:
-        from .experiments import shared_meshcat
+        from .studies.experiments import shared_meshcat
 
         meshcat = shared_meshcat()
         print(
@@ -223,7 +223,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .report import publish, reproduce
+    from .studies.report import publish, reproduce
 
     out = _output_dir(args.out, "reproduce", args.force)
     command = "ofnmpc reproduce" + (" --quick" if args.quick else "")
@@ -247,8 +247,8 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .plots import heatmap
-    from .sweep import expand, failed_count, parse_grid, run_sweep
+    from .studies.plots import heatmap
+    from .studies.sweep import expand, failed_count, parse_grid, run_sweep
 
     try:
         grid = parse_grid(args.grid)
@@ -271,7 +271,7 @@ def cmd_sweep(args) -> int:
             progress=bar,
             case_timeout=limit,
         )
-        from .sweep import write_table
+        from .studies.sweep import write_table
 
         write_table(stage / "sweep.csv", rows)
         keys = list(grid)
@@ -302,7 +302,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_montecarlo(args) -> int:
-    from .montecarlo import make_cases, run_montecarlo
+    from .studies.montecarlo import make_cases, run_montecarlo
 
     kw = dict(
         n=args.n,
@@ -539,7 +539,7 @@ def example_main(
     scenario_name: str, description: str, default_duration: float, argv=None
 ) -> int:
     """The examples' command line: --out, --duration, --mode, --set."""
-    from .experiments import run_experiment
+    from .studies.experiments import run_experiment
 
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--out", default=f"results/{scenario_name}", help="output folder")

@@ -239,3 +239,10 @@ def count_nodes(data, limit=MAX_YAML_NODES) -> int:
         elif isinstance(node, (list, tuple)):
             stack.extend(node)
     return count
+
+
+def in_window(t: float, start: float, end: float) -> bool:
+    """t ∈ [start, end) (end ≤ start: never), tolerant to the round-off of
+    sample times."""
+    eps = 1e-9
+    return start - eps <= t < end - eps

@@ -19,7 +19,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_ofnmpc import ControllerConfig, NmpcController, ObserverConfig, SystemModel
-from drake_ofnmpc.diagrams import add_output_feedback, restart_at_samples
+from drake_ofnmpc.systems.diagrams import add_output_feedback, restart_at_samples
 
 
 def cart_pole(X, u, mc=1.0, mp=0.1, l=0.5, g=9.81):

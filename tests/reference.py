@@ -17,7 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from drake_ofnmpc import manipulator_dynamics
-from drake_ofnmpc.diagrams import build_closed_loop
+from drake_ofnmpc.systems.diagrams import build_closed_loop
 
 
 def thesis_plant(t, X, u, J_l=1.0, J_r=1.0, Mgl=9.8, k=100.0):

@@ -23,7 +23,7 @@ from drake_ofnmpc import (
     manipulator_normal_form,
 )
 from drake_ofnmpc.cli import main
-from drake_ofnmpc.scenarios import UncertaintyConfig
+from drake_ofnmpc.systems.scenario import UncertaintyConfig
 
 BAD_NUMBERS = [0.0, -1.0, math.nan, math.inf, -math.inf, "abc", None, [1.0]]
 

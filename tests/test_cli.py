@@ -9,7 +9,7 @@ import pytest
 
 from drake_ofnmpc import load_scenario
 from drake_ofnmpc.cli import main
-from drake_ofnmpc.sweep import read_table, run_case
+from drake_ofnmpc.studies.sweep import read_table, run_case
 
 
 def test_run_writes_files_that_load_back(tmp_path, capsys):

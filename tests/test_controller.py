@@ -223,15 +223,15 @@ def test_never_needs_snopt(solver):
         assert c.sqp._solver.solver_id() == ClarabelSolver.id()
         res = c.sqp._solver.Solve(c.sqp.qp)  # the QP the SQP solves
     else:
-        assert c.ocp._solver.solver_id() in free
-        res = c.ocp._solver.Solve(c.ocp.nlp)
+        assert c.ocp.nlp_solver.solver.solver_id() in free
+        res = c.ocp.nlp_solver.solver.Solve(c.ocp.nlp)
     assert res.get_solver_id() in free and res.get_solver_id() != SnoptSolver.id()
     import pathlib
 
     import drake_ofnmpc
 
     src = "".join(
-        p.read_text() for p in pathlib.Path(drake_ofnmpc.__file__).parent.glob("*.py")
+        p.read_text() for p in pathlib.Path(drake_ofnmpc.__file__).parent.rglob("*.py")
     )
     assert "Snopt" not in src and "ChooseBestSolver" not in src
 

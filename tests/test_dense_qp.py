@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 
-from drake_ofnmpc.dense_qp import solve_dense_qp
+from drake_ofnmpc.control.dense_qp import solve_dense_qp
 
 
 def clarabel(H, q, C, b):

@@ -10,8 +10,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Sine
 
 from drake_ofnmpc import load_scenario, simulate
-from drake_ofnmpc.diagrams import MeasurementChannel
-from drake_ofnmpc.scenarios import FaultConfig
+from drake_ofnmpc.systems.diagrams import MeasurementChannel
+from drake_ofnmpc.systems.scenario import FaultConfig
 
 
 def check_loop(r):

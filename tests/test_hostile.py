@@ -29,8 +29,8 @@ from drake_ofnmpc import (
     simulate,
 )
 from drake_ofnmpc.cli import main
-from drake_ofnmpc.montecarlo import make_cases
-from drake_ofnmpc.sweep import parse_grid, run_case, run_cases
+from drake_ofnmpc.studies.montecarlo import make_cases
+from drake_ofnmpc.studies.sweep import parse_grid, run_case, run_cases
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 
@@ -428,7 +428,7 @@ def test_cases_keyed_by_content_not_path(tmp_path):
 def test_sweep_case_equals_run(tmp_path):
     """A sweep case and `ofnmpc run` of the same scenario give the same
     numbers: logging never changes the integration."""
-    from drake_ofnmpc.experiments import run_experiment
+    from drake_ofnmpc.studies.experiments import run_experiment
 
     ov = ["duration=0.5"]
     m = run_case("output_feedback", ov)

@@ -9,7 +9,7 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Linearize, LogVectorOutput, MatrixGain
 
-from drake_ofnmpc.manipulator import (
+from drake_ofnmpc.models.flexible_joint import (
     FlexibleJointManipulator,
     FlexibleJointManipulator_,
     ManipulatorParams,
@@ -179,7 +179,7 @@ def test_batch_functions_equal_closed_form_and_jacobians():
     Jacobian written out in tests/reference.py, to round-off."""
     from reference import thesis_plant_jacobian
 
-    from drake_ofnmpc.manipulator import flexible_joint_model
+    from drake_ofnmpc.models.flexible_joint import flexible_joint_model
 
     pts = list(grid())
     X = np.array([x for x, _ in pts])
@@ -210,7 +210,7 @@ def test_plant_rejects_wrong_params_type():
 
 
 def test_symbolic_plant_matches_leaf_system():
-    from drake_ofnmpc.manipulator import SymbolicFlexibleJointManipulator
+    from drake_ofnmpc.models.flexible_joint import SymbolicFlexibleJointManipulator
 
     fast = SymbolicFlexibleJointManipulator(P)
     assert re.fullmatch(r"manipulator(_[0-9]+)?", fast.get_name())

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from drake_ofnmpc import SAMPLE_STATUS, load_scenario, simulate
-from drake_ofnmpc.analysis import closed_loop_cost
-from drake_ofnmpc.diagrams import make_controller
+from drake_ofnmpc.studies.analysis import closed_loop_cost
+from drake_ofnmpc.systems.diagrams import make_controller
 
 SCENARIOS = ("state_feedback", "output_feedback")
 MODES = ("converged", "sqp", "rti")

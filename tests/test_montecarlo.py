@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from drake_ofnmpc.cli import main
-from drake_ofnmpc.montecarlo import make_cases, run_montecarlo
-from drake_ofnmpc.scenarios import load_scenario
-from drake_ofnmpc.sweep import read_table
+from drake_ofnmpc.studies.montecarlo import make_cases, run_montecarlo
+from drake_ofnmpc.studies.sweep import read_table
+from drake_ofnmpc.systems.scenario import load_scenario
 
 
 def test_cases_are_seeded_and_bounded():

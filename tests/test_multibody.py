@@ -13,7 +13,7 @@ from drake_ofnmpc import (
     manipulator_dynamics,
     simulate,
 )
-from drake_ofnmpc.multibody import (
+from drake_ofnmpc.models.multibody import (
     GRAVITY,
     MultibodyFlexibleJointManipulator,
     add_flexible_joint,

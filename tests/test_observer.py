@@ -16,12 +16,12 @@ from drake_ofnmpc import (
     manipulator_normal_form,
     time_scale_separation,
 )
-from drake_ofnmpc.manipulator import SymbolicFlexibleJointManipulator
-from drake_ofnmpc.observer import (
+from drake_ofnmpc.estimation.observer import (
     PEAKING_SCALES,
     SymbolicExtendedHighGainObserver,
     injection_matrices,
 )
+from drake_ofnmpc.models.flexible_joint import SymbolicFlexibleJointManipulator
 
 P = ManipulatorParams()
 NF = manipulator_normal_form(P)

@@ -5,8 +5,8 @@ import pytest
 from reference import reference_closed_loop
 
 from drake_ofnmpc import load_scenario, simulate
-from drake_ofnmpc.analysis import error_vs_reference
-from drake_ofnmpc.diagrams import build_closed_loop
+from drake_ofnmpc.studies.analysis import error_vs_reference
+from drake_ofnmpc.systems.diagrams import build_closed_loop
 
 
 def test_diagram_is_wired_and_named():

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from drake_ofnmpc.scenarios import (
+from drake_ofnmpc.systems.scenario import (
     BUILTIN_SCENARIOS,
     ControllerConfig,
     ObserverConfig,

@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 
 from drake_ofnmpc import ManipulatorParams
-from drake_ofnmpc.sqp import SqpSolver
-from drake_ofnmpc.terminal import compute_terminal_ingredients
-from drake_ofnmpc.transcription import MultipleShootingOCP, PredictionModel, TerminalSet
+from drake_ofnmpc.control.sqp import SqpSolver
+from drake_ofnmpc.control.terminal import compute_terminal_ingredients
+from drake_ofnmpc.control.transcription import MultipleShootingOCP, TerminalSet
+from drake_ofnmpc.models.interface import PredictionModel
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 

@@ -4,7 +4,7 @@ from reference import thesis_plant
 from scipy.integrate import solve_ivp
 
 from drake_ofnmpc import load_scenario, simulate
-from drake_ofnmpc.analysis import summary
+from drake_ofnmpc.studies.analysis import summary
 
 
 @pytest.mark.slow
@@ -58,7 +58,11 @@ def test_lemma_3_1_holds_with_the_qih_terminal_region():
     are hard feasible (measured max −1.5e-7, against the tolerance 3.3e-3
     of the report). The thesis's box is not a QIH region; there the
     decrease fails on a few intervals near t = 0.45 s (docs/report.md)."""
-    from drake_ofnmpc.verdicts import lemma_tolerance, stage_integrals, value_decrease
+    from drake_ofnmpc.studies.verdicts import (
+        lemma_tolerance,
+        stage_integrals,
+        value_decrease,
+    )
 
     s = load_scenario("state_feedback", ["controller.terminal_set=ellipsoid"])
     r = simulate(s)

@@ -1,11 +1,11 @@
 import numpy as np
 
 from drake_ofnmpc import ManipulatorParams
-from drake_ofnmpc.terminal import (
+from drake_ofnmpc.control.terminal import (
     compute_terminal_ingredients,
     decrease_condition_ratio,
 )
-from drake_ofnmpc.transcription import PredictionModel
+from drake_ofnmpc.models.interface import PredictionModel
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 

@@ -4,14 +4,10 @@ from pydrake.math import DiscreteAlgebraicRiccatiEquation
 from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 
 from drake_ofnmpc import ManipulatorParams
-from drake_ofnmpc.sqp import SqpSolver
-from drake_ofnmpc.transcription import (
-    MultipleShootingOCP,
-    PredictionModel,
-    TerminalSet,
-    rk4_batch,
-    rk4_step,
-)
+from drake_ofnmpc.control.prediction import rk4_batch, rk4_step
+from drake_ofnmpc.control.sqp import SqpSolver
+from drake_ofnmpc.control.transcription import MultipleShootingOCP, TerminalSet
+from drake_ofnmpc.models.interface import PredictionModel
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 

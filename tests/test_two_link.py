@@ -13,18 +13,15 @@ from reference import reference_closed_loop_model, two_link_plant
 from scipy.integrate import solve_ivp
 
 from drake_ofnmpc import ControllerConfig, NmpcController, load_scenario, simulate
-from drake_ofnmpc.analysis import error_vs_reference
-from drake_ofnmpc.diagrams import build_closed_loop, simulate_state_feedback_twin
-from drake_ofnmpc.observer import (
+from drake_ofnmpc.estimation.observer import (
     ExtendedHighGainObserver,
     NormalForm,
     SymbolicExtendedHighGainObserver,
     designed_eigenvalues,
     manipulator_normal_form,
 )
-from drake_ofnmpc.scenarios import ObserverConfig
-from drake_ofnmpc.system_model import SystemModel
-from drake_ofnmpc.two_link import (
+from drake_ofnmpc.models.interface import SystemModel
+from drake_ofnmpc.models.two_link import (
     TwoLinkParams,
     bias_term,
     gravity_torque,
@@ -34,6 +31,12 @@ from drake_ofnmpc.two_link import (
     two_link_dynamics,
     two_link_model,
 )
+from drake_ofnmpc.studies.analysis import error_vs_reference
+from drake_ofnmpc.systems.diagrams import (
+    build_closed_loop,
+    simulate_state_feedback_twin,
+)
+from drake_ofnmpc.systems.scenario import ObserverConfig
 
 OTHER = TwoLinkParams(
     m1=1.3, m2=0.7, l1=0.8, l2=0.9, lc1=0.3, lc2=0.6, I1=0.05, I2=0.02, g0=9.81
@@ -274,7 +277,7 @@ def test_nmpc_near_the_origin_is_the_finite_horizon_lqr():
     relative over the three states (100× less per 10× smaller X, as the
     cubic terms predict; bound 2e-5), while the continuous-time gain is
     detectably wrong (> 10 %)."""
-    from drake_ofnmpc.terminal import lqr
+    from drake_ofnmpc.control.terminal import lqr
 
     s = load_scenario("two_link")
     c = s.controller
@@ -302,7 +305,7 @@ def test_terminal_ingredients_n8_m2():
     the state box (max over Ω_α of |c'X| = √(α c'P⁻¹c), written out), and
     the decrease condition holds on fresh random samples of Ω_α (another
     seed than the one α was sampled with)."""
-    from drake_ofnmpc.terminal import decrease_condition_ratio
+    from drake_ofnmpc.control.terminal import decrease_condition_ratio
 
     s = load_scenario("two_link")
     c = s.controller
@@ -342,7 +345,7 @@ def test_two_input_condensed_qp_equals_clarabel():
     ‖U_ours − U_clarabel‖² ≤ (cost_clarabel − cost_ours)/λ_min(hR) (the
     condensed Hessian is ⪰ h·R̄), with 1e-12 relative round-off in the
     costs."""
-    from drake_ofnmpc.sqp import SqpSolver
+    from drake_ofnmpc.control.sqp import SqpSolver
 
     s = load_scenario("two_link")
     c = s.controller

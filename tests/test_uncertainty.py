@@ -6,14 +6,15 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_ofnmpc import load_scenario, simulate
-from drake_ofnmpc.diagrams import DisturbanceSource, _add_noise
-from drake_ofnmpc.scenarios import UncertaintyConfig
+from drake_ofnmpc.systems.disturbance import DisturbanceSource
+from drake_ofnmpc.systems.measurement import add_measurement_noise
+from drake_ofnmpc.systems.scenario import UncertaintyConfig
 
 
 def noise_samples(unc, T=2.0, seed=None):
     b = DiagramBuilder()
     zero = b.AddSystem(ConstantVectorSource(np.zeros(1)))
-    y = _add_noise(b, zero.get_output_port(), unc)
+    y = add_measurement_noise(b, zero.get_output_port(), unc)
     log = LogVectorOutput(y, b, unc.noise_period)
     d = b.Build()
     sim = Simulator(d)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.math import DiscreteAlgebraicRiccatiEquation
 
-from drake_ofnmpc.verdicts import (
+from drake_ofnmpc.studies.verdicts import (
     ball_entry_time,
     fit_order,
     max_error_after,
@@ -86,7 +86,7 @@ def test_ball_entry_and_error_after():
 def test_trend_classification_follows_the_stated_criterion():
     """p = −0.184 with R² = 0.999 is a trend (growth as e → 0) by the stated
     criterion (|p| ≥ 0.1, R² ≥ 0.8, ≥ 3 points), not 'no clear trend'."""
-    from drake_ofnmpc.verdicts import classify_trend
+    from drake_ofnmpc.studies.verdicts import classify_trend
 
     h = np.array([0.04, 0.02, 0.01, 0.005])
     grows = fit_order(h, 3.0 * h**-0.184)
@@ -104,7 +104,11 @@ def test_lemma_tolerance_ignores_slack_penalties():
     """The tolerance scales with V on hard-feasible samples only: a soft
     solution's V (with an L1 slack penalty of weight 1e4) does not inflate
     it."""
-    from drake_ofnmpc.verdicts import LEMMA_ABS_TOL, LEMMA_REL_TOL, lemma_tolerance
+    from drake_ofnmpc.studies.verdicts import (
+        LEMMA_ABS_TOL,
+        LEMMA_REL_TOL,
+        lemma_tolerance,
+    )
 
     V = np.array([5e3, 4.0, 3.0, 2.5])  # the first sample needed slacks
     feas = np.array([False, True, True, True])

@@ -25,14 +25,14 @@ PKG = ROOT / "drake_ofnmpc"
 MUTANTS = [
     (
         "observer-misprinted-sign",  # the thesis's "+ (k/J_r) x̂1" in x̂2'
-        "system_model.py",
+        "models/interface.py",
         "            X = np.array([*([0.0 * x[0]] * (2 * m)), *x], dtype=object)",
         "            X = np.array([*([0.0 * x[0]] * (2 * m)), *(-x[:m]), *x[m:]], dtype=object)",
         ["tests/test_observer.py", "tests/test_output_feedback.py"],
     ),
     (
         "terminal-penalty-dropped",
-        "transcription.py",
+        "control/transcription.py",
         "                Hk = Hk + self.P\n",
         "                Hk = Hk + 0.0 * self.P\n",
         [
@@ -43,21 +43,21 @@ MUTANTS = [
     ),
     (
         "sqp-one-iteration",
-        "sqp.py",
+        "control/sqp.py",
         "            while it < max_iterations:",
         "            while it < min(max_iterations, 1):",
         ["tests/test_sqp.py", "tests/test_controller.py"],
     ),
     (
         "slacks-ignored",  # hard feasibility reported whatever the slacks
-        "transcription.py",
+        "control/transcription.py",
         "            hard = max_slack <= self.feasibility_tol",
         "            hard = True",
         ["tests/test_controller.py", "tests/test_state_feedback.py"],
     ),
     (
         "zoh-replaced-by-feedthrough",
-        "controller.py",
+        "control/controller.py",
         '        self._u_port = self.DeclareStateOutputPort("control", self._u_index)',
         '        self._u_port = self.DeclareVectorOutputPort("control", m, '
         "lambda c, o: o.SetFromVector(self.lqr_input(self._x_port.Eval(c))))",
@@ -65,28 +65,28 @@ MUTANTS = [
     ),
     (
         "integrator-restart-removed",
-        "diagrams.py",
+        "systems/diagrams.py",
         "        integrator.Initialize()\n",
         "        pass\n",
         ["tests/test_output_feedback.py"],
     ),
     (
         "Q-and-R-swapped",
-        "controller.py",
+        "control/controller.py",
         "                model, Q, R, config.u_max, config.x_max, config.kappa_fraction",
         "                model, R, Q, config.u_max, config.x_max, config.kappa_fraction",
         ["tests/test_controller.py"],
     ),
     (
         "lqr-fallback-sign-flipped",
-        "controller.py",
+        "control/controller.py",
         "        u = -self.terminal.K @ np.asarray(x, float)",
         "        u = self.terminal.K @ np.asarray(x, float)",
         ["tests/test_controller.py"],
     ),
     (
         "l1-weight-divided-by-1e4",
-        "transcription.py",
+        "control/transcription.py",
         "            float(v) for v in weight_pair\n",
         "            float(v) / 1e4 for v in weight_pair\n",
         [
@@ -97,56 +97,56 @@ MUTANTS = [
     ),
     (
         "sweep-ignores-a-grid-key",
-        "sweep.py",
+        "studies/sweep.py",
         '            f"{k}={_override_text(v)}" for k, v in values.items()',
         '            f"{k}={_override_text(v)}" for k, v in list(values.items())[:-1]',
         ["tests/test_cli.py", "tests/test_hostile.py"],
     ),
     (
         "clip-instead-of-constraint",  # the QP's input bound dropped, u clipped
-        "transcription.py",
+        "control/transcription.py",
         "            -self.u_max * np.ones(N * m),\n            self.u_max * np.ones(N * m),",
         "            -1e9 * np.ones(N * m),\n            1e9 * np.ones(N * m),",
         ["tests/test_controller.py", "tests/test_state_feedback.py"],
     ),
     (
         "animation-frozen",  # every frame shows the first configuration
-        "multibody.py",
+        "models/multibody.py",
         "            port.FixValue(ctx, self.positions(X[i], None if Xhat is None else Xhat[i]))",
         "            port.FixValue(ctx, self.positions(X[0], None if Xhat is None else Xhat[0]))",
         ["tests/test_animation.py"],
     ),
     (
         "multibody-spring-dropped",
-        "multibody.py",
+        "models/multibody.py",
         '            dyn.find("spring_stiffness").text = repr(p.k)',
         '            dyn.find("spring_stiffness").text = repr(0.0 * p.k)',
         ["tests/test_multibody.py"],
     ),
     (
         "codegen-sin-as-cos",
-        "symbolic_codegen.py",
+        "models/codegen.py",
         '    ExpressionKind.Sin: "np.sin",',
         '    ExpressionKind.Sin: "np.cos",',
         ["tests/test_system_model.py"],
     ),
     (
         "normal-form-chain-unchecked",
-        "system_model.py",
+        "models/interface.py",
         "        if np.abs(F[:, block(0)] - pts[:, block(1)]).max() > tol:",
         "        if False:",
         ["tests/test_system_model.py"],
     ),
     (
         "slack-weights-per-group-ignored",  # every slack charged the state weight
-        "transcription.py",
+        "control/transcription.py",
         "                np.full(0 if self.Tv is None else 1, self.terminal_slack_weight),",
         "                np.full(0 if self.Tv is None else 1, self.state_slack_weight),",
         ["tests/test_sqp.py"],
     ),
     (
         "mimo-channels-crossed",  # each EHGO fed the other channel's output
-        "observer.py",
+        "estimation/observer.py",
         "        innov_y = y - x[0:m]",
         "        innov_y = y[::-1] - x[0:m]",
         [  # (the closed loops with crossed channels run away slowly)
@@ -156,7 +156,7 @@ MUTANTS = [
     ),
     (
         "soft-ellipsoid-curvature-dropped",
-        "sqp.py",
+        "control/sqp.py",
         "        H2 = H + mu * (GN.T @ PG)",
         "        H2 = H",
         ["tests/test_sqp.py", "tests/test_two_link.py"],

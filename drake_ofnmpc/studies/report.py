@@ -19,12 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..provenance import header
+from ..systems.scenario import load_scenario
 from .analysis import write_json
 from .experiments import run_experiment_result
 from .plots import heatmap, value_function_figure
-from .provenance import header
 from .robustness import robustness_study
-from .scenarios import load_scenario
 from .sweep import run_sweep
 from .verdicts import (
     LEMMA_ABS_TOL,
@@ -142,7 +142,7 @@ def reproduce(
         "state_feedback",
         [f"duration={cfg['sf_duration']}", "controller.terminal_set=ellipsoid"],
     )
-    from .diagrams import simulate
+    from ..systems.diagrams import simulate
 
     re_ = simulate(sfe)
     S_e = stage_integrals(re_.t, re_.X, re_.t_samples, re_.u_samples, c.Q, c.R)

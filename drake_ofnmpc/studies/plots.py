@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .diagrams import ClosedLoopResult  # noqa: E402
+from ..systems.diagrams import ClosedLoopResult  # noqa: E402
 
 
 def _save(fig, path):

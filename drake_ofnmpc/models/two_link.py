@@ -35,7 +35,7 @@ from importlib import resources
 
 import numpy as np
 
-from . import validation as V
+from .. import validation as V
 
 STATE_NAMES = ("q1", "q2", "q1_dot", "q2_dot", "th1", "th2", "th1_dot", "th2_dot")
 """State order (blocks z1 = q, z2 = q', x1 = θ, x2 = θ')."""
@@ -180,7 +180,7 @@ def two_link_model(params: TwoLinkParams | None = None):
     `two_link_dynamics` is its one f; Jacobians, batch functions and the
     normal form (r = (2, 2), C_σ = J⁻¹K) are generated from it. One model
     per parameter set (cached)."""
-    from .system_model import SystemModel
+    from .interface import SystemModel
 
     p = dataclasses.replace(checked_params("two_link_model", params))
     key = dataclasses.astuple(p)

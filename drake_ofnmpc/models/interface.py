@@ -22,13 +22,71 @@ entries, vanish at the origin (f(0, 0) = 0: the controller regulates to
 the origin), and have finite derivatives.
 """
 
+import dataclasses
+import typing
+
 import numpy as np
 from pydrake.symbolic import Expression, Jacobian, Variable
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
 
-from . import validation as V
-from .symbolic_codegen import UnsupportedExpression, batch_function
+from .. import validation as V
+from .codegen import UnsupportedExpression, batch_function
+
+
+@dataclasses.dataclass
+class NormalForm:
+    """A system of the class of section 4.2 with m output channels, each of
+    relative degree r, and an internal state of dimension 2 per channel
+    (docs/theory.md §4). Vectors are in block order: z = (z1, z2) with
+    z1, z2 ∈ R^m, x = (x_1, …, x_r) with x_i ∈ R^m, u ∈ R^m, y = x_1."""
+
+    r: int
+    """Relative degree of every channel (x_i ∈ R^m, i = 1 … r)."""
+    phi: typing.Callable
+    """φ(z, x) -> R^m (a float for m = 1): z2' = φ(z, x)."""
+    a: typing.Callable
+    """a(x, u) -> R^m, u ∈ R^m: x_r' = C_σ z1 + a(x, u)."""
+    c_sigma: typing.Any
+    """C_σ: σ = C_σ z1 (an invertible m×m matrix; a non-zero float for m = 1)."""
+    phi_gradient: typing.Callable | None = None
+    """(z, x) -> ∂φ/∂(z, x), shape (m, (2 + r)·m); None: central differences."""
+    a_gradient: typing.Callable | None = None
+    """(x, u) -> ∂a/∂(x, u), shape (m, (r + 1)·m); None: central differences."""
+    m: int = 1
+    """Number of output channels (= inputs)."""
+
+    @property
+    def C(self) -> np.ndarray:
+        """C_σ as an m×m array."""
+        return np.asarray(self.c_sigma, float).reshape(self.m, self.m)
+
+    def grad_phi(self, z, x) -> np.ndarray:
+        if self.phi_gradient is not None:
+            return np.asarray(self.phi_gradient(z, x), float).reshape(self.m, -1)
+        v = np.concatenate([z, x]).astype(float)
+        k = 2 * self.m
+        return _central_jacobian(lambda w: self.phi(w[:k], w[k:]), v, self.m)
+
+    def grad_a(self, x, u) -> np.ndarray:
+        if self.a_gradient is not None:
+            return np.asarray(self.a_gradient(x, u), float).reshape(self.m, -1)
+        v = np.concatenate([x, np.atleast_1d(u)]).astype(float)
+        k = self.r * self.m
+        return _central_jacobian(lambda w: self.a(w[:k], w[k:]), v, self.m)
+
+
+def _central_jacobian(fun, v, rows: int, eps=1e-6) -> np.ndarray:
+    J = np.empty((rows, v.size))
+    for j in range(v.size):
+        d = np.zeros(v.size)
+        d[j] = eps
+        J[:, j] = (
+            np.atleast_1d(fun(v + d)).astype(float)
+            - np.atleast_1d(fun(v - d)).astype(float)
+        ) / (2 * eps)
+    return J
+
 
 _SCALAR_HINT = (
     "write it with numpy or pydrake.math functions (np.sin, np.cos, ...), "
@@ -46,6 +104,63 @@ def _names(owner, what, names, k, default):
             f"{owner}.{what} = {V.show(names)}: must be {k} non-empty strings"
         )
     return names
+
+
+@dataclasses.dataclass
+class PredictionModel:
+    """X' = f(X, u), with f generic over float / AutoDiffXd / Expression."""
+
+    n: int
+    m: int
+    dynamics: typing.Callable
+    """f(X, u) -> array(n); X array(n), u array(m)."""
+    jacobians: typing.Callable | None = None
+    """(X, u) -> (∂f/∂X (n×n), ∂f/∂u (n×m)) at floats; None: use AutoDiff."""
+    dynamics_batch: typing.Callable | None = None
+    """Optional vectorised f on stacked rows XU = [X U] (S, n + m) -> (S, n)
+    (floats)."""
+    jacobians_batch: typing.Callable | None = None
+    """Optional vectorised Jacobians: XU (S, n + m) -> [∂f/∂X ∂f/∂u]
+    (S, n, n + m) (floats)."""
+
+    @classmethod
+    def for_manipulator(cls, params) -> "PredictionModel":
+        """The manipulator model with a snapshot of `params` (later changes
+        to the object do not affect this model)."""
+        from .flexible_joint import flexible_joint_model
+
+        return flexible_joint_model(params).prediction_model()
+
+    def f(self, X, u):
+        return self.dynamics(X, u)
+
+    def f_batch(self, X, U):
+        """f at each row of (X (S, n), U (S, m)): (S, n)."""
+        return self.f_batch_xu(np.hstack([X, U]))
+
+    def f_batch_xu(self, XU):
+        """f at each row of XU = [X U] (S, n + m): (S, n)."""
+        if self.dynamics_batch is not None:
+            return self.dynamics_batch(XU)
+        n = self.n
+        return np.array([np.asarray(self.f(r[:n], r[n:]), float) for r in XU])
+
+    def jac_batch_xu(self, XU):
+        """[∂f/∂X ∂f/∂u] at each row of XU = [X U]: (S, n, n + m)."""
+        if self.jacobians_batch is not None:
+            return self.jacobians_batch(XU)
+        n = self.n
+        return np.array([np.hstack(self.jac(r[:n], r[n:])) for r in XU])
+
+    def jac(self, X, u):
+        if self.jacobians is not None:
+            return self.jacobians(X, u)
+        from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+        xu = InitializeAutoDiff(np.concatenate([X, u]))
+        fx = self.dynamics(xu[: self.n, 0], xu[self.n :, 0])
+        G = ExtractGradient(np.asarray(fx))
+        return G[:, : self.n], G[:, self.n :]
 
 
 class SystemModel:
@@ -262,8 +377,6 @@ class SystemModel:
     def prediction_model(self):
         """The controller's model: the user's f for the NLP solvers (AutoDiff),
         the generated batch functions for the SQP/RTI fast path."""
-        from .transcription import PredictionModel
-
         return PredictionModel(
             n=self.n,
             m=self.m,
@@ -281,8 +394,6 @@ class SystemModel:
         x_r' = C_σ z1 + a(x, u) with C_σ a constant invertible m×m matrix.
         Checked on the generated derivatives at random points; a ValueError
         names the condition that fails."""
-        from .observer import NormalForm
-
         o = f"SystemModel({self.name!r}).normal_form"
         m, n = self.m, self.n
         if r is None:

@@ -20,7 +20,7 @@ is. The output-feedback default is radau3 (L-stable, error-controlled) at
 accuracy 1e-5: the observer's error dynamics reach ~1e5 rad/s at e = 0.01,
 where explicit schemes are stability-limited (docs/theory.md §4). With
 `dynamics: symbolic` the observer integrates its peaking states in the
-coordinates w = c·sinh(s) (observer.py), so that Drake's absolute error
+coordinates w = c·sinh(s) (estimation/observer.py), so that Drake's absolute error
 control is relative while they peak; tests/test_output_feedback.py checks
 the closed loop against scipy's Radau at rtol 1e-7 (tests/reference.py).
 """
@@ -30,30 +30,31 @@ import math
 import time
 
 import numpy as np
-from pydrake.common import RandomDistribution, RandomGenerator
+from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
-from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import (
-    Adder,
     ConstantVectorSource,
-    FirstOrderLowPassFilter,
-    Gain,
     LogVectorOutput,
     MatrixGain,
-    RandomSource,
 )
 
-from . import validation as V
-from .controller import DIAGNOSTICS, NmpcController
-from .manipulator import FlexibleJointManipulator, SymbolicFlexibleJointManipulator
-from .observer import (
+from .. import validation as V
+from ..control.controller import DIAGNOSTICS, NmpcController
+from ..estimation.observer import (
     ExtendedHighGainObserver,
     SymbolicExtendedHighGainObserver,
     manipulator_normal_form,
 )
-from .scenarios import Scenario
-from .transcription import PredictionModel
-from .validation import MAX_MAGNITUDE
+from ..models.flexible_joint import (
+    FlexibleJointManipulator,
+    SymbolicFlexibleJointManipulator,
+)
+from ..models.interface import PredictionModel
+from ..validation import MAX_MAGNITUDE
+from .disturbance import DisturbanceSource
+from .measurement import MeasurementChannel, add_measurement_noise
+from .scenario import Scenario
 
 
 @dataclasses.dataclass
@@ -147,7 +148,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     if user is not None:
         plant = builder.AddSystem(user.plant("plant"))
     elif scenario.plant_model == "multibody":
-        from .multibody import MultibodyFlexibleJointManipulator
+        from ..models.multibody import MultibodyFlexibleJointManipulator
 
         plant = builder.AddSystem(MultibodyFlexibleJointManipulator(scenario.plant))
     elif symbolic:
@@ -190,7 +191,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         obs = builder.AddSystem(obs)
         y_port = plant.get_output_port_y()
         if unc.noise_std > 0:
-            y_port = _add_noise(builder, y_port, unc)
+            y_port = add_measurement_noise(builder, y_port, unc)
         f = scenario.faults
         if (
             f.measurement_nan_end > f.measurement_nan_start
@@ -230,7 +231,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     if meshcat is not None and scenario.system in ("flexible_joint", "two_link"):
         from pydrake.systems.primitives import Multiplexer
 
-        from .multibody import AnimationScene
+        from .visualization import AnimationScene
 
         scene = AnimationScene(
             meshcat,
@@ -284,7 +285,7 @@ def add_output_feedback(
     with `observer.set_observer_state(observer_context,
     observer_config.initial_estimate)` (the observer may integrate in
     other coordinates, so do not write its continuous state directly)."""
-    from .observer import SymbolicExtendedHighGainObserver
+    from ..estimation.observer import SymbolicExtendedHighGainObserver
 
     nf = normal_form if normal_form is not None else model.normal_form()
     observer_config.validate(r=nf.r)
@@ -343,101 +344,6 @@ def check_buildable(scenario: Scenario) -> None:
         raise ValueError(
             f"scenario {scenario.name!r}: the closed loop cannot be built: {msg}"
         ) from None
-
-
-class DisturbanceSource(LeafSystem):
-    """d(t) = offset + amplitude·sin(frequency·t) for t ≥ start, else 0
-    (UncertaintyConfig). Output port `disturbance`."""
-
-    def __init__(self, unc):
-        LeafSystem.__init__(self)
-        self.unc = unc
-        self.DeclareVectorOutputPort("disturbance", 1, self._calc)
-        self.set_name("disturbance")
-
-    def value(self, t: float) -> float:
-        u = self.unc
-        if t < u.disturbance_start:
-            return 0.0
-        return u.disturbance_offset + u.disturbance_amplitude * math.sin(
-            u.disturbance_frequency * t
-        )
-
-    def _calc(self, context, output):
-        output.SetAtIndex(0, self.value(context.get_time()))
-
-
-class MeasurementChannel(LeafSystem):
-    """The sensor between plant and observer, with injected faults.
-
-    Ports: `y` → `y_measured`, and `fault` (1 while a held value is output).
-    Every `period` the channel samples its mode: in the NaN window y reads
-    NaN, in the dropout window it is frozen; in both it outputs the last
-    finite, fresh value it stored, so the observer never integrates a NaN.
-    The mode changes only at these sample instants, where the integrator
-    stops anyway (a switch inside a step would make error control collapse).
-    A non-finite y outside the windows is replaced by the held value too."""
-
-    def __init__(self, faults, period: float = 1e-3):
-        LeafSystem.__init__(self)
-        self.faults = faults
-        self._y = self.DeclareVectorInputPort("y", 1)
-        self._held = self.DeclareDiscreteState(3)  # [held y, have one, faulty]
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._store)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, period, self._store)
-        self.DeclareVectorOutputPort("y_measured", 1, self._calc)
-        self.DeclareVectorOutputPort(
-            "fault",
-            1,
-            self._calc_fault,
-            prerequisites_of_calc={self.discrete_state_ticket(self._held)},
-        )
-        self.set_name("measurement_channel")
-
-    def _store(self, context, state):
-        t = context.get_time()
-        f = self.faults
-        y = float(self._y.Eval(context)[0])
-        held = context.get_discrete_state(self._held).get_value().copy()
-        faulty = f.active(t, f.measurement_nan_start, f.measurement_nan_end) or (
-            f.active(t, f.dropout_start, f.dropout_end)
-        )
-        if not faulty and math.isfinite(y):
-            held[0], held[1] = y, 1.0
-        held[2] = float(faulty)
-        state.get_mutable_discrete_state(self._held).SetFromVector(held)
-
-    def _calc(self, context, output):
-        held = context.get_discrete_state(self._held).get_value()
-        y = float(self._y.Eval(context)[0])
-        if held[2] or not math.isfinite(y):
-            y = held[0] if held[1] else 0.0
-        output.SetAtIndex(0, y)
-
-    def _calc_fault(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state(self._held).get_value()[2])
-
-
-def _add_noise(builder, y_port, unc):
-    """y + n: seeded Gaussian samples held every noise_period, scaled to
-    noise_std, optionally low-pass filtered (band-limited)."""
-    src = builder.AddSystem(
-        RandomSource(RandomDistribution.kGaussian, 1, unc.noise_period)
-    )
-    src.set_name("measurement_noise")
-    gain = builder.AddSystem(Gain(unc.noise_std, 1))
-    builder.Connect(src.get_output_port(0), gain.get_input_port())
-    noise = gain.get_output_port()
-    if unc.noise_bandwidth > 0:
-        lpf = builder.AddSystem(FirstOrderLowPassFilter(1.0 / unc.noise_bandwidth, 1))
-        lpf.set_name("noise_filter")
-        builder.Connect(noise, lpf.get_input_port())
-        noise = lpf.get_output_port()
-    add = builder.AddSystem(Adder(2, 1))
-    add.set_name("measured_output")
-    builder.Connect(y_port, add.get_input_port(0))
-    builder.Connect(noise, add.get_input_port(1))
-    return add.get_output_port()
 
 
 class _RunMonitor:

@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from . import validation as V
+from .. import __version__
+from .. import validation as V
+from ..systems.diagrams import simulate, simulate_state_feedback_twin
+from ..systems.scenario import load_scenario, parse_value, scenario_to_yaml
 from .analysis import error_vs_reference, summary
-from .diagrams import simulate, simulate_state_feedback_twin
-from .scenarios import load_scenario, parse_value, scenario_to_yaml
 from .verdicts import ball_entry_time, max_error_after
 
 
@@ -178,7 +178,7 @@ def _worker(args):
         "metrics": metrics,
     }
     tmp = Path(str(path) + f".tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(_clean(record), indent=1))
+    tmp.write_text(json.dumps(clean_json(record), indent=1))
     os.replace(tmp, path)  # a case file exists only when complete
     return str(path)
 
@@ -204,13 +204,13 @@ def _read_record(path, key):
     return rec
 
 
-def _clean(v):
+def clean_json(v):
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
+        return {k: clean_json(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
+        return [clean_json(x) for x in v]
     if isinstance(v, (np.floating, np.integer, np.bool_)):
         return v.item()
     return v

@@ -28,174 +28,20 @@ result: a solve depends only on its arguments.
 """
 
 import dataclasses
-import functools
 import math
-import os
-import re
-import tempfile
-import time
-import typing
 
 import numpy as np
 from pydrake.solvers import (
-    IpoptSolver,
     MathematicalProgram,
-    NloptSolver,
-    SolverOptions,
 )
 
-from . import validation as V
-from .validation import MAX_MAGNITUDE
-
-
-@dataclasses.dataclass
-class PredictionModel:
-    """X' = f(X, u), with f generic over float / AutoDiffXd / Expression."""
-
-    n: int
-    m: int
-    dynamics: typing.Callable
-    """f(X, u) -> array(n); X array(n), u array(m)."""
-    jacobians: typing.Callable | None = None
-    """(X, u) -> (∂f/∂X (n×n), ∂f/∂u (n×m)) at floats; None: use AutoDiff."""
-    dynamics_batch: typing.Callable | None = None
-    """Optional vectorised f on stacked rows XU = [X U] (S, n + m) -> (S, n)
-    (floats)."""
-    jacobians_batch: typing.Callable | None = None
-    """Optional vectorised Jacobians: XU (S, n + m) -> [∂f/∂X ∂f/∂u]
-    (S, n, n + m) (floats)."""
-
-    @classmethod
-    def for_manipulator(cls, params) -> "PredictionModel":
-        """The manipulator model with a snapshot of `params` (later changes
-        to the object do not affect this model)."""
-        from .manipulator import flexible_joint_model
-
-        return flexible_joint_model(params).prediction_model()
-
-    def f(self, X, u):
-        return self.dynamics(X, u)
-
-    def f_batch(self, X, U):
-        """f at each row of (X (S, n), U (S, m)): (S, n)."""
-        return self.f_batch_xu(np.hstack([X, U]))
-
-    def f_batch_xu(self, XU):
-        """f at each row of XU = [X U] (S, n + m): (S, n)."""
-        if self.dynamics_batch is not None:
-            return self.dynamics_batch(XU)
-        n = self.n
-        return np.array([np.asarray(self.f(r[:n], r[n:]), float) for r in XU])
-
-    def jac_batch_xu(self, XU):
-        """[∂f/∂X ∂f/∂u] at each row of XU = [X U]: (S, n, n + m)."""
-        if self.jacobians_batch is not None:
-            return self.jacobians_batch(XU)
-        n = self.n
-        return np.array([np.hstack(self.jac(r[:n], r[n:])) for r in XU])
-
-    def jac(self, X, u):
-        if self.jacobians is not None:
-            return self.jacobians(X, u)
-        from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-
-        xu = InitializeAutoDiff(np.concatenate([X, u]))
-        fx = self.dynamics(xu[: self.n, 0], xu[self.n :, 0])
-        G = ExtractGradient(np.asarray(fx))
-        return G[:, : self.n], G[:, self.n :]
-
-
-def rk4_step(f, X, u, h: float, substeps: int = 1):
-    """M = substeps classical RK4 steps of length h/M (any scalar type)."""
-    dt = h / substeps
-    for _ in range(substeps):
-        k1 = f(X, u)
-        k2 = f(X + (0.5 * dt) * k1, u)
-        k3 = f(X + (0.5 * dt) * k2, u)
-        k4 = f(X + dt * k3, u)
-        X = X + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return X
-
-
-def rk4_batch(model: PredictionModel, X, U, h: float, substeps=1, jac=False):
-    """RK4 steps of S intervals at once: X (S, n), U (S, m) -> X+ (S, n) and,
-    with jac=True, the exact step Jacobians Fx (S, n, n), Fu (S, n, m)."""
-    if not jac:
-        return rk4_step(
-            model.f_batch, np.array(X, dtype=float), np.asarray(U, float), h, substeps
-        )
-    Xp, F = rk4_linearise(model, X, U, h, substeps)
-    n = Xp.shape[1]
-    return Xp, F[:, :, :n], F[:, :, n:]
-
-
-@functools.lru_cache(maxsize=8)
-def _eye_block(n: int, m: int) -> np.ndarray:
-    """[I 0] (n × (n + m)), read-only."""
-    e = np.zeros((n, n + m))
-    e[:, :n] = np.eye(n)
-    e.flags.writeable = False
-    return e
-
-
-def rk4_linearise(model: PredictionModel, X, U, h: float, substeps=1):
-    """RK4 steps of S intervals and their exact Jacobians in one block:
-    X (S, n), U (S, m) -> (X+ (S, n), F = [∂X+/∂X ∂X+/∂u] (S, n, n + m)).
-
-    F is the forward sensitivity of the RK4 recursion, with the state and
-    input directions carried together (three batched products per step);
-    the four stage Jacobians come from one `jac_batch_xu` call. The stage
-    points are kept as stacked rows [X_i U] (the model's batch layout)."""
-    X = np.array(X, dtype=float)
-    U = np.asarray(U, dtype=float)
-    S, n = X.shape
-    m = U.shape[1]
-    dt = h / substeps
-    eye = _eye_block(n, m)
-    F = None
-    P = np.empty((4, S, n + m))  # the four stage points [X_i U]
-    P[:, :, n:] = U
-    for _ in range(substeps):
-        P[0, :, :n] = X
-        k1 = model.f_batch_xu(P[0])
-        np.multiply(k1, 0.5 * dt, out=P[1, :, :n])
-        P[1, :, :n] += X
-        k2 = model.f_batch_xu(P[1])
-        np.multiply(k2, 0.5 * dt, out=P[2, :, :n])
-        P[2, :, :n] += X
-        k3 = model.f_batch_xu(P[2])
-        np.multiply(k3, dt, out=P[3, :, :n])
-        P[3, :, :n] += X
-        k4 = model.f_batch_xu(P[3])
-        D = model.jac_batch_xu(P.reshape(4 * S, n + m)).reshape(4, S, n, n + m)
-        A = D[:, :, :, :n]
-        # d_i = ∂k_i/∂(X, u) of this step, (S, n, n + m)
-        d1 = D[0]
-        d2 = A[1] @ d1
-        d2 *= 0.5 * dt
-        d2 += D[1]
-        d3 = A[2] @ d2
-        d3 *= 0.5 * dt
-        d3 += D[2]
-        d4 = A[3] @ d3
-        d4 *= dt
-        d4 += D[3]
-        d2 += d3
-        d2 *= 2.0
-        d2 += d1
-        d2 += d4
-        d2 *= dt / 6.0
-        d2 += eye
-        Fs = d2
-        if F is None:
-            F = Fs
-        else:
-            # chain over substeps: ∂X+/∂(X0, u) = Fs_x ∂X/∂(X0,u) + [0 Fs_u]
-            Fn = Fs[:, :, :n] @ F
-            Fn[:, :, n:] += Fs[:, :, n:]
-            F = Fn
-        X = X + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-    return X, F
+from .. import validation as V
+from ..models.interface import PredictionModel
+from ..validation import MAX_MAGNITUDE
+from .layout import DecisionLayout
+from .nlp import NlpSolver
+from .prediction import rk4_batch, rk4_step
+from .warm_start import shifted_plan
 
 
 @dataclasses.dataclass
@@ -340,12 +186,12 @@ class MultipleShootingOCP:
         )
         self.feasibility_tol = float(feasibility_tol)
         self.solver_name = solver
-        self._ipopt_log = None
         self.nlp = None
+        self.nlp_solver = None
         self._build()
         if build_nlp:
             self._build_nlp()
-            self._set_solver(solver, solver_options or {})
+            self.nlp_solver = NlpSolver(solver, solver_options or {})
 
     # ----------------------------------------------------------------- build
     def _build(self):
@@ -433,41 +279,41 @@ class MultipleShootingOCP:
             raise ValueError(
                 f"terminal.kind = {term.kind!r}: must be 'box', 'ellipsoid' or 'none'"
             )
-        self._Hx_stack = np.array(self._Hx)
+        self.node_weights = np.array(self._Hx)
+        """H_k of the state cost Σ_k X_k'H_k X_k (trapezoid weights times Q,
+        plus P at k = N), (N + 1, n, n)."""
         self._H_dense = np.zeros(((N + 1) * n, (N + 1) * n))
         for k in range(N + 1):
             self._H_dense[k * n : (k + 1) * n, k * n : (k + 1) * n] = self._Hx[k]
         self.nz = prog.num_vars()
-        self._ix = np.array(
+        self.layout = DecisionLayout(
+            n,
+            self.m,
+            N,
+            0 if self.Sv is None else N,
+            0 if self.Tv is None else 1,
+        )
+        """Where each part of a plan sits in z (`DecisionLayout`)."""
+        L = self.layout
+        # z = [vec X, vec U, slacks] in creation order: contiguous blocks.
+        ix = np.array(
             [prog.FindDecisionVariableIndices(self.Xv[k]) for k in range(N + 1)]
         )
-        self._iu = np.array(
-            [prog.FindDecisionVariableIndices(self.Uv[k]) for k in range(N)]
-        )
-        self._is = (
-            prog.FindDecisionVariableIndices(self.Sv)
-            if self.Sv is not None
-            else np.zeros(0, int)
-        )
-        self._it = (
+        iu = np.array([prog.FindDecisionVariableIndices(self.Uv[k]) for k in range(N)])
+        it = (
             prog.FindDecisionVariableIndices(self.Tv)
             if self.Tv is not None
             else np.zeros(0, int)
         )
-        # z = [vec X, vec U, slacks] in creation order: contiguous blocks.
-        nx, nu = (N + 1) * n, N * self.m
         if not (
-            np.array_equal(self._ix.reshape(-1), np.arange(nx))
-            and np.array_equal(self._iu.reshape(-1), np.arange(nx, nx + nu))
+            self.nz == L.nz
+            and np.array_equal(ix.reshape(-1), np.arange(L.states.stop))
+            and np.array_equal(iu.reshape(-1), np.arange(L.inputs.start, L.inputs.stop))
+            and np.array_equal(np.asarray(it, int), L.terminal_slack)
         ):
             raise RuntimeError("unexpected decision-variable order")
-        self._sx, self._su, self._ss = (
-            slice(0, nx),
-            slice(nx, nx + nu),
-            slice(nx + nu, None),
-        )
         self.base_program = prog  # shared part; NLP and QP are clones of it
-        # the L1 weight of each slack, in the order of z[_ss]: state nodes, terminal
+        # the L1 weight of each slack, in the order of z[layout.slacks]
         self._slack_w = np.concatenate(
             [
                 np.full(0 if self.Sv is None else N, self.state_slack_weight),
@@ -558,60 +404,14 @@ class MultipleShootingOCP:
                     pattern.append((row, (N + 1) * n + k * m + j))
         return pattern
 
-    def _set_solver(self, solver: str, options: dict):
-        self._options = SolverOptions()
-        self._ipopt_log = None
-        if solver == "ipopt":
-            self._solver = IpoptSolver()
-            sid = IpoptSolver.id()
-            defaults = {
-                "print_level": 0,
-                "tol": 1e-8,
-                "acceptable_tol": 1e-6,
-                "max_iter": 200,
-                "sb": "yes",
-            }
-            defaults.update(options)
-            for k, v in defaults.items():
-                self._options.SetOption(sid, k, v)
-            fd, self._ipopt_log = tempfile.mkstemp(
-                prefix="ofnmpc_ipopt_", suffix=".txt"
-            )
-            os.close(fd)
-            self._options.SetOption(sid, "output_file", self._ipopt_log)
-            self._options.SetOption(sid, "file_print_level", 3)
-        elif solver == "nlopt":
-            self._solver = NloptSolver()
-            for k, v in options.items():
-                self._options.SetOption(NloptSolver.id(), k, v)
-        else:
-            raise ValueError(
-                f"solver = {solver!r}: MultipleShootingOCP supports 'ipopt' and "
-                "'nlopt' (the 'sqp' modes live in sqp.py)"
-            )
-        if not self._solver.available() or not self._solver.enabled():
-            raise ValueError(f"solver = {solver!r}: not available in this pydrake")
-
-    def __del__(self):
-        log = getattr(self, "_ipopt_log", None)
-        if log and os.path.exists(log):
-            try:
-                os.remove(log)
-            except OSError:
-                pass
-
     # ----------------------------------------------------------- helpers
     def split(self, z):
         """(X (N+1, n), U (N, m)) copies from the decision vector z."""
-        z = np.asarray(z, float)
-        return (
-            z[self._sx].reshape(self.N + 1, self.n).copy(),
-            z[self._su].reshape(self.N, self.m).copy(),
-        )
+        return self.layout.split(z)
 
     def slacks(self, z):
         """All slacks (state slacks, then the terminal one)."""
-        return np.asarray(z, float)[self._ss].copy()
+        return np.asarray(z, float)[self.layout.slacks].copy()
 
     def predict(self, x0, U):
         """Node states of the discrete model from x0 under inputs U (N, m)."""
@@ -627,12 +427,14 @@ class MultipleShootingOCP:
         """Decision vector from node states and inputs (slacks set to the
         smallest feasible values)."""
         z = np.zeros(self.nz)
-        z[self._sx] = np.asarray(X).reshape(-1)
-        z[self._su] = np.asarray(U).reshape(-1)
+        z[self.layout.states] = np.asarray(X).reshape(-1)
+        z[self.layout.inputs] = np.asarray(U).reshape(-1)
         if self.Sv is not None:
-            z[self._is] = (np.abs(X[1:]) - self.x_max).max(axis=1).clip(0.0)
+            z[self.layout.state_slacks] = (
+                (np.abs(X[1:]) - self.x_max).max(axis=1).clip(0.0)
+            )
         if self.Tv is not None:
-            z[self._it] = self._terminal_violation(X[-1])
+            z[self.layout.terminal_slack] = self._terminal_violation(X[-1])
         return z
 
     def _terminal_violation(self, xN):
@@ -653,62 +455,16 @@ class MultipleShootingOCP:
         the same either way). The state slacks shift with the plan, zero
         for the new tail (a guess only: the condensed QP fixes them,
         Clarabel starts from its own interior point)."""
-        if shift == 1 and not tail_states:
-            return self._shifted_by_one(z, tail_gain)
-        Xold, U = self.split(z)
-        Unew = np.empty_like(U)
-        keep = self.N - shift
-        Unew[:keep] = U[shift:]
-        X = np.empty_like(Xold)
-        X[: keep + 1] = Xold[shift:]
-        for k in range(keep, self.N):
-            if tail_gain is None:
-                uk = np.zeros(self.m)
-            else:
-                uk = np.minimum(np.maximum(-tail_gain @ X[k], -self.u_max), self.u_max)
-            Unew[k] = uk
-            if tail_states or k + 1 < self.N:
-                X[k + 1] = rk4_step(self.model.f, X[k], uk, self.h, self.substeps)
-            else:
-                X[k + 1] = X[k]
-        out = np.zeros(self.nz)
-        out[self._sx] = X.reshape(-1)
-        out[self._su] = Unew.reshape(-1)
-        if self.Sv is not None:
-            s_old = np.asarray(z, float)[self._ss][: self.N]
-            out[self._ss.start : self._ss.start + keep] = s_old[shift:]
-        return out
-
-    def _shifted_by_one(self, z, tail_gain):
-        """`shifted(z, 1, tail_gain, tail_states=False)` on the flat
-        vector: states, inputs and state slacks moved by one node, X_N held,
-        the new last input from the clipped tail law at X_N."""
-        n, m, N = self.n, self.m, self.N
-        z = np.asarray(z, float)
-        out = np.zeros(self.nz)
-        nx = (N + 1) * n
-        out[: nx - n] = z[n:nx]
-        xN = z[nx - n : nx]
-        out[nx - n : nx] = xN
-        su = self._su.start
-        out[su : su + (N - 1) * m] = z[su + m : su + N * m]
-        if tail_gain is not None:
-            out[su + (N - 1) * m : su + N * m] = np.minimum(
-                np.maximum(-tail_gain @ xN, -self.u_max), self.u_max
-            )
-        if self.Sv is not None:
-            ss = self._ss.start
-            out[ss : ss + N - 1] = z[ss + 1 : ss + N]
-        return out
+        return shifted_plan(self, z, shift, tail_gain, tail_states)
 
     def cost_of(self, z) -> float:
         z = np.asarray(z, float)
         nx = (self.N + 1) * self.n
         x = z[:nx]
-        U = z[self._su].reshape(self.N, self.m)
+        U = z[self.layout.inputs].reshape(self.N, self.m)
         c = float(x @ (self._H_dense @ x))
         c += self.h * float(((U @ self.R) * U).sum())
-        return c + float(self._slack_w @ z[self._ss].clip(0.0))
+        return c + float(self._slack_w @ z[self.layout.slacks].clip(0.0))
 
     # ------------------------------------------------------------- solve
     def solve(self, x0, z0=None) -> OcpResult:
@@ -724,19 +480,9 @@ class MultipleShootingOCP:
         if z0 is None:
             z0 = self.compose(np.tile(x0, (self.N + 1, 1)), np.zeros((self.N, self.m)))
         z0 = np.array(z0, float)
-        z0[self._ix[0]] = x0
-        t0 = time.perf_counter()
-        try:
-            result = self._solver.Solve(self.nlp, z0, self._options)
-            ok = bool(result.is_success())
-            z = np.asarray(result.GetSolution(self.nlp.decision_variables()), float)
-            status = str(result.get_solution_result()).split(".")[-1]
-        except Exception as err:  # a solver must never crash the loop
-            ok, z, status = False, np.full(self.nz, np.nan), f"exception: {err}"
-        wall = time.perf_counter() - t0
-        return self.make_result(
-            z, ok, status, self._read_iterations(), wall, defect_check=True
-        )
+        z0[self.layout.node(0)] = x0
+        ok, z, status, iterations, wall = self.nlp_solver.solve(self.nlp, z0)
+        return self.make_result(z, ok, status, iterations, wall, defect_check=True)
 
     def max_defect(self, z) -> float:
         X, U = self.split(z)
@@ -767,11 +513,11 @@ class MultipleShootingOCP:
             status = status + " (non-finite solution)"
             z = np.where(np.isfinite(z), z, 0.0)
         if owned:
-            X = z[self._sx].reshape(self.N + 1, self.n)
-            U = z[self._su].reshape(self.N, self.m)
+            X = z[self.layout.states].reshape(self.N + 1, self.n)
+            U = z[self.layout.inputs].reshape(self.N, self.m)
         else:
             X, U = self.split(z)
-        slack = z[self._ss]
+        slack = z[self.layout.slacks]
         max_slack = float(slack.max()) if slack.size else 0.0
         if not ok:
             hard = False
@@ -794,13 +540,3 @@ class MultipleShootingOCP:
             wall_s=wall,
             max_defect=self.max_defect(z) if ok and defect_check else math.nan,
         )
-
-    def _read_iterations(self) -> int:
-        if not self._ipopt_log:
-            return -1
-        try:
-            with open(self._ipopt_log) as fh:
-                m = re.search(r"Number of Iterations\.+:\s*(\d+)", fh.read())
-            return int(m.group(1)) if m else -1
-        except OSError:
-            return -1

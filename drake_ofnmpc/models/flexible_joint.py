@@ -63,7 +63,7 @@ class ManipulatorParams:
         self.validate()
 
     def validate(self) -> None:
-        from . import validation as V
+        from .. import validation as V
 
         for f in dataclasses.fields(self):
             setattr(
@@ -113,7 +113,7 @@ def flexible_joint_model(params: ManipulatorParams | None = None):
     `manipulator_dynamics` is its one f; its Jacobians, its batch functions
     for the SQP/RTI fast path and its normal form are generated from it.
     One model per parameter set (cached)."""
-    from .system_model import SystemModel
+    from .interface import SystemModel
 
     p = dataclasses.replace(checked_params("flexible_joint_model", params))
     key = dataclasses.astuple(p)
@@ -177,7 +177,7 @@ def FlexibleJointManipulator_(T):
         """
 
         def _construct(self, params=None, name=None, converter=None):
-            from . import validation as V
+            from .. import validation as V
 
             LeafSystem_[T].__init__(self, converter)
             self.params = checked_params("FlexibleJointManipulator", params)
@@ -295,6 +295,6 @@ class SymbolicFlexibleJointManipulator(PlantPorts, Diagram):
         self._y = b.ExportOutput(C.get_output_port(), "y")
         self._x = b.ExportOutput(svs.get_output_port(), "state")
         b.BuildInto(self)
-        from . import validation as V
+        from .. import validation as V
 
         self.set_name(V.system_name(type(self).__name__, name, "manipulator"))

@@ -48,9 +48,10 @@ import time
 import numpy as np
 from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
+from ..validation import MAX_MAGNITUDE as MAX_STATE
 from .dense_qp import solve_dense_qp
-from .transcription import MultipleShootingOCP, OcpResult, rk4_linearise
-from .validation import MAX_MAGNITUDE as MAX_STATE
+from .prediction import rk4_linearise
+from .transcription import MultipleShootingOCP, OcpResult
 
 
 @dataclasses.dataclass
@@ -119,7 +120,7 @@ class SqpSolver:
             self._options.SetOption(self._solver.solver_id(), k, v)
         self._vars = qp.decision_variables()
         # Cost data of the condensed QPs.
-        self._Hx = ocp._Hx_stack
+        self._Hx = ocp.node_weights
         self._Rbar = np.kron(np.eye(N), ocp.h * ocp.R)
         self.fast_path = bool(fast_path)
         """Solve each QP condensed first (unconstrained or active set, with
@@ -147,8 +148,8 @@ class SqpSolver:
         ocp = self.ocp
         N, n, m = ocp.N, ocp.n, ocp.m
         XU = self._xu
-        XU[:, :n] = z[ocp._sx][: N * n].reshape(N, n)
-        XU[:, n:] = z[ocp._su].reshape(N, m)
+        XU[:, :n] = z[ocp.layout.states][: N * n].reshape(N, n)
+        XU[:, n:] = z[ocp.layout.inputs].reshape(N, m)
         Xp, F = rk4_linearise(ocp.model, XU[:, :n], XU[:, n:], ocp.h, ocp.substeps)
         c = Xp - (F @ XU[:, :, None])[:, :, 0]
         return F, c
@@ -322,11 +323,11 @@ class SqpSolver:
         z = np.zeros(ocp.nz)
         z[:n] = x0
         z[n : (N + 1) * n] = X.reshape(-1)
-        z[ocp._su] = U
+        z[ocp.layout.inputs] = U
         # the QP's cost there: v'Wv (nodes 1..N and inputs) and node 0
         cost = float(v @ (W @ v) + x0 @ (self._Hx[0] @ x0))
         if s_term > 0.0:
-            z[ocp._it] = s_term
+            z[ocp.layout.terminal_slack] = s_term
             cost += ocp.terminal_slack_weight * s_term
         self._soft_last = s_term > 0.0
         return z, cost

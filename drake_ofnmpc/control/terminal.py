@@ -134,7 +134,7 @@ def compute_terminal_ingredients(
     seed: int = 0,
 ) -> TerminalIngredients:
     """The QIH ingredients (docs/theory.md §3) for `model` (a PredictionModel)."""
-    from . import validation as V
+    from .. import validation as V
 
     o = "compute_terminal_ingredients"
     n, m = model.n, model.m

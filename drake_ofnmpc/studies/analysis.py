@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .controller import SAMPLE_STATUS
-from .diagrams import ClosedLoopResult
+from ..control.controller import SAMPLE_STATUS
+from ..systems.diagrams import ClosedLoopResult
 
 STATE_COLUMNS = ("z1", "z2", "x1", "x2")
 

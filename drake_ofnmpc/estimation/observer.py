@@ -34,9 +34,7 @@ The system is float-only: Drake's implicit integrators take their Jacobian by
 finite differences for a Python LeafSystem in any case.
 """
 
-import dataclasses
 import math
-import typing
 
 import numpy as np
 from pydrake.symbolic import Expression, Variable
@@ -51,70 +49,17 @@ from pydrake.systems.primitives import (
     SymbolicVectorSystem,
 )
 
-from . import validation as V
-from .manipulator import ManipulatorParams
-from .scenarios import ObserverConfig
-
-
-@dataclasses.dataclass
-class NormalForm:
-    """A system of the class of section 4.2 with m output channels, each of
-    relative degree r, and an internal state of dimension 2 per channel
-    (docs/theory.md §4). Vectors are in block order: z = (z1, z2) with
-    z1, z2 ∈ R^m, x = (x_1, …, x_r) with x_i ∈ R^m, u ∈ R^m, y = x_1."""
-
-    r: int
-    """Relative degree of every channel (x_i ∈ R^m, i = 1 … r)."""
-    phi: typing.Callable
-    """φ(z, x) -> R^m (a float for m = 1): z2' = φ(z, x)."""
-    a: typing.Callable
-    """a(x, u) -> R^m, u ∈ R^m: x_r' = C_σ z1 + a(x, u)."""
-    c_sigma: typing.Any
-    """C_σ: σ = C_σ z1 (an invertible m×m matrix; a non-zero float for m = 1)."""
-    phi_gradient: typing.Callable | None = None
-    """(z, x) -> ∂φ/∂(z, x), shape (m, (2 + r)·m); None: central differences."""
-    a_gradient: typing.Callable | None = None
-    """(x, u) -> ∂a/∂(x, u), shape (m, (r + 1)·m); None: central differences."""
-    m: int = 1
-    """Number of output channels (= inputs)."""
-
-    @property
-    def C(self) -> np.ndarray:
-        """C_σ as an m×m array."""
-        return np.asarray(self.c_sigma, float).reshape(self.m, self.m)
-
-    def grad_phi(self, z, x) -> np.ndarray:
-        if self.phi_gradient is not None:
-            return np.asarray(self.phi_gradient(z, x), float).reshape(self.m, -1)
-        v = np.concatenate([z, x]).astype(float)
-        k = 2 * self.m
-        return _central_jacobian(lambda w: self.phi(w[:k], w[k:]), v, self.m)
-
-    def grad_a(self, x, u) -> np.ndarray:
-        if self.a_gradient is not None:
-            return np.asarray(self.a_gradient(x, u), float).reshape(self.m, -1)
-        v = np.concatenate([x, np.atleast_1d(u)]).astype(float)
-        k = self.r * self.m
-        return _central_jacobian(lambda w: self.a(w[:k], w[k:]), v, self.m)
-
-
-def _central_jacobian(fun, v, rows: int, eps=1e-6) -> np.ndarray:
-    J = np.empty((rows, v.size))
-    for j in range(v.size):
-        d = np.zeros(v.size)
-        d[j] = eps
-        J[:, j] = (
-            np.atleast_1d(fun(v + d)).astype(float)
-            - np.atleast_1d(fun(v - d)).astype(float)
-        ) / (2 * eps)
-    return J
+from .. import validation as V
+from ..models.flexible_joint import ManipulatorParams
+from ..models.interface import NormalForm
+from .config import ObserverConfig
 
 
 def manipulator_normal_form(params: ManipulatorParams) -> NormalForm:
     """The manipulator in the form of section 4.2, derived from its one model
     (`flexible_joint_model(params).normal_form()`): φ(z, x) = f_z2, a(x, u)
     = f_x2 with z1 = 0, c_σ = ∂f_x2/∂z1 = k/J_r (f_x2 is affine in z1)."""
-    from .manipulator import flexible_joint_model
+    from ..models.flexible_joint import flexible_joint_model
 
     return flexible_joint_model(params).normal_form()
 

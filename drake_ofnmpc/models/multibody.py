@@ -28,7 +28,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain
 
-from .manipulator import ManipulatorParams, PlantPorts, checked_params
+from .flexible_joint import ManipulatorParams, PlantPorts, checked_params
 
 GRAVITY = 9.8
 """[m/s²] of the multibody model: Table 3.1's M g l = 9.8 N·m is m·g·l
@@ -135,7 +135,7 @@ class MultibodyFlexibleJointManipulator(PlantPorts, Diagram):
         self._y = b.ExportOutput(to_y.get_output_port(), "y")
         self._x = b.ExportOutput(to_x.get_output_port(), "state")
         b.BuildInto(self)
-        from . import validation as V
+        from .. import validation as V
 
         self.set_name(V.system_name(type(self).__name__, name, "manipulator"))
 
@@ -144,126 +144,3 @@ class MultibodyFlexibleJointManipulator(PlantPorts, Diagram):
         q_v = _Q_FROM_X @ np.asarray(X, float).reshape(4)
         plant_context = self.GetMutableSubsystemContext(self.plant, context)
         self.plant.SetPositionsAndVelocities(plant_context, q_v)
-
-
-class AnimationScene:
-    """A geometry-only scene of the manipulator for Meshcat: the true
-    configuration (opaque) and the estimated one (translucent, alpha 0.3).
-
-    `record(t, X, Xhat)` replays logged states as a Meshcat recording at
-    simulation time; `write_html(path)` saves it as a self-contained page.
-    With `meshcat=None` a Meshcat server is started on loopback. period:
-    the time between recorded frames [s] (the recording's frame rate is
-    1/period; the logs are at the controller's samples, period δ)."""
-
-    def __init__(
-        self,
-        meshcat=None,
-        estimate=True,
-        period: float = 0.01,
-        system: str = "flexible_joint",
-        params=None,
-    ):
-        from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
-        from pydrake.math import RigidTransform
-        from pydrake.systems.rendering import MultibodyPositionToGeometryPose
-
-        self.meshcat = meshcat if meshcat is not None else Meshcat()
-        from pydrake.geometry import SceneGraph
-
-        b = DiagramBuilder()
-        scene_graph = b.AddSystem(SceneGraph())
-        # geometry only: the plant is not simulated, only its geometry posed
-        plant = MultibodyPlant(0.0)
-        plant.RegisterAsSourceForSceneGraph(scene_graph)
-        if system not in ("flexible_joint", "two_link"):
-            raise ValueError(
-                f"AnimationScene.system = {system!r}: must be 'flexible_joint' or "
-                "'two_link'"
-            )
-        self.system = system
-        if system == "two_link":
-            from .two_link import two_link_sdf
-
-            def add(name, alpha=1.0):
-                (inst,) = Parser(plant).AddModelsFromString(
-                    two_link_sdf(params, name, alpha), "sdf"
-                )
-                return inst
-        else:
-
-            def add(name, alpha=1.0):
-                return add_flexible_joint(plant, params, name=name, alpha=alpha)
-
-        self.true = add("true_state")
-        self.est = add("estimated_state", alpha=0.3) if estimate else None
-        plant.Finalize()
-        to_pose = b.AddSystem(MultibodyPositionToGeometryPose(plant))
-        self._plant_keepalive = plant
-        b.Connect(
-            to_pose.get_output_port(),
-            scene_graph.get_source_pose_port(plant.get_source_id()),
-        )
-        params = MeshcatVisualizerParams()
-        # the recording's frame rate is 1/publish_period; the visualizer is
-        # never simulated (frames are published by `record`)
-        params.publish_period = float(period)
-        self.visualizer = MeshcatVisualizer.AddToBuilder(
-            b, scene_graph, self.meshcat, params
-        )
-        self._q_port = b.ExportInput(to_pose.get_input_port(), "positions")
-        self.diagram = b.Build()
-        self.plant = plant
-        # q of the scene from (X, X̂) (public: build_closed_loop feeds the
-        # same map in the live loop). The manipulator: θr and φ = θl − θr of
-        # each copy; the arm: its link angles (q1, q2) = X[0:2].
-        nq = plant.num_positions()
-        self.n = 8 if system == "two_link" else 4
-        """Length of the state X each copy is drawn from."""
-        self.positions_matrix = np.zeros((nq, 2 * self.n))
-        for inst, off in ((self.true, 0), (self.est, self.n)):
-            if inst is None:
-                continue
-            if system == "two_link":
-                for i, joint in enumerate(("joint1", "joint2")):
-                    j = plant.GetJointByName(joint, inst).position_start()
-                    self.positions_matrix[j, off + i] = 1.0
-                continue
-            jr = plant.GetJointByName("rotor_joint", inst).position_start()
-            jl = plant.GetJointByName("link_joint", inst).position_start()
-            self.positions_matrix[jr, off + 2] = 1.0
-            self.positions_matrix[jl, off + 0] = 1.0
-            self.positions_matrix[jl, off + 2] = -1.0
-        reach = 2.2 if system == "two_link" else 1.6
-        self.meshcat.Set2dRenderMode(
-            X_WC=RigidTransform([0.0, -1.0, 0.0]),
-            xmin=-reach,
-            xmax=reach,
-            ymin=-reach + 0.1 if system == "two_link" else -1.5,
-            ymax=0.8,
-        )
-
-    def positions(self, X, Xhat=None) -> np.ndarray:
-        Xhat = X if Xhat is None else Xhat
-        n = self.n
-        return self.positions_matrix @ np.concatenate(
-            [np.asarray(X, float)[:n], np.asarray(Xhat, float)[:n]]
-        )
-
-    def record(self, t, X, Xhat=None) -> None:
-        """A recording of the configurations (X[i], Xhat[i]) at times t[i]
-        (one frame each, at the scene's frame rate), published to Meshcat."""
-        ctx = self.diagram.CreateDefaultContext()
-        self.visualizer.StartRecording(set_transforms_while_recording=False)
-        port = self.diagram.get_input_port(self._q_port)
-        for i, ti in enumerate(np.asarray(t, float)):
-            port.FixValue(ctx, self.positions(X[i], None if Xhat is None else Xhat[i]))
-            ctx.SetTime(float(ti))
-            self.diagram.ForcedPublish(ctx)
-        self.visualizer.StopRecording()
-        self.visualizer.PublishRecording()
-
-    def write_html(self, path) -> None:
-        from pathlib import Path
-
-        Path(path).write_text(self.meshcat.StaticHtml())

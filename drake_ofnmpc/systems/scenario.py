@@ -10,7 +10,6 @@ applies inline ``key=value`` overrides (dotted keys) on top.
 
 import copy
 import dataclasses
-import math
 import types
 import typing
 from pathlib import Path
@@ -19,14 +18,18 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from . import validation as V
-from .manipulator import ManipulatorParams
+from .. import validation as V
+from ..control.config import (  # noqa: F401 - part of the scenario schema
+    MODES,
+    SOLVERS,
+    TERMINAL_SETS,
+    ControllerConfig,
+    SolverOption,
+)
+from ..estimation.config import ObserverConfig
+from ..models.flexible_joint import ManipulatorParams
+from .config import FaultConfig, UncertaintyConfig
 
-SolverOption = typing.Union[int, float, str]
-
-TERMINAL_SETS = ("box", "ellipsoid", "none")
-SOLVERS = ("sqp", "ipopt", "nlopt")
-MODES = ("converged", "rti", "sqp")
 DYNAMICS = ("symbolic", "symbolic_raw", "python")
 PLANT_MODELS = ("closed_form", "multibody")
 INTEGRATION_SCHEMES = tuple(GetIntegrationSchemes())
@@ -52,344 +55,6 @@ def validate_simulator_config(cfg) -> None:
     V.number(o, "target_realtime_rate", cfg.target_realtime_rate, 0.0, 1e6)
     V.flag(o, "use_error_control", cfg.use_error_control)
     V.flag(o, "publish_every_time_step", cfg.publish_every_time_step)
-
-
-@dataclasses.dataclass
-class ControllerConfig:
-    """Sampled-data QIH-NMPC settings (eq 3.2, Table 3.2, section 3.6)."""
-
-    Q: list[list[float]] = dataclasses.field(default_factory=lambda: np.eye(4).tolist())
-    """State weight of the stage cost X'QX (positive semidefinite)."""
-    R: list[list[float]] = dataclasses.field(default_factory=lambda: [[1.0]])
-    """Input weight of the stage cost u'Ru (positive definite)."""
-    Tp: float = 0.2
-    """Prediction horizon [s]."""
-    N: int = 20
-    """Number of piecewise-constant input intervals over Tp."""
-    delta: float = 0.01
-    """Sampling period δ [s]; must be an integer multiple of Tp/N, ≤ Tp."""
-    rk4_substeps: int = 1
-    """RK4 steps per interval in the prediction (multiple shooting)."""
-    u_max: float = 20.0
-    """Input bound |u| ≤ u_max [N·m] (hard)."""
-    x_max: list[float] | None = dataclasses.field(default_factory=lambda: [1.5] * 4)
-    """State bounds |X_j| ≤ x_max[j] at the nodes after the initial one
-    (null: none)."""
-    terminal_set: str = "box"
-    """'box' (thesis section 3.6), 'ellipsoid' (QIH Ω_α), or 'none'."""
-    terminal_box: list[float] = dataclasses.field(
-        default_factory=lambda: [0.5, 1.0, 0.5, 1.0]
-    )
-    """Half-widths of the terminal box |X_j(t+Tp)| ≤ terminal_box[j]."""
-    terminal_penalty: bool = True
-    """Add the QIH terminal penalty X'PX."""
-    kappa_fraction: float = 0.5
-    """κ = kappa_fraction · (−max Re λ(A − BK)), in (0, 1)."""
-    soft_constraints: bool = True
-    """Soften state and terminal constraints with an exact L1 penalty."""
-    slack_weight: float = 1.0e4
-    """L1 weight of the slacks (exact-penalty weight)."""
-    soft_state: bool | None = None
-    """Soften the state box (null: as soft_constraints)."""
-    soft_terminal: bool | None = None
-    """Soften the terminal set (null: as soft_constraints)."""
-    state_slack_weight: float | None = None
-    """L1 weight of the state-box slacks (null: slack_weight)."""
-    terminal_slack_weight: float | None = None
-    """L1 weight of the terminal slack (null: slack_weight)."""
-    feasibility_tol: float = 1.0e-5
-    """Max slack below which the hard problem counts as feasible."""
-    mode: str = "converged"
-    """Solve mode: 'converged' (reference), 'rti' or 'sqp' (fast paths)."""
-    solver: str = "sqp"
-    """Solver for mode 'converged': 'sqp' (Gauss–Newton SQP on Clarabel QPs,
-    to sqp_tolerance; default: ~10x faster than Ipopt here), 'ipopt'
-    (the independent reference) or 'nlopt'."""
-    solver_options: dict[str, SolverOption] = dataclasses.field(default_factory=dict)
-    """Options passed to the solver (names as the solver knows them)."""
-    condensed_qp: bool = True
-    """SQP modes: solve each QP condensed first (numpy, with a KKT
-    certificate; sqp.py) and send it to Clarabel through MathematicalProgram
-    only when that cannot certify it; False: every QP goes to Clarabel (same
-    solutions, ~4x slower per sample)."""
-    rti_preparation: bool = True
-    """rti mode: split each sample into a feedback phase (from X̂ to u: the
-    condensed solve at the new state) and a preparation phase for the next
-    sample (warm-start shift, RK4 linearisation, condensing), run right
-    after u is computed, so the latency from measurement to u is only the
-    feedback phase. Same inputs as without the split (tests/test_modes.py);
-    the diagnostics port reports both times."""
-    sqp_max_iterations: int = 10
-    """SQP: iteration cap."""
-    sqp_tolerance: float = 1.0e-8
-    """SQP: KKT/step tolerance."""
-    time_budget_fraction: float = 0.5
-    """A solve over time_budget_fraction·δ is flagged as over budget."""
-    delay: float = 0.0
-    """Computation delay τ ∈ [0, δ] [s]: u_i, computed from the state at t_i,
-    is applied from t_i + τ (the previous input is held until then)."""
-    delay_compensation: bool = False
-    """Predict the state over the delay with the model before solving."""
-
-    def validate(self, n: int | None = None, m: int | None = None) -> None:
-        """Raises a ValueError naming the first bad field (docs/limits.md)."""
-        o = "ControllerConfig"
-        Q = V.matrix(o, "Q", self.Q, n, definite="semi")
-        V.matrix(o, "R", self.R, m, definite="positive")
-        nx = Q.shape[0]
-        Tp = V.positive(o, "Tp", self.Tp)
-        delta = V.positive(o, "delta", self.delta)
-        N = V.integer(o, "N", self.N, 1, V.MAX_HORIZON_NODES)
-        sub = V.integer(o, "rk4_substeps", self.rk4_substeps, 1, V.MAX_RK4_STEPS)
-        if N * sub > V.MAX_RK4_STEPS:
-            raise ValueError(
-                f"{o}.N × rk4_substeps = {N} × {sub}: must be ≤ {V.MAX_RK4_STEPS}"
-            )
-        h = Tp / N
-        ratio = delta / h
-        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-            raise ValueError(
-                f"{o}.delta = {V.show(self.delta)}: must be an integer multiple of "
-                f"the interval length Tp/N = {h:g} s (Tp = {Tp:g}, N = {N})"
-            )
-        if round(ratio) > N:
-            raise ValueError(
-                f"{o}.delta = {V.show(self.delta)}: must not exceed the horizon "
-                f"Tp = {Tp:g}"
-            )
-        V.number(o, "u_max", self.u_max, 1e-6, V.MAX_MAGNITUDE)
-        if self.x_max is not None:
-            V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
-        V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
-        if self.terminal_set == "box":  # (sized by the model only when used)
-            V.vector(
-                o,
-                "terminal_box",
-                self.terminal_box,
-                nx,
-                positive=True,
-                min_positive=1e-6,
-            )
-        V.flag(o, "terminal_penalty", self.terminal_penalty)
-        V.number(o, "kappa_fraction", self.kappa_fraction, 0.0, 1.0, True, True)
-        V.flag(o, "soft_constraints", self.soft_constraints)
-        V.positive(o, "slack_weight", self.slack_weight, hi=1e8)
-        for name in ("soft_state", "soft_terminal"):
-            if getattr(self, name) is not None:
-                V.flag(o, name, getattr(self, name))
-        for name in ("state_slack_weight", "terminal_slack_weight"):
-            if getattr(self, name) is not None:
-                V.positive(o, name, getattr(self, name), hi=1e8)
-        V.number(o, "feasibility_tol", self.feasibility_tol, 0.0, 1.0, lo_open=True)
-        V.choice(o, "mode", self.mode, MODES)
-        if not isinstance(self.solver, str) or self.solver not in SOLVERS:
-            raise ValueError(
-                f"{o}.solver = {V.show(self.solver)}: must be one of "
-                f"{', '.join(SOLVERS)}; licensed solvers (SNOPT) are never used"
-            )
-        if not isinstance(self.solver_options, dict) or not all(
-            isinstance(k, str)
-            and (V.is_number(v) or isinstance(v, str))
-            and not isinstance(v, bool)
-            for k, v in self.solver_options.items()
-        ):
-            raise ValueError(
-                f"{o}.solver_options = {V.show(self.solver_options)}: must map "
-                "option names to numbers or strings"
-            )
-        V.flag(o, "condensed_qp", self.condensed_qp)
-        V.flag(o, "rti_preparation", self.rti_preparation)
-        V.integer(o, "sqp_max_iterations", self.sqp_max_iterations, 1, 1000)
-        V.number(o, "sqp_tolerance", self.sqp_tolerance, 1e-14, 1.0)
-        V.number(o, "time_budget_fraction", self.time_budget_fraction, 0.0, 1e3, True)
-        V.number(o, "delay", self.delay, 0.0, delta * (1 + 1e-12))
-        V.flag(o, "delay_compensation", self.delay_compensation)
-
-    @property
-    def softening(self) -> tuple[tuple[bool, bool], tuple[float, float]]:
-        """((soft state box, soft terminal set), (their L1 weights)), each
-        group's own setting or the common one."""
-        soft = (
-            self.soft_constraints if self.soft_state is None else self.soft_state,
-            self.soft_constraints if self.soft_terminal is None else self.soft_terminal,
-        )
-        w = (
-            self.slack_weight
-            if self.state_slack_weight is None
-            else self.state_slack_weight,
-            self.slack_weight
-            if self.terminal_slack_weight is None
-            else self.terminal_slack_weight,
-        )
-        return tuple(bool(v) for v in soft), tuple(float(v) for v in w)
-
-    @property
-    def effective_solver(self) -> str:
-        """The solver actually used: `solver` in mode 'converged', else the
-        SQP (the fast modes are SQP variants)."""
-        return self.solver if self.mode == "converged" else "sqp"
-
-    @property
-    def interval(self) -> float:
-        """Interval length h = Tp/N [s]."""
-        return self.Tp / self.N
-
-    @property
-    def shift(self) -> int:
-        """Intervals per sample, δ/h."""
-        return int(round(self.delta / self.interval))
-
-
-@dataclasses.dataclass
-class ObserverConfig:
-    """Extended high-gain + high-gain observer settings (docs/theory.md §4, Table 4.1)."""
-
-    e: float = 0.01
-    """High-gain parameter e > 0 (EHGO ~ 1/e², HGO ~ 1/e)."""
-    alpha: list[float] = dataclasses.field(default_factory=lambda: [15.0, 6.0])
-    """HGO gains: s² + α1 s + α2 Hurwitz."""
-    beta: list[float] = dataclasses.field(default_factory=lambda: [12.0, 14.0, 1.0])
-    """EHGO gains: s³ + β1 s² + β2 s + β3 Hurwitz."""
-    sat_z1: float = 5.0
-    """Saturation level of ẑ1 seen by the controller."""
-    sat_z2: float = 5.0
-    """Saturation level of ẑ2 (seen by the controller and used in σ̂')."""
-    sat_sigma: float = 70.0
-    """Saturation level of σ̂ used in the HGO."""
-    sat_x1: float = math.inf
-    """Saturation level of x̂1 seen by the controller (thesis: none)."""
-    sat_x2: float = math.inf
-    """Saturation level of x̂2 seen by the controller (thesis: none)."""
-    sat_x: list[float] | None = None
-    """Saturation levels of x̂1, …, x̂r seen by the controller, one per
-    estimate (r = the relative degree); null: sat_x1, sat_x2 and none for
-    x̂3, …"""
-    saturation: list[float] | None = None
-    """One level per observer state, in its order (ẑ1, ẑ2, x̂1, …, x̂r, σ̂;
-    each block m wide for m output channels): the ẑ and x̂ levels bound the
-    estimate the controller sees, ẑ2's and σ̂'s also the observer's own
-    sat(ẑ2) and sat(σ̂); inf: no saturation. null: the per-channel levels
-    sat_z1, sat_z2, sat_x (or sat_x1, sat_x2) and sat_sigma, for every
-    channel."""
-    initial_estimate: list[float] = dataclasses.field(
-        default_factory=lambda: [0.9, 0.0, 0.9, 0.0, 0.0]
-    )
-    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂)(0), each block m wide."""
-
-    def validate(self, r: int = 2, m: int = 1) -> None:
-        """r: relative degree of each output channel, m: number of channels
-        (the manipulator: r = 2, m = 1). Raises a ValueError naming the
-        first bad field (docs/limits.md)."""
-        o = "ObserverConfig"
-        V.number(o, "e", self.e, V.MIN_OBSERVER_E, 1.0)
-        V.hurwitz(o, "alpha", self.alpha, 2)
-        V.hurwitz(o, "beta", self.beta, r + 1)
-        for name in ("sat_z1", "sat_z2", "sat_sigma"):
-            V.positive(o, name, getattr(self, name))
-        for name in ("sat_x1", "sat_x2"):
-            V.positive(o, name, getattr(self, name), allow_inf=True)
-        if self.sat_x is not None:
-            ok = isinstance(self.sat_x, (list, tuple)) and len(self.sat_x) == r
-            ok = ok and all(V.is_number(v) and v > 0 for v in self.sat_x)
-            if not ok:
-                raise ValueError(
-                    f"{o}.sat_x = {V.show(self.sat_x)}: must be {r} levels > 0 "
-                    "(inf: no saturation), one per x̂1, …, x̂r"
-                )
-        k = m * (r + 3)
-        if self.saturation is not None:
-            ok = isinstance(self.saturation, (list, tuple))
-            ok = ok and len(self.saturation) == k
-            ok = ok and all(V.is_number(v) and v > 0 for v in self.saturation)
-            if not ok:
-                raise ValueError(
-                    f"{o}.saturation = {V.show(self.saturation)}: must be {k} levels "
-                    f"> 0 (inf: none), one per observer state (ẑ1, ẑ2, x̂1, …, x̂{r}, "
-                    f"σ̂; each {m} wide)"
-                )
-        V.vector(o, "initial_estimate", self.initial_estimate, k)
-
-
-@dataclasses.dataclass
-class UncertaintyConfig:
-    """Disturbance and measurement noise acting on the true plant.
-
-    d(t) = disturbance_offset + disturbance_amplitude·sin(disturbance_frequency·t)
-    for t ≥ disturbance_start (else 0), added to the plant's torque. The
-    measured output is y + n(t): n is Gaussian with standard deviation
-    noise_std, drawn every noise_period and held (white, seeded by
-    noise_seed); noise_bandwidth > 0 passes it through a first-order
-    low-pass filter of that cut-off [rad/s] (band-limited)."""
-
-    disturbance_offset: float = 0.0
-    """Constant part of d [N·m]."""
-    disturbance_amplitude: float = 0.0
-    """Amplitude of the sinusoidal part of d [N·m]."""
-    disturbance_frequency: float = 0.0
-    """Frequency of the sinusoidal part [rad/s]."""
-    disturbance_start: float = 0.0
-    """d is zero before this time [s]."""
-    noise_std: float = 0.0
-    """Standard deviation of the measurement noise [rad]."""
-    noise_period: float = 1.0e-3
-    """Sample-and-hold period of the noise source [s]."""
-    noise_bandwidth: float = 0.0
-    """0: white (held samples); > 0: first-order low-pass cut-off [rad/s]."""
-    noise_seed: int = 0
-    """Seed of the noise (runs are reproducible)."""
-
-    def validate(self) -> None:
-        """Raises a ValueError naming the first bad field (docs/limits.md)."""
-        o = "UncertaintyConfig"
-        M = V.MAX_MAGNITUDE
-        V.number(o, "disturbance_offset", self.disturbance_offset, -M, M)
-        V.number(o, "disturbance_amplitude", self.disturbance_amplitude, -M, M)
-        V.number(o, "disturbance_frequency", self.disturbance_frequency, -M, M)
-        V.number(o, "disturbance_start", self.disturbance_start, -M, M)
-        V.number(o, "noise_std", self.noise_std, 0.0, V.MAX_NOISE_STD)
-        V.number(o, "noise_bandwidth", self.noise_bandwidth, 0.0, M)
-        V.number(o, "noise_period", self.noise_period, 1e-6, M)
-        V.integer(o, "noise_seed", self.noise_seed, 0, V.MAX_SEED)
-
-    @property
-    def active(self) -> bool:
-        return bool(
-            self.noise_std or self.disturbance_offset or self.disturbance_amplitude
-        )
-
-
-@dataclasses.dataclass
-class FaultConfig:
-    """Injected faults, each active on [start, end) (end <= start: never).
-
-    solver failure: every solve in the window is treated as failed (the
-    controller falls back); measurement NaN: y reads NaN; dropout: y freezes.
-    The measurement channel holds the last finite, fresh y whenever y is not
-    finite or dropped, so the observer never integrates a NaN."""
-
-    solver_failure_start: float = 0.0
-    solver_failure_end: float = 0.0
-    measurement_nan_start: float = 0.0
-    measurement_nan_end: float = 0.0
-    dropout_start: float = 0.0
-    dropout_end: float = 0.0
-
-    def validate(self) -> None:
-        for f in dataclasses.fields(self):
-            V.number("FaultConfig", f.name, getattr(self, f.name), -1e9, 1e9)
-
-    @staticmethod
-    def active(t: float, start: float, end: float) -> bool:
-        """t ∈ [start, end), tolerant to the round-off of sample times."""
-        eps = 1e-9
-        return start - eps <= t < end - eps
-
-    @property
-    def any(self) -> bool:
-        return any(
-            getattr(self, f"{k}_end") > getattr(self, f"{k}_start")
-            for k in ("solver_failure", "measurement_nan", "dropout")
-        )
 
 
 @dataclasses.dataclass
@@ -437,7 +102,7 @@ class Scenario:
     plant_model: str = "closed_form"
     """The true plant: 'closed_form' (the equations of docs/theory.md §1, as
     `dynamics` says) or 'multibody' (Drake's MultibodyPlant of the package's
-    SDF model, `multibody.MultibodyFlexibleJointManipulator`; the
+    SDF model, `models.multibody.MultibodyFlexibleJointManipulator`; the
     controller and observer keep their model)."""
     uncertainty: UncertaintyConfig = dataclasses.field(
         default_factory=UncertaintyConfig
@@ -549,7 +214,7 @@ class Scenario:
 _SYSTEMS: dict = {}
 
 BUILTIN_SYSTEMS: dict[str, str] = {
-    "two_link": "drake_ofnmpc.two_link:two_link_model",
+    "two_link": "drake_ofnmpc.models.two_link:two_link_model",
 }
 """Systems of the package that run through the model interface, by name
 (docs/theory.md §9: the two-link flexible-joint arm, m = 2)."""
@@ -562,7 +227,7 @@ def resolve_system(spec: str, base_dir=None):
     import importlib
     import importlib.util
 
-    from .system_model import SystemModel
+    from ..models.interface import SystemModel
 
     o = "Scenario.system"
     if isinstance(spec, str) and spec in BUILTIN_SYSTEMS:

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import validation as V
+from .. import validation as V
+from ..systems.scenario import load_scenario
 from .analysis import write_json
-from .scenarios import load_scenario
 from .sweep import run_cases, write_table
 
 METRICS = (

@@ -110,7 +110,7 @@ def robustness_study(out, quick=False, jobs=0, say=None) -> str:
 
     # 2. model mismatch
     say("robustness: model mismatch")
-    from .scenarios import load_scenario
+    from ..systems.scenario import load_scenario
 
     nominal = load_scenario(base).plant
     cases = [

@@ -14,15 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..systems.diagrams import ClosedLoopResult, simulate, simulate_state_feedback_twin
+from ..systems.scenario import Scenario, save_scenario
 from .analysis import error_vs_reference, summary, write_json, write_trajectory_csv
-from .diagrams import ClosedLoopResult, simulate, simulate_state_feedback_twin
 from .plots import (
     output_feedback_figures,
     state_feedback_figures,
     system_figures,
     two_link_figures,
 )
-from .scenarios import Scenario, save_scenario
 
 _MESHCAT = None
 
@@ -41,7 +41,7 @@ def shared_meshcat():
 def write_animation(result: ClosedLoopResult, path, meshcat=None) -> float:
     """Writes the run as a self-contained Meshcat page (animation.html);
     returns the wall time it took [s]."""
-    from .multibody import AnimationScene
+    from ..systems.visualization import AnimationScene
 
     t0 = time.perf_counter()
     meshcat = meshcat or shared_meshcat()

@@ -45,12 +45,14 @@ import time
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from . import validation as V
-from .scenarios import ControllerConfig, FaultConfig
+from .. import validation as V
+from ..models.interface import PredictionModel
+from ..validation import MAX_MAGNITUDE as MAX_STATE
+from .config import ControllerConfig
+from .prediction import rk4_step
 from .sqp import SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
-from .transcription import MultipleShootingOCP, PredictionModel, TerminalSet, rk4_step
-from .validation import MAX_MAGNITUDE as MAX_STATE
+from .transcription import MultipleShootingOCP, TerminalSet
 
 SAMPLE_STATUS = (
     "converged",  # SQP fixed point ‖Δz‖∞ ≤ sqp_tolerance, or the NLP solver's success
@@ -422,7 +424,7 @@ class NmpcController(LeafSystem):
         meta = context.get_discrete_state(self._meta_index).get_value()
         u_during = self._input_during_delay(context) if self._tau > 0 else None
         t = context.get_time()
-        fail = FaultConfig.active(t, *self.failure_window)
+        fail = V.in_window(t, *self.failure_window)
         u, plan, meta, diag, wall, status = self.compute(x, plan, meta, u_during, fail)
         if self._fault_port.HasValue(context):
             diag[_D_MEASUREMENT_FAULT] = float(self._fault_port.Eval(context)[0])

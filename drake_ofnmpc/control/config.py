@@ -1,0 +1,200 @@
+"""`ControllerConfig`: the sampled-data QIH-NMPC's settings (docs/theory.md §2, §3; Table 3.2)."""
+
+import dataclasses
+import typing
+
+import numpy as np
+
+from .. import validation as V
+
+SolverOption = typing.Union[int, float, str]
+
+TERMINAL_SETS = ("box", "ellipsoid", "none")
+SOLVERS = ("sqp", "ipopt", "nlopt")
+MODES = ("converged", "rti", "sqp")
+
+
+@dataclasses.dataclass
+class ControllerConfig:
+    """Sampled-data QIH-NMPC settings (eq 3.2, Table 3.2, section 3.6)."""
+
+    Q: list[list[float]] = dataclasses.field(default_factory=lambda: np.eye(4).tolist())
+    """State weight of the stage cost X'QX (positive semidefinite)."""
+    R: list[list[float]] = dataclasses.field(default_factory=lambda: [[1.0]])
+    """Input weight of the stage cost u'Ru (positive definite)."""
+    Tp: float = 0.2
+    """Prediction horizon [s]."""
+    N: int = 20
+    """Number of piecewise-constant input intervals over Tp."""
+    delta: float = 0.01
+    """Sampling period δ [s]; must be an integer multiple of Tp/N, ≤ Tp."""
+    rk4_substeps: int = 1
+    """RK4 steps per interval in the prediction (multiple shooting)."""
+    u_max: float = 20.0
+    """Input bound |u| ≤ u_max [N·m] (hard)."""
+    x_max: list[float] | None = dataclasses.field(default_factory=lambda: [1.5] * 4)
+    """State bounds |X_j| ≤ x_max[j] at the nodes after the initial one
+    (null: none)."""
+    terminal_set: str = "box"
+    """'box' (thesis section 3.6), 'ellipsoid' (QIH Ω_α), or 'none'."""
+    terminal_box: list[float] = dataclasses.field(
+        default_factory=lambda: [0.5, 1.0, 0.5, 1.0]
+    )
+    """Half-widths of the terminal box |X_j(t+Tp)| ≤ terminal_box[j]."""
+    terminal_penalty: bool = True
+    """Add the QIH terminal penalty X'PX."""
+    kappa_fraction: float = 0.5
+    """κ = kappa_fraction · (−max Re λ(A − BK)), in (0, 1)."""
+    soft_constraints: bool = True
+    """Soften state and terminal constraints with an exact L1 penalty."""
+    slack_weight: float = 1.0e4
+    """L1 weight of the slacks (exact-penalty weight)."""
+    soft_state: bool | None = None
+    """Soften the state box (null: as soft_constraints)."""
+    soft_terminal: bool | None = None
+    """Soften the terminal set (null: as soft_constraints)."""
+    state_slack_weight: float | None = None
+    """L1 weight of the state-box slacks (null: slack_weight)."""
+    terminal_slack_weight: float | None = None
+    """L1 weight of the terminal slack (null: slack_weight)."""
+    feasibility_tol: float = 1.0e-5
+    """Max slack below which the hard problem counts as feasible."""
+    mode: str = "converged"
+    """Solve mode: 'converged' (reference), 'rti' or 'sqp' (fast paths)."""
+    solver: str = "sqp"
+    """Solver for mode 'converged': 'sqp' (Gauss–Newton SQP on Clarabel QPs,
+    to sqp_tolerance; default: ~10x faster than Ipopt here), 'ipopt'
+    (the independent reference) or 'nlopt'."""
+    solver_options: dict[str, SolverOption] = dataclasses.field(default_factory=dict)
+    """Options passed to the solver (names as the solver knows them)."""
+    condensed_qp: bool = True
+    """SQP modes: solve each QP condensed first (numpy, with a KKT
+    certificate; sqp.py) and send it to Clarabel through MathematicalProgram
+    only when that cannot certify it; False: every QP goes to Clarabel (same
+    solutions, ~4x slower per sample)."""
+    rti_preparation: bool = True
+    """rti mode: split each sample into a feedback phase (from X̂ to u: the
+    condensed solve at the new state) and a preparation phase for the next
+    sample (warm-start shift, RK4 linearisation, condensing), run right
+    after u is computed, so the latency from measurement to u is only the
+    feedback phase. Same inputs as without the split (tests/test_modes.py);
+    the diagnostics port reports both times."""
+    sqp_max_iterations: int = 10
+    """SQP: iteration cap."""
+    sqp_tolerance: float = 1.0e-8
+    """SQP: KKT/step tolerance."""
+    time_budget_fraction: float = 0.5
+    """A solve over time_budget_fraction·δ is flagged as over budget."""
+    delay: float = 0.0
+    """Computation delay τ ∈ [0, δ] [s]: u_i, computed from the state at t_i,
+    is applied from t_i + τ (the previous input is held until then)."""
+    delay_compensation: bool = False
+    """Predict the state over the delay with the model before solving."""
+
+    def validate(self, n: int | None = None, m: int | None = None) -> None:
+        """Raises a ValueError naming the first bad field (docs/limits.md)."""
+        o = "ControllerConfig"
+        Q = V.matrix(o, "Q", self.Q, n, definite="semi")
+        V.matrix(o, "R", self.R, m, definite="positive")
+        nx = Q.shape[0]
+        Tp = V.positive(o, "Tp", self.Tp)
+        delta = V.positive(o, "delta", self.delta)
+        N = V.integer(o, "N", self.N, 1, V.MAX_HORIZON_NODES)
+        sub = V.integer(o, "rk4_substeps", self.rk4_substeps, 1, V.MAX_RK4_STEPS)
+        if N * sub > V.MAX_RK4_STEPS:
+            raise ValueError(
+                f"{o}.N × rk4_substeps = {N} × {sub}: must be ≤ {V.MAX_RK4_STEPS}"
+            )
+        h = Tp / N
+        ratio = delta / h
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ValueError(
+                f"{o}.delta = {V.show(self.delta)}: must be an integer multiple of "
+                f"the interval length Tp/N = {h:g} s (Tp = {Tp:g}, N = {N})"
+            )
+        if round(ratio) > N:
+            raise ValueError(
+                f"{o}.delta = {V.show(self.delta)}: must not exceed the horizon "
+                f"Tp = {Tp:g}"
+            )
+        V.number(o, "u_max", self.u_max, 1e-6, V.MAX_MAGNITUDE)
+        if self.x_max is not None:
+            V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
+        V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
+        if self.terminal_set == "box":  # (sized by the model only when used)
+            V.vector(
+                o,
+                "terminal_box",
+                self.terminal_box,
+                nx,
+                positive=True,
+                min_positive=1e-6,
+            )
+        V.flag(o, "terminal_penalty", self.terminal_penalty)
+        V.number(o, "kappa_fraction", self.kappa_fraction, 0.0, 1.0, True, True)
+        V.flag(o, "soft_constraints", self.soft_constraints)
+        V.positive(o, "slack_weight", self.slack_weight, hi=1e8)
+        for name in ("soft_state", "soft_terminal"):
+            if getattr(self, name) is not None:
+                V.flag(o, name, getattr(self, name))
+        for name in ("state_slack_weight", "terminal_slack_weight"):
+            if getattr(self, name) is not None:
+                V.positive(o, name, getattr(self, name), hi=1e8)
+        V.number(o, "feasibility_tol", self.feasibility_tol, 0.0, 1.0, lo_open=True)
+        V.choice(o, "mode", self.mode, MODES)
+        if not isinstance(self.solver, str) or self.solver not in SOLVERS:
+            raise ValueError(
+                f"{o}.solver = {V.show(self.solver)}: must be one of "
+                f"{', '.join(SOLVERS)}; licensed solvers (SNOPT) are never used"
+            )
+        if not isinstance(self.solver_options, dict) or not all(
+            isinstance(k, str)
+            and (V.is_number(v) or isinstance(v, str))
+            and not isinstance(v, bool)
+            for k, v in self.solver_options.items()
+        ):
+            raise ValueError(
+                f"{o}.solver_options = {V.show(self.solver_options)}: must map "
+                "option names to numbers or strings"
+            )
+        V.flag(o, "condensed_qp", self.condensed_qp)
+        V.flag(o, "rti_preparation", self.rti_preparation)
+        V.integer(o, "sqp_max_iterations", self.sqp_max_iterations, 1, 1000)
+        V.number(o, "sqp_tolerance", self.sqp_tolerance, 1e-14, 1.0)
+        V.number(o, "time_budget_fraction", self.time_budget_fraction, 0.0, 1e3, True)
+        V.number(o, "delay", self.delay, 0.0, delta * (1 + 1e-12))
+        V.flag(o, "delay_compensation", self.delay_compensation)
+
+    @property
+    def softening(self) -> tuple[tuple[bool, bool], tuple[float, float]]:
+        """((soft state box, soft terminal set), (their L1 weights)), each
+        group's own setting or the common one."""
+        soft = (
+            self.soft_constraints if self.soft_state is None else self.soft_state,
+            self.soft_constraints if self.soft_terminal is None else self.soft_terminal,
+        )
+        w = (
+            self.slack_weight
+            if self.state_slack_weight is None
+            else self.state_slack_weight,
+            self.slack_weight
+            if self.terminal_slack_weight is None
+            else self.terminal_slack_weight,
+        )
+        return tuple(bool(v) for v in soft), tuple(float(v) for v in w)
+
+    @property
+    def effective_solver(self) -> str:
+        """The solver actually used: `solver` in mode 'converged', else the
+        SQP (the fast modes are SQP variants)."""
+        return self.solver if self.mode == "converged" else "sqp"
+
+    @property
+    def interval(self) -> float:
+        """Interval length h = Tp/N [s]."""
+        return self.Tp / self.N
+
+    @property
+    def shift(self) -> int:
+        """Intervals per sample, δ/h."""
+        return int(round(self.delta / self.interval))

@@ -1,0 +1,1 @@
+"""State estimation: the extended high-gain + high-gain observer and its config."""

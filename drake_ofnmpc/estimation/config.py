@@ -1,0 +1,76 @@
+"""`ObserverConfig`: the extended high-gain observer's settings (docs/theory.md §4; Table 4.1)."""
+
+import dataclasses
+import math
+
+from .. import validation as V
+
+
+@dataclasses.dataclass
+class ObserverConfig:
+    """Extended high-gain + high-gain observer settings (docs/theory.md §4, Table 4.1)."""
+
+    e: float = 0.01
+    """High-gain parameter e > 0 (EHGO ~ 1/e², HGO ~ 1/e)."""
+    alpha: list[float] = dataclasses.field(default_factory=lambda: [15.0, 6.0])
+    """HGO gains: s² + α1 s + α2 Hurwitz."""
+    beta: list[float] = dataclasses.field(default_factory=lambda: [12.0, 14.0, 1.0])
+    """EHGO gains: s³ + β1 s² + β2 s + β3 Hurwitz."""
+    sat_z1: float = 5.0
+    """Saturation level of ẑ1 seen by the controller."""
+    sat_z2: float = 5.0
+    """Saturation level of ẑ2 (seen by the controller and used in σ̂')."""
+    sat_sigma: float = 70.0
+    """Saturation level of σ̂ used in the HGO."""
+    sat_x1: float = math.inf
+    """Saturation level of x̂1 seen by the controller (thesis: none)."""
+    sat_x2: float = math.inf
+    """Saturation level of x̂2 seen by the controller (thesis: none)."""
+    sat_x: list[float] | None = None
+    """Saturation levels of x̂1, …, x̂r seen by the controller, one per
+    estimate (r = the relative degree); null: sat_x1, sat_x2 and none for
+    x̂3, …"""
+    saturation: list[float] | None = None
+    """One level per observer state, in its order (ẑ1, ẑ2, x̂1, …, x̂r, σ̂;
+    each block m wide for m output channels): the ẑ and x̂ levels bound the
+    estimate the controller sees, ẑ2's and σ̂'s also the observer's own
+    sat(ẑ2) and sat(σ̂); inf: no saturation. null: the per-channel levels
+    sat_z1, sat_z2, sat_x (or sat_x1, sat_x2) and sat_sigma, for every
+    channel."""
+    initial_estimate: list[float] = dataclasses.field(
+        default_factory=lambda: [0.9, 0.0, 0.9, 0.0, 0.0]
+    )
+    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂)(0), each block m wide."""
+
+    def validate(self, r: int = 2, m: int = 1) -> None:
+        """r: relative degree of each output channel, m: number of channels
+        (the manipulator: r = 2, m = 1). Raises a ValueError naming the
+        first bad field (docs/limits.md)."""
+        o = "ObserverConfig"
+        V.number(o, "e", self.e, V.MIN_OBSERVER_E, 1.0)
+        V.hurwitz(o, "alpha", self.alpha, 2)
+        V.hurwitz(o, "beta", self.beta, r + 1)
+        for name in ("sat_z1", "sat_z2", "sat_sigma"):
+            V.positive(o, name, getattr(self, name))
+        for name in ("sat_x1", "sat_x2"):
+            V.positive(o, name, getattr(self, name), allow_inf=True)
+        if self.sat_x is not None:
+            ok = isinstance(self.sat_x, (list, tuple)) and len(self.sat_x) == r
+            ok = ok and all(V.is_number(v) and v > 0 for v in self.sat_x)
+            if not ok:
+                raise ValueError(
+                    f"{o}.sat_x = {V.show(self.sat_x)}: must be {r} levels > 0 "
+                    "(inf: no saturation), one per x̂1, …, x̂r"
+                )
+        k = m * (r + 3)
+        if self.saturation is not None:
+            ok = isinstance(self.saturation, (list, tuple))
+            ok = ok and len(self.saturation) == k
+            ok = ok and all(V.is_number(v) and v > 0 for v in self.saturation)
+            if not ok:
+                raise ValueError(
+                    f"{o}.saturation = {V.show(self.saturation)}: must be {k} levels "
+                    f"> 0 (inf: none), one per observer state (ẑ1, ẑ2, x̂1, …, x̂{r}, "
+                    f"σ̂; each {m} wide)"
+                )
+        V.vector(o, "initial_estimate", self.initial_estimate, k)

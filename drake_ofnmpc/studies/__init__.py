@@ -1,0 +1,1 @@
+"""Studies: experiments, sweeps, Monte Carlo, robustness, verdicts, report, metrics and figures."""

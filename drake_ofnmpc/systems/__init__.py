@@ -1,0 +1,1 @@
+"""Systems and diagrams: scenarios, closed-loop wiring and simulation, measurement, disturbance, visualisation."""

@@ -1,0 +1,90 @@
+"""Configs of the systems around the loop: `UncertaintyConfig` (the
+disturbance torque, `disturbance.py`, and measurement noise,
+`measurement.py`) and `FaultConfig` (injected faults: the measurement
+channel's NaN and dropout windows, the controller's solver-failure
+window)."""
+
+import dataclasses
+
+from .. import validation as V
+
+
+@dataclasses.dataclass
+class UncertaintyConfig:
+    """Disturbance and measurement noise acting on the true plant.
+
+    d(t) = disturbance_offset + disturbance_amplitude·sin(disturbance_frequency·t)
+    for t ≥ disturbance_start (else 0), added to the plant's torque. The
+    measured output is y + n(t): n is Gaussian with standard deviation
+    noise_std, drawn every noise_period and held (white, seeded by
+    noise_seed); noise_bandwidth > 0 passes it through a first-order
+    low-pass filter of that cut-off [rad/s] (band-limited)."""
+
+    disturbance_offset: float = 0.0
+    """Constant part of d [N·m]."""
+    disturbance_amplitude: float = 0.0
+    """Amplitude of the sinusoidal part of d [N·m]."""
+    disturbance_frequency: float = 0.0
+    """Frequency of the sinusoidal part [rad/s]."""
+    disturbance_start: float = 0.0
+    """d is zero before this time [s]."""
+    noise_std: float = 0.0
+    """Standard deviation of the measurement noise [rad]."""
+    noise_period: float = 1.0e-3
+    """Sample-and-hold period of the noise source [s]."""
+    noise_bandwidth: float = 0.0
+    """0: white (held samples); > 0: first-order low-pass cut-off [rad/s]."""
+    noise_seed: int = 0
+    """Seed of the noise (runs are reproducible)."""
+
+    def validate(self) -> None:
+        """Raises a ValueError naming the first bad field (docs/limits.md)."""
+        o = "UncertaintyConfig"
+        M = V.MAX_MAGNITUDE
+        V.number(o, "disturbance_offset", self.disturbance_offset, -M, M)
+        V.number(o, "disturbance_amplitude", self.disturbance_amplitude, -M, M)
+        V.number(o, "disturbance_frequency", self.disturbance_frequency, -M, M)
+        V.number(o, "disturbance_start", self.disturbance_start, -M, M)
+        V.number(o, "noise_std", self.noise_std, 0.0, V.MAX_NOISE_STD)
+        V.number(o, "noise_bandwidth", self.noise_bandwidth, 0.0, M)
+        V.number(o, "noise_period", self.noise_period, 1e-6, M)
+        V.integer(o, "noise_seed", self.noise_seed, 0, V.MAX_SEED)
+
+    @property
+    def active(self) -> bool:
+        return bool(
+            self.noise_std or self.disturbance_offset or self.disturbance_amplitude
+        )
+
+
+@dataclasses.dataclass
+class FaultConfig:
+    """Injected faults, each active on [start, end) (end <= start: never).
+
+    solver failure: every solve in the window is treated as failed (the
+    controller falls back); measurement NaN: y reads NaN; dropout: y freezes.
+    The measurement channel holds the last finite, fresh y whenever y is not
+    finite or dropped, so the observer never integrates a NaN."""
+
+    solver_failure_start: float = 0.0
+    solver_failure_end: float = 0.0
+    measurement_nan_start: float = 0.0
+    measurement_nan_end: float = 0.0
+    dropout_start: float = 0.0
+    dropout_end: float = 0.0
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            V.number("FaultConfig", f.name, getattr(self, f.name), -1e9, 1e9)
+
+    @staticmethod
+    def active(t: float, start: float, end: float) -> bool:
+        """t ∈ [start, end), tolerant to the round-off of sample times."""
+        return V.in_window(t, start, end)
+
+    @property
+    def any(self) -> bool:
+        return any(
+            getattr(self, f"{k}_end") > getattr(self, f"{k}_start")
+            for k in ("solver_failure", "measurement_nan", "dropout")
+        )
