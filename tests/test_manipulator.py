@@ -227,3 +227,23 @@ def test_symbolic_plant_matches_leaf_system():
         np.testing.assert_allclose(xd, closed_form(X, u, P), rtol=0, atol=1e-12)
         assert fast.get_output_port_y().Eval(ctx)[0] == X[2]
         np.testing.assert_array_equal(fast.get_output_port_state().Eval(ctx), X)
+
+
+def test_unconnected_disturbance_is_named_in_the_error():
+    """The C++ plant needs `disturbance` connected (or fixed); Drake's error
+    then names the system that reads it, not an anonymous Multiplexer."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    b = DiagramBuilder()
+    from drake_ofnmpc import SymbolicFlexibleJointManipulator
+
+    p = b.AddSystem(SymbolicFlexibleJointManipulator())
+    c = b.AddSystem(ConstantVectorSource([0.0]))
+    b.Connect(c.get_output_port(), p.get_input_port_u())
+    sim = Simulator(b.Build())
+    with pytest.raises(
+        RuntimeError, match=r"\(u1\) of System .*inputs_u_and_disturbance"
+    ):
+        sim.AdvanceTo(0.01)

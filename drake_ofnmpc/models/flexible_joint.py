@@ -278,6 +278,9 @@ class SymbolicFlexibleJointManipulator(PlantPorts, Diagram):
             )
         b = DiagramBuilder()
         mux = b.AddSystem(Multiplexer([1, 1]))
+        # the name Drake's "not connected" error shows for this system's
+        # inputs: port u0 is `u`, port u1 is `disturbance`
+        mux.set_name("inputs_u_and_disturbance")
         svs = b.AddSystem(
             SymbolicVectorSystem(
                 state=X,
