@@ -2,13 +2,14 @@
 
     ofnmpc run [--scenario NAME|FILE] [--set key=value ...] [--out DIR]
                [--timeout S] [--force]
-    ofnmpc reproduce [--out DIR] [--quick] [--jobs N] [--force]
+    ofnmpc reproduce [--out DIR] [--quick] [--jobs N] [--scheduler ADDRESS]
+                 [--force]
     ofnmpc sweep [--scenario NAME|FILE] --grid key=v1,v2,... [--grid ...]
                  [--set key=value ...] [--out DIR] [--jobs N] [--ball R]
-                 [--case-timeout S] [--force]
+                 [--scheduler ADDRESS] [--case-timeout S] [--force]
     ofnmpc montecarlo [--scenario NAME|FILE] [--n N] [--seed S] [--noise-std σ]
                  [--disturbance D] [--mismatch f] [--x0-spread r] [--out DIR]
-                 [--case-timeout S] [--force]
+                 [--jobs N] [--scheduler ADDRESS] [--case-timeout S] [--force]
 
 Exit codes: 0 done; 2 bad arguments (one line naming the field, before
 anything is simulated or written); 3 a run that could not finish (its
@@ -225,6 +226,7 @@ def cmd_run(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies.report import publish, reproduce
 
+    _check_scheduler(args.scheduler)
     out = _output_dir(args.out, "reproduce", args.force)
     command = "ofnmpc reproduce" + (" --quick" if args.quick else "")
     if args.publish:
@@ -235,6 +237,7 @@ def cmd_reproduce(args) -> int:
             stage,
             quick=args.quick,
             jobs=args.jobs,
+            scheduler=args.scheduler,
             progress=lambda msg: print(msg, file=sys.stderr, flush=True),
             command=command,
             case_progress=CaseProgress,
@@ -256,6 +259,7 @@ def cmd_sweep(args) -> int:
         expand(args.scenario, args.set, grid)
     except ValueError as err:
         raise UsageError(str(err)) from None
+    _check_scheduler(args.scheduler)
     out = _output_dir(args.out, "sweep", args.force)
     limit = args.case_timeout if args.case_timeout is not None else math.inf
     bar = CaseProgress("sweep")
@@ -270,6 +274,7 @@ def cmd_sweep(args) -> int:
             ball_radius=args.ball,
             progress=bar,
             case_timeout=limit,
+            scheduler=args.scheduler,
         )
         from .studies.sweep import write_table
 
@@ -317,6 +322,7 @@ def cmd_montecarlo(args) -> int:
         make_cases(args.scenario, args.set, **kw)
     except ValueError as err:
         raise UsageError(str(err)) from None
+    _check_scheduler(args.scheduler)
     out = _output_dir(args.out, "montecarlo", args.force)
     limit = args.case_timeout if args.case_timeout is not None else math.inf
     bar = CaseProgress("montecarlo")
@@ -327,6 +333,7 @@ def cmd_montecarlo(args) -> int:
             args.set,
             out,
             jobs=args.jobs,
+            scheduler=args.scheduler,
             progress=bar,
             case_timeout=limit,
             stage=stage,
@@ -344,11 +351,64 @@ def cmd_montecarlo(args) -> int:
     return EXIT_RUN_FAILED if c["errors"] else 0
 
 
+def _scheduler_option(p) -> None:
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        type=_scheduler_address,
+        default=None,
+        help="run the cases on the Dask cluster of this scheduler "
+        "(e.g. tcp://10.0.0.5:8786, as `dask scheduler` prints it); "
+        "without it: --jobs local processes",
+    )
+
+
+def _scheduler_address(text: str) -> str:
+    import re
+
+    t = text.strip()
+    if not re.fullmatch(r"(tcp|tls|inproc|ws|wss|ucx)://\S+", t) and not (
+        re.fullmatch(r"[\w.\-]+:\d+", t)
+    ):
+        raise argparse.ArgumentTypeError(
+            f"--scheduler = {text!r}: must be a Dask scheduler address such as "
+            "tcp://host:8786 or host:8786"
+        )
+    return t if "://" in t else f"tcp://{t}"
+
+
+def _check_scheduler(address) -> None:
+    """Connects once before anything is written: an unreachable scheduler
+    is a usage error (exit 2), not a study of failed cases."""
+    if address is None:
+        return
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - a dependency
+        raise UsageError("--scheduler: dask.distributed is not installed") from None
+    try:
+        client = Client(address, timeout=10, set_as_default=False)
+    except Exception as err:
+        msg = str(err).splitlines()[0][:160] if str(err) else type(err).__name__
+        raise UsageError(
+            f"--scheduler = {address!r}: cannot reach the Dask scheduler ({msg})"
+        ) from None
+    n = len(client.scheduler_info().get("workers", {}))
+    client.close()
+    if n == 0:
+        print(
+            f"ofnmpc: the scheduler at {address} has no workers yet; cases wait "
+            "for `dask worker ADDRESS`",
+            file=sys.stderr,
+        )
+
+
 def _study_options(p) -> None:
-    """--jobs and --case-timeout, shared by the study commands."""
+    """--jobs, --scheduler and --case-timeout, shared by the study commands."""
     p.add_argument(
         "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
     )
+    _scheduler_option(p)
     p.add_argument(
         "--case-timeout",
         type=_positive_float,
@@ -413,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"
     )
+    _scheduler_option(q)
     q.add_argument(
         "--publish",
         metavar="DOCS",

@@ -134,6 +134,7 @@ def run_montecarlo(
     mismatch=0.0,
     x0_spread=0.0,
     jobs=0,
+    scheduler=None,
     progress=None,
     case_timeout=math.inf,
     stage=None,
@@ -147,7 +148,13 @@ def run_montecarlo(
         base, fixed, n, seed, noise_std, disturbance, mismatch, x0_spread
     )
     rows = run_cases(
-        base, cases, out, jobs, progress=progress, case_timeout=case_timeout
+        base,
+        cases,
+        out,
+        jobs,
+        progress=progress,
+        case_timeout=case_timeout,
+        scheduler=scheduler,
     )
     dest = Path(stage) if stage is not None else out
     write_table(dest / "montecarlo.csv", rows)

@@ -103,6 +103,7 @@ def reproduce(
     quick: bool = False,
     jobs: int = 0,
     progress=None,
+    scheduler=None,
     command=None,
     case_progress=None,
 ) -> dict:
@@ -164,6 +165,7 @@ def reproduce(
         grid,
         out / "sweep_e_delta",
         jobs=jobs,
+        scheduler=scheduler,
         progress=case_progress("e/δ sweep") if case_progress else None,
     )
     for metric in (
@@ -205,6 +207,7 @@ def reproduce(
             g,
             out / f"roa_{kind}",
             jobs=jobs,
+            scheduler=scheduler,
             progress=case_progress(f"ROA, {kind} feedback") if case_progress else None,
         )
         for r in rr:
@@ -231,10 +234,10 @@ def reproduce(
         roa[kind] = rr
 
     # 5. Beyond the thesis: robustness to noise, mismatch, delay.
-    robustness_md = robustness_study(out / "robustness", quick, jobs, say)
+    robustness_md = robustness_study(out / "robustness", quick, jobs, say, scheduler)
 
     # 6. Beyond the thesis: MIMO, the two-link arm (docs/theory.md §9).
-    mimo_md = mimo_study(out, cfg, jobs, say, case_progress)
+    mimo_md = mimo_study(out, cfg, jobs, say, case_progress, scheduler)
 
     wall = time.perf_counter() - t_start
     verdicts = dict(
@@ -263,7 +266,7 @@ def reproduce(
     return verdicts
 
 
-def mimo_study(out, cfg, jobs, say, case_progress=None) -> str:
+def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
     """The two-link arm (m = 2): its state- and output-feedback runs, the
     OF−SF gap over e with its observed order, hard feasibility over time
     and solve times; returns the report's section (markdown)."""
@@ -281,6 +284,7 @@ def mimo_study(out, cfg, jobs, say, case_progress=None) -> str:
         {"observer.e": cfg["mimo_e"]},
         out / "two_link_sweep_e",
         jobs=jobs,
+        scheduler=scheduler,
         progress=case_progress("two-link e sweep") if case_progress else None,
     )
     order = fit_order(

@@ -46,7 +46,7 @@ def _fmt(v):
     return "—" if not math.isfinite(v) else f"{v:.3g}"
 
 
-def robustness_study(out, quick=False, jobs=0, say=None) -> str:
+def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
     """Runs the three parts under `out`; returns the report's markdown."""
     cfg = QUICK if quick else FULL
     out = Path(out)
@@ -70,7 +70,7 @@ def robustness_study(out, quick=False, jobs=0, say=None) -> str:
                     ],
                 }
             )
-    rows = run_cases(base, cases, out / "noise_e", jobs)
+    rows = run_cases(base, cases, out / "noise_e", jobs, scheduler=scheduler)
     heatmap(
         out / "noise_e" / "cost.png",
         rows,
@@ -130,7 +130,7 @@ def robustness_study(out, quick=False, jobs=0, say=None) -> str:
                     ],
                 }
             )
-    rows = run_cases(base, cases, out / "mismatch", jobs)
+    rows = run_cases(base, cases, out / "mismatch", jobs, scheduler=scheduler)
     L.append(
         f"### Model mismatch ({cfg['duration']:g} s; one parameter of the "
         "controller's and observer's model scaled, plant as Table 3.1)\n"
@@ -164,7 +164,7 @@ def robustness_study(out, quick=False, jobs=0, say=None) -> str:
                     ],
                 }
             )
-    rows = run_cases(base, cases, out / "delay", jobs)
+    rows = run_cases(base, cases, out / "delay", jobs, scheduler=scheduler)
     L.append(
         f"\n### Computation delay ({cfg['delay_duration']:g} s; u_i applied at "
         "t_i + τ; compensation predicts X over τ)\n"

@@ -1,4 +1,5 @@
-"""Parameter sweeps: grids of scenario overrides run in parallel processes.
+"""Parameter sweeps: grids of scenario overrides, run on an engine
+(`engine.py`: serial, a process pool, or a Dask cluster).
 
 A case is a base scenario (built-in name or YAML file) plus overrides; its
 result is one JSON file under `out/cases/`, named by a hash of what
@@ -12,13 +13,11 @@ varies `controller.delta` and not `controller.N`, N = round(Tp/δ) is set
 with it (one input interval per sample, as in the thesis).
 """
 
-import concurrent.futures as cf
 import csv
 import hashlib
 import itertools
 import json
 import math
-import multiprocessing
 import os
 from pathlib import Path
 
@@ -27,8 +26,15 @@ import numpy as np
 from .. import __version__
 from .. import validation as V
 from ..systems.diagrams import simulate, simulate_state_feedback_twin
-from ..systems.scenario import load_scenario, parse_value, scenario_to_yaml
+from ..systems.scenario import (
+    load_scenario,
+    parse_value,
+    scenario_from_payload,
+    scenario_payload,
+    scenario_to_yaml,
+)
 from .analysis import error_vs_reference, summary
+from .engine import run_tasks
 from .verdicts import ball_entry_time, max_error_after
 
 
@@ -134,7 +140,11 @@ def run_case(
     samples only, so nothing about logging can differ). Convergence here is
     entering and ending in the ball ‖X‖₂ < ball_radius ("converged" below
     names that criterion)."""
-    s = load_scenario(base, overrides)
+    return scenario_case(load_scenario(base, overrides), ball_radius, wall_limit)
+
+
+def scenario_case(s, ball_radius: float = 0.05, wall_limit: float = math.inf) -> dict:
+    """`run_case` on a resolved scenario."""
     r = simulate(s, wall_limit=wall_limit)
     m = summary(r)
     m["ball_radius"] = ball_radius
@@ -160,34 +170,37 @@ def run_case(
     return m
 
 
-def _worker(args):
-    base, overrides, ball, path, key, wall_limit = args
+def compute_case(payload, base, overrides, ball, key, wall_limit) -> dict:
+    """The record of one case (never raises: a failing case carries its
+    error): what the client stores as the case's file. The case comes as
+    its resolved scenario (`scenario_payload`), so a worker needs none of
+    the client's files (a user system's module must be importable there)."""
     try:
-        metrics = run_case(base, overrides, ball, wall_limit)
+        scenario = scenario_from_payload(*payload)
+        metrics = scenario_case(scenario, ball, wall_limit)
         status = metrics.get("status", "ok")
         if status != "ok":
             status = f"failed: {status}"
     except Exception as err:  # a failing case is recorded, not fatal
         msg = str(err).splitlines()[0][:300] if str(err) else ""
         metrics, status = {"error": f"{type(err).__name__}: {msg}"}, "failed: error"
-    record = {
-        "key": key,
-        "base": str(base),
-        "overrides": overrides,
-        "status": "ok" if status == "ok" else status,
-        "metrics": metrics,
-    }
+    return clean_json(
+        {
+            "key": key,
+            "base": str(base),
+            "overrides": overrides,
+            "status": "ok" if status == "ok" else status,
+            "metrics": metrics,
+        }
+    )
+
+
+def write_record(path, record) -> None:
+    """The case file, written whole or not at all (a file exists only when
+    complete, so a kill mid-write leaves no partial case)."""
     tmp = Path(str(path) + f".tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(clean_json(record), indent=1))
-    os.replace(tmp, path)  # a case file exists only when complete
-    return str(path)
-
-
-def _ignore_sigint():
-    """Workers leave Ctrl-C to the client, which stops them."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tmp.write_text(json.dumps(record, indent=1))
+    os.replace(tmp, path)
 
 
 def _read_record(path, key):
@@ -225,11 +238,19 @@ def run_sweep(
     ball_radius: float = 0.05,
     progress=None,
     case_timeout: float = math.inf,
+    scheduler=None,
 ) -> list[dict]:
     """Runs every case of the grid not yet in out/cases; returns the rows of
     the table (grid values then metrics), also written to out/sweep.csv."""
     rows = run_cases(
-        base, expand(base, fixed, grid), out, jobs, ball_radius, progress, case_timeout
+        base,
+        expand(base, fixed, grid),
+        out,
+        jobs,
+        ball_radius,
+        progress,
+        case_timeout,
+        scheduler,
     )
     write_table(Path(out) / "sweep.csv", rows)
     return rows
@@ -243,18 +264,24 @@ def run_cases(
     ball_radius: float = 0.05,
     progress=None,
     case_timeout: float = math.inf,
+    scheduler=None,
 ) -> list[dict]:
     """Runs the cases ({'values', 'overrides'}) not yet finished in
-    out/cases, in parallel processes; `progress(done, total, case)` is called
-    as cases finish. Returns one row per case: its values, status, metrics.
-    case_timeout [s]: wall-clock limit of each simulation of a case."""
+    out/cases on the engine (`engine.run_tasks`: serial, `jobs` processes,
+    or the Dask cluster at `scheduler`); the client writes each case file
+    as its result comes back; `progress(done, total, case)` is called as
+    cases finish. Returns one row per case: its values, status, metrics.
+    case_timeout [s]: wall-clock limit of each simulation of a case (the
+    simulation stops itself, recorded as failed: timeout)."""
     V.positive("run_cases", "ball_radius", ball_radius)
     jobs = V.integer("run_cases", "jobs", jobs, 0, 4096)
     out = Path(out)
     (out / "cases").mkdir(parents=True, exist_ok=True)
     todo = []
     for c in cases:
-        c["key"] = case_key(load_scenario(base, c["overrides"]), ball_radius)
+        sc = load_scenario(base, c["overrides"])
+        c["payload"] = scenario_payload(sc)
+        c["key"] = case_key(sc, ball_radius)
         c["path"] = out / "cases" / f"{c['key']}.json"
         c["record"] = _read_record(c["path"], c["key"])
         if c["record"] is None:
@@ -262,39 +289,24 @@ def run_cases(
     total, done = len(cases), len(cases) - len(todo)
     if progress:
         progress(done, total, None)
-    jobs = jobs or min(len(todo), os.cpu_count() or 1) or 1
-
-    def args(c):
-        return (base, c["overrides"], ball_radius, c["path"], c["key"], case_timeout)
-
-    if todo:
-        if jobs == 1:
-            for c in todo:
-                _worker(args(c))
-                done += 1
-                if progress:
-                    progress(done, total, c)
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            ex = cf.ProcessPoolExecutor(
-                max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint
-            )
-            try:
-                futs = {ex.submit(_worker, args(c)): c for c in todo}
-                for f in cf.as_completed(futs):
-                    try:
-                        f.result()
-                    except cf.process.BrokenProcessPool:
-                        pass  # recorded below as failed: the case file is absent
-                    done += 1
-                    if progress:
-                        progress(done, total, futs[f])
-            except BaseException:  # Ctrl-C: stop the workers, keep finished cases
-                for proc in list(getattr(ex, "_processes", {}).values()):
-                    proc.terminate()
-                ex.shutdown(wait=False, cancel_futures=True)
-                raise
-            ex.shutdown(wait=True)
+    tasks = [
+        (c["payload"], str(base), c["overrides"], ball_radius, c["key"], case_timeout)
+        for c in todo
+    ]
+    for i, record in run_tasks(compute_case, tasks, jobs, scheduler):
+        c = todo[i]
+        if record is None:
+            record = {
+                "key": c["key"],
+                "base": str(base),
+                "overrides": c["overrides"],
+                "status": "failed: worker died",
+                "metrics": {},
+            }
+        write_record(c["path"], record)
+        done += 1
+        if progress:
+            progress(done, total, c)
     rows = []
     for c in cases:
         try:

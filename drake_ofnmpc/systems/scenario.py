@@ -420,6 +420,40 @@ def scenario_to_yaml(scenario: Scenario) -> str:
     return yaml_dump_typed(scenario)
 
 
+def _null_fields(obj, default, path=()):
+    """Paths of the fields that are None where the default is not (the
+    YAML dump omits None, which would load back as the default)."""
+    out = []
+    for f in dataclasses.fields(obj):
+        v, d = getattr(obj, f.name), getattr(default, f.name)
+        if v is None and d is not None:
+            out.append([*path, f.name])
+        elif dataclasses.is_dataclass(v) and dataclasses.is_dataclass(d):
+            out += _null_fields(v, d, (*path, f.name))
+        elif dataclasses.is_dataclass(v) and d is None:
+            out += _null_fields(v, type(v)(), (*path, f.name))
+    return out
+
+
+def scenario_payload(scenario: Scenario) -> tuple[str, list]:
+    """(YAML, the None fields) that `scenario_from_payload` turns back into
+    the same scenario: how a study hands a case to a worker that has none
+    of the client's files."""
+    return scenario_to_yaml(scenario), _null_fields(scenario, Scenario())
+
+
+def scenario_from_payload(text: str, nulls=()) -> Scenario:
+    """The scenario of `scenario_payload`, validated."""
+    scenario = yaml_load_typed(schema=Scenario, data=text)
+    for path in nulls:
+        obj = scenario
+        for name in path[:-1]:
+            obj = getattr(obj, name)
+        setattr(obj, path[-1], None)
+    scenario.validate()
+    return scenario
+
+
 def save_scenario(scenario: Scenario, path) -> None:
     Path(path).write_text(scenario_to_yaml(scenario))
 

@@ -1,0 +1,92 @@
+"""Where a study's cases run: in this process, in a local process pool, or
+on a Dask cluster.
+
+Every engine runs the same pure function on every case and hands each
+result back to the client as it finishes; only the client writes the
+output folder, so workers need no shared disk. The function never raises
+(a failing case returns its error as its record); a worker that dies, or a
+case lost with its worker, comes back as None and is recorded failed by
+the caller.
+
+- `jobs = 1` and no scheduler: serial, in this process.
+- `jobs = N` (0: one per core) and no scheduler: N spawned processes
+  (concurrent.futures), Ctrl-C stops them.
+- `scheduler`: the address of a running `dask.distributed` scheduler
+  (`tcp://host:8786`, as `dask scheduler` prints it), or a
+  `distributed.Client`; the cases go to its workers (`dask worker ADDRESS`
+  on each machine), each a task of its own.
+"""
+
+import concurrent.futures as cf
+import multiprocessing
+import os
+import typing
+
+
+def _ignore_sigint():
+    """Workers leave Ctrl-C to the client, which stops them."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_tasks(
+    fn: typing.Callable,
+    tasks: list[tuple],
+    jobs: int = 0,
+    scheduler=None,
+) -> typing.Iterator[tuple[int, typing.Any]]:
+    """Yields (index, fn(*tasks[index])) as the calls finish, in any order;
+    the result is None when the call was lost (its worker died)."""
+    if not tasks:
+        return
+    if scheduler is not None:
+        yield from _dask(fn, tasks, scheduler)
+        return
+    jobs = jobs or min(len(tasks), os.cpu_count() or 1) or 1
+    if jobs == 1:
+        for i, t in enumerate(tasks):
+            yield i, fn(*t)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    ex = cf.ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint
+    )
+    try:
+        futs = {ex.submit(fn, *t): i for i, t in enumerate(tasks)}
+        for f in cf.as_completed(futs):
+            try:
+                res = f.result()
+            except cf.process.BrokenProcessPool:
+                res = None
+            yield futs[f], res
+    except BaseException:  # Ctrl-C: stop the workers, keep what finished
+        for proc in list(getattr(ex, "_processes", {}).values()):
+            proc.terminate()
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+
+
+def _dask(fn, tasks, scheduler):
+    from distributed import Client, as_completed
+
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler, set_as_default=False) if own else scheduler
+    try:
+        # pure=False: a case is one task even if its arguments repeat
+        futs = [client.submit(fn, *t, pure=False) for t in tasks]
+        index = {f.key: i for i, f in enumerate(futs)}
+        try:
+            for f in as_completed(futs, loop=client.loop):
+                try:
+                    res = f.result()
+                except Exception:  # the worker died, or the task was lost
+                    res = None
+                yield index[f.key], res
+        except BaseException:
+            client.cancel(futs)
+            raise
+    finally:
+        if own:
+            client.close()

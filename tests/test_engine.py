@@ -1,0 +1,122 @@
+"""The study engine: the same cases on a Dask cluster (an in-process
+LocalCluster with 2 workers), a process pool and serially give the same
+results; the client alone writes the case files; failed cases are recorded
+and the study goes on; the CLI takes --scheduler."""
+
+import json
+
+import pytest
+
+pytest.importorskip("distributed")
+from distributed import Client, LocalCluster  # noqa: E402
+
+from drake_ofnmpc.cli import main  # noqa: E402
+from drake_ofnmpc.studies.engine import run_tasks  # noqa: E402
+from drake_ofnmpc.studies.sweep import expand, run_cases  # noqa: E402
+
+# deterministic metrics (timings excluded)
+SAME = ("cost", "final_state_norm", "settling_time_s", "max_abs_u", "ball_entry_time_s")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as c:
+        yield c
+
+
+def _square(x, y):
+    return x * x + y
+
+
+def test_run_tasks_returns_every_result_on_every_engine(cluster):
+    tasks = [(i, 1) for i in range(6)]
+    want = {i: i * i + 1 for i in range(6)}
+    with Client(cluster) as client:
+        for kw in (
+            {"jobs": 1},
+            {"scheduler": client},
+            {"scheduler": cluster.scheduler_address},
+        ):
+            got = dict(run_tasks(_square, tasks, **kw))
+            assert got == want, kw
+
+
+def test_cluster_sweep_equals_serial_and_resumes(cluster, tmp_path):
+    cases = expand(
+        "state_feedback", ["duration=0.3"], {"X0": [[0.9, 0, 0.9, 0], [0.3, 0, 0.6, 0]]}
+    )
+    serial = run_cases(
+        "state_feedback", [dict(c) for c in cases], tmp_path / "a", jobs=1
+    )
+    dask_rows = run_cases(
+        "state_feedback",
+        [dict(c) for c in cases],
+        tmp_path / "b",
+        scheduler=cluster.scheduler_address,
+    )
+    assert [r["status"] for r in dask_rows] == ["ok", "ok"]
+    for a, b in zip(serial, dask_rows):
+        for k in SAME:
+            assert a[k] == b[k], k  # the same computation, bit for bit
+    # the client wrote one complete file per case, and a rerun reuses them
+    files = sorted((tmp_path / "b" / "cases").glob("*.json"))
+    assert len(files) == 2 and all(
+        json.loads(f.read_text())["status"] == "ok" for f in files
+    )
+    calls = []
+    again = run_cases(
+        "state_feedback",
+        [dict(c) for c in cases],
+        tmp_path / "b",
+        scheduler=cluster.scheduler_address,
+        progress=lambda done, total, case: calls.append((done, total, case)),
+    )
+    assert calls == [(2, 2, None)]  # nothing ran again
+    assert [r["cost"] for r in again] == [r["cost"] for r in dask_rows]
+
+
+def test_a_case_over_its_timeout_is_recorded_failed_and_the_study_goes_on(
+    cluster, tmp_path
+):
+    cases = expand("output_feedback", ["duration=2.0"], {"observer.e": [0.01, 0.02]})
+    rows = run_cases(
+        "output_feedback",
+        cases,
+        tmp_path / "t",
+        scheduler=cluster.scheduler_address,
+        case_timeout=0.05,
+    )
+    assert [r["status"] for r in rows] == ["failed: timeout", "failed: timeout"]
+    assert all(r["run_status"] == "timeout" for r in rows)
+
+
+def test_cli_sweep_on_a_scheduler(cluster, tmp_path, capsys):
+    out = tmp_path / "cli"
+    argv = [
+        "sweep",
+        "--scenario",
+        "state_feedback",
+        "--set",
+        "duration=0.2",
+        "--grid",
+        "controller.N=20,40",
+        "--scheduler",
+        cluster.scheduler_address,
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    text = (out / "sweep.csv").read_text().splitlines()
+    assert len(text) == 3 and text[0].startswith("controller.N,")
+
+
+def test_cli_refuses_a_bad_or_unreachable_scheduler(tmp_path, capsys):
+    out = tmp_path / "x"
+    base = ["sweep", "--grid", "observer.e=0.01", "--out", str(out)]
+    assert main([*base, "--scheduler", "not an address"]) == 2
+    assert "--scheduler = 'not an address'" in capsys.readouterr().err
+    assert main([*base, "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    assert "cannot reach the Dask scheduler" in capsys.readouterr().err
+    assert not out.exists()  # nothing written
