@@ -18,6 +18,7 @@ the caller.
 """
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
 import os
 import typing
@@ -28,6 +29,26 @@ def _ignore_sigint():
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Processes spawned inside see one BLAS/OpenMP thread (unless the user
+    set these variables); this process's environment is restored after."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in _THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def run_tasks(
@@ -53,7 +74,11 @@ def run_tasks(
         max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint
     )
     try:
-        futs = {ex.submit(fn, *t): i for i, t in enumerate(tasks)}
+        # one BLAS thread per worker (as Dask's workers have): with a
+        # thread pool each, N workers oversubscribe the cores (measured: a
+        # 2-process pool 1.77× → 1.87× serial, benchmarks/studies.py)
+        with _single_threaded_children():
+            futs = {ex.submit(fn, *t): i for i, t in enumerate(tasks)}
         for f in cf.as_completed(futs):
             try:
                 res = f.result()

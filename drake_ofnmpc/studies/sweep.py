@@ -19,6 +19,7 @@ import itertools
 import json
 import math
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -111,8 +112,9 @@ def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
                 "", "--grid controller.delta", values["controller.delta"]
             )
             overrides.append(f"controller.N={max(1, round(sc.controller.Tp / delta))}")
-        load_scenario(base, overrides)  # raises ValueError naming the problem
-        cases.append({"values": values, "overrides": overrides})
+        # raises ValueError naming the problem; kept for the run
+        sc = load_scenario(base, overrides)
+        cases.append({"values": values, "overrides": overrides, "scenario": sc})
     return cases
 
 
@@ -175,9 +177,11 @@ def compute_case(payload, base, overrides, ball, key, wall_limit) -> dict:
     error): what the client stores as the case's file. The case comes as
     its resolved scenario (`scenario_payload`), so a worker needs none of
     the client's files (a user system's module must be importable there)."""
+    t0 = time.perf_counter()
     try:
         scenario = scenario_from_payload(*payload)
         metrics = scenario_case(scenario, ball, wall_limit)
+        metrics["case_wall_s"] = time.perf_counter() - t0
         status = metrics.get("status", "ok")
         if status != "ok":
             status = f"failed: {status}"
@@ -279,7 +283,7 @@ def run_cases(
     (out / "cases").mkdir(parents=True, exist_ok=True)
     todo = []
     for c in cases:
-        sc = load_scenario(base, c["overrides"])
+        sc = c.get("scenario") or load_scenario(base, c["overrides"])
         c["payload"] = scenario_payload(sc)
         c["key"] = case_key(sc, ball_radius)
         c["path"] = out / "cases" / f"{c['key']}.json"

@@ -677,6 +677,13 @@ def _overrides_list(overrides) -> list:
         ) from None
 
 
+def _fast_load(text: str):
+    """Our own YAML (a dumped scenario) with libyaml's loader when present."""
+    import yaml
+
+    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+
+
 def load_scenario(
     name_or_file: str | Path = "state_feedback",
     overrides: typing.Iterable[str] = (),
@@ -697,7 +704,7 @@ def load_scenario(
     given_controller_keys = set()  # controller fields the file sets
     user_defaults = False  # the base is `user_system_scenario`
     if key in BUILTIN_SCENARIOS:
-        data = yaml.safe_load(scenario_to_yaml(BUILTIN_SCENARIOS[key]()))
+        data = _fast_load(scenario_to_yaml(BUILTIN_SCENARIOS[key]()))
     else:
         path = Path(key)
         if not key or not path.is_file():
@@ -759,7 +766,7 @@ def load_scenario(
                 }
         else:
             base = state_feedback_scenario()
-        data = yaml.safe_load(scenario_to_yaml(base))
+        data = _fast_load(scenario_to_yaml(base))
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)
     _check_types(data, Scenario)
@@ -768,7 +775,7 @@ def load_scenario(
     user_no_xmax = user_defaults and (
         "x_max" not in given_controller_keys | _override_keys(overrides)
     )
-    text = yaml.safe_dump(data)
+    text = yaml.dump(data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper))
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, ValueError, TypeError) as err:
