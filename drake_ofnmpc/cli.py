@@ -7,6 +7,10 @@
     ofnmpc sweep [--scenario NAME|FILE] --grid key=v1,v2,... [--grid ...]
                  [--set key=value ...] [--out DIR] [--jobs N] [--ball R]
                  [--scheduler ADDRESS] [--case-timeout S] [--force]
+    ofnmpc roa [--scenario NAME|FILE] [--axes A,B] [--n N] [--range LO:HI]
+                 [--loop state|output|both] [--initial-estimate offset|measured]
+                 [--duration S] [--set key=value ...] [--out DIR] [--jobs N]
+                 [--scheduler ADDRESS] [--ball R] [--case-timeout S] [--force]
     ofnmpc montecarlo [--scenario NAME|FILE] [--n N] [--seed S] [--noise-std σ]
                  [--disturbance D] [--mismatch f] [--x0-spread r] [--out DIR]
                  [--jobs N] [--scheduler ADDRESS] [--case-timeout S] [--force]
@@ -351,6 +355,77 @@ def cmd_montecarlo(args) -> int:
     return EXIT_RUN_FAILED if c["errors"] else 0
 
 
+def cmd_roa(args) -> int:
+    from .studies.roa import roa_cases, run_roa, sentence
+    from .studies.sweep import failed_count
+
+    axes = None
+    if args.axes:
+        axes = [a.strip() for a in args.axes.split(",")]
+    lo = hi = None
+    if args.range:
+        try:
+            lo, hi = (float(v) for v in args.range.split(":"))
+        except ValueError:
+            raise UsageError(
+                f"--range = {args.range!r}: must be LO:HI, e.g. -1.5:1.5"
+            ) from None
+    loops = ("state", "output") if args.loop == "both" else (args.loop,)
+    fixed = list(args.set)
+    if args.duration is not None:
+        fixed.append(f"duration={args.duration!r}")
+    try:
+        _scenario(args.scenario, fixed)
+        for loop in loops:  # every case validated before anything runs
+            roa_cases(
+                args.scenario, fixed, axes, args.n, lo, hi, loop, args.initial_estimate
+            )
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    _check_scheduler(args.scheduler)
+    out = _output_dir(args.out, "roa", args.force)
+    limit = args.case_timeout if args.case_timeout is not None else math.inf
+    bars = {}
+
+    def progress(loop):
+        bars[loop] = CaseProgress(f"roa, {loop} feedback")
+        return bars[loop]
+
+    result = _staged(
+        out,
+        lambda stage: run_roa(
+            args.scenario,
+            fixed,
+            out,
+            axes,
+            args.n,
+            lo,
+            hi,
+            loops,
+            args.initial_estimate,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            ball_radius=args.ball,
+            case_timeout=limit,
+            progress=progress,
+            stage=stage,
+        ),
+        keep=("runs",),
+    )
+    failed = 0
+    for loop, r in result.items():
+        f = failed_count(r["rows"])
+        failed += f
+        print(
+            f"ofnmpc roa: {loop} feedback, {len(r['rows'])} cases, {f} failed, "
+            f"{bars[loop].elapsed():.1f} s",
+            file=sys.stderr,
+        )
+        print(sentence(r["verdict"], r["axes"], loop))
+    print(f"maps: {out}/<loop>/*.png, tables: {out}/<loop>/roa.csv")
+    return EXIT_RUN_FAILED if failed else 0
+
+
 def _scheduler_option(p) -> None:
     p.add_argument(
         "--scheduler",
@@ -515,6 +590,61 @@ def build_parser() -> argparse.ArgumentParser:
         help="radius of the ball for the entry time (Theorem 4.2)",
     )
     s.set_defaults(func=cmd_sweep)
+    ro = sub.add_parser(
+        "roa",
+        help="region-of-attraction maps over a 2-D slice of the state",
+        description="Closed loops from a grid of initial states (two states "
+        "over their bounds, the others zero), state and output feedback: "
+        "convergence, ball entry time, cost and hard feasibility at t = 0 as "
+        "heat maps and CSV.",
+    )
+    ro.add_argument(
+        "--scenario",
+        default="output_feedback",
+        help=f"built-in name ({names}) or a YAML file (with an observer for "
+        "--loop output)",
+    )
+    ro.add_argument(
+        "--axes",
+        default=None,
+        metavar="A,B",
+        help="the two states of the slice (default: z1,x1 for the manipulator)",
+    )
+    ro.add_argument("--n", type=int, default=21, help="points per axis (default 21)")
+    ro.add_argument(
+        "--range",
+        default=None,
+        metavar="LO:HI",
+        help="range of both axes, e.g. --range=-1:1 (default: each state's "
+        "bound ±x_max)",
+    )
+    ro.add_argument("--loop", choices=("state", "output", "both"), default="both")
+    ro.add_argument(
+        "--initial-estimate",
+        choices=("offset", "measured"),
+        default="offset",
+        help="output feedback: X̂(0) = X(0) + the scenario's own initial "
+        "estimation error (offset), or x̂1(0) = y(0) and the rest 0 (measured)",
+    )
+    ro.add_argument(
+        "--duration", type=_positive_float, default=None, help="simulated time [s]"
+    )
+    ro.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="fixed override (repeatable)",
+    )
+    ro.add_argument("--out", default="results/roa", help="output folder")
+    _study_options(ro)
+    ro.add_argument(
+        "--ball",
+        type=_positive_float,
+        default=0.05,
+        help="convergence: ‖X(T)‖ below this radius",
+    )
+    ro.set_defaults(func=cmd_roa)
     mc = sub.add_parser(
         "montecarlo",
         help="seeded random cases: noise, disturbance, model mismatch, initial states",
@@ -562,7 +692,7 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--out", default="results/montecarlo", help="output folder")
     _study_options(mc)
     mc.set_defaults(func=cmd_montecarlo)
-    for cmd in (r, q, s, mc):
+    for cmd in (r, q, s, ro, mc):
         cmd.add_argument(
             "--force",
             action="store_true",

@@ -114,6 +114,11 @@ def test_every_cli_subcommand_on_a_user_system(user_dir):
         == 0
     )
     assert len((out / "sweep" / "sweep.csv").read_text().splitlines()) == 3
+    # a 3 × 3 map of both loops over the first states of z1 and x1
+    argv = ["roa", "--scenario", y, "--n", "3", "--range=-0.2:0.2", "--duration", "0.3"]
+    assert main([*argv, "--jobs", "1", "--out", str(out / "roa")]) == 0
+    rows = (out / "roa" / "output" / "roa.csv").read_text().splitlines()
+    assert len(rows) == 10 and rows[0].startswith("x0,x2,")
     assert (
         main(
             [

@@ -325,3 +325,48 @@ def two_link_figures(
         _save(fig, out / "estimation_error.png")
         files.append(out / "estimation_error.png")
     return files
+
+
+def roa_map(path, rows: list[dict], xkey: str, ykey: str, metric: str, title=None):
+    """A region-of-attraction map: `metric` over the grid of initial states
+    (xkey, ykey); a two-colour map for a yes/no metric, else a colour scale
+    (missing: blank)."""
+    xs = sorted({float(r[xkey]) for r in rows})
+    ys = sorted({float(r[ykey]) for r in rows})
+    Z = np.full((len(ys), len(xs)), np.nan)
+    binary = True
+    for r in rows:
+        v = r.get(metric)
+        if isinstance(v, str):
+            v = {"true": 1.0, "false": 0.0}.get(v.lower(), v)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            continue
+        binary = binary and v in (0.0, 1.0)
+        Z[ys.index(float(r[ykey])), xs.index(float(r[xkey]))] = v
+    dx = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.5
+    dy = (ys[1] - ys[0]) / 2 if len(ys) > 1 else 0.5
+    fig, ax = plt.subplots(figsize=(5.4, 4.4))
+    extent = (xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy)
+    if binary:
+        from matplotlib.colors import ListedColormap
+
+        im = ax.imshow(
+            Z,
+            origin="lower",
+            extent=extent,
+            aspect="auto",
+            cmap=ListedColormap(["#d62728", "#2ca02c"]),
+            vmin=0,
+            vmax=1,
+        )
+        cb = fig.colorbar(im, ax=ax, ticks=[0.25, 0.75])
+        cb.ax.set_yticklabels(["no", "yes"])
+    else:
+        im = ax.imshow(Z, origin="lower", extent=extent, aspect="auto", cmap="viridis")
+        fig.colorbar(im, ax=ax, label=metric)
+    ax.set_xlabel(f"{xkey}(0)")
+    ax.set_ylabel(f"{ykey}(0)")
+    ax.set_title(title or metric)
+    _save(fig, path)

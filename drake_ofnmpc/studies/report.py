@@ -5,7 +5,7 @@ Writes, under OUT:
                                      4.1-4.4, CSV, summary.json, scenario.yaml)
   value_function.png                 Lemma 3.1
   sweep_e_delta/                     Theorems 4.2, 4.3 (grid of e and δ)
-  roa_state/, roa_output/            region of attraction grids (z1, x1)
+  roa/state/, roa/output/            region-of-attraction maps (z1, x1)
   robustness/                        noise × e, model mismatch, delay
   two_link/, two_link_output_feedback/, two_link_sweep_e/
                                      the MIMO arm: runs and the e sweep
@@ -24,6 +24,8 @@ from ..systems.scenario import load_scenario
 from .analysis import write_json
 from .experiments import run_experiment_result
 from .plots import heatmap, value_function_figure
+from .roa import run_roa
+from .roa import sentence as roa_sentence
 from .robustness import robustness_study
 from .sweep import run_sweep
 from .verdicts import (
@@ -40,7 +42,7 @@ FULL = dict(
     e=[0.04, 0.02, 0.01, 0.005],
     delta=[0.02, 0.01, 0.005],
     sweep_duration=3.0,
-    roa=[0.3, 0.6, 0.9, 1.2],
+    roa_n=11,
     roa_duration=6.0,
     sf_duration=10.0,
     of_duration=5.0,
@@ -51,7 +53,7 @@ QUICK = dict(
     e=[0.02, 0.01],
     delta=[0.02, 0.01],
     sweep_duration=0.05,
-    roa=[0.3, 0.9],
+    roa_n=3,
     roa_duration=0.05,
     sf_duration=0.05,
     of_duration=0.05,
@@ -77,6 +79,9 @@ PUBLISHED_FIGURES = {
     "of_error_rotor_angle.png": "output_feedback/error_rotor_angle.png",
     "value_function.png": "value_function.png",
     "noise_e_cost.png": "robustness/noise_e/cost.png",
+    "roa_state_converged.png": "roa/state/converged.png",
+    "roa_output_converged.png": "roa/output/converged.png",
+    "roa_output_entry_time.png": "roa/output/ball_entry_time_s.png",
     "two_link_link_angles.png": "two_link_output_feedback/link_angles.png",
     "two_link_torques.png": "two_link_output_feedback/torques.png",
     "two_link_estimation_error.png": "two_link_output_feedback/estimation_error.png",
@@ -194,44 +199,21 @@ def reproduce(
         [_num(r.get("max_state_err_vs_sf")) for r in by_d],
     )
 
-    # 4. Region of attraction on (z1, x1) with zero velocities.
-    roa = {}
-    # Both with the chapter-4 weights (Q = 8 I, R = 0.35), so that they differ
-    # only by the observer.
-    for kind, extra in (("state", ["observer=null"]), ("output", [])):
-        say(f"region of attraction, {kind} feedback")
-        g = {"X0": [[z, 0.0, x, 0.0] for z in cfg["roa"] for x in cfg["roa"]]}
-        rr = run_sweep(
-            "output_feedback",
-            [f"duration={cfg['roa_duration']}", *extra],
-            g,
-            out / f"roa_{kind}",
-            jobs=jobs,
-            scheduler=scheduler,
-            progress=case_progress(f"ROA, {kind} feedback") if case_progress else None,
-        )
-        for r in rr:
-            x0 = r["X0"]
-            r["z1_0"], r["x1_0"] = x0[0], x0[2]
-            r["converged_num"] = 1.0 if r.get("converged") else 0.0
-            r["feasible_num"] = 1.0 if r.get("hard_feasible_at_0") else 0.0
-        heatmap(
-            out / f"roa_{kind}" / "converged.png",
-            rr,
-            "z1_0",
-            "x1_0",
-            "converged_num",
-            f"converged within {cfg['roa_duration']:g} s ({kind} feedback)",
-        )
-        heatmap(
-            out / f"roa_{kind}" / "hard_feasible_at_0.png",
-            rr,
-            "z1_0",
-            "x1_0",
-            "feasible_num",
-            "hard problem feasible at t = 0",
-        )
-        roa[kind] = rr
+    # 4. Region of attraction: a symmetric map over the whole state box on
+    # (z1, x1), the velocities zero; both loops with the chapter-4 weights
+    # (Q = 8 I, R = 0.35), so that they differ only by the observer.
+    say(f"region of attraction, {cfg['roa_n']}×{cfg['roa_n']} maps")
+    roa = run_roa(
+        "output_feedback",
+        [f"duration={cfg['roa_duration']}"],
+        out / "roa",
+        n=cfg["roa_n"],
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=(lambda loop: case_progress(f"ROA, {loop} feedback"))
+        if case_progress
+        else None,
+    )
 
     # 5. Beyond the thesis: robustness to noise, mismatch, delay.
     robustness_md = robustness_study(out / "robustness", quick, jobs, say, scheduler)
@@ -241,7 +223,12 @@ def reproduce(
 
     wall = time.perf_counter() - t_start
     verdicts = dict(
-        lemma_3_1=lemma, order_e=order_e, order_delta=order_d, wall_s=wall, quick=quick
+        lemma_3_1=lemma,
+        order_e=order_e,
+        order_delta=order_d,
+        roa={loop: r["verdict"] for loop, r in roa.items()},
+        wall_s=wall,
+        quick=quick,
     )
     write_json(out / "verdicts.json", verdicts)
     text = _report_md(
@@ -513,14 +500,17 @@ def _report_md(
         " within the run and stay there. Figures: sweep_e_delta/*.png."
     )
     L.append("\n### Region of attraction\n")
-    for kind, rr in roa.items():
-        conv = sum(1 for r in rr if r.get("converged"))
-        feas = sum(1 for r in rr if r.get("hard_feasible_at_0"))
-        L.append(
-            f"- {kind} feedback (Table 4.1 weights): {conv}/{len(rr)} initial states (z1, x1) ∈ "
-            f"{cfg['roa']}² with zero velocities converge to ‖X‖ < 0.05 within "
-            f"{cfg['roa_duration']:g} s; the hard problem is feasible at t = 0 "
-            f"for {feas}/{len(rr)}. Figures: roa_{kind}/*.png."
-        )
+    n = cfg["roa_n"]
+    L.append(
+        f"Initial states on a {n} × {n} grid over the whole state box, (z1, x1) ∈ "
+        "[−1.5, 1.5]², the velocities zero, Table 4.1's weights; output feedback "
+        "starts every point with Table 4.1's initial estimation error "
+        "(X̂(0) = X(0) + (0.4, 0, 0.4, 0), σ̂(0) = 0). Simulated "
+        f"{cfg['roa_duration']:g} s each. Figures: roa/state/*.png, "
+        "roa/output/*.png (converged, ball entry time, cost, hard feasibility "
+        "at t = 0); tables roa/<loop>/roa.csv.\n"
+    )
+    for kind, r in roa.items():
+        L.append("- " + roa_sentence(r["verdict"], r["axes"], kind))
     L.append("")
     return "\n".join(L)

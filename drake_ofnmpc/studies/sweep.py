@@ -118,12 +118,14 @@ def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
     return cases
 
 
-def case_key(scenario, ball_radius: float) -> str:
+def case_key(scenario, ball_radius: float, twin: bool = True) -> str:
     """The content key of a case: hash of the resolved scenario (its YAML),
-    the ball radius, the package version and the case format."""
-    text = json.dumps(
-        [scenario_to_yaml(scenario), float(ball_radius), __version__, CASE_FORMAT]
-    )
+    the ball radius, the package version and the case format (and whether
+    the state-feedback twin is run, when it is not)."""
+    parts = [scenario_to_yaml(scenario), float(ball_radius), __version__, CASE_FORMAT]
+    if not twin:
+        parts.append("no state-feedback twin")
+    text = json.dumps(parts)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -145,8 +147,11 @@ def run_case(
     return scenario_case(load_scenario(base, overrides), ball_radius, wall_limit)
 
 
-def scenario_case(s, ball_radius: float = 0.05, wall_limit: float = math.inf) -> dict:
-    """`run_case` on a resolved scenario."""
+def scenario_case(
+    s, ball_radius: float = 0.05, wall_limit: float = math.inf, twin: bool = True
+) -> dict:
+    """`run_case` on a resolved scenario (twin=False: without the
+    state-feedback twin of an output-feedback case)."""
     r = simulate(s, wall_limit=wall_limit)
     m = summary(r)
     m["ball_radius"] = ball_radius
@@ -161,7 +166,7 @@ def scenario_case(s, ball_radius: float = 0.05, wall_limit: float = math.inf) ->
     else:
         x_max = np.asarray(s.controller.x_max, float)
         m["max_state_violation"] = float(np.max(np.maximum(np.abs(r.X) - x_max, 0.0)))
-    if s.observer is not None and r.ok:
+    if s.observer is not None and r.ok and twin:
         ref = simulate_state_feedback_twin(s, wall_limit)
         m.update(error_vs_reference(r, ref))
         m["max_state_err_vs_sf"] = max_error_after(r.t, r.X, ref.X, 0.0)
@@ -172,7 +177,7 @@ def scenario_case(s, ball_radius: float = 0.05, wall_limit: float = math.inf) ->
     return m
 
 
-def compute_case(payload, base, overrides, ball, key, wall_limit) -> dict:
+def compute_case(payload, base, overrides, ball, key, wall_limit, twin=True) -> dict:
     """The record of one case (never raises: a failing case carries its
     error): what the client stores as the case's file. The case comes as
     its resolved scenario (`scenario_payload`), so a worker needs none of
@@ -180,7 +185,7 @@ def compute_case(payload, base, overrides, ball, key, wall_limit) -> dict:
     t0 = time.perf_counter()
     try:
         scenario = scenario_from_payload(*payload)
-        metrics = scenario_case(scenario, ball, wall_limit)
+        metrics = scenario_case(scenario, ball, wall_limit, twin)
         metrics["case_wall_s"] = time.perf_counter() - t0
         status = metrics.get("status", "ok")
         if status != "ok":
@@ -269,6 +274,7 @@ def run_cases(
     progress=None,
     case_timeout: float = math.inf,
     scheduler=None,
+    twin: bool = True,
 ) -> list[dict]:
     """Runs the cases ({'values', 'overrides'}) not yet finished in
     out/cases on the engine (`engine.run_tasks`: serial, `jobs` processes,
@@ -285,7 +291,7 @@ def run_cases(
     for c in cases:
         sc = c.get("scenario") or load_scenario(base, c["overrides"])
         c["payload"] = scenario_payload(sc)
-        c["key"] = case_key(sc, ball_radius)
+        c["key"] = case_key(sc, ball_radius, twin)
         c["path"] = out / "cases" / f"{c['key']}.json"
         c["record"] = _read_record(c["path"], c["key"])
         if c["record"] is None:
@@ -294,7 +300,15 @@ def run_cases(
     if progress:
         progress(done, total, None)
     tasks = [
-        (c["payload"], str(base), c["overrides"], ball_radius, c["key"], case_timeout)
+        (
+            c["payload"],
+            str(base),
+            c["overrides"],
+            ball_radius,
+            c["key"],
+            case_timeout,
+            twin,
+        )
         for c in todo
     ]
     for i, record in run_tasks(compute_case, tasks, jobs, scheduler):

@@ -1,0 +1,253 @@
+"""Region-of-attraction maps: closed loops from a grid of initial states on
+a 2-D slice of the state space (`ofnmpc roa`; `reproduce` uses a
+symmetric map).
+
+The slice: two states (default: the first state of the blocks z1 and x1,
+for the manipulator (z1, x1) = (link angle, rotor angle)), each over
+[lo, hi] (default: its state bound ±x_max, the whole box) at n points, the
+other states zero. Each point is one case of the study engine
+(`sweep.run_cases`: resumable, serial, processes or a Dask cluster), run
+without the state-feedback twin. Per point: converged (the run completed
+and ‖X(T)‖₂ < the ball radius), the time to enter the ball, the
+closed-loop cost, and whether the hard problem is feasible at t = 0.
+
+Output feedback needs a rule for the initial estimate; `estimate`:
+- "offset" (default): X̂(0) = X(0) + the base scenario's initial
+  estimation error, (ẑ, x̂)(0) − X(0) of the scenario (Table 4.1:
+  (0.4, 0, 0.4, 0)), and its σ̂(0): every point starts with the same error
+  as the scenario's own run;
+- "measured": x̂1(0) = y(0) (the measured output), every other estimate 0.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import validation as V
+from ..systems.scenario import load_scenario
+from .analysis import channels, state_columns
+from .sweep import run_cases, write_table
+
+ESTIMATE_RULES = ("offset", "measured")
+METRICS = ("converged", "ball_entry_time_s", "cost", "hard_feasible_at_0")
+
+
+def default_axes(scenario) -> tuple[str, str]:
+    names = state_columns(scenario)
+    m = channels(scenario)
+    return names[0], names[2 * m]
+
+
+def roa_cases(
+    base,
+    fixed,
+    axes=None,
+    n: int = 21,
+    lo=None,
+    hi=None,
+    loop: str = "state",
+    estimate: str = "offset",
+):
+    """(cases, (name1, name2), (grid1, grid2)) of the map; every case is
+    validated here (ValueError naming the problem)."""
+    o = "roa"
+    V.choice(o, "loop", loop, ("state", "output"))
+    V.choice(o, "estimate", estimate, ESTIMATE_RULES)
+    n = V.integer(o, "n", n, 2, 201)
+    sc = load_scenario(base, fixed)
+    names = state_columns(sc)
+    axes = tuple(axes) if axes else default_axes(sc)
+    if len(axes) != 2 or axes[0] == axes[1] or not all(a in names for a in axes):
+        raise ValueError(
+            f"roa.axes = {V.show(list(axes))}: must be two different states of "
+            f"{sc.system!r} ({', '.join(names)})"
+        )
+    idx = [names.index(a) for a in axes]
+    if loop == "output" and sc.observer is None:
+        raise ValueError(
+            f"roa.loop = 'output': scenario {sc.name!r} has no observer (use a "
+            "scenario with one, e.g. output_feedback)"
+        )
+    x_max = sc.controller.x_max
+    grids = []
+    for i in idx:
+        bound = float(x_max[i]) if x_max is not None else 1.0
+        a = -bound if lo is None else float(V.number(o, "lo", lo, -1e6, 1e6))
+        b = bound if hi is None else float(V.number(o, "hi", hi, -1e6, 1e6))
+        if not a < b:
+            raise ValueError(f"roa.range = {a:g}:{b:g}: must have lo < hi")
+        grids.append(np.round(np.linspace(a, b, n), 12))
+    extra = ["observer=null"] if loop == "state" else []
+    m = channels(sc)
+    nx = len(names)
+    cases = []
+    for v1 in grids[0]:
+        for v2 in grids[1]:
+            X0 = np.zeros(nx)
+            X0[idx[0]], X0[idx[1]] = v1, v2
+            ov = [*fixed, *extra, f"X0={_list(X0)}"]
+            if loop == "output":
+                ov.append(
+                    f"observer.initial_estimate={_list(_estimate(sc, X0, m, estimate))}"
+                )
+            values = {axes[0]: float(v1), axes[1]: float(v2)}
+            cases.append(
+                {
+                    "values": values,
+                    "overrides": ov,
+                    "scenario": load_scenario(base, ov),
+                }
+            )
+    return cases, axes, grids
+
+
+def _list(v) -> str:
+    return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+
+def _estimate(sc, X0, m, rule):
+    w0 = np.asarray(sc.observer.initial_estimate, float)
+    nx = len(X0)
+    if rule == "offset":
+        w = w0.copy()
+        w[:nx] = X0 + (w0[:nx] - np.asarray(sc.X0, float))
+        return w
+    w = np.zeros_like(w0)
+    w[2 * m : 3 * m] = X0[2 * m : 3 * m]  # x̂1(0) = y(0)
+    return w
+
+
+def run_roa(
+    base,
+    fixed,
+    out,
+    axes=None,
+    n: int = 21,
+    lo=None,
+    hi=None,
+    loops=("state", "output"),
+    estimate: str = "offset",
+    jobs: int = 0,
+    scheduler=None,
+    ball_radius: float = 0.05,
+    case_timeout: float = math.inf,
+    progress=None,
+    stage=None,
+) -> dict:
+    """The maps of `loops`: roa.csv and a heat map per metric in
+    <stage>/<loop>/ (stage: default out), the cases under
+    out/runs/<loop>/cases/ (resumable); returns {loop: {'rows', 'axes',
+    'verdict'}}."""
+    from .plots import roa_map
+
+    out = Path(out)
+    dest = Path(stage) if stage is not None else out
+    result = {}
+    for loop in loops:
+        cases, ax, _ = roa_cases(base, fixed, axes, n, lo, hi, loop, estimate)
+        rows = run_cases(
+            base,
+            cases,
+            out / "runs" / loop,
+            jobs,
+            ball_radius,
+            progress(loop) if progress else None,
+            case_timeout,
+            scheduler,
+            twin=False,
+        )
+        (dest / loop).mkdir(parents=True, exist_ok=True)
+        write_table(dest / loop / "roa.csv", rows)
+        for metric in METRICS:
+            roa_map(
+                dest / loop / f"{metric}.png",
+                rows,
+                ax[0],
+                ax[1],
+                metric,
+                f"{metric} ({loop} feedback)",
+            )
+        result[loop] = {"rows": rows, "axes": ax, "verdict": describe(rows, ax)}
+    return result
+
+
+def _num(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _true(v) -> bool:
+    return v is True or str(v).lower() in ("true", "1", "1.0")
+
+
+def describe(rows, axes) -> dict:
+    """Where the loop converges, fails or slows on the map: counts, the
+    failing points nearest the origin, whether the map is symmetric under
+    X → −X (the models are odd), and where the entry time is longest."""
+    a, b = axes
+    pts = [(float(r[a]), float(r[b])) for r in rows]
+    conv = [_true(r.get("converged")) for r in rows]
+    feas = [_true(r.get("hard_feasible_at_0")) for r in rows]
+    entry = np.array([_num(r.get("ball_entry_time_s")) for r in rows])
+    fails = [p for p, c in zip(pts, conv) if not c]
+    index = {p: c for p, c in zip(pts, conv)}
+    mirrored = [(p, (-p[0], -p[1])) for p in pts if (-p[0], -p[1]) in index]
+    sym = sum(index[p] == index[q] for p, q in mirrored)
+    out = {
+        "points": len(rows),
+        "converged": int(sum(conv)),
+        "hard_feasible_at_0": int(sum(feas)),
+        "symmetric_pairs": f"{sym}/{len(mirrored)}",
+        "nearest_failure": None,
+        "failure_box": None,
+        "slowest": None,
+        "median_entry_s": float(np.nanmedian(entry))
+        if np.isfinite(entry).any()
+        else None,
+    }
+    if fails:
+        d = [math.hypot(*p) for p in fails]
+        out["nearest_failure"] = {"point": fails[int(np.argmin(d))], "radius": min(d)}
+        fa = np.array(fails)
+        out["failure_box"] = {
+            a: [float(fa[:, 0].min()), float(fa[:, 0].max())],
+            b: [float(fa[:, 1].min()), float(fa[:, 1].max())],
+        }
+    if np.isfinite(entry).any():
+        k = int(np.nanargmax(entry))
+        out["slowest"] = {"point": pts[k], "entry_s": float(entry[k])}
+    return out
+
+
+def sentence(verdict, axes, loop) -> str:
+    """The verdict in words, its numbers from `describe`."""
+    a, b = axes
+    v = verdict
+    text = (
+        f"{loop} feedback: {v['converged']}/{v['points']} initial states converge "
+        f"(run completed and ‖X(T)‖ < the ball); the hard problem is feasible at "
+        f"t = 0 for {v['hard_feasible_at_0']}/{v['points']}; "
+        f"{v['symmetric_pairs']} mirrored pairs (X, −X) agree"
+    )
+    if v["nearest_failure"] is None:
+        text += "; the loop fails nowhere on the map"
+    else:
+        p, r = v["nearest_failure"]["point"], v["nearest_failure"]["radius"]
+        box = v["failure_box"]
+        text += (
+            f"; it fails at {v['points'] - v['converged']} points, the nearest to "
+            f"the origin at ({a}, {b}) = ({p[0]:.3g}, {p[1]:.3g}) (radius {r:.3g}), "
+            f"all within {a} ∈ [{box[a][0]:.3g}, {box[a][1]:.3g}], "
+            f"{b} ∈ [{box[b][0]:.3g}, {box[b][1]:.3g}]"
+        )
+    if v["slowest"] is not None:
+        p = v["slowest"]["point"]
+        text += (
+            f"; the ball is entered after {v['median_entry_s']:.3g} s at the median "
+            f"and {v['slowest']['entry_s']:.3g} s at the slowest point "
+            f"({p[0]:.3g}, {p[1]:.3g})"
+        )
+    return text + "."
