@@ -385,11 +385,9 @@ def cmd_roa(args) -> int:
     _check_scheduler(args.scheduler)
     out = _output_dir(args.out, "roa", args.force)
     limit = args.case_timeout if args.case_timeout is not None else math.inf
-    bars = {}
 
     def progress(loop):
-        bars[loop] = CaseProgress(f"roa, {loop} feedback")
-        return bars[loop]
+        return CaseProgress(f"roa, {loop} feedback")
 
     result = _staged(
         out,
@@ -418,7 +416,7 @@ def cmd_roa(args) -> int:
         failed += f
         print(
             f"ofnmpc roa: {loop} feedback, {len(r['rows'])} cases, {f} failed, "
-            f"{bars[loop].elapsed():.1f} s",
+            f"{r['wall_s']:.1f} s",
             file=sys.stderr,
         )
         print(sentence(r["verdict"], r["axes"], loop))

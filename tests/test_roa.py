@@ -80,6 +80,7 @@ def test_describe_against_hand_made_maps():
     assert v["slowest"]["entry_s"] == 4.0
     text = sentence(v, ("z1", "x1"), "state")
     assert "8/9 initial states converge" in text and "(1, 1)" in text
+    assert "does not converge within the run at 1 points" in text
     ok = describe([dict(r, converged=True) for r in rows], ("z1", "x1"))
     assert "fails nowhere" in sentence(ok, ("z1", "x1"), "state")
 

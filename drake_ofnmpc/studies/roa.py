@@ -20,6 +20,7 @@ Output feedback needs a rule for the initial estimate; `estimate`:
 """
 
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -138,13 +139,14 @@ def run_roa(
     """The maps of `loops`: roa.csv and a heat map per metric in
     <stage>/<loop>/ (stage: default out), the cases under
     out/runs/<loop>/cases/ (resumable); returns {loop: {'rows', 'axes',
-    'verdict'}}."""
+    'verdict', 'wall_s'}}."""
     from .plots import roa_map
 
     out = Path(out)
     dest = Path(stage) if stage is not None else out
     result = {}
     for loop in loops:
+        t0 = time.perf_counter()
         cases, ax, _ = roa_cases(base, fixed, axes, n, lo, hi, loop, estimate)
         rows = run_cases(
             base,
@@ -168,7 +170,12 @@ def run_roa(
                 metric,
                 f"{metric} ({loop} feedback)",
             )
-        result[loop] = {"rows": rows, "axes": ax, "verdict": describe(rows, ax)}
+        result[loop] = {
+            "rows": rows,
+            "axes": ax,
+            "verdict": describe(rows, ax),
+            "wall_s": time.perf_counter() - t0,
+        }
     return result
 
 
@@ -238,7 +245,8 @@ def sentence(verdict, axes, loop) -> str:
         p, r = v["nearest_failure"]["point"], v["nearest_failure"]["radius"]
         box = v["failure_box"]
         text += (
-            f"; it fails at {v['points'] - v['converged']} points, the nearest to "
+            f"; it does not converge within the run at {v['points'] - v['converged']}"
+            " points, the nearest to "
             f"the origin at ({a}, {b}) = ({p[0]:.3g}, {p[1]:.3g}) (radius {r:.3g}), "
             f"all within {a} ∈ [{box[a][0]:.3g}, {box[a][1]:.3g}], "
             f"{b} ∈ [{box[b][0]:.3g}, {box[b][1]:.3g}]"
