@@ -2,8 +2,10 @@
 
 Same transcription as drake_ofnmpc.control.transcription: multiple shooting, RK4
 with M substeps per interval, trapezoid state cost, exact input cost,
-terminal penalty X_N'PX_N, hard |u| ≤ u_max, state and terminal-box
-constraints softened with one slack per node and an L1 weight. Ipopt with
+terminal penalty X_N'PX_N, hard |u| ≤ u_max, state box and terminal set
+(box or QIH ellipsoid) softened with one slack per node and an L1 weight;
+f translated from the model's own symbolic expressions (any SystemModel:
+the manipulator, the two-link arm). Ipopt with
 the exact Hessian (CasADi's AD), MUMPS, warm-started from the previous
 primal and dual solution.
 """
@@ -12,129 +14,6 @@ import time
 
 import casadi as ca
 import numpy as np
-
-
-class CasadiOcp:
-    def __init__(
-        self,
-        params,
-        Q,
-        R,
-        Tp,
-        N,
-        u_max,
-        x_max,
-        box,
-        P,
-        substeps=1,
-        slack_weight=1e4,
-        tol=1e-8,
-    ):
-        n, h = 4, Tp / N
-        X = ca.SX.sym("X", n)
-        u = ca.SX.sym("u")
-        p = params
-        f = ca.vertcat(
-            X[1],
-            -(p.Mgl / p.J_l) * ca.sin(X[0]) - (p.k / p.J_l) * (X[0] - X[2]),
-            X[3],
-            (p.k / p.J_r) * (X[0] - X[2]) + u / p.J_r,
-        )
-        fun = ca.Function("f", [X, u], [f])
-        dt = h / substeps
-        Xk = X
-        for _ in range(substeps):
-            k1 = fun(Xk, u)
-            k2 = fun(Xk + dt / 2 * k1, u)
-            k3 = fun(Xk + dt / 2 * k2, u)
-            k4 = fun(Xk + dt * k3, u)
-            Xk = Xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        F = ca.Function("F", [X, u], [Xk])
-        Xs = ca.SX.sym("Xs", n, N + 1)
-        Us = ca.SX.sym("Us", 1, N)
-        S = ca.SX.sym("S", N)
-        T = ca.SX.sym("T", 1)
-        x0 = ca.SX.sym("x0", n)
-        Q, R, P = (np.asarray(a, float) for a in (Q, R, P))
-        J = 0
-        g, lbg, ubg = [Xs[:, 0] - x0], [0] * n, [0] * n
-        for k in range(N + 1):
-            w = 0.5 * h if k in (0, N) else h
-            J += w * ca.mtimes([Xs[:, k].T, Q, Xs[:, k]])
-        J += ca.mtimes([Xs[:, N].T, P, Xs[:, N]])
-        for k in range(N):
-            J += h * R[0, 0] * Us[0, k] ** 2
-            g.append(Xs[:, k + 1] - F(Xs[:, k], Us[0, k]))
-            lbg += [0] * n
-            ubg += [0] * n
-        for k in range(1, N + 1):
-            g.append(Xs[:, k] - S[k - 1])
-            lbg += [-ca.inf] * n
-            ubg += list(x_max)
-            g.append(Xs[:, k] + S[k - 1])
-            lbg += [-v for v in x_max]
-            ubg += [ca.inf] * n
-        g.append(Xs[:, N] - T)
-        lbg += [-ca.inf] * n
-        ubg += list(box)
-        g.append(Xs[:, N] + T)
-        lbg += [-v for v in box]
-        ubg += [ca.inf] * n
-        J += slack_weight * (ca.sum1(S) + T)
-        z = ca.vertcat(ca.vec(Xs), ca.vec(Us), S, T)
-        self.nX, self.N = n * (N + 1), N
-        nz = z.shape[0]
-        self.lbz = -np.inf * np.ones(nz)
-        self.ubz = np.inf * np.ones(nz)
-        self.lbz[self.nX : self.nX + N] = -u_max
-        self.ubz[self.nX : self.nX + N] = u_max
-        self.lbz[self.nX + N :] = 0.0
-        self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
-        nlp = {"x": z, "f": J, "g": ca.vertcat(*g), "p": x0}
-        opts = {
-            "ipopt.print_level": 0,
-            "print_time": 0,
-            "ipopt.sb": "yes",
-            "ipopt.tol": tol,
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": 1e-3,
-        }
-        self.solver = ca.nlpsol("solver", "ipopt", nlp, opts)
-        self.z = None
-        self.lam_x = self.lam_g = None
-
-    def solve(self, x0):
-        """(u0, wall_s, iterations, success), warm-started from the last solve."""
-        x0 = np.asarray(x0, float)
-        args = dict(p=x0, lbx=self.lbz, ubx=self.ubz, lbg=self.lbg, ubg=self.ubg)
-        if self.z is None:
-            z0 = np.zeros(self.lbz.size)
-            z0[: self.nX] = np.tile(x0, self.N + 1)
-            args["x0"] = z0
-        else:
-            # shifted previous solution
-            z = self.z.copy()
-            Xs = z[: self.nX].reshape(self.N + 1, 4)
-            U = z[self.nX : self.nX + self.N]
-            Xs[:-1] = Xs[1:].copy()
-            Xs[0] = x0
-            U[:-1] = U[1:].copy()
-            z[: self.nX] = Xs.reshape(-1)
-            z[self.nX : self.nX + self.N] = U
-            args.update(x0=z, lam_x0=self.lam_x, lam_g0=self.lam_g)
-        t0 = time.perf_counter()
-        sol = self.solver(**args)
-        wall = time.perf_counter() - t0
-        st = self.solver.stats()
-        self.z = np.array(sol["x"]).reshape(-1)
-        self.lam_x = np.array(sol["lam_x"]).reshape(-1)
-        self.lam_g = np.array(sol["lam_g"]).reshape(-1)
-        return (
-            float(self.z[self.nX]),
-            wall,
-            int(st.get("iter_count", -1)),
-            bool(st.get("success", False)),
-        )
 
 
 def to_casadi(expr, table):
@@ -204,7 +83,7 @@ class CasadiModelOcp:
     it: multiple shooting, RK4 with `substeps` per interval, trapezoid
     state cost, exact input cost, X_N'PX_N, hard |u_i| ≤ u_max, the state
     box softened with one slack per node, the terminal ellipsoid
-    X_N'(P/α)X_N ≤ 1 + s softened, L1 weights; f translated from the
+    X_N'(P/α)X_N ≤ 1 + s (or a box |X_Nj| ≤ b_j + s) softened, L1 weights; f translated from the
     model's symbolic expressions. Ipopt (exact Hessian, MUMPS) warm-started
     from the shifted previous primal and dual solution."""
 
@@ -218,10 +97,11 @@ class CasadiModelOcp:
         u_max,
         x_max,
         P,
-        alpha,
+        alpha=None,
         substeps=1,
         slack_weight=1e4,
         tol=1e-8,
+        terminal_box=None,
     ):
         n, m, h = model.n, model.m, Tp / N
         X = ca.SX.sym("X", n)
@@ -263,9 +143,17 @@ class CasadiModelOcp:
             g.append(Xs[:, k] + S[k - 1])
             lbg += [-v for v in x_max]
             ubg += [ca.inf] * n
-        g.append(ca.mtimes([Xs[:, N].T, P / alpha, Xs[:, N]]) - T)
-        lbg += [-ca.inf]
-        ubg += [1.0]
+        if terminal_box is None:  # the QIH ellipsoid X_N'(P/α)X_N ≤ 1 + s
+            g.append(ca.mtimes([Xs[:, N].T, P / alpha, Xs[:, N]]) - T)
+            lbg += [-ca.inf]
+            ubg += [1.0]
+        else:  # the box |X_Nj| ≤ b_j + s
+            g.append(Xs[:, N] - T)
+            lbg += [-ca.inf] * n
+            ubg += list(terminal_box)
+            g.append(Xs[:, N] + T)
+            lbg += [-v for v in terminal_box]
+            ubg += [ca.inf] * n
         J += slack_weight * (ca.sum1(S) + T)
         z = ca.vertcat(ca.vec(Xs), ca.vec(Us), S, T)
         self.n, self.m, self.N = n, m, N

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc.models.flexible_joint import flexible_joint_model
 from drake_ofnmpc.provenance import header, info
 from drake_ofnmpc.studies.analysis import closed_loop_cost, position_columns
 from drake_ofnmpc.systems.diagrams import make_controller
@@ -56,39 +57,29 @@ def stats(ms):
 
 def peer_times(scenario, states, warmup):
     try:
-        from casadi_peer import CasadiModelOcp, CasadiOcp
+        from casadi_peer import CasadiModelOcp
     except ImportError:
         return None
     c = scenario.controller
     ctrl = make_controller(scenario)
-    if scenario.system == "flexible_joint":
-        ocp = CasadiOcp(
-            scenario.model_params,
-            c.Q,
-            c.R,
-            c.Tp,
-            c.N,
-            c.u_max,
-            c.x_max,
-            c.terminal_box,
-            ctrl.terminal.P,
-            c.rk4_substeps,
-            c.slack_weight,
-        )
+    if scenario.system == "flexible_joint":  # the thesis's terminal box
+        model, box = flexible_joint_model(scenario.model_params), c.terminal_box
     else:  # a model of the interface, with the QIH ellipsoid
-        ocp = CasadiModelOcp(
-            scenario.system_model(),
-            c.Q,
-            c.R,
-            c.Tp,
-            c.N,
-            c.u_max,
-            c.x_max,
-            ctrl.terminal.P,
-            ctrl.terminal.alpha,
-            c.rk4_substeps,
-            c.slack_weight,
-        )
+        model, box = scenario.system_model(), None
+    ocp = CasadiModelOcp(
+        model,
+        c.Q,
+        c.R,
+        c.Tp,
+        c.N,
+        c.u_max,
+        c.x_max,
+        ctrl.terminal.P,
+        ctrl.terminal.alpha,
+        c.rk4_substeps,
+        c.slack_weight,
+        terminal_box=box,
+    )
     out = [ocp.solve(x) for x in states]
     walls = [o[1] * 1e3 for o in out][warmup:]
     return dict(

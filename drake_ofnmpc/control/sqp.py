@@ -252,7 +252,7 @@ class SqpSolver:
         Clarabel. R ≻ 0 makes the condensed QP strictly convex, so the point
         returned is the QP's unique solution, as Clarabel would return it."""
         ocp = self.ocp
-        n, N = ocp.n, ocp.N
+        n = ocp.n
         cond = condensed if condensed is not None else self._condense(F, c)
         M, H, Hinv, G, g, W = cond
         if Hinv is None:
@@ -270,38 +270,10 @@ class SqpSolver:
             if out is not None:
                 return self._condensed_result(x0, *out, W)
         self._soft_last = False
-        Uf = -(Hinv @ q)
-        v[:n] = x0
-        v[n:-1] = Uf
-        X = M @ v
-        if not self._within_bounds(X, Uf):
-            Gam = M[:, n:-1]
-            Xf = M[:, :n] @ x0 + M[:, -1]
-            C, lo, groups = self._condensed_constraints(Gam, Xf)
-            # Cap: the active set rarely exceeds a few constraints here; a
-            # long run means (near) infeasibility, which Clarabel handles.
-            # The rows active in the last condensed solve are tried first:
-            # the row layout is fixed, and the active set rarely changes
-            # from one sample to the next.
-            out = solve_dense_qp(
-                2.0 * H,
-                2.0 * q,
-                C,
-                lo,
-                max_iter=2 * Uf.size + 10,
-                guess=self._active_guess,
-                Hinv=0.5 * Hinv,
-            )
-            if out is None:
-                return None
-            Uf, lam, _ = out
-            self._active_guess = np.flatnonzero(lam > 0.0)
-            if groups is not None and (groups @ lam > self._group_w).any():
-                return None
-            X = Xf + Gam @ Uf
-            v[n:-1] = Uf
-            self.active_set_steps += 1
-        X = X.reshape(N, n)
+        out = self._bounded_qp(M, H, Hinv, q, x0, soft=False)
+        if out is None:
+            return None
+        Uf, X = out
         if t.kind == "ellipsoid" and X[-1] @ t.P @ X[-1] > t.alpha:
             if not soft_ellipsoid:
                 return None
@@ -338,7 +310,7 @@ class SqpSolver:
         g = X_N'(P/α)X_N − 1, or None (no certified solution, or a state
         bound whose multipliers break the exact-penalty condition)."""
         ocp = self.ocp
-        n, N = ocp.n, ocp.N
+        n = ocp.n
         t = ocp.terminal
         Pa = np.asarray(t.P, float) / t.alpha
         GN = M[-n:, n:-1]  # X_N = Γ_N U + X̄_N
@@ -350,7 +322,25 @@ class SqpSolver:
             H2inv = np.linalg.inv(H2)
         except np.linalg.LinAlgError:
             return None
-        U = -(H2inv @ q2)
+        out = self._bounded_qp(M, H2, H2inv, q2, x0, soft=True)
+        if out is None:
+            return None
+        U, X = out
+        return U, X, float(X[-1] @ Pa @ X[-1]) - 1.0
+
+    def _bounded_qp(self, M, H, Hinv, q, x0, soft: bool):
+        """min U'HU + 2q'U under the input bounds and the (hard) state and
+        terminal-box bounds written in U: (U, X (N, n)) or None (no
+        certified solution, or a slack group whose multipliers exceed its
+        weight: the soft QP would have that slack positive). The
+        unconstrained minimiser first; if it violates a bound, the dual
+        active-set solver, seeded with the rows active in the last solve of
+        the same QP (`soft`: the soft-ellipsoid QP's own guess), since the
+        row layout is fixed and the active set rarely changes from one
+        sample to the next."""
+        ocp = self.ocp
+        n, N = ocp.n, ocp.N
+        U = -(Hinv @ q)
         v = self._v
         v[:n] = x0
         v[n:-1] = U
@@ -359,25 +349,30 @@ class SqpSolver:
             Gam = M[:, n:-1]
             Xf = M[:, :n] @ x0 + M[:, -1]
             C, lo, groups = self._condensed_constraints(Gam, Xf)
+            # Cap: a long active-set run means (near) infeasibility, which
+            # Clarabel handles.
             out = solve_dense_qp(
-                2.0 * H2,
-                2.0 * q2,
+                2.0 * H,
+                2.0 * q,
                 C,
                 lo,
                 max_iter=2 * U.size + 10,
-                guess=self._active_guess_soft,
-                Hinv=0.5 * H2inv,
+                guess=self._active_guess_soft if soft else self._active_guess,
+                Hinv=0.5 * Hinv,
             )
             if out is None:
                 return None
             U, lam, _ = out
-            self._active_guess_soft = np.flatnonzero(lam > 0.0)
+            active = np.flatnonzero(lam > 0.0)
+            if soft:
+                self._active_guess_soft = active
+            else:
+                self._active_guess = active
             if groups is not None and (groups @ lam > self._group_w).any():
                 return None
             X = Xf + Gam @ U
             self.active_set_steps += 1
-        X = X.reshape(N, n)
-        return U, X, float(X[-1] @ Pa @ X[-1]) - 1.0
+        return U, X.reshape(N, n)
 
     def _soft_ellipsoid_step(self, M, H, q, x0, g0=None):
         """The condensed QP when the softened terminal ellipsoid is violated

@@ -288,16 +288,25 @@ def resolve_system(spec: str, base_dir=None):
     return model
 
 
+def _simulator(scheme: str, accuracy: float) -> SimulatorConfig:
+    """Error-controlled integration at `accuracy`, steps ≤ δ = 0.01 s, as
+    fast as possible, publishing only at the controller's samples."""
+    sim = SimulatorConfig()
+    sim.integration_scheme = scheme
+    sim.accuracy = accuracy
+    sim.max_step_size = 0.01
+    sim.use_error_control = True
+    sim.target_realtime_rate = 0.0
+    sim.publish_every_time_step = False
+    return sim
+
+
 def user_system_scenario(spec: str, base_dir=None) -> Scenario:
     """Defaults for a user's system, sized by its model: Q = I_n, R = I_m, no
     state bounds, the QIH ellipsoid with its penalty, X0 = 0, radau3 at 1e-6
     (the observer is stiff), 5 s."""
     model = resolve_system(spec, base_dir)
-    sim = SimulatorConfig()
-    sim.integration_scheme = "radau3"
-    sim.accuracy = 1e-6
-    sim.max_step_size = 0.01
-    sim.target_realtime_rate = 0.0
+    sim = _simulator("radau3", 1e-6)
     return Scenario(
         name=model.name,
         system=spec,
@@ -317,13 +326,7 @@ def user_system_scenario(spec: str, base_dir=None) -> Scenario:
 
 def state_feedback_scenario() -> Scenario:
     """Chapter 3.6, Tables 3.1-3.2, figs 3.3-3.4."""
-    sim = SimulatorConfig()
-    sim.integration_scheme = "runge_kutta3"
-    sim.accuracy = 1e-8
-    sim.max_step_size = 0.01
-    sim.use_error_control = True
-    sim.target_realtime_rate = 0.0
-    sim.publish_every_time_step = False
+    sim = _simulator("runge_kutta3", 1e-8)
     return Scenario(
         name="state_feedback",
         controller=ControllerConfig(),
@@ -336,19 +339,13 @@ def state_feedback_scenario() -> Scenario:
 
 def output_feedback_scenario() -> Scenario:
     """Chapter 4.5, Table 4.1, figs 4.1-4.4."""
-    sim = SimulatorConfig()
     # The observer is stiff (eigenvalues to ~1e5 rad/s at e = 0.01): an
     # L-stable implicit scheme with error control; see diagrams.py.
-    sim.integration_scheme = "radau3"
     # 5e-6 with the observer's peaking coordinates and the integrator
     # restarted at every sample (Scenario.restart_integrator): X to ~5e-6
     # and X̂ to ~5e-5 of the scipy reference in the converged and rti loops
     # (benchmarks/integrators.py); 1e-5 reaches 1e-4 in X̂ in the rti loop.
-    sim.accuracy = 5e-6
-    sim.max_step_size = 0.01
-    sim.use_error_control = True
-    sim.target_realtime_rate = 0.0
-    sim.publish_every_time_step = False
+    sim = _simulator("radau3", 5e-6)
     return Scenario(
         name="output_feedback",
         controller=ControllerConfig(
@@ -368,13 +365,7 @@ def two_link_scenario() -> Scenario:
     |u_i| ≤ 20 N·m, |q_i|, |θ_i| ≤ 1.5 rad, |q̇_i|, |θ̇_i| ≤ 5 rad/s, the QIH
     ellipsoid with its penalty, constraints softened; 5 s from
     X(0) = (0.5, −0.5, 0, 0, 0.5, −0.5, 0, 0)."""
-    sim = SimulatorConfig()
-    sim.integration_scheme = "runge_kutta3"
-    sim.accuracy = 1e-8
-    sim.max_step_size = 0.01
-    sim.use_error_control = True
-    sim.target_realtime_rate = 0.0
-    sim.publish_every_time_step = False
+    sim = _simulator("runge_kutta3", 1e-8)
     return Scenario(
         name="two_link",
         system="two_link",
