@@ -111,7 +111,7 @@ MUTANTS = [
     ),
     (
         "animation-frozen",  # every frame shows the first configuration
-        "models/multibody.py",
+        "systems/visualization.py",
         "            port.FixValue(ctx, self.positions(X[i], None if Xhat is None else Xhat[i]))",
         "            port.FixValue(ctx, self.positions(X[0], None if Xhat is None else Xhat[0]))",
         ["tests/test_animation.py"],
