@@ -192,8 +192,10 @@ def _true(v) -> bool:
 
 def describe(rows, axes) -> dict:
     """Where the loop converges, fails or slows on the map: counts, the
-    failing points nearest the origin, whether the map is symmetric under
-    X → −X (the models are odd), and where the entry time is longest."""
+    failing points nearest the origin, how many mirrored pairs (X, −X)
+    agree (the models are odd: a state-feedback map must be symmetric, an
+    output-feedback one with the offset rule need not be), and where the
+    entry time is longest."""
     a, b = axes
     pts = [(float(r[a]), float(r[b])) for r in rows]
     conv = [_true(r.get("converged")) for r in rows]
