@@ -120,3 +120,22 @@ def test_cli_refuses_a_bad_or_unreachable_scheduler(tmp_path, capsys):
     assert main([*base, "--scheduler", "tcp://127.0.0.1:9"]) == 2
     assert "cannot reach the Dask scheduler" in capsys.readouterr().err
     assert not out.exists()  # nothing written
+
+
+def _die_on_two(i):
+    import os
+    import time
+
+    if i == 2:
+        time.sleep(0.5)  # the others finish first
+        os._exit(1)  # the worker process dies
+    return i
+
+
+def test_a_dead_worker_loses_only_what_it_held():
+    """Process pool: the case whose worker dies comes back as None (the
+    caller records it `failed: worker died`, and a rerun recomputes it);
+    the cases finished before are kept."""
+    got = dict(run_tasks(_die_on_two, [(0,), (1,), (2,)], jobs=2))
+    assert got[2] is None
+    assert got[0] == 0 and got[1] == 1
