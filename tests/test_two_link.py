@@ -88,8 +88,8 @@ def test_dynamics_match_the_tests_own_equations():
 def test_power_balance_along_trajectories():
     """Energy: d/dt E = θ'ᵀu, so E(T) − E(0) = ∫ θ'ᵀu dt along a fine
     integration (DOP853, rtol 1e-12) under a constant input; and E is
-    conserved with u = 0. A wrong Coriolis term breaks both (measured drift
-    1e-10 relative; bound 1e-8)."""
+    conserved with u = 0. A wrong Coriolis term breaks both (measured
+    8.9e-13 and 1.7e-12 relative; bound 1e-10)."""
     p = TwoLinkParams()
     X0 = np.array([0.7, -0.4, 0.5, -1.0, 0.2, 0.3, 0.0, 1.0])
     for u in (np.zeros(2), np.array([3.0, -2.0])):
@@ -103,7 +103,7 @@ def test_power_balance_along_trajectories():
         )
         E0, E1 = mechanical_energy(X0, p), mechanical_energy(sol.y[:8, -1], p)
         work = sol.y[8, -1]
-        assert abs(E1 - E0 - work) < 1e-8 * max(1.0, abs(E0))
+        assert abs(E1 - E0 - work) < 1e-10 * max(1.0, abs(E0))
 
 
 def test_normal_form_reproduces_f():
@@ -185,14 +185,18 @@ def test_m1_through_the_mimo_paths_gives_the_single_link():
 def test_channel_eigenvalues_against_drake_linearize():
     """The two-link observer's error dynamics at the origin: Drake's
     Linearize of the generated observer (AutoDiff through the symbolic
-    equations) gives the eigenvalues of `error_dynamics_matrix`; each
-    channel's injection design (roots of s³+β1s²+β2s+β3 over e², of
-    s²+α1s+α2 over e) is approached at O(e) relative: measured 11 % at
-    e = 0.01 and 0.8 % at e = 0.001 (bounds 20 % and 2 %)."""
+    equations) gives the eigenvalues of `error_dynamics_matrix` (measured:
+    identical; rtol 1e-8); each channel's injection design (roots of
+    s³+β1s²+β2s+β3 over e², of s²+α1s+α2 over e) is approached at O(e)
+    relative: the largest distance from a designed eigenvalue to the full
+    spectrum, measured 11.5 % at e = 0.01 and 0.73 % at e = 0.001, must
+    shrink at least like e^0.7 between the two (O(e) predicts a ratio of
+    0.1, measured 0.064; bound 0.2)."""
     from pydrake.systems.primitives import Linearize
 
     nf = two_link_model().normal_form()
-    for e, rel in ((0.01, 0.2), (0.001, 0.02)):
+    dist = {}
+    for e in (0.01, 0.001):
         cfg = ObserverConfig(e=e, initial_estimate=[0.0] * 10)
         obs = SymbolicExtendedHighGainObserver(nf, cfg, peaking_scales=None)
         ctx = obs.CreateDefaultContext()
@@ -209,8 +213,9 @@ def test_channel_eigenvalues_against_drake_linearize():
         np.testing.assert_allclose(ours, drake_ev, rtol=1e-8)
         ehgo, hgo = designed_eigenvalues(cfg)
         designed = np.concatenate([ehgo, ehgo, hgo, hgo])
-        for lam in designed:  # each designed value has a near full one
-            assert np.min(np.abs(drake_ev - lam)) < rel * abs(lam)
+        dist[e] = max(np.min(np.abs(drake_ev - lam)) / abs(lam) for lam in designed)
+    assert dist[0.01] < 0.5  # every designed eigenvalue has a near full one
+    assert dist[0.001] < 0.2 * dist[0.01]
 
 
 def test_observer_refuses_wrong_sizes_and_gains():
@@ -337,7 +342,7 @@ def test_two_input_condensed_qp_equals_clarabel():
     on many): the condensed path (unconstrained, active set, or the soft
     ellipsoid violated with its curvature, or on its boundary) against the
     full QP in Clarabel. Costs agree to 1e-8 relative. Where the ellipsoid
-    does not bind, z agrees to 1e-7 (measured 2.3e-9). Where it binds,
+    does not bind, z agrees to 1e-7 (measured 1.9e-9). Where it binds,
     Clarabel's interior point is accurate in cost but not in the cost's
     flat directions (measured 5e-4 in z), so the check is the one strong
     convexity gives: our step is the exact minimiser, so Clarabel's (a
@@ -379,7 +384,7 @@ def test_two_input_condensed_qp_equals_clarabel():
                 assert np.sum((a.U - b.U) ** 2) <= gap / lam
             else:
                 np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-7)
-    # coverage (measured 22 compared, 15 with the active set, 15 with the
+    # coverage (measured 22 compared, 19 with the active set, 15 with the
     # ellipsoid binding, 5 of them on its boundary)
     assert compared >= 10 and active >= 3 and soft_cases >= 3 and boundary >= 1
 
@@ -407,7 +412,7 @@ def test_closed_loops_converge_and_output_feedback_recovers_state_feedback():
     """From X(0) = (0.5, −0.5, 0, 0, 0.5, −0.5, 0, 0), 5 s: both loops reach
     ‖X(5)‖ < 0.01 (measured 4.9e-4 and 5.0e-4), the solver's own inputs
     stay within |u_i| ≤ 20, and the OF−SF gap in the angles after 2 s is
-    below 1e-2 at e = 0.01 (measured 6.1e-3)."""
+    below 1e-2 at e = 0.01 (measured 3.4e-3 in rti; the issue's target)."""
     s = load_scenario("two_link_output_feedback", ["controller.mode=rti"])
     r = simulate(s)
     ref = simulate_state_feedback_twin(s)
