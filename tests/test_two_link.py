@@ -410,7 +410,7 @@ def test_controller_config_defaults_refused_for_the_arm():
 @pytest.mark.slow
 def test_closed_loops_converge_and_output_feedback_recovers_state_feedback():
     """From X(0) = (0.5, −0.5, 0, 0, 0.5, −0.5, 0, 0), 5 s: both loops reach
-    ‖X(5)‖ < 0.01 (measured 4.9e-4 and 5.0e-4), the solver's own inputs
+    ‖X(5)‖ < 0.01 (measured 4.9e-4 and 4.8e-4), the solver's own inputs
     stay within |u_i| ≤ 20, and the OF−SF gap in the angles after 2 s is
     below 1e-2 at e = 0.01 (measured 3.4e-3 in rti; the issue's target)."""
     s = load_scenario("two_link_output_feedback", ["controller.mode=rti"])
