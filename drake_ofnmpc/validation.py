@@ -246,3 +246,16 @@ def in_window(t: float, start: float, end: float) -> bool:
     sample times."""
     eps = 1e-9
     return start - eps <= t < end - eps
+
+
+def params_or_default(owner: str, params, cls):
+    """`params` validated (`cls.validate`), or `cls()` for None; a
+    ValueError naming `owner` for anything that is not a `cls`."""
+    if params is None:
+        return cls()
+    if not isinstance(params, cls):
+        raise ValueError(
+            f"{owner}: params must be a {cls.__name__}, got {type(params).__name__}"
+        )
+    params.validate()
+    return params

@@ -75,14 +75,9 @@ class ManipulatorParams:
 
 def checked_params(owner: str, params) -> ManipulatorParams:
     """`params` validated (None: Table 3.1), or a ValueError naming `owner`."""
-    if params is None:
-        return ManipulatorParams()
-    if not isinstance(params, ManipulatorParams):
-        raise ValueError(
-            f"{owner}: params must be a ManipulatorParams, got {type(params).__name__}"
-        )
-    params.validate()
-    return params
+    from .. import validation as V
+
+    return V.params_or_default(owner, params, ManipulatorParams)
 
 
 def manipulator_dynamics(X, u, p: ManipulatorParams):

@@ -102,14 +102,8 @@ class TwoLinkParams:
 
 
 def checked_params(owner: str, params) -> TwoLinkParams:
-    if params is None:
-        return TwoLinkParams()
-    if not isinstance(params, TwoLinkParams):
-        raise ValueError(
-            f"{owner}: params must be a TwoLinkParams, got {type(params).__name__}"
-        )
-    params.validate()
-    return params
+    """`params` validated (None: the defaults), or a ValueError naming `owner`."""
+    return V.params_or_default(owner, params, TwoLinkParams)
 
 
 def _sin(v):
