@@ -157,7 +157,7 @@ MUTANTS = [
     (
         "soft-ellipsoid-curvature-dropped",
         "control/sqp.py",
-        "        H2 = H + mu * (GN.T @ PG)",
+        "        H2 = H + mu * curvature",
         "        H2 = H",
         ["tests/test_sqp.py", "tests/test_two_link.py"],
     ),

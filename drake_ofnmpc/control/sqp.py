@@ -140,6 +140,11 @@ class SqpSolver:
         self._init_constraint_rows()
         self._active_guess = None
         self._active_guess_soft = None  # of the soft-ellipsoid QP
+        self._P_alpha = (
+            np.asarray(ocp.terminal.P, float) / ocp.terminal.alpha
+            if ocp.terminal.kind == "ellipsoid"
+            else None
+        )
         self._soft_last = False  # the last condensed step violated it
 
     def _linearise(self, z):
@@ -252,23 +257,23 @@ class SqpSolver:
         Clarabel. R ≻ 0 makes the condensed QP strictly convex, so the point
         returned is the QP's unique solution, as Clarabel would return it."""
         ocp = self.ocp
-        n = ocp.n
         cond = condensed if condensed is not None else self._condense(F, c)
         M, H, Hinv, G, g, W = cond
         if Hinv is None:
             return None
         q = G @ x0 + g
-        v = self._v  # [x0; U; 1]: X_1..X_N = M v
-        v[:n] = x0
         t = ocp.terminal
         soft_ellipsoid = t.kind == "ellipsoid" and ocp.soft_terminal
+        terms = hi = None
         if soft_ellipsoid and self._soft_last:
             # the last step violated the ellipsoid: try that QP first (its
             # solution, when it stays violated, is the soft QP's solution
-            # whatever the plain QP would give)
-            out = self._soft_ellipsoid_step(M, H, q, x0)
-            if out is not None:
-                return self._condensed_result(x0, *out, W)
+            # whatever the plain QP would give); kept for the boundary search
+            terms = self._ellipsoid_terms(M, x0)
+            hi = self._penalised_qp(M, H, q, x0, ocp.terminal_slack_weight, terms)
+            if hi is not None and hi[2] > 0.0:
+                self.soft_terminal_steps += 1
+                return self._condensed_result(x0, *hi, W)
         self._soft_last = False
         out = self._bounded_qp(M, H, Hinv, q, x0, soft=False)
         if out is None:
@@ -278,7 +283,9 @@ class SqpSolver:
             if not soft_ellipsoid:
                 return None
             g0 = float(X[-1] @ t.P @ X[-1]) / t.alpha - 1.0
-            out = self._soft_ellipsoid_step(M, H, q, x0, g0)
+            if terms is None:
+                terms = self._ellipsoid_terms(M, x0)
+            out = self._soft_ellipsoid_step(M, H, q, x0, g0, terms, hi)
             if out is None:
                 return None
             return self._condensed_result(x0, *out, W)
@@ -304,20 +311,24 @@ class SqpSolver:
         self._soft_last = s_term > 0.0
         return z, cost
 
-    def _penalised_qp(self, M, H, q, x0, mu):
-        """The condensed QP with μ·(X_N'(P/α)X_N − 1) added to its cost,
-        under the input and (hard) state bounds: (U, X (N, n), g) with
-        g = X_N'(P/α)X_N − 1, or None (no certified solution, or a state
-        bound whose multipliers break the exact-penalty condition)."""
-        ocp = self.ocp
-        n = ocp.n
-        t = ocp.terminal
-        Pa = np.asarray(t.P, float) / t.alpha
-        GN = M[-n:, n:-1]  # X_N = Γ_N U + X̄_N
+    def _ellipsoid_terms(self, M, x0):
+        """(Γ_N'(P/α)Γ_N, Γ_N'(P/α)X̄_N) with X_N = Γ_N U + X̄_N: the
+        penalty μ·X_N'(P/α)X_N in U, the same for every μ of a step."""
+        n = self.ocp.n
+        GN = M[-n:, n:-1]
         XbN = M[-n:, :n] @ x0 + M[-n:, -1]
-        PG = Pa @ GN
-        H2 = H + mu * (GN.T @ PG)
-        q2 = q + mu * (PG.T @ XbN)
+        PG = self._P_alpha @ GN
+        return GN.T @ PG, PG.T @ XbN
+
+    def _penalised_qp(self, M, H, q, x0, mu, terms):
+        """The condensed QP with μ·(X_N'(P/α)X_N − 1) added to its cost
+        (`terms`: `_ellipsoid_terms`), under the input and (hard) state
+        bounds: (U, X (N, n), g) with g = X_N'(P/α)X_N − 1, or None (no
+        certified solution, or a state bound whose multipliers break the
+        exact-penalty condition)."""
+        curvature, linear = terms
+        H2 = H + mu * curvature
+        q2 = q + mu * linear
         try:
             H2inv = np.linalg.inv(H2)
         except np.linalg.LinAlgError:
@@ -326,7 +337,7 @@ class SqpSolver:
         if out is None:
             return None
         U, X = out
-        return U, X, float(X[-1] @ Pa @ X[-1]) - 1.0
+        return U, X, float(X[-1] @ self._P_alpha @ X[-1]) - 1.0
 
     def _bounded_qp(self, M, H, Hinv, q, x0, soft: bool):
         """min U'HU + 2q'U under the input bounds and the (hard) state and
@@ -374,7 +385,7 @@ class SqpSolver:
             self.active_set_steps += 1
         return U, X.reshape(N, n)
 
-    def _soft_ellipsoid_step(self, M, H, q, x0, g0=None):
+    def _soft_ellipsoid_step(self, M, H, q, x0, g0, terms, hi=None):
         """The condensed QP when the softened terminal ellipsoid is violated
         by the plain QP's solution: (U, X (N, n), s) or None.
 
@@ -390,15 +401,16 @@ class SqpSolver:
         g(μ) = 0 (safeguarded secant, Illinois) is the hard-ellipsoid
         problem's KKT point with multiplier μ ≤ w, hence the soft problem's
         solution with s = 0. s = 0 is returned for it; None if no root is
-        found to |g| ≤ 1e-10."""
+        found to |g| ≤ 1e-10. hi: the μ = w solution when the caller has it."""
         w = self.ocp.terminal_slack_weight
-        hi = self._penalised_qp(M, H, q, x0, w)
+        if hi is None:
+            hi = self._penalised_qp(M, H, q, x0, w, terms)
         if hi is None:
             return None
         if hi[2] > 0.0:
             self.soft_terminal_steps += 1
             return hi
-        if g0 is None or not g0 > 0.0:
+        if not g0 > 0.0:
             return None
 
         # The secant runs on φ = 1 − 1/‖L'X_N‖ = 1 − (1 + g)^(−1/2) (as in
@@ -416,7 +428,7 @@ class SqpSolver:
             if not a < t_mu < b:
                 t_mu = 0.5 * (a + b)
             mu = math.exp(t_mu)
-            out = self._penalised_qp(M, H, q, x0, mu)
+            out = self._penalised_qp(M, H, q, x0, mu, terms)
             if out is None:
                 return None
             g = out[2]
