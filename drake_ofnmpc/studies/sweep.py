@@ -30,8 +30,7 @@ from ..systems.diagrams import simulate, simulate_state_feedback_twin
 from ..systems.scenario import (
     load_scenario,
     parse_value,
-    scenario_from_payload,
-    scenario_payload,
+    scenario_from_yaml,
     scenario_to_yaml,
 )
 from .analysis import error_vs_reference, summary
@@ -177,14 +176,16 @@ def scenario_case(
     return m
 
 
-def compute_case(payload, base, overrides, ball, key, wall_limit, twin=True) -> dict:
+def compute_case(
+    scenario_yaml, base, overrides, ball, key, wall_limit, twin=True
+) -> dict:
     """The record of one case (never raises: a failing case carries its
     error): what the client stores as the case's file. The case comes as
-    its resolved scenario (`scenario_payload`), so a worker needs none of
+    its resolved scenario's YAML (`scenario_to_yaml`), so a worker needs none of
     the client's files (a user system's module must be importable there)."""
     t0 = time.perf_counter()
     try:
-        scenario = scenario_from_payload(*payload)
+        scenario = scenario_from_yaml(scenario_yaml)
         metrics = scenario_case(scenario, ball, wall_limit, twin)
         metrics["case_wall_s"] = time.perf_counter() - t0
         status = metrics.get("status", "ok")
@@ -290,7 +291,7 @@ def run_cases(
     todo = []
     for c in cases:
         sc = c.get("scenario") or load_scenario(base, c["overrides"])
-        c["payload"] = scenario_payload(sc)
+        c["scenario_yaml"] = scenario_to_yaml(sc)
         c["key"] = case_key(sc, ball_radius, twin)
         c["path"] = out / "cases" / f"{c['key']}.json"
         c["record"] = _read_record(c["path"], c["key"])
@@ -301,7 +302,7 @@ def run_cases(
         progress(done, total, None)
     tasks = [
         (
-            c["payload"],
+            c["scenario_yaml"],
             str(base),
             c["overrides"],
             ball_radius,

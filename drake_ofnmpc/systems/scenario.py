@@ -408,7 +408,21 @@ BUILTIN_SCENARIOS: dict[str, typing.Callable[[], Scenario]] = {
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
-    return yaml_dump_typed(scenario)
+    """The scenario as YAML that loads back to the same scenario: Drake's
+    typed dump, with every field that is None where its default is not
+    written as null (the dump omits it, which would load back as the
+    default, e.g. a user system's `controller.x_max`)."""
+    import yaml
+
+    data = _fast_load(yaml_dump_typed(scenario))
+    for path in _null_fields(scenario, Scenario()):
+        d = data
+        for name in path[:-1]:
+            d = d.setdefault(name, {})
+        d[path[-1]] = None
+    return yaml.dump(
+        data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False
+    )
 
 
 def _null_fields(obj, default, path=()):
@@ -426,21 +440,10 @@ def _null_fields(obj, default, path=()):
     return out
 
 
-def scenario_payload(scenario: Scenario) -> tuple[str, list]:
-    """(YAML, the None fields) that `scenario_from_payload` turns back into
-    the same scenario: how a study hands a case to a worker that has none
-    of the client's files."""
-    return scenario_to_yaml(scenario), _null_fields(scenario, Scenario())
-
-
-def scenario_from_payload(text: str, nulls=()) -> Scenario:
-    """The scenario of `scenario_payload`, validated."""
+def scenario_from_yaml(text: str) -> Scenario:
+    """The scenario `scenario_to_yaml` wrote, validated: how a study hands a
+    case to a worker that has none of the client's files."""
     scenario = yaml_load_typed(schema=Scenario, data=text)
-    for path in nulls:
-        obj = scenario
-        for name in path[:-1]:
-            obj = getattr(obj, name)
-        setattr(obj, path[-1], None)
     scenario.validate()
     return scenario
 
@@ -692,8 +695,6 @@ def load_scenario(
             f"scenario = {V.show(name_or_file)}: must be a built-in name or a path"
         )
     key = str(name_or_file)
-    given_controller_keys = set()  # controller fields the file sets
-    user_defaults = False  # the base is `user_system_scenario`
     if key in BUILTIN_SCENARIOS:
         data = _fast_load(scenario_to_yaml(BUILTIN_SCENARIOS[key]()))
     else:
@@ -729,8 +730,6 @@ def load_scenario(
                 f"scenario file {key}: name = {V.show(base_name)}: must be a string"
             )
         _check_types(file_data, Scenario)
-        if isinstance(file_data.get("controller"), dict):
-            given_controller_keys = set(file_data["controller"])
         system = file_data.get("system", "flexible_joint")
         base_dir = str(path.resolve().parent)
         if isinstance(system, str) and system.count(":") == 1:
@@ -744,7 +743,6 @@ def load_scenario(
         if builtin is not None and builtin.system == system:
             base = builtin  # e.g. a file on top of 'two_link'
         elif system != "flexible_joint":
-            user_defaults = True
             base = user_system_scenario(system, base_dir)
             obs = file_data.get("observer")
             if isinstance(obs, dict) and "initial_estimate" not in obs:
@@ -761,11 +759,6 @@ def load_scenario(
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)
     _check_types(data, Scenario)
-    # Drake's YAML cannot say "null" for a field whose default is a value:
-    # for a user system, x_max given nowhere means no state bounds.
-    user_no_xmax = user_defaults and (
-        "x_max" not in given_controller_keys | _override_keys(overrides)
-    )
     text = yaml.dump(data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper))
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
@@ -773,19 +766,8 @@ def load_scenario(
         where = f" with overrides {V.show(overrides)}" if overrides else ""
         msg = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ValueError(f"scenario {V.show(key)}{where}: {msg[:200]}") from None
-    if user_no_xmax:
-        scenario.controller.x_max = None
     scenario.validate()
     return scenario
-
-
-def _override_keys(overrides) -> set:
-    keys = set()
-    for item in overrides:
-        k = str(item).split("=", 1)[0].strip()
-        if k.startswith("controller."):
-            keys.add(k.split(".")[1])
-    return keys
 
 
 def _merge(base: dict, top: dict) -> dict:
