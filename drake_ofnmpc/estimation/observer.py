@@ -433,8 +433,8 @@ class SymbolicExtendedHighGainObserver(Diagram):
             self.peaking_scale[3 * m : (2 + r) * m] = c_x
             self.peaking_scale[(2 + r) * m :] = c_sigma
         self._scaled = ~np.isnan(self.peaking_scale)
-        self._offset = np.zeros(nw)
-        self._offset = self._to_internal(ref._checked_state(config.initial_estimate))
+        # s₀ = g⁻¹(initial estimate): the default Context (s = 0) holds it
+        self._offset = self._g_inverse(ref._checked_state(config.initial_estimate))
         sv = np.array([Variable(f"s{i}") for i in range(nw)])
         arg = [sv[i] + o if o != 0.0 else sv[i] for i, o in enumerate(self._offset)]
         w = np.array(
@@ -489,15 +489,16 @@ class SymbolicExtendedHighGainObserver(Diagram):
     def get_output_port_observer_state(self):
         return self.get_output_port(self._raw_port)
 
-    def _to_internal(self, w) -> np.ndarray:
+    def _g_inverse(self, w) -> np.ndarray:
+        """g⁻¹(w): asinh(w/c) for the peaking states, w for the others."""
         v = np.asarray(w, float).copy()
         k = self._scaled
         v[k] = np.arcsinh(v[k] / self.peaking_scale[k])
-        return v - self._offset
+        return v
 
     def internal_state(self, w) -> np.ndarray:
         """The continuous state (internal coordinates) for observer state w."""
-        return self._to_internal(self.reference._checked_state(w))
+        return self._g_inverse(self.reference._checked_state(w)) - self._offset
 
     def observer_state(self, internal) -> np.ndarray:
         """Observer state (ẑ, x̂, σ̂) from the continuous state."""
