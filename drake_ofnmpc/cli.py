@@ -376,10 +376,12 @@ def cmd_roa(args) -> int:
         fixed.append(f"duration={args.duration!r}")
     try:
         _scenario(args.scenario, fixed)
-        for loop in loops:  # every case validated before anything runs
-            roa_cases(
+        planned = {  # every case validated before anything runs
+            loop: roa_cases(
                 args.scenario, fixed, axes, args.n, lo, hi, loop, args.initial_estimate
             )
+            for loop in loops
+        }
     except ValueError as err:
         raise UsageError(str(err)) from None
     _check_scheduler(args.scheduler)
@@ -407,6 +409,7 @@ def cmd_roa(args) -> int:
             case_timeout=limit,
             progress=progress,
             stage=stage,
+            planned=planned,
         ),
         keep=("runs",),
     )

@@ -135,11 +135,13 @@ def run_roa(
     case_timeout: float = math.inf,
     progress=None,
     stage=None,
+    planned=None,
 ) -> dict:
     """The maps of `loops`: roa.csv and a heat map per metric in
     <stage>/<loop>/ (stage: default out), the cases under
     out/runs/<loop>/cases/ (resumable); returns {loop: {'rows', 'axes',
-    'verdict', 'wall_s'}}."""
+    'verdict', 'wall_s'}}. planned: {loop: `roa_cases(...)`} already made
+    (and so validated) by the caller."""
     from .plots import roa_map
 
     out = Path(out)
@@ -147,7 +149,10 @@ def run_roa(
     result = {}
     for loop in loops:
         t0 = time.perf_counter()
-        cases, ax, _ = roa_cases(base, fixed, axes, n, lo, hi, loop, estimate)
+        if planned and loop in planned:
+            cases, ax, _ = planned[loop]
+        else:
+            cases, ax, _ = roa_cases(base, fixed, axes, n, lo, hi, loop, estimate)
         rows = run_cases(
             base,
             cases,
