@@ -493,6 +493,24 @@ def _study_options(p) -> None:
     )
 
 
+def _scenario_option(p, names: str, extra: str = "") -> None:
+    p.add_argument(
+        "--scenario",
+        default="output_feedback",
+        help=f"built-in name ({names}) or a YAML file{extra}",
+    )
+
+
+def _set_option(p, help: str) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=help,
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="ofnmpc",
@@ -505,18 +523,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="one closed loop: figures, CSV, NPZ, summary",
         description="Simulate one scenario and write its files.",
     )
-    r.add_argument(
-        "--scenario",
-        default="output_feedback",
-        help=f"built-in name ({names}) or a YAML file",
-    )
-    r.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override, e.g. observer.e=0.005 (repeatable)",
-    )
+    _scenario_option(r, names)
+    _set_option(r, "override, e.g. observer.e=0.005 (repeatable)")
     r.add_argument("--out", default="results/run", help="output folder")
     r.add_argument(
         "--meshcat",
@@ -562,11 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a grid of overrides, in parallel, resumable",
         description="Run a grid of cases; finished cases are reused.",
     )
-    s.add_argument(
-        "--scenario",
-        default="output_feedback",
-        help=f"built-in name ({names}) or a YAML file",
-    )
+    _scenario_option(s, names)
     s.add_argument(
         "--grid",
         action="append",
@@ -575,13 +579,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=V1,V2,...",
         help="a swept key (repeatable)",
     )
-    s.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="fixed override (repeatable)",
-    )
+    _set_option(s, "fixed override (repeatable)")
     s.add_argument("--out", default="results/sweep", help="output folder")
     _study_options(s)
     s.add_argument(
@@ -599,12 +597,7 @@ def build_parser() -> argparse.ArgumentParser:
         "convergence, ball entry time, cost and hard feasibility at t = 0 as "
         "heat maps and CSV.",
     )
-    ro.add_argument(
-        "--scenario",
-        default="output_feedback",
-        help=f"built-in name ({names}) or a YAML file (with an observer for "
-        "--loop output)",
-    )
+    _scenario_option(ro, names, extra=" (with an observer for --loop output)")
     ro.add_argument(
         "--axes",
         default=None,
@@ -630,13 +623,7 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument(
         "--duration", type=_positive_float, default=None, help="simulated time [s]"
     )
-    ro.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="fixed override (repeatable)",
-    )
+    _set_option(ro, "fixed override (repeatable)")
     ro.add_argument("--out", default="results/roa", help="output folder")
     _study_options(ro)
     ro.add_argument(
@@ -652,11 +639,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="N seeded cases in parallel; distributions of "
         "settling time, cost, max |u|, constraint violation, failures.",
     )
-    mc.add_argument(
-        "--scenario",
-        default="output_feedback",
-        help=f"built-in name ({names}) or a YAML file",
-    )
+    _scenario_option(mc, names)
     mc.add_argument("--n", type=int, default=20, help="number of cases")
     mc.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the study")
     mc.add_argument(
@@ -683,13 +666,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="z1(0), x1(0) shifted uniformly in ±r [rad]",
     )
-    mc.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="fixed override (repeatable)",
-    )
+    _set_option(mc, "fixed override (repeatable)")
     mc.add_argument("--out", default="results/montecarlo", help="output folder")
     _study_options(mc)
     mc.set_defaults(func=cmd_montecarlo)
@@ -745,13 +722,7 @@ def example_main(
         help=f"NMPC solve mode (default {FASTEST_AGREEING_MODE}: the fastest that "
         "meets the agreement target with converged, tests/test_modes.py)",
     )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override, e.g. controller.N=10 (repeatable)",
-    )
+    _set_option(p, "scenario override, e.g. controller.N=10 (repeatable)")
     args = p.parse_args(argv)
     try:
         scenario = _scenario(
