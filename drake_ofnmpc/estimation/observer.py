@@ -370,11 +370,6 @@ class ExtendedHighGainObserver(LeafSystem):
     def error_eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.error_dynamics_matrix())
 
-    def channel_indices(self, i: int) -> np.ndarray:
-        """Indices of channel i's states (ẑ1_i, ẑ2_i, x̂1_i, …, x̂r_i, σ̂_i)
-        in the observer state."""
-        return np.arange(self.r + 3) * self.m + i
-
 
 PEAKING_SCALES = (10.0, 1000.0)
 """Default scales c of the observer's peaking coordinates w = c·sinh(s),
@@ -524,9 +519,6 @@ class SymbolicExtendedHighGainObserver(Diagram):
 
     def error_dynamics_matrix(self) -> np.ndarray:
         return self.reference.error_dynamics_matrix()
-
-    def channel_indices(self, i: int) -> np.ndarray:
-        return self.reference.channel_indices(i)
 
     # The analysis helpers of the reference implementation.
     def derivatives(self, w, u, y):
