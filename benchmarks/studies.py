@@ -13,7 +13,7 @@
    workers' time not spent inside the cases, (workers · wall − Σ case
    time) / Σ case time, case time measured in the worker.
 2. The case store at 10 000 cases: the package's one-JSON-file-per-case
-   store (`sweep.write_record`, `sweep._read_record`: atomic replace)
+   store (`sweep.write_record`, `sweep.read_record`: atomic replace)
    against one SQLite table (WAL, one transaction per case) written here:
    time per case written, and the time to resume (look every key up) and
    rebuild the table (read every record).
@@ -97,7 +97,7 @@ def _record(i):
 
 
 def case_store(n: int, tmp: Path) -> list[dict]:
-    from drake_ofnmpc.studies.sweep import _read_record
+    from drake_ofnmpc.studies.sweep import read_record
 
     recs = [_record(i) for i in range(n)]
     d = tmp / "files"
@@ -107,7 +107,7 @@ def case_store(n: int, tmp: Path) -> list[dict]:
         write_record(d / f"{r['key']}.json", r)
     t_write = time.perf_counter() - t0
     t0 = time.perf_counter()
-    got = [_read_record(d / f"{r['key']}.json", r["key"]) for r in recs]
+    got = [read_record(d / f"{r['key']}.json", r["key"]) for r in recs]
     t_read = time.perf_counter() - t0
     assert all(g is not None for g in got)
     size = sum(p.stat().st_size for p in d.iterdir())

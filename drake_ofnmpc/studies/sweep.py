@@ -213,7 +213,7 @@ def write_record(path, record) -> None:
     os.replace(tmp, path)
 
 
-def _read_record(path, key):
+def read_record(path, key):
     """The stored record if it parses, carries `key` and finished "ok";
     else None (the case is run again)."""
     try:
@@ -294,7 +294,7 @@ def run_cases(
         c["scenario_yaml"] = scenario_to_yaml(sc)
         c["key"] = case_key(sc, ball_radius, twin)
         c["path"] = out / "cases" / f"{c['key']}.json"
-        c["record"] = _read_record(c["path"], c["key"])
+        c["record"] = read_record(c["path"], c["key"])
         if c["record"] is None:
             todo.append(c)
     total, done = len(cases), len(cases) - len(todo)
