@@ -59,8 +59,20 @@ def integrate_plant(x0, t0, t1, u, rtol=1e-11, atol=1e-12):
     return sol.y[:, -1]
 
 
+def held_noise(seed: int, std: float, k: int, m: int = 1) -> np.ndarray:
+    """Sample k of the held white noise, rebuilt here from its definition
+    (docs/theory.md §6): block b = k // 1024 of standard Gaussians drawn by
+    numpy's default generator seeded with [seed, b], times std."""
+    b, i = divmod(k, 1024)
+    return std * np.random.default_rng([seed, b]).standard_normal((1024, m))[i]
+
+
 def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 1e-9):
-    """Returns (t_samples, X at t_samples, observer state at t_samples, u)."""
+    """Returns (t_samples, X at t_samples, observer state at t_samples, u).
+
+    With measurement noise (white, held every noise_period) the observer
+    reads y + n_k on [k h, (k+1) h), and every such interval is a separate
+    integration (n jumps at its ends)."""
     _, parts = build_closed_loop(scenario)
     ctrl, obs = parts["controller"], parts["observer"]
     p = scenario.plant
@@ -69,37 +81,47 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
     y = np.concatenate([scenario.X0, scenario.observer.initial_estimate])
     delta = scenario.controller.delta
 
-    def rhs(t, y, u):
+    unc = scenario.uncertainty
+    h = unc.noise_period if unc.noise_std > 0 else delta
+
+    def rhs(t, y, u, noise):
         return np.concatenate(
-            [manipulator_dynamics(y[:4], u, p), obs.derivatives(y[4:], u, y[2])]
+            [manipulator_dynamics(y[:4], u, p), obs.derivatives(y[4:], u, y[2] + noise)]
         )
 
-    def jac(t, y, u):
+    def jac(t, y, u, noise):
         J = np.zeros((9, 9))
         J[:4, :4] = thesis_plant_jacobian(y[:4], p.J_l, p.J_r, p.Mgl, p.k)
-        Jw, _, Jy = obs.jacobians(y[4:], u, y[2])
+        Jw, _, Jy = obs.jacobians(y[4:], u, y[2] + noise)
         Jy = Jy[:, 0]
         J[4:, 4:] = Jw
-        J[4:, 2] = Jy  # the observer reads y = x1
+        J[4:, 2] = Jy  # the observer reads y = x1 (+ n)
         return J
 
     n = int(round(T / delta))
     Y, U = [y.copy()], []
     for i in range(n):
         u, plan, meta, *_ = ctrl.compute(obs.saturated_estimate(y[4:]), plan, meta)
-        sol = solve_ivp(
-            rhs,
-            (i * delta, (i + 1) * delta),
-            y,
-            method="Radau",
-            rtol=rtol,
-            atol=atol,
-            args=(float(u[0]),),
-            jac=jac,
-        )
-        if not sol.success:
-            raise RuntimeError(f"reference integration failed: {sol.message}")
-        y = sol.y[:, -1]
+        # the noise intervals [k h, (k+1) h) that meet [iδ, (i+1)δ)
+        t, t_end = i * delta, (i + 1) * delta
+        while t < t_end - 1e-12 * delta:
+            k = int(np.floor(t / h + 1e-9))
+            t_next = min(t_end, (k + 1) * h)
+            noise = held_noise(unc.noise_seed, unc.noise_std, k)[0] if unc.noise_std else 0.0
+            sol = solve_ivp(
+                rhs,
+                (t, t_next),
+                y,
+                method="Radau",
+                rtol=rtol,
+                atol=atol,
+                args=(float(u[0]), noise),
+                jac=jac,
+            )
+            if not sol.success:
+                raise RuntimeError(f"reference integration failed: {sol.message}")
+            y = sol.y[:, -1]
+            t = t_next
         Y.append(y.copy())
         U.append(float(u[0]))
     Y = np.array(Y)

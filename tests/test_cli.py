@@ -154,6 +154,8 @@ def test_reproduce_quick(tmp_path):
         "Robustness",
         "Model mismatch",
         "Computation delay",
+        "Noise at sensor rates",
+        "For the thesis's e = 0.01",
         "MIMO, the two-link flexible-joint arm",
     ):
         assert needle in text
@@ -167,6 +169,7 @@ def test_reproduce_quick(tmp_path):
         "verdicts.json",
         "two_link_output_feedback/estimation_error.png",
         "two_link_sweep_e/sweep.csv",
+        "robustness/noise_rate/sweep.csv",
     ):
         assert (out / f).exists(), f
 

@@ -1,6 +1,7 @@
+import dataclasses
+
 import numpy as np
 import pytest
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
@@ -12,6 +13,8 @@ from drake_ofnmpc.systems.scenario import UncertaintyConfig
 
 
 def noise_samples(unc, T=2.0, seed=None):
+    if seed is not None:
+        unc = dataclasses.replace(unc, noise_seed=seed)
     b = DiagramBuilder()
     zero = b.AddSystem(ConstantVectorSource(np.zeros(1)))
     y = add_measurement_noise(b, zero.get_output_port(), unc)
@@ -19,7 +22,6 @@ def noise_samples(unc, T=2.0, seed=None):
     d = b.Build()
     sim = Simulator(d)
     ctx = sim.get_mutable_context()
-    d.SetRandomContext(ctx, RandomGenerator(unc.noise_seed if seed is None else seed))
     sim.AdvanceTo(T)
     return log.FindLog(ctx).data()[0]
 

@@ -38,14 +38,20 @@ import math
 
 import numpy as np
 from pydrake.symbolic import Expression, Variable
+from pydrake.symbolic import cos as sym_cos
 from pydrake.symbolic import cosh as sym_cosh
+from pydrake.symbolic import exp as sym_exp
 from pydrake.symbolic import max as sym_max
 from pydrake.symbolic import min as sym_min
+from pydrake.symbolic import sin as sym_sin
 from pydrake.symbolic import sinh as sym_sinh
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
+    Adder,
     Demultiplexer,
+    MatrixGain,
     Multiplexer,
+    Saturation,
     SymbolicVectorSystem,
 )
 
@@ -381,6 +387,29 @@ def _expr(e) -> Expression:
     return e if isinstance(e, Expression) else Expression(e)
 
 
+def _modal_expressions(modes, m: int, t, resp):
+    """q(t) and q'(t) of `NoiseModes` as Expressions of time t and the
+    response vector [t_k, n_k, d, q∞] (estimation/held_noise.py); ξ = T q."""
+    n = modes.n
+    tau = t - resp[0]
+    d = resp[1 + m : 1 + m + n]
+    qinf = resp[1 + m + n :]
+    q = [None] * n
+    dq = [None] * n
+    for j, a, b in modes.blocks:
+        ea = sym_exp(a * tau)
+        if b == 0.0:
+            tr = ea * d[j]
+            q[j], dq[j] = qinf[j] + tr, a * tr
+        else:
+            c, s = sym_cos(b * tau), sym_sin(b * tau)
+            t1 = ea * (c * d[j] + s * d[j + 1])
+            t2 = ea * (-s * d[j] + c * d[j + 1])
+            q[j], q[j + 1] = qinf[j] + t1, qinf[j + 1] + t2
+            dq[j], dq[j + 1] = a * t1 + b * t2, a * t2 - b * t1
+    return q, dq
+
+
 class SymbolicExtendedHighGainObserver(Diagram):
     """The same observer evaluated in C++: its equations are generated once as
     Drake symbolic expressions from `ExtendedHighGainObserver.derivatives`
@@ -400,6 +429,7 @@ class SymbolicExtendedHighGainObserver(Diagram):
         config: ObserverConfig,
         name: str | None = None,
         peaking_scales: tuple[float, float] | None = PEAKING_SCALES,
+        held_noise=None,
     ):
         Diagram.__init__(self)
         self.reference = ExtendedHighGainObserver(normal_form, config, name)
@@ -440,37 +470,117 @@ class SymbolicExtendedHighGainObserver(Diagram):
         )
         u = np.array([Variable(f"u{i}") for i in range(m)])
         y = np.array([Variable(f"y{i}") for i in range(m)])
+        b = DiagramBuilder()
+        self.noise = None
+        if held_noise is None:
+            with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
+                dyn_w = ref.derivatives(w, u, y)
+            out = np.concatenate([ref.saturated_estimate(w), w])
+            mux = b.AddSystem(Multiplexer([m, m]))
+            svs = b.AddSystem(
+                SymbolicVectorSystem(
+                    state=sv,
+                    input=[*u, *y],
+                    dynamics=[_expr(e) for e in self._internal_rates(dyn_w, arg)],
+                    output=[_expr(e) for e in out],
+                )
+            )
+            svs.set_name("observer_equations")
+            b.Connect(mux.get_output_port(0), svs.get_input_port())
+            demux = b.AddSystem(Demultiplexer([(2 + r) * m, nw]))
+            b.Connect(svs.get_output_port(), demux.get_input_port(0))
+            est_port, raw_port = demux.get_output_port(0), demux.get_output_port(1)
+        else:
+            mux, est_port, raw_port = self._build_split(b, held_noise, sv, arg, w, u, y)
+        mux.set_name("observer_inputs")
+        self._u_port = b.ExportInput(mux.get_input_port(0), "observed_system_input")
+        self._y_port = b.ExportInput(mux.get_input_port(1), "observed_system_output")
+        self._xhat_port = b.ExportOutput(est_port, "estimated_state")
+        self._raw_port = b.ExportOutput(raw_port, "observer_state")
+        b.BuildInto(self)
+        self.set_name(V.system_name(type(self).__name__, name, "observer"))
+
+    def _build_split(self, b, held_noise, sv, arg, w, u, y):
+        """The observer as w = v + ξ(t) (estimation/held_noise.py), all in
+        C++ but for the noise samples' update:
+
+            noise response ─► clock: (ξ(t), ξ'(t)) ─┬─► equations: v' = F(v + ξ, u, y + n) − ξ'
+                                                    └─► w = v + ξ ─► sat ─► estimated_state
+
+        The clock carries one constant dummy state: Drake asserts on the
+        derivatives of a stateless SymbolicVectorSystem in a continuous
+        diagram. Returns (input mux, estimated_state port, observer_state port)."""
+        from .held_noise import HeldNoiseResponse, NoiseModes
+
+        ref, r, m, nw = self.reference, self.r, self.m, self.n_state
+        J, _, Jy = ref.jacobians(np.zeros(nw), np.zeros(m), np.zeros(m))
+        modes = NoiseModes(J, Jy)
+        noise = HeldNoiseResponse(held_noise.samples(m), held_noise.period, modes)
+        self.noise = b.AddSystem(noise)
+        # the equations first: the observer's continuous state is (v, dummy)
+        n_in = np.array([Variable(f"n{i}") for i in range(m)])
+        xi_in = np.array([Variable(f"xi{i}") for i in range(nw)])
+        dxi_in = np.array([Variable(f"dxi{i}") for i in range(nw)])
+        w_full = np.array([w[i] + xi_in[i] for i in range(nw)])
         with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
-            dyn_w = ref.derivatives(w, u, y)
-        dyn = np.array(
+            dyn_w = ref.derivatives(w_full, u, y + n_in) - dxi_in
+        self._equations = b.AddSystem(
+            SymbolicVectorSystem(
+                state=sv,
+                input=[*u, *y, *n_in, *xi_in, *dxi_in],
+                dynamics=[_expr(e) for e in self._internal_rates(dyn_w, arg)],
+                output=[_expr(e) for e in w],  # v, a function of the state
+            )
+        )
+        self._equations.set_name("observer_equations")
+        t = Variable("t")
+        resp = np.array([Variable(f"r{i}") for i in range(noise.size)])
+        q, dq = _modal_expressions(modes, m, t, resp)
+        dummy = Variable("clock_dummy")
+        clock = b.AddSystem(
+            SymbolicVectorSystem(
+                time=t,
+                state=[dummy],
+                input=resp,
+                dynamics=[Expression(0.0)],
+                output=[_expr(e) for e in (*q, *dq)],
+            )
+        )
+        clock.set_name("noise_response_clock")
+        b.Connect(noise.GetOutputPort("response"), clock.get_input_port())
+        to_xi = b.AddSystem(MatrixGain(np.kron(np.eye(2), modes.T)))
+        to_xi.set_name("noise_response_modes")  # (ξ, ξ') = (T q, T q')
+        b.Connect(clock.get_output_port(), to_xi.get_input_port())
+        mux = b.AddSystem(Multiplexer([m, m, m, 2 * nw]))
+        b.Connect(noise.GetOutputPort("noise"), mux.get_input_port(2))
+        b.Connect(to_xi.get_output_port(), mux.get_input_port(3))
+        b.Connect(mux.get_output_port(0), self._equations.get_input_port())
+        split_xi = b.AddSystem(Demultiplexer([nw, nw]))
+        split_xi.set_name("noise_response_split")
+        b.Connect(to_xi.get_output_port(), split_xi.get_input_port(0))
+        add = b.AddSystem(Adder(2, nw))
+        add.set_name("estimate_v_plus_xi")
+        b.Connect(self._equations.get_output_port(), add.get_input_port(0))
+        b.Connect(split_xi.get_output_port(0), add.get_input_port(1))
+        k = (2 + r) * m
+        part = b.AddSystem(Demultiplexer([k, m]))
+        part.set_name("estimate_part")
+        b.Connect(add.get_output_port(), part.get_input_port(0))
+        lv = saturation_levels(self.config, r, m)[:k]
+        sat = b.AddSystem(Saturation(-lv, lv))
+        sat.set_name("estimate_saturation")
+        b.Connect(part.get_output_port(0), sat.get_input_port())
+        return mux, sat.get_output_port(), add.get_output_port()
+
+    def _internal_rates(self, dyn_w, arg):
+        """ds/dt from dw/dt: divided by g'(s + s₀) = c·cosh(s + s₀) for the
+        peaking states."""
+        return np.array(
             [
                 dyn_w[i] if np.isnan(c) else dyn_w[i] / (c * sym_cosh(arg[i]))
                 for i, c in enumerate(self.peaking_scale)
             ]
         )
-        out = np.concatenate([ref.saturated_estimate(w), w])
-        b = DiagramBuilder()
-        mux = b.AddSystem(Multiplexer([m, m]))
-        mux.set_name("observer_inputs")
-        svs = b.AddSystem(
-            SymbolicVectorSystem(
-                state=sv,
-                input=[*u, *y],
-                dynamics=[_expr(e) for e in dyn],
-                output=[_expr(e) for e in out],
-            )
-        )
-        svs.set_name("observer_equations")
-        demux = b.AddSystem(Demultiplexer([(2 + r) * m, nw]))
-        demux.set_name("observer_outputs")
-        b.Connect(mux.get_output_port(0), svs.get_input_port())
-        b.Connect(svs.get_output_port(), demux.get_input_port(0))
-        self._u_port = b.ExportInput(mux.get_input_port(0), "observed_system_input")
-        self._y_port = b.ExportInput(mux.get_input_port(1), "observed_system_output")
-        self._xhat_port = b.ExportOutput(demux.get_output_port(0), "estimated_state")
-        self._raw_port = b.ExportOutput(demux.get_output_port(1), "observer_state")
-        b.BuildInto(self)
-        self.set_name(V.system_name(type(self).__name__, name, "observer"))
 
     def get_input_port_observed_system_input(self):
         return self.get_input_port(self._u_port)
@@ -503,12 +613,21 @@ class SymbolicExtendedHighGainObserver(Diagram):
         return v
 
     def set_observer_state(self, context, w) -> None:
-        """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
-        context.SetContinuousState(self.internal_state(w))
+        """Writes observer state w = (ẑ, x̂, σ̂) into this system's context
+        (with held noise: v = w − ξ(t) at the context's time)."""
+        w = self.reference._checked_state(w)
+        if self.noise is None:
+            context.SetContinuousState(self.internal_state(w))
+            return
+        v = w - self.noise.xi(self.GetSubsystemContext(self.noise, context))
+        eq = self.GetMutableSubsystemContext(self._equations, context)
+        eq.SetContinuousState(self.internal_state(v))
 
     def raw_peak(self, internal_min, internal_max) -> np.ndarray:
         """Peak |observer state| from the least and the greatest value of
-        each continuous state (w is monotone in each internal coordinate)."""
+        each continuous state (w is monotone in each internal coordinate).
+        With held noise the continuous state is v, not w: the run's monitor
+        tracks the `observer_state` port instead."""
         return np.maximum(
             np.abs(self.observer_state(internal_min)),
             np.abs(self.observer_state(internal_max)),

@@ -5,6 +5,8 @@ computation delay. Each part is a set of cases run with `sweep.run_cases`
 - noise × e: held white noise of std σ (new sample every δ) on y, for
   several e: the high-gain trade-off (small e recovers state feedback but
   amplifies noise); the best e per noise level is the one of least cost.
+- noise rate × σ × e: the same with the noise held for 1e-4, 1e-3 and
+  1e-2 s (encoders are read at 1-10 kHz), the best e per (σ, rate).
 - mismatch: one model parameter at a time scaled by 0.8, 0.9, 1.1, 1.2 in
   the controller's and observer's model; the plant keeps Table 3.1.
 - delay: τ ∈ {0, δ/2, δ}, with and without compensation.
@@ -14,7 +16,7 @@ import math
 from pathlib import Path
 
 from .plots import heatmap
-from .sweep import run_cases
+from .sweep import run_cases, write_table
 
 FULL = dict(
     duration=2.0,
@@ -23,6 +25,9 @@ FULL = dict(
     factors=[0.8, 0.9, 1.1, 1.2],
     params=["J_l", "J_r", "Mgl", "k"],
     delay_duration=3.0,
+    rate_duration=1.0,
+    rate_noise=[1e-5, 1e-4],
+    periods=[1e-4, 1e-3, 1e-2],
 )
 QUICK = dict(
     duration=0.05,
@@ -31,6 +36,9 @@ QUICK = dict(
     factors=[0.9, 1.1],
     params=["k"],
     delay_duration=0.05,
+    rate_duration=0.05,
+    rate_noise=[1e-4],
+    periods=[1e-4, 1e-2],
 )
 
 
@@ -108,6 +116,8 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
         + ". Figure: noise_e/cost.png.\n"
     )
 
+    L += noise_rate_section(out, cfg, jobs, say, scheduler, base)
+
     # 2. model mismatch
     say("robustness: model mismatch")
     from ..systems.scenario import load_scenario
@@ -179,3 +189,113 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
         )
     L.append("")
     return "\n".join(L)
+
+
+RATE_INTEGRATION = [
+    "simulator.integration_scheme=runge_kutta3",
+    "simulator.accuracy=1e-4",
+]
+"""Integration of the noise-rate cases: RK3 at 1e-4. Where the noise alone
+drives σ̂ past its saturation (e = 0.01 at 1e-4 s), the saturation's kinks
+dominate the step count and radau3 at 1e-5 takes 4-5× longer; against
+scipy's Radau at rtol 1e-7 over 0.5 s (e = 0.01, σ = 1e-5, 1e-4 s) RK3 at
+1e-4 agrees to 3.9e-5 in X (radau3 at 1e-5: 1.9e-4 over 0.1 s)."""
+
+
+def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
+    """Noise period × σ × e: cases, table, best e per (σ, rate), and what it
+    means for the thesis's e = 0.01. Returns the report's lines."""
+    say("robustness: noise rate × σ × e")
+    T = cfg["rate_duration"]
+    cases = []
+    for sd in cfg["rate_noise"]:
+        for h in cfg["periods"]:
+            for e in cfg["e"]:
+                cases.append(
+                    {
+                        "values": {"noise_std": sd, "noise_period": h, "e": e},
+                        "overrides": [
+                            f"duration={T}",
+                            f"observer.e={e}",
+                            f"uncertainty.noise_std={sd}",
+                            f"uncertainty.noise_period={h}",
+                            *RATE_INTEGRATION,
+                        ],
+                    }
+                )
+    rows = run_cases(base, cases, out / "noise_rate", jobs, scheduler=scheduler)
+    write_table(out / "noise_rate" / "sweep.csv", rows)
+    L = [
+        f"### Noise at sensor rates ({T:g} s; held white noise, a new sample "
+        "every h; table: noise_rate/sweep.csv)\n",
+        "The observer's response to each held sample is integrated in closed "
+        "form (docs/theory.md §6); integration RK3 at 1e-4.\n",
+        "| noise std [rad] | h [s] | "
+        + " | ".join(f"cost, e = {e:g}" for e in cfg["e"])
+        + " | best e | max \\|u\\| at best e |",
+        "|---|---|" + "---|" * len(cfg["e"]) + "---|---|",
+    ]
+    best = {}
+    for sd in cfg["rate_noise"]:
+        for h in cfg["periods"]:
+            rr = [r for r in rows if r["noise_std"] == sd and r["noise_period"] == h]
+            by_e = {r["e"]: r for r in rr}
+            ok = [r for r in rr if math.isfinite(_num(r.get("cost")))]
+            b = min(ok, key=lambda r: _num(r["cost"])) if ok else None
+            best[(sd, h)] = b
+            best_e = "—" if b is None else f"{b['e']:g}"
+            best_u = "—" if b is None else _fmt(b.get("max_abs_u"))
+            L.append(
+                f"| {sd:g} | {h:g} | "
+                + " | ".join(_fmt(by_e.get(e, {}).get("cost")) for e in cfg["e"])
+                + f" | {best_e} | {best_u} |"
+            )
+    L.append("")
+    L.append(_thesis_e_sentence(rows, best, cfg))
+    L.append("")
+    return L
+
+
+def _thesis_e_sentence(rows, best, cfg) -> str:
+    """What the table means for the thesis's e = 0.01, from the numbers."""
+    parts = []
+    for (sd, h), b in best.items():
+        if b is None:
+            continue
+        r01 = next(
+            (
+                r
+                for r in rows
+                if r["noise_std"] == sd and r["noise_period"] == h and r["e"] == 0.01
+            ),
+            None,
+        )
+        if r01 is None or not math.isfinite(_num(r01.get("cost"))):
+            parts.append(f"σ = {sd:g}, h = {h:g}: e = 0.01 did not finish")
+        elif b["e"] == 0.01:
+            parts.append(f"σ = {sd:g}, h = {h:g}: e = 0.01 is best")
+        else:
+            ratio = _num(r01["cost"]) / _num(b["cost"])
+            parts.append(
+                f"σ = {sd:g}, h = {h:g}: e = {b['e']:g} is best; e = 0.01 costs "
+                f"{ratio:.2g}× as much"
+            )
+    trend = []
+    for sd in cfg["rate_noise"]:
+        costs = [
+            (h, _num(r.get("cost")))
+            for h in sorted(cfg["periods"], reverse=True)
+            for r in rows
+            if r["noise_std"] == sd and r["noise_period"] == h and r["e"] == 0.01
+        ]
+        if costs:
+            trend.append(
+                f"σ = {sd:g}: " + ", ".join(f"{_fmt(c)} (h = {h:g})" for h, c in costs)
+            )
+    return (
+        "For the thesis's e = 0.01: "
+        + "; ".join(parts)
+        + ". Its cost as the sensor gets faster: "
+        + "; ".join(trend)
+        + "."
+    )

@@ -36,6 +36,12 @@ class UncertaintyConfig:
     """0: white (held samples); > 0: first-order low-pass cut-off [rad/s]."""
     noise_seed: int = 0
     """Seed of the noise (runs are reproducible)."""
+    split_noise_response: bool = True
+    """White noise into the C++ observer: integrate the observer as
+    w = v + ξ(t), with ξ its linear response to the held samples in closed
+    form (exact; docs/theory.md §6), so that the integrator never resolves
+    the fast transient of each sample. false: the integrator resolves them
+    (the direct integration; the same solution, many more steps)."""
 
     def validate(self) -> None:
         """Raises a ValueError naming the first bad field (docs/limits.md)."""
@@ -49,6 +55,7 @@ class UncertaintyConfig:
         V.number(o, "noise_bandwidth", self.noise_bandwidth, 0.0, M)
         V.number(o, "noise_period", self.noise_period, 1e-6, M)
         V.integer(o, "noise_seed", self.noise_seed, 0, V.MAX_SEED)
+        V.flag(o, "split_noise_response", self.split_noise_response)
 
     @property
     def active(self) -> bool:

@@ -30,7 +30,6 @@ import math
 import time
 
 import numpy as np
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import (
@@ -41,6 +40,7 @@ from pydrake.systems.primitives import (
 
 from .. import validation as V
 from ..control.controller import DIAGNOSTICS, NmpcController
+from ..estimation.held_noise import HeldNoise
 from ..estimation.observer import (
     ExtendedHighGainObserver,
     SymbolicExtendedHighGainObserver,
@@ -128,6 +128,25 @@ def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
     return ctrl
 
 
+def split_noise(scenario: Scenario) -> bool:
+    """Whether the loop integrates the observer's response to the noise in
+    closed form (`UncertaintyConfig.split_noise_response`): white held noise
+    into the C++ observer, with no measurement faults (the measurement
+    channel holds y + n, so the noise must stay outside the observer)."""
+    unc, f = scenario.uncertainty, scenario.faults
+    return bool(
+        scenario.observer is not None
+        and unc.noise_std > 0
+        and unc.split_noise_response
+        and unc.noise_bandwidth == 0
+        and scenario.dynamics in ("symbolic", "symbolic_raw")
+        and not (
+            f.measurement_nan_end > f.measurement_nan_start
+            or f.dropout_end > f.dropout_start
+        )
+    )
+
+
 def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     """Diagram for the scenario: output feedback iff scenario.observer is set.
 
@@ -178,25 +197,33 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
             nf = user.normal_form()
         else:
             nf = manipulator_normal_form(scenario.model_params)
+        f = scenario.faults
+        faults = (
+            f.measurement_nan_end > f.measurement_nan_start
+            or f.dropout_end > f.dropout_start
+        )
+        held = None
+        if split_noise(scenario):
+            held = HeldNoise(unc.noise_std, unc.noise_period, unc.noise_seed)
         if scenario.dynamics == "symbolic":
             obs = SymbolicExtendedHighGainObserver(
-                nf, scenario.observer, name="observer"
+                nf, scenario.observer, name="observer", held_noise=held
             )
         elif scenario.dynamics == "symbolic_raw":
             obs = SymbolicExtendedHighGainObserver(
-                nf, scenario.observer, peaking_scales=None, name="observer"
+                nf,
+                scenario.observer,
+                peaking_scales=None,
+                name="observer",
+                held_noise=held,
             )
         else:
             obs = ExtendedHighGainObserver(nf, scenario.observer, name="observer")
         obs = builder.AddSystem(obs)
         y_port = plant.get_output_port_y()
-        if unc.noise_std > 0:
+        if unc.noise_std > 0 and held is None:
             y_port = add_measurement_noise(builder, y_port, unc)
-        f = scenario.faults
-        if (
-            f.measurement_nan_end > f.measurement_nan_start
-            or f.dropout_end > f.dropout_start
-        ):
+        if faults:
             ch = builder.AddSystem(MeasurementChannel(f))
             builder.Connect(y_port, ch.get_input_port(0))
             y_port = ch.get_output_port(0)
@@ -354,11 +381,24 @@ class _RunMonitor:
     beyond MAX_MAGNITUDE or any state that is not finite, before Drake can
     abort on it."""
 
-    def __init__(self, plant, wall_limit: float):
+    def __init__(self, plant, wall_limit: float, observer=None):
         self.plant = plant
         self.deadline = time.perf_counter() + wall_limit
         self.reason = None
         self.lo = self.hi = None
+        # an observer whose continuous state is not its estimate (held
+        # noise split off): its observer_state port is tracked instead
+        self.observer = observer if getattr(observer, "noise", None) else None
+        self.obs_lo = self.obs_hi = None
+
+    def _track_observer(self, context):
+        obs = self.observer
+        w = obs.get_output_port_observer_state().Eval(obs.GetMyContextFromRoot(context))
+        if self.obs_lo is None:
+            self.obs_lo, self.obs_hi = w.copy(), w.copy()
+        else:
+            np.minimum(self.obs_lo, w, out=self.obs_lo)
+            np.maximum(self.obs_hi, w, out=self.obs_hi)
 
     @property
     def peak(self):
@@ -372,6 +412,8 @@ class _RunMonitor:
         else:
             np.minimum(self.lo, x, out=self.lo)
             np.maximum(self.hi, x, out=self.hi)
+        if self.observer is not None:
+            self._track_observer(context)
         xp = self.plant.GetMyContextFromRoot(context).get_continuous_state_vector()
         if not np.isfinite(x).all() or np.abs(xp.CopyToVector()).max() > MAX_MAGNITUDE:
             self.reason = "state_diverged"
@@ -454,10 +496,6 @@ def simulate(
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
-    if scenario.uncertainty.noise_std > 0:
-        diagram.SetRandomContext(
-            context, RandomGenerator(scenario.uncertainty.noise_seed)
-        )
     plant = parts["plant"]
     if hasattr(plant, "set_state"):  # its state is not X (multibody)
         plant.set_state(plant.GetMyMutableContextFromRoot(context), scenario.X0)
@@ -471,7 +509,7 @@ def simulate(
         )
     ctrl = parts["controller"]
     ctrl.solve_log.clear()
-    monitor = _RunMonitor(plant, wall_limit)
+    monitor = _RunMonitor(plant, wall_limit, parts.get("observer"))
     simulator.set_monitor(monitor)
     status = "ok"
     steps = 0
@@ -510,16 +548,17 @@ def simulate(
         solve_wall_s=np.array([r.wall_s for r in recs]),
         sim_wall_s=wall,
         status=status,
-        state_peaks=_peaks(diagram, parts, monitor.peak),
+        state_peaks=_peaks(diagram, parts, monitor),
         integrator_steps=int(steps),
     )
 
 
-def _peaks(diagram, parts, peak) -> dict:
+def _peaks(diagram, parts, monitor) -> dict:
     """{'plant': peak |X| per state, 'observer': peak per raw estimate}
     over every integrator step (observer states in the estimate's own
-    coordinates, whatever coordinates the observer integrates in); peak:
-    the (least, greatest) value of every continuous state."""
+    coordinates, whatever coordinates the observer integrates in), from the
+    monitor's (least, greatest) value of every continuous state."""
+    peak = monitor.peak
     if peak is None:
         return {}
     lo, hi = peak
@@ -534,6 +573,10 @@ def _peaks(diagram, parts, peak) -> dict:
             if sys is parts["plant"]:
                 out["plant"] = np.maximum(np.abs(a), np.abs(b)).tolist()
             elif sys is parts.get("observer"):
-                out["observer"] = parts["observer"].raw_peak(a, b).tolist()
+                if monitor.observer is not None:
+                    a, b = monitor.obs_lo, monitor.obs_hi
+                    out["observer"] = np.maximum(np.abs(a), np.abs(b)).tolist()
+                else:
+                    out["observer"] = parts["observer"].raw_peak(a, b).tolist()
             offset += k
     return out

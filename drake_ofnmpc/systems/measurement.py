@@ -3,14 +3,10 @@ NaN and dropout faults (UncertaintyConfig, FaultConfig)."""
 
 import math
 
-from pydrake.common import RandomDistribution
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import (
-    Adder,
-    FirstOrderLowPassFilter,
-    Gain,
-    RandomSource,
-)
+from pydrake.systems.primitives import Adder, FirstOrderLowPassFilter
+
+from ..estimation.held_noise import HeldNoiseResponse, HeldNoiseSamples
 
 
 class MeasurementChannel(LeafSystem):
@@ -65,21 +61,23 @@ class MeasurementChannel(LeafSystem):
 
 
 def add_measurement_noise(builder, y_port, unc):
-    """y + n: seeded Gaussian samples held every noise_period, scaled to
-    noise_std, optionally low-pass filtered (band-limited)."""
+    """y + n: Gaussian samples held every noise_period, scaled to noise_std
+    and seeded by noise_seed (`HeldNoiseResponse`: a pure function of the
+    seed and the sample index), on every channel of y, optionally low-pass
+    filtered (band-limited)."""
+    m = y_port.size()
     src = builder.AddSystem(
-        RandomSource(RandomDistribution.kGaussian, 1, unc.noise_period)
+        HeldNoiseResponse(
+            HeldNoiseSamples(unc.noise_std, unc.noise_seed, m), unc.noise_period
+        )
     )
-    src.set_name("measurement_noise")
-    gain = builder.AddSystem(Gain(unc.noise_std, 1))
-    builder.Connect(src.get_output_port(0), gain.get_input_port())
-    noise = gain.get_output_port()
+    noise = src.GetOutputPort("noise")
     if unc.noise_bandwidth > 0:
-        lpf = builder.AddSystem(FirstOrderLowPassFilter(1.0 / unc.noise_bandwidth, 1))
+        lpf = builder.AddSystem(FirstOrderLowPassFilter(1.0 / unc.noise_bandwidth, m))
         lpf.set_name("noise_filter")
         builder.Connect(noise, lpf.get_input_port())
         noise = lpf.get_output_port()
-    add = builder.AddSystem(Adder(2, 1))
+    add = builder.AddSystem(Adder(2, m))
     add.set_name("measured_output")
     builder.Connect(y_port, add.get_input_port(0))
     builder.Connect(noise, add.get_input_port(1))

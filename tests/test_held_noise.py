@@ -1,0 +1,160 @@
+"""Held white noise and the observer's closed-form response to it
+(estimation/held_noise.py, docs/theory.md §6).
+
+Oracles: the noise rebuilt from its definition (tests/reference.py), scipy's
+matrix exponential for the linear response, the direct integration of the
+same loop (the integrator resolving every sample's transient), and scipy's
+Radau on the test's own plant and the observer equations (tests/reference.py)."""
+
+import numpy as np
+import pytest
+from reference import held_noise, reference_closed_loop
+from scipy.linalg import expm
+
+from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc.estimation.held_noise import (
+    HeldNoiseSamples,
+    NoiseModes,
+)
+from drake_ofnmpc.systems.diagrams import build_closed_loop, split_noise
+
+
+def test_samples_are_the_documented_sequence():
+    s = HeldNoiseSamples(std=0.3, seed=7, m=2)
+    for k in (0, 1, 1023, 1024, 5000, 3):  # out of order: a pure function of k
+        np.testing.assert_array_equal(s(k), held_noise(7, 0.3, k, m=2))
+    a = np.array([HeldNoiseSamples(1.0, 3)(k)[0] for k in range(4096)])
+    # 4096 standard Gaussians: mean within 4.7 σ/√N = 0.073, std within 10 %
+    # (its spread is 1/√(2N) = 1.1 %)
+    assert abs(a.mean()) < 0.073 and abs(a.std() - 1.0) < 0.1
+    assert not np.array_equal(
+        a[:100], [HeldNoiseSamples(1.0, 4)(k)[0] for k in range(100)]
+    )
+
+
+@pytest.mark.parametrize("kind", ["observer", "complex"])
+def test_modal_response_matches_the_matrix_exponential(kind):
+    """ξ(τ) from the modal form = e^{Aτ}ξ0 + (e^{Aτ} − I)A⁻¹B n, exactly."""
+    if kind == "observer":
+        sc = load_scenario("output_feedback")
+        _, parts = build_closed_loop(sc)
+        obs = parts["observer"]
+        A, _, B = obs.jacobians(np.zeros(5), np.zeros(1), np.zeros(1))
+    else:  # complex pairs and a real mode
+        A = np.array(
+            [
+                [-1.0, 5.0, 0.0, 0.0],
+                [-5.0, -1.0, 0.0, 0.0],
+                [1.0, 0.0, -3.0, 2.0],
+                [0.0, 0.0, -8.0, -0.5],
+            ]
+        )
+        B = np.array([[0.0], [1.0], [0.5], [1.0]])
+    modes = NoiseModes(A, B)
+    assert sum(b != 0.0 for _, _, b in modes.blocks) == (0 if kind == "observer" else 2)
+    rng = np.random.default_rng(0)
+    xi0 = rng.standard_normal(len(A))
+    noise = rng.standard_normal(1)
+    d, qinf = modes.restart(xi0, noise)
+    for tau in (0.0, 1e-6, 3e-5, 1e-4, 0.01):
+        E = expm(A * tau)
+        exact = E @ xi0 + (E - np.eye(len(A))) @ np.linalg.solve(A, B @ noise)
+        got = modes.response(d, qinf, tau)
+        # relative to the largest term: round-off of a basis of condition
+        # ~3e7 and of expm on a matrix with entries to 1e12 (measured 8.9e-10)
+        scale = np.abs(xi0).max() + np.abs(np.linalg.solve(A, B @ noise)).max()
+        assert np.abs(got - exact).max() < 1e-8 * scale
+        # and ξ' = A ξ + B n (the derivative the observer subtracts)
+        q, dq = modes.transient(d, tau)
+        dxi = modes.T @ dq
+        assert (
+            np.abs(dxi - (A @ got + B @ noise)).max() < 1e-8 * np.abs(A).max() * scale
+        )
+
+
+def test_modes_refuse_unstable_or_malformed():
+    with pytest.raises(ValueError, match="Hurwitz"):
+        NoiseModes(np.array([[1.0]]), np.array([[1.0]]))
+    with pytest.raises(ValueError, match="square"):
+        NoiseModes(np.ones((2, 3)), np.ones((2, 1)))
+    with pytest.raises(ValueError, match="std"):
+        HeldNoiseSamples(-1.0, 0)
+
+
+def _noisy(e, T, split, period=1e-4, std=1e-5):
+    sc = load_scenario(
+        "output_feedback",
+        [
+            f"duration={T}",
+            f"observer.e={e}",
+            f"uncertainty.noise_std={std}",
+            f"uncertainty.noise_period={period}",
+            f"uncertainty.split_noise_response={'true' if split else 'false'}",
+        ],
+    )
+    assert split_noise(sc) == split
+    return sc
+
+
+def test_split_initial_state_and_peaks():
+    sc = _noisy(0.02, 0.02, True)
+    diagram, parts = build_closed_loop(sc)
+    obs = parts["observer"]
+    ctx = diagram.CreateDefaultContext()
+    oc = obs.GetMyMutableContextFromRoot(ctx)
+    w0 = np.array([0.3, -0.2, 0.1, 2.0, -40.0])
+    obs.set_observer_state(oc, w0)
+    np.testing.assert_allclose(
+        obs.get_output_port_observer_state().Eval(oc), w0, rtol=1e-14
+    )
+    r = simulate(sc)
+    # Table 4.1's initial estimate peaks σ̂ at ~7e5 at e = 0.02 within
+    # microseconds in both integrations (the peaks are of w = v + ξ)
+    d = simulate(_noisy(0.02, 0.02, False))
+    np.testing.assert_allclose(
+        r.state_peaks["observer"], d.state_peaks["observer"], rtol=1e-3
+    )
+
+
+@pytest.mark.slow
+def test_split_agrees_with_direct_and_independent_integration():
+    """0.1 s at e = 0.02, noise 1e-5 held every 1e-4 s (1000 samples): the
+    split loop against the direct Drake integration and scipy's Radau
+    (rtol 1e-7) of the test's own plant with the observer reading y + n_k.
+    Measured: X 2.8e-11 (split), 5.3e-11 (direct); u 3.1e-10, 5.3e-9; the
+    raw estimate (ẑ, x̂) 1.9e-5 and σ̂ 9.0e-3 (split; σ̂'s noise std is ~5).
+    Bounds: 10× the larger measured value."""
+    T = 0.1
+    split = simulate(_noisy(0.02, T, True))
+    direct = simulate(_noisy(0.02, T, False))
+    t, X, W, U = reference_closed_loop(_noisy(0.02, T, True), T)
+    n = len(X)
+    assert split.ok and direct.ok
+    assert np.abs(split.X[:n] - X).max() < 6e-10
+    assert np.abs(direct.X[:n] - X).max() < 6e-10
+    assert np.abs(split.u_samples[: len(U), 0] - U).max() < 6e-8
+    # the estimate itself (w = v + ξ at the samples), the raw observer state
+    assert np.abs(split.observer_state[:n, :4] - W[:, :4]).max() < 2e-4
+    assert np.abs(split.observer_state[:n, 4] - W[:, 4]).max() < 0.1
+    # fewer steps: measured 0.49× over these 0.1 s, where the peaking of
+    # the first 50 ms dominates both; 0.08× over the next 50 ms
+    assert split.integrator_steps < 0.75 * direct.integrator_steps
+
+
+def test_two_channels_split_runs():
+    """m = 2: one noise sequence per channel; the split and the direct loop
+    agree (20 ms, 200 samples)."""
+    ov = [
+        "duration=0.02",
+        "observer.e=0.02",
+        "uncertainty.noise_std=1e-5",
+        "uncertainty.noise_period=1e-4",
+    ]
+    a = simulate(load_scenario("two_link_output_feedback", ov))
+    b = simulate(
+        load_scenario(
+            "two_link_output_feedback", [*ov, "uncertainty.split_noise_response=false"]
+        )
+    )
+    assert a.ok and b.ok
+    assert np.abs(a.X - b.X).max() < 1e-5
