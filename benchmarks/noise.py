@@ -34,6 +34,8 @@ CONFIGS = [
     (0.01, True, "radau3", 1e-5, 0.5),
     (0.01, False, "runge_kutta3", 1e-4, 5.0),
     (0.01, True, "runge_kutta3", 1e-4, 5.0),
+    (0.01, False, "runge_kutta3", 1e-3, 5.0),
+    (0.01, True, "runge_kutta3", 1e-3, 5.0),
     (0.02, False, "radau3", 1e-5, 5.0),
     (0.02, True, "radau3", 1e-5, 5.0),
 ]
@@ -54,14 +56,30 @@ def scenario(e, split, scheme, acc, T):
     )
 
 
+def cost(X, u, dt=0.01):
+    """∫ X'QX + u'Ru on the sample instants (Q = 8 I, R = 0.35: Table 4.1),
+    trapezoid in X, the held u exact: the same formula for every run."""
+    X, u = np.asarray(X), np.asarray(u)
+    q = 8.0 * np.sum(X**2, axis=1)
+    return float(
+        dt * (0.5 * (q[:-1] + q[1:])).sum() + dt * 0.35 * np.sum(u[: len(q) - 1] ** 2)
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="docs/benchmarks")
     p.add_argument("--quick", action="store_true", help="0.05 s runs (a smoke test)")
+    p.add_argument(
+        "--check-duration",
+        type=float,
+        default=0.5,
+        help="horizon of the comparison with scipy (5: ~45 min per e)",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    t_check = 0.05 if args.quick else 0.5
+    t_check = 0.05 if args.quick else args.check_duration
     refs = {}
     for e in sorted({c[0] for c in CONFIGS}):
         t0 = time.perf_counter()
@@ -77,6 +95,8 @@ def main(argv=None) -> int:
         X, U = refs[e]
         c = r if T == t_check else simulate(scenario(e, split, scheme, acc, t_check))
         n, k = len(X), len(U)
+        dx = np.abs(c.X[:n] - X).max(axis=1)
+        apart = np.flatnonzero(dx > 1e-3)
         row = dict(
             e=e,
             split=split,
@@ -89,6 +109,11 @@ def main(argv=None) -> int:
             status=r.status,
             max_X_error=float(np.abs(c.X[:n] - X).max()),
             max_u_error=float(np.abs(c.u_samples[:k, 0] - U).max()),
+            # where the loops first differ by more than 1e-3 in X: at
+            # e = 0.01 the input chatters between its bounds, and a tiny
+            # difference in the estimate can flip one sample's input
+            agree_until_s=float(apart[0] * 0.01) if apart.size else t_check,
+            cost_rel_error=float(cost(c.X[:n], c.u_samples[:k, 0]) / cost(X, U) - 1.0),
         )
         rows.append(row)
         print(row, flush=True)
@@ -102,8 +127,9 @@ def main(argv=None) -> int:
         "(rtol 1e-7) with the same noise.",
         "",
         "| e | observer noise response | integration | wall for 5 s [s] | "
-        "steps per sample | max \\|ΔX\\| | max \\|Δu\\| |",
-        "|---|---|---|---|---|---|---|",
+        "steps per sample | max \\|ΔX\\| | max \\|Δu\\| | \\|ΔX\\| ≤ 1e-3 until [s] | "
+        "cost error |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         mark = "" if r["timed_duration_s"] == 5.0 else " (×10)"
@@ -111,7 +137,8 @@ def main(argv=None) -> int:
             f"| {r['e']:g} | {'split' if r['split'] else 'direct'} | "
             f"{r['scheme']} {r['accuracy']:g} | {r['wall_per_5s']:.1f}{mark} | "
             f"{r['steps_per_sample']:.1f} | {r['max_X_error']:.1e} | "
-            f"{r['max_u_error']:.1e} |"
+            f"{r['max_u_error']:.1e} | {r['agree_until_s']:g} | "
+            f"{100 * r['cost_rel_error']:+.2f} % |"
         )
     (out / "noise.md").write_text(header() + "\n" + "\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -24,6 +24,20 @@ PKG = ROOT / "drake_ofnmpc"
 # (name, file, original, mutated, tests)
 MUTANTS = [
     (
+        "noise-response-not-continued",  # ξ restarted from zero at every sample
+        "estimation/held_noise.py",
+        "        return self.T_inv @ np.asarray(xi, float) - qinf, qinf",
+        "        return 0.0 * np.asarray(xi, float)[: self.n] - qinf, qinf",
+        ["tests/test_held_noise.py"],
+    ),
+    (
+        "noise-response-derivative-dropped",  # v' = F(v + ξ) without − ξ'
+        "estimation/observer.py",
+        "            dyn_w = ref.derivatives(w_full, u, y + n_in) - dxi_in",
+        "            dyn_w = ref.derivatives(w_full, u, y + n_in) - 0.0 * dxi_in",
+        ["tests/test_held_noise.py"],
+    ),
+    (
         "observer-misprinted-sign",  # the thesis's "+ (k/J_r) x̂1" in x̂2'
         "models/interface.py",
         "            X = np.array([*([0.0 * x[0]] * (2 * m)), *x], dtype=object)",

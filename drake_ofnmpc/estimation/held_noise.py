@@ -100,25 +100,33 @@ class NoiseModes:
                 self.blocks.append((len(cols), float(lj.real), float(lj.imag)))
                 cols += [Vc[:, j].real, Vc[:, j].imag]
         self.T = np.array(cols).T
+        # the real modal matrix: T⁻¹ A T = Ab, block-diagonal
+        self.Ab = np.zeros((n, n))
+        for j, a, b in self.blocks:
+            self.Ab[j, j] = a
+            if b != 0.0:
+                self.Ab[j, j + 1], self.Ab[j + 1, j], self.Ab[j + 1, j + 1] = b, -b, a
         self.T_inv = np.linalg.inv(self.T)
         self.G = -np.linalg.solve(A, B)
         self.A, self.B = A, B
+        # M(τ) d = e^{aτ}(cos(bτ) d + s·sin(bτ) d[p]) coordinate-wise: a, b
+        # per coordinate, p its partner in a pair, s = ±1 (0: real mode)
+        self._a, self._b = np.zeros(n), np.zeros(n)
+        self._p, self._s = np.arange(n), np.zeros(n)
+        for j, a, b in self.blocks:
+            self._a[j] = a
+            if b != 0.0:
+                self._a[j + 1], self._b[j : j + 2] = a, b
+                self._p[j], self._p[j + 1] = j + 1, j
+                self._s[j], self._s[j + 1] = 1.0, -1.0
+        self._qinf_gain = self.T_inv @ self.G
 
     def transient(self, d, tau: float):
-        """(M(τ) d, d/dτ M(τ) d)."""
-        q = np.zeros(self.n)
-        dq = np.zeros(self.n)
-        for j, a, b in self.blocks:
-            if b == 0.0:
-                q[j] = np.exp(a * tau) * d[j]
-                dq[j] = a * q[j]
-            else:
-                ea, c, s = np.exp(a * tau), np.cos(b * tau), np.sin(b * tau)
-                q[j] = ea * (c * d[j] + s * d[j + 1])
-                q[j + 1] = ea * (-s * d[j] + c * d[j + 1])
-                dq[j] = a * q[j] + b * q[j + 1]
-                dq[j + 1] = a * q[j + 1] - b * q[j]
-        return q, dq
+        """(M(τ) d, d/dτ M(τ) d = Ab M(τ) d)."""
+        d = np.asarray(d, float)
+        bt = self._b * tau
+        q = np.exp(self._a * tau) * (np.cos(bt) * d + self._s * np.sin(bt) * d[self._p])
+        return q, self.Ab @ q
 
     def response(self, d, qinf, tau: float) -> np.ndarray:
         """ξ at τ after the last sample."""
@@ -126,8 +134,12 @@ class NoiseModes:
 
     def restart(self, xi, noise):
         """(d, q∞) that continue ξ = `xi` under the new sample `noise`."""
-        qinf = self.T_inv @ (self.G @ np.asarray(noise, float))
-        return self.T_inv @ np.asarray(xi, float) - qinf, qinf
+        return self.restart_modal(self.T_inv @ np.asarray(xi, float), noise)
+
+    def restart_modal(self, q, noise):
+        """(d, q∞) that continue the modal coordinates q = T⁻¹ξ."""
+        qinf = self._qinf_gain @ np.asarray(noise, float)
+        return q - qinf, qinf
 
 
 class HeldNoiseResponse(LeafSystem):
@@ -188,8 +200,10 @@ class HeldNoiseResponse(LeafSystem):
         new[0] = t
         new[1 : 1 + self.m] = noise
         if self.modes is not None:
-            # ξ(t_k⁻): ξ is continuous (zero in the default state)
-            d, qinf = self.modes.restart(self.xi(context), noise)
+            # q(t_k⁻) = T⁻¹ξ(t_k⁻): ξ is continuous (zero in the default state)
+            tk, _, d, qinf = self.split(context.get_discrete_state(self._state).value())
+            q = qinf + self.modes.transient(d, t - tk)[0]
+            d, qinf = self.modes.restart_modal(q, noise)
             new[1 + self.m : 1 + self.m + self.n] = d
             new[1 + self.m + self.n :] = qinf
         state.get_mutable_discrete_state(self._state).SetFromVector(new)

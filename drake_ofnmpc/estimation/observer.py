@@ -388,26 +388,22 @@ def _expr(e) -> Expression:
 
 
 def _modal_expressions(modes, m: int, t, resp):
-    """q(t) and q'(t) of `NoiseModes` as Expressions of time t and the
-    response vector [t_k, n_k, d, q∞] (estimation/held_noise.py); ξ = T q."""
+    """The transient M(τ) d of `NoiseModes` as Expressions of time t and the
+    response vector [t_k, n_k, d, q∞] (estimation/held_noise.py), then q∞:
+    ξ = T (q∞ + M(τ) d) and ξ' = T Λ M(τ) d, Λ = `modes.Ab`."""
     n = modes.n
     tau = t - resp[0]
     d = resp[1 + m : 1 + m + n]
-    qinf = resp[1 + m + n :]
-    q = [None] * n
-    dq = [None] * n
+    tr = [None] * n
     for j, a, b in modes.blocks:
         ea = sym_exp(a * tau)
         if b == 0.0:
-            tr = ea * d[j]
-            q[j], dq[j] = qinf[j] + tr, a * tr
+            tr[j] = ea * d[j]
         else:
             c, s = sym_cos(b * tau), sym_sin(b * tau)
-            t1 = ea * (c * d[j] + s * d[j + 1])
-            t2 = ea * (-s * d[j] + c * d[j + 1])
-            q[j], q[j + 1] = qinf[j] + t1, qinf[j + 1] + t2
-            dq[j], dq[j + 1] = a * t1 + b * t2, a * t2 - b * t1
-    return q, dq
+            tr[j] = ea * (c * d[j] + s * d[j + 1])
+            tr[j + 1] = ea * (-s * d[j] + c * d[j + 1])
+    return [*tr, *resp[1 + m + n :]]
 
 
 class SymbolicExtendedHighGainObserver(Diagram):
@@ -535,7 +531,7 @@ class SymbolicExtendedHighGainObserver(Diagram):
         self._equations.set_name("observer_equations")
         t = Variable("t")
         resp = np.array([Variable(f"r{i}") for i in range(noise.size)])
-        q, dq = _modal_expressions(modes, m, t, resp)
+        clock_out = _modal_expressions(modes, m, t, resp)
         dummy = Variable("clock_dummy")
         clock = b.AddSystem(
             SymbolicVectorSystem(
@@ -543,13 +539,14 @@ class SymbolicExtendedHighGainObserver(Diagram):
                 state=[dummy],
                 input=resp,
                 dynamics=[Expression(0.0)],
-                output=[_expr(e) for e in (*q, *dq)],
+                output=[_expr(e) for e in clock_out],
             )
         )
         clock.set_name("noise_response_clock")
         b.Connect(noise.GetOutputPort("response"), clock.get_input_port())
-        to_xi = b.AddSystem(MatrixGain(np.kron(np.eye(2), modes.T)))
-        to_xi.set_name("noise_response_modes")  # (ξ, ξ') = (T q, T q')
+        T, TL = modes.T, modes.T @ modes.Ab
+        to_xi = b.AddSystem(MatrixGain(np.block([[T, T], [TL, 0.0 * T]])))
+        to_xi.set_name("noise_response_modes")  # (ξ, ξ') from (M(τ) d, q∞)
         b.Connect(clock.get_output_port(), to_xi.get_input_port())
         mux = b.AddSystem(Multiplexer([m, m, m, 2 * nw]))
         b.Connect(noise.GetOutputPort("noise"), mux.get_input_port(2))

@@ -381,24 +381,31 @@ class _RunMonitor:
     beyond MAX_MAGNITUDE or any state that is not finite, before Drake can
     abort on it."""
 
-    def __init__(self, plant, wall_limit: float, observer=None):
-        self.plant = plant
+    def __init__(self, diagram, plant, wall_limit: float, observer=None):
         self.deadline = time.perf_counter() + wall_limit
         self.reason = None
         self.lo = self.hi = None
+        # each subsystem's slice of the diagram's continuous state (the
+        # concatenation of their states, in their order)
+        offset, slices = 0, {}
+        for sys in diagram.GetSystems():
+            slices[id(sys)] = slice(offset, offset + sys.num_continuous_states())
+            offset += sys.num_continuous_states()
+        self.plant_slice = slices[id(plant)]
         # an observer whose continuous state is not its estimate (held
-        # noise split off): its observer_state port is tracked instead
+        # noise split off, w = v + ξ(t)): its observer_state port is tracked
         self.observer = observer if getattr(observer, "noise", None) else None
-        self.obs_lo = self.obs_hi = None
+        if self.observer is not None:
+            self._obs_port = self.observer.get_output_port_observer_state()
+        self.obs_peak = None
+        self._root = self._state = self._obs_context = None
 
-    def _track_observer(self, context):
-        obs = self.observer
-        w = obs.get_output_port_observer_state().Eval(obs.GetMyContextFromRoot(context))
-        if self.obs_lo is None:
-            self.obs_lo, self.obs_hi = w.copy(), w.copy()
-        else:
-            np.minimum(self.obs_lo, w, out=self.obs_lo)
-            np.maximum(self.obs_hi, w, out=self.obs_hi)
+    def _attach(self, context):
+        """Finds, once per root context, the objects read at every step."""
+        self._root = context
+        self._state = context.get_continuous_state_vector()
+        if self.observer is not None:
+            self._obs_context = self.observer.GetMyContextFromRoot(context)
 
     @property
     def peak(self):
@@ -406,16 +413,25 @@ class _RunMonitor:
         return None if self.lo is None else (self.lo, self.hi)
 
     def __call__(self, context):
-        x = context.get_continuous_state_vector().CopyToVector()
+        if self._root is not context:
+            self._attach(context)
+        x = self._state.CopyToVector()
         if self.lo is None:
             self.lo, self.hi = x.copy(), x.copy()
         else:
             np.minimum(self.lo, x, out=self.lo)
             np.maximum(self.hi, x, out=self.hi)
         if self.observer is not None:
-            self._track_observer(context)
-        xp = self.plant.GetMyContextFromRoot(context).get_continuous_state_vector()
-        if not np.isfinite(x).all() or np.abs(xp.CopyToVector()).max() > MAX_MAGNITUDE:
+            w = np.abs(self._obs_port.Eval(self._obs_context))
+            if self.obs_peak is None:
+                self.obs_peak = w
+            else:
+                np.maximum(self.obs_peak, w, out=self.obs_peak)
+        # x·x is finite iff every state is (|x| ≪ 1e154 here)
+        if (
+            not math.isfinite(x @ x)
+            or np.abs(x[self.plant_slice]).max() > MAX_MAGNITUDE
+        ):
             self.reason = "state_diverged"
         elif time.perf_counter() > self.deadline:
             self.reason = "timeout"
@@ -509,7 +525,7 @@ def simulate(
         )
     ctrl = parts["controller"]
     ctrl.solve_log.clear()
-    monitor = _RunMonitor(plant, wall_limit, parts.get("observer"))
+    monitor = _RunMonitor(diagram, plant, wall_limit, parts.get("observer"))
     simulator.set_monitor(monitor)
     status = "ok"
     steps = 0
@@ -574,8 +590,7 @@ def _peaks(diagram, parts, monitor) -> dict:
                 out["plant"] = np.maximum(np.abs(a), np.abs(b)).tolist()
             elif sys is parts.get("observer"):
                 if monitor.observer is not None:
-                    a, b = monitor.obs_lo, monitor.obs_hi
-                    out["observer"] = np.maximum(np.abs(a), np.abs(b)).tolist()
+                    out["observer"] = monitor.obs_peak.tolist()
                 else:
                     out["observer"] = parts["observer"].raw_peak(a, b).tolist()
             offset += k
