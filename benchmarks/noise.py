@@ -1,15 +1,16 @@
 """Wall time and accuracy of noisy output-feedback runs at sensor rates.
 
-    python benchmarks/noise.py [--out docs/benchmarks] [--quick]
+    python benchmarks/noise.py [--out docs/benchmarks] [--check-duration S] [--quick]
 
 The output-feedback scenario with held white noise σ = 1e-5 every
-h = 1e-4 s, at e = 0.01 (Table 4.1) and e = 0.02, integrated four ways:
-the observer's noise response split off in closed form (docs/theory.md §6)
-or resolved by the integrator (direct), each with radau3 at 1e-5 (the
-scenario's) and RK3 at 1e-4. Wall time of 5 s runs (0.5 s for the
-configurations that need minutes, marked ×10), steps per noise sample, and
-the agreement over 0.5 s with scipy's Radau at rtol 1e-7 of the test's own
-plant and the observer reading the same noise (tests/reference.py).
+h = 1e-4 s, at e = 0.01 (Table 4.1) and e = 0.02, with the observer's
+noise response split off in closed form (docs/theory.md §6) or resolved by
+the integrator (direct), under radau3 at 1e-5 (the scenario's), RK3 at
+1e-4 and 1e-3 and Bogacki–Shampine 3 at 1e-3. Wall time of 5 s runs
+(0.5 s for the configurations that need minutes, marked ×10), steps per
+noise sample, and the agreement over --check-duration seconds (default
+0.5; 5 takes ~45 min per e) with scipy's Radau at rtol 1e-7 of the test's
+own plant and the observer reading the same noise (tests/reference.py).
 Writes noise.json and noise.md.
 """
 
@@ -36,6 +37,8 @@ CONFIGS = [
     (0.01, True, "runge_kutta3", 1e-4, 5.0),
     (0.01, False, "runge_kutta3", 1e-3, 5.0),
     (0.01, True, "runge_kutta3", 1e-3, 5.0),
+    (0.01, False, "bogacki_shampine3", 1e-3, 5.0),
+    (0.01, True, "bogacki_shampine3", 1e-3, 5.0),
     (0.02, False, "radau3", 1e-5, 5.0),
     (0.02, True, "radau3", 1e-5, 5.0),
 ]
@@ -80,6 +83,17 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_check = 0.05 if args.quick else args.check_duration
+    # the timed runs first (on an otherwise idle machine), then the
+    # references, then the comparisons
+    timed = []
+    for e, split, scheme, acc, T in CONFIGS:
+        T = 0.05 if args.quick else T
+        r = simulate(scenario(e, split, scheme, acc, T))
+        print(
+            f"e = {e}, split {split}, {scheme} {acc:g}: {r.sim_wall_s:.1f} s",
+            flush=True,
+        )
+        timed.append((r, T))
     refs = {}
     for e in sorted({c[0] for c in CONFIGS}):
         t0 = time.perf_counter()
@@ -89,9 +103,7 @@ def main(argv=None) -> int:
         refs[e] = (X, U)
         print(f"reference e = {e}: {time.perf_counter() - t0:.1f} s", flush=True)
     rows = []
-    for e, split, scheme, acc, T in CONFIGS:
-        T = 0.05 if args.quick else T
-        r = simulate(scenario(e, split, scheme, acc, T))
+    for (e, split, scheme, acc, _), (r, T) in zip(CONFIGS, timed):
         X, U = refs[e]
         c = r if T == t_check else simulate(scenario(e, split, scheme, acc, t_check))
         n, k = len(X), len(U)
@@ -123,8 +135,9 @@ def main(argv=None) -> int:
     lines = [
         "Output feedback, held white noise σ = 1e-5 every 1e-4 s. Wall time of "
         "the simulation (5 s, or 0.5 s ×10 where marked); steps per noise "
-        f"sample; max |error| over {t_check:g} s against scipy's Radau "
-        "(rtol 1e-7) with the same noise.",
+        f"sample; over {t_check:g} s against scipy's Radau (rtol 1e-7) with the "
+        "same noise: max |error|, how long |ΔX| stays ≤ 1e-3, and the error of "
+        "the closed-loop cost ∫X'QX + u'Ru.",
         "",
         "| e | observer noise response | integration | wall for 5 s [s] | "
         "steps per sample | max \\|ΔX\\| | max \\|Δu\\| | \\|ΔX\\| ≤ 1e-3 until [s] | "

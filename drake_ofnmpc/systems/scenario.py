@@ -359,6 +359,24 @@ def output_feedback_scenario() -> Scenario:
     )
 
 
+def encoder_noise_scenario() -> Scenario:
+    """`output_feedback_scenario` read by a 10 kHz rotor encoder: held white
+    noise of σ = 1e-5 rad every 1e-4 s on y (seed 0). The noise drives σ̂
+    past its saturation level in ~40 % of the samples, and those kinks, not
+    the observer's linear response to each sample, set the step count; the
+    fastest accurate integration measured (benchmarks/noise.py, against
+    scipy's Radau) is then the explicit Bogacki–Shampine 3 at 1e-3 with the
+    integrator resolving the noise response itself (direct)."""
+    s = output_feedback_scenario()
+    s.name = "encoder_noise"
+    s.uncertainty.noise_std = 1e-5
+    s.uncertainty.noise_period = 1e-4
+    s.uncertainty.split_noise_response = False
+    s.simulator.integration_scheme = "bogacki_shampine3"
+    s.simulator.accuracy = 1e-3
+    return s
+
+
 def two_link_scenario() -> Scenario:
     """The two-link flexible-joint arm (docs/theory.md §9) under state
     feedback: δ = 0.01 s, Tp = 0.2 s, N = 20, Q = 8·I₈, R = 0.35·I₂,
@@ -402,6 +420,7 @@ def two_link_output_feedback_scenario() -> Scenario:
 BUILTIN_SCENARIOS: dict[str, typing.Callable[[], Scenario]] = {
     "state_feedback": state_feedback_scenario,
     "output_feedback": output_feedback_scenario,
+    "encoder_noise": encoder_noise_scenario,
     "two_link": two_link_scenario,
     "two_link_output_feedback": two_link_output_feedback_scenario,
 }
