@@ -26,8 +26,8 @@ MUTANTS = [
     (
         "noise-response-not-continued",  # ξ restarted from zero at every sample
         "estimation/held_noise.py",
-        "        return self.T_inv @ np.asarray(xi, float) - qinf, qinf",
-        "        return 0.0 * np.asarray(xi, float)[: self.n] - qinf, qinf",
+        "        return q - qinf, qinf",
+        "        return 0.0 * q - qinf, qinf",
         ["tests/test_held_noise.py"],
     ),
     (
