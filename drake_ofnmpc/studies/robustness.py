@@ -195,11 +195,12 @@ RATE_INTEGRATION = [
     "simulator.integration_scheme=runge_kutta3",
     "simulator.accuracy=1e-4",
 ]
-"""Integration of the noise-rate cases: RK3 at 1e-4. Where the noise alone
-drives σ̂ past its saturation (e = 0.01 at 1e-4 s), the saturation's kinks
-dominate the step count and radau3 at 1e-5 takes 4-5× longer; against
-scipy's Radau at rtol 1e-7 over 0.5 s (e = 0.01, σ = 1e-5, 1e-4 s) RK3 at
-1e-4 agrees to 3.9e-5 in X (radau3 at 1e-5: 1.9e-4 over 0.1 s)."""
+"""Integration of the noise-rate cases: RK3 at 1e-4 (with the observer's
+noise response in closed form). Where the noise alone drives σ̂ past its
+saturation (e = 0.01 at 1e-4 s) the saturation's kinks set the step count
+and radau3 at 1e-5 takes 6× longer; against scipy's Radau at rtol 1e-7
+(benchmarks/noise.py) RK3 at 1e-4 agrees to 4.4e-5 in X over 0.5 s and
+to 1 % in the 5-s cost at e = 0.01, σ = 1e-5."""
 
 
 def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
