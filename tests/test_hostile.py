@@ -362,6 +362,9 @@ def test_ctrl_c_exits_130_and_leaves_nothing_behind(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # the child starts with SIGINT's default disposition, as from a
+        # shell, whatever the test process inherited or set
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.time() + 60
     while time.time() < deadline and not (out.exists() and any(out.glob(".partial-*"))):
