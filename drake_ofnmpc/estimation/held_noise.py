@@ -108,7 +108,6 @@ class NoiseModes:
                 self.Ab[j, j + 1], self.Ab[j + 1, j], self.Ab[j + 1, j + 1] = b, -b, a
         self.T_inv = np.linalg.inv(self.T)
         self.G = -np.linalg.solve(A, B)
-        self.A, self.B = A, B
         # M(τ) d = e^{aτ}(cos(bτ) d + s·sin(bτ) d[p]) coordinate-wise: a, b
         # per coordinate, p its partner in a pair, s = ±1 (0: real mode)
         self._a, self._b = np.zeros(n), np.zeros(n)

@@ -90,6 +90,15 @@ class FaultConfig:
         return V.in_window(t, start, end)
 
     @property
+    def measurement(self) -> bool:
+        """Whether a NaN or dropout window is set (the measurement channel
+        sits between sensor and observer)."""
+        return (
+            self.measurement_nan_end > self.measurement_nan_start
+            or self.dropout_end > self.dropout_start
+        )
+
+    @property
     def any(self) -> bool:
         return any(
             getattr(self, f"{k}_end") > getattr(self, f"{k}_start")

@@ -140,10 +140,7 @@ def split_noise(scenario: Scenario) -> bool:
         and unc.split_noise_response
         and unc.noise_bandwidth == 0
         and scenario.dynamics in ("symbolic", "symbolic_raw")
-        and not (
-            f.measurement_nan_end > f.measurement_nan_start
-            or f.dropout_end > f.dropout_start
-        )
+        and not f.measurement
     )
 
 
@@ -198,10 +195,6 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         else:
             nf = manipulator_normal_form(scenario.model_params)
         f = scenario.faults
-        faults = (
-            f.measurement_nan_end > f.measurement_nan_start
-            or f.dropout_end > f.dropout_start
-        )
         held = None
         if split_noise(scenario):
             held = HeldNoise(unc.noise_std, unc.noise_period, unc.noise_seed)
@@ -223,7 +216,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         y_port = plant.get_output_port_y()
         if unc.noise_std > 0 and held is None:
             y_port = add_measurement_noise(builder, y_port, unc)
-        if faults:
+        if f.measurement:
             ch = builder.AddSystem(MeasurementChannel(f))
             builder.Connect(y_port, ch.get_input_port(0))
             y_port = ch.get_output_port(0)
