@@ -1,15 +1,22 @@
 """Studies at scale: the engine's throughput and the case store.
 
-    python benchmarks/studies.py [--cases 40] [--store-cases 10000] [--out docs/benchmarks]
+    python benchmarks/studies.py [--cases 40] [--rounds 3] [--store-cases 10000]
+                                 [--out docs/benchmarks]
 
 1. Throughput: one 40-case sweep (the output-feedback scenario in rti
    mode, 2 s, with its state-feedback twin, over X(0)) run serially
-   (`jobs=1`), in a fresh 2-process pool (`jobs=2`) and on a 2-worker Dask
-   LocalCluster (one thread per worker process) twice: its first study
-   (the workers import and build everything once) and the next one (the
-   workers stay up between a session's studies, as in `reproduce`). Each
-   into a fresh folder; results checked equal to the serial ones. Cases per
-   minute, speed-up over serial, and the engine overhead per case: the
+   (`jobs=1`), in a fresh 2-process pool (`jobs=2`), and on 2-worker Dask
+   LocalClusters (one thread per worker process): one with Dask's default
+   worker settings, one from `engine.local_cluster` (`WORKER_CONFIG`:
+   profiler off, quieter event loop). Each cluster runs the sweep twice:
+   its first study (the workers import and build everything once) and the
+   next one (the workers stay up between a session's studies, as in
+   `reproduce`). Every run goes into a fresh folder and its results are
+   checked equal to the serial ones. The engines take turns, `--rounds`
+   times, and the table gives the median over the rounds: wall time,
+   cases per minute, speed-up (median serial wall / median wall, with the
+   range of the per-round ratios), the case time inside the workers
+   against the serial case time, and the engine overhead per case: the
    workers' time not spent inside the cases, (workers · wall − Σ case
    time) / Σ case time, case time measured in the worker.
 2. The case store at 10 000 cases: the package's one-JSON-file-per-case
@@ -20,68 +27,96 @@
 """
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
 import platform
 import shutil
 import sqlite3
+import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 from drake_ofnmpc.provenance import header
+from drake_ofnmpc.studies.engine import local_cluster
 from drake_ofnmpc.studies.sweep import expand, run_cases, write_record
 
 SAME = ("cost", "final_state_norm", "max_abs_u", "max_state_err_vs_sf")
+SERIAL = "serial"
+DEFAULT = "dask LocalCluster, Dask's default worker settings"
+QUIET = "dask `local_cluster` (WORKER_CONFIG)"
 
 
-def throughput(n_cases: int, tmp: Path) -> list[dict]:
-    from distributed import Client, LocalCluster
+@contextlib.contextmanager
+def _dask_defaults():
+    from distributed import LocalCluster
 
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        yield cluster
+
+
+def throughput(n_cases: int, rounds: int, tmp: Path) -> list[dict]:
     xs = [round(0.2 + 1.0 * i / max(1, n_cases - 1), 6) for i in range(n_cases)]
     grid = {"X0": [[x, 0.0, x, 0.0] for x in xs]}
     fixed = ["duration=2.0", "controller.mode=rti"]
     cases = expand("output_feedback", fixed, grid)
-    rows = []
-    ref = None
+    runs: dict[str, list[tuple[float, float]]] = {}
+    workers = {}
+    ref = []
 
-    def one(label, workers, **kw):
-        nonlocal ref
+    def one(label, n_workers, r, **kw):
         t0 = time.perf_counter()
-        out = run_cases("output_feedback", [dict(c) for c in cases], tmp / label, **kw)
+        out = run_cases(
+            "output_feedback", [dict(c) for c in cases], tmp / f"{label}-{r}", **kw
+        )
         wall = time.perf_counter() - t0
-        assert all(r["status"] == "ok" for r in out), label
-        busy = sum(float(r["case_wall_s"]) for r in out)
-        if ref is None:
-            ref = (wall, out)
-        else:
-            for a, b in zip(ref[1], out):
-                assert all(a[k] == b[k] for k in SAME), label
-        speedup = ref[0] / wall
+        assert all(o["status"] == "ok" for o in out), label
+        if not ref:
+            ref.append(out)
+        for a, b in zip(ref[0], out):
+            assert all(a[k] == b[k] for k in SAME), label
+        busy = sum(float(o["case_wall_s"]) for o in out)
+        runs.setdefault(label, []).append((wall, busy))
+        workers[label] = n_workers
+        print(
+            f"round {r}: {label}: wall {wall:.2f} s, case time {busy:.2f} s", flush=True
+        )
+
+    for r in range(rounds):
+        one(SERIAL, 1, r, jobs=1)
+        one("process pool (fresh)", 2, r, jobs=2)
+        for name, start in ((DEFAULT, _dask_defaults), (QUIET, local_cluster)):
+            with start() as cluster:
+                one(f"{name}, first study", 2, r, scheduler=cluster.scheduler_address)
+                one(f"{name}, next study", 2, r, scheduler=cluster.scheduler_address)
+    serial_wall = [w for w, _ in runs[SERIAL]]
+    serial_busy = statistics.median(b for _, b in runs[SERIAL])
+    rows = []
+    for label, v in runs.items():
+        wall = statistics.median(w for w, _ in v)
+        busy = statistics.median(b for _, b in v)
+        ratios = [s / w for s, (w, _) in zip(serial_wall, v)]
+        n = workers[label]
         rows.append(
             dict(
                 engine=label,
-                workers=workers,
+                workers=n,
+                rounds=len(v),
                 wall_s=wall,
                 cases_per_min=60.0 * len(cases) / wall,
-                speedup=speedup,
+                speedup=statistics.median(serial_wall) / wall,
+                speedup_min=min(ratios),
+                speedup_max=max(ratios),
+                case_time_vs_serial=busy / serial_busy,
                 # the workers' time not spent inside the cases
-                overhead=(workers * wall - busy) / busy,
+                overhead=statistics.median((n * w - b) / b for w, b in v),
             )
         )
-        print(rows[-1], flush=True)
-
-    one("serial", 1, jobs=1)
-    one("process pool (fresh)", 2, jobs=2)
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        one("dask LocalCluster, first study", 2, scheduler=cluster.scheduler_address)
-        with Client(cluster) as client:
-            client.run(lambda: None)  # the workers stay up between studies
-        one("dask LocalCluster, next study", 2, scheduler=cluster.scheduler_address)
     return rows
 
 
@@ -158,6 +193,7 @@ def case_store(n: int, tmp: Path) -> list[dict]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=40)
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--store-cases", type=int, default=10000)
     ap.add_argument("--out", default="docs/benchmarks")
     args = ap.parse_args(argv)
@@ -165,7 +201,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="ofnmpc_studies_"))
     try:
-        tp = throughput(args.cases, tmp / "throughput")
+        tp = throughput(args.cases, args.rounds, tmp / "throughput")
         st = case_store(args.store_cases, tmp / "store")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -178,15 +214,20 @@ def main(argv=None) -> int:
     lines = [
         f"Throughput: a {args.cases}-case sweep (output feedback, rti, 2 s each, "
         "with its state-feedback twin), "
-        f"{os.cpu_count()} cores.",
+        f"{os.cpu_count()} cores; medians over {args.rounds} rounds, the engines "
+        "taking turns (speed-up: median serial wall / median wall, the range "
+        "is that of the per-round ratios).",
         "",
-        "| engine | workers | wall [s] | cases / min | speed-up | overhead per case |",
-        "|---|---|---|---|---|---|",
+        "| engine | workers | wall [s] | cases / min | speed-up (range) "
+        "| case time vs serial | overhead per case |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in tp:
         lines.append(
             f"| {r['engine']} | {r['workers']} | {r['wall_s']:.1f} | "
-            f"{r['cases_per_min']:.0f} | {r['speedup']:.2f} | {r['overhead']:.1%} |"
+            f"{r['cases_per_min']:.0f} | {r['speedup']:.2f} "
+            f"({r['speedup_min']:.2f}–{r['speedup_max']:.2f}) | "
+            f"{r['case_time_vs_serial']:.2f} | {r['overhead']:.1%} |"
         )
     lines += [
         "",

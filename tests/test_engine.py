@@ -4,14 +4,24 @@ results; the client alone writes the case files; failed cases are recorded
 and the study goes on; the CLI takes --scheduler."""
 
 import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 pytest.importorskip("distributed")
-from distributed import Client, LocalCluster  # noqa: E402
+from distributed import Client  # noqa: E402
 
 from drake_ofnmpc.cli import main  # noqa: E402
-from drake_ofnmpc.studies.engine import run_tasks  # noqa: E402
+from drake_ofnmpc.studies.engine import (  # noqa: E402
+    WORKER_CONFIG,
+    local_cluster,
+    run_tasks,
+    worker_environment,
+)
 from drake_ofnmpc.studies.sweep import expand, run_cases  # noqa: E402
 
 # deterministic metrics (timings excluded)
@@ -20,10 +30,44 @@ SAME = ("cost", "final_state_norm", "settling_time_s", "max_abs_u", "ball_entry_
 
 @pytest.fixture(scope="module")
 def cluster():
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
-    ) as c:
+    with local_cluster(2, processes=False) as c:
         yield c
+
+
+def _worker_loop(dask_worker):
+    cbs = dask_worker.periodic_callbacks
+    return sorted(cbs), cbs["tick"].callback_time, cbs["monitor"].callback_time
+
+
+def test_local_cluster_workers_run_without_the_profiler_and_slow_ticks(cluster):
+    """WORKER_CONFIG reaches the workers: no profiler callback, the event
+    loop's self-timing every 1 s (Dask's default 20 ms), the system monitor
+    every 5 s (default 0.5 s); periods in ms as tornado holds them."""
+    with Client(cluster) as client:
+        got = client.run(_worker_loop)
+    assert len(got) == 2
+    for names, tick_ms, monitor_ms in got.values():
+        assert "profile" not in names and "profile-cycle" not in names
+        assert tick_ms == 1000.0 and monitor_ms == 5000.0
+
+
+def test_worker_environment_is_what_dask_reads_and_what_the_readme_exports():
+    env = worker_environment()
+    code = (
+        "import json, dask, distributed; "
+        f"print(json.dumps([dask.config.get(k) for k in {list(WORKER_CONFIG)!r}]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert json.loads(out.splitlines()[-1]) == list(WORKER_CONFIG.values())
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    exported = dict(re.findall(r"\b(DASK_[A-Z_]+)=(\S+)", readme))
+    assert exported == env
 
 
 def _square(x, y):

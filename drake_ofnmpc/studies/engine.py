@@ -15,6 +15,18 @@ the caller.
   (`tcp://host:8786`, as `dask scheduler` prints it), or a
   `distributed.Client`; the cases go to its workers (`dask worker ADDRESS`
   on each machine), each a task of its own.
+
+Dask workers run a task in a thread beside their event loop, which by
+default wakes every 10 ms to sample the task's stack (the profiler), every
+20 ms to time itself and every 0.5 s to read the system's counters. Each
+wake-up takes the GIL from the case; together they made a case run 15–18 %
+slower on a worker than in a process-pool worker (`python
+benchmarks/studies.py`). `WORKER_CONFIG` turns the profiler off and slows
+the other two to 1 s and 5 s (the dashboard's live plots update less
+often; nothing else changes), which brings a case within a few per cent of
+the pool's. `local_cluster` starts workers with it; for workers started by
+hand, `worker_environment()` gives the same settings as environment
+variables (the README's cluster commands export them).
 """
 
 import concurrent.futures as cf
@@ -29,6 +41,41 @@ def _ignore_sigint():
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
+
+def worker_environment() -> dict[str, str]:
+    """`WORKER_CONFIG` as the environment variables Dask reads at start
+    (`DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`, ...)."""
+    return {
+        "DASK_" + "__".join(k.replace("-", "_").upper().split(".")): str(v)
+        for k, v in WORKER_CONFIG.items()
+    }
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int = 2, processes: bool = True, **kwargs):
+    """A `distributed.LocalCluster` of `n_workers` one-thread workers with
+    `WORKER_CONFIG` (no dashboard unless `dashboard_address` is given)."""
+    import dask
+    from distributed import LocalCluster
+
+    from drake_ofnmpc import validation as V
+
+    n_workers = V.integer("local_cluster", "n_workers", n_workers, 1, 4096)
+    kwargs.setdefault("dashboard_address", None)
+    with dask.config.set(WORKER_CONFIG):
+        cluster = LocalCluster(
+            n_workers=n_workers, threads_per_worker=1, processes=processes, **kwargs
+        )
+    with cluster:
+        yield cluster
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
