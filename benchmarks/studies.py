@@ -1,7 +1,7 @@
 """Studies at scale: the engine's throughput and the case store.
 
     python benchmarks/studies.py [--cases 40] [--rounds 3] [--store-cases 10000]
-                                 [--out docs/benchmarks]
+                                 [--pair-rounds 20] [--out docs/benchmarks]
 
 1. Throughput: one 40-case sweep (the output-feedback scenario in rti
    mode, 2 s, with its state-feedback twin, over X(0)) run serially
@@ -19,7 +19,13 @@
    against the serial case time, and the engine overhead per case: the
    workers' time not spent inside the cases, (workers · wall − Σ case
    time) / Σ case time, case time measured in the worker.
-2. The case store at 10 000 cases: the package's one-JSON-file-per-case
+2. One case's time on one worker: the same case (output feedback, rti,
+   5 s) on a 1-process pool, on a 1-worker Dask LocalCluster with Dask's
+   default settings and on a 1-worker `local_cluster`, the three taking
+   turns `--pair-rounds` times (one core busy at a time, so the machine's
+   own two-at-a-time slowdown is out of it): median, p95 and max of the
+   case time, and the median of the per-round ratio to the pool's.
+3. The case store at 10 000 cases: the package's one-JSON-file-per-case
    store (`sweep.write_record`, `sweep.read_record`: atomic replace)
    against one SQLite table (WAL, one transaction per case) written here:
    time per case written, and the time to resume (look every key up) and
@@ -30,6 +36,7 @@ import argparse
 import contextlib
 import hashlib
 import json
+import math
 import os
 import platform
 import shutil
@@ -39,6 +46,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from drake_ofnmpc.provenance import header
 from drake_ofnmpc.studies.engine import local_cluster
@@ -120,6 +129,74 @@ def throughput(n_cases: int, rounds: int, tmp: Path) -> list[dict]:
     return rows
 
 
+def one_worker(rounds: int) -> list[dict]:
+    import concurrent.futures as cf
+    import multiprocessing
+
+    from distributed import Client, LocalCluster
+
+    from drake_ofnmpc.studies import engine
+    from drake_ofnmpc.studies.sweep import compute_case
+    from drake_ofnmpc.systems.scenario import load_scenario, scenario_to_yaml
+
+    sc = load_scenario(
+        "output_feedback", ["duration=5.0", "controller.mode=rti", "X0=[0.7,0,0.7,0]"]
+    )
+    task = (scenario_to_yaml(sc), "output_feedback", [], 0.05, "k", math.inf, True)
+    with contextlib.ExitStack() as stack:
+        with engine._single_threaded_children():
+            pool = stack.enter_context(
+                cf.ProcessPoolExecutor(
+                    1, mp_context=multiprocessing.get_context("spawn")
+                )
+            )
+            pool.submit(int).result()  # started while the variables are set
+        plain = stack.enter_context(
+            LocalCluster(
+                n_workers=1,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
+        )
+        quiet = stack.enter_context(engine.local_cluster(1))
+        clients = [
+            stack.enter_context(Client(c, set_as_default=False)) for c in (plain, quiet)
+        ]
+        runs = {
+            "process pool": lambda: pool.submit(compute_case, *task).result(),
+            "Dask worker, Dask's default settings": lambda: (
+                clients[0].submit(compute_case, *task, pure=False).result()
+            ),
+            "Dask worker, WORKER_CONFIG": lambda: (
+                clients[1].submit(compute_case, *task, pure=False).result()
+            ),
+        }
+        for run in runs.values():
+            run()  # imports and first builds
+        times = {k: [] for k in runs}
+        for _ in range(rounds):
+            for k, run in runs.items():
+                rec = run()
+                assert rec["status"] == "ok", rec
+                times[k].append(rec["metrics"]["case_wall_s"])
+    base = times["process pool"]
+    rows = []
+    for k, v in times.items():
+        rows.append(
+            dict(
+                worker=k,
+                rounds=rounds,
+                median_s=statistics.median(v),
+                p95_s=float(np.percentile(v, 95)),
+                max_s=max(v),
+                vs_pool=statistics.median(a / b for a, b in zip(v, base)),
+            )
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
 def _record(i):
     key = hashlib.sha256(str(i).encode()).hexdigest()[:24]
     return {
@@ -194,6 +271,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=40)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--pair-rounds", type=int, default=20)
     ap.add_argument("--store-cases", type=int, default=10000)
     ap.add_argument("--out", default="docs/benchmarks")
     args = ap.parse_args(argv)
@@ -202,12 +280,14 @@ def main(argv=None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="ofnmpc_studies_"))
     try:
         tp = throughput(args.cases, args.rounds, tmp / "throughput")
+        ow = one_worker(args.pair_rounds)
         st = case_store(args.store_cases, tmp / "store")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     report = dict(
         machine=f"{platform.machine()}, {os.cpu_count()} cores",
         throughput=tp,
+        one_worker=ow,
         store=st,
     )
     (out / "studies.json").write_text(json.dumps(report, indent=2))
@@ -228,6 +308,19 @@ def main(argv=None) -> int:
             f"{r['cases_per_min']:.0f} | {r['speedup']:.2f} "
             f"({r['speedup_min']:.2f}–{r['speedup_max']:.2f}) | "
             f"{r['case_time_vs_serial']:.2f} | {r['overhead']:.1%} |"
+        )
+    lines += [
+        "",
+        "One case (output feedback, rti, 5 s) on one worker, "
+        f"{args.pair_rounds} rounds taking turns:",
+        "",
+        "| worker | median [s] | p95 [s] | max [s] | vs the pool's (median ratio) |",
+        "|---|---|---|---|---|",
+    ]
+    for r in ow:
+        lines.append(
+            f"| {r['worker']} | {r['median_s']:.3f} | {r['p95_s']:.3f} | "
+            f"{r['max_s']:.3f} | {r['vs_pool']:.2f} |"
         )
     lines += [
         "",

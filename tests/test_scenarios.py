@@ -1,4 +1,5 @@
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -41,6 +42,78 @@ def test_yaml_round_trip(tmp_path, name):
     save_scenario(s, path)
     s2 = load_scenario(str(path))
     assert scenario_to_yaml(s2) == scenario_to_yaml(s)
+
+
+def _text_on_drakes_dump(scenario):
+    """The YAML built on Drake's typed dump, as scenario_to_yaml promises to
+    write it (None fields whose default is not None marked null)."""
+    import yaml
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_ofnmpc.systems.scenario import _null_fields
+
+    data = yaml.safe_load(yaml_dump_typed(scenario))
+    for path in _null_fields(scenario, Scenario()):
+        d = data
+        for name in path[:-1]:
+            d = d.setdefault(name, {})
+        d[path[-1]] = None
+    return yaml.dump(data, Dumper=yaml.SafeDumper, sort_keys=False)
+
+
+USER_MODULE = """
+import sys
+sys.path.insert(0, {examples!r})
+from custom_system import chain3
+from drake_ofnmpc import SystemModel
+
+def make():
+    return SystemModel(chain3, n=5, m=1, output=lambda X: [X[2]], name="chain3")
+"""
+
+
+@pytest.mark.parametrize(
+    "name, overrides",
+    [(n, []) for n in BUILTIN_SCENARIOS]
+    + [
+        (
+            "output_feedback",
+            ['controller.solver_options={"max_iter": 100, "tol": 1e-8, "x": "y"}'],
+        ),
+        ("output_feedback", ["controller.x_max=null", "duration=3"]),
+        ("state_feedback", ["observer=null", "model.k=80", "X0=[1, 0, 0.5, 0]"]),
+        ("user", []),
+        ("user", ["observer.e=0.02"]),
+    ],
+)
+def test_yaml_text_is_the_one_built_on_drakes_typed_dump(tmp_path, name, overrides):
+    if name == "user":
+        examples = str(Path(__file__).resolve().parents[1] / "examples")
+        (tmp_path / "mysys.py").write_text(USER_MODULE.format(examples=examples))
+        extra = "observer: {e: 0.05, beta: [4.0, 6.0, 4.0, 1.0]}\n" if overrides else ""
+        (tmp_path / "s.yaml").write_text(f"system: mysys.py:make\n{extra}")
+        name, overrides = str(tmp_path / "s.yaml"), overrides
+    sc = load_scenario(name, overrides)
+    assert scenario_to_yaml(sc) == _text_on_drakes_dump(sc)
+
+
+@pytest.mark.parametrize("name", list(BUILTIN_SCENARIOS))
+def test_a_loaded_scenario_is_the_one_its_function_builds(name):
+    """load_scenario writes Drake's loader only what differs from
+    Scenario(); what it loads must still be, field for field, the scenario
+    the built-in's Python function makes (and, with overrides, that one
+    with the named fields replaced)."""
+    import dataclasses
+
+    made = BUILTIN_SCENARIOS[name]()
+    assert scenario_to_yaml(load_scenario(name)) == scenario_to_yaml(made)
+    got = load_scenario(name, ["duration=0.5", "controller.u_max=15"])
+    want = dataclasses.replace(
+        made,
+        duration=0.5,
+        controller=dataclasses.replace(made.controller, u_max=15.0),
+    )
+    assert scenario_to_yaml(got) == scenario_to_yaml(want)
 
 
 def test_inline_override_changes_only_what_it_names():

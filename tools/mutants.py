@@ -24,6 +24,20 @@ PKG = ROOT / "drake_ofnmpc"
 # (name, file, original, mutated, tests)
 MUTANTS = [
     (
+        "scenario-load-drops-changed-lists",  # lists equal to any default
+        "systems/scenario.py",
+        "        elif d is _MISSING or type(v) is not type(d) or v != d:",
+        "        elif d is _MISSING or type(v) is not type(d) or (v != d and not isinstance(v, list)):",
+        ["tests/test_scenarios.py"],
+    ),
+    (
+        "scenario-yaml-keeps-none-fields",  # Drake's dump omits them
+        "systems/scenario.py",
+        "            if v is not None:\n                out[name] = _plain(v)",
+        "            out[name] = _plain(v)",
+        ["tests/test_scenarios.py"],
+    ),
+    (
         "noise-response-not-continued",  # ξ restarted from zero at every sample
         "estimation/held_noise.py",
         "        return q - qinf, qinf",

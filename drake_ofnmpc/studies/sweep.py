@@ -118,10 +118,12 @@ def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
 
 
 def case_key(scenario, ball_radius: float, twin: bool = True) -> str:
-    """The content key of a case: hash of the resolved scenario (its YAML),
-    the ball radius, the package version and the case format (and whether
-    the state-feedback twin is run, when it is not)."""
-    parts = [scenario_to_yaml(scenario), float(ball_radius), __version__, CASE_FORMAT]
+    """The content key of a case: hash of the resolved scenario (its YAML;
+    `scenario` may be that text), the ball radius, the package version and
+    the case format (and whether the state-feedback twin is run, when it is
+    not)."""
+    text = scenario if isinstance(scenario, str) else scenario_to_yaml(scenario)
+    parts = [text, float(ball_radius), __version__, CASE_FORMAT]
     if not twin:
         parts.append("no state-feedback twin")
     text = json.dumps(parts)
@@ -292,7 +294,7 @@ def run_cases(
     for c in cases:
         sc = c.get("scenario") or load_scenario(base, c["overrides"])
         c["scenario_yaml"] = scenario_to_yaml(sc)
-        c["key"] = case_key(sc, ball_radius, twin)
+        c["key"] = case_key(c["scenario_yaml"], ball_radius, twin)
         c["path"] = out / "cases" / f"{c['key']}.json"
         c["record"] = read_record(c["path"], c["key"])
         if c["record"] is None:

@@ -10,12 +10,13 @@ applies inline ``key=value`` overrides (dotted keys) on top.
 
 import copy
 import dataclasses
+import functools
 import types
 import typing
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from .. import validation as V
@@ -427,13 +428,17 @@ BUILTIN_SCENARIOS: dict[str, typing.Callable[[], Scenario]] = {
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
-    """The scenario as YAML that loads back to the same scenario: Drake's
-    typed dump, with every field that is None where its default is not
-    written as null (the dump omits it, which would load back as the
-    default, e.g. a user system's `controller.x_max`)."""
+    """The scenario as YAML that loads back to the same scenario: the text
+    of Drake's typed dump (`yaml_dump_typed`: every field in declaration
+    order, a None field omitted), with every field that is None where its
+    default is not written as null (omitted, it would load back as the
+    default, e.g. a user system's `controller.x_max`). Written here from the
+    fields directly, ~10× faster than the typed dump (a 10 000-case study
+    computes it for every case); tests/test_scenario.py checks the text
+    equals the one built on Drake's dump."""
     import yaml
 
-    data = _fast_load(yaml_dump_typed(scenario))
+    data = _plain(scenario)
     for path in _null_fields(scenario, Scenario()):
         d = data
         for name in path[:-1]:
@@ -442,6 +447,33 @@ def scenario_to_yaml(scenario: Scenario) -> str:
     return yaml.dump(
         data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False
     )
+
+
+def _plain(value):
+    """A dataclass or pydrake struct as plain YAML data, as Drake's typed
+    dump writes it: fields in declaration order, None fields omitted."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        names = [f.name for f in dataclasses.fields(value)]
+    elif hasattr(type(value), "__fields__"):  # a pydrake struct
+        names = [f.name for f in type(value).__fields__]
+    else:
+        names = None
+    if names is not None:
+        out = {}
+        for name in names:
+            v = getattr(value, name)
+            if v is not None:
+                out[name] = _plain(v)
+        return out
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _null_fields(obj, default, path=()):
@@ -690,6 +722,32 @@ def _overrides_list(overrides) -> list:
         ) from None
 
 
+@functools.lru_cache(maxsize=64)
+def _builtin_yaml(make: typing.Callable[[], Scenario]) -> str:
+    """The YAML of the scenario a built-in's function makes, made once per
+    function (a string: every load parses its own copy)."""
+    return scenario_to_yaml(make())
+
+
+def _changed(data: dict, default: dict) -> dict:
+    """The entries of `data` that differ from `default` (nested mappings
+    compared entry by entry; anything else, lists included, whole; a value
+    of another type, e.g. 10 for 10.0, counts as different)."""
+    out = {}
+    for k, v in data.items():
+        d = default.get(k, _MISSING)
+        if isinstance(v, dict) and isinstance(d, dict):
+            sub = _changed(v, d)
+            if sub:
+                out[k] = sub
+        elif d is _MISSING or type(v) is not type(d) or v != d:
+            out[k] = v
+    return out
+
+
+_MISSING = object()
+
+
 def _fast_load(text: str):
     """Our own YAML (a dumped scenario) with libyaml's loader when present."""
     import yaml
@@ -715,7 +773,7 @@ def load_scenario(
         )
     key = str(name_or_file)
     if key in BUILTIN_SCENARIOS:
-        data = _fast_load(scenario_to_yaml(BUILTIN_SCENARIOS[key]()))
+        data = _fast_load(_builtin_yaml(BUILTIN_SCENARIOS[key]))
     else:
         path = Path(key)
         if not key or not path.is_file():
@@ -778,7 +836,13 @@ def load_scenario(
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)
     _check_types(data, Scenario)
-    text = yaml.dump(data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper))
+    # Drake's loader fills what the text omits with the schema's defaults,
+    # so only what differs from Scenario() is written: its (pure-Python)
+    # parse is most of a load, which a 10 000-case study does per case
+    text = yaml.dump(
+        _changed(data, _fast_load(_builtin_yaml(Scenario))),
+        Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper),
+    )
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, ValueError, TypeError) as err:
