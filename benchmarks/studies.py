@@ -25,7 +25,11 @@
    turns `--pair-rounds` times (one core busy at a time, so the machine's
    own two-at-a-time slowdown is out of it): median, p95 and max of the
    case time, and the median of the per-round ratio to the pool's.
-3. The case store at 10 000 cases: the package's one-JSON-file-per-case
+3. A 10 000-case study's set-up: `expand` (every case resolved and
+   validated, as `sweep` does before anything runs) and `run_cases` on a
+   store where every case is already done (each case keyed, its record
+   found and read, the table rebuilt; nothing runs).
+4. The case store at 10 000 cases: the package's one-JSON-file-per-case
    store (`sweep.write_record`, `sweep.read_record`: atomic replace)
    against one SQLite table (WAL, one transaction per case) written here:
    time per case written, and the time to resume (look every key up) and
@@ -197,6 +201,41 @@ def one_worker(rounds: int) -> list[dict]:
     return rows
 
 
+def study_setup(n: int, tmp: Path) -> dict:
+    from drake_ofnmpc.studies.sweep import case_key
+
+    xs = [round(-1.0 + 2.0 * i / max(1, n - 1), 9) for i in range(n)]
+    t0 = time.perf_counter()
+    cases = expand(
+        "state_feedback", ["duration=1.0"], {"X0": [[x, 0, x, 0] for x in xs]}
+    )
+    t_expand = time.perf_counter() - t0
+    (tmp / "cases").mkdir(parents=True)
+    for c in cases:  # every case done: a record under its key
+        key = case_key(c["scenario"], 0.05, True)
+        rec = {"key": key, "base": "state_feedback", "overrides": c["overrides"]}
+        write_record(
+            tmp / "cases" / f"{key}.json",
+            {**rec, "status": "ok", "metrics": {"cost": 1.0}},
+        )
+    calls = []
+    t0 = time.perf_counter()
+    rows = run_cases(
+        "state_feedback", cases, tmp, jobs=1, progress=lambda d, t, c: calls.append(d)
+    )
+    t_resume = time.perf_counter() - t0
+    assert calls == [n] and len(rows) == n  # nothing ran
+    out = dict(
+        cases=n,
+        expand_s=t_expand,
+        expand_ms_per_case=1e3 * t_expand / n,
+        resume_s=t_resume,
+        resume_ms_per_case=1e3 * t_resume / n,
+    )
+    print(out, flush=True)
+    return out
+
+
 def _record(i):
     key = hashlib.sha256(str(i).encode()).hexdigest()[:24]
     return {
@@ -281,6 +320,7 @@ def main(argv=None) -> int:
     try:
         tp = throughput(args.cases, args.rounds, tmp / "throughput")
         ow = one_worker(args.pair_rounds)
+        su = study_setup(args.store_cases, tmp / "setup")
         st = case_store(args.store_cases, tmp / "store")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -288,6 +328,7 @@ def main(argv=None) -> int:
         machine=f"{platform.machine()}, {os.cpu_count()} cores",
         throughput=tp,
         one_worker=ow,
+        study_setup=su,
         store=st,
     )
     (out / "studies.json").write_text(json.dumps(report, indent=2))
@@ -323,6 +364,11 @@ def main(argv=None) -> int:
             f"{r['max_s']:.3f} | {r['vs_pool']:.2f} |"
         )
     lines += [
+        "",
+        f"A {su['cases']}-case study's set-up: `expand` (every case resolved and "
+        f"validated) {su['expand_s']:.1f} s ({su['expand_ms_per_case']:.2f} ms per "
+        f"case); resuming it with every case done (keyed, found, read, the table "
+        f"rebuilt) {su['resume_s']:.1f} s ({su['resume_ms_per_case']:.2f} ms per case).",
         "",
         f"Case store at {args.store_cases} cases:",
         "",
