@@ -107,7 +107,11 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
         while t < t_end - 1e-12 * delta:
             k = int(np.floor(t / h + 1e-9))
             t_next = min(t_end, (k + 1) * h)
-            noise = held_noise(unc.noise_seed, unc.noise_std, k)[0] if unc.noise_std else 0.0
+            noise = (
+                held_noise(unc.noise_seed, unc.noise_std, k)[0]
+                if unc.noise_std
+                else 0.0
+            )
             sol = solve_ivp(
                 rhs,
                 (t, t_next),

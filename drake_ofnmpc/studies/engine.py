@@ -19,12 +19,12 @@ the caller.
 Dask workers run a task in a thread beside their event loop, which by
 default wakes every 10 ms to sample the task's stack (the profiler), every
 20 ms to time itself and every 0.5 s to read the system's counters. Each
-wake-up takes the GIL from the case; together they made a case run 15–18 %
-slower on a worker than in a process-pool worker (`python
-benchmarks/studies.py`). `WORKER_CONFIG` turns the profiler off and slows
-the other two to 1 s and 5 s (the dashboard's live plots update less
-often; nothing else changes), which brings a case within a few per cent of
-the pool's. `local_cluster` starts workers with it; for workers started by
+wake-up takes the GIL from the case. `WORKER_CONFIG` turns the profiler
+off and slows the other two to 1 s and 5 s (the dashboard's live plots
+update less often; nothing else changes). One case on one worker took
+1.15× its process-pool time with Dask's defaults and 1.07× with
+`WORKER_CONFIG` (`python benchmarks/studies.py`, the engines taking
+turns). `local_cluster` starts workers with it; for workers started by
 hand, `worker_environment()` gives the same settings as environment
 variables (the README's cluster commands export them).
 """
