@@ -24,6 +24,13 @@ PKG = ROOT / "drake_ofnmpc"
 # (name, file, original, mutated, tests)
 MUTANTS = [
     (
+        "local-cluster-without-worker-config",  # Dask's default workers
+        "studies/engine.py",
+        "    with dask.config.set(WORKER_CONFIG):",
+        "    with dask.config.set({}):",
+        ["tests/test_engine.py"],
+    ),
+    (
         "scenario-load-drops-changed-lists",  # lists equal to any default
         "systems/scenario.py",
         "        elif d is _MISSING or type(v) is not type(d) or v != d:",
