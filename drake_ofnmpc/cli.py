@@ -260,7 +260,9 @@ def cmd_sweep(args) -> int:
     try:
         grid = parse_grid(args.grid)
         _scenario(args.scenario, args.set)
-        expand(args.scenario, args.set, grid)
+        cases = expand(
+            args.scenario, args.set, grid, progress=CaseProgress("sweep: checking")
+        )
     except ValueError as err:
         raise UsageError(str(err)) from None
     _check_scheduler(args.scheduler)
@@ -279,6 +281,7 @@ def cmd_sweep(args) -> int:
             progress=bar,
             case_timeout=limit,
             scheduler=args.scheduler,
+            cases=cases,
         )
         from .studies.sweep import write_table
 

@@ -183,3 +183,18 @@ def test_a_dead_worker_loses_only_what_it_held():
     got = dict(run_tasks(_die_on_two, [(0,), (1,), (2,)], jobs=2))
     assert got[2] is None
     assert got[0] == 0 and got[1] == 1
+
+
+def test_expand_sets_n_from_delta_and_reports_progress():
+    """A δ grid without N gets N = Tp/δ (the horizon kept); progress is
+    called once per validated case."""
+    calls = []
+    cases = expand(
+        "state_feedback",
+        ["controller.Tp=0.2"],
+        {"controller.delta": [0.01, 0.02, 0.04]},
+        progress=lambda done, total, case: calls.append((done, total)),
+    )
+    assert [c["scenario"].controller.N for c in cases] == [20, 10, 5]
+    assert all(c["scenario"].controller.Tp == 0.2 for c in cases)
+    assert calls == [(1, 3), (2, 3), (3, 3)]

@@ -95,25 +95,36 @@ def _override_text(value) -> str:
     return json.dumps(value) if isinstance(value, (list, dict, str)) else repr(value)
 
 
-def expand(base: str, fixed: list[str], grid: dict[str, list]) -> list[dict]:
-    """All cases of the grid; each {'values': {...}, 'overrides': [...]}.
-    Every case is validated here, before anything runs."""
+def expand(
+    base: str, fixed: list[str], grid: dict[str, list], progress=None
+) -> list[dict]:
+    """All cases of the grid; each {'values': {...}, 'overrides': [...],
+    'scenario': the resolved scenario}. Every case is validated here, before
+    anything runs; `progress(done, total, None)` is called as cases are
+    (2.5 ms each: 25 s for 10 000)."""
     keys = list(grid)
+    total = math.prod(len(grid[k]) for k in keys)
     cases = []
+    fixed_only = None
     for combo in itertools.product(*(grid[k] for k in keys)):
         values = dict(zip(keys, combo))
         overrides = list(fixed) + [
             f"{k}={_override_text(v)}" for k, v in values.items()
         ]
         if "controller.delta" in values and "controller.N" not in values:
-            sc = load_scenario(base, fixed)
+            if fixed_only is None:
+                fixed_only = load_scenario(base, fixed)
             delta = V.positive(
                 "", "--grid controller.delta", values["controller.delta"]
             )
-            overrides.append(f"controller.N={max(1, round(sc.controller.Tp / delta))}")
+            overrides.append(
+                f"controller.N={max(1, round(fixed_only.controller.Tp / delta))}"
+            )
         # raises ValueError naming the problem; kept for the run
         sc = load_scenario(base, overrides)
         cases.append({"values": values, "overrides": overrides, "scenario": sc})
+        if progress:
+            progress(len(cases), total, None)
     return cases
 
 
@@ -251,12 +262,14 @@ def run_sweep(
     progress=None,
     case_timeout: float = math.inf,
     scheduler=None,
+    cases=None,
 ) -> list[dict]:
     """Runs every case of the grid not yet in out/cases; returns the rows of
-    the table (grid values then metrics), also written to out/sweep.csv."""
+    the table (grid values then metrics), also written to out/sweep.csv.
+    cases: `expand(base, fixed, grid)` when the caller has it already."""
     rows = run_cases(
         base,
-        expand(base, fixed, grid),
+        cases if cases is not None else expand(base, fixed, grid),
         out,
         jobs,
         ball_radius,
