@@ -326,7 +326,7 @@ def cmd_montecarlo(args) -> int:
     )
     try:
         _scenario(args.scenario, args.set)
-        make_cases(args.scenario, args.set, **kw)
+        cases = make_cases(args.scenario, args.set, **kw)
     except ValueError as err:
         raise UsageError(str(err)) from None
     _check_scheduler(args.scheduler)
@@ -344,6 +344,7 @@ def cmd_montecarlo(args) -> int:
             progress=bar,
             case_timeout=limit,
             stage=stage,
+            cases=cases,
             **kw,
         ),
         keep=("cases",),

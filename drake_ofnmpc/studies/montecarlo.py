@@ -118,8 +118,8 @@ def make_cases(
                 f"uncertainty.noise_std={noise_std!r}",
                 f"uncertainty.noise_seed={seed + i}",
             ]
-        load_scenario(base, overrides)  # validate before anything runs
-        cases.append({"values": values, "overrides": overrides})
+        case_sc = load_scenario(base, overrides)  # validated before anything runs
+        cases.append({"values": values, "overrides": overrides, "scenario": case_sc})
     return cases
 
 
@@ -138,15 +138,18 @@ def run_montecarlo(
     progress=None,
     case_timeout=math.inf,
     stage=None,
+    cases=None,
 ) -> dict:
     """Runs the study; cases are kept under out/cases (resumable), the
-    tables and figures are written to `stage` (default: out)."""
+    tables and figures are written to `stage` (default: out). cases: the
+    `make_cases(...)` of these arguments when the caller has it already."""
     from .plots import histograms
 
     out = Path(out)
-    cases = make_cases(
-        base, fixed, n, seed, noise_std, disturbance, mismatch, x0_spread
-    )
+    if cases is None:
+        cases = make_cases(
+            base, fixed, n, seed, noise_std, disturbance, mismatch, x0_spread
+        )
     rows = run_cases(
         base,
         cases,
