@@ -20,8 +20,8 @@ Dask workers run a task in a thread beside their event loop, which by
 default wakes every 10 ms to sample the task's stack (the profiler), every
 20 ms to time itself and every 0.5 s to read the system's counters. Each
 wake-up takes the GIL from the case. `WORKER_CONFIG` turns the profiler
-off and slows the other two to 1 s and 5 s (the dashboard's live plots
-update less often; nothing else changes). One case on one worker took
+off and slows the other two to 1 s and 5 s (only the dashboard loses by
+it: no profile page, slower live plots). One case on one worker took
 1.15× its process-pool time with Dask's defaults and 1.07× with
 `WORKER_CONFIG` (`python benchmarks/studies.py`, the engines taking
 turns). `local_cluster` starts workers with it; for workers started by
@@ -66,7 +66,7 @@ def local_cluster(n_workers: int = 2, processes: bool = True, **kwargs):
     import dask
     from distributed import LocalCluster
 
-    from drake_ofnmpc import validation as V
+    from .. import validation as V
 
     n_workers = V.integer("local_cluster", "n_workers", n_workers, 1, 4096)
     kwargs.setdefault("dashboard_address", None)
