@@ -378,13 +378,8 @@ class _RunMonitor:
         self.deadline = time.perf_counter() + wall_limit
         self.reason = None
         self.lo = self.hi = None
-        # each subsystem's slice of the diagram's continuous state (the
-        # concatenation of their states, in their order)
-        offset, slices = 0, {}
-        for sys in diagram.GetSystems():
-            slices[id(sys)] = slice(offset, offset + sys.num_continuous_states())
-            offset += sys.num_continuous_states()
-        self.plant_slice = slices[id(plant)]
+        self.slices = _continuous_slices(diagram)
+        self.plant_slice = next(sl for sys, sl in self.slices if sys is plant)
         # an observer whose continuous state is not its estimate (held
         # noise split off, w = v + ξ(t)): its observer_state port is tracked
         self.observer = observer if getattr(observer, "noise", None) else None
@@ -557,12 +552,12 @@ def simulate(
         solve_wall_s=np.array([r.wall_s for r in recs]),
         sim_wall_s=wall,
         status=status,
-        state_peaks=_peaks(diagram, parts, monitor),
+        state_peaks=_peaks(parts, monitor),
         integrator_steps=int(steps),
     )
 
 
-def _peaks(diagram, parts, monitor) -> dict:
+def _peaks(parts, monitor) -> dict:
     """{'plant': peak |X| per state, 'observer': peak per raw estimate}
     over every integrator step (observer states in the estimate's own
     coordinates, whatever coordinates the observer integrates in), from the
@@ -572,19 +567,26 @@ def _peaks(diagram, parts, monitor) -> dict:
         return {}
     lo, hi = peak
     out = {}
-    # the continuous state of the diagram is the concatenation of its
-    # subsystems' states, in the order of the diagram's systems
-    offset = 0
+    for sys, sl in monitor.slices:
+        a, b = lo[sl], hi[sl]
+        if sys is parts["plant"]:
+            out["plant"] = np.maximum(np.abs(a), np.abs(b)).tolist()
+        elif sys is parts.get("observer"):
+            if monitor.observer is not None:
+                out["observer"] = monitor.obs_peak.tolist()
+            else:
+                out["observer"] = parts["observer"].raw_peak(a, b).tolist()
+    return out
+
+
+def _continuous_slices(diagram) -> list:
+    """(subsystem, its slice of the diagram's continuous state) for every
+    subsystem with continuous state: the diagram's state is the
+    concatenation of theirs, in the order of the diagram's systems."""
+    out, offset = [], 0
     for sys in diagram.GetSystems():
         k = sys.num_continuous_states()
         if k:
-            a, b = lo[offset : offset + k], hi[offset : offset + k]
-            if sys is parts["plant"]:
-                out["plant"] = np.maximum(np.abs(a), np.abs(b)).tolist()
-            elif sys is parts.get("observer"):
-                if monitor.observer is not None:
-                    out["observer"] = monitor.obs_peak.tolist()
-                else:
-                    out["observer"] = parts["observer"].raw_peak(a, b).tolist()
+            out.append((sys, slice(offset, offset + k)))
             offset += k
     return out

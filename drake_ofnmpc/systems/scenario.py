@@ -729,6 +729,12 @@ def _builtin_yaml(make: typing.Callable[[], Scenario]) -> str:
     return scenario_to_yaml(make())
 
 
+@functools.lru_cache(maxsize=1)
+def _default_data() -> dict:
+    """Scenario()'s YAML data, parsed once (read, never modified)."""
+    return _fast_load(_builtin_yaml(Scenario))
+
+
 def _changed(data: dict, default: dict) -> dict:
     """The entries of `data` that differ from `default` (nested mappings
     compared entry by entry; anything else, lists included, whole; a value
@@ -840,7 +846,7 @@ def load_scenario(
     # so only what differs from Scenario() is written: its (pure-Python)
     # parse is most of a load, which a 10 000-case study does per case
     text = yaml.dump(
-        _changed(data, _fast_load(_builtin_yaml(Scenario))),
+        _changed(data, _default_data()),
         Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper),
     )
     try:
