@@ -19,30 +19,32 @@ Exit codes: 0 done; 2 bad arguments (one line naming the field, before
 anything is simulated or written); 3 a run that could not finish (its
 status is in summary.json: timeout, state_diverged, integration_failed)
 or, for sweep and montecarlo, at least one failed case (the rest are
-written); 130 interrupted (Ctrl-C; partial output removed).
+written); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 129 hung
+up (SIGHUP): the partial output is removed in all three.
 
-Output folders (--out): results are staged in a hidden folder and moved in
-only when complete. A folder that is not empty must be an earlier result
-of the same command (marked by a `.ofnmpc` file): `run` and `reproduce`
-then replace its contents whole, `sweep` and `montecarlo` resume from its
-`cases/`. Any other non-empty folder is refused unless `--force`, which
-deletes it first.
+Output folders (--out): results are staged in a hidden folder and swapped
+in only when complete. A folder that is not empty must be an earlier result
+of the same command (marked by a `.ofnmpc` file listing what it wrote):
+`run` and `reproduce` then replace those files, `sweep`, `montecarlo` and
+`roa` resume from their case stores. Any other non-empty folder is refused
+unless `--force`, which writes into it and removes only the files an
+earlier ofnmpc result there lists, never anything else (`outdir.py`). A
+folder that is or contains the working folder, the home folder or the root
+is always refused, and nothing the scenario reads is ever removed.
 """
 
 import argparse
+import contextlib
 import json
 import math
-import os
-import shutil
 import sys
 import time
 from pathlib import Path
 
+from .outdir import OutputError, OutputFolder
 from .progress import CaseProgress
 from .systems.scenario import BUILTIN_SCENARIOS, MODES, load_scenario
 
-MARKER = ".ofnmpc"
-"""File in every output folder: {"command": ...}."""
 EXIT_USAGE, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 2, 3, 130
 
 
@@ -58,78 +60,115 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _output_dir(path, command: str, force: bool) -> Path:
-    """The output folder, checked before anything runs (see module doc)."""
-    if not isinstance(path, str) or not path.strip():
-        raise UsageError("--out: must be a folder path, not empty")
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {path!r}: exists and is not a folder")
-    resolved = out.resolve()
-    if resolved in (Path("/"), Path.home().resolve(), Path.cwd().resolve()):
+def _output_dir(path, command: str, force: bool, stores=(), protect=()):
+    """The output folder, checked and locked before anything runs (see
+    `outdir.OutputFolder`); unlocked when the command returns."""
+    folder = OutputFolder(path, command, force, stores=stores, protect=protect)
+    _OPEN_FOLDERS.append(folder)
+    return folder
+
+
+_OPEN_FOLDERS: list = []
+
+
+def _staged(out, work):
+    """Runs work(stage_dir) and swaps its files into `out` when complete."""
+    return out.staged(work)
+
+
+MAX_CASES = 100_000
+"""Cases a study may have unless --allow-large (docs/limits.md)."""
+
+
+def _check_study_size(n: int, option: str, allow_large: bool) -> None:
+    if n > MAX_CASES and not allow_large:
         raise UsageError(
-            f"--out {path!r}: refusing the root, home or current folder itself"
+            f"{option}: {n} cases, more than {MAX_CASES}; pass --allow-large to "
+            "run a study this large"
         )
-    if out.is_dir() and any(out.iterdir()):
-        marker = out / MARKER
-        previous = None
+
+
+def _protected(name_or_file, scenario, cases=()) -> list:
+    """The files a study reads, which --force must never remove: the
+    scenario file and the source of every user module its systems load."""
+    from .sources import system_sources
+
+    files = []
+    if name_or_file not in BUILTIN_SCENARIOS and Path(str(name_or_file)).is_file():
+        files.append(Path(str(name_or_file)))
+    systems = {scenario.system} | {
+        c["scenario"].system for c in cases if c.get("scenario") is not None
+    }
+    for spec in sorted(systems):
+        files += system_sources(spec)
+    return files
+
+
+def _runs_user_code(name_or_file, overrides) -> bool:
+    """Whether loading the scenario imports a module that is not the
+    package's: a scenario file, or an override of `system`."""
+    if str(name_or_file) not in BUILTIN_SCENARIOS:
+        return True
+    return any(str(o).split("=", 1)[0].strip() == "system" for o in overrides)
+
+
+_CHECK_IN_CHILD = """
+import sys
+from drake_ofnmpc.systems.scenario import load_scenario
+try:
+    load_scenario(sys.argv[1], sys.argv[2:])
+except ValueError as err:
+    print(str(err), file=sys.stderr)
+    sys.exit(2)
+"""
+
+
+def _check_user_code(name_or_file, overrides, timeout=None) -> None:
+    """Loads the scenario once in a short-lived child process first, so that
+    user code that aborts, crashes, exits or never returns is reported in
+    one line instead of ending (or hanging) this process."""
+    import signal
+    import subprocess
+
+    try:
+        p = subprocess.run(
+            [sys.executable, "-X", "faulthandler", "-c", _CHECK_IN_CHILD]
+            + [str(name_or_file), *map(str, overrides)],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            stdin=subprocess.DEVNULL,
+        )
+    except subprocess.TimeoutExpired:
+        raise UsageError(
+            f"scenario {name_or_file!r}: loading its system did not finish "
+            f"within {timeout:g} s (the timeout)"
+        ) from None
+    if p.returncode == 0:
+        return
+    lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
+    if p.returncode == EXIT_USAGE and lines:
+        raise UsageError(lines[-1])
+    if p.returncode < 0:
         try:
-            previous = json.loads(marker.read_text()).get("command")
-        except (OSError, ValueError, AttributeError):
-            previous = None
-        if previous != command:
-            if not force:
-                what = (
-                    f"a result of `ofnmpc {previous}`" if previous else "not a result"
-                )
-                raise UsageError(
-                    f"--out {path!r}: not empty and {what} of `ofnmpc {command}`; "
-                    "choose another folder or pass --force to replace it"
-                )
-            shutil.rmtree(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".ofnmpc-probe-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise UsageError(f"--out {path!r}: not writable ({err.strerror})")
-    (out / MARKER).write_text(json.dumps({"command": command}) + "\n")
-    return out
+            what = f"was killed by {signal.Signals(-p.returncode).name}"
+        except ValueError:
+            what = f"was killed by signal {-p.returncode}"
+    else:
+        what = f"ended the interpreter with exit status {p.returncode}"
+    raise UsageError(
+        f"scenario {name_or_file!r}: loading its system {what} (user code: "
+        "run its make() in Python to see why)"
+    )
 
 
-def _staged(out: Path, work, keep=()):
-    """Runs work(stage_dir); on success replaces the contents of `out`
-    (except the marker and the names in `keep`) with the stage's files; on
-    any failure or interrupt removes the stage and leaves `out` as it was."""
-    stage = out / f".partial-{os.getpid()}"
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir()
-    try:
-        result = work(stage)
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
-    for item in out.iterdir():
-        if item.name in (MARKER, stage.name, *keep) or item.name.startswith(
-            ".partial-"
-        ):
-            continue
-        if item.is_dir():
-            shutil.rmtree(item)
-        else:
-            item.unlink()
-    for item in stage.iterdir():
-        os.replace(item, out / item.name)
-    stage.rmdir()
-    return result
-
-
-def _scenario(name_or_file, overrides, build=False):
+def _scenario(name_or_file, overrides, build=False, timeout=None):
     """The validated scenario; build: also build its closed loop once (the
     terminal ingredients and the observer), so that nothing fails after
-    staging."""
+    staging. A scenario that runs user code is loaded in a child process
+    first (`_check_user_code`)."""
+    if _runs_user_code(name_or_file, overrides):
+        _check_user_code(name_or_file, overrides, timeout)
     try:
         scenario = load_scenario(name_or_file, overrides)
         if build:
@@ -185,8 +224,11 @@ _nonneg_float = _finite_float(strict=False)
 def cmd_run(args) -> int:
     from .studies.experiments import run_experiment
 
-    scenario = _scenario(args.scenario, args.set, build=True)
-    out = _output_dir(args.out, "run", args.force)
+    scenario = _scenario(args.scenario, args.set, build=True, timeout=args.timeout)
+    folder = _output_dir(
+        args.out, "run", args.force, protect=_protected(args.scenario, scenario)
+    )
+    out = folder.path
     limit = args.timeout if args.timeout is not None else math.inf
     meshcat = None
     if args.meshcat:
@@ -199,7 +241,7 @@ def cmd_run(args) -> int:
         if not any(o.startswith("simulator.target_realtime_rate=") for o in args.set):
             scenario.simulator.target_realtime_rate = 1.0  # watchable live
     summary = _staged(
-        out,
+        folder,
         lambda stage: run_experiment(
             scenario, stage, limit, animation=not args.no_animation, meshcat=meshcat
         ),
@@ -231,12 +273,13 @@ def cmd_reproduce(args) -> int:
     from .studies.report import publish, reproduce
 
     _check_scheduler(args.scheduler)
-    out = _output_dir(args.out, "reproduce", args.force)
+    folder = _output_dir(args.out, "reproduce", args.force)
+    out = folder.path
     command = "ofnmpc reproduce" + (" --quick" if args.quick else "")
     if args.publish:
         command += f" --publish {args.publish}"
     verdicts = _staged(
-        out,
+        folder,
         lambda stage: reproduce(
             stage,
             quick=args.quick,
@@ -259,14 +302,24 @@ def cmd_sweep(args) -> int:
 
     try:
         grid = parse_grid(args.grid)
-        _scenario(args.scenario, args.set)
+        _check_study_size(
+            math.prod(len(v) for v in grid.values()), "--grid", args.allow_large
+        )
+        base = _scenario(args.scenario, args.set, timeout=args.case_timeout)
         cases = expand(
             args.scenario, args.set, grid, progress=CaseProgress("sweep: checking")
         )
     except ValueError as err:
         raise UsageError(str(err)) from None
     _check_scheduler(args.scheduler)
-    out = _output_dir(args.out, "sweep", args.force)
+    folder = _output_dir(
+        args.out,
+        "sweep",
+        args.force,
+        stores=("cases",),
+        protect=_protected(args.scenario, base, cases),
+    )
+    out = folder.path
     limit = args.case_timeout if args.case_timeout is not None else math.inf
     bar = CaseProgress("sweep")
 
@@ -282,10 +335,8 @@ def cmd_sweep(args) -> int:
             case_timeout=limit,
             scheduler=args.scheduler,
             cases=cases,
+            table_dir=stage,
         )
-        from .studies.sweep import write_table
-
-        write_table(stage / "sweep.csv", rows)
         keys = list(grid)
         if len(keys) == 2 and all(
             isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -303,7 +354,7 @@ def cmd_sweep(args) -> int:
                     heatmap(stage / f"{metric}.png", rows, keys[0], keys[1], metric)
         return rows
 
-    rows = _staged(out, work, keep=("cases",))
+    rows = _staged(folder, work)
     failed = failed_count(rows)
     print(
         f"ofnmpc sweep: {len(rows)} cases, {failed} failed, {bar.elapsed():.1f} s",
@@ -325,16 +376,24 @@ def cmd_montecarlo(args) -> int:
         x0_spread=args.x0_spread,
     )
     try:
-        _scenario(args.scenario, args.set)
+        _check_study_size(args.n, "--n", args.allow_large)
+        base = _scenario(args.scenario, args.set, timeout=args.case_timeout)
         cases = make_cases(args.scenario, args.set, **kw)
     except ValueError as err:
         raise UsageError(str(err)) from None
     _check_scheduler(args.scheduler)
-    out = _output_dir(args.out, "montecarlo", args.force)
+    folder = _output_dir(
+        args.out,
+        "montecarlo",
+        args.force,
+        stores=("cases",),
+        protect=_protected(args.scenario, base, cases),
+    )
+    out = folder.path
     limit = args.case_timeout if args.case_timeout is not None else math.inf
     bar = CaseProgress("montecarlo")
     summary = _staged(
-        out,
+        folder,
         lambda stage: run_montecarlo(
             args.scenario,
             args.set,
@@ -347,7 +406,6 @@ def cmd_montecarlo(args) -> int:
             cases=cases,
             **kw,
         ),
-        keep=("cases",),
     )
     print(_json(summary))
     c = summary["counts"]
@@ -379,7 +437,9 @@ def cmd_roa(args) -> int:
     if args.duration is not None:
         fixed.append(f"duration={args.duration!r}")
     try:
-        _scenario(args.scenario, fixed)
+        if isinstance(args.n, int):
+            _check_study_size(args.n**2 * len(loops), "--n", args.allow_large)
+        base = _scenario(args.scenario, fixed, timeout=args.case_timeout)
         planned = {  # every case validated before anything runs
             loop: roa_cases(
                 args.scenario, fixed, axes, args.n, lo, hi, loop, args.initial_estimate
@@ -389,14 +449,23 @@ def cmd_roa(args) -> int:
     except ValueError as err:
         raise UsageError(str(err)) from None
     _check_scheduler(args.scheduler)
-    out = _output_dir(args.out, "roa", args.force)
+    folder = _output_dir(
+        args.out,
+        "roa",
+        args.force,
+        stores=("runs",),
+        protect=_protected(
+            args.scenario, base, [c for p in planned.values() for c in p[0]]
+        ),
+    )
+    out = folder.path
     limit = args.case_timeout if args.case_timeout is not None else math.inf
 
     def progress(loop):
         return CaseProgress(f"roa, {loop} feedback")
 
     result = _staged(
-        out,
+        folder,
         lambda stage: run_roa(
             args.scenario,
             fixed,
@@ -415,7 +484,6 @@ def cmd_roa(args) -> int:
             stage=stage,
             planned=planned,
         ),
-        keep=("runs",),
     )
     failed = 0
     for loop, r in result.items():
@@ -493,7 +561,13 @@ def _study_options(p) -> None:
         "--case-timeout",
         type=_positive_float,
         default=None,
-        help="wall-clock limit [s] of each simulation of a case (then failed)",
+        help="wall-clock limit [s] of each simulation of a case (then failed), "
+        "and of loading a user system",
+    )
+    p.add_argument(
+        "--allow-large",
+        action="store_true",
+        help=f"run a study of more than {MAX_CASES} cases",
     )
 
 
@@ -683,23 +757,80 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled as Ctrl-C is (the stage is removed)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _terminate_like_ctrl_c():
+    """SIGTERM and SIGHUP raise `Terminated` in the main thread while the
+    command runs (a no-op off the main thread)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        saved[sig] = signal.signal(sig, _raise_terminated)
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _os_error_line(err: OSError) -> str:
+    where = f": {err.filename}" if getattr(err, "filename", None) else ""
+    return f"{err.strerror or err}{where}"
+
+
 def main(argv=None) -> int:
+    """The command line; returns the exit code (see the module docstring)."""
+    import signal
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exit_:  # argparse: --help (0) or a bad option (2)
         return int(exit_.code or 0)
     try:
-        return args.func(args)
+        with _terminate_like_ctrl_c():
+            return args.func(args)
     except UsageError as err:
         print(f"ofnmpc {args.command}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
+    except OutputError as err:
+        print(f"ofnmpc {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_RUN_FAILED if err.ran else EXIT_USAGE
+    except Terminated as sig:
+        name = signal.Signals(sig.signum).name
+        print(
+            f"ofnmpc {args.command}: terminated ({name}); partial output removed",
+            file=sys.stderr,
+        )
+        return 128 + sig.signum
     except KeyboardInterrupt:
         print(
             f"ofnmpc {args.command}: interrupted; partial output removed",
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
+    except OSError as err:  # disk full, name too long, no permission, ...
+        print(f"ofnmpc {args.command}: error: {_os_error_line(err)}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    finally:
+        while _OPEN_FOLDERS:  # the locks of this command's --out folders
+            _OPEN_FOLDERS.pop().close()
 
 
 FASTEST_AGREEING_MODE = "rti"

@@ -169,8 +169,9 @@ def test_grid_values_with_commas_and_exponents():
 
 def test_out_folder_rules(tmp_path, capsys):
     """--out "" is refused; a non-empty folder that is not a result of the
-    same command is refused unless --force replaces it whole; a previous
-    result of the same command is replaced without stale files."""
+    same command is refused unless --force, which writes beside the user's
+    files and never removes them; a previous result of the same command is
+    replaced without stale files."""
     assert main(["run", "--set", "duration=0.02", "--out", ""]) == 2
     assert "--out: must be a folder path" in capsys.readouterr().err
     foreign = tmp_path / "foreign"
@@ -182,7 +183,7 @@ def test_out_folder_rules(tmp_path, capsys):
     assert (
         main(["run", "--set", "duration=0.02", "--out", str(foreign), "--force"]) == 0
     )
-    assert not (foreign / "precious.txt").exists()
+    assert (foreign / "precious.txt").read_text() == "keep me"
     # a previous `run` result: replaced whole (the OF figures do not linger
     # beside a state-feedback result)
     assert (foreign / "error_link_angle.png").exists()

@@ -10,7 +10,9 @@ the caller.
 
 - `jobs = 1` and no scheduler: serial, in this process.
 - `jobs = N` (0: one per core) and no scheduler: N spawned processes
-  (concurrent.futures), Ctrl-C stops them.
+  (concurrent.futures), Ctrl-C stops them and they die with the client
+  (kill -9 included); a worker that dies costs only the task it held
+  (`LOST_ATTEMPTS`).
 - `scheduler`: the address of a running `dask.distributed` scheduler
   (`tcp://host:8786`, as `dask scheduler` prints it), or a
   `distributed.Client`; the cases go to its workers (`dask worker ADDRESS`
@@ -35,12 +37,45 @@ import multiprocessing
 import os
 import typing
 
+_STARTED = None
+"""In a pool worker: the queue on which it says which task it starts."""
 
-def _ignore_sigint():
-    """Workers leave Ctrl-C to the client, which stops them."""
+
+def _worker_init(parent_pid: int, started) -> None:
+    """A pool worker leaves Ctrl-C to the client, which stops it, and dies
+    with its parent, kill -9 included (Linux's parent-death signal; where
+    there is none, the worker checks its parent at every task)."""
     import signal
 
+    global _STARTED
+    _STARTED = started
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(parent_pid)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    import signal
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    if os.getppid() != parent_pid:  # the parent died before the call
+        os._exit(1)
+
+
+def _tracked(index: int, parent_pid: int, fn, *args):
+    """Runs fn(*args) in a pool worker, first telling the client that this
+    task started (so a worker's death is charged to the task it held)."""
+    if os.getppid() != parent_pid:  # pragma: no cover - orphaned
+        os._exit(1)
+    if _STARTED is not None:
+        _STARTED.put(index)
+    return fn(*args)
 
 
 WORKER_CONFIG = {
@@ -116,28 +151,66 @@ def run_tasks(
         for i, t in enumerate(tasks):
             yield i, fn(*t)
         return
+    yield from _pool(fn, tasks, jobs)
+
+
+LOST_ATTEMPTS = 2
+"""A task whose worker dies this many times is given up (returned None):
+a case that kills its worker every time (a crash in native code, memory)
+costs only itself; the others in flight with it are run again."""
+
+
+def _pool(fn, tasks, jobs):
+    """`run_tasks` on a pool of `jobs` spawned processes. When a worker
+    dies, the pool is restarted on the tasks not yet done; only the tasks
+    that had started when it died are charged an attempt."""
     ctx = multiprocessing.get_context("spawn")
-    ex = cf.ProcessPoolExecutor(
-        max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint
-    )
-    try:
-        # one BLAS thread per worker (as Dask's workers have): with a
-        # thread pool each, N workers oversubscribe the cores (measured: a
-        # 2-process pool 1.77× → 1.87× serial, benchmarks/studies.py)
-        with _single_threaded_children():
-            futs = {ex.submit(fn, *t): i for i, t in enumerate(tasks)}
-        for f in cf.as_completed(futs):
-            try:
-                res = f.result()
-            except cf.process.BrokenProcessPool:
-                res = None
-            yield futs[f], res
-    except BaseException:  # Ctrl-C: stop the workers, keep what finished
-        for proc in list(getattr(ex, "_processes", {}).values()):
-            proc.terminate()
-        ex.shutdown(wait=False, cancel_futures=True)
-        raise
-    ex.shutdown(wait=True)
+    pending = dict(enumerate(tasks))
+    lost = dict.fromkeys(pending, 0)
+    while pending:
+        started = ctx.SimpleQueue()
+        ex = cf.ProcessPoolExecutor(
+            max_workers=min(jobs, len(pending)),
+            mp_context=ctx,
+            initializer=_worker_init,
+            initargs=(os.getpid(), started),
+        )
+        broken = []
+        try:
+            # one BLAS thread per worker (as Dask's workers have): with a
+            # thread pool each, N workers oversubscribe the cores (measured:
+            # a 2-process pool 1.77× → 1.87× serial, benchmarks/studies.py)
+            with _single_threaded_children():
+                futs = {
+                    ex.submit(_tracked, i, os.getpid(), fn, *t): i
+                    for i, t in pending.items()
+                }
+            for f in cf.as_completed(futs):
+                i = futs[f]
+                try:
+                    res = f.result()
+                except cf.process.BrokenProcessPool:
+                    broken.append(i)
+                    continue
+                del pending[i]
+                yield i, res
+        except BaseException:  # Ctrl-C: stop the workers, keep what finished
+            for proc in list(getattr(ex, "_processes", {}).values()):
+                proc.terminate()
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown(wait=True)
+        held = set()
+        while not started.empty():
+            held.add(started.get())
+        if not held.intersection(broken):  # died before any task started
+            held = set(broken)
+        for i in broken:
+            if i in held:
+                lost[i] += 1
+                if lost[i] >= LOST_ATTEMPTS:
+                    del pending[i]
+                    yield i, None
 
 
 def _dask(fn, tasks, scheduler):

@@ -13,6 +13,7 @@ varies `controller.delta` and not `controller.N`, N = round(Tp/δ) is set
 with it (one input interval per sample, as in the thesis).
 """
 
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -26,6 +27,7 @@ import numpy as np
 
 from .. import __version__
 from .. import validation as V
+from ..sources import sources_digest
 from ..systems.diagrams import simulate, simulate_state_feedback_twin
 from ..systems.scenario import (
     load_scenario,
@@ -128,17 +130,33 @@ def expand(
     return cases
 
 
-def case_key(scenario, ball_radius: float, twin: bool = True) -> str:
+def case_key(scenario, ball_radius: float, twin: bool = True, system=None) -> str:
     """The content key of a case: hash of the resolved scenario (its YAML;
-    `scenario` may be that text), the ball radius, the package version and
-    the case format (and whether the state-feedback twin is run, when it is
-    not)."""
-    text = scenario if isinstance(scenario, str) else scenario_to_yaml(scenario)
-    parts = [text, float(ball_radius), __version__, CASE_FORMAT]
+    `scenario` may be that text, then `system` names its system), the
+    source of the user modules its system loads (`sources.sources_digest`),
+    the ball radius, the package and Drake versions and the case format
+    (and whether the state-feedback twin is run, when it is not)."""
+    if isinstance(scenario, str):
+        text = scenario
+    else:
+        text, system = scenario_to_yaml(scenario), scenario.system
+    parts = [text, float(ball_radius), __version__, _drake_version(), CASE_FORMAT]
+    digest = sources_digest(system) if system else ""
+    if digest:
+        parts.append(digest)
     if not twin:
         parts.append("no state-feedback twin")
     text = json.dumps(parts)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def _drake_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("drake")
+    except PackageNotFoundError:  # pragma: no cover - a source build
+        return "unknown"
 
 
 CASE_FORMAT = 2
@@ -222,22 +240,70 @@ def write_record(path, record) -> None:
     """The case file, written whole or not at all (a file exists only when
     complete, so a kill mid-write leaves no partial case)."""
     tmp = Path(str(path) + f".tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(record, indent=1))
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(record, indent=1))
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 def read_record(path, key):
-    """The stored record if it parses, carries `key` and finished "ok";
-    else None (the case is run again)."""
+    """The stored record if it parses, carries `key`, finished "ok" and its
+    metrics have the shape `compute_case` writes (`valid_metrics`); else
+    None (the case is run again)."""
     try:
         rec = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, UnicodeDecodeError):
         return None
     if not isinstance(rec, dict) or rec.get("key") != key:
         return None
-    if rec.get("status") != "ok" or not isinstance(rec.get("metrics"), dict):
+    if rec.get("status") != "ok" or not valid_metrics(rec.get("metrics")):
         return None
     return rec
+
+
+_NUMBER, _NUMBER_OR_NULL, _FLAG, _TEXT = "number", "number or null", "flag", "text"
+METRIC_TYPES = {
+    "duration_s": _NUMBER,
+    "final_state_norm": _NUMBER,
+    "max_abs_u": _NUMBER,
+    "cost": _NUMBER_OR_NULL,
+    "settling_time_s": _NUMBER_OR_NULL,
+    "ball_entry_time_s": _NUMBER_OR_NULL,
+    "ball_radius": _NUMBER,
+    "case_wall_s": _NUMBER,
+    "max_state_violation": _NUMBER,
+    "converged": _FLAG,
+    "hard_feasible_at_0": _FLAG,
+    "status": _TEXT,
+}
+"""What every finished case's metrics hold, by type (JSON null stands for
+a value that is not finite or not defined, e.g. a settling time never
+reached)."""
+
+
+def valid_metrics(m) -> bool:
+    """Whether `m` has every key of `METRIC_TYPES` with its type (numbers
+    not booleans), and only JSON scalars, lists and mappings besides."""
+    if not isinstance(m, dict):
+        return False
+    for k, kind in METRIC_TYPES.items():
+        v = m.get(k, ...)
+        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        ok = {
+            _NUMBER: number,
+            _NUMBER_OR_NULL: number or v is None,
+            _FLAG: isinstance(v, bool),
+            _TEXT: isinstance(v, str),
+        }[kind]
+        if not ok:
+            return False
+    return all(
+        isinstance(v, (int, float, str, bool, list, dict)) or v is None
+        for v in m.values()
+    )
 
 
 def clean_json(v):
@@ -263,10 +329,12 @@ def run_sweep(
     case_timeout: float = math.inf,
     scheduler=None,
     cases=None,
+    table_dir=None,
 ) -> list[dict]:
     """Runs every case of the grid not yet in out/cases; returns the rows of
-    the table (grid values then metrics), also written to out/sweep.csv.
-    cases: `expand(base, fixed, grid)` when the caller has it already."""
+    the table (grid values then metrics), also written to
+    table_dir/sweep.csv (default: out). cases: `expand(base, fixed, grid)`
+    when the caller has it already."""
     rows = run_cases(
         base,
         cases if cases is not None else expand(base, fixed, grid),
@@ -277,7 +345,7 @@ def run_sweep(
         case_timeout,
         scheduler,
     )
-    write_table(Path(out) / "sweep.csv", rows)
+    write_table(Path(table_dir if table_dir is not None else out) / "sweep.csv", rows)
     return rows
 
 
@@ -307,7 +375,7 @@ def run_cases(
     for c in cases:
         sc = c.get("scenario") or load_scenario(base, c["overrides"])
         c["scenario_yaml"] = scenario_to_yaml(sc)
-        c["key"] = case_key(c["scenario_yaml"], ball_radius, twin)
+        c["key"] = case_key(c["scenario_yaml"], ball_radius, twin, sc.system)
         c["path"] = out / "cases" / f"{c['key']}.json"
         c["record"] = read_record(c["path"], c["key"])
         if c["record"] is None:
@@ -368,13 +436,18 @@ def write_table(path, rows: list[dict]) -> None:
     cols = []
     for r in rows:
         cols += [k for k in r if k not in cols]
-    tmp = Path(str(path) + ".tmp")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
-    os.replace(tmp, path)
+    tmp = Path(str(path) + f".tmp-{os.getpid()}")
+    try:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols)
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 def read_table(path) -> list[dict]:

@@ -69,7 +69,8 @@ class Scenario:
     with `plant` and `model` parameters), 'two_link' (the two-link arm of
     docs/theory.md §9, m = 2), or a user's model as
     'package.module:function' or 'path/to/file.py:function' (relative to
-    the scenario file), the function returning a `SystemModel`. For a user
+    the scenario file's folder only; to the working folder in a `--set`),
+    the function returning a `SystemModel`. For a user
     model the controller's and observer's defaults follow its size (Q = I_n,
     R = I_m, no state bounds, the QIH ellipsoid as terminal set, a zero
     initial estimate) and output feedback needs its states ordered
@@ -223,7 +224,7 @@ BUILTIN_SYSTEMS: dict[str, str] = {
 
 def resolve_system(spec: str, base_dir=None):
     """The SystemModel named by 'package.module:function' or
-    'path/to/file.py:function' (a relative path is taken from base_dir, then
+    'path/to/file.py:function' (a relative path is taken from base_dir, else
     the current folder); cached per process. ValueError naming the problem."""
     import importlib
     import importlib.util
@@ -246,10 +247,8 @@ def resolve_system(spec: str, base_dir=None):
     try:
         if mod_name.endswith(".py"):
             path = Path(mod_name)
-            if not path.is_absolute():
-                cands = [Path(base_dir) / path] if base_dir else []
-                cands.append(Path.cwd() / path)
-                path = next((c for c in cands if c.is_file()), cands[-1])
+            if not path.is_absolute():  # the scenario file's folder only
+                path = (Path(base_dir) if base_dir else Path.cwd()) / path
             if not path.is_file():
                 raise ValueError(f"{o} = {V.show(spec)}: no file {path}")
             ms = importlib.util.spec_from_file_location(
@@ -261,8 +260,10 @@ def resolve_system(spec: str, base_dir=None):
             module = importlib.import_module(mod_name)
     except ValueError:
         raise
-    except Exception as err:
+    except BaseException as err:  # SystemExit, KeyboardInterrupt included
         msg = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
+        if isinstance(err, (SystemExit, KeyboardInterrupt)):
+            msg = f"it raised {type(err).__name__}({str(err)[:100]})"
         raise ValueError(
             f"{o} = {V.show(spec)}: cannot import {mod_name!r} ({msg})"
         ) from None
@@ -275,7 +276,7 @@ def resolve_system(spec: str, base_dir=None):
         model = fn()
     except ValueError:
         raise
-    except Exception as err:
+    except BaseException as err:  # SystemExit, KeyboardInterrupt included
         msg = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
         raise ValueError(
             f"{o} = {V.show(spec)}: {fn_name}() raised {type(err).__name__}: {msg}"
@@ -818,9 +819,9 @@ def load_scenario(
         if isinstance(system, str) and system.count(":") == 1:
             mod, fn = system.split(":")
             if mod.endswith(".py") and not Path(mod).is_absolute():
-                if (Path(base_dir) / mod).is_file():  # relative to the file
-                    system = f"{(Path(base_dir) / mod).resolve()}:{fn}"
-                    file_data = {**file_data, "system": system}
+                # relative to the scenario file's folder, and only to it
+                system = f"{(Path(base_dir) / mod).resolve()}:{fn}"
+                file_data = {**file_data, "system": system}
         builtin = BUILTIN_SCENARIOS.get(base_name)
         builtin = builtin() if builtin is not None else None
         if builtin is not None and builtin.system == system:
