@@ -272,7 +272,7 @@ def cmd_run(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies.report import publish, reproduce
 
-    _check_scheduler(args.scheduler)
+    _check_scheduler(args.scheduler, args.startup_timeout)
     folder = _output_dir(args.out, "reproduce", args.force)
     out = folder.path
     command = "ofnmpc reproduce" + (" --quick" if args.quick else "")
@@ -311,7 +311,7 @@ def cmd_sweep(args) -> int:
         )
     except ValueError as err:
         raise UsageError(str(err)) from None
-    _check_scheduler(args.scheduler)
+    _check_scheduler(args.scheduler, args.startup_timeout)
     folder = _output_dir(
         args.out,
         "sweep",
@@ -381,7 +381,7 @@ def cmd_montecarlo(args) -> int:
         cases = make_cases(args.scenario, args.set, **kw)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    _check_scheduler(args.scheduler)
+    _check_scheduler(args.scheduler, args.startup_timeout)
     folder = _output_dir(
         args.out,
         "montecarlo",
@@ -448,7 +448,7 @@ def cmd_roa(args) -> int:
         }
     except ValueError as err:
         raise UsageError(str(err)) from None
-    _check_scheduler(args.scheduler)
+    _check_scheduler(args.scheduler, args.startup_timeout)
     folder = _output_dir(
         args.out,
         "roa",
@@ -509,46 +509,108 @@ def _scheduler_option(p) -> None:
         "(e.g. tcp://10.0.0.5:8786, as `dask scheduler` prints it); "
         "without it: --jobs local processes",
     )
+    p.add_argument(
+        "--startup-timeout",
+        type=_positive_float,
+        default=60.0,
+        help="with --scheduler: seconds to wait for a first worker (default 60)",
+    )
 
 
 def _scheduler_address(text: str) -> str:
     import re
 
     t = text.strip()
-    if not re.fullmatch(r"(tcp|tls|inproc|ws|wss|ucx)://\S+", t) and not (
+    if not re.fullmatch(r"(tcp://[\w.\-\[\]:]+:\d+|inproc://\S+)", t) and not (
         re.fullmatch(r"[\w.\-]+:\d+", t)
     ):
         raise argparse.ArgumentTypeError(
-            f"--scheduler = {text!r}: must be a Dask scheduler address such as "
-            "tcp://host:8786 or host:8786"
+            f"--scheduler = {text!r}: must be a Dask scheduler's TCP address such "
+            "as tcp://host:8786 or host:8786 (other schemes are not supported, "
+            "but inproc:// within one process)"
         )
     return t if "://" in t else f"tcp://{t}"
 
 
-def _check_scheduler(address) -> None:
-    """Connects once before anything is written: an unreachable scheduler
-    is a usage error (exit 2), not a study of failed cases."""
+HANDSHAKE_TIMEOUT = 10.0
+"""Seconds for a scheduler to accept the connection and greet (a Dask
+scheduler sends its handshake at once)."""
+
+
+def _probe_dask(address: str) -> None:
+    """UsageError unless something at `address` answers like a Dask
+    scheduler: connects and waits for its handshake, which names its
+    `compression` settings (anything else would make the client wait
+    forever)."""
+    import socket
+
+    host, port = address.removeprefix("tcp://").rsplit(":", 1)
+    host = host.strip("[]")
+    try:
+        with socket.create_connection(
+            (host, int(port)), timeout=HANDSHAKE_TIMEOUT
+        ) as sock:
+            sock.settimeout(HANDSHAKE_TIMEOUT)
+            greeting = b""
+            try:
+                while len(greeting) < 4096 and b"compression" not in greeting:
+                    chunk = sock.recv(4096)
+                    if not chunk:
+                        break
+                    greeting += chunk
+            except TimeoutError:
+                if not greeting:
+                    raise
+    except TimeoutError:
+        raise UsageError(
+            f"--scheduler = {address!r}: no Dask handshake within "
+            f"{HANDSHAKE_TIMEOUT:g} s (is it a Dask scheduler?)"
+        ) from None
+    except OSError as err:
+        raise UsageError(
+            f"--scheduler = {address!r}: cannot reach the Dask scheduler "
+            f"({err.strerror or err})"
+        ) from None
+    if b"compression" not in greeting:
+        raise UsageError(
+            f"--scheduler = {address!r}: answers, but not as a Dask scheduler"
+        )
+
+
+def _check_scheduler(address, startup_timeout: float = 60.0) -> None:
+    """Connects once before anything is written: an unreachable scheduler,
+    something that is not one, or one that has no worker within
+    `startup_timeout` is a usage error (exit 2), not a study of failed
+    cases."""
     if address is None:
         return
+    if address.startswith("tcp://"):
+        _probe_dask(address)
+    from distributed import Client
+
     try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - a dependency
-        raise UsageError("--scheduler: dask.distributed is not installed") from None
-    try:
-        client = Client(address, timeout=10, set_as_default=False)
+        client = Client(address, timeout=HANDSHAKE_TIMEOUT, set_as_default=False)
     except Exception as err:
         msg = str(err).splitlines()[0][:160] if str(err) else type(err).__name__
         raise UsageError(
             f"--scheduler = {address!r}: cannot reach the Dask scheduler ({msg})"
         ) from None
-    n = len(client.scheduler_info().get("workers", {}))
-    client.close()
-    if n == 0:
-        print(
-            f"ofnmpc: the scheduler at {address} has no workers yet; cases wait "
-            "for `dask worker ADDRESS`",
-            file=sys.stderr,
-        )
+    try:
+        if not client.scheduler_info().get("workers"):
+            print(
+                f"ofnmpc: waiting up to {startup_timeout:g} s for a worker to join "
+                f"{address} (`dask worker {address}`)",
+                file=sys.stderr,
+            )
+            try:
+                client.wait_for_workers(1, timeout=startup_timeout)
+            except Exception:  # distributed's TimeoutError
+                raise UsageError(
+                    f"--scheduler = {address!r}: no worker joined within "
+                    f"{startup_timeout:g} s (--startup-timeout)"
+                ) from None
+    finally:
+        client.close()
 
 
 def _study_options(p) -> None:

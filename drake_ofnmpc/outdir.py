@@ -183,6 +183,14 @@ class OutputFolder:
         self._lock_fd = None
         if not isinstance(path, str) or not path.strip():
             raise OutputError("--out: must be a folder path, not empty")
+        try:
+            self._open(path, command, force, stores, protect)
+        except OSError as err:  # a name too long, no permission, ...
+            self.close()
+            where = f" ({err.strerror})" if err.strerror else f" ({err})"
+            raise OutputError(f"--out {path!r}: cannot be used{where}") from None
+
+    def _open(self, path, command, force, stores, protect) -> None:
         out = Path(path)
         self.path, self.command, self.stores = out, command, tuple(stores)
         if _lexists(out) and not out.is_dir():

@@ -198,3 +198,83 @@ def test_expand_sets_n_from_delta_and_reports_progress():
     assert [c["scenario"].controller.N for c in cases] == [20, 10, 5]
     assert all(c["scenario"].controller.Tp == 0.2 for c in cases)
     assert calls == [(1, 3), (2, 3), (3, 3)]
+
+
+def test_cli_refuses_a_listener_that_is_not_dask_without_hanging(tmp_path, capsys):
+    """A TCP listener that accepts and never speaks (once: a hang), and one
+    that speaks something else."""
+    import socket
+    import threading
+
+    import drake_ofnmpc.cli as cli
+
+    def serve(sock, reply):
+        while True:
+            try:
+                conn, _ = sock.accept()
+            except OSError:
+                return
+            if reply:
+                conn.sendall(reply)
+            conns.append(conn)
+
+    conns = []
+    out = tmp_path / "x"
+    for reply, needle in (
+        (b"", "no Dask handshake within 0.5 s"),
+        (b"HTTP/1.1 200 OK\r\n\r\n", "answers, but not as a Dask scheduler"),
+    ):
+        sock = socket.socket()
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        port = sock.getsockname()[1]
+        threading.Thread(target=serve, args=(sock, reply), daemon=True).start()
+        old = cli.HANDSHAKE_TIMEOUT
+        cli.HANDSHAKE_TIMEOUT = 0.5  # the bound is the subject, not its size
+        try:
+            rc = main(
+                [
+                    "sweep",
+                    "--grid",
+                    "observer.e=0.01",
+                    "--out",
+                    str(out),
+                    "--scheduler",
+                    f"127.0.0.1:{port}",
+                ]
+            )
+        finally:
+            cli.HANDSHAKE_TIMEOUT = old
+            sock.close()
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and needle in err[0], err
+    assert not out.exists()
+
+
+def test_cli_refuses_other_schemes_in_one_line(tmp_path, capsys):
+    rc = main(["sweep", "--grid", "observer.e=0.01", "--scheduler", "ucx://h:1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "other schemes are not supported" in err[0]
+
+
+def test_cli_gives_up_on_a_scheduler_without_workers(tmp_path, capsys):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as c:
+        out = tmp_path / "x"
+        rc = main(
+            [
+                "sweep",
+                "--grid",
+                "observer.e=0.01",
+                "--out",
+                str(out),
+                "--scheduler",
+                c.scheduler_address,
+                "--startup-timeout",
+                "1",
+            ]
+        )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and "no worker joined within 1 s (--startup-timeout)" in err[-1]
+    assert not out.exists()

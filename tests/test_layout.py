@@ -2,7 +2,7 @@
 package goes downward or within its own layer, and no module reads another
 module's private attributes.
 
-    base (validation, provenance, progress, browser)
+    base (validation, provenance, progress, browser, outdir, sources)
     < models < estimation, control < systems < studies < cli"""
 
 import ast
@@ -14,6 +14,8 @@ LAYER = {
     "provenance": 0,
     "progress": 0,
     "browser": 0,
+    "outdir": 0,
+    "sources": 0,
     "models": 1,
     "estimation": 2,
     "control": 2,
@@ -61,6 +63,12 @@ def test_imports_only_go_downward():
     assert not bad, "imports up the layers:\n" + "\n".join(bad)
 
 
+STDLIB_PUBLIC = {"_exit"}
+"""Documented standard-library functions whose names start with '_'
+(os._exit: end a process without running cleanup, as a forked or spawned
+worker must)."""
+
+
 def test_no_private_attributes_across_modules():
     """`obj._name` only on self/cls, or on objects of the module's own
     classes (checked by name: the attribute is defined in the same file)."""
@@ -88,6 +96,7 @@ def test_no_private_attributes_across_modules():
                     isinstance(n.value, ast.Name) and n.value.id in ("self", "cls")
                 )
                 and n.attr not in own
+                and n.attr not in STDLIB_PUBLIC
             ):
                 bad.append(f"{path.relative_to(PKG)}:{n.lineno} .{n.attr}")
         for n in ast.walk(tree):

@@ -78,7 +78,9 @@ def make():
     + [
         (
             "output_feedback",
-            ['controller.solver_options={"max_iter": 100, "tol": 1e-8, "x": "y"}'],
+            [
+                'controller.solver_options={"max_iter": 100, "tol_gap_abs": 1e-8, "equilibrate_enable": 1}'
+            ],
         ),
         ("output_feedback", ["controller.x_max=null", "duration=3"]),
         ("state_feedback", ["observer=null", "model.k=80", "X0=[1, 0, 0.5, 0]"]),

@@ -6,6 +6,7 @@ import typing
 import numpy as np
 
 from .. import validation as V
+from .solver_options import check_solver_options
 
 SolverOption = typing.Union[int, float, str]
 
@@ -66,7 +67,11 @@ class ControllerConfig:
     to sqp_tolerance; default: ~10x faster than Ipopt here), 'ipopt'
     (the independent reference) or 'nlopt'."""
     solver_options: dict[str, SolverOption] = dataclasses.field(default_factory=dict)
-    """Options passed to the solver (names as the solver knows them)."""
+    """Options passed to the solver (names as the solver knows them): Ipopt's
+    in mode 'converged' with solver 'ipopt' (its console output always off:
+    `print_level` sets the level of its log file), NLopt's with 'nlopt',
+    else Clarabel's for the SQP's QPs; checked against the solver's own
+    option list at load (`solver_options.py`)."""
     condensed_qp: bool = True
     """SQP modes: solve each QP condensed first (numpy, with a KKT
     certificate; sqp.py) and send it to Clarabel through MathematicalProgram
@@ -157,6 +162,7 @@ class ControllerConfig:
                 f"{o}.solver_options = {V.show(self.solver_options)}: must map "
                 "option names to numbers or strings"
             )
+        check_solver_options(o, self.effective_solver, self.solver_options)
         V.flag(o, "condensed_qp", self.condensed_qp)
         V.flag(o, "rti_preparation", self.rti_preparation)
         V.integer(o, "sqp_max_iterations", self.sqp_max_iterations, 1, 1000)

@@ -4,8 +4,10 @@ Ipopt reports (read from its output file)."""
 
 import os
 import re
+import shutil
 import tempfile
 import time
+import weakref
 
 import numpy as np
 from pydrake.solvers import IpoptSolver, NloptSolver, SolverOptions
@@ -31,15 +33,20 @@ class NlpSolver:
                 "max_iter": 200,
                 "sb": "yes",
             }
+            options = dict(options)
+            # never on the console (stdout carries the command's JSON): a
+            # print_level asked for is the level of the log file
+            file_level = max(3, int(options.pop("print_level", 3)))
             defaults.update(options)
             for k, v in defaults.items():
                 self._options.SetOption(sid, k, v)
-            fd, self._ipopt_log = tempfile.mkstemp(
-                prefix="ofnmpc_ipopt_", suffix=".txt"
-            )
-            os.close(fd)
+            # the log in a private folder, removed with this object or at
+            # exit (weakref.finalize), whichever comes first
+            folder = tempfile.mkdtemp(prefix="ofnmpc-ipopt-")
+            self._cleanup = weakref.finalize(self, shutil.rmtree, folder, True)
+            self._ipopt_log = os.path.join(folder, "ipopt.txt")
             self._options.SetOption(sid, "output_file", self._ipopt_log)
-            self._options.SetOption(sid, "file_print_level", 3)
+            self._options.SetOption(sid, "file_print_level", file_level)
         elif solver == "nlopt":
             self.solver = NloptSolver()
             for k, v in options.items():
@@ -51,14 +58,6 @@ class NlpSolver:
             )
         if not self.solver.available() or not self.solver.enabled():
             raise ValueError(f"solver = {solver!r}: not available in this pydrake")
-
-    def __del__(self):
-        log = getattr(self, "_ipopt_log", None)
-        if log and os.path.exists(log):
-            try:
-                os.remove(log)
-            except OSError:
-                pass
 
     def solve(self, prog, z0):
         """(ok, z, status, iterations, wall_s) of prog from z0; never raises

@@ -8,9 +8,11 @@ duration and a Drake `SimulatorConfig`. Scenarios load and save through
 applies inline ``key=value`` overrides (dotted keys) on top.
 """
 
+import contextlib
 import copy
 import dataclasses
 import functools
+import sys
 import types
 import typing
 from pathlib import Path
@@ -255,7 +257,14 @@ def resolve_system(spec: str, base_dir=None):
                 f"_ofnmpc_user_{path.stem}", path
             )
             module = importlib.util.module_from_spec(ms)
-            ms.loader.exec_module(module)
+            # as `python file.py` would: the file's folder first on the
+            # path while it runs, so that it imports the modules beside it
+            sys.path.insert(0, str(path.parent))
+            try:
+                ms.loader.exec_module(module)
+            finally:
+                with contextlib.suppress(ValueError):
+                    sys.path.remove(str(path.parent))
         else:
             module = importlib.import_module(mod_name)
     except ValueError:
