@@ -43,6 +43,7 @@ from pathlib import Path
 
 from .outdir import OutputError, OutputFolder
 from .progress import CaseProgress
+from .studies.engine import SchedulerLost
 from .systems.scenario import BUILTIN_SCENARIOS, MODES, load_scenario
 
 EXIT_USAGE, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 2, 3, 130
@@ -887,6 +888,9 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
+    except SchedulerLost as err:
+        print(f"ofnmpc {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except OSError as err:  # disk full, name too long, no permission, ...
         print(f"ofnmpc {args.command}: error: {_os_error_line(err)}", file=sys.stderr)
         return EXIT_RUN_FAILED

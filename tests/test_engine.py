@@ -18,6 +18,7 @@ from distributed import Client  # noqa: E402
 from drake_ofnmpc.cli import main  # noqa: E402
 from drake_ofnmpc.studies.engine import (  # noqa: E402
     WORKER_CONFIG,
+    Lost,
     local_cluster,
     run_tasks,
     worker_environment,
@@ -177,11 +178,11 @@ def _die_on_two(i):
 
 
 def test_a_dead_worker_loses_only_what_it_held():
-    """Process pool: the case whose worker dies comes back as None (the
+    """Process pool: the case whose worker dies comes back as Lost (the
     caller records it `failed: worker died`, and a rerun recomputes it);
     the cases finished before are kept."""
     got = dict(run_tasks(_die_on_two, [(0,), (1,), (2,)], jobs=2))
-    assert got[2] is None
+    assert got[2] == Lost("worker died")
     assert got[0] == 0 and got[1] == 1
 
 

@@ -447,10 +447,10 @@ def _die_on_three(i):
 
 
 def test_a_dead_worker_costs_only_the_task_it_held():
-    from drake_ofnmpc.studies.engine import run_tasks
+    from drake_ofnmpc.studies.engine import Lost, run_tasks
 
     got = dict(run_tasks(_die_on_three, [(i,) for i in range(8)], jobs=2))
-    assert got == {i: (None if i == 3 else i * 10) for i in range(8)}
+    assert got == {i: (Lost("worker died") if i == 3 else i * 10) for i in range(8)}
 
 
 # --------------------------------------------------------------- user code
@@ -614,3 +614,113 @@ def test_a_study_larger_than_the_limit_is_refused_at_once(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--grid: 160000 cases, more than 100000; pass --allow-large" in err
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------- kills and partial resume
+
+SWEEP = [
+    "sweep",
+    "--scenario",
+    "state_feedback",
+    "--set",
+    "duration=0.3",
+    "--grid",
+    "controller.N=20,40",
+    "--grid",
+    "controller.Q=[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]],"
+    "[[2,0,0,0],[0,1,0,0],[0,0,3,0],[0,0,0,1]],"
+    "[[1,0,0,0],[0,5,0,0],[0,0,1,0],[0,0,0,0.5]]",
+    "--jobs",
+    "2",
+]
+TIMING = ("wall", "solve_ms")
+
+
+def _table(path: Path) -> list[dict]:
+    import csv
+
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    return [
+        {k: v for k, v in r.items() if not any(t in k for t in TIMING)} for r in rows
+    ]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fresh") / "sw"
+    p = ofnmpc(*SWEEP, "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    return _table(out / "sweep.csv")
+
+
+@pytest.mark.parametrize("kill_after", [1, 4])
+def test_a_sweep_killed_and_resumed_equals_an_uninterrupted_one(
+    tmp_path, uninterrupted, kill_after
+):
+    """kill -9 of the client after `kill_after` of 6 case files: the resume
+    runs the rest, and its table equals the uninterrupted run's case by
+    case (timing columns aside), each row under its own grid values."""
+    out = tmp_path / "sw"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "drake_ofnmpc", *SWEEP, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if len(list((out / "cases").glob("*.json"))) >= kill_after:
+            break
+        time.sleep(0.02)
+    proc.kill()
+    proc.wait()
+    done = len(list((out / "cases").glob("*.json")))
+    assert done >= kill_after
+    p = ofnmpc(*SWEEP, "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert _table(out / "sweep.csv") == uninterrupted
+    assert len(list((out / "cases").glob("*.json"))) == 6
+    assert not list(out.glob(".partial-*")) and not list(out.glob(".trash-*"))
+
+
+def test_a_case_file_that_is_a_folder_is_one_line_exit_3(tmp_path, capsys):
+    from drake_ofnmpc.studies.sweep import case_key
+    from drake_ofnmpc.systems.scenario import load_scenario
+
+    out = tmp_path / "sw"
+    argv = ["sweep", "--scenario", "state_feedback", "--set", "duration=0.02"]
+    argv += ["--grid", "controller.N=20", "--jobs", "1", "--out", str(out)]
+    assert main(argv) == 0
+    (path,) = (out / "cases").glob("*.json")
+    key = case_key(
+        load_scenario("state_feedback", ["duration=0.02", "controller.N=20"]), 0.05
+    )
+    assert path.name == f"{key}.json"
+    path.unlink()
+    path.mkdir()  # a folder where the case file was
+    (path / "x").write_text("not ours")
+    capsys.readouterr()
+    assert main(argv) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Is a directory" in err[0], err
+    assert (path / "x").read_text() == "not ours"
+    assert sorted(p.name for p in (out / "cases").iterdir()) == [path.name]
+
+
+def test_a_folder_without_write_permission_is_one_line_exit_2(
+    tmp_path, monkeypatch, capsys
+):
+    """EACCES (here raised by a patched os.mkdir: the tests may run as root,
+    which permissions do not stop)."""
+    real = os.mkdir
+
+    def denied(path, *a, **k):
+        if str(path).startswith(str(tmp_path / "ro")):
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+        return real(path, *a, **k)
+
+    monkeypatch.setattr(os, "mkdir", denied)
+    assert main([*RUN, "--out", str(tmp_path / "ro" / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not writable (Permission denied)" in err[0], err
+    assert not (tmp_path / "ro").exists()

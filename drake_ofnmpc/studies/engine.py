@@ -36,6 +36,7 @@ import contextlib
 import multiprocessing
 import os
 import typing
+from concurrent.futures import CancelledError
 
 _STARTED = None
 """In a pool worker: the queue on which it says which task it starts."""
@@ -140,7 +141,9 @@ def run_tasks(
     scheduler=None,
 ) -> typing.Iterator[tuple[int, typing.Any]]:
     """Yields (index, fn(*tasks[index])) as the calls finish, in any order;
-    the result is None when the call was lost (its worker died)."""
+    the result is a `Lost` when the call was lost (its worker died, the
+    cluster lost the task), saying why; raises `SchedulerLost` when the Dask
+    scheduler goes away."""
     if not tasks:
         return
     if scheduler is not None:
@@ -210,14 +213,36 @@ def _pool(fn, tasks, jobs):
                 lost[i] += 1
                 if lost[i] >= LOST_ATTEMPTS:
                     del pending[i]
-                    yield i, None
+                    yield i, Lost("worker died")
+
+
+class Lost(typing.NamedTuple):
+    """What `run_tasks` yields for a call whose result never came back."""
+
+    reason: str
+    """e.g. 'worker died', 'KilledWorker: ...' (recorded as the case's
+    status: 'failed: <reason>')."""
+
+
+class SchedulerLost(RuntimeError):
+    """The Dask scheduler went away mid-study (the results that came back
+    are kept; running the study again resumes it)."""
 
 
 def _dask(fn, tasks, scheduler):
+    import logging
+
     from distributed import Client, as_completed
 
     own = not isinstance(scheduler, Client)
+    # the client's own log lines (reconnection attempts, shutdown) would
+    # repeat what the study reports in one line
+    quiet = logging.getLogger("distributed.client")
+    level = quiet.level
+    if own:
+        quiet.setLevel(logging.CRITICAL)
     client = Client(scheduler, set_as_default=False) if own else scheduler
+    address = getattr(client.scheduler, "address", str(scheduler))
     try:
         # pure=False: a case is one task even if its arguments repeat
         futs = [client.submit(fn, *t, pure=False) for t in tasks]
@@ -226,12 +251,23 @@ def _dask(fn, tasks, scheduler):
             for f in as_completed(futs, loop=client.loop):
                 try:
                     res = f.result()
-                except Exception:  # the worker died, or the task was lost
-                    res = None
+                except Exception as err:
+                    cancelled = isinstance(err, CancelledError)  # never by us
+                    if cancelled or client.status not in ("running", "connecting"):
+                        raise SchedulerLost(
+                            f"the Dask scheduler at {address} went away "
+                            f"({type(err).__name__}); the results that came "
+                            "back are kept: run the command again to resume"
+                        ) from None
+                    msg = str(err).splitlines()[0][:200] if str(err) else ""
+                    res = Lost(f"{type(err).__name__}: {msg}".rstrip(": "))
                 yield index[f.key], res
         except BaseException:
-            client.cancel(futs)
+            with contextlib.suppress(Exception):
+                client.cancel(futs)
             raise
     finally:
         if own:
-            client.close()
+            with contextlib.suppress(Exception):
+                client.close()
+            quiet.setLevel(level)

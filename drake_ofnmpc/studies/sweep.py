@@ -36,7 +36,7 @@ from ..systems.scenario import (
     scenario_to_yaml,
 )
 from .analysis import error_vs_reference, summary
-from .engine import run_tasks
+from .engine import Lost, run_tasks
 from .verdicts import ball_entry_time, max_error_after
 
 
@@ -397,12 +397,12 @@ def run_cases(
     ]
     for i, record in run_tasks(compute_case, tasks, jobs, scheduler):
         c = todo[i]
-        if record is None:
+        if isinstance(record, Lost):
             record = {
                 "key": c["key"],
                 "base": str(base),
                 "overrides": c["overrides"],
-                "status": "failed: worker died",
+                "status": f"failed: {record.reason}",
                 "metrics": {},
             }
         write_record(c["path"], record)
