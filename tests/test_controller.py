@@ -25,8 +25,14 @@ MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 X0 = np.array([0.9, 0.0, 0.9, 0.0])
 
 
-def controller(**kw):
-    return NmpcController(ControllerConfig(**kw), MODEL)
+def frozen_clock():
+    """A clock that never advances: no time budget ever runs out and every
+    timing diagnostic is 0, whatever the machine's load."""
+    return 0.0
+
+
+def controller(clock=frozen_clock, **kw):
+    return NmpcController(ControllerConfig(**kw), MODEL, clock=clock)
 
 
 def step(ctrl, x, context=None):
@@ -128,14 +134,14 @@ def test_clone_gives_the_same_update_to_round_off(mode):
     preparation, keyed by the plan it was made for) changes only the path to
     the same QP solution. Two controllers with different histories, given
     copies of one Context, agree to round-off (measured 1.8e-15 on 2 of 13
-    active-set samples; bound 1e-12), the wall-clock entries aside."""
+    active-set samples; bound 1e-12), the timing entries included (the
+    clock is frozen: they are 0 for both)."""
     a_ctrl, b_ctrl = controller(mode=mode), controller(mode=mode)
     rng = np.random.default_rng(11)
     plan, meta = b_ctrl.plan_and_meta(b_ctrl.CreateDefaultContext())
     for x in rng.uniform(-1.2, 1.2, size=(8, 4)):  # only b_ctrl has a history
         _, plan, meta, *_ = b_ctrl.compute(x, plan, meta)
     ctx, _, _ = step(a_ctrl, X0)
-    clock = [DIAGNOSTICS.index(k) for k in ("sample_time", "feedback_time")]
     for x in [np.array([0.85, -0.4, 0.8, -1.0]), *rng.uniform(-1, 1, (4, 4))]:
         plan, meta = a_ctrl.plan_and_meta(ctx)
         ub, plan_b, meta_b, diag_b, *_ = b_ctrl.compute(x, plan, meta)
@@ -145,9 +151,7 @@ def test_clone_gives_the_same_update_to_round_off(mode):
         np.testing.assert_allclose(ua, ub, rtol=0, atol=1e-12)
         np.testing.assert_allclose(plan_a, plan_b, rtol=0, atol=1e-12)
         np.testing.assert_allclose(meta_a, meta_b, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(
-            np.delete(diag_a, clock), np.delete(diag_b, clock), rtol=0, atol=1e-12
-        )
+        np.testing.assert_allclose(diag_a, diag_b, rtol=0, atol=1e-12)
 
 
 def test_forced_failure_uses_shifted_plan_then_lqr():
@@ -348,3 +352,28 @@ def test_two_instances_in_one_diagram_and_cloning():
     np.testing.assert_allclose(u_a, u_b, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="NmpcController.name = ''"):
         controller().__class__(ControllerConfig(), MODEL, name="")
+
+
+def test_time_budget_spent_applies_the_iterate_and_says_so():
+    """sqp mode with a clock that advances 1 s per reading (δ = 0.01 s, so
+    the budget is spent after the first QP): the sample stops with status
+    time_budget, applies that first iterate (the rti step from the same
+    guess gives the same u to round-off) and flags the sample over budget;
+    with a frozen clock the same sample converges."""
+    ticks = iter(range(10**6))
+    slow = controller(mode="sqp", clock=lambda: float(next(ticks)))
+    rti = controller(mode="rti")
+    frozen = controller(mode="sqp")
+    x = np.array([0.3, 0.0, 0.3, 0.0])
+    cs, _, _ = step(slow, x)  # the cold first solve (no budget): same for all
+    cr, _, _ = step(rti, x)
+    cf, _, _ = step(frozen, x)
+    x2 = np.array([0.32, -0.05, 0.29, 0.02])
+    _, us, ds = step(slow, x2, cs)
+    _, ur, _ = step(rti, x2, cr)
+    _, uf, df = step(frozen, x2, cf)
+    assert SAMPLE_STATUS[int(ds["status"])] == "time_budget"
+    assert ds["iterations"] == 1 and ds["over_budget"] == 1 and ds["fallback"] == 0
+    np.testing.assert_allclose(us, ur, rtol=0, atol=1e-12)
+    assert SAMPLE_STATUS[int(df["status"])] == "converged" and df["over_budget"] == 0
+    assert df["iterations"] > 1 and np.abs(uf - us).max() > 0

@@ -129,8 +129,13 @@ class NmpcController(LeafSystem):
         model: PredictionModel,
         terminal: TerminalIngredients | None = None,
         name: str | None = None,
+        clock=time.perf_counter,
     ):
+        """clock: seconds, for the time budget and the timing diagnostics
+        (default `time.perf_counter`; tests inject a fake one, so that no
+        assertion depends on the machine's speed)."""
         LeafSystem.__init__(self)
+        self.clock = clock
         if not isinstance(config, ControllerConfig):
             raise ValueError(
                 f"NmpcController: config must be a ControllerConfig, got "
@@ -186,6 +191,7 @@ class NmpcController(LeafSystem):
                 self.ocp,
                 dict(config.solver_options),
                 fast_path=bool(config.condensed_qp),
+                clock=clock,
             )
         )
         self._shift = config.shift
@@ -232,7 +238,11 @@ class NmpcController(LeafSystem):
         ingredients, fault window and name (Drake's C++ Clone cannot copy a
         Python system: this one builds it afresh)."""
         c = NmpcController(
-            dataclasses.replace(self.config), self.model, self.terminal, self.get_name()
+            dataclasses.replace(self.config),
+            self.model,
+            self.terminal,
+            self.get_name(),
+            clock=self.clock,
         )
         c.failure_window = tuple(self.failure_window)
         return c
@@ -265,7 +275,7 @@ class NmpcController(LeafSystem):
         object is a workspace whose bounds and guess are overwritten at every
         call; the rti preparation kept for the next call is a function of the
         plan it returns, and is used only for that same plan)."""
-        t0 = time.perf_counter()  # the whole sample: shift, solve, fallbacks
+        t0 = self.clock()  # the whole sample: shift, solve, fallbacks
         n, cfg = self.n, self.config
         x = np.asarray(x, float).reshape(n)
         plan_valid, plan_age, have_last = bool(meta[0]), int(meta[1]), bool(meta[2])
@@ -309,7 +319,7 @@ class NmpcController(LeafSystem):
                 z0,
                 cfg.sqp_max_iterations,
                 cfg.sqp_tolerance,
-                self._budget - (time.perf_counter() - t0),
+                self._budget - (self.clock() - t0),
                 defect_check=False,
                 infeasible_hint=hint,
             )
@@ -369,13 +379,13 @@ class NmpcController(LeafSystem):
         diag[_D_FALLBACK] = fallback
         diag[_D_QP_SOLVER_CALLS] = res.qp_solver_calls
         diag[_D_MAX_ABS_U_PLAN] = float(np.abs(res.U).max()) if ok else math.nan
-        feedback = time.perf_counter() - t0
+        feedback = self.clock() - t0
         if split and new_meta_plan[0] > 0.5 and new_plan is not plan:
             # (a fallback keeps `plan`, whose preparation is kept already)
             self._keep_preparation(
                 new_plan, self.sqp.prepare(self._warm_start(new_plan))
             )
-        wall = time.perf_counter() - t0
+        wall = self.clock() - t0
         diag[_D_SAMPLE_TIME] = wall
         diag[_D_FEEDBACK_TIME] = feedback
         diag[_D_OVER_BUDGET] = float(wall > self._budget)

@@ -76,8 +76,11 @@ class SqpSolver:
         qp_options: dict | None = None,
         qp_solver: str = "clarabel",
         fast_path: bool = True,
+        clock=time.perf_counter,
     ):
         self.ocp = ocp
+        self.clock = clock
+        """Seconds, for the time budget (tests inject a fake one)."""
         n, m, N = ocp.n, ocp.m, ocp.N
         qp = ocp.base_program.Clone()
         self.qp = qp
@@ -563,7 +566,7 @@ class SqpSolver:
             z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
             prepared = None
         z = np.array(z0, float)
-        t0 = time.perf_counter()
+        t0 = self.clock()
         x0_set = False
         ok, status, it = False, "not run", 0
         step = math.inf
@@ -610,14 +613,14 @@ class SqpSolver:
                 if step <= tol:
                     status = "converged"
                     break
-                if time.perf_counter() - t0 > time_budget:
+                if self.clock() - t0 > time_budget:
                     status = "time budget reached"
                     break
             else:
                 status = "iteration cap" if max_iterations > 1 else "rti step"
         except Exception as err:  # never crash the loop
             ok, status = False, f"exception: {err}"
-        wall = time.perf_counter() - t0
+        wall = self.clock() - t0
         res = ocp.make_result(
             z,
             ok,
