@@ -1,9 +1,12 @@
 """Independent tight integration of plant + observer (the tests' oracle).
 
-scipy's Radau with the analytic Jacobian of plant and observer, the
-controller's input held on every [t_i, t_i + δ) and computed at t_i by the
-same controller logic (`NmpcController.compute`, a pure function of the
-estimate, the plan and its metadata) from scipy's own estimate.
+scipy's Radau on the plant's and the observer's equations written out here
+(the observer and its saturation from docs/theory.md §4, sharing no code
+with the package's observer; for a model of the interface, its normal
+form's φ, a and C_σ), the controller's input held on every [t_i, t_i + δ)
+and computed at t_i by the controller logic (`NmpcController.compute`, a
+pure function of the estimate, the plan and its metadata) from scipy's own
+estimate.
 
 Tolerance: rtol 1e-7, atol 1e-9. Tighter settings hit round-off here: the
 EHGO gain β3/e⁶ = 1e12 multiplies y − x̂1, so every derivative evaluation
@@ -16,7 +19,6 @@ rtol 1e-8 to 1e-8 where both finish (tests/test_output_feedback.py).
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from drake_ofnmpc import manipulator_dynamics
 from drake_ofnmpc.systems.diagrams import build_closed_loop
 
 
@@ -74,7 +76,7 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
     reads y + n_k on [k h, (k+1) h), and every such interval is a separate
     integration (n jumps at its ends)."""
     _, parts = build_closed_loop(scenario)
-    ctrl, obs = parts["controller"], parts["observer"]
+    ctrl = parts["controller"]
     p = scenario.plant
     ctx = ctrl.CreateDefaultContext()
     plan, meta = ctrl.plan_and_meta(ctx)
@@ -84,24 +86,44 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
     unc = scenario.uncertainty
     h = unc.noise_period if unc.noise_std > 0 else delta
 
+    cfg = scenario.observer
+    mp = scenario.model_params  # the observer's model of the plant
+    levels = reference_levels(cfg, 2, 1)
+
+    def phi(z, x):  # docs/theory.md §4, written out
+        return -(mp.Mgl / mp.J_l) * np.sin(z[0]) - (mp.k / mp.J_l) * (z[0] - x[0])
+
+    def a(x, u):
+        return -(mp.k / mp.J_r) * x[0] + u[0] / mp.J_r
+
+    def obs_rates(w, u, y):
+        return reference_observer_rates(w, [u], [y], phi, a, mp.k / mp.J_r, cfg, 2, 1)
+
     def rhs(t, y, u, noise):
         return np.concatenate(
-            [manipulator_dynamics(y[:4], u, p), obs.derivatives(y[4:], u, y[2] + noise)]
+            [
+                thesis_plant(t, y[:4], u, p.J_l, p.J_r, p.Mgl, p.k),
+                obs_rates(y[4:], u, y[2] + noise),
+            ]
         )
 
     def jac(t, y, u, noise):
         J = np.zeros((9, 9))
         J[:4, :4] = thesis_plant_jacobian(y[:4], p.J_l, p.J_r, p.Mgl, p.k)
-        Jw, _, Jy = obs.jacobians(y[4:], u, y[2] + noise)
-        Jy = Jy[:, 0]
-        J[4:, 4:] = Jw
-        J[4:, 2] = Jy  # the observer reads y = x1 (+ n)
+        J[4:, 4:] = _fd_jacobian(lambda w: obs_rates(w, u, y[2] + noise), y[4:])
+        e = 1e-7 * max(1.0, abs(y[2]))
+        J[4:, 2] = (
+            obs_rates(y[4:], u, y[2] + noise + e)
+            - obs_rates(y[4:], u, y[2] + noise - e)
+        ) / (2 * e)
         return J
 
     n = int(round(T / delta))
     Y, U = [y.copy()], []
     for i in range(n):
-        u, plan, meta, *_ = ctrl.compute(obs.saturated_estimate(y[4:]), plan, meta)
+        u, plan, meta, *_ = ctrl.compute(
+            reference_estimate(y[4:], levels, 2, 1), plan, meta
+        )
         # the noise intervals [k h, (k+1) h) that meet [iδ, (i+1)δ)
         t, t_end = i * delta, (i + 1) * delta
         while t < t_end - 1e-12 * delta:
@@ -190,9 +212,8 @@ def _fd_jacobian(fun, x, eps=1e-7):
 def reference_closed_loop_model(scenario, T, plant, rtol=1e-7, atol=1e-9):
     """As `reference_closed_loop` for a system of the model interface with
     m channels: `plant(t, X, u)` the test's own equations, y = x_1 (the
-    states m·2 … m·3 − 1), the observer's equations from the package's
-    observer (the system under test's controller and observer logic, not
-    its integration). Returns (t_samples, X, observer state, U (n, m))."""
+    states m·2 … m·3 − 1), the observer's equations written out here on the
+    model's normal form. Returns (t_samples, X, observer state, U (n, m))."""
     _, parts = build_closed_loop(scenario)
     ctrl, obs = parts["controller"], parts["observer"]
     m = obs.m
@@ -203,21 +224,25 @@ def reference_closed_loop_model(scenario, T, plant, rtol=1e-7, atol=1e-9):
     y = np.concatenate([scenario.X0, scenario.observer.initial_estimate])
     delta = scenario.controller.delta
 
+    nf, cfg = obs.nf, scenario.observer  # the model's normal form (φ, a, C_σ)
+    r = nf.r
+    levels = reference_levels(cfg, r, m)
+
+    def obs_rates(w, u, yy):
+        return reference_observer_rates(w, u, yy, nf.phi, nf.a, nf.C, cfg, r, m)
+
     def rhs(t, y, u):
-        return np.concatenate([plant(t, y[:nx], u), obs.derivatives(y[nx:], u, y[iy])])
+        return np.concatenate([plant(t, y[:nx], u), obs_rates(y[nx:], u, y[iy])])
 
     def jac(t, y, u):
-        J = np.zeros((y.size, y.size))
-        J[:nx, :nx] = _fd_jacobian(lambda x: plant(t, x, u), y[:nx])
-        Jw, _, Jy = obs.jacobians(y[nx:], u, y[iy])
-        J[nx:, nx:] = Jw
-        J[nx:, iy] = Jy
-        return J
+        return _fd_jacobian(lambda v: rhs(t, v, u), y)
 
     n = int(round(T / delta))
     Y, U = [y.copy()], []
     for i in range(n):
-        u, plan, meta, *_ = ctrl.compute(obs.saturated_estimate(y[nx:]), plan, meta)
+        u, plan, meta, *_ = ctrl.compute(
+            reference_estimate(y[nx:], levels, r, m), plan, meta
+        )
         u = np.asarray(u, float).copy()
         sol = solve_ivp(
             rhs,
@@ -236,3 +261,59 @@ def reference_closed_loop_model(scenario, T, plant, rtol=1e-7, atol=1e-9):
         U.append(u)
     Y = np.array(Y)
     return np.arange(n + 1) * delta, Y[:, :nx], Y[:, nx:], np.array(U)
+
+
+# ------------------------------------------------------------ the observer
+# Written out here from docs/theory.md §4 (the general class, m channels),
+# sharing nothing with drake_ofnmpc/estimation: the tests' oracle for the
+# observer's equations and its saturation.
+
+
+def reference_levels(cfg, r: int, m: int) -> np.ndarray:
+    """The saturation level of each observer state (ẑ1, ẑ2, x̂1…x̂r, σ̂, each
+    block m wide) as ObserverConfig documents them: `saturation` if given,
+    else sat_z1, sat_z2, sat_x (or sat_x1, sat_x2, none beyond), sat_sigma,
+    the same for every channel."""
+    if cfg.saturation is not None:
+        return np.array(cfg.saturation, float)
+    if cfg.sat_x is not None:
+        xs = list(cfg.sat_x)
+    else:
+        xs = [cfg.sat_x1, cfg.sat_x2] + [np.inf] * (r - 2)
+    blocks = [cfg.sat_z1, cfg.sat_z2] + xs[:r] + [cfg.sat_sigma]
+    return np.array([lv for lv in blocks for _ in range(m)], float)
+
+
+def reference_estimate(w, levels, r: int, m: int) -> np.ndarray:
+    """What the controller sees: (ẑ, x̂) each clipped to ± its own level."""
+    k = m * (2 + r)
+    w = np.asarray(w, float)[:k]
+    return np.clip(w, -levels[:k], levels[:k])
+
+
+def reference_observer_rates(w, u, y, phi, a, C, cfg, r: int, m: int) -> np.ndarray:
+    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂)' of the EHGO + HGO:
+
+    ẑ1'  = ẑ2 + (α1/e)(C⁻¹ sat_σ(σ̂) − ẑ1)
+    ẑ2'  = φ(ẑ, x̂) + (α2/e²)(C⁻¹ sat_σ(σ̂) − ẑ1)
+    x̂i'  = x̂(i+1) + (βi/e^{2i})(y − x̂1)        (i < r)
+    x̂r'  = σ̂ + a(x̂, u) + (βr/e^{2r})(y − x̂1)
+    σ̂'   = C sat_z2(ẑ2) + (β(r+1)/e^{2(r+1)})(y − x̂1)
+    """
+    e, al, be = cfg.e, cfg.alpha, cfg.beta
+    lv = reference_levels(cfg, r, m)
+    w = np.asarray(w, float)
+    blk = [w[i * m : (i + 1) * m] for i in range(r + 3)]
+    z1, z2, xs, sig = blk[0], blk[1], blk[2 : 2 + r], blk[2 + r]
+    sat_sig = np.clip(sig, -lv[(2 + r) * m :], lv[(2 + r) * m :])
+    sat_z2 = np.clip(z2, -lv[m : 2 * m], lv[m : 2 * m])
+    C = np.asarray(C, float).reshape(m, m)
+    iz = np.linalg.solve(C, sat_sig) - z1
+    iy = np.asarray(y, float) - xs[0]
+    x = np.concatenate(xs)
+    out = [z2 + al[0] / e * iz, np.atleast_1d(phi(w[: 2 * m], x)) + al[1] / e**2 * iz]
+    for i in range(r - 1):
+        out.append(xs[i + 1] + be[i] / e ** (2 * (i + 1)) * iy)
+    out.append(sig + np.atleast_1d(a(x, u)) + be[r - 1] / e ** (2 * r) * iy)
+    out.append(C @ sat_z2 + be[r] / e ** (2 * (r + 1)) * iy)
+    return np.concatenate(out)

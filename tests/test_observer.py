@@ -22,6 +22,7 @@ from drake_ofnmpc.estimation.observer import (
     injection_matrices,
 )
 from drake_ofnmpc.models.flexible_joint import SymbolicFlexibleJointManipulator
+from drake_ofnmpc.models.interface import NormalForm
 
 P = ManipulatorParams()
 NF = manipulator_normal_form(P)
@@ -359,3 +360,87 @@ def test_peaking_coordinates_against_scipy_oracle():
 def test_bad_peaking_scales(bad):
     with pytest.raises(ValueError, match="peaking_scales"):
         SymbolicExtendedHighGainObserver(NF, ObserverConfig(), peaking_scales=bad)
+
+
+# Two channels, r = 2, a non-diagonal C_σ, and a saturation level that is
+# different for every observer state: a level taken from the wrong channel
+# or the wrong block changes the answer.
+C2 = np.array([[2.0, 0.7], [-0.4, 1.5]])
+
+
+def _phi2(z, x):
+    return np.array(
+        [-np.sin(z[0]) + 0.3 * (x[0] - z[0]) - 0.2 * z[3], 0.5 * (x[1] - z[1]) * z[2]]
+    )
+
+
+def _a2(x, u):
+    return np.array([-x[0] + u[0] + 0.1 * x[3], -2.0 * x[1] + 0.5 * u[1] - 0.2 * x[2]])
+
+
+NF2 = NormalForm(r=2, phi=_phi2, a=_a2, c_sigma=C2.tolist(), m=2)
+LEVELS2 = [0.8, 1.9, 1.1, 2.6, 0.7, 3.3, 2.2, 0.9, 40.0, 15.0]
+
+
+def _points(levels):
+    """States with each entry between its own level and its channel twin's
+    (above one, below the other), both ways, plus a few inside all."""
+    lv = np.array(levels)
+    twin = lv.reshape(-1, 2)[:, ::-1].reshape(-1)
+    mid = 0.5 * (lv + twin)
+    sign = np.where(np.arange(lv.size) % 3 == 0, -1.0, 1.0)
+    rng = np.random.default_rng(5)
+    # and magnitudes spread over all the levels (log-uniform), so that any
+    # two different levels have entries between them
+    spread = np.exp(rng.uniform(np.log(0.3), np.log(50.0), size=(12, lv.size)))
+    spread *= rng.choice([-1.0, 1.0], size=spread.shape)
+    return [sign * mid, -sign * mid, *rng.uniform(-0.5, 0.5, (3, lv.size)), *spread]
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        ObserverConfig(e=0.1, saturation=LEVELS2, initial_estimate=[0.0] * 10),
+        ObserverConfig(
+            e=0.1,
+            sat_z1=0.8,
+            sat_z2=1.9,
+            sat_x=[2.6, 0.7],
+            sat_sigma=15.0,
+            initial_estimate=[0.0] * 10,
+        ),
+    ],
+    ids=["per-state levels", "per-block levels"],
+)
+def test_two_channel_observer_against_the_written_out_equations(cfg):
+    """Both observers (the LeafSystem and the C++ one with its peaking
+    coordinates) against tests/reference.py's equations and saturation,
+    at states between the levels of the two channels."""
+    from reference import reference_estimate, reference_levels, reference_observer_rates
+
+    ref = ExtendedHighGainObserver(NF2, cfg)
+    fast = SymbolicExtendedHighGainObserver(NF2, cfg)
+    ctx = fast.CreateDefaultContext()
+    levels = reference_levels(cfg, 2, 2)
+    assert len(set(levels.tolist())) >= 5  # the levels do differ
+    rng = np.random.default_rng(3)
+    for w in _points(levels):
+        u, y = rng.uniform(-2, 2, 2), rng.uniform(-1, 1, 2)
+        want = reference_observer_rates(w, u, y, _phi2, _a2, C2, cfg, 2, 2)
+        # round-off of the gains 1/e^6 = 1e6 times |y − x̂1| ~ 1: 1e-9 abs
+        np.testing.assert_allclose(
+            ref.derivatives(w, u, y), want, rtol=1e-12, atol=1e-9
+        )
+        est = reference_estimate(w, levels, 2, 2)
+        np.testing.assert_allclose(ref.saturated_estimate(w), est, rtol=0, atol=0)
+        fast.set_observer_state(ctx, w)
+        fast.get_input_port_observed_system_input().FixValue(ctx, u)
+        fast.get_input_port_observed_system_output().FixValue(ctx, y)
+        s = fast.internal_state(w)
+        c = fast.peaking_scale
+        d = fast.EvalTimeDerivatives(ctx).CopyToVector()
+        expect = np.where(np.isnan(c), want, want / (c * np.cosh(s)))
+        np.testing.assert_allclose(d, expect, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            fast.get_output_port_estimated_state().Eval(ctx), est, rtol=1e-14, atol=0
+        )
