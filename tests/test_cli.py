@@ -1,6 +1,7 @@
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -210,3 +211,52 @@ def test_progress_is_quiet_off_a_terminal_and_ends_with_one_line(tmp_path, capsy
     for done in range(4):
         bar(done, 3, None)
     assert "3/3" in tty.getvalue() and "case" in tty.getvalue()
+
+
+@pytest.mark.parametrize(
+    "name, nu, bound",
+    [
+        # measured 2.7e-9, 9.4e-9, 3.6e-7 (the run's integration accuracy;
+        # one sample late: 0.12, 0.40, 0.40)
+        ("state_feedback", 1, 3e-8),
+        ("two_link", 2, 1e-7),
+        ("output_feedback", 1, 4e-6),
+    ],
+)
+def test_the_input_column_is_the_input_the_plant_received(tmp_path, name, nu, bound):
+    """The zero-order hold as the oracle: the plant's equations, written out
+    in tests/reference.py and integrated tightly by scipy from each logged
+    state with the logged input held, reach the next logged state. An
+    input logged one sample early or late, or on another channel, misses
+    it by orders of magnitude more than the bound."""
+    from reference import thesis_plant, two_link_plant
+    from scipy.integrate import solve_ivp
+
+    out = tmp_path / "o"
+    argv = ["run", "--scenario", name, "--set", "duration=0.5", "--no-animation"]
+    assert main([*argv, "--out", str(out)]) == 0
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.reader(fh))
+    head, A = rows[0], np.array(rows[1:], float)
+    ui = [i for i, c in enumerate(head) if c == "u" or re.fullmatch(r"u\d", c)]
+    assert len(ui) == nu and ui[0] == 1 + (8 if nu == 2 else 4)
+    nx = ui[0] - 1
+
+    def plant(t, x, u):
+        return two_link_plant(t, x, u) if nu == 2 else thesis_plant(t, x, u[0])
+
+    worst = 0.0
+    for k in range(len(A) - 1):
+        sol = solve_ivp(
+            plant,
+            (A[k, 0], A[k + 1, 0]),
+            A[k, 1 : 1 + nx],
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-12,
+            args=(A[k, ui],),
+        )
+        worst = max(worst, np.abs(sol.y[:, -1] - A[k + 1, 1 : 1 + nx]).max())
+    assert worst < bound, worst
+    z = np.load(out / "trajectory.npz")
+    np.testing.assert_allclose(A[:-1, ui], z["u_samples"][: len(A) - 1], rtol=1e-11)
