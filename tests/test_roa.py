@@ -136,3 +136,27 @@ def test_roa_command_refuses_bad_arguments(tmp_path, capsys):
     assert main(["roa", "--range", "1:2:3", "--out", str(out)]) == 2
     assert "--range" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_convergence_and_entry_use_the_2_norm_where_the_norms_disagree():
+    """The ball is ‖X‖₂ < r (docs/theory.md §7). With r between ‖X(T)‖∞
+    and ‖X(T)‖₂ of a run (they differ by > 10 % here), the run has not
+    converged; with r just above ‖X(T)‖₂ it has; the entry time is the
+    2-norm's, from numpy on the simulated trajectory."""
+    from drake_ofnmpc.studies.sweep import run_case
+    from drake_ofnmpc.studies.verdicts import ball_entry_time
+
+    over = ["duration=0.6", "observer=null"]
+    r = simulate(load_scenario("output_feedback", over))
+    XT = r.X[-1]
+    n2, ninf = float(np.linalg.norm(XT)), float(np.abs(XT).max())
+    assert n2 > 1.1 * ninf
+    between = 0.5 * (n2 + ninf)
+    m = run_case("output_feedback", over, ball_radius=between)
+    assert m["converged"] is False and math.isnan(m["ball_entry_time_s"])
+    m = run_case("output_feedback", over, ball_radius=1.01 * n2)
+    assert m["converged"] is True
+    norms = np.linalg.norm(r.X, axis=1)
+    last_out = np.nonzero(norms > 1.01 * n2)[0][-1]
+    assert m["ball_entry_time_s"] == pytest.approx(r.t[last_out + 1], abs=1e-12)
+    assert ball_entry_time(r.t, r.X, between) != ball_entry_time(r.t, r.X, 1.01 * n2)

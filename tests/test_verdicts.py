@@ -115,3 +115,54 @@ def test_lemma_tolerance_ignores_slack_penalties():
     assert lemma_tolerance(V, feas) == pytest.approx(
         LEMMA_ABS_TOL + LEMMA_REL_TOL * 4.0
     )
+
+
+def test_value_decrease_points_the_right_way():
+    """Synthetic series: V falling faster than ∫S (margin < 0) holds, V
+    falling slower (margin > 0) does not; the boundary ΔV + ∫S = tol holds
+    and tol + 1e-9 does not; V rising anywhere does not hold."""
+    ell = np.full(10, 0.5)
+    feas = np.ones(11, bool)
+    V = 10.0 - np.arange(11) * 1.0  # ΔV = −1 < −∫S = −0.5: margin −0.5
+    r = value_decrease(V, ell, feas, tol=1e-6)
+    assert r["holds"] and r["max_margin"] == pytest.approx(-0.5)
+    assert r["holds_fraction"] == 1.0
+    slow = 10.0 - np.arange(11) * 0.25  # ΔV = −0.25: margin +0.25
+    r = value_decrease(slow, ell, feas, tol=1e-6)
+    assert not r["holds"] and r["max_margin"] == pytest.approx(0.25)
+    assert r["holds_fraction"] == 0.0
+    tol = 0.125
+    edge = 10.0 - np.arange(11) * (0.5 - tol)  # margin exactly tol (binary)
+    assert value_decrease(edge, ell, feas, tol=tol)["holds"]
+    assert not value_decrease(edge, ell, feas, tol=tol - 1e-9)["holds"]
+    up = V.copy()
+    up[5:] += 2.0  # one jump up
+    r = value_decrease(up, ell, feas, tol=1e-6)
+    assert not r["holds"] and r["holds_fraction"] == pytest.approx(0.9)
+
+
+def test_the_lemma_sentence_says_what_the_numbers_say():
+    from drake_ofnmpc.studies.report import _lemma_sentence
+
+    ell, feas = np.full(10, 0.5), np.ones(11, bool)
+    holds = value_decrease(10.0 - np.arange(11.0), ell, feas, tol=1e-6)
+    fails = value_decrease(10.0 - 0.25 * np.arange(11.0), ell, feas, tol=1e-6)
+    fails["violations_at_s"] = [0.0, 0.09]
+    assert "**holds**" in _lemma_sentence(holds, "Lemma 3.1")
+    assert "not hold" not in _lemma_sentence(holds, "Lemma 3.1")
+    text = _lemma_sentence(fails, "Lemma 3.1")
+    assert "**does not hold** on 2 interval(s) (at t = 0.00–0.09 s)" in text
+    assert "on 0 % of the 10 hard-feasible intervals" in text
+
+
+def test_ball_entry_is_after_the_last_exit():
+    """A trajectory that enters the ball, leaves it and enters again: the
+    entry time is the second entry (all later points inside), not the
+    first."""
+    t = np.linspace(0.0, 4.0, 401)
+    r = np.where(
+        t < 1.0, 1.0 - t, np.where(t < 2.0, 0.5 * (t - 1.0), 0.5 - (t - 2.0) / 4)
+    )
+    X = np.column_stack([r, np.zeros_like(t)])
+    # inside (≤ 0.05) on [0.95, 1.1] and again from t = 3.8
+    assert ball_entry_time(t, X, 0.05) == pytest.approx(3.8, abs=0.011)
