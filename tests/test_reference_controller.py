@@ -29,6 +29,11 @@ def qih_penalty(p, Q, R, kappa_fraction):
 
 
 def reference_ocp(x0, scenario):
+    with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
+        return _reference_ocp(x0, scenario)
+
+
+def _reference_ocp(x0, scenario):
     """(u_0, optimal cost) of §2's OCP: RK4 multiple shooting on N
     intervals, trapezoid state cost, exact input cost, X_N'PX_N, |u| ≤
     u_max, the state box at nodes 1..N and the terminal box, each softened
@@ -92,7 +97,6 @@ def reference_ocp(x0, scenario):
     return result.GetSolution(U)[0], result.get_optimal_cost(), result.GetSolution(sT)
 
 
-@pytest.mark.filterwarnings("ignore:invalid value encountered in sin")
 @pytest.mark.parametrize(
     "x0",
     [
