@@ -55,7 +55,7 @@ import numpy as np
 
 from drake_ofnmpc.provenance import header
 from drake_ofnmpc.studies.engine import local_cluster
-from drake_ofnmpc.studies.sweep import expand, run_cases, write_record
+from drake_ofnmpc.studies.sweep import compute_case, expand, run_cases, write_record
 
 SAME = ("cost", "final_state_norm", "max_abs_u", "max_state_err_vs_sf")
 SERIAL = "serial"
@@ -211,12 +211,17 @@ def study_setup(n: int, tmp: Path) -> dict:
     )
     t_expand = time.perf_counter() - t0
     (tmp / "cases").mkdir(parents=True)
+    # the metrics of one real case, in every record (they pass the
+    # store's schema check as any finished case does)
+    metrics = compute_case(
+        cases[0]["scenario_yaml"], "state_feedback", [], 0.05, "k", math.inf
+    )["metrics"]
     for c in cases:  # every case done: a record under its key
-        key = case_key(c["scenario"], 0.05, True)
+        key = case_key(c["scenario_yaml"], 0.05, True, c["system"])
         rec = {"key": key, "base": "state_feedback", "overrides": c["overrides"]}
         write_record(
             tmp / "cases" / f"{key}.json",
-            {**rec, "status": "ok", "metrics": {"cost": 1.0}},
+            {**rec, "status": "ok", "metrics": metrics},
         )
     calls = []
     t0 = time.perf_counter()

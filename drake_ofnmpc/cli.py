@@ -97,9 +97,7 @@ def _protected(name_or_file, scenario, cases=()) -> list:
     files = []
     if name_or_file not in BUILTIN_SCENARIOS and Path(str(name_or_file)).is_file():
         files.append(Path(str(name_or_file)))
-    systems = {scenario.system} | {
-        c["scenario"].system for c in cases if c.get("scenario") is not None
-    }
+    systems = {scenario.system} | {c["system"] for c in cases if "system" in c}
     for spec in sorted(systems):
         files += system_sources(spec)
     return files

@@ -18,7 +18,7 @@ import numpy as np
 from .. import validation as V
 from ..systems.scenario import load_scenario
 from .analysis import write_json
-from .sweep import run_cases, write_table
+from .sweep import case_entry, run_cases, write_table
 
 METRICS = (
     "settling_time_s",
@@ -118,8 +118,8 @@ def make_cases(
                 f"uncertainty.noise_std={noise_std!r}",
                 f"uncertainty.noise_seed={seed + i}",
             ]
-        case_sc = load_scenario(base, overrides)  # validated before anything runs
-        cases.append({"values": values, "overrides": overrides, "scenario": case_sc})
+        # validated before anything runs
+        cases.append(case_entry(values, overrides, load_scenario(base, overrides)))
     return cases
 
 

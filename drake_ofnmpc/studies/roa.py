@@ -28,7 +28,7 @@ import numpy as np
 from .. import validation as V
 from ..systems.scenario import load_scenario
 from .analysis import channels, state_columns
-from .sweep import run_cases, write_table
+from .sweep import case_entry, run_cases, write_table
 
 ESTIMATE_RULES = ("offset", "measured")
 METRICS = ("converged", "ball_entry_time_s", "cost", "hard_feasible_at_0")
@@ -93,13 +93,7 @@ def roa_cases(
                     f"observer.initial_estimate={_list(_estimate(sc, X0, m, estimate))}"
                 )
             values = {axes[0]: float(v1), axes[1]: float(v2)}
-            cases.append(
-                {
-                    "values": values,
-                    "overrides": ov,
-                    "scenario": load_scenario(base, ov),
-                }
-            )
+            cases.append(case_entry(values, ov, load_scenario(base, ov)))
     return cases, axes, grids
 
 

@@ -100,8 +100,9 @@ def _override_text(value) -> str:
 def expand(
     base: str, fixed: list[str], grid: dict[str, list], progress=None
 ) -> list[dict]:
-    """All cases of the grid; each {'values': {...}, 'overrides': [...],
-    'scenario': the resolved scenario}. Every case is validated here, before
+    """All cases of the grid; each a `case_entry`: {'values': {...},
+    'overrides': [...], 'scenario_yaml': the resolved scenario's YAML,
+    'system': its system}. Every case is validated here, before
     anything runs; `progress(done, total, None)` is called as cases are
     (2.5 ms each: 25 s for 10 000)."""
     keys = list(grid)
@@ -123,11 +124,23 @@ def expand(
                 f"controller.N={max(1, round(fixed_only.controller.Tp / delta))}"
             )
         # raises ValueError naming the problem; kept for the run
-        sc = load_scenario(base, overrides)
-        cases.append({"values": values, "overrides": overrides, "scenario": sc})
+        cases.append(case_entry(values, overrides, load_scenario(base, overrides)))
         if progress:
             progress(len(cases), total, None)
     return cases
+
+
+def case_entry(values: dict, overrides: list, scenario) -> dict:
+    """A planned case as a study keeps it: its grid values, its overrides,
+    and its resolved scenario as YAML text with the name of its system (a
+    few kB; not the Scenario object, which is several times larger: a
+    100 000-case study's set-up stays a few hundred MB)."""
+    return {
+        "values": values,
+        "overrides": overrides,
+        "scenario_yaml": scenario_to_yaml(scenario),
+        "system": scenario.system,
+    }
 
 
 def case_key(scenario, ball_radius: float, twin: bool = True, system=None) -> str:
@@ -373,13 +386,18 @@ def run_cases(
     (out / "cases").mkdir(parents=True, exist_ok=True)
     todo = []
     for c in cases:
-        sc = c.get("scenario") or load_scenario(base, c["overrides"])
-        c["scenario_yaml"] = scenario_to_yaml(sc)
-        c["key"] = case_key(c["scenario_yaml"], ball_radius, twin, sc.system)
+        if "scenario_yaml" not in c:
+            c.update(
+                case_entry(
+                    c["values"], c["overrides"], load_scenario(base, c["overrides"])
+                )
+            )
+        c["key"] = case_key(c["scenario_yaml"], ball_radius, twin, c["system"])
         c["path"] = out / "cases" / f"{c['key']}.json"
-        c["record"] = read_record(c["path"], c["key"])
-        if c["record"] is None:
+        if read_record(c["path"], c["key"]) is None:
             todo.append(c)
+        else:
+            del c["scenario_yaml"]  # done: only its file is read again
     total, done = len(cases), len(cases) - len(todo)
     if progress:
         progress(done, total, None)
