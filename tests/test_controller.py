@@ -377,3 +377,26 @@ def test_time_budget_spent_applies_the_iterate_and_says_so():
     np.testing.assert_allclose(us, ur, rtol=0, atol=1e-12)
     assert SAMPLE_STATUS[int(df["status"])] == "converged" and df["over_budget"] == 0
     assert df["iterations"] > 1 and np.abs(uf - us).max() > 0
+
+
+def test_every_sample_runs_with_one_blas_thread_and_restores_it():
+    """Inside a sample (seen from the solver's call) every BLAS library has
+    one thread; after it, the count the process had (here 2) is back."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    c = controller(mode="rti")
+    seen = []
+    real = c.sqp.solve
+
+    def spy(*a, **k):
+        seen.append(
+            [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        )
+        return real(*a, **k)
+
+    c.sqp.solve = spy
+    with threadpool_limits(limits=2, user_api="blas"):
+        step(c, np.array([0.3, 0.0, 0.3, 0.0]))
+        after = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    assert seen and all(n == 1 for s in seen for n in s)
+    assert after and all(n == 2 for n in after)

@@ -52,6 +52,7 @@ from .config import ControllerConfig
 from .prediction import rk4_step
 from .sqp import SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
+from .threads import one_blas_thread
 from .transcription import MultipleShootingOCP, TerminalSet
 
 SAMPLE_STATUS = (
@@ -267,6 +268,12 @@ class NmpcController(LeafSystem):
         return np.clip(u, -self.config.u_max, self.config.u_max)
 
     def compute(self, x, plan, meta, u_during=None, fail=False):
+        """One sample: (u, new plan, new meta, diagnostics, record info),
+        with one BLAS thread (`threads.one_blas_thread`); see `_compute`."""
+        with one_blas_thread():
+            return self._compute(x, plan, meta, u_during, fail)
+
+    def _compute(self, x, plan, meta, u_during=None, fail=False):
         """One sample: (u, new plan, new meta, diagnostics, record info).
 
         fail: treat this solve as failed (fault injection).
