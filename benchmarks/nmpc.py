@@ -7,7 +7,8 @@ two-link arm's two_link and two_link_output_feedback, 5 s each) and mode
 (converged, sqp, rti) the closed loop is simulated once; per-sample
 controller times (the whole `NmpcController.compute`: warm-start shift,
 linearisation, QP, fallbacks, and in rti the preparation of the next
-sample) exclude the first `--warmup` samples (the cold start); the latency
+sample) over every sample, the cold start included, with the count of
+deadline misses (time > δ) and iteration caps; the latency
 columns are the feedback phase alone (from reading X̂ to u: in rti the
 condensed solve at the new state, otherwise the whole sample).
 Agreement is against the converged mode of the same scenario: max |Δ| of
@@ -29,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_ofnmpc import load_scenario, simulate
+from drake_ofnmpc import SAMPLE_STATUS, load_scenario, simulate
 from drake_ofnmpc.models.flexible_joint import flexible_joint_model
 from drake_ofnmpc.provenance import header, info
 from drake_ofnmpc.studies.analysis import closed_loop_cost, position_columns
@@ -81,7 +82,7 @@ def peer_times(scenario, states, warmup):
         terminal_box=box,
     )
     out = [ocp.solve(x) for x in states]
-    walls = [o[1] * 1e3 for o in out][warmup:]
+    walls = [o[1] * 1e3 for o in out]  # every sample, as ours
     return dict(
         **stats(walls),
         iterations_median=float(np.median([o[2] for o in out])),
@@ -130,10 +131,21 @@ def main(argv=None) -> int:
             ref = runs["converged"]
             n = min(len(r.t), len(ref.t))
             cols = position_columns(s)
+            wall_ms = r.solve_wall_s * 1e3
+            status = r.diag("status").astype(int)
             row = dict(
                 scenario=name,
                 mode=mode,
-                **stats(r.solve_wall_s[args.warmup :] * 1e3),
+                # over every sample, the cold first one included
+                **stats(wall_ms),
+                first_ms=float(wall_ms[0]),
+                warm_max_ms=float(wall_ms[args.warmup :].max()),
+                # a sample whose controller time exceeded δ: its input came
+                # late on a real-time loop (the simulation waits for it)
+                deadline_misses=int(np.sum(wall_ms > 1e3 * s.controller.delta)),
+                iteration_caps=int(
+                    np.sum(status == SAMPLE_STATUS.index("iteration_cap"))
+                ),
                 **{
                     f"latency_{k}": v
                     for k, v in stats(
@@ -177,13 +189,18 @@ def main(argv=None) -> int:
 
 def _markdown(report):
     lines = [
-        "Single thread, after the warm-up samples.",
+        "Per-sample controller time over every sample, the cold first one "
+        "included (first: that sample alone; max after warm-up: without the "
+        "first `--warmup` samples); deadline misses: samples whose time "
+        "exceeded δ; iteration caps: converged-mode samples that stopped at "
+        "the SQP's iteration cap. One BLAS thread inside every sample.",
         "",
-        "| scenario | mode | median [ms] | p95 [ms] | max [ms] "
+        "| scenario | mode | median [ms] | p95 [ms] | max [ms] | first [ms] "
+        "| max after warm-up [ms] | deadline misses | iteration caps "
         "| latency median / p95 [ms] | iterations "
         "| condensed only | sim wall [s] | max Δangle | max Δu | Δcost | failures "
         "| peer median / ours |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     peers = {r["scenario"]: r for r in report["rows"] if "peer" in r["mode"]}
     for r in report["rows"]:
@@ -196,7 +213,7 @@ def _markdown(report):
         if "peer" in r["mode"]:
             lines.append(
                 f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
-                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | "
+                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | | | | "
                 f"| {r['iterations_median']:.0f} "
                 f"| | | | {r['max_du_same_state']:.1e} (same states) | | "
                 f"{r['failures']} | |"
@@ -204,7 +221,9 @@ def _markdown(report):
         else:
             lines.append(
                 f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
-                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | "
+                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | {r['first_ms']:.1f} | "
+                f"{r['warm_max_ms']:.2f} | {r['deadline_misses']} | "
+                f"{r['iteration_caps']} | "
                 f"{r['latency_median_ms']:.2f} / {r['latency_p95_ms']:.2f} | "
                 f"{r['iterations_median']:.0f} "
                 f"| {r['condensed_fraction']:.1%} "
