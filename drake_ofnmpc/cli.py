@@ -220,12 +220,22 @@ _positive_float = _finite_float(strict=True)
 _nonneg_float = _finite_float(strict=False)
 
 
+def _default_run_folder(name_or_file) -> str:
+    """results/<scenario>: a built-in's name, or a scenario file's stem."""
+    name = str(name_or_file)
+    stem = name if name in BUILTIN_SCENARIOS else Path(name).stem or "run"
+    return f"results/{stem}"
+
+
 def cmd_run(args) -> int:
     from .studies.experiments import run_experiment
 
     scenario = _scenario(args.scenario, args.set, build=True, timeout=args.timeout)
     folder = _output_dir(
-        args.out, "run", args.force, protect=_protected(args.scenario, scenario)
+        args.out if args.out is not None else _default_run_folder(args.scenario),
+        "run",
+        args.force,
+        protect=_protected(args.scenario, scenario),
     )
     out = folder.path
     limit = args.timeout if args.timeout is not None else math.inf
@@ -246,6 +256,7 @@ def cmd_run(args) -> int:
         ),
     )
     print(_json(summary))
+    print(f"ofnmpc run: wrote {out}", file=sys.stderr)
     if meshcat is not None and sys.stdin.isatty():
         print(
             f"ofnmpc run: serving {meshcat.web_url()} (the recording can be "
@@ -407,6 +418,7 @@ def cmd_montecarlo(args) -> int:
         ),
     )
     print(_json(summary))
+    print(f"ofnmpc montecarlo: wrote {out}", file=sys.stderr)
     c = summary["counts"]
     print(
         f"ofnmpc montecarlo: {c['cases']} cases, {c['errors']} failed, "
@@ -650,12 +662,43 @@ def _set_option(p, help: str) -> None:
     )
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Help with each option's default, where it has one worth showing."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, [], argparse.SUPPRESS):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _versions() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from . import __version__
+
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:  # pragma: no cover - a source build of Drake
+        drake = "unknown"
+    return f"{__version__} (drake {drake})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="ofnmpc",
         description="Output-feedback NMPC with high-gain observers on Drake.",
     )
-    sub = p.add_subparsers(dest="command", required=True)
+    p.add_argument(
+        "--version",
+        action="version",
+        version=f"ofnmpc {_versions()}",
+        help="print the versions of ofnmpc and Drake and exit",
+    )
+    sub = p.add_subparsers(
+        dest="command",
+        required=True,
+        parser_class=lambda **kw: _Parser(formatter_class=_Help, **kw),
+    )
     names = ", ".join(BUILTIN_SCENARIOS)
     r = sub.add_parser(
         "run",
@@ -664,7 +707,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _scenario_option(r, names)
     _set_option(r, "override, e.g. observer.e=0.005 (repeatable)")
-    r.add_argument("--out", default="results/run", help="output folder")
+    r.add_argument(
+        "--out",
+        default=None,
+        help="output folder (default: results/<scenario>, the scenario's name "
+        "or its file's stem)",
+    )
     r.add_argument(
         "--meshcat",
         action="store_true",
@@ -813,7 +861,8 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.add_argument(
             "--force",
             action="store_true",
-            help="replace a non-empty --out folder that is not a result of this command",
+            help="write into a non-empty --out folder that is not a result of "
+            "this command (removes only what ofnmpc wrote there)",
         )
     return p
 

@@ -260,3 +260,30 @@ def test_the_input_column_is_the_input_the_plant_received(tmp_path, name, nu, bo
     assert worst < bound, worst
     z = np.load(out / "trajectory.npz")
     np.testing.assert_allclose(A[:-1, ui], z["u_samples"][: len(A) - 1], rtol=1e-11)
+
+
+def test_version_and_help_show_what_a_user_needs(capsys):
+    """--version names ofnmpc's and Drake's versions (from the installed
+    metadata); each command's --help shows its defaults."""
+    from importlib.metadata import version
+
+    assert main(["--version"]) == 0
+    out = capsys.readouterr().out.strip()
+    assert out == f"ofnmpc {version('drake_ofnmpc')} (drake {version('drake')})"
+    assert main(["sweep", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: 0.05)" in text and "(default: output_feedback)" in text
+    assert "(default: results/sweep)" in text
+
+
+def test_run_writes_to_a_folder_named_after_its_scenario(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    argv = ["run", "--scenario", "state_feedback", "--set", "duration=0.02"]
+    assert main([*argv, "--no-animation"]) == 0
+    err = capsys.readouterr().err
+    assert "ofnmpc run: wrote results/state_feedback" in err
+    assert "Meshcat listening" not in err
+    assert (tmp_path / "results" / "state_feedback" / "summary.json").is_file()
+    (tmp_path / "mine.yaml").write_text("name: state_feedback\nduration: 0.02\n")
+    assert main(["run", "--scenario", "mine.yaml", "--no-animation"]) == 0
+    assert (tmp_path / "results" / "mine" / "summary.json").is_file()

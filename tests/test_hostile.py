@@ -448,10 +448,13 @@ def test_montecarlo_honours_or_refuses_user_values():
         "X0=[0.4,0,0.4,0]",
         "uncertainty.noise_seed=7",
     ]
-    for case in make_cases("output_feedback", fixed, 3, seed=1):
+    for case in make_cases("output_feedback", fixed, 3, seed=1, x0_spread=0.01):
         s = load_scenario("output_feedback", case["overrides"])
         assert s.model_params.k == 110 and s.uncertainty.disturbance_offset == 0.5
-        assert s.X0 == [0.4, 0.0, 0.4, 0.0] and s.uncertainty.noise_seed == 7
+        assert s.X0[1] == s.X0[3] == 0.0 and s.uncertainty.noise_seed == 7
+        assert abs(s.X0[0] - 0.4) <= 0.01 and abs(s.X0[2] - 0.4) <= 0.01
+    with pytest.raises(ValueError, match="montecarlo: nothing varies"):
+        make_cases("output_feedback", fixed, 3, seed=1)
     for fixed, kw, option in (
         (["uncertainty.noise_std=1e-4"], {"noise_std": 1e-3}, "--noise-std"),
         (["uncertainty.noise_seed=3"], {"noise_std": 1e-3}, "--noise-std"),

@@ -32,9 +32,20 @@ def shared_meshcat():
     Meshcat starts its own server thread and port."""
     global _MESHCAT
     if _MESHCAT is None:
+        import logging
+
         from pydrake.geometry import Meshcat
 
-        _MESHCAT = Meshcat()
+        # its "Meshcat listening ..." line: the server serves only the
+        # animation's recording unless the user asked for it (--meshcat
+        # prints the URL itself)
+        log = logging.getLogger("drake")
+        level = log.level
+        log.setLevel(logging.WARNING)
+        try:
+            _MESHCAT = Meshcat()
+        finally:
+            log.setLevel(level)
     return _MESHCAT
 
 

@@ -57,6 +57,11 @@ def make_cases(
     V.number("montecarlo", "noise_std", noise_std, 0.0, V.MAX_NOISE_STD)
     V.integer("montecarlo", "n", n, 1, 1_000_000)
     V.integer("montecarlo", "seed", seed, 0, V.MAX_SEED - 1_000_000)
+    if not (mismatch > 0 or disturbance > 0 or noise_std > 0 or x0_spread > 0):
+        raise ValueError(
+            "montecarlo: nothing varies (every case would be the same run); give "
+            "--mismatch, --disturbance, --noise-std or --x0-spread"
+        )
     # The study varies only what it is asked to; a fixed --set of a varied
     # field is refused (never silently replaced).
     varied = []
