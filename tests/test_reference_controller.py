@@ -28,17 +28,18 @@ def qih_penalty(p, Q, R, kappa_fraction):
     return solve_continuous_lyapunov(Ak.T, -(Q + K.T @ R @ K))
 
 
-def reference_ocp(x0, scenario):
+def reference_ocp(x0, scenario, penalty):
     with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
-        return _reference_ocp(x0, scenario)
+        return _reference_ocp(x0, scenario, penalty)
 
 
-def _reference_ocp(x0, scenario):
-    """(u_0, optimal cost) of §2's OCP: RK4 multiple shooting on N
-    intervals, trapezoid state cost, exact input cost, X_N'PX_N, |u| ≤
-    u_max, the state box at nodes 1..N and the terminal box, each softened
-    by one slack per node (state) and one for the terminal set, L1 weight
-    w."""
+def _reference_ocp(x0, scenario, penalty):
+    """(u_0, optimal cost, max terminal slack) of §2's OCP: RK4 multiple
+    shooting on N intervals, trapezoid state cost, exact input cost,
+    X_N'PX_N, |u| ≤ u_max, the state box at nodes 1..N and the terminal
+    box, softened with L1 weight w by one slack per constraint component
+    (penalty 'component') or one per node and one for the terminal box
+    ('group')."""
     c, p = scenario.controller, scenario.plant
     Q, R = np.array(c.Q, float), np.array(c.R, float)
     P = qih_penalty(p, Q, R, c.kappa_fraction)
@@ -47,8 +48,9 @@ def _reference_ocp(x0, scenario):
     prog = MathematicalProgram()
     X = prog.NewContinuousVariables(N + 1, 4, "X")
     U = prog.NewContinuousVariables(N, 1, "U")
-    s = prog.NewContinuousVariables(N, "s")
-    sT = prog.NewContinuousVariables(1, "sT")[0]
+    per = 4 if penalty == "component" else 1
+    s = prog.NewContinuousVariables(N, per, "s")
+    sT = prog.NewContinuousVariables(per, "sT")
 
     def f(x, u):
         return np.array(thesis_plant(0.0, x, u, p.J_l, p.J_r, p.Mgl, p.k))
@@ -65,20 +67,21 @@ def _reference_ocp(x0, scenario):
             prog.AddConstraint(X[k + 1, j] - x[j] == 0)
     prog.AddBoundingBoxConstraint(x0, x0, X[0])
     prog.AddBoundingBoxConstraint(-c.u_max, c.u_max, U.reshape(-1))
-    prog.AddBoundingBoxConstraint(0.0, np.inf, np.append(s, sT))
+    prog.AddBoundingBoxConstraint(0.0, np.inf, np.append(s.reshape(-1), sT))
     for k in range(1, N + 1):
         for j in range(4):
-            prog.AddLinearConstraint(X[k, j] - s[k - 1] <= xmax[j])
-            prog.AddLinearConstraint(X[k, j] + s[k - 1] >= -xmax[j])
+            sk = s[k - 1, j % per]
+            prog.AddLinearConstraint(X[k, j] - sk <= xmax[j])
+            prog.AddLinearConstraint(X[k, j] + sk >= -xmax[j])
     for j in range(4):
-        prog.AddLinearConstraint(X[N, j] - sT <= box[j])
-        prog.AddLinearConstraint(X[N, j] + sT >= -box[j])
+        prog.AddLinearConstraint(X[N, j] - sT[j % per] <= box[j])
+        prog.AddLinearConstraint(X[N, j] + sT[j % per] >= -box[j])
     cost = 0
     for k in range(N):
         cost += h / 2 * (X[k] @ Q @ X[k] + X[k + 1] @ Q @ X[k + 1])
         cost += h * U[k] @ R @ U[k]
     prog.AddQuadraticCost(cost + X[N] @ P @ X[N], is_convex=True)
-    prog.AddLinearCost(w * (s.sum() + sT))
+    prog.AddLinearCost(w * (s.sum() + sT.sum()))
     guess = np.zeros(prog.num_vars())
     prog.SetDecisionVariableValueInVector(X, np.tile(x0, (N + 1, 1)), guess)
     opts = SolverOptions()
@@ -94,7 +97,11 @@ def _reference_ocp(x0, scenario):
         opts.SetOption(IpoptSolver.id(), key, v)
     result = IpoptSolver().Solve(prog, guess, opts)
     assert result.is_success(), result.get_solution_result()
-    return result.GetSolution(U)[0], result.get_optimal_cost(), result.GetSolution(sT)
+    return (
+        result.GetSolution(U)[0],
+        result.get_optimal_cost(),
+        float(np.max(result.GetSolution(sT))),
+    )
 
 
 @pytest.mark.parametrize(
@@ -106,21 +113,22 @@ def _reference_ocp(x0, scenario):
         [0.9, 0.0, 0.9, 0.0],  # the thesis's X(0): needs the terminal slack
     ],
 )
-def test_first_input_and_cost_match_the_reference_ocp(x0):
-    sc = load_scenario("state_feedback")
-    u_ref, cost_ref, slack_ref = reference_ocp(np.array(x0), sc)
+@pytest.mark.parametrize("penalty", ["component", "group"])
+def test_first_input_and_cost_match_the_reference_ocp(x0, penalty):
+    sc = load_scenario("state_feedback", [f"controller.penalty={penalty}"])
+    u_ref, cost_ref, slack_ref = reference_ocp(np.array(x0), sc, penalty)
     ctrl = NmpcController(sc.controller, sc.system_model() or _manipulator(sc))
     ctx = ctrl.CreateDefaultContext()
     plan, meta = ctrl.plan_and_meta(ctx)
     u, _, _, diag, *_ = ctrl.compute(np.array(x0), plan, meta)
     d = dict(zip(DIAGNOSTICS, diag))
     assert d["success"] == 1
-    # both solvers converge (SQP step 1e-8, Ipopt tol 1e-10); measured
-    # |Δu| ≤ 1.5e-8 where the hard problem is feasible and 2.1e-6 (|u| =
-    # 14.8) where slacks leave the L1 penalty a flat direction, relative
-    # cost ≤ 9.3e-9: bounds ≥ 10× that
-    assert abs(u[0] - u_ref) < 3e-6 * max(1.0, abs(u_ref)), (u, u_ref)
-    assert d["cost"] == pytest.approx(cost_ref, rel=1e-7)
+    # both solvers converge (SQP step 1e-8, Ipopt tol 1e-10, its slacks at
+    # ~1e-12 each); measured |Δu| ≤ 4.3e-7 (|u| = 0.11) where the hard
+    # problem is feasible and 2.1e-6 (|u| = 14.8) where slacks leave the L1
+    # penalty a flat direction, relative cost ≤ 3.7e-8: bounds ≥ 10× that
+    assert abs(u[0] - u_ref) < 5e-6 * max(1.0, abs(u_ref)), (u, u_ref)
+    assert d["cost"] == pytest.approx(cost_ref, rel=4e-7)
     assert (d["hard_feasible"] == 1) == (slack_ref < sc.controller.feasibility_tol)
 
 

@@ -165,6 +165,7 @@ def test_prepared_rti_step_equals_the_direct_one(kind):
     assert paths == {"condensed", "active set", "clarabel"}
 
 
+@pytest.mark.parametrize("penalty", ["component", "group"])
 @pytest.mark.parametrize(
     "soft, weights",
     [
@@ -173,15 +174,17 @@ def test_prepared_rti_step_equals_the_direct_one(kind):
         ((True, False), (1e4, 1e4)),
     ],
 )
-def test_softening_per_constraint_group(soft, weights):
+def test_softening_per_constraint_group(soft, weights, penalty):
     """Each group (state box, terminal set) hard or soft with its own L1
     weight. From Table 3.2's X(0) the hard terminal box is unreachable: with
     it hard the problem is infeasible and no solver returns a usable
     solution; with it soft only its slack is positive. SQP and Ipopt agree
     on the same OCP (costs to 1e-6 relative, as in test_sqp_agrees_with_ipopt)
-    and the cost charges each slack at its own group's weight."""
+    and the cost charges each slack at its own group's weight: one slack
+    per component (penalty 'component': N·n state slacks, n terminal ones)
+    or one per node and one for the terminal box ('group')."""
     ti, term = terminal("box")
-    ocp = table_3_2_ocp(term, ti.P, soft=soft, slack_weight=weights)
+    ocp = table_3_2_ocp(term, ti.P, soft=soft, slack_weight=weights, penalty=penalty)
     x0 = np.array([0.9, 0.0, 0.9, 0.0])
     sq = SqpSolver(ocp).solve(x0, None, 50, 5e-7)
     ip = ocp.solve(x0)
@@ -192,8 +195,9 @@ def test_softening_per_constraint_group(soft, weights):
     assert sq.success and ip.success and not sq.hard_feasible
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
     s = ocp.slacks(sq.z)
-    n_state = ocp.N if soft[0] else 0
-    assert s.size == n_state + 1 and s[-1] > 1e-3  # the terminal slack is used
+    per = ocp.n if penalty == "component" else 1
+    n_state = ocp.N * per if soft[0] else 0
+    assert s.size == n_state + per and s[n_state:].max() > 1e-3  # terminal used
     X, U = ocp.split(sq.z)
     if not soft[0]:  # the state box is hard: it holds exactly (QP tolerance)
         assert np.abs(X[1:]).max() <= 1.5 + 1e-7
@@ -206,6 +210,6 @@ def test_softening_per_constraint_group(soft, weights):
         stage
         + X[-1] @ ti.P @ X[-1]
         + weights[0] * s[:n_state].sum()
-        + weights[1] * s[-1]
+        + weights[1] * s[n_state:].sum()
     )
     assert sq.cost == pytest.approx(cost, rel=1e-9)

@@ -12,6 +12,7 @@ SolverOption = typing.Union[int, float, str]
 
 TERMINAL_SETS = ("box", "ellipsoid", "none")
 SOLVERS = ("sqp", "ipopt", "nlopt")
+PENALTIES = ("component", "group")
 MODES = ("converged", "rti", "sqp")
 
 
@@ -58,6 +59,12 @@ class ControllerConfig:
     """L1 weight of the state-box slacks (null: slack_weight)."""
     terminal_slack_weight: float | None = None
     """L1 weight of the terminal slack (null: slack_weight)."""
+    penalty: str = "component"
+    """How soft constraints are penalised: 'component', one slack per
+    softened constraint component, Σ w·s (the standard exact L1 penalty:
+    equal to the hard problem wherever that is feasible and w exceeds its
+    multipliers); 'group', one slack per node of the state box and one for
+    the terminal set (an L∞ penalty within each; docs/theory.md §2)."""
     feasibility_tol: float = 1.0e-5
     """Max slack below which the hard problem counts as feasible."""
     mode: str = "converged"
@@ -145,6 +152,7 @@ class ControllerConfig:
         for name in ("state_slack_weight", "terminal_slack_weight"):
             if getattr(self, name) is not None:
                 V.positive(o, name, getattr(self, name), hi=1e8)
+        V.choice(o, "penalty", self.penalty, PENALTIES)
         V.number(o, "feasibility_tol", self.feasibility_tol, 0.0, 1.0, lo_open=True)
         V.choice(o, "mode", self.mode, MODES)
         if not isinstance(self.solver, str) or self.solver not in SOLVERS:

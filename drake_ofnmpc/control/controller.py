@@ -181,6 +181,7 @@ class NmpcController(LeafSystem):
             soft=config.softening[0],
             slack_weight=config.softening[1],
             feasibility_tol=config.feasibility_tol,
+            penalty=config.penalty,
             solver=solver if use_nlp else "ipopt",
             solver_options=dict(config.solver_options) if use_nlp else {},
             build_nlp=use_nlp,

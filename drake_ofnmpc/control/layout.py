@@ -14,9 +14,9 @@ class DecisionLayout:
     m: int
     N: int
     state_slack_count: int
-    """0, or N (one slack per node 1 … N)."""
+    """0, N·n (one slack per component of nodes 1 … N) or N (one per node)."""
     terminal_slack_count: int
-    """0 or 1."""
+    """0, n (one per component of the terminal box) or 1."""
 
     @property
     def nz(self) -> int:
@@ -52,6 +52,11 @@ class DecisionLayout:
     def terminal_slack(self) -> np.ndarray:
         a = self.inputs.stop + self.state_slack_count
         return np.arange(a, a + self.terminal_slack_count)
+
+    @property
+    def state_slacks_per_node(self) -> int:
+        """n (one per component), 1 (one per node) or 0 (none)."""
+        return self.state_slack_count // self.N
 
     def node(self, k: int) -> slice:
         """X_k."""

@@ -517,21 +517,25 @@ class SqpSolver:
         # the softened groups (a hard group's rows stay hard constraints)
         groups, weights = [], []
         r = 2 * nu
+        per = ocp.penalty == "component"
         if self._state_rows:
             if ocp.soft_state:
-                # node k's slack covers rows k·n..k·n+n−1 of +Γ and of −Γ
-                g = np.kron(np.eye(N), np.ones((1, n)))
-                block = np.zeros((N, rows))
+                # slack s_kj covers row k·n + j of +Γ and of −Γ (component);
+                # node k's slack covers rows k·n..k·n+n−1 of both (group)
+                g = np.eye(N * n) if per else np.kron(np.eye(N), np.ones((1, n)))
+                block = np.zeros((g.shape[0], rows))
                 block[:, r : r + N * n] = g
                 block[:, r + N * n : r + 2 * N * n] = g
                 groups.append(block)
-                weights.append(np.full(N, ocp.state_slack_weight))
+                weights.append(np.full(g.shape[0], ocp.state_slack_weight))
             r += 2 * N * n
         if self._box_rows and ocp.soft_terminal:
-            block = np.zeros((1, rows))
-            block[0, r : r + 2 * n] = 1.0
+            g = np.eye(n) if per else np.ones((1, n))
+            block = np.zeros((g.shape[0], rows))
+            block[:, r : r + n] = g
+            block[:, r + n : r + 2 * n] = g
             groups.append(block)
-            weights.append(np.full(1, ocp.terminal_slack_weight))
+            weights.append(np.full(g.shape[0], ocp.terminal_slack_weight))
         self._groups = np.concatenate(groups) if groups else np.zeros((0, rows))
         self._group_w = np.concatenate(weights) if weights else np.zeros(0)
 

@@ -19,7 +19,10 @@ Discretisation
 - Input bounds |u_k| ≤ u_max: hard, always (bounding boxes).
 - State bounds |X_kj| ≤ x_max_j at k = 1 … N and the terminal set
   (box |X_Nj| ≤ b_j, or ellipsoid X_N'P_αX_N ≤ α): hard, or softened with
-  slacks s ≥ 0 and an exact L1 penalty ρ Σ s. The hard problem is feasible
+  slacks s ≥ 0 and an L1 penalty ρ Σ s: by default one slack per
+  constraint component (s_kj, and s_j of the terminal box: the exact
+  penalty), or (`penalty='group'`) one per node and one for the terminal
+  set. The hard problem is feasible
   at a solution iff every slack is zero (to `feasibility_tol`).
 
 The program is built once; `solve` updates X_0's bounds and the initial
@@ -38,6 +41,7 @@ from pydrake.solvers import (
 from .. import validation as V
 from ..models.interface import PredictionModel
 from ..validation import MAX_MAGNITUDE
+from .config import PENALTIES
 from .layout import DecisionLayout
 from .nlp import NlpSolver
 from .prediction import rk4_batch, rk4_step
@@ -118,8 +122,10 @@ class MultipleShootingOCP:
         solver: str = "ipopt",
         solver_options: dict | None = None,
         build_nlp: bool = True,
+        penalty: str = "component",
     ):
         o = "MultipleShootingOCP"
+        V.choice(o, "penalty", penalty, PENALTIES)
         if not isinstance(model, PredictionModel):
             raise ValueError(
                 f"{o}: model must be a PredictionModel, got {type(model).__name__}"
@@ -185,6 +191,10 @@ class MultipleShootingOCP:
             float(v) for v in weight_pair
         )
         self.feasibility_tol = float(feasibility_tol)
+        self.penalty = penalty
+        """'component': one slack per softened constraint component (the
+        exact L1 penalty); 'group': one per node of the state box and one
+        for the terminal set (docs/theory.md §2)."""
         self.solver_name = solver
         self.nlp = None
         self.nlp_solver = None
@@ -227,16 +237,19 @@ class MultipleShootingOCP:
             prog.AddQuadraticCost(
                 2.0 * h * self.R, np.zeros(m), self.Uv[k], is_convex=True
             )
-        # Soft state constraints: one slack per node, |X_kj| ≤ x_max_j + s_k.
+        # Soft state constraints |X_kj| ≤ x_max_j + s: one slack per
+        # component s_kj (penalty 'component'), or one per node s_k ('group').
         self.Sv = None
         self.Tv = None
-        ones = np.ones((n, 1))
+        per = self.penalty == "component"
+        ones = np.eye(n) if per else np.ones((n, 1))  # slack of each row
         if self.x_max is not None:
             if self.soft_state:
-                self.Sv = prog.NewContinuousVariables(N, "s_state")
+                self.Sv = prog.NewContinuousVariables(N * (n if per else 1), "s_state")
+                Sk = self.Sv.reshape(N, -1)
                 I = np.eye(n)
                 for k in range(1, N + 1):
-                    xs = np.concatenate([self.Xv[k], [self.Sv[k - 1]]])
+                    xs = np.concatenate([self.Xv[k], Sk[k - 1]])
                     prog.AddLinearConstraint(
                         np.hstack([I, -ones]), np.full(n, -np.inf), self.x_max, xs
                     )
@@ -244,7 +257,9 @@ class MultipleShootingOCP:
                         np.hstack([I, ones]), -self.x_max, np.full(n, np.inf), xs
                     )
                 prog.AddBoundingBoxConstraint(0, np.inf, self.Sv)
-                prog.AddLinearCost(self.state_slack_weight * np.ones(N), 0.0, self.Sv)
+                prog.AddLinearCost(
+                    self.state_slack_weight * np.ones(self.Sv.size), 0.0, self.Sv
+                )
             else:
                 for k in range(1, N + 1):
                     prog.AddBoundingBoxConstraint(-self.x_max, self.x_max, self.Xv[k])
@@ -253,7 +268,7 @@ class MultipleShootingOCP:
         if term.kind == "box":
             b = np.asarray(term.box, float).reshape(n)
             if self.soft_terminal:
-                self.Tv = prog.NewContinuousVariables(1, "s_term")
+                self.Tv = prog.NewContinuousVariables(n if per else 1, "s_term")
                 I = np.eye(n)
                 xs = np.concatenate([self.Xv[N], self.Tv])
                 prog.AddLinearConstraint(
@@ -264,7 +279,7 @@ class MultipleShootingOCP:
                 )
                 prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
                 prog.AddLinearCost(
-                    self.terminal_slack_weight * np.ones(1), 0.0, self.Tv
+                    self.terminal_slack_weight * np.ones(self.Tv.size), 0.0, self.Tv
                 )
             else:
                 prog.AddBoundingBoxConstraint(-b, b, self.Xv[N])
@@ -290,8 +305,8 @@ class MultipleShootingOCP:
             n,
             self.m,
             N,
-            0 if self.Sv is None else N,
-            0 if self.Tv is None else 1,
+            0 if self.Sv is None else self.Sv.size,
+            0 if self.Tv is None else self.Tv.size,
         )
         """Where each part of a plan sits in z (`DecisionLayout`)."""
         L = self.layout
@@ -316,8 +331,8 @@ class MultipleShootingOCP:
         # the L1 weight of each slack, in the order of z[layout.slacks]
         self._slack_w = np.concatenate(
             [
-                np.full(0 if self.Sv is None else N, self.state_slack_weight),
-                np.full(0 if self.Tv is None else 1, self.terminal_slack_weight),
+                np.full(L.state_slack_count, self.state_slack_weight),
+                np.full(L.terminal_slack_count, self.terminal_slack_weight),
             ]
         )
 
@@ -430,8 +445,9 @@ class MultipleShootingOCP:
         z[self.layout.states] = np.asarray(X).reshape(-1)
         z[self.layout.inputs] = np.asarray(U).reshape(-1)
         if self.Sv is not None:
+            over = (np.abs(np.asarray(X)[1:]) - self.x_max).clip(0.0)
             z[self.layout.state_slacks] = (
-                (np.abs(X[1:]) - self.x_max).max(axis=1).clip(0.0)
+                over.reshape(-1) if self.penalty == "component" else over.max(axis=1)
             )
         if self.Tv is not None:
             z[self.layout.terminal_slack] = self._terminal_violation(X[-1])
@@ -440,7 +456,8 @@ class MultipleShootingOCP:
     def _terminal_violation(self, xN):
         t = self.terminal
         if t.kind == "box":
-            return (np.abs(xN) - t.box).max(keepdims=True).clip(0.0)
+            over = (np.abs(xN) - t.box).clip(0.0)
+            return over if self.penalty == "component" else over.max(keepdims=True)
         if t.kind == "ellipsoid":
             return np.array([max(0.0, xN @ t.P @ xN / t.alpha - 1.0)])
         return np.zeros(0)

@@ -30,8 +30,10 @@ def shifted_plan(ocp, z, shift: int, tail_gain=None, tail_states=True):
     out[ocp.layout.states] = X.reshape(-1)
     out[ocp.layout.inputs] = Unew.reshape(-1)
     if ocp.Sv is not None:
-        s_old = np.asarray(z, float)[ocp.layout.slacks][: ocp.N]
-        out[ocp.layout.slacks.start : ocp.layout.slacks.start + keep] = s_old[shift:]
+        per = ocp.layout.state_slacks_per_node
+        s_old = np.asarray(z, float)[ocp.layout.state_slacks]
+        a = ocp.layout.slacks.start
+        out[a : a + keep * per] = s_old[shift * per :]
     return out
 
 
@@ -53,6 +55,6 @@ def _shifted_by_one(ocp, z, tail_gain):
             np.maximum(-tail_gain @ xN, -ocp.u_max), ocp.u_max
         )
     if ocp.Sv is not None:
-        ss = ocp.layout.slacks.start
-        out[ss : ss + N - 1] = z[ss + 1 : ss + N]
+        ss, per = ocp.layout.slacks.start, ocp.layout.state_slacks_per_node
+        out[ss : ss + (N - 1) * per] = z[ss + per : ss + N * per]
     return out
