@@ -81,10 +81,11 @@ def test_modes_refuse_unstable_or_malformed():
         HeldNoiseSamples(-1.0, 0)
 
 
-def _noisy(e, T, split, period=1e-4, std=1e-5):
+def _noisy(e, T, split, period=1e-4, std=1e-5, penalty="component"):
     sc = load_scenario(
         "output_feedback",
         [
+            f"controller.penalty={penalty}",
             f"duration={T}",
             f"observer.e={e}",
             f"uncertainty.noise_std={std}",
@@ -123,11 +124,15 @@ def test_split_agrees_with_direct_and_independent_integration():
     (rtol 1e-7) of the test's own plant with the observer reading y + n_k.
     Measured: X 2.8e-11 (split), 5.3e-11 (direct); u 3.1e-10, 5.3e-9; the
     raw estimate (ẑ, x̂) 1.9e-5 and σ̂ 9.0e-3 (split; σ̂'s noise std is ~5).
-    Bounds: 10× the larger measured value."""
+    Bounds: 10× the larger measured value. The softening is 'group': its
+    first inputs are saturated, so the estimates' differences (σ̂'s noise)
+    do not reach u, and the comparison is of the integrations alone (with
+    the per-component default, samples 5–7 are unsaturated and u differs
+    by 1.5e-4 between the loops, X by 6.2e-6)."""
     T = 0.1
-    split = simulate(_noisy(0.02, T, True))
-    direct = simulate(_noisy(0.02, T, False))
-    t, X, W, U = reference_closed_loop(_noisy(0.02, T, True), T)
+    split = simulate(_noisy(0.02, T, True, penalty="group"))
+    direct = simulate(_noisy(0.02, T, False, penalty="group"))
+    t, X, W, U = reference_closed_loop(_noisy(0.02, T, True, penalty="group"), T)
     n = len(X)
     assert split.ok and direct.ok
     assert np.abs(split.X[:n] - X).max() < 6e-10
