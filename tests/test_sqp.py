@@ -213,3 +213,68 @@ def test_softening_per_constraint_group(soft, weights, penalty):
         + weights[1] * s[n_state:].sum()
     )
     assert sq.cost == pytest.approx(cost, rel=1e-9)
+
+
+@pytest.mark.parametrize("penalty", ["component", "group"])
+def test_the_condensed_certificate_is_the_softenings_own(penalty):
+    """With a small L1 weight (w = 3: the state box's multipliers exceed
+    it), the condensed path may return a hard solution only where the soft
+    QP of the chosen softening has zero slacks: each component's multiplier
+    ≤ w ('component'), or the sum over a node's rows ≤ w ('group'). Steps
+    from states driven into the state box: condensed and Clarabel agree
+    (cost to 1e-7 relative: Clarabel's accuracy) on every one, and both
+    paths occur."""
+    ti, term = terminal("none")
+    ocp = table_3_2_ocp(
+        term,
+        None,
+        soft=(True, False),
+        slack_weight=(3.0, 1e4),
+        penalty=penalty,
+        build_nlp=False,
+    )
+    sqp = SqpSolver(ocp)
+    rng = np.random.default_rng(7)
+    paths = set()
+    for _ in range(40):
+        x = np.array([1.3, 2.0, 1.3, 2.0]) * rng.uniform(0.2, 1.1, 4)
+        x *= rng.choice([-1.0, 1.0])
+        z0 = ocp.compose(np.tile(x, (ocp.N + 1, 1)), np.zeros((ocp.N, 1)))
+        f0 = sqp.fast_steps
+        sqp.fast_path = True
+        a = sqp.solve(x, z0, 1)
+        took = "condensed" if sqp.fast_steps > f0 else "clarabel"
+        sqp.fast_path = False
+        b = sqp.solve(x, z0, 1)
+        assert a.usable and b.usable
+        assert a.cost == pytest.approx(b.cost, rel=1e-7, abs=1e-9), took
+        paths.add(took)
+    assert paths == {"condensed", "clarabel"}
+
+
+@pytest.mark.parametrize("penalty", ["component", "group"])
+def test_the_certificate_has_one_group_per_slack(penalty):
+    """The condensed path's exact-penalty certificate sums, for each slack
+    of the transcription, the multipliers of the rows that slack relaxes:
+    one group per slack (N·n + n for 'component', N + 1 for 'group'), of 2
+    rows (±, one component) or 2n rows (±, a node's or the box's n
+    components), weighted by that slack's own weight."""
+    ti, term = terminal("box")
+    ocp = table_3_2_ocp(
+        term,
+        ti.P,
+        soft=True,
+        slack_weight=(7.0, 5.0),
+        penalty=penalty,
+        build_nlp=False,
+    )
+    sqp = SqpSolver(ocp)
+    L = ocp.layout
+    groups, weights = sqp._groups, sqp._group_w
+    assert groups.shape[0] == L.state_slack_count + L.terminal_slack_count
+    rows = (groups != 0).sum(axis=1)
+    per = 2 if penalty == "component" else 2 * ocp.n
+    assert (rows == per).all()
+    np.testing.assert_array_equal(
+        weights, [7.0] * L.state_slack_count + [5.0] * L.terminal_slack_count
+    )

@@ -175,8 +175,15 @@ MUTANTS = [
     (
         "slack-weights-per-group-ignored",  # every slack charged the state weight
         "control/transcription.py",
-        "                np.full(0 if self.Tv is None else 1, self.terminal_slack_weight),",
-        "                np.full(0 if self.Tv is None else 1, self.state_slack_weight),",
+        "                np.full(L.terminal_slack_count, self.terminal_slack_weight),",
+        "                np.full(L.terminal_slack_count, self.state_slack_weight),",
+        ["tests/test_sqp.py"],
+    ),
+    (
+        "group-penalty-certified-per-row",  # a looser certificate: wrong QPs
+        "control/sqp.py",
+        "        per = ocp.penalty == \"component\"",
+        "        per = True",
         ["tests/test_sqp.py"],
     ),
     (
