@@ -166,3 +166,99 @@ def test_ball_entry_is_after_the_last_exit():
     X = np.column_stack([r, np.zeros_like(t)])
     # inside (≤ 0.05) on [0.95, 1.1] and again from t = 3.8
     assert ball_entry_time(t, X, 0.05) == pytest.approx(3.8, abs=0.011)
+
+
+def test_fit_order_r2_is_the_squared_correlation_and_bad_points_are_dropped():
+    """R² of a least-squares line equals the squared correlation of
+    (log h, log err) (numpy's corrcoef, independently); points with err ≤ 0,
+    h ≤ 0 or non-finite err are left out, and two points suffice."""
+    h = np.array([0.04, 0.02, 0.01, 0.005, 0.0025])
+    err = np.array([1.0, 0.6, 0.2, 0.15, 0.04])
+    r = fit_order(h, err)
+    rho = np.corrcoef(np.log(h), np.log(err))[0, 1]
+    assert r["r2"] == pytest.approx(rho**2, rel=1e-12) and r["r2"] < 0.99
+    p, c = np.polyfit(np.log(h), np.log(err), 1)
+    assert r["order"] == pytest.approx(p, rel=1e-12)
+    assert r["C"] == pytest.approx(math.exp(c), rel=1e-12)
+    bad = fit_order(
+        np.append(h, [0.001, 0.0005, -0.01, 0.0]),
+        np.append(err, [0.0, math.nan, 0.3, 0.5]),
+    )
+    assert bad["points"] == 5 and bad["order"] == pytest.approx(r["order"], rel=1e-12)
+    two = fit_order([0.1, 0.01], [1.0, 0.1])
+    assert two["points"] == 2 and two["order"] == pytest.approx(1.0, rel=1e-12)
+
+
+def test_trend_verdicts_at_the_edges_of_their_criterion():
+    """Three points are enough for a trend (the stated minimum); no order
+    (None) is undetermined whatever the points."""
+    from drake_ofnmpc.studies.verdicts import classify_trend
+
+    h = np.array([0.04, 0.02, 0.01])
+    assert classify_trend(fit_order(h, 2.0 * h), "e")[0] == "shrinks"
+    none = {"order": None, "r2": 1.0, "points": 5}
+    assert classify_trend(none, "e")[0] == "undetermined"
+
+
+def test_value_decrease_counts_the_boundary_and_ignores_extra_values():
+    """holds_fraction counts ΔV + ∫S = tol as holding; values of V beyond
+    the n + 1 that n intervals need are ignored."""
+    ell = np.full(4, 0.5)
+    V = 10.0 - np.arange(5) * (0.5 - 0.125)  # margin exactly 0.125
+    r = value_decrease(np.append(V, [99.0, -99.0]), ell, np.ones(7, bool), tol=0.125)
+    assert r["holds"] and r["holds_fraction"] == 1.0 and r["intervals_checked"] == 4
+
+
+def test_lemma_tolerance_without_feasible_samples_is_the_absolute_one():
+    from drake_ofnmpc.studies.verdicts import LEMMA_ABS_TOL, lemma_tolerance
+
+    assert lemma_tolerance([5.0, 4.0], [False, False]) == LEMMA_ABS_TOL
+    assert lemma_tolerance([math.nan, 4.0], [True, False]) == LEMMA_ABS_TOL
+
+
+def test_stage_integrals_count_every_interval():
+    """Three intervals (four samples): one integral each, exact for a
+    constant X and a held u."""
+    t = np.linspace(0.0, 3.0, 31)
+    X = np.ones((t.size, 2))
+    ts = np.array([0.0, 1.0, 2.0, 3.0])
+    U = np.array([[1.0], [2.0], [3.0], [0.0]])
+    out = stage_integrals(t, X, ts, U, np.eye(2), [[1.0]])
+    np.testing.assert_allclose(out, [2.0 + 1.0, 2.0 + 4.0, 2.0 + 9.0], rtol=1e-12)
+
+
+def test_ball_entry_on_the_sphere_and_from_the_start():
+    """On the sphere ‖X‖ = r counts as inside; a run inside from its
+    first sample enters at its first time (here 0.5, not 0)."""
+    t = np.array([0.5, 0.6, 0.7])
+    X = np.array([[0.03, 0.04], [0.01, 0.0], [0.0, 0.0]])  # ‖X‖ = 0.05 first
+    assert ball_entry_time(t, X, 0.05) == 0.5
+    assert ball_entry_time(t, X, 0.049) == pytest.approx(0.6)
+
+
+def test_max_error_after_includes_its_start_time():
+    t = np.array([0.0, 0.5, 1.0])
+    X = np.zeros((3, 2))
+    Xs = np.array([[9.0, 0.0], [0.0, 3.0], [0.0, 1.0]])
+    assert max_error_after(t, X, Xs, 0.5) == 3.0
+
+
+def test_the_criteria_are_the_documented_ones():
+    """The thresholds of the verdicts are those docs/theory.md §7 states."""
+    import re
+    from pathlib import Path
+
+    from drake_ofnmpc.studies import verdicts as vd
+
+    text = (Path(__file__).parents[1] / "docs" / "theory.md").read_text()
+    text = " ".join(text.split())
+    m = re.search(r"ΔV \+ ∫S ≤ ([0-9e.\-]+) \+ ([0-9e.\-]+)·max V", text)
+    assert m and (float(m[1]), float(m[2])) == (vd.LEMMA_ABS_TOL, vd.LEMMA_REL_TOL)
+    m = re.search(
+        r"\|p\| ≥ ([0-9.]+) with R² ≥ ([0-9.]+) over at least (\d+) points", text
+    )
+    assert m and (float(m[1]), float(m[2]), int(m[3])) == (
+        vd.TREND_MIN_ORDER,
+        vd.TREND_MIN_R2,
+        vd.TREND_MIN_POINTS,
+    )
