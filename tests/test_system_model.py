@@ -144,6 +144,10 @@ def _math_sin(X, u):
             ),
             "write f with smooth functions",
         ),
+        (
+            dict(dynamics=lambda X, u: np.array([X[1], -X[0] + u[0]]), n=2, m=2),
+            "do not enter f(X, u) (m = 2)",
+        ),
         (dict(dynamics="f", n=2, m=1), "must be a function"),
         (dict(dynamics=lambda X, u: X, n=0, m=1), ".n = 0"),
         (dict(dynamics=lambda X, u: X, n=2, m=1, state_names=["a"]), "state_names"),

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from drake_ofnmpc import ManipulatorParams
 from drake_ofnmpc.control.terminal import (
@@ -80,3 +81,18 @@ def test_sampled_alpha_not_below_rigorous_bound():
     C = np.sqrt(ti.P[1, 1]) * 9.8 / 6 * Pinv[0, 0] ** 1.5
     certified = ti.kappa / C
     assert ti.alpha_nonlinear >= min(certified, ti.alpha_linear) * 0.99
+
+
+def test_an_unstabilisable_model_gets_an_error_naming_the_cause():
+    """x1' = x1 (unstable, no input), x2' = u: the Hautus test names the mode
+    at λ = 1 instead of the Riccati solver's bare failure."""
+    from drake_ofnmpc import PredictionModel
+
+    m = PredictionModel(n=2, m=1, dynamics=lambda X, u: np.array([X[0], u[0]]))
+    with pytest.raises(
+        ValueError, match=r"not stabilisable: no input reaches its mode\(s\) at λ = 1"
+    ):
+        compute_terminal_ingredients(m, np.eye(2), [[1.0]], 1.0)
+    stable = PredictionModel(n=2, m=1, dynamics=lambda X, u: np.array([-X[0], u[0]]))
+    t = compute_terminal_ingredients(stable, np.eye(2), [[1.0]], 1.0)
+    assert t.alpha > 0  # an unreachable but stable mode is fine

@@ -188,3 +188,74 @@ def test_manipulator_only_settings_are_refused_for_user_systems(user_dir, capsys
         )
         assert needle in capsys.readouterr().err
     shutil.rmtree(user_dir / "o", ignore_errors=True)
+
+
+def _wrapped(plant):
+    """The plant inside a plain Drake Diagram that exports `u` and `y`."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    b = DiagramBuilder()
+    inner = b.AddSystem(plant)
+    b.ExportInput(inner.get_input_port_u(), "u")
+    b.ExportOutput(inner.get_output_port_y(), "y")
+    b.ExportOutput(inner.get_output_port_state(), "state")
+    d = b.Build()
+    d.set_name("wrapped_plant")
+    return d
+
+
+def _loop_through_add_output_feedback(plant_of):
+    """The two-link arm (m = 2) under output feedback, wired by
+    add_output_feedback, 0.05 s from the scenario's X(0) and X̂(0)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from drake_ofnmpc.models.two_link import two_link_model
+    from drake_ofnmpc.systems.diagrams import add_output_feedback
+
+    sc = load_scenario("two_link_output_feedback", ["controller.mode=rti"])
+    model = two_link_model()
+    b = DiagramBuilder()
+    loop = add_output_feedback(
+        b, model, sc.controller, sc.observer, plant=plant_of(model)
+    )
+    log = LogVectorOutput(loop["controller"].get_output_port_control(), b, 0.01)
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    plant = loop["plant"]
+    plant.GetMyMutableContextFromRoot(ctx).SetContinuousState(sc.X0)
+    loop["observer"].set_observer_state(
+        loop["observer"].GetMyMutableContextFromRoot(ctx), sc.observer.initial_estimate
+    )
+    sim.AdvanceTo(0.05)
+    return log.FindLog(ctx).data()
+
+
+def test_add_output_feedback_for_two_channels_and_a_plain_diagram():
+    """m = 2 (10 initial estimates) through add_output_feedback, with the
+    model's own plant and with the same plant inside a plain Diagram that
+    exports u and y: the same inputs (the wrapper changes nothing)."""
+    own = _loop_through_add_output_feedback(lambda m: m.plant())
+    wrapped = _loop_through_add_output_feedback(lambda m: _wrapped(m.plant()))
+    assert own.shape[0] == 2 and own.shape[1] >= 5 and np.isfinite(own).all()
+    np.testing.assert_allclose(wrapped, own, rtol=0, atol=1e-12)
+
+
+def test_add_output_feedback_names_a_missing_port():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_ofnmpc.models.two_link import two_link_model
+    from drake_ofnmpc.systems.diagrams import add_output_feedback
+
+    model = two_link_model()
+    b = DiagramBuilder()
+    inner = b.AddSystem(model.plant())
+    b.ExportInput(inner.get_input_port_u(), "u")
+    b.ExportOutput(inner.get_output_port_state(), "state")
+    d = b.Build()
+    d.set_name("no_y")
+    sc = load_scenario("two_link_output_feedback")
+    with pytest.raises(ValueError, match="plant 'no_y' has no output port 'y'"):
+        add_output_feedback(DiagramBuilder(), model, sc.controller, sc.observer, d)

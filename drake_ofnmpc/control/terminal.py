@@ -122,6 +122,28 @@ def alpha_nonlinear_sampled(
     return good
 
 
+def _check_stabilisable(o: str, A, B, Q) -> None:
+    """ValueError naming the modes of A at the origin that no input reaches
+    (Hautus test: rank [A − λI, B] < n for an eigenvalue with Re λ ≥ 0),
+    in place of the Riccati solver's bare failure."""
+    n = A.shape[0]
+    bad = []
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -1e-9:
+            continue
+        M = np.hstack([A - lam * np.eye(n), B.astype(complex)])
+        if np.linalg.matrix_rank(M, tol=1e-9 * max(1.0, np.abs(M).max())) < n:
+            bad.append(complex(lam))
+    if bad:
+        show = ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" for z in bad[:4])
+        raise ValueError(
+            f"{o}: the model's linearisation at the origin is not stabilisable: "
+            f"no input reaches its mode(s) at λ = {show} (Hautus test); the "
+            "terminal ingredients need (A, B) stabilisable — check that every "
+            "input enters f and that the origin is the intended equilibrium"
+        )
+
+
 def compute_terminal_ingredients(
     model,
     Q,
@@ -155,11 +177,23 @@ def compute_terminal_ingredients(
     A, B = model.jac(np.zeros(n), np.zeros(m))
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
         raise ValueError(f"{o}: the model's Jacobians at the origin are not finite")
-    K, _ = lqr(A, B, Q, R)
+    _check_stabilisable(o, A, B, Q)
+    try:
+        K, _ = lqr(A, B, Q, R)
+    except RuntimeError as err:  # Drake's Riccati solver, e.g. Q not detectable
+        msg = (str(err).strip().splitlines() or ["failed"])[0][:160]
+        raise ValueError(
+            f"{o}: no LQR gain for the linearisation at the origin ({msg}): "
+            "(A, Q^½) must have no unobservable mode on the imaginary axis; "
+            "weight every state in Q (e.g. Q = I)"
+        ) from None
     A_K = A - B @ K
     decay = -np.max(np.linalg.eigvals(A_K).real)
     if decay <= 0:
-        raise ValueError("LQR closed loop is not asymptotically stable")
+        raise ValueError(
+            f"{o}: the LQR closed loop A − BK is not asymptotically stable "
+            f"(max Re λ = {-decay:.3g})"
+        )
     kappa = kappa_fraction * decay
     Qstar = Q + K.T @ R @ K
     P = solve_terminal_lyapunov(A_K, kappa, Qstar)

@@ -201,6 +201,16 @@ class SystemModel:
             lambda: dynamics(self._sym(self._X), self._sym(self._U)),
             self.n,
         )
+        used = set()
+        for e in self.f_expr:
+            used |= {v.get_id() for v in e.GetVariables()}
+        unused = [u.get_name() for u in self._U if u.get_id() not in used]
+        if unused:
+            raise ValueError(
+                f"{o}.dynamics: input(s) {', '.join(unused)} do not enter f(X, u) "
+                f"(m = {self.m}): every input must act on the system; drop it "
+                "from m or make f use it"
+            )
         self.jac_expr = Jacobian(self.f_expr, XU)
         try:
             self.f_batch = batch_function(self.f_expr, XU, f"{name}.f")

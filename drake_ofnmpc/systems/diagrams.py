@@ -308,11 +308,15 @@ def add_output_feedback(
     from ..estimation.observer import SymbolicExtendedHighGainObserver
 
     nf = normal_form if normal_form is not None else model.normal_form()
-    observer_config.validate(r=nf.r)
+    observer_config.validate(r=nf.r, m=nf.m)
     pre = f"{name}_" if name else ""
     if plant is None:
         plant = model.plant(f"{pre}plant" if name else None)
     plant = builder.AddSystem(plant) if not _in_builder(builder, plant) else plant
+    plant_u, plant_y = (
+        _port(plant, "input", "u", model.m),
+        _port(plant, "output", "y", nf.m),
+    )
     obs = builder.AddSystem(
         SymbolicExtendedHighGainObserver(
             nf, observer_config, name=f"{pre}observer" if name else None
@@ -325,10 +329,8 @@ def add_output_feedback(
             name=f"{pre}nmpc" if name else None,
         )
     )
-    builder.Connect(
-        plant.get_output_port_y(), obs.get_input_port_observed_system_output()
-    )
-    builder.Connect(ctrl.get_output_port_control(), plant.get_input_port_u())
+    builder.Connect(plant_y, obs.get_input_port_observed_system_output())
+    builder.Connect(ctrl.get_output_port_control(), plant_u)
     builder.Connect(
         ctrl.get_output_port_control(), obs.get_input_port_observed_system_input()
     )
@@ -336,6 +338,31 @@ def add_output_feedback(
         obs.get_output_port_estimated_state(), ctrl.get_input_port_estimated_state()
     )
     return {"plant": plant, "observer": obs, "controller": ctrl}
+
+
+def _port(system, kind: str, name: str, size: int):
+    """The `name` port of any Drake System (a LeafSystem or a Diagram that
+    exports it), of the size the model says; ValueError naming what is
+    missing or wrong."""
+    has = system.HasInputPort if kind == "input" else system.HasOutputPort
+    get = system.GetInputPort if kind == "input" else system.GetOutputPort
+    count = system.num_input_ports() if kind == "input" else system.num_output_ports()
+    ports = system.get_input_port if kind == "input" else system.get_output_port
+    if not has(name):
+        names = [ports(i).get_name() for i in range(count)]
+        raise ValueError(
+            f"add_output_feedback: plant {system.get_name()!r} has no {kind} port "
+            f"{name!r} (its {kind} ports: {', '.join(names) or 'none'}); export "
+            f"one named {name!r} (DiagramBuilder.Export{kind.title()}(..., "
+            f"{name!r}))"
+        )
+    port = get(name)
+    if port.size() != size:
+        raise ValueError(
+            f"add_output_feedback: plant {system.get_name()!r} {kind} port "
+            f"{name!r} has size {port.size()}, the model needs {size}"
+        )
+    return port
 
 
 def _in_builder(builder, system) -> bool:
