@@ -259,3 +259,25 @@ def params_or_default(owner: str, params, cls):
         )
     params.validate()
     return params
+
+
+def input_bounds(owner, u_max, m, u_lower=None, u_upper=None):
+    """(lower, upper), arrays of the m inputs' bounds: `u_lower`/`u_upper`
+    (per channel) where given, else ∓u_max. Each channel's bounds must be
+    finite, within MAX_MAGNITUDE, and hold the origin strictly inside
+    (lower < 0 < upper: u = 0 at the equilibrium, which the terminal
+    ingredients need)."""
+    u_max = number(owner, "u_max", u_max, 1e-6, MAX_MAGNITUDE)
+    lo = np.full(m, -u_max) if u_lower is None else vector(owner, "u_lower", u_lower, m)
+    hi = np.full(m, u_max) if u_upper is None else vector(owner, "u_upper", u_upper, m)
+    for name, ok in (("u_lower", lo <= -1e-6), ("u_upper", hi >= 1e-6)):
+        if not ok.all():
+            given = u_lower if name == "u_lower" else u_upper
+            raise _fail(
+                owner,
+                name,
+                given,
+                f"must be {'< 0' if name == 'u_lower' else '> 0'} in every channel "
+                "(the origin, u = 0, must lie strictly inside the input bounds)",
+            )
+    return lo.astype(float), hi.astype(float)

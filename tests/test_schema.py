@@ -197,3 +197,36 @@ def test_the_schema_covers_every_numeric_field():
             if numeric and (cls, f.name) not in listed and f.name not in elsewhere:
                 missing.append(f"{cls.__name__}.{f.name}")
     assert missing == []
+
+
+@pytest.mark.parametrize(
+    "field, bad",
+    [
+        ("u_lower", [0.5]),
+        ("u_lower", [-1e-7]),
+        ("u_lower", [0.0]),
+        ("u_lower", [-1.0, -1.0]),
+        ("u_lower", [math.nan]),
+        ("u_lower", [-2e6]),
+        ("u_upper", [-1.0]),
+        ("u_upper", [1e-7]),
+        ("u_upper", [math.inf]),
+        ("u_upper", "abc"),
+    ],
+)
+def test_per_channel_input_bounds_hold_the_origin(field, bad):
+    """Each channel's bounds must be finite and hold u = 0 strictly inside
+    (lower ≤ −1e-6, upper ≥ 1e-6), one per input."""
+    with pytest.raises(ValueError, match=re.escape(f"ControllerConfig.{field} = ")):
+        _validate(ControllerConfig, field, bad)
+    ok = {"u_lower": [-1e-6], "u_upper": [1e-6]}[field]
+    assert getattr(_validate(ControllerConfig, field, ok), field) == ok
+
+
+def test_per_channel_input_bounds_on_the_command_line(tmp_path, capsys):
+    from drake_ofnmpc.cli import main
+
+    rc = main(["run", "--set", "controller.u_upper=[-3]", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "ControllerConfig.u_upper = [-3.0]: must be > 0" in err[0]
+    assert not (tmp_path / "o").exists()

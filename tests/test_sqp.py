@@ -278,3 +278,72 @@ def test_the_certificate_has_one_group_per_slack(penalty):
     np.testing.assert_array_equal(
         weights, [7.0] * L.state_slack_count + [5.0] * L.terminal_slack_count
     )
+
+
+@pytest.mark.parametrize("kind", ["box", "none"])
+def test_asymmetric_input_bounds_bind_where_they_are(kind):
+    """u ∈ [−3, 12] (asymmetric): from a state that wants a large negative
+    torque, the SQP's plan sits on the lower bound −3 (not on −12 nor −20),
+    Ipopt on the same description agrees (costs to 1e-6 relative, as in
+    test_sqp_agrees_with_ipopt), and the condensed path gives Clarabel's
+    step; the same problem with [−20, 20] has a different, cheaper plan."""
+    ti, term = terminal(kind)
+    x0 = np.array([0.3, 0.0, 0.3, 2.0])  # the rotor spinning: brake it
+    ocp = MultipleShootingOCP(
+        MODEL, np.eye(4), [[1.0]], 0.2, 20, ([-3.0], [12.0]), [1.5] * 4, term, ti.P
+    )
+    sq = SqpSolver(ocp).solve(x0, None, 50, 5e-7)
+    ip = ocp.solve(x0)
+    assert sq.success and ip.success
+    assert sq.U.min() == pytest.approx(-3.0, abs=1e-7) and sq.U.max() <= 12.0 + 1e-7
+    np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
+    np.testing.assert_allclose(sq.U, ip.U, atol=2e-2 if sq.max_slack > 1e-5 else 5e-4)
+    sym = MultipleShootingOCP(
+        MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, ti.P, build_nlp=False
+    )
+    wide = SqpSolver(sym).solve(x0, None, 50, 5e-7)
+    assert wide.U.min() < -3.5 and wide.cost < sq.cost
+    # the condensed path (active lower bounds) against Clarabel, one RTI step
+    sqp = SqpSolver(ocp)
+    z0 = ocp.shifted(sq.z, 1, ti.K, tail_states=False)
+    x1 = x0 + np.array([0.01, -0.02, 0.0, 0.03])
+    sqp.fast_path = True
+    a = sqp.solve(x1, z0, 1)
+    sqp.fast_path = False
+    b = sqp.solve(x1, z0, 1)
+    assert a.cost == pytest.approx(b.cost, rel=1e-7)
+    np.testing.assert_allclose(a.U, b.U, atol=1e-5)
+
+
+def test_per_channel_bounds_of_a_two_input_model():
+    """The two-link arm (m = 2) with u1 ∈ [−2, 5] and u2 ∈ [−6, 1]: each
+    channel of the plan stays within its own bounds and reaches the ones
+    that bind, to the QP's tolerance; Ipopt agrees on the cost."""
+    from drake_ofnmpc.models.two_link import two_link_model
+
+    model = two_link_model().prediction_model()
+    n = model.n
+    ti = compute_terminal_ingredients(
+        model, np.eye(n), np.eye(2), ([-2.0, -6.0], [5.0, 1.0])
+    )
+    ocp = MultipleShootingOCP(
+        model,
+        np.eye(n),
+        np.eye(2),
+        0.2,
+        20,
+        ([-2.0, -6.0], [5.0, 1.0]),
+        None,
+        TerminalSet(),
+        ti.P,
+    )
+    x0 = np.array([0.2, -0.2, 0.0, 0.0, 0.2, -0.2, 2.0, -2.0])  # rotors spinning
+    sq = SqpSolver(ocp).solve(x0, None, 50, 5e-7)
+    ip = ocp.solve(x0)
+    assert sq.success and ip.success
+    U = sq.U.reshape(-1, 2)
+    assert (U[:, 0] >= -2 - 1e-7).all() and (U[:, 0] <= 5 + 1e-7).all()
+    assert (U[:, 1] >= -6 - 1e-7).all() and (U[:, 1] <= 1 + 1e-7).all()
+    assert U[:, 0].min() == pytest.approx(-2.0, abs=1e-7)  # θ1' > 0: braked
+    assert U[:, 1].max() == pytest.approx(1.0, abs=1e-7)  # θ2' < 0: braked
+    np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)

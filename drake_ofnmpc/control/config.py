@@ -33,7 +33,12 @@ class ControllerConfig:
     rk4_substeps: int = 1
     """RK4 steps per interval in the prediction (multiple shooting)."""
     u_max: float = 20.0
-    """Input bound |u| ≤ u_max [N·m] (hard)."""
+    """Input bound |u_i| ≤ u_max [N·m] on every channel (hard), unless
+    u_lower / u_upper give the channel's own bounds."""
+    u_lower: list[float] | None = None
+    """Lower bound of each input channel (m entries, each < 0); null: −u_max."""
+    u_upper: list[float] | None = None
+    """Upper bound of each input channel (m entries, each > 0); null: u_max."""
     x_max: list[float] | None = dataclasses.field(default_factory=lambda: [1.5] * 4)
     """State bounds |X_j| ≤ x_max[j] at the nodes after the initial one
     (null: none)."""
@@ -129,7 +134,7 @@ class ControllerConfig:
                 f"{o}.delta = {V.show(self.delta)}: must not exceed the horizon "
                 f"Tp = {Tp:g}"
             )
-        V.number(o, "u_max", self.u_max, 1e-6, V.MAX_MAGNITUDE)
+        V.input_bounds(o, self.u_max, m, self.u_lower, self.u_upper)
         if self.x_max is not None:
             V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
@@ -202,6 +207,12 @@ class ControllerConfig:
         """The solver actually used: `solver` in mode 'converged', else the
         SQP (the fast modes are SQP variants)."""
         return self.solver if self.mode == "converged" else "sqp"
+
+    def input_bounds(self, m: int):
+        """(lower, upper) of the m input channels (`validation.input_bounds`)."""
+        return V.input_bounds(
+            "ControllerConfig", self.u_max, m, self.u_lower, self.u_upper
+        )
 
     @property
     def interval(self) -> float:

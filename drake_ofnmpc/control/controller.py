@@ -156,7 +156,12 @@ class NmpcController(LeafSystem):
         R = np.asarray(config.R, float)
         if terminal is None:
             terminal = compute_terminal_ingredients(
-                model, Q, R, config.u_max, config.x_max, config.kappa_fraction
+                model,
+                Q,
+                R,
+                config.input_bounds(model.m),
+                config.x_max,
+                config.kappa_fraction,
             )
         self.terminal = terminal
         if config.terminal_set == "box":
@@ -173,7 +178,7 @@ class NmpcController(LeafSystem):
             R,
             config.Tp,
             config.N,
-            config.u_max,
+            config.input_bounds(model.m),
             config.x_max,
             tset,
             terminal.P if config.terminal_penalty else None,
@@ -264,9 +269,9 @@ class NmpcController(LeafSystem):
 
     # --------------------------------------------------------------- logic
     def lqr_input(self, x) -> np.ndarray:
-        """The saturated LQR law clip(−Kx, −u_max, u_max)."""
+        """The saturated LQR law clip(−Kx, u_lo, u_hi)."""
         u = -self.terminal.K @ np.asarray(x, float)
-        return np.clip(u, -self.config.u_max, self.config.u_max)
+        return np.clip(u, self.ocp.u_lo, self.ocp.u_hi)
 
     def compute(self, x, plan, meta, u_during=None, fail=False):
         """One sample: (u, new plan, new meta, diagnostics, record info),
@@ -344,7 +349,7 @@ class NmpcController(LeafSystem):
         injected = bool(self.force_failure or fail)
         ok = res.usable and not injected
         if ok:
-            u = np.minimum(np.maximum(res.U[0], -cfg.u_max), cfg.u_max)
+            u = np.minimum(np.maximum(res.U[0], self.ocp.u_lo), self.ocp.u_hi)
             new_plan = res.z
             new_meta_plan = (1.0, 0.0)
             fallback = 0
@@ -355,8 +360,8 @@ class NmpcController(LeafSystem):
             if plan_valid and idx < self.ocp.N:
                 u = np.clip(
                     np.asarray(U).reshape(self.ocp.N, self.m)[idx],
-                    -cfg.u_max,
-                    cfg.u_max,
+                    self.ocp.u_lo,
+                    self.ocp.u_hi,
                 )
                 fallback = 1
                 new_meta_plan = (1.0, float(age))

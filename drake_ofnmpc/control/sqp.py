@@ -230,7 +230,8 @@ class SqpSolver:
             lim_x[:] = ocp.x_max
         if ocp.terminal.kind == "box":
             lim_x[-1] = np.minimum(lim_x[-1], ocp.terminal.box)
-        self._lim = np.concatenate([lim_x.reshape(-1), np.full(N * m, ocp.u_max)])
+        self._lim_x = lim_x.reshape(-1)
+        self._u_lo, self._u_hi = np.tile(ocp.u_lo, N), np.tile(ocp.u_hi, N)
 
     def prepare(self, z0) -> RtiPreparation:
         """The preparation phase of an RTI step from guess z0: everything
@@ -467,10 +468,12 @@ class SqpSolver:
         """Every input, state and terminal-box bound holds (False on NaN)."""
         xu = self._xu_check
         nx = X.size
-        xu[:nx] = X
-        xu[nx:] = U
-        np.abs(xu, out=xu)
-        return bool((xu <= self._lim).all())
+        np.abs(X.reshape(-1), out=xu[:nx])
+        return bool(
+            (xu[:nx] <= self._lim_x).all()
+            and (U >= self._u_lo).all()
+            and (U <= self._u_hi).all()
+        )
 
     def _condensed_constraints(self, Gam, Xf):
         """Rows C U ≥ lo of the hard QP in U, and the matrix that sums the
@@ -509,7 +512,8 @@ class SqpSolver:
         self._lo = np.zeros(rows)
         self._C[:nu] = np.eye(nu)
         self._C[nu : 2 * nu] = -np.eye(nu)
-        self._lo[: 2 * nu] = -ocp.u_max
+        self._lo[:nu] = np.tile(ocp.u_lo, N)  # U ≥ u_lo
+        self._lo[nu : 2 * nu] = -np.tile(ocp.u_hi, N)  # −U ≥ −u_hi
         self._groups = None
         self._group_w = np.zeros(0)
         if not ocp.soft:

@@ -10,7 +10,7 @@ Offline, for a model f with f(0, 0) = 0:
 5. α = min(α_lin, α_nl), Ω_α = {X : X'PX ≤ α}:
    - α_lin (condition (a)) from an SDP through MathematicalProgram: minimise
      γ = 1/α subject to, for every constraint row |c'X| ≤ d (the input
-     |K_i X| ≤ u_max and the state bounds |X_j| ≤ x_max_j),
+     |K_i X| ≤ min(−u_lo,i, u_hi,i) and the state bounds |X_j| ≤ x_max_j),
      [[d² γ, c'], [c, P]] ⪰ 0 — by the Schur complement this is exactly
      max_{X'PX≤α} |c'X| = √(α c'P⁻¹c) ≤ d. Solved with Clarabel (or SCS).
    - α_nl (condition (b)): with φ(X) = f(X, −KX) − A_K X,
@@ -148,7 +148,7 @@ def compute_terminal_ingredients(
     model,
     Q,
     R,
-    u_max: float,
+    u_max,
     x_max=None,
     kappa_fraction: float = 0.5,
     sdp_solver: str = "clarabel",
@@ -162,7 +162,13 @@ def compute_terminal_ingredients(
     n, m = model.n, model.m
     Q = V.matrix(o, "Q", Q, n, definite="semi")
     R = V.matrix(o, "R", R, m, definite="positive")
-    u_max = V.number(o, "u_max", u_max, 1e-6, V.MAX_MAGNITUDE)
+    # u_max: one bound for every channel, or (lower, upper) per channel;
+    # the ellipsoid is symmetric, so channel i is bounded by min(−lo_i, hi_i)
+    if isinstance(u_max, (tuple, list)) and len(u_max) == 2:
+        u_lo, u_hi = V.input_bounds(o, 1.0, m, u_max[0], u_max[1])
+    else:
+        u_lo, u_hi = V.input_bounds(o, u_max, m)
+    u_sym = np.minimum(-u_lo, u_hi)
     if x_max is not None:
         x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
     V.number(o, "kappa_fraction", kappa_fraction, 0.0, 1.0, True, True)
@@ -199,7 +205,7 @@ def compute_terminal_ingredients(
     P = solve_terminal_lyapunov(A_K, kappa, Qstar)
     P = 0.5 * (P + P.T)
     rows = [K[i] for i in range(m)]
-    bounds = [u_max] * m
+    bounds = [float(b) for b in u_sym]
     if x_max is not None:
         for j in range(n):
             e = np.zeros(n)

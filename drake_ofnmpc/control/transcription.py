@@ -16,7 +16,8 @@ Discretisation
   (u is constant on the interval). Second order in h, and quadratic in the
   decision variables, so the cost is one QuadraticCost built once.
 - Terminal penalty: X_N' P X_N (any PSD matrix; the QIH P by default).
-- Input bounds |u_k| ≤ u_max: hard, always (bounding boxes).
+- Input bounds u_lo ≤ u_k ≤ u_hi per channel (|u_k| ≤ u_max by default):
+  hard, always (bounding boxes).
 - State bounds |X_kj| ≤ x_max_j at k = 1 … N and the terminal set
   (box |X_Nj| ≤ b_j, or ellipsoid X_N'P_αX_N ≤ α): hard, or softened with
   slacks s ≥ 0 and an L1 penalty ρ Σ s: by default one slack per
@@ -111,7 +112,7 @@ class MultipleShootingOCP:
         R,
         Tp: float,
         N: int,
-        u_max: float,
+        u_max,
         x_max=None,
         terminal: TerminalSet | None = None,
         terminal_penalty=None,
@@ -140,7 +141,11 @@ class MultipleShootingOCP:
             raise ValueError(
                 f"{o}: N × substeps = {N} × {substeps} must be ≤ {V.MAX_RK4_STEPS}"
             )
-        u_max = V.number(o, "u_max", u_max, 1e-6, V.MAX_MAGNITUDE)
+        # u_max: one bound for every channel, or (lower, upper) per channel
+        if isinstance(u_max, (tuple, list)) and len(u_max) == 2:
+            u_lo, u_hi = V.input_bounds(o, 1.0, m, u_max[0], u_max[1])
+        else:
+            u_lo, u_hi = V.input_bounds(o, u_max, m)
         if x_max is not None:
             x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
         if terminal is not None and not isinstance(terminal, TerminalSet):
@@ -177,7 +182,8 @@ class MultipleShootingOCP:
         self.Tp, self.h, self.substeps = float(Tp), float(Tp) / N, int(substeps)
         self.Q = np.asarray(Q, dtype=float).reshape(n, n)
         self.R = np.asarray(R, dtype=float).reshape(m, m)
-        self.u_max = float(u_max)
+        self.u_lo, self.u_hi = u_lo, u_hi
+        """Each input channel's bounds, u_lo ≤ u_k ≤ u_hi (m each)."""
         self.x_max = None if x_max is None else np.asarray(x_max, float).reshape(n)
         self.terminal = terminal or TerminalSet()
         self.P = (
@@ -218,8 +224,8 @@ class MultipleShootingOCP:
             np.zeros(n), np.zeros(n), self.Xv[0]
         )
         prog.AddBoundingBoxConstraint(
-            -self.u_max * np.ones(N * m),
-            self.u_max * np.ones(N * m),
+            np.tile(self.u_lo, N),
+            np.tile(self.u_hi, N),
             self.Uv.reshape(-1),
         )
         # Quadratic cost: trapezoid on states, exact on inputs; one small

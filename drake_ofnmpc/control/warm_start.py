@@ -20,7 +20,7 @@ def shifted_plan(ocp, z, shift: int, tail_gain=None, tail_states=True):
         if tail_gain is None:
             uk = np.zeros(ocp.m)
         else:
-            uk = np.minimum(np.maximum(-tail_gain @ X[k], -ocp.u_max), ocp.u_max)
+            uk = np.minimum(np.maximum(-tail_gain @ X[k], ocp.u_lo), ocp.u_hi)
         Unew[k] = uk
         if tail_states or k + 1 < ocp.N:
             X[k + 1] = rk4_step(ocp.model.f, X[k], uk, ocp.h, ocp.substeps)
@@ -52,7 +52,7 @@ def _shifted_by_one(ocp, z, tail_gain):
     out[su : su + (N - 1) * m] = z[su + m : su + N * m]
     if tail_gain is not None:
         out[su + (N - 1) * m : su + N * m] = np.minimum(
-            np.maximum(-tail_gain @ xN, -ocp.u_max), ocp.u_max
+            np.maximum(-tail_gain @ xN, ocp.u_lo), ocp.u_hi
         )
     if ocp.Sv is not None:
         ss, per = ocp.layout.slacks.start, ocp.layout.state_slacks_per_node
