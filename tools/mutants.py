@@ -182,7 +182,7 @@ MUTANTS = [
     (
         "group-penalty-certified-per-row",  # a looser certificate: wrong QPs
         "control/sqp.py",
-        "        per = ocp.penalty == \"component\"",
+        '        per = ocp.penalty == "component"',
         "        per = True",
         ["tests/test_sqp.py"],
     ),

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MODULES = {
     "validation": (
         "drake_ofnmpc/validation.py",
-        ["tests/test_schema.py", "tests/test_bad_input.py", "tests/test_hostile.py"],
+        ["tests/test_schema.py", "tests/test_bad_input.py"],
     ),
     "verdicts": (
         "drake_ofnmpc/studies/verdicts.py",
@@ -80,7 +80,7 @@ MODULES = {
     ),
     "sweep": (
         "drake_ofnmpc/studies/sweep.py",
-        ["tests/test_case_keys.py", "tests/test_outdir.py", "tests/test_hostile.py"],
+        ["tests/test_case_keys.py", "tests/test_outdir.py"],
     ),
     "engine": (
         "drake_ofnmpc/studies/engine.py",
@@ -93,7 +93,7 @@ MODULES = {
     "roa": ("drake_ofnmpc/studies/roa.py", ["tests/test_roa.py"]),
     "montecarlo": (
         "drake_ofnmpc/studies/montecarlo.py",
-        ["tests/test_montecarlo.py", "tests/test_hostile.py"],
+        ["tests/test_montecarlo.py"],
     ),
 }
 """module name -> (file, the tests of its block)."""
