@@ -55,7 +55,13 @@ import numpy as np
 
 from drake_ofnmpc.provenance import header
 from drake_ofnmpc.studies.engine import local_cluster
-from drake_ofnmpc.studies.sweep import compute_case, expand, run_cases, write_record
+from drake_ofnmpc.studies.sweep import (
+    case_yaml,
+    compute_case,
+    expand,
+    run_cases,
+    write_record,
+)
 
 SAME = ("cost", "final_state_norm", "max_abs_u", "max_state_err_vs_sf")
 SERIAL = "serial"
@@ -214,10 +220,10 @@ def study_setup(n: int, tmp: Path) -> dict:
     # the metrics of one real case, in every record (they pass the
     # store's schema check as any finished case does)
     metrics = compute_case(
-        cases[0]["scenario_yaml"], "state_feedback", [], 0.05, "k", math.inf
+        case_yaml(cases[0]), "state_feedback", [], 0.05, "k", math.inf
     )["metrics"]
     for c in cases:  # every case done: a record under its key
-        key = case_key(c["scenario_yaml"], 0.05, True, c["system"])
+        key = case_key(case_yaml(c), 0.05, True, c["system"])
         rec = {"key": key, "base": "state_feedback", "overrides": c["overrides"]}
         write_record(
             tmp / "cases" / f"{key}.json",

@@ -23,7 +23,7 @@ from drake_ofnmpc.studies.engine import (  # noqa: E402
     run_tasks,
     worker_environment,
 )
-from drake_ofnmpc.studies.sweep import expand, run_cases  # noqa: E402
+from drake_ofnmpc.studies.sweep import case_yaml, expand, run_cases  # noqa: E402
 from drake_ofnmpc.systems.scenario import scenario_from_yaml  # noqa: E402
 
 # deterministic metrics (timings excluded)
@@ -197,7 +197,7 @@ def test_expand_sets_n_from_delta_and_reports_progress():
         {"controller.delta": [0.01, 0.02, 0.04]},
         progress=lambda done, total, case: calls.append((done, total)),
     )
-    scenarios = [scenario_from_yaml(c["scenario_yaml"]) for c in cases]
+    scenarios = [scenario_from_yaml(case_yaml(c)) for c in cases]
     assert [s.controller.N for s in scenarios] == [20, 10, 5]
     assert all(s.controller.Tp == 0.2 for s in scenarios)
     assert calls == [(1, 3), (2, 3), (3, 3)]

@@ -228,5 +228,9 @@ def test_per_channel_input_bounds_on_the_command_line(tmp_path, capsys):
 
     rc = main(["run", "--set", "controller.u_upper=[-3]", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "ControllerConfig.u_upper = [-3.0]: must be > 0" in err[0]
+    assert (
+        rc == 2
+        and len(err) == 1
+        and "ControllerConfig.u_upper = [-3.0]: must be > 0" in err[0]
+    )
     assert not (tmp_path / "o").exists()

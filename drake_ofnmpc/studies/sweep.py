@@ -21,6 +21,7 @@ import json
 import math
 import os
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -132,15 +133,25 @@ def expand(
 
 def case_entry(values: dict, overrides: list, scenario) -> dict:
     """A planned case as a study keeps it: its grid values, its overrides,
-    and its resolved scenario as YAML text with the name of its system (a
-    few kB; not the Scenario object, which is several times larger: a
-    100 000-case study's set-up stays a few hundred MB)."""
+    and its resolved scenario's YAML (compressed; `case_yaml` reads it) with
+    the name of its system — under 1 kB, where the Scenario object takes
+    ~5 kB: the set-up of a 100 000-case study stays bounded (README)."""
     return {
         "values": values,
         "overrides": overrides,
-        "scenario_yaml": scenario_to_yaml(scenario),
+        # zlib: a scenario's YAML is ~2 kB of text, ~0.5 kB compressed
+        "scenario_yaml": zlib.compress(scenario_to_yaml(scenario).encode(), 6),
         "system": scenario.system,
     }
+
+
+def case_yaml(case: dict) -> str:
+    """The resolved scenario's YAML of a `case_entry`."""
+    return _yaml_text(case["scenario_yaml"])
+
+
+def _yaml_text(v) -> str:
+    return zlib.decompress(v).decode() if isinstance(v, bytes) else v
 
 
 def case_key(scenario, ball_radius: float, twin: bool = True, system=None) -> str:
@@ -225,11 +236,12 @@ def compute_case(
 ) -> dict:
     """The record of one case (never raises: a failing case carries its
     error): what the client stores as the case's file. The case comes as
-    its resolved scenario's YAML (`scenario_to_yaml`), so a worker needs none of
+    its resolved scenario's YAML (`scenario_to_yaml`, or that text
+    compressed by `case_entry`), so a worker needs none of
     the client's files (a user system's module must be importable there)."""
     t0 = time.perf_counter()
     try:
-        scenario = scenario_from_yaml(scenario_yaml)
+        scenario = scenario_from_yaml(_yaml_text(scenario_yaml))
         metrics = scenario_case(scenario, ball, wall_limit, twin)
         metrics["case_wall_s"] = time.perf_counter() - t0
         status = metrics.get("status", "ok")
@@ -392,7 +404,7 @@ def run_cases(
                     c["values"], c["overrides"], load_scenario(base, c["overrides"])
                 )
             )
-        c["key"] = case_key(c["scenario_yaml"], ball_radius, twin, c["system"])
+        c["key"] = case_key(case_yaml(c), ball_radius, twin, c["system"])
         c["path"] = out / "cases" / f"{c['key']}.json"
         if read_record(c["path"], c["key"]) is None:
             todo.append(c)
