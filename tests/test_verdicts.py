@@ -262,3 +262,25 @@ def test_the_criteria_are_the_documented_ones():
         vd.TREND_MIN_R2,
         vd.TREND_MIN_POINTS,
     )
+
+
+def test_trend_thresholds_are_inclusive():
+    """|p| = 0.1 exactly and R² = 0.8 exactly are a trend (the criterion is
+    |p| ≥ 0.1 with R² ≥ 0.8); just below either is not."""
+    from drake_ofnmpc.studies.verdicts import classify_trend
+
+    assert classify_trend({"order": 0.1, "r2": 0.8, "points": 3}, "e")[0] == "shrinks"
+    assert classify_trend({"order": -0.1, "r2": 0.8, "points": 3}, "e")[0] == "grows"
+    assert classify_trend({"order": 0.0999, "r2": 0.8, "points": 3}, "e")[0] == "flat"
+    below = {"order": 0.5, "r2": 0.7999, "points": 3}
+    assert classify_trend(below, "e")[0] == "undetermined"
+
+
+def test_fit_order_r2_of_a_narrow_spread():
+    """A spread of log err below 1 (Σ(y − ȳ)² = 0.07): R² is still the
+    squared correlation, not 1."""
+    h = np.array([0.04, 0.02, 0.01, 0.005])
+    err = np.array([1.0, 0.8, 0.85, 0.7])
+    r = fit_order(h, err)
+    rho = np.corrcoef(np.log(h), np.log(err))[0, 1]
+    assert r["r2"] == pytest.approx(rho**2, rel=1e-12) and r["r2"] < 0.9
