@@ -306,6 +306,22 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _study_folder(args, command: str, stores, base, cases):
+    """What every study command does before it runs: the scheduler checked,
+    the output folder opened (its case stores kept, the files the scenario
+    reads protected); returns (folder, the per-case wall-clock limit)."""
+    _check_scheduler(args.scheduler, args.startup_timeout)
+    folder = _output_dir(
+        args.out,
+        command,
+        args.force,
+        stores=stores,
+        protect=_protected(args.scenario, base, cases),
+    )
+    limit = args.case_timeout if args.case_timeout is not None else math.inf
+    return folder, limit
+
+
 def cmd_sweep(args) -> int:
     from .studies.plots import heatmap
     from .studies.sweep import expand, failed_count, parse_grid, run_sweep
@@ -321,16 +337,8 @@ def cmd_sweep(args) -> int:
         )
     except ValueError as err:
         raise UsageError(str(err)) from None
-    _check_scheduler(args.scheduler, args.startup_timeout)
-    folder = _output_dir(
-        args.out,
-        "sweep",
-        args.force,
-        stores=("cases",),
-        protect=_protected(args.scenario, base, cases),
-    )
+    folder, limit = _study_folder(args, "sweep", ("cases",), base, cases)
     out = folder.path
-    limit = args.case_timeout if args.case_timeout is not None else math.inf
     bar = CaseProgress("sweep")
 
     def work(stage):
@@ -391,16 +399,8 @@ def cmd_montecarlo(args) -> int:
         cases = make_cases(args.scenario, args.set, **kw)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    _check_scheduler(args.scheduler, args.startup_timeout)
-    folder = _output_dir(
-        args.out,
-        "montecarlo",
-        args.force,
-        stores=("cases",),
-        protect=_protected(args.scenario, base, cases),
-    )
+    folder, limit = _study_folder(args, "montecarlo", ("cases",), base, cases)
     out = folder.path
-    limit = args.case_timeout if args.case_timeout is not None else math.inf
     bar = CaseProgress("montecarlo")
     summary = _staged(
         folder,
@@ -459,18 +459,10 @@ def cmd_roa(args) -> int:
         }
     except ValueError as err:
         raise UsageError(str(err)) from None
-    _check_scheduler(args.scheduler, args.startup_timeout)
-    folder = _output_dir(
-        args.out,
-        "roa",
-        args.force,
-        stores=("runs",),
-        protect=_protected(
-            args.scenario, base, [c for p in planned.values() for c in p[0]]
-        ),
+    folder, limit = _study_folder(
+        args, "roa", ("runs",), base, [c for p in planned.values() for c in p[0]]
     )
     out = folder.path
-    limit = args.case_timeout if args.case_timeout is not None else math.inf
 
     def progress(loop):
         return CaseProgress(f"roa, {loop} feedback")
