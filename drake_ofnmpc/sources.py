@@ -4,9 +4,10 @@ modules it imports, found without running them, and their content hash.
 A case key includes this hash (an edit of a user's model reruns exactly the
 cases that use it), and `--force` never removes these files. "Local" means
 a module found beside the importing file (or in a package folder there),
-followed transitively; modules of the package itself, of the standard
-library and of installed packages are covered by the versions in the key
-instead.
+followed transitively. The package's own modules are covered by its
+version in the key, and Drake by its version; the standard library and
+other installed packages are not hashed (upgrading one of those does not
+rerun a study's cases).
 """
 
 import ast
