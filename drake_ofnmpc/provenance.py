@@ -33,8 +33,9 @@ def machine() -> str:
 
 
 def commit() -> str:
-    """The git commit of the package source ('+dirty' with local changes),
-    or 'unknown' outside a git checkout."""
+    """The git commit of the package source ('+dirty' with local changes to
+    anything but the generated files under docs/, which a benchmark writes
+    before it writes its header), or 'unknown' outside a git checkout."""
     root = Path(__file__).resolve().parent.parent
     try:
         rev = subprocess.run(
@@ -46,7 +47,17 @@ def commit() -> str:
         if rev.returncode != 0:
             return "unknown"
         dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            [
+                "git",
+                "-C",
+                str(root),
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ".",
+                ":(exclude)docs",
+            ],
             capture_output=True,
             text=True,
             timeout=10,
