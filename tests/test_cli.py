@@ -173,6 +173,21 @@ def test_reproduce_quick(tmp_path):
         "robustness/noise_rate/sweep.csv",
     ):
         assert (out / f).exists(), f
+    # the verdict words follow verdicts.json (a flipped verdict is caught)
+    v = json.loads((out / "verdicts.json").read_text())
+    lemma_line = next(ln for ln in text.splitlines() if "thesis's terminal box" in ln)
+    assert ("**holds**" in lemma_line) == bool(v["lemma_3_1"]["holds"])
+    assert ("**does not hold**" in lemma_line) == (
+        not v["lemma_3_1"]["holds"] and v["lemma_3_1"]["intervals_checked"] > 0
+    )
+    for loop, r in v["roa"].items():
+        line = (
+            f"{loop} feedback: {r['converged']}/{r['points']} initial states converge"
+        )
+        assert line in text
+    # the chapter-3 loop with each softening, the one used named
+    assert "### Chapter 3 with each softening" in text
+    assert "`controller.penalty: component`" in text
 
 
 def test_progress_is_quiet_off_a_terminal_and_ends_with_one_line(tmp_path, capsys):

@@ -19,9 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.config import PENALTIES
 from ..provenance import header
+from ..systems.diagrams import simulate
 from ..systems.scenario import load_scenario
-from .analysis import write_json
+from .analysis import summary, write_json
 from .experiments import run_experiment_result
 from .plots import heatmap, value_function_figure
 from .roa import run_roa
@@ -125,6 +127,19 @@ def reproduce(
     say("state-feedback run (chapter 3)")
     sf = load_scenario("state_feedback", [f"duration={cfg['sf_duration']}"])
     sf_res, sf_sum = run_experiment_result(sf, out / "state_feedback")
+    say("chapter 3 with the other softening")
+    penalties = [sf.controller.penalty] + [
+        x for x in PENALTIES if x != sf.controller.penalty
+    ]
+    softenings = {sf.controller.penalty: sf_sum}
+    for pen in penalties[1:]:
+        alt = load_scenario(
+            "state_feedback",
+            [f"duration={cfg['sf_duration']}", f"controller.penalty={pen}"],
+        )
+        r_alt = simulate(alt)
+        softenings[pen] = dict(summary(r_alt), first_u=float(r_alt.u_samples[0, 0]))
+    softenings[sf.controller.penalty]["first_u"] = float(sf_res.u_samples[0, 0])
     say("output-feedback run (chapter 4) and its state-feedback twin")
     of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
     _, of_sum = run_experiment_result(of, out / "output_feedback")
@@ -148,7 +163,6 @@ def reproduce(
         "state_feedback",
         [f"duration={cfg['sf_duration']}", "controller.terminal_set=ellipsoid"],
     )
-    from ..systems.diagrams import simulate
 
     re_ = simulate(sfe)
     S_e = stage_integrals(re_.t, re_.X, re_.t_samples, re_.u_samples, c.Q, c.R)
@@ -246,6 +260,7 @@ def reproduce(
         d_mid,
         e_mid,
     )
+    text = text.replace(_SOFTENING_MARK, _softening_md(sf, softenings))
     cmd = command or ("ofnmpc reproduce" + (" --quick" if quick else ""))
     (out / "report.md").write_text(
         header(cmd) + "\n" + text + "\n" + robustness_md + "\n" + mimo_md
@@ -337,6 +352,45 @@ def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
     return "\n".join(L)
 
 
+_PENALTY_TEXT = {
+    "component": "exact L1 penalty, one slack per constraint component",
+    "group": "L1 penalty, one slack per node and one for the terminal set",
+}
+_SOFTENING_MARK = "<!-- softening -->"
+
+
+def _softening_md(sf, softenings) -> str:
+    """Chapter 3's loop with each softening (docs/theory.md §2): they agree
+    wherever the hard problem is feasible and differ where it is not (the
+    first samples from Table 3.2's X(0))."""
+    keys = [
+        ("first_u", "u(0) [N·m]"),
+        ("max_abs_u", "max \\|u\\| [N·m]"),
+        ("cost", "cost ∫X'QX + u'Ru"),
+        ("hard_feasible_from_s", "hard problem feasible from [s]"),
+        ("settling_time_s", "settling time [s] (2 % band)"),
+        ("final_state_norm", "‖X(T)‖"),
+    ]
+    names = list(softenings)
+    L = [
+        "### Chapter 3 with each softening\n",
+        f"Table 3.2's loop ({sf.duration:g} s from X(0) = {sf.X0}) with the "
+        "softening used above and with the other one. At a state where the "
+        "hard problem is feasible both give its solution; from X(0) it is "
+        "not, the two penalties trade the violations differently, and the "
+        "loops part from the first sample.\n",
+        "| | " + " | ".join(f"`{n}`" for n in names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for k, label in keys:
+        L.append(
+            f"| {label} | "
+            + " | ".join(_fmt(softenings[n].get(k)) for n in names)
+            + " |"
+        )
+    return "\n".join(L) + "\n"
+
+
 def _violation_times(t_samples, margin, feas, tol) -> list:
     n = len(margin)
     both = feas[:n] & feas[1 : n + 1]
@@ -413,7 +467,11 @@ def _report_md(
         f"sat ẑ1, ẑ2, σ̂ = {o.sat_z1}, {o.sat_z2}, {o.sat_sigma}; "
         f"X̂(0) = {o.initial_estimate} |"
     )
-    L.append(f"| constraints softened | exact L1, weight {c.slack_weight:g} | same |")
+    L.append(
+        f"| constraints softened | {_PENALTY_TEXT[c.penalty]}, weight "
+        f"{c.slack_weight:g} (`controller.penalty: {c.penalty}`) | "
+        f"{_PENALTY_TEXT[oc.penalty]}, weight {oc.slack_weight:g} |"
+    )
     L.append("\n## Results\n")
     L.append("| | state feedback | output feedback |")
     L.append("|---|---|---|")
@@ -449,6 +507,7 @@ def _report_md(
         "[output feedback](output_feedback/animation.html) — in the folder "
         "`ofnmpc reproduce` writes.\n"
     )
+    L.append(_SOFTENING_MARK)
     L.append("## Verdicts\n")
     L.append("### Lemma 3.1 (value function decrease)\n")
     L.append(
