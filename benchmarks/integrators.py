@@ -110,7 +110,7 @@ def main(argv=None) -> int:
         machine=platform.processor() or platform.machine(),
         python=platform.python_version(),
         duration_s=args.duration,
-        reference="scipy Radau rtol 1e-7 atol 1e-9, analytic Jacobian",
+        reference="scipy Radau rtol 1e-7 atol 1e-9, finite-difference Jacobian",
         reference_wall_s=ref_wall,
         date=time.strftime("%Y-%m-%d"),
     )
