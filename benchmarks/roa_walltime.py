@@ -25,6 +25,10 @@ from drake_ofnmpc.provenance import header
 from drake_ofnmpc.studies.report import FULL
 
 
+GRID = (0.3, 0.6, 0.9, 1.2)
+"""z1(0) and x1(0) of the 16 cases (the others zero)."""
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument(
@@ -39,7 +43,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    grid = [(z, x) for z in FULL["roa"] for x in FULL["roa"]]
+    grid = [(z, x) for z in GRID for x in GRID]
     extra = [f"duration={FULL['roa_duration']}"]
     if args.accuracy is not None:
         extra.append(f"simulator.accuracy={args.accuracy}")
