@@ -3,8 +3,9 @@ with and without the per-sample integrator restart.
 
     python benchmarks/roa_walltime.py [--accuracy 1e-5] [--out docs/benchmarks]
 
-The grid of `ofnmpc reproduce` (report.FULL: z1, x1 ∈ {0.3, 0.6, 0.9, 1.2},
-zero velocities, 6 s, the output-feedback scenario in its converged mode),
+A 4 × 4 grid of initial states (z1, x1 ∈ {0.3, 0.6, 0.9, 1.2}, zero
+velocities; 6 s as in the report's maps, the output-feedback scenario in
+its converged mode),
 run serially in one process, once with `restart_integrator` true (the
 default) and once false. Writes roa_walltime.json and roa_walltime.md:
 per-case simulation wall time, total, min / median / max. Without the
@@ -23,7 +24,6 @@ import numpy as np
 from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.provenance import header
 from drake_ofnmpc.studies.report import FULL
-
 
 GRID = (0.3, 0.6, 0.9, 1.2)
 """z1(0) and x1(0) of the 16 cases (the others zero)."""
