@@ -181,8 +181,8 @@ def test_fit_order_r2_is_the_squared_correlation_and_bad_points_are_dropped():
     assert r["order"] == pytest.approx(p, rel=1e-12)
     assert r["C"] == pytest.approx(math.exp(c), rel=1e-12)
     bad = fit_order(
-        np.append(h, [0.001, 0.0005, -0.01, 0.0]),
-        np.append(err, [0.0, math.nan, 0.3, 0.5]),
+        np.append(h, [0.001, 0.0005, -0.01, 0.0, 0.0002]),
+        np.append(err, [0.0, math.nan, 0.3, 0.5, -0.1]),
     )
     assert bad["points"] == 5 and bad["order"] == pytest.approx(r["order"], rel=1e-12)
     two = fit_order([0.1, 0.01], [1.0, 0.1])
@@ -203,10 +203,13 @@ def test_trend_verdicts_at_the_edges_of_their_criterion():
 def test_value_decrease_counts_the_boundary_and_ignores_extra_values():
     """holds_fraction counts ΔV + ∫S = tol as holding; values of V beyond
     the n + 1 that n intervals need are ignored."""
-    ell = np.full(4, 0.5)
-    V = 10.0 - np.arange(5) * (0.5 - 0.125)  # margin exactly 0.125
-    r = value_decrease(np.append(V, [99.0, -99.0]), ell, np.ones(7, bool), tol=0.125)
-    assert r["holds"] and r["holds_fraction"] == 1.0 and r["intervals_checked"] == 4
+    for n in (4, 5):  # an even and an odd count of intervals
+        ell = np.full(n, 0.5)
+        V = 10.0 - np.arange(n + 1) * (0.5 - 0.125)  # margin exactly 0.125
+        extra = np.append(V, [99.0, -99.0])
+        r = value_decrease(extra, ell, np.ones(n + 3, bool), tol=0.125)
+        assert r["holds"] and r["holds_fraction"] == 1.0
+        assert r["intervals_checked"] == n
 
 
 def test_lemma_tolerance_without_feasible_samples_is_the_absolute_one():
