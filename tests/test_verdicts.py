@@ -287,3 +287,15 @@ def test_fit_order_r2_of_a_narrow_spread():
     r = fit_order(h, err)
     rho = np.corrcoef(np.log(h), np.log(err))[0, 1]
     assert r["r2"] == pytest.approx(rho**2, rel=1e-12) and r["r2"] < 0.9
+
+
+def test_a_constant_error_fits_flat_with_r2_one():
+    """No spread at all (Σ(y − ȳ)² = 0): order 0, R² = 1 by definition."""
+    r = fit_order([0.04, 0.02, 0.01], [0.5, 0.5, 0.5])
+    assert r["order"] == pytest.approx(0.0, abs=1e-12) and r["r2"] == 1.0
+
+
+def test_max_error_after_a_time_between_samples():
+    t = np.array([0.0, 0.5, 1.0])
+    Xs = np.array([[9.0, 0.0], [0.0, 3.0], [0.0, 1.0]])
+    assert max_error_after(t, np.zeros((3, 2)), Xs, 0.25) == 3.0
