@@ -108,8 +108,10 @@ MUTANTS = [
     (
         "Q-and-R-swapped",
         "control/controller.py",
-        "                model, Q, R, config.u_max, config.x_max, config.kappa_fraction",
-        "                model, R, Q, config.u_max, config.x_max, config.kappa_fraction",
+        "                Q,\n                R,\n                config.input_bounds(model.m),\n"
+        "                config.x_max,\n                config.kappa_fraction,",
+        "                R,\n                Q,\n                config.input_bounds(model.m),\n"
+        "                config.x_max,\n                config.kappa_fraction,",
         ["tests/test_controller.py"],
     ),
     (
@@ -140,7 +142,7 @@ MUTANTS = [
     (
         "clip-instead-of-constraint",  # the QP's input bound dropped, u clipped
         "control/transcription.py",
-        "            -self.u_max * np.ones(N * m),\n            self.u_max * np.ones(N * m),",
+        "            np.tile(self.u_lo, N),\n            np.tile(self.u_hi, N),",
         "            -1e9 * np.ones(N * m),\n            1e9 * np.ones(N * m),",
         ["tests/test_controller.py", "tests/test_state_feedback.py"],
     ),
