@@ -203,6 +203,19 @@ def test_expand_sets_n_from_delta_and_reports_progress():
     assert calls == [(1, 3), (2, 3), (3, 3)]
 
 
+def _sweep_on(out, scheduler) -> list[str]:
+    """A one-case sweep's command line on the given scheduler."""
+    return [
+        "sweep",
+        "--grid",
+        "observer.e=0.01",
+        "--out",
+        str(out),
+        "--scheduler",
+        scheduler,
+    ]
+
+
 def test_cli_refuses_a_listener_that_is_not_dask_without_hanging(tmp_path, capsys):
     """A TCP listener that accepts and never speaks (once: a hang), and one
     that speaks something else."""
@@ -235,17 +248,7 @@ def test_cli_refuses_a_listener_that_is_not_dask_without_hanging(tmp_path, capsy
         old = cli.HANDSHAKE_TIMEOUT
         cli.HANDSHAKE_TIMEOUT = 0.5  # the bound is the subject, not its size
         try:
-            rc = main(
-                [
-                    "sweep",
-                    "--grid",
-                    "observer.e=0.01",
-                    "--out",
-                    str(out),
-                    "--scheduler",
-                    f"127.0.0.1:{port}",
-                ]
-            )
+            rc = main(_sweep_on(out, f"127.0.0.1:{port}"))
         finally:
             cli.HANDSHAKE_TIMEOUT = old
             sock.close()
@@ -265,19 +268,7 @@ def test_cli_gives_up_on_a_scheduler_without_workers(tmp_path, capsys):
 
     with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as c:
         out = tmp_path / "x"
-        rc = main(
-            [
-                "sweep",
-                "--grid",
-                "observer.e=0.01",
-                "--out",
-                str(out),
-                "--scheduler",
-                c.scheduler_address,
-                "--startup-timeout",
-                "1",
-            ]
-        )
+        rc = main([*_sweep_on(out, c.scheduler_address), "--startup-timeout", "1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and "no worker joined within 1 s (--startup-timeout)" in err[-1]
     assert not out.exists()
