@@ -254,7 +254,16 @@ def _record(i):
         "base": "output_feedback",
         "overrides": [f"X0=[{i}, 0, 0, 0]"],
         "status": "ok",
-        "metrics": {f"m{j}": j * 0.1 + i for j in range(40)},
+        # the fields every finished case has (sweep.METRIC_TYPES), and more
+        "metrics": {
+            **{f"m{j}": j * 0.1 + i for j in range(28)},
+            **{k: 1.0 for k in ("duration_s", "final_state_norm", "max_abs_u")},
+            **{k: 1.0 for k in ("cost", "settling_time_s", "ball_entry_time_s")},
+            **{k: 1.0 for k in ("ball_radius", "case_wall_s", "max_state_violation")},
+            "converged": True,
+            "hard_feasible_at_0": True,
+            "status": "ok",
+        },
     }
 
 
