@@ -187,6 +187,7 @@ def test_the_schema_covers_every_numeric_field():
         "sat_x",
         "saturation",
         "solver_options",
+        "terminal_alpha",  # a name or a level: tests/test_certificate.py
     }
     listed = {(c, f) for c, f, *_ in SCHEMA}
     missing = []

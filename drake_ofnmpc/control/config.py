@@ -52,6 +52,11 @@ class ControllerConfig:
     """Add the QIH terminal penalty X'PX."""
     kappa_fraction: float = 0.5
     """κ = kappa_fraction · (−max Re λ(A − BK)), in (0, 1)."""
+    terminal_alpha: str | float = "certified"
+    """Level α of the terminal ellipsoid Ω_α (docs/theory.md §3.1):
+    'certified' (proved: the decrease condition and the bounds hold on it),
+    'falsified' (where a local search first finds a violation: an upper
+    bound, not a proof), 'sampled' (a quick estimate), or a number > 0."""
     soft_constraints: bool = True
     """Soften state and terminal constraints with an exact L1 penalty."""
     slack_weight: float = 1.0e4
@@ -149,6 +154,9 @@ class ControllerConfig:
             )
         V.flag(o, "terminal_penalty", self.terminal_penalty)
         V.number(o, "kappa_fraction", self.kappa_fraction, 0.0, 1.0, True, True)
+        from .terminal import check_alpha_choice
+
+        check_alpha_choice(o, "terminal_alpha", self.terminal_alpha)
         V.flag(o, "soft_constraints", self.soft_constraints)
         V.positive(o, "slack_weight", self.slack_weight, hi=1e8)
         for name in ("soft_state", "soft_terminal"):

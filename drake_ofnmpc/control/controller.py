@@ -63,6 +63,8 @@ SAMPLE_STATUS = (
     "solver_failure",  # QP/NLP failed or returned non-finite values: fallback
     "injected_failure",  # a fault window (FaultConfig) declared it failed: fallback
     "invalid_input",  # estimated_state not finite or beyond 1e6: last valid used
+    "no_descent",  # converged modes: the line search found no merit decrease
+    # before convergence; the last accepted iterate's u is applied
 )
 """Codes of the `status` diagnostic, one per sample (index = code)."""
 
@@ -105,6 +107,7 @@ _STATUS_OF = {
     "rti step": "rti_step",
     "iteration cap": "iteration_cap",
     "time budget reached": "time_budget",
+    "no merit descent": "no_descent",
 }
 
 
@@ -162,6 +165,9 @@ class NmpcController(LeafSystem):
                 config.input_bounds(model.m),
                 config.x_max,
                 config.kappa_fraction,
+                alpha=config.terminal_alpha
+                if config.terminal_set == "ellipsoid"
+                else "sampled",
             )
         self.terminal = terminal
         if config.terminal_set == "box":

@@ -149,6 +149,70 @@ class SqpSolver:
             else None
         )
         self._soft_last = False  # the last condensed step violated it
+        self.globalize = True
+        """Converged modes: backtracking line search on the exact-penalty
+        merit J(z) + μ‖c(z)‖₁ (c: the shooting defects; `_line_search`)."""
+        self.damped_steps = 0
+        """Steps the line search shortened."""
+        self.trace = None
+        """A list to append (iteration, ‖Δz‖∞, t, merit, μ) to, per
+        globalised step (diagnostics; None: off)."""
+        self._mu = 0.0
+
+    MERIT_ETA = 1e-4
+    """Armijo constant of the line search."""
+    MERIT_MEMORY = 4
+    """Non-monotone window: a trial is compared with the largest of the last
+    few accepted merits (a watchdog against the Maratos effect)."""
+    MIN_STEP = 2.0**-10
+
+    def _merit_terms(self, z):
+        ocp = self.ocp
+        xu = np.asarray(z, float)[: ocp.layout.inputs.stop]
+        defect = float(np.abs(ocp.defects(xu)).sum())
+        return ocp.cost_of(z), defect
+
+    def _line_search(self, z, z_full, cost_full, merits):
+        """(t, cost at the accepted point or None): the longest step
+        t ∈ {1, ½, ¼, …, 2⁻¹⁰} along Δ = z_full − z with
+        φ(z + tΔ) ≤ max(recent φ) + η t D, φ = J + μ‖c‖₁ the exact-penalty
+        merit, D = ∇J'Δ − μ‖c(z)‖₁ its directional derivative (the QP step
+        satisfies the linearised defects, so ‖c‖₁ decreases at rate ‖c(z)‖₁),
+        and μ raised when needed so that D ≤ −½μ‖c(z)‖₁ + … (Nocedal and
+        Wright, eq. 18.36). t = 0 when no trial decreases the merit: the
+        iterate is kept, so the merit never increases. J is quadratic along
+        the segment (the slacks enter linearly and stay ≥ 0), so ∇J'Δ and
+        Δ'∇²JΔ come from J at z, z + Δ/2 and z + Δ."""
+        d = z_full - z
+        J0, c0 = self._merit_terms(z)
+        J1 = self.ocp.cost_of(z_full)
+        Jh = self.ocp.cost_of(z + 0.5 * d)
+        curv = 2.0 * (J1 - 2.0 * Jh + J0)  # Δ'∇²JΔ / 2 · 2 = h·2
+        h = 0.5 * curv
+        g = J1 - J0 - h
+        if c0 > 0.0:
+            need = (g + max(h, 0.0)) / (0.5 * c0)
+            if need > self._mu:
+                self._mu = min(max(need, 2.0 * self._mu, 1.0), 1e12)
+        mu = self._mu
+        phi0 = J0 + mu * c0
+        merits.append(phi0)
+        ref = max(merits[-self.MERIT_MEMORY :])
+        D = g - mu * c0
+        if D >= 0.0:  # not a descent direction of the merit (μ capped)
+            D = -abs(D)
+        # merit changes below this are round-off of its evaluation (a dense
+        # quadratic form): the test cannot tell them apart, so they pass
+        noise = 1e-11 * max(1.0, abs(phi0))
+        t = 1.0
+        while t >= self.MIN_STEP:
+            zt = z_full if t == 1.0 else z + t * d
+            Jt, ct = self._merit_terms(zt)
+            if math.isfinite(Jt) and math.isfinite(ct):
+                if Jt + mu * ct <= ref + self.MERIT_ETA * t * D + noise:
+                    return t, (cost_full if t == 1.0 else None)
+            t *= 0.5
+        return 0.0, None
 
     def _linearise(self, z):
         """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k,
@@ -574,6 +638,7 @@ class SqpSolver:
             z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
             prepared = None
         z = np.array(z0, float)
+        merits = []
         t0 = self.clock()
         x0_set = False
         ok, status, it = False, "not run", 0
@@ -616,9 +681,33 @@ class SqpSolver:
                 if not math.isfinite(step):
                     ok, status = False, "QP returned non-finite values"
                     break
+                # relative to the iterate's scale: Clarabel's solutions of
+                # the QPs carry ~1e-9 relative noise (inputs at ±20 N·m
+                # moved by 2–9e-8 from one exact fixed point to the next)
+                step_tol = tol * max(1.0, float(np.abs(z_new).max()))
+                if (
+                    max_iterations > 1
+                    and step > step_tol
+                    and self.globalize
+                    and np.array_equal(z[: ocp.n], x0)
+                ):
+                    # converged modes: a line search on the exact-penalty
+                    # merit, from iterates that meet the linear constraints
+                    # (a warm start's X_0 is the old prediction: its first
+                    # step is the full one, the RTI step)
+                    t, cost = self._line_search(z, z_new, cost, merits)
+                    if self.trace is not None:
+                        self.trace.append((it, step, t, merits[-1], self._mu))
+                    if t == 0.0:
+                        ok = True
+                        status = "no merit descent"
+                        break
+                    if t < 1.0:
+                        z_new = z + t * (z_new - z)
+                        self.damped_steps += 1
                 z = z_new
                 ok = True
-                if step <= tol:
+                if step <= step_tol:
                     status = "converged"
                     break
                 if self.clock() - t0 > time_budget:

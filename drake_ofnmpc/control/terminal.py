@@ -13,17 +13,25 @@ Offline, for a model f with f(0, 0) = 0:
      |K_i X| ≤ min(−u_lo,i, u_hi,i) and the state bounds |X_j| ≤ x_max_j),
      [[d² γ, c'], [c, P]] ⪰ 0 — by the Schur complement this is exactly
      max_{X'PX≤α} |c'X| = √(α c'P⁻¹c) ≤ d. Solved with Clarabel (or SCS).
-   - α_nl (condition (b)): with φ(X) = f(X, −KX) − A_K X,
+   - condition (b): with φ(X) = f(X, −KX) − A_K X,
      d/dt X'PX = −X'(Q+K'RK)X − 2κX'PX + 2X'Pφ, so the decrease
      d/dt X'PX ≤ −X'(Q+K'RK)X holds on Ω_α if X'Pφ(X) ≤ κ X'PX there.
-     It is checked by dense sampling: rays X = √a · L⁻ᵀw (P = LL', |w| = 1)
-     for `samples` random directions w, each on a grid of `radii` levels
-     a ∈ (0, α]; α_nl is the largest level below which no sample violates
-     it. This is a sampled bound, not a certificate: it is stated as such.
+     Three levels for it, and `alpha` picks one (`ControllerConfig.terminal_alpha`):
+     * certified (the default): proved by `certificate.certify` (a Taylor
+       expansion of φ with an interval-arithmetic remainder; §3.1);
+     * falsified: the smallest level at which a multi-start local search
+       finds a violation (`certificate.falsify`) — an upper bound of the
+       true level, not a proof;
+     * sampled: rays X = √a · L⁻ᵀw (P = LL', |w| = 1) for `samples` random
+       directions, each on a grid of `radii` levels a ∈ (0, α_lin]; the
+       largest level below which no sample violates it — a quick estimate,
+       not a proof;
+     * a number: a level the user brings (e.g. certified elsewhere).
 """
 
 import dataclasses
 import math
+import typing
 
 import numpy as np
 from pydrake.math import RealContinuousLyapunovEquation
@@ -39,12 +47,25 @@ class TerminalIngredients:
     kappa: float
     P: np.ndarray
     alpha: float
-    """α = min(alpha_linear, alpha_nonlinear)."""
+    """The level of Ω_α the controller uses (see alpha_source)."""
     alpha_linear: float
     """Largest α for which u = −KX meets input and state bounds (SDP)."""
     alpha_nonlinear: float
-    """Largest sampled α for which the decrease condition holds."""
+    """Largest sampled α (≤ alpha_linear) for which the decrease condition
+    holds on the samples."""
     sdp_solver: str
+    alpha_source: str = "sampled"
+    """'certified', 'falsified', 'sampled' or 'given' (a number)."""
+    alpha_sampled: float = math.nan
+    """min(alpha_linear, alpha_nonlinear): the sampled estimate."""
+    alpha_certified: float | None = None
+    """α_cert (None when not computed)."""
+    alpha_falsified: float | None = None
+    """α_fals (None when not computed)."""
+    certificate: typing.Any = None
+    """The `certificate.TerminalCertificate` behind alpha_certified."""
+    falsification: typing.Any = None
+    """The `certificate.Falsification` behind alpha_falsified."""
 
 
 def lqr(A, B, Q, R):
@@ -154,8 +175,15 @@ def compute_terminal_ingredients(
     sdp_solver: str = "clarabel",
     samples: int = 2000,
     seed: int = 0,
+    alpha="certified",
+    falsify: bool = False,
 ) -> TerminalIngredients:
-    """The QIH ingredients (docs/theory.md §3) for `model` (a PredictionModel)."""
+    """The QIH ingredients (docs/theory.md §3) for `model` (a PredictionModel).
+
+    alpha: which level the ingredients' `alpha` is — 'certified' (proved,
+    the default), 'falsified', 'sampled', or a positive number (used as is).
+    falsify: also run the falsifier when alpha is not 'falsified' (for
+    reports: it takes seconds)."""
     from .. import validation as V
 
     o = "compute_terminal_ingredients"
@@ -173,6 +201,7 @@ def compute_terminal_ingredients(
         x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
     V.number(o, "kappa_fraction", kappa_fraction, 0.0, 1.0, True, True)
     V.integer(o, "samples", samples, 1, 10**7)
+    alpha = check_alpha_choice(o, "alpha", alpha)
     f0 = np.asarray(model.f(np.zeros(n), np.zeros(m)), float)
     if not np.all(np.isfinite(f0)) or np.abs(f0).max() > 1e-9:
         raise ValueError(
@@ -214,7 +243,7 @@ def compute_terminal_ingredients(
             bounds.append(float(np.asarray(x_max).reshape(n)[j]))
     a_lin = alpha_linear_sdp(P, rows, bounds, sdp_solver)
     a_nl = alpha_nonlinear_sampled(model.f, K, P, A_K, kappa, a_lin, samples, seed=seed)
-    return TerminalIngredients(
+    ti = TerminalIngredients(
         A=A,
         B=B,
         K=K,
@@ -224,4 +253,86 @@ def compute_terminal_ingredients(
         alpha_linear=a_lin,
         alpha_nonlinear=a_nl,
         sdp_solver=sdp_solver,
+        alpha_source="sampled",
+        alpha_sampled=min(a_lin, a_nl),
     )
+    from . import certificate as C
+
+    if alpha == "certified":
+        exact_lin = C.alpha_linear_closed_form(P, rows, bounds)
+        try:
+            cert = _certify_cached(model, K, P, A_K, kappa, exact_lin)
+        except C.CertificateUnavailable as err:
+            raise ValueError(
+                f"{o}: no certificate for the terminal level: {err}"
+            ) from None
+        if not cert.alpha > 0:
+            raise ValueError(
+                f"{o}: no terminal level α > 0 was certified: the decrease "
+                f"condition X'Pφ ≤ κX'PX binds (bound at the smallest level "
+                f"tried: {cert.bound['total']:.3g} > κ = {kappa:.3g}); set "
+                "controller.terminal_alpha to 'falsified', 'sampled' or a number, "
+                "or lower kappa_fraction"
+            )
+        ti.certificate, ti.alpha_certified = cert, cert.alpha
+        ti.alpha, ti.alpha_source = cert.alpha, "certified"
+    if alpha == "falsified" or falsify:
+        fa = C.falsify(
+            model.f_batch,
+            K,
+            P,
+            A_K,
+            kappa,
+            C.alpha_linear_closed_form(P, rows, bounds),
+            seed=seed,
+        )
+        ti.falsification, ti.alpha_falsified = fa, fa.alpha
+        if alpha == "falsified":
+            ti.alpha, ti.alpha_source = fa.alpha, "falsified"
+    if not isinstance(alpha, str):
+        ti.alpha, ti.alpha_source = float(alpha), "given"
+    return ti
+
+
+ALPHA_CHOICES = ("certified", "falsified", "sampled")
+
+
+def check_alpha_choice(o: str, name: str, value):
+    """'certified' | 'falsified' | 'sampled' | a finite number > 0."""
+    from .. import validation as V
+
+    if isinstance(value, str):
+        return V.choice(o, name, value, ALPHA_CHOICES)
+    if (
+        isinstance(value, bool)
+        or not V.is_number(value)
+        or not (math.isfinite(float(value)) and float(value) > 0)
+    ):
+        raise ValueError(
+            f"{o}.{name} = {V.show(value)}: must be one of "
+            f"{', '.join(ALPHA_CHOICES)} or a finite level > 0"
+        )
+    return float(value)
+
+
+_CERTIFICATES: dict = {}
+
+
+def _certify_cached(model, K, P, A_K, kappa, alpha_linear):
+    """`certificate.certify`, once per model and ingredients in a process
+    (the two-link arm's takes seconds; every controller on it reuses it)."""
+    from . import certificate as C
+
+    key = (
+        id(model.dynamics),
+        K.tobytes(),
+        P.tobytes(),
+        float(kappa),
+        float(alpha_linear),
+    )
+    hit = _CERTIFICATES.get(key)
+    if hit is not None and hit[0] is model.dynamics:
+        return hit[1]
+    cert = C.certify(model, K, P, A_K, kappa, alpha_linear)
+    _CERTIFICATES[key] = (model.dynamics, cert)
+    return cert

@@ -413,6 +413,10 @@ class MultipleShootingOCP:
         Xp = rk4_batch(self.model, X[:-1], U, self.h, self.substeps)
         return (X[1:] - Xp).reshape(-1)
 
+    def defects(self, xu) -> np.ndarray:
+        """c = X_{k+1} − F(X_k, u_k) stacked (N·n) at xu = [vec X, vec U]."""
+        return self._defects(np.asarray(xu, float))
+
     def _defect_sparsity(self):
         n, m, N = self.n, self.m, self.N
         pattern = []

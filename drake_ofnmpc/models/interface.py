@@ -122,6 +122,9 @@ class PredictionModel:
     jacobians_batch: typing.Callable | None = None
     """Optional vectorised Jacobians: XU (S, n + m) -> [∂f/∂X ∂f/∂u]
     (S, n, n + m) (floats)."""
+    symbolic: tuple | None = None
+    """Optional (f as Drake Expressions, X Variables, u Variables): what the
+    terminal-level certificate differentiates (None: traced from dynamics)."""
 
     @classmethod
     def for_manipulator(cls, params) -> "PredictionModel":
@@ -394,6 +397,7 @@ class SystemModel:
             jacobians=self.jacobians,
             dynamics_batch=self.f_batch,
             jacobians_batch=self.jac_batch,
+            symbolic=(self.f_expr, list(self._X), list(self._U)),
         )
 
     def normal_form(self, r: int | None = None):
