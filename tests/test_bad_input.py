@@ -57,7 +57,7 @@ CONTROLLER_CASES = [
     ("condensed_qp", [1, "yes", None]),
     ("rti_preparation", [0, "no"]),
     ("sqp_tolerance", [0.0, -1e-8]),
-    ("time_budget_fraction", [0.0, math.inf]),
+    ("time_budget", [0.0, -1.0, math.inf, math.nan, 1.01]),
     ("delay", [-0.001, 0.02, math.nan]),
     (
         "Q",

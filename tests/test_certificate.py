@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.symbolic import Variable, atan2, cos, exp, log, sin, sqrt, tanh
+from pydrake.symbolic import Variable, abs, atan2, cos, exp, log, sin, sqrt, tanh
 
 from drake_ofnmpc import ControllerConfig, ManipulatorParams, SystemModel
 from drake_ofnmpc.control import certificate as C
@@ -28,6 +28,7 @@ EXPRESSIONS = [
     x**2 - 3 * x * y + y**3,
     exp(-x) / (2 + cos(y)),
     sqrt(x**2 + 1) * tanh(y),
+    abs(x - 0.5) * exp(y / 4),
     log(2 + sin(x)) - y**4,
     atan2(y, 3 + x),
     1 / (x - 0.25),
@@ -227,3 +228,28 @@ def test_an_origin_that_is_not_an_exact_equilibrium_is_not_certified():
     sm = SystemModel(lambda X, u: np.array([X[1], -np.sin(X[0]) + u[0] + 1e-12]), 2, 1)
     with pytest.raises(ValueError, match=r"not exactly zero in floating point"):
         compute_terminal_ingredients(sm.prediction_model(), np.eye(2), [[1.0]], 5.0)
+
+
+def test_a_scalar_model_with_a_known_level_is_certified_close_below_it():
+    """x' = u + c(sinh x − x): A = 0, B = 1, φ = c(sinh x − x), and the
+    decrease condition xPφ ≤ κPx² is c(sinh x − x)/x ≤ κ, which holds
+    exactly for |x| ≤ x*, the root of c(sinh x − x)/x = κ: the true level is
+    α* = P x*². Every term of sinh's series is positive, so the Taylor
+    remainder is real here: the certificate must stay at or below α*
+    (a bound that is too tight passes it) and, being exact in the cubic
+    term and cosh-bounded in the rest, within 5 % of it (the bisection's
+    1 % and the remainder's O(x⁴)); the falsifier finds α* to its 1 %."""
+    import scipy.optimize
+
+    c = 3.0
+    sm = SystemModel(lambda X, u: np.array([u[0] + c * (np.sinh(X[0]) - X[0])]), 1, 1)
+    ti = compute_terminal_ingredients(
+        sm.prediction_model(), [[1.0]], [[1.0]], 1e6, None, 0.5, falsify=True
+    )
+    x_star = scipy.optimize.brentq(
+        lambda x: c * (math.sinh(x) - x) / x - ti.kappa, 1e-6, 20.0
+    )
+    exact = float(ti.P[0, 0]) * x_star**2
+    assert ti.certificate.binding == "decrease condition"
+    assert 0.95 * exact <= ti.alpha <= exact
+    assert ti.alpha_falsified == pytest.approx(exact, rel=1.5e-2)

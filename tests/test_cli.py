@@ -158,6 +158,7 @@ def test_reproduce_quick(tmp_path):
         "Noise at sensor rates",
         "For the thesis's e = 0.01",
         "MIMO, the two-link flexible-joint arm",
+        "The terminal region: certified, falsified, sampled",
     ):
         assert needle in text
     for f in (
@@ -171,8 +172,16 @@ def test_reproduce_quick(tmp_path):
         "two_link_output_feedback/estimation_error.png",
         "two_link_sweep_e/sweep.csv",
         "robustness/noise_rate/sweep.csv",
+        "terminal/margin.png",
     ):
         assert (out / f).exists(), f
+    # the terminal table follows terminal.json: certified ≤ falsified, and
+    # each row's re-check word
+    for r in json.loads((out / "terminal" / "terminal.json").read_text())["rows"]:
+        assert r["alpha_certified"] <= r["alpha_falsified"]
+        row = next(ln for ln in text.splitlines() if ln.startswith(f"| {r['label']} |"))
+        assert f"| {r['alpha_certified']:.4g} |" in row
+        assert ("passes" in row) == r["recheck"]["ok"]
     # the verdict words follow verdicts.json (a flipped verdict is caught)
     v = json.loads((out / "verdicts.json").read_text())
     lemma_line = next(ln for ln in text.splitlines() if "thesis's terminal box" in ln)

@@ -354,20 +354,31 @@ def test_two_instances_in_one_diagram_and_cloning():
         controller().__class__(ControllerConfig(), MODEL, name="")
 
 
+def _ticking():
+    """A clock frozen until `on[0]` is set, then 1 s per reading."""
+    ticks = iter(range(10**6))
+    on = [False]
+    return (lambda: float(next(ticks)) if on[0] else 0.0), on
+
+
 def test_time_budget_spent_applies_the_iterate_and_says_so():
     """sqp mode with a clock that advances 1 s per reading (δ = 0.01 s, so
     the budget is spent after the first QP): the sample stops with status
     time_budget, applies that first iterate (the rti step from the same
     guess gives the same u to round-off) and flags the sample over budget;
     with a frozen clock the same sample converges."""
-    ticks = iter(range(10**6))
-    slow = controller(mode="sqp", clock=lambda: float(next(ticks)))
+    clock, on = _ticking()
+    slow = controller(mode="sqp", clock=clock)
     rti = controller(mode="rti")
     frozen = controller(mode="sqp")
     x = np.array([0.3, 0.0, 0.3, 0.0])
-    cs, _, _ = step(slow, x)  # the cold first solve (no budget): same for all
-    cr, _, _ = step(rti, x)
+    cs, _, _ = step(slow, x)  # the cold first solve (frozen clock): converged
     cf, _, _ = step(frozen, x)
+    # the rti controller continues from the same plan (its own cold start
+    # is one RTI step, not a converged solve)
+    cr = rti.CreateDefaultContext()
+    cr.SetDiscreteState(cs.get_discrete_state())
+    on[0] = True
     x2 = np.array([0.32, -0.05, 0.29, 0.02])
     _, us, ds = step(slow, x2, cs)
     _, ur, _ = step(rti, x2, cr)
@@ -377,6 +388,53 @@ def test_time_budget_spent_applies_the_iterate_and_says_so():
     np.testing.assert_allclose(us, ur, rtol=0, atol=1e-12)
     assert SAMPLE_STATUS[int(df["status"])] == "converged" and df["over_budget"] == 0
     assert df["iterations"] > 1 and np.abs(uf - us).max() > 0
+
+
+@pytest.mark.parametrize("qp_better", [True, False])
+def test_a_cold_start_under_a_budget_applies_the_safe_input(qp_better):
+    """sqp mode, first sample, with a clock that spends the budget at the
+    first reading after the start: one QP from the saturated LQR law's
+    rollout, status time_budget. The sample applies the QP's input if its
+    plan lowers the merit of the rollout, else the rollout's own first
+    input clip(−Kx) and keeps the rollout as its plan (fallback 2). The
+    merit is replaced here by one that orders the two as the case needs."""
+    clock, on = _ticking()
+    on[0] = True
+    c = controller(mode="sqp", clock=clock)
+    x = np.array([0.9, 0.0, 0.9, 0.0])
+    rollout = c.lqr_rollout(x)
+    is_rollout = lambda z: np.array_equal(np.asarray(z)[: c.ocp.nz], rollout)  # noqa: E731
+    c.sqp.merit = lambda z: 1.0 if is_rollout(z) else (0.5 if qp_better else 2.0)
+    ctx, u, d = step(c, x)
+    plan = np.array(ctx.get_discrete_state(c._plan_index).get_value())
+    assert SAMPLE_STATUS[int(d["status"])] == "time_budget"
+    assert d["iterations"] == 1 and d["over_budget"] == 1
+    if qp_better:
+        assert d["fallback"] == 0 and not is_rollout(plan)
+        np.testing.assert_allclose(u, c.ocp.split(plan)[1][0], rtol=0, atol=1e-12)
+    else:
+        assert d["fallback"] == 2 and is_rollout(plan)
+        np.testing.assert_allclose(u, c.lqr_input(x), rtol=0, atol=1e-12)
+
+
+def test_cold_starts_begin_from_the_lqr_rollout():
+    """The rollout is a trajectory of the prediction model under
+    u = clip(−Kx) (zero defects); the rti mode's cold start is one RTI step
+    from it (the same as the SQP's one step from it, status rti_step), the
+    converged mode's converges."""
+    c = controller(mode="rti")
+    x = np.array([0.9, 0.0, 0.9, 0.0])
+    rollout = c.lqr_rollout(x)
+    X, U = c.ocp.split(rollout)
+    assert c.ocp.max_defect(rollout) < 1e-12
+    np.testing.assert_allclose(X[0], x, rtol=0, atol=0)
+    np.testing.assert_allclose(U[0], c.lqr_input(x), rtol=0, atol=0)
+    _, u, d = step(c, x)
+    assert SAMPLE_STATUS[int(d["status"])] == "rti_step" and d["iterations"] == 1
+    direct = controller(mode="rti").sqp.solve(x, rollout, 1, defect_check=False)
+    np.testing.assert_allclose(u, np.clip(direct.U[0], -20, 20), rtol=0, atol=1e-12)
+    _, _, df = step(controller(mode="converged"), x)
+    assert SAMPLE_STATUS[int(df["status"])] == "converged" and df["iterations"] > 1
 
 
 def test_every_sample_runs_with_one_blas_thread_and_restores_it():

@@ -54,10 +54,10 @@ def test_sqp_mode_without_time_budget_equals_converged(name):
     """sqp mode (≤ 10 iterations) with an unbounded time budget: every sample
     converges within the cap (iterations ≤ 5 here), so the loop is the
     converged one to the step tolerance 1e-8 (derived bound: 1e-7; measured:
-    identical). With the default budget of δ/2 the result depends on the
+    identical). With the default budget of δ the result depends on the
     machine's speed (status time_budget), so that is not compared."""
     ref = run(name, "converged")
-    r = run(name, "sqp", "controller.time_budget_fraction=1000")
+    r = run(name, "sqp", "controller.time_budget=1.0")
     np.testing.assert_allclose(r.X, ref.X, rtol=0, atol=1e-7)
     np.testing.assert_allclose(r.u_samples, ref.u_samples, rtol=0, atol=1e-6)
     assert r.diag("success").all()
@@ -68,8 +68,10 @@ def test_sqp_mode_without_time_budget_equals_converged(name):
 @pytest.mark.parametrize("mode", MODES)
 def test_soft_constraints_in_every_mode(name, mode):
     """The thesis's initial states make the hard problem infeasible: every
-    mode solves the soft problem, flags it, and reaches hard feasibility."""
-    r = run(name, mode)
+    mode solves the soft problem, flags it, and reaches hard feasibility.
+    (sqp mode with a budget the machine's speed never reaches: under δ its
+    cold start may stop at the budget, by design.)"""
+    r = run(name, mode, *(["controller.time_budget=1.0"] if mode == "sqp" else []))
     hard = r.diag("hard_feasible")
     assert hard[0] == 0 and r.diag("max_slack")[0] > 1e-3
     assert r.diag("success")[0] == 1
@@ -91,6 +93,10 @@ def test_fallback_in_every_mode(mode):
         "faults.solver_failure_start=0.5",
         "faults.solver_failure_end=0.8",
         "duration=2.0",
+        # sqp mode: a budget the machine's speed never reaches (with δ, a
+        # slow sample would keep the shifted plan: fallback 1 outside the
+        # window, by design)
+        *(["controller.time_budget=1.0"] if mode == "sqp" else []),
     )
     window = (r.t_samples >= 0.5 - 1e-9) & (r.t_samples < 0.8 - 1e-9)
     fb = r.diag("fallback")

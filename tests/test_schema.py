@@ -35,7 +35,7 @@ SCHEMA = [
     (ControllerConfig, "feasibility_tol", "real", 0.0, True, 1.0, False, True),
     (ControllerConfig, "sqp_max_iterations", "int", 1, False, 1000, False, True),
     (ControllerConfig, "sqp_tolerance", "real", 1e-14, False, 1.0, False, True),
-    (ControllerConfig, "time_budget_fraction", "real", 0.0, True, 1e3, False, True),
+    (ControllerConfig, "time_budget", "real", 0.0, True, 1.0, False, True),  # ≤ 100·δ
     (ControllerConfig, "delay", "real", 0.0, False, 0.01, False, True),
     (ObserverConfig, "e", "real", 1e-4, False, 1.0, False, True),
     (ObserverConfig, "sat_z1", "real", 0.0, True, BIG, False, True),
@@ -61,8 +61,9 @@ SCHEMA = [
 ]
 
 
-OPTIONAL = {"state_slack_weight", "terminal_slack_weight"}
-"""Fields where null means "as another field" (slack_weight)."""
+OPTIONAL = {"state_slack_weight", "terminal_slack_weight", "time_budget"}
+"""Fields where null means "as another field" (slack_weight) or "the
+mode's default" (time_budget)."""
 
 
 def _validate(cls, field, value):

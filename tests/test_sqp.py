@@ -347,3 +347,28 @@ def test_per_channel_bounds_of_a_two_input_model():
     assert U[:, 0].min() == pytest.approx(-2.0, abs=1e-7)  # θ1' > 0: braked
     assert U[:, 1].max() == pytest.approx(1.0, abs=1e-7)  # θ2' < 0: braked
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "x0", [[0.9, 0.0, 0.9, 0.0], [0.2, -0.3, 0.1, 0.4], [1.4, 2.0, -1.0, 3.0]]
+)
+def test_line_search_reaches_ipopts_solution_and_never_raises_the_merit(x0):
+    """With the merit line search on, from the held-state guess (it meets
+    X_0 = x0, so every step is searched): the accepted merits never rise
+    at a fixed μ, and the solve ends at Ipopt's KKT point of the same NLP
+    (cost to 1e-6 relative, as the full-step SQP in
+    test_sqp_agrees_with_ipopt)."""
+    ti, term = terminal("ellipsoid")
+    ocp = table_3_2_ocp(term, ti.P)
+    x0 = np.array(x0)
+    ip = ocp.solve(x0)
+    sqp = SqpSolver(ocp)
+    sqp.globalize = True
+    sqp.trace = []
+    sq = sqp.solve(x0, None, 100, 5e-7)
+    assert ip.success and sq.success and sq.status == "converged", sq.status
+    assert sq.cost == pytest.approx(ip.cost, rel=1e-6)
+    assert sqp.trace, "the line search ran"
+    for (_, _, _, a, mu_a), (_, _, _, b, mu_b) in zip(sqp.trace, sqp.trace[1:]):
+        if mu_a == mu_b:
+            assert b <= a * (1 + 1e-11) + 1e-11

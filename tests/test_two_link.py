@@ -349,7 +349,7 @@ def test_two_input_condensed_qp_equals_clarabel():
     feasible point of the same QP) costs no less, and
     ‖U_ours − U_clarabel‖² ≤ (cost_clarabel − cost_ours)/λ_min(hR) (the
     condensed Hessian is ⪰ h·R̄), with 1e-12 relative round-off in the
-    costs."""
+    costs (5e-9 where the ellipsoid binds, see below)."""
     from drake_ofnmpc.control.sqp import SqpSolver
 
     s = load_scenario("two_link")
@@ -378,7 +378,10 @@ def test_two_input_condensed_qp_equals_clarabel():
             assert a.cost == pytest.approx(b.cost, rel=1e-8)
             if sqp.soft_terminal_steps > e0 or sqp.boundary_terminal_steps > b0:
                 soft_cases += 1
-                slack = 1e-12 * abs(b.cost)
+                # round-off of the penalised QP: with the certified level
+                # (α = 0.24) the soft ellipsoid's curvature w·P/α makes its
+                # Hessian ill-conditioned; measured 5.1e-10 relative, ×10
+                slack = 5e-9 * abs(b.cost)
                 assert a.cost <= b.cost + slack
                 gap = b.cost - a.cost + slack
                 assert np.sum((a.U - b.U) ** 2) <= gap / lam

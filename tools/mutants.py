@@ -24,6 +24,34 @@ PKG = ROOT / "drake_ofnmpc"
 # (name, file, original, mutated, tests)
 MUTANTS = [
     (
+        "sin-enclosure-misses-its-minimum",  # −π/2 + 2kπ inside not checked
+        "models/intervals.py",
+        "    lo = np.where(bottom | wide, -1.0, np.minimum(s0, s1))",
+        "    lo = np.where(wide, -1.0, np.minimum(s0, s1))",
+        ["tests/test_certificate.py"],
+    ),
+    (
+        "certificate-remainder-factorial-off-by-one",  # an unsound, tighter bound
+        "control/certificate.py",
+        "math.factorial(\n            order\n        )",
+        "math.factorial(\n            order + 3\n        )",
+        ["tests/test_certificate.py"],
+    ),
+    (
+        "certificate-quartic-term-dropped",  # the polynomial part ignored
+        "control/certificate.py",
+        '            terms[f"degree {o + 1}"] = coef * a ** ((o - 1) / 2)',
+        '            terms[f"degree {o + 1}"] = 0.0 * coef * a ** ((o - 1) / 2)',
+        ["tests/test_certificate.py"],
+    ),
+    (
+        "cold-start-keeps-no-safe-plan",  # the budget's fallback compares nothing
+        "control/controller.py",
+        "            keep_guess = not self.sqp.merit(res.z) < self.sqp.merit(start)",
+        "            keep_guess = not self.sqp.merit(res.z) <= 10 * self.sqp.merit(start)",
+        ["tests/test_controller.py"],
+    ),
+    (
         "local-cluster-without-worker-config",  # Dask's default workers
         "studies/engine.py",
         "    with dask.config.set(WORKER_CONFIG):",

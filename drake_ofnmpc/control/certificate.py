@@ -426,7 +426,7 @@ def certify(
         lo, hi, data = 0.0, top, None
         # a certified level first (geometric), then bisection
         a = top
-        while a > top * 1e-12:
+        while a > top * 1e-15:
             a *= 0.1
             good, d = ok(a)
             if good:
@@ -497,11 +497,21 @@ def worst_on_level(f_batch, K, P, A_K, a, starts, seed):
         return math.sqrt(a) * np.linalg.solve(Lt, w.T).T
 
     W = rng.normal(size=(50 * starts, n))
-    r = decrease_ratio(f_batch, K, P, A_K, X_of(W))
+    with np.errstate(all="ignore"):
+        r = decrease_ratio(f_batch, K, P, A_K, X_of(W))
+    bad = ~np.isfinite(r)
+    if bad.any():  # f overflows on the level: (D) does not hold there
+        return math.inf, X_of(W[np.argmax(bad)])[0]
     best, bestX = -math.inf, None
     for w0 in W[np.argsort(-r)[:starts]]:
+
+        def neg(w):
+            with np.errstate(all="ignore"):
+                v = decrease_ratio(f_batch, K, P, A_K, X_of(w))[0]
+            return -v if math.isfinite(v) else -1e300
+
         res = scipy.optimize.minimize(
-            lambda w: -decrease_ratio(f_batch, K, P, A_K, X_of(w))[0],
+            neg,
             w0,
             method="L-BFGS-B",
             options=dict(maxiter=200),
@@ -526,8 +536,8 @@ def falsify(
     f_batch, K, P, A_K, kappa, alpha_linear, starts=24, seed=0, rel_tol=REL_TOL
 ) -> Falsification:
     """α_fals by a multi-start local search on the boundary of Ω_a at the
-    levels alpha_linear·10^(−k/4) downwards until one holds, then bisection
-    between the last holding and the first failing level."""
+    levels alpha_linear·10^(−k) downwards until one holds, then bisection
+    (to rel_tol) between the last holding and the first failing level."""
     t0 = time.perf_counter()
     top = float(alpha_linear) if math.isfinite(alpha_linear) else 1e6
     tested = 0
@@ -545,8 +555,8 @@ def falsify(
         )
     hi, lo = top, 0.0
     a = top
-    while a > top * 1e-9:
-        a *= 10**-0.25
+    while a > top * 1e-15:
+        a *= 0.1
         b, X = fails(a)
         if not b:
             lo = a

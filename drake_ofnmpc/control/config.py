@@ -1,6 +1,7 @@
 """`ControllerConfig`: the sampled-data QIH-NMPC's settings (docs/theory.md §2, §3; Table 3.2)."""
 
 import dataclasses
+import math
 import typing
 
 import numpy as np
@@ -104,9 +105,21 @@ class ControllerConfig:
     sqp_max_iterations: int = 10
     """SQP: iteration cap."""
     sqp_tolerance: float = 1.0e-8
-    """SQP: KKT/step tolerance."""
-    time_budget_fraction: float = 0.5
-    """A solve over time_budget_fraction·δ is flagged as over budget."""
+    """SQP: KKT/step tolerance, relative to the iterate's scale."""
+    sqp_line_search: bool = False
+    """SQP: shorten steps by a line search on the exact-penalty merit
+    (docs/theory.md §2). Off by default: measured on the peaking samples of
+    the two-link arm's output feedback, it leaves the converged answer
+    depending on the path to it, where the full steps converge."""
+    time_budget: float | None = None
+    """Wall-clock budget of one sample [s], the first included (null: δ in
+    modes 'sqp' and 'rti'; none in mode 'converged', the reference, whose
+    result must not depend on the machine's speed). When it is spent the
+    iterations stop and the sample applies the iterate if it lowers the
+    exact-penalty merit, else the shifted plan (status time_budget); a cold
+    start begins from the saturated LQR law's rollout, which is the plan
+    kept if the budget runs out first.
+    At most 100·δ."""
     delay: float = 0.0
     """Computation delay τ ∈ [0, δ] [s]: u_i, computed from the state at t_i,
     is applied from t_i + τ (the previous input is held until then)."""
@@ -188,7 +201,9 @@ class ControllerConfig:
         V.flag(o, "rti_preparation", self.rti_preparation)
         V.integer(o, "sqp_max_iterations", self.sqp_max_iterations, 1, 1000)
         V.number(o, "sqp_tolerance", self.sqp_tolerance, 1e-14, 1.0)
-        V.number(o, "time_budget_fraction", self.time_budget_fraction, 0.0, 1e3, True)
+        V.flag(o, "sqp_line_search", self.sqp_line_search)
+        if self.time_budget is not None:
+            V.number(o, "time_budget", self.time_budget, 0.0, 100 * delta, True)
         V.number(o, "delay", self.delay, 0.0, delta * (1 + 1e-12))
         V.flag(o, "delay_compensation", self.delay_compensation)
 
@@ -221,6 +236,13 @@ class ControllerConfig:
         return V.input_bounds(
             "ControllerConfig", self.u_max, m, self.u_lower, self.u_upper
         )
+
+    @property
+    def budget(self) -> float:
+        """The sample's wall-clock budget [s] (inf: none)."""
+        if self.time_budget is not None:
+            return float(self.time_budget)
+        return float(self.delta) if self.mode in ("sqp", "rti") else math.inf
 
     @property
     def interval(self) -> float:

@@ -59,7 +59,8 @@ SAMPLE_STATUS = (
     "converged",  # SQP fixed point ‖Δz‖∞ ≤ sqp_tolerance, or the NLP solver's success
     "rti_step",  # rti mode: the sample's one QP solved (the mode's criterion)
     "iteration_cap",  # sqp_max_iterations reached first (its u is applied)
-    "time_budget",  # sqp mode: time_budget_fraction·δ spent first (u applied)
+    "time_budget",  # the sample's time_budget spent first: the iterate's u if it
+    # lowers the merit, else the shifted plan's (fallback 1) or the LQR law's (2)
     "solver_failure",  # QP/NLP failed or returned non-finite values: fallback
     "injected_failure",  # a fault window (FaultConfig) declared it failed: fallback
     "invalid_input",  # estimated_state not finite or beyond 1e6: last valid used
@@ -77,7 +78,7 @@ DIAGNOSTICS = (
     "iterations",  # QP or NLP iterations (−1: not reported)
     "fallback",  # 0 none, 1 shifted plan, 2 saturated LQR
     "invalid_state",  # 1 if estimated_state was not finite (last valid used)
-    "over_budget",  # 1 if the solve took longer than time_budget_fraction·δ
+    "over_budget",  # 1 if the sample took longer than its budget (δ if none)
     "measurement_fault",  # the `measurement_fault` input at t_i (0 if unconnected)
     "qp_solver_calls",  # SQP modes: QPs sent to Clarabel (0: all solved condensed)
     "sample_time",  # wall time of the whole sample [s] (with the next preparation)
@@ -207,8 +208,13 @@ class NmpcController(LeafSystem):
                 clock=clock,
             )
         )
+        if self.sqp is not None:
+            self.sqp.globalize = bool(config.sqp_line_search)
         self._shift = config.shift
-        self._budget = config.time_budget_fraction * config.delta
+        self._budget = config.budget
+        """Wall-clock budget of a sample [s] (inf: none)."""
+        self._deadline = self._budget if math.isfinite(self._budget) else config.delta
+        """A sample longer than this is flagged over_budget."""
         self._rti_split = (
             self.sqp is not None and config.mode == "rti" and config.rti_preparation
         )
@@ -279,6 +285,23 @@ class NmpcController(LeafSystem):
         u = -self.terminal.K @ np.asarray(x, float)
         return np.clip(u, self.ocp.u_lo, self.ocp.u_hi)
 
+    def lqr_rollout(self, x) -> np.ndarray:
+        """A plan from x under the saturated LQR law: X_{k+1} the
+        prediction model's RK4 step under u_k = clip(−K X_k) (the cold
+        start under a time budget)."""
+        ocp = self.ocp
+        X = np.empty((ocp.N + 1, self.n))
+        U = np.empty((ocp.N, self.m))
+        X[0] = x
+        for k in range(ocp.N):
+            U[k] = self.lqr_input(X[k])
+            X[k + 1] = rk4_step(self.model.f, X[k], U[k], ocp.h, ocp.substeps)
+            if not np.isfinite(X[k + 1]).all():
+                X[k + 1 :] = X[k]
+                U[k:] = 0.0
+                break
+        return ocp.compose(X, U)
+
     def compute(self, x, plan, meta, u_during=None, fail=False):
         """One sample: (u, new plan, new meta, diagnostics, record info),
         with one BLAS thread (`threads.one_blas_thread`); see `_compute`."""
@@ -321,9 +344,17 @@ class NmpcController(LeafSystem):
         hint = bool(
             plan_valid and self.sqp is not None and self.sqp.needs_full_qp(plan)
         )
+        budget = self._budget
+        cold_guess = None
         if self.sqp is None:
             res = self.ocp.solve(x, z0)
-        elif cfg.mode == "rti" and plan_valid:
+        elif cfg.mode == "rti":
+            if not plan_valid:
+                # a cold start: one RTI step from the saturated LQR law's
+                # rollout, refined by the next samples' steps (deterministic,
+                # and one QP within any budget)
+                z0 = cold_guess = self.lqr_rollout(x)
+                prep = None
             res = self.sqp.solve(
                 x,
                 z0,
@@ -332,29 +363,47 @@ class NmpcController(LeafSystem):
                 infeasible_hint=hint,
                 prepared=prep,
             )
-        elif cfg.mode == "sqp" and plan_valid:
-            res = self.sqp.solve(
-                x,
-                z0,
-                cfg.sqp_max_iterations,
-                cfg.sqp_tolerance,
-                self._budget - (self.clock() - t0),
-                defect_check=False,
-                infeasible_hint=hint,
-            )
         else:
-            # converged mode, or the first (cold) solve of the fast modes
+            if z0 is None:
+                # a cold start: from the saturated LQR law's rollout (within
+                # a budget it is also the safe plan to keep)
+                z0 = cold_guess = self.lqr_rollout(x)
+            iterations = (
+                cfg.sqp_max_iterations
+                if cfg.mode == "sqp" and plan_valid
+                else max(50, cfg.sqp_max_iterations)
+            )
             res = self.sqp.solve(
                 x,
                 z0,
-                max(50, cfg.sqp_max_iterations),
+                iterations,
                 cfg.sqp_tolerance,
+                budget - (self.clock() - t0),
                 defect_check=False,
                 infeasible_hint=hint,
             )
+        keep_guess = False
+        if (
+            self.sqp is not None
+            and res.status == "time budget reached"
+            and res.usable
+            and z0 is not None
+        ):
+            # the safe input: the iterate if it lowers the merit of the plan
+            # it started from (X_0 = x), else that plan's own first input
+            start = np.array(z0, float)
+            start[:n] = x
+            keep_guess = not self.sqp.merit(res.z) < self.sqp.merit(start)
         injected = bool(self.force_failure or fail)
         ok = res.usable and not injected
-        if ok:
+        if ok and keep_guess:
+            guess = cold_guess if cold_guess is not None else z0
+            _, Ug = self.ocp.split(guess)
+            u = np.clip(np.asarray(Ug)[0], self.ocp.u_lo, self.ocp.u_hi)
+            new_plan = guess
+            new_meta_plan = (1.0, 0.0)
+            fallback = 2 if cold_guess is not None else 1
+        elif ok:
             u = np.minimum(np.maximum(res.U[0], self.ocp.u_lo), self.ocp.u_hi)
             new_plan = res.z
             new_meta_plan = (1.0, 0.0)
@@ -407,7 +456,7 @@ class NmpcController(LeafSystem):
         wall = self.clock() - t0
         diag[_D_SAMPLE_TIME] = wall
         diag[_D_FEEDBACK_TIME] = feedback
-        diag[_D_OVER_BUDGET] = float(wall > self._budget)
+        diag[_D_OVER_BUDGET] = float(wall > self._deadline)
         new_meta = np.concatenate(
             [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]
         )

@@ -149,28 +149,56 @@ class SqpSolver:
             else None
         )
         self._soft_last = False  # the last condensed step violated it
-        self.globalize = True
-        """Converged modes: backtracking line search on the exact-penalty
-        merit J(z) + μ‖c(z)‖₁ (c: the shooting defects; `_line_search`)."""
+        self.globalize = False
+        """Converged and sqp modes: a backtracking line search on the
+        exact-penalty merit J(z) + μ‖c(z)‖₁ (c: the shooting defects;
+        `_line_search`); off by default (`ControllerConfig.sqp_line_search`)."""
         self.damped_steps = 0
         """Steps the line search shortened."""
         self.trace = None
         """A list to append (iteration, ‖Δz‖∞, t, merit, μ) to, per
         globalised step (diagnostics; None: off)."""
         self._mu = 0.0
+        self._scale = np.ones(ocp.nz)
+        """Scale of each entry of z in the step test: an input's bound
+        (the largest magnitude of its channel's two), 1 elsewhere."""
+        self._scale[ocp.layout.inputs] = np.tile(
+            np.maximum(1.0, np.maximum(-np.asarray(ocp.u_lo), np.asarray(ocp.u_hi))),
+            ocp.N,
+        )
+        self._mu_since = 0
+        self._mu_floor = max(
+            [1.0]
+            + [
+                float(w)
+                for w in (ocp.state_slack_weight, ocp.terminal_slack_weight)
+                if w
+            ]
+        )
 
     MERIT_ETA = 1e-4
     """Armijo constant of the line search."""
-    MERIT_MEMORY = 4
+    MERIT_MEMORY = 1
     """Non-monotone window: a trial is compared with the largest of the last
     few accepted merits (a watchdog against the Maratos effect)."""
     MIN_STEP = 2.0**-10
+    STALL_WINDOW = 3
+    STALL_TOL = 1e-10
+    """Stationary: the merit (same μ) fell by at most STALL_TOL relative over
+    the last STALL_WINDOW steps."""
 
     def _merit_terms(self, z):
         ocp = self.ocp
         xu = np.asarray(z, float)[: ocp.layout.inputs.stop]
         defect = float(np.abs(ocp.defects(xu)).sum())
         return ocp.cost_of(z), defect
+
+    def merit(self, z) -> float:
+        """The exact-penalty merit J(z) + μ‖c(z)‖₁, μ the line search's
+        penalty or, if larger, the OCP's largest slack weight (the scale the
+        OCP's own exact penalties are set to dominate multipliers with)."""
+        J, c = self._merit_terms(z)
+        return J + max(self._mu, self._mu_floor) * c
 
     def _line_search(self, z, z_full, cost_full, merits):
         """(t, cost at the accepted point or None): the longest step
@@ -187,23 +215,32 @@ class SqpSolver:
         J0, c0 = self._merit_terms(z)
         J1 = self.ocp.cost_of(z_full)
         Jh = self.ocp.cost_of(z + 0.5 * d)
-        curv = 2.0 * (J1 - 2.0 * Jh + J0)  # Δ'∇²JΔ / 2 · 2 = h·2
-        h = 0.5 * curv
+        h = J1 - 2.0 * Jh + J0  # J(z + tΔ) = J0 + g t + h t²
         g = J1 - J0 - h
-        if c0 > 0.0:
+        # round-off of J's evaluation (a dense quadratic form): merit
+        # differences below it cannot be told apart
+        noise = 1e-11 * max(1.0, abs(J0))
+        feasible = c0 <= 1e-12 * max(1.0, float(np.abs(z).max()))
+        if not feasible:
             need = (g + max(h, 0.0)) / (0.5 * c0)
             if need > self._mu:
                 self._mu = min(max(need, 2.0 * self._mu, 1.0), 1e12)
+                self._mu_since = len(merits)  # merits from here on share μ
         mu = self._mu
         phi0 = J0 + mu * c0
         merits.append(phi0)
         ref = max(merits[-self.MERIT_MEMORY :])
         D = g - mu * c0
-        if D >= 0.0:  # not a descent direction of the merit (μ capped)
+        stalled = len(merits) - 1 - self._mu_since >= self.STALL_WINDOW and merits[
+            -1 - self.STALL_WINDOW
+        ] - phi0 <= self.STALL_TOL * max(1.0, abs(phi0))
+        if abs(g) + mu * c0 <= noise or stalled:
+            # the merit is stationary to its evaluation's accuracy along the
+            # step: a KKT point whose QP solutions move only in a flat
+            # direction (positive slacks of the L1 penalty leave one)
+            return 1.0, "stationary"
+        if D >= 0.0:  # not a descent direction (noise, or μ at its cap)
             D = -abs(D)
-        # merit changes below this are round-off of its evaluation (a dense
-        # quadratic form): the test cannot tell them apart, so they pass
-        noise = 1e-11 * max(1.0, abs(phi0))
         t = 1.0
         while t >= self.MIN_STEP:
             zt = z_full if t == 1.0 else z + t * d
@@ -639,6 +676,7 @@ class SqpSolver:
             prepared = None
         z = np.array(z0, float)
         merits = []
+        self._mu_since = 0
         t0 = self.clock()
         x0_set = False
         ok, status, it = False, "not run", 0
@@ -675,16 +713,22 @@ class SqpSolver:
                         status = f"QP failed: {result.get_solution_result()}"
                         break
                     z_new = np.asarray(result.GetSolution(self._vars), float)
+                    # X_0 = x0 holds to Clarabel's accuracy; make it exact
+                    z_new[: ocp.n] = x0
                 else:
                     self.fast_steps += 1
                 step = float(np.abs(z_new - z).max())  # z is finite
                 if not math.isfinite(step):
                     ok, status = False, "QP returned non-finite values"
                     break
-                # relative to the iterate's scale: Clarabel's solutions of
-                # the QPs carry ~1e-9 relative noise (inputs at ±20 N·m
+                # per entry, relative to its size or its natural scale (an
+                # input's bound, 1 for states and slacks): Clarabel's QP
+                # solutions carry ~1e-9 relative noise (inputs at ±20 N·m
                 # moved by 2–9e-8 from one exact fixed point to the next)
-                step_tol = tol * max(1.0, float(np.abs(z_new).max()))
+                step = float(
+                    np.max(np.abs(z_new - z) / np.maximum(self._scale, np.abs(z_new)))
+                )
+                step_tol = tol
                 if (
                     max_iterations > 1
                     and step > step_tol
@@ -698,6 +742,10 @@ class SqpSolver:
                     t, cost = self._line_search(z, z_new, cost, merits)
                     if self.trace is not None:
                         self.trace.append((it, step, t, merits[-1], self._mu))
+                    if cost == "stationary":
+                        z, ok, status = z_new, True, "converged"
+                        cost = None
+                        break
                     if t == 0.0:
                         ok = True
                         status = "no merit descent"

@@ -49,7 +49,9 @@ def _add(*xs):
 
 
 def _mul2(a, b):
-    with np.errstate(invalid="ignore"):  # 0·∞ is NaN: made infinite by _out
+    with np.errstate(
+        invalid="ignore", over="ignore"
+    ):  # 0·∞ is NaN: made infinite by _out
         p = np.stack([a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]])
     return _out(p.min(axis=0), p.max(axis=0))
 
@@ -149,12 +151,18 @@ def _tan(a):
 
 
 def _abs(a):
-    lo = np.where((a[0] <= 0) & (a[1] >= 0), 0.0, np.minimum(-a[1], a[0]))
-    lo = np.maximum(lo, 0.0)
-    return _out(lo, np.maximum(np.abs(a[0]), np.abs(a[1])))
+    near = np.minimum(np.abs(a[0]), np.abs(a[1]))
+    lo = np.where((a[0] <= 0) & (a[1] >= 0), 0.0, near)
+    lo, hi = _out(lo, np.maximum(np.abs(a[0]), np.abs(a[1])))
+    return np.maximum(lo, 0.0), hi
 
 
 def _cosh(a):
+    with np.errstate(over="ignore"):
+        return _cosh_ends(a)
+
+
+def _cosh_ends(a):
     lo = np.where((a[0] <= 0) & (a[1] >= 0), 1.0, np.cosh(np.minimum(-a[1], a[0])))
     lo = np.where((a[0] > 0), np.cosh(a[0]), lo)
     lo = np.where((a[1] < 0), np.cosh(a[1]), lo)

@@ -9,6 +9,7 @@ Writes, under OUT:
   robustness/                        noise × e, model mismatch, delay
   two_link/, two_link_output_feedback/, two_link_sweep_e/
                                      the MIMO arm: runs and the e sweep
+  terminal/                          the terminal levels (§3.1): table, figure
   report.md                          tables and verdicts
 `report.md` is written last: a folder without it is not a finished report.
 """
@@ -88,6 +89,7 @@ PUBLISHED_FIGURES = {
     "two_link_torques.png": "two_link_output_feedback/torques.png",
     "two_link_estimation_error.png": "two_link_output_feedback/estimation_error.png",
     "two_link_feasibility.png": "two_link_output_feedback/feasibility.png",
+    "terminal_margin.png": "terminal/margin.png",
 }
 """docs/figures/<name> ← <report folder>/<path>, for `publish`."""
 
@@ -235,6 +237,10 @@ def reproduce(
     # 6. Beyond the thesis: MIMO, the two-link arm (docs/theory.md §9).
     mimo_md = mimo_study(out, cfg, jobs, say, case_progress, scheduler)
 
+    # 7. The terminal level: certified, falsified, sampled (§3.1).
+    say("terminal levels: certificate, falsifier, samples")
+    terminal_md = terminal_study(out / "terminal", quick, say)
+
     wall = time.perf_counter() - t_start
     verdicts = dict(
         lemma_3_1=lemma,
@@ -263,9 +269,62 @@ def reproduce(
     text = text.replace(_SOFTENING_MARK, _softening_md(sf, softenings))
     cmd = command or ("ofnmpc reproduce" + (" --quick" if quick else ""))
     (out / "report.md").write_text(
-        header(cmd) + "\n" + text + "\n" + robustness_md + "\n" + mimo_md
+        header(cmd)
+        + "\n"
+        + text
+        + "\n"
+        + robustness_md
+        + "\n"
+        + mimo_md
+        + "\n"
+        + terminal_md
     )
     return verdicts
+
+
+def terminal_study(out, quick, say) -> str:
+    """The terminal levels of the built-in scenarios (all four rows; the
+    single link's two in quick mode) into `out`: terminal.json, margin.png,
+    and the report's section."""
+    from .terminal_levels import CASES, margin_figure, markdown, terminal_level_case
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = CASES[:2] if quick else CASES
+    rows = [terminal_level_case(label, name, ov) for label, name, ov in cases]
+    margin_figure(rows, out / "margin.png")
+    write_json(out / "terminal.json", dict(rows=rows))
+    by = {r["scenario"]: r for r in rows}
+    sf = by.get("state_feedback")
+    used = [
+        "Which level each result uses: the chapter-3 and chapter-4 runs, their "
+        "sweeps, the ROA maps and the first Lemma 3.1 verdict (on the thesis's "
+        "box) do not use α (the box is the terminal set, P the penalty)."
+    ]
+    if sf:
+        used.append(
+            f"Lemma 3.1 with the QIH ellipsoid uses α_cert = {sf['alpha_certified']:.4g} "
+            f"(Table 3.2's weights; {sf['binding']} bind)."
+        )
+    tl = by.get("two_link")
+    if tl:
+        used.append(
+            f"The two-link runs use α_cert = {tl['alpha_certified']:.4g}, "
+            f"{tl['cert_over_fals']:.2f} of α_fals = {tl['alpha_falsified']:.4g}; "
+            f"the sampled level {tl['alpha_sampled'][0]:.4g} lies "
+            + (
+                "above α_fals, where the decrease condition fails."
+                if tl["alpha_sampled"][0] > tl["alpha_falsified"]
+                else "below α_fals."
+            )
+        )
+    return (
+        "## The terminal region: certified, falsified, sampled (docs/theory.md §3.1)\n\n"
+        + markdown(rows, "terminal/margin.png", timing=False)
+        + "\n"
+        + " ".join(used)
+        + "\n"
+    )
 
 
 def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
