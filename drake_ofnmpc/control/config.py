@@ -105,7 +105,8 @@ class ControllerConfig:
     sqp_max_iterations: int = 10
     """SQP: iteration cap."""
     sqp_tolerance: float = 1.0e-8
-    """SQP: KKT/step tolerance, relative to the iterate's scale."""
+    """SQP: step tolerance, relative to the iterate's size: ‖Δz‖∞ ≤
+    sqp_tolerance·max(1, ‖z‖∞)."""
     sqp_line_search: bool = False
     """SQP: shorten steps by a line search on the exact-penalty merit
     (docs/theory.md §2). Off by default: measured on the peaking samples of

@@ -159,13 +159,6 @@ class SqpSolver:
         """A list to append (iteration, ‖Δz‖∞, t, merit, μ) to, per
         globalised step (diagnostics; None: off)."""
         self._mu = 0.0
-        self._scale = np.ones(ocp.nz)
-        """Scale of each entry of z in the step test: an input's bound
-        (the largest magnitude of its channel's two), 1 elsewhere."""
-        self._scale[ocp.layout.inputs] = np.tile(
-            np.maximum(1.0, np.maximum(-np.asarray(ocp.u_lo), np.asarray(ocp.u_hi))),
-            ocp.N,
-        )
         self._mu_since = 0
         self._mu_floor = max(
             [1.0]
@@ -721,14 +714,13 @@ class SqpSolver:
                 if not math.isfinite(step):
                     ok, status = False, "QP returned non-finite values"
                     break
-                # per entry, relative to its size or its natural scale (an
-                # input's bound, 1 for states and slacks): Clarabel's QP
-                # solutions carry ~1e-9 relative noise (inputs at ±20 N·m
-                # moved by 2–9e-8 from one exact fixed point to the next)
-                step = float(
-                    np.max(np.abs(z_new - z) / np.maximum(self._scale, np.abs(z_new)))
-                )
-                step_tol = tol
+                # relative to the iterate's size: Clarabel's QP solutions
+                # carry ~1e-9 relative noise (inputs at ±20 N·m moved by
+                # 2–9e-8 from one exact fixed point to the next). A test per
+                # entry was measured worse: on the two-link arm's peaking
+                # samples (slacks ~1e4) it turned converged samples into
+                # iteration caps whose last iterates depend on round-off.
+                step_tol = tol * max(1.0, float(np.abs(z_new).max()))
                 if (
                     max_iterations > 1
                     and step > step_tol
