@@ -139,7 +139,7 @@ def margin_figure(rows, path):
         )
         ax.axvline(r["alpha_linear"], color="k", ls=":", lw=1.2, label="α_lin (bounds)")
         lo = max(1e-4, min(list(worst) + [r["kappa"]]) / 10)
-        ax.set_ylim(lo, max(max(cv["bound"]), r["kappa"]) * 3)
+        ax.set_ylim(lo, min(max(max(cv["bound"]), r["kappa"]) * 3, r["kappa"] * 1e4))
         ax.set_xlabel("level a of Ω_a = {X : X'PX ≤ a}")
         ax.set_ylabel("X'Pφ / X'PX  [1/s]")
         ax.set_title(r["label"], fontsize=9)
