@@ -677,6 +677,7 @@ class SqpSolver:
         cost = None
         qp0 = self.qp_solves
         try:
+            longest, t_iter = 0.0, t0
             while it < max_iterations:
                 if it == 0 and prepared is not None:
                     F, c, cond = prepared.F, prepared.c, prepared.condensed
@@ -750,7 +751,13 @@ class SqpSolver:
                 if step <= step_tol:
                     status = "converged"
                     break
-                if self.clock() - t0 > time_budget:
+                now = self.clock()
+                # stop when the next iteration, as long as the longest one
+                # so far, would end past the budget (an anytime method: the
+                # first QP is never interrupted)
+                longest = max(longest, now - t_iter)
+                t_iter = now
+                if now - t0 + longest > time_budget:
                     status = "time budget reached"
                     break
             else:
