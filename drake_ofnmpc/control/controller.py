@@ -396,7 +396,15 @@ class NmpcController(LeafSystem):
             keep_guess = not self.sqp.merit(res.z) < self.sqp.merit(start)
         injected = bool(self.force_failure or fail)
         ok = res.usable and not injected
-        if ok and keep_guess:
+        timed_out_cold = (
+            not ok
+            and not injected
+            and cold_guess is not None
+            and res.status == "time budget reached"
+        )
+        if (ok and keep_guess) or timed_out_cold:
+            # keep the plan it started from (a cold start's first QP out of
+            # time keeps the LQR rollout, so the next sample warm-starts)
             guess = cold_guess if cold_guess is not None else z0
             _, Ug = self.ocp.split(guess)
             u = np.clip(np.asarray(Ug)[0], self.ocp.u_lo, self.ocp.u_hi)
@@ -433,7 +441,11 @@ class NmpcController(LeafSystem):
         elif injected:
             code = "injected_failure"
         elif not ok:
-            code = "solver_failure"
+            code = (
+                "time_budget"
+                if res.status == "time budget reached"
+                else "solver_failure"
+            )
         else:  # a usable solution: the SQP's status, or the NLP solver's success
             code = _STATUS_OF.get(res.status) or (
                 "converged" if res.success else "solver_failure"
