@@ -122,11 +122,6 @@ class SqpSolver:
         for k, v in {**defaults, **(qp_options or {})}.items():
             self._options.SetOption(self._solver.solver_id(), k, v)
         self._vars = qp.decision_variables()
-        self._time_limit_key = "time_limit"  # Clarabel's and OSQP's setting [s]
-        """The QP solver's wall-clock limit, set to what is left of a budget."""
-        self._timed_options = SolverOptions()
-        for k, v in {**defaults, **(qp_options or {})}.items():
-            self._timed_options.SetOption(self._solver.solver_id(), k, v)
         # Cost data of the condensed QPs.
         self._Hx = ocp.node_weights
         self._Rbar = np.kron(np.eye(N), ocp.h * ocp.R)
@@ -705,29 +700,11 @@ class SqpSolver:
                         self._x0.evaluator().set_bounds(x0, x0)
                         x0_set = True
                     self._update_qp(F, c)
-                    options = self._options
-                    left = time_budget - (self.clock() - t0)
-                    if math.isfinite(left) and self.clock is time.perf_counter:
-                        # the QP solver stops at what is left of the budget
-                        # (its own timer is the wall clock: with an injected
-                        # clock it runs unlimited, so tests stay exact)
-                        options = self._timed_options
-                        options.SetOption(
-                            self._solver.solver_id(),
-                            self._time_limit_key,
-                            max(left, 1e-4),
-                        )
-                    result = self._solver.Solve(self.qp, z, options)
+                    result = self._solver.Solve(self.qp, z, self._options)
                     self.qp_solves += 1
                     if not result.is_success():
-                        if self.clock() - t0 >= time_budget:
-                            # out of time inside the QP: the last iterate
-                            # stands if there is one (it ≥ 2), else none
-                            ok = it > 1
-                            status = "time budget reached"
-                        else:
-                            ok = False
-                            status = f"QP failed: {result.get_solution_result()}"
+                        ok = False
+                        status = f"QP failed: {result.get_solution_result()}"
                         break
                     z_new = np.asarray(result.GetSolution(self._vars), float)
                     # X_0 = x0 holds to Clarabel's accuracy; make it exact
