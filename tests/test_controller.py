@@ -390,31 +390,24 @@ def test_time_budget_spent_applies_the_iterate_and_says_so():
     assert df["iterations"] > 1 and np.abs(uf - us).max() > 0
 
 
-@pytest.mark.parametrize("qp_better", [True, False])
-def test_a_cold_start_under_a_budget_applies_the_safe_input(qp_better):
+def test_a_cold_start_under_a_budget_applies_its_first_iterate():
     """sqp mode, first sample, with a clock that spends the budget at the
     first reading after the start: one QP from the saturated LQR law's
-    rollout, status time_budget. The sample applies the QP's input if its
-    plan lowers the merit of the rollout, else the rollout's own first
-    input clip(−Kx) and keeps the rollout as its plan (fallback 2). The
-    merit is replaced here by one that orders the two as the case needs."""
+    rollout, status time_budget, and that QP's plan is applied (the same
+    as the SQP's one step from the rollout)."""
     clock, on = _ticking()
     on[0] = True
     c = controller(mode="sqp", clock=clock)
     x = np.array([0.9, 0.0, 0.9, 0.0])
-    rollout = c.lqr_rollout(x)
-    is_rollout = lambda z: np.array_equal(np.asarray(z)[: c.ocp.nz], rollout)  # noqa: E731
-    c.sqp.merit = lambda z: 1.0 if is_rollout(z) else (0.5 if qp_better else 2.0)
     ctx, u, d = step(c, x)
     plan = np.array(ctx.get_discrete_state(c._plan_index).get_value())
     assert SAMPLE_STATUS[int(d["status"])] == "time_budget"
-    assert d["iterations"] == 1 and d["over_budget"] == 1
-    if qp_better:
-        assert d["fallback"] == 0 and not is_rollout(plan)
-        np.testing.assert_allclose(u, c.ocp.split(plan)[1][0], rtol=0, atol=1e-12)
-    else:
-        assert d["fallback"] == 2 and is_rollout(plan)
-        np.testing.assert_allclose(u, c.lqr_input(x), rtol=0, atol=1e-12)
+    assert d["iterations"] == 1 and d["over_budget"] == 1 and d["fallback"] == 0
+    direct = controller(mode="rti").sqp.solve(
+        x, c.lqr_rollout(x), 1, defect_check=False
+    )
+    np.testing.assert_allclose(plan, direct.z, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(u, np.clip(direct.U[0], -20, 20), rtol=0, atol=1e-12)
 
 
 def test_cold_starts_begin_from_the_lqr_rollout():

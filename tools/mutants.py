@@ -45,10 +45,10 @@ MUTANTS = [
         ["tests/test_certificate.py"],
     ),
     (
-        "cold-start-keeps-no-safe-plan",  # the budget's fallback compares nothing
+        "cold-start-from-held-state",  # not the LQR rollout
         "control/controller.py",
-        "            keep_guess = not self.sqp.merit(res.z) < self.sqp.merit(start)",
-        "            keep_guess = not self.sqp.merit(res.z) <= 10 * self.sqp.merit(start)",
+        "                z0 = self.lqr_rollout(x)\n            iterations = (",
+        "                z0 = None\n            iterations = (",
         ["tests/test_controller.py"],
     ),
     (

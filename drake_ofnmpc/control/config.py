@@ -115,11 +115,10 @@ class ControllerConfig:
     time_budget: float | None = None
     """Wall-clock budget of one sample [s], the first included (null: δ in
     modes 'sqp' and 'rti'; none in mode 'converged', the reference, whose
-    result must not depend on the machine's speed). When it is spent the
-    iterations stop and the sample applies the iterate if it lowers the
-    exact-penalty merit, else the shifted plan (status time_budget); a cold
-    start begins from the saturated LQR law's rollout, which is the plan
-    kept if the budget runs out first.
+    result must not depend on the machine's speed). When the next
+    iteration would overrun it the iterations stop and the sample applies
+    the last iterate (status time_budget); cold starts begin from the
+    saturated LQR law's rollout.
     At most 100·δ."""
     delay: float = 0.0
     """Computation delay τ ∈ [0, δ] [s]: u_i, computed from the state at t_i,

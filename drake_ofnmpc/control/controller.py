@@ -59,8 +59,7 @@ SAMPLE_STATUS = (
     "converged",  # SQP fixed point ‖Δz‖∞ ≤ sqp_tolerance, or the NLP solver's success
     "rti_step",  # rti mode: the sample's one QP solved (the mode's criterion)
     "iteration_cap",  # sqp_max_iterations reached first (its u is applied)
-    "time_budget",  # the sample's time_budget spent first: the iterate's u if it
-    # lowers the merit, else the shifted plan's (fallback 1) or the LQR law's (2)
+    "time_budget",  # the sample's time_budget spent first: the last iterate's u
     "solver_failure",  # QP/NLP failed or returned non-finite values: fallback
     "injected_failure",  # a fault window (FaultConfig) declared it failed: fallback
     "invalid_input",  # estimated_state not finite or beyond 1e6: last valid used
@@ -345,7 +344,6 @@ class NmpcController(LeafSystem):
             plan_valid and self.sqp is not None and self.sqp.needs_full_qp(plan)
         )
         budget = self._budget
-        cold_guess = None
         if self.sqp is None:
             res = self.ocp.solve(x, z0)
         elif cfg.mode == "rti":
@@ -353,7 +351,7 @@ class NmpcController(LeafSystem):
                 # a cold start: one RTI step from the saturated LQR law's
                 # rollout, refined by the next samples' steps (deterministic,
                 # and one QP within any budget)
-                z0 = cold_guess = self.lqr_rollout(x)
+                z0 = self.lqr_rollout(x)
                 prep = None
             res = self.sqp.solve(
                 x,
@@ -365,9 +363,8 @@ class NmpcController(LeafSystem):
             )
         else:
             if z0 is None:
-                # a cold start: from the saturated LQR law's rollout (within
-                # a budget it is also the safe plan to keep)
-                z0 = cold_guess = self.lqr_rollout(x)
+                # a cold start: from the saturated LQR law's rollout
+                z0 = self.lqr_rollout(x)
             iterations = (
                 cfg.sqp_max_iterations
                 if cfg.mode == "sqp" and plan_valid
@@ -382,36 +379,9 @@ class NmpcController(LeafSystem):
                 defect_check=False,
                 infeasible_hint=hint,
             )
-        keep_guess = False
-        if (
-            self.sqp is not None
-            and res.status == "time budget reached"
-            and res.usable
-            and z0 is not None
-        ):
-            # the safe input: the iterate if it lowers the merit of the plan
-            # it started from (X_0 = x), else that plan's own first input
-            start = np.array(z0, float)
-            start[:n] = x
-            keep_guess = not self.sqp.merit(res.z) < self.sqp.merit(start)
         injected = bool(self.force_failure or fail)
         ok = res.usable and not injected
-        timed_out_cold = (
-            not ok
-            and not injected
-            and cold_guess is not None
-            and res.status == "time budget reached"
-        )
-        if (ok and keep_guess) or timed_out_cold:
-            # keep the plan it started from (a cold start's first QP out of
-            # time keeps the LQR rollout, so the next sample warm-starts)
-            guess = cold_guess if cold_guess is not None else z0
-            _, Ug = self.ocp.split(guess)
-            u = np.clip(np.asarray(Ug)[0], self.ocp.u_lo, self.ocp.u_hi)
-            new_plan = guess
-            new_meta_plan = (1.0, 0.0)
-            fallback = 2 if cold_guess is not None else 1
-        elif ok:
+        if ok:
             u = np.minimum(np.maximum(res.U[0], self.ocp.u_lo), self.ocp.u_hi)
             new_plan = res.z
             new_meta_plan = (1.0, 0.0)

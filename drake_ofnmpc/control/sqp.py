@@ -160,14 +160,6 @@ class SqpSolver:
         globalised step (diagnostics; None: off)."""
         self._mu = 0.0
         self._mu_since = 0
-        self._mu_floor = max(
-            [1.0]
-            + [
-                float(w)
-                for w in (ocp.state_slack_weight, ocp.terminal_slack_weight)
-                if w
-            ]
-        )
 
     MERIT_ETA = 1e-4
     """Armijo constant of the line search."""
@@ -185,13 +177,6 @@ class SqpSolver:
         xu = np.asarray(z, float)[: ocp.layout.inputs.stop]
         defect = float(np.abs(ocp.defects(xu)).sum())
         return ocp.cost_of(z), defect
-
-    def merit(self, z) -> float:
-        """The exact-penalty merit J(z) + μ‖c(z)‖₁, μ the line search's
-        penalty or, if larger, the OCP's largest slack weight (the scale the
-        OCP's own exact penalties are set to dominate multipliers with)."""
-        J, c = self._merit_terms(z)
-        return J + max(self._mu, self._mu_floor) * c
 
     def _line_search(self, z, z_full, cost_full, merits):
         """(t, cost at the accepted point or None): the longest step
