@@ -182,6 +182,7 @@ def test_reproduce_quick(tmp_path):
         row = next(ln for ln in text.splitlines() if ln.startswith(f"| {r['label']} |"))
         assert f"| {r['alpha_certified']:.4g} |" in row
         assert ("passes" in row) == r["recheck"]["ok"]
+    assert "Figure: terminal/margin.png" in text
     # the verdict words follow verdicts.json (a flipped verdict is caught)
     v = json.loads((out / "verdicts.json").read_text())
     lemma_line = next(ln for ln in text.splitlines() if "thesis's terminal box" in ln)

@@ -294,7 +294,10 @@ def terminal_study(out, quick, say) -> str:
     rows = [terminal_level_case(label, name, ov) for label, name, ov in cases]
     margin_figure(rows, out / "margin.png")
     write_json(out / "terminal.json", dict(rows=rows))
-    by = {r["scenario"]: r for r in rows}
+    by = {}
+    for r in rows:  # the scenario's own weights: the row without overrides
+        if not r["overrides"]:
+            by.setdefault(r["scenario"], r)
     sf = by.get("state_feedback")
     used = [
         "Which level each result uses: the chapter-3 and chapter-4 runs, their "
@@ -320,10 +323,12 @@ def terminal_study(out, quick, say) -> str:
         )
     return (
         "## The terminal region: certified, falsified, sampled (docs/theory.md §3.1)\n\n"
-        + markdown(rows, "terminal/margin.png", timing=False)
+        + markdown(rows, timing=False)
         + "\n"
         + " ".join(used)
-        + "\n"
+        + " Figure: terminal/margin.png (the largest X'Pφ/X'PX the falsifier "
+        "finds on the boundary of Ω_a, the certificate's bound B(a), κ and the "
+        "levels).\n"
     )
 
 
