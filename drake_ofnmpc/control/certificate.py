@@ -294,6 +294,38 @@ def _may_meet_ellipsoid(S, a, lo, hi):
     return bound <= a * (1 + 1e-9)
 
 
+# -- the search over levels ----------------------------------------------
+
+
+def _level_search(top, holds, rel_tol, floor=1e-15):
+    """(lo, its data, hi, its data) for a test holds(a) -> (bool, data) that
+    failed at `top`: levels top·10⁻ᵏ downwards until one holds, then
+    geometric bisection until hi/lo ≤ 1 + rel_tol; lo = 0 (data None) if
+    none holds above top·floor."""
+    lo, lo_data, hi, hi_data = 0.0, None, top, None
+    a = top
+    while a > top * floor:
+        a *= 0.1
+        good, d = holds(a)
+        if good:
+            lo, lo_data = a, d
+            break
+        hi, hi_data = a, d
+    while lo > 0 and hi / lo > 1 + rel_tol:
+        mid = math.sqrt(lo * hi)
+        good, d = holds(mid)
+        if good:
+            lo, lo_data = mid, d
+        else:
+            hi, hi_data = mid, d
+    return lo, lo_data, hi, hi_data
+
+
+def _negate(result):
+    flag, data = result
+    return not flag, data
+
+
 # -- the bound B(a) -------------------------------------------------------
 
 
@@ -423,26 +455,8 @@ def certify(
     if good:
         alpha, binding = top, "input/state bounds"
     else:
-        lo, hi, data = 0.0, top, None
-        # a certified level first (geometric), then bisection
-        a = top
-        while a > top * 1e-15:
-            a *= 0.1
-            good, d = ok(a)
-            if good:
-                lo, data = a, d
-                break
-            hi = a
-        if data is not None:
-            for _ in range(30):
-                if hi / lo < 1.0 + REL_TOL:
-                    break
-                mid = math.sqrt(lo * hi)
-                good, d = ok(mid)
-                if good:
-                    lo, data = mid, d
-                else:
-                    hi = mid
+        # a certified level first (decades down), then bisection
+        lo, data, _, _ = _level_search(top, ok, REL_TOL)
         alpha, binding = lo, "decrease condition"
         if data is None:
             terms, D, boxes = bound.at(top * 1e-12, budget)
@@ -553,22 +567,8 @@ def falsify(
         return Falsification(
             float(alpha_linear), None, tested, time.perf_counter() - t0
         )
-    hi, lo = top, 0.0
-    a = top
-    while a > top * 1e-15:
-        a *= 0.1
-        b, X = fails(a)
-        if not b:
-            lo = a
-            break
-        hi, Xbad = a, X
-    while lo > 0 and hi / lo > 1 + rel_tol:
-        mid = math.sqrt(lo * hi)
-        b, X = fails(mid)
-        if b:
-            hi, Xbad = mid, X
-        else:
-            lo = mid
+    _, _, hi, X = _level_search(top, lambda a: _negate(fails(a)), rel_tol)
+    Xbad = Xbad if X is None else X
     return Falsification(float(hi), Xbad, tested, time.perf_counter() - t0)
 
 

@@ -46,7 +46,7 @@ class UnsupportedExpression(ValueError):
     """An expression kind the generator does not translate (e.g. if-then-else)."""
 
 
-class _Writer:
+class SsaWriter:
     def __init__(self, variables):
         self.col = {v.get_id(): i for i, v in enumerate(variables)}
         self.lines = []
@@ -110,7 +110,7 @@ def batch_function(exprs, variables, name: str = "generated"):
     Raises UnsupportedExpression for kinds it cannot translate."""
     exprs = np.asarray(exprs, dtype=object)
     shape = exprs.shape
-    w = _Writer(list(variables))
+    w = SsaWriter(list(variables))
     outs = [w.emit(e) for e in exprs.reshape(-1)]
     # constant entries come from a template row, filled in one operation
     const = np.zeros(len(outs))

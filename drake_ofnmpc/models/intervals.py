@@ -23,7 +23,7 @@ import math
 import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Variable
 
-from .codegen import UnsupportedExpression
+from .codegen import SsaWriter, UnsupportedExpression
 
 _ULP = 4.0 * np.finfo(float).eps
 _TINY = 4.0 * np.finfo(float).tiny
@@ -216,20 +216,9 @@ _BINARY = {
 OPERATIONS = {**_UNARY, **_BINARY, "add": _add, "mul": _mul}
 
 
-class _Writer:
-    """Static single assignment over the expression DAG, one interval
-    operation per distinct subexpression."""
-
-    def __init__(self, variables):
-        self.col = {v.get_id(): i for i, v in enumerate(variables)}
-        self.lines = []
-        self.memo = {}
-        self.names = {}
-
-    def _new(self, code: str) -> str:
-        name = f"t{len(self.lines)}"
-        self.lines.append(f"    {name} = {code}")
-        return name
+class _Writer(SsaWriter):
+    """Static single assignment over the expression DAG (the code
+    generator's), one interval operation per distinct subexpression."""
 
     def emit(self, e) -> str:
         if isinstance(e, (int, float)):
@@ -256,7 +245,6 @@ class _Writer:
             elif kind == ExpressionKind.Mul:
                 name = self._new(f"OPS['mul']({', '.join(parts)})")
             elif kind in OPERATIONS:
-                self.names[kind.name] = kind
                 name = self._new(f"OPS[K.{kind.name}]({', '.join(parts)})")
             else:
                 raise UnsupportedExpression(f"{kind.name} in {key[:80]}")
