@@ -136,8 +136,9 @@ def alpha_nonlinear_sampled(
     levels = alpha_max * (np.arange(1, radii + 1) / radii) ** 2
     good = 0.0
     for a in levels:
-        r = decrease_condition_ratio(f, K, P, A_K, math.sqrt(a) * D)
-        if np.any(r > kappa):
+        with np.errstate(all="ignore"):  # f may overflow far out: a violation
+            r = decrease_condition_ratio(f, K, P, A_K, math.sqrt(a) * D)
+        if not np.all(r <= kappa):  # NaN counts as a violation
             break
         good = a
     return good

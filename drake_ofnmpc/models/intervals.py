@@ -32,8 +32,9 @@ _INF = math.inf
 
 def _out(lo, hi):
     """[lo, hi] widened outward by 4 ulp (NaN ends become infinite)."""
-    lo = np.where(np.isnan(lo), -_INF, lo - (np.abs(lo) * _ULP + _TINY))
-    hi = np.where(np.isnan(hi), _INF, hi + (np.abs(hi) * _ULP + _TINY))
+    with np.errstate(invalid="ignore", over="ignore"):  # ∞ − ∞: NaN, then ∞
+        lo = np.where(np.isnan(lo), -_INF, lo - (np.abs(lo) * _ULP + _TINY))
+        hi = np.where(np.isnan(hi), _INF, hi + (np.abs(hi) * _ULP + _TINY))
     return lo, hi
 
 
