@@ -253,3 +253,28 @@ def test_a_scalar_model_with_a_known_level_is_certified_close_below_it():
     assert ti.certificate.binding == "decrease condition"
     assert 0.95 * exact <= ti.alpha <= exact
     assert ti.alpha_falsified == pytest.approx(exact, rel=1.5e-2)
+
+
+def test_a_model_too_large_to_differentiate_is_declined_at_once():
+    """Two components of φ in 13 state entries each would need 2 × 8554
+    derivatives of orders 2–5, above MAX_DERIVATIVES: a one-line error
+    naming the ways out, before the symbolic work; 'sampled' still runs
+    (its estimate here is 0: the samples violate the condition at every
+    level of its grid)."""
+    n = 13
+
+    def f(X, u):  # a chain of integrators with a cubic coupling of all
+        s = sum(np.sin(X[j]) - X[j] for j in range(n))
+        head = [X[j + 1] for j in range(n - 2)]
+        return np.array(head + [X[n - 1] + s, u[0] + s])
+
+    sm = SystemModel(f, n, 1)
+    with pytest.raises(
+        ValueError, match=r"would differentiate it \d+ times.*'sampled'"
+    ) as err:
+        compute_terminal_ingredients(sm.prediction_model(), np.eye(n), [[1.0]], 1e3)
+    assert "\n" not in str(err.value)
+    ti = compute_terminal_ingredients(
+        sm.prediction_model(), np.eye(n), [[1.0]], 1e3, alpha="sampled"
+    )
+    assert ti.alpha_source == "sampled" and math.isfinite(ti.alpha)

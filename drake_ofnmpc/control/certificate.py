@@ -54,6 +54,10 @@ import numpy as np
 from ..models.codegen import UnsupportedExpression
 from ..models.intervals import interval_function
 
+MAX_DERIVATIVES = 12000
+"""Symbolic derivatives (orders 2…5 of the non-linear components of φ)
+above which the certificate declines: the two-link arm needs 910 (~3 s);
+a component in 12 variables alone needs 6175."""
 BOX_BUDGET = 4096
 """Sub-boxes per level for the enclosure of D⁴φ (vectorised in one call)."""
 SIGN_PATTERN_LIMIT = 12
@@ -197,6 +201,7 @@ class _Taylor:
         dep = set()
         idx = {v.get_id(): j for j, v in enumerate(Xv)}
         derivs = {}
+        total = 0  # symbolic derivatives to take
         zero = {v: 0.0 for v in Xv}
         for k in range(n):
             vars_k = sorted(idx[v.get_id()] for v in phi[k].GetVariables())
@@ -214,6 +219,16 @@ class _Taylor:
                 continue  # φ_k is linear: only round-off, in linear_residual
             self.components.append(k)
             dep.update(vars_k)
+            count = sum(math.comb(len(vars_k) + o - 1, o) for o in range(2, order + 1))
+            total += count
+            if total > MAX_DERIVATIVES:
+                raise CertificateUnavailable(
+                    f"φ_{k} depends on {len(vars_k)} state entries: the certificate "
+                    f"would differentiate it {count} times (more than "
+                    f"{MAX_DERIVATIVES} derivatives in all, minutes of symbolic "
+                    "work); set controller.terminal_alpha to 'falsified', "
+                    "'sampled' or a number"
+                )
             memo = {(j,): first[j] for j in vars_k}
             for o in range(2, order + 1):
                 for c in itertools.combinations_with_replacement(vars_k, o):
