@@ -179,7 +179,7 @@ class SqpSolver:
         return ocp.cost_of(z), defect
 
     def _line_search(self, z, z_full, cost_full, merits):
-        """(t, cost at the accepted point or None): the longest step
+        """(t, cost at the accepted point or None, stationary): the longest step
         t ∈ {1, ½, ¼, …, 2⁻¹⁰} along Δ = z_full − z with
         φ(z + tΔ) ≤ max(recent φ) + η t D, φ = J + μ‖c‖₁ the exact-penalty
         merit, D = ∇J'Δ − μ‖c(z)‖₁ its directional derivative (the QP step
@@ -188,7 +188,8 @@ class SqpSolver:
         Wright, eq. 18.36). t = 0 when no trial decreases the merit: the
         iterate is kept, so the merit never increases. J is quadratic along
         the segment (the slacks enter linearly and stay ≥ 0), so ∇J'Δ and
-        Δ'∇²JΔ come from J at z, z + Δ/2 and z + Δ."""
+        Δ'∇²JΔ come from J at z, z + Δ/2 and z + Δ. stationary: the merit
+        does not change along Δ beyond round-off (the solve has converged)."""
         d = z_full - z
         J0, c0 = self._merit_terms(z)
         J1 = self.ocp.cost_of(z_full)
@@ -216,7 +217,7 @@ class SqpSolver:
             # the merit is stationary to its evaluation's accuracy along the
             # step: a KKT point whose QP solutions move only in a flat
             # direction (positive slacks of the L1 penalty leave one)
-            return 1.0, "stationary"
+            return 1.0, cost_full, True
         if D >= 0.0:  # not a descent direction (noise, or μ at its cap)
             D = -abs(D)
         t = 1.0
@@ -225,9 +226,9 @@ class SqpSolver:
             Jt, ct = self._merit_terms(zt)
             if math.isfinite(Jt) and math.isfinite(ct):
                 if Jt + mu * ct <= ref + self.MERIT_ETA * t * D + noise:
-                    return t, (cost_full if t == 1.0 else None)
+                    return t, (cost_full if t == 1.0 else None), False
             t *= 0.5
-        return 0.0, None
+        return 0.0, None, False
 
     def _linearise(self, z):
         """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k,
@@ -717,12 +718,11 @@ class SqpSolver:
                     # merit, from iterates that meet the linear constraints
                     # (a warm start's X_0 is the old prediction: its first
                     # step is the full one, the RTI step)
-                    t, cost = self._line_search(z, z_new, cost, merits)
+                    t, cost, stationary = self._line_search(z, z_new, cost, merits)
                     if self.trace is not None:
                         self.trace.append((it, step, t, merits[-1], self._mu))
-                    if cost == "stationary":
+                    if stationary:
                         z, ok, status = z_new, True, "converged"
-                        cost = None
                         break
                     if t == 0.0:
                         ok = True
