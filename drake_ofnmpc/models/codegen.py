@@ -47,6 +47,11 @@ class UnsupportedExpression(ValueError):
 
 
 class SsaWriter:
+    """Static single assignment over an expression DAG: every distinct
+    subexpression is written once (memoised by its text). `emit` walks the
+    DAG; a writer supplies the code of a constant, a variable (its column j)
+    and an operation on its arguments' names."""
+
     def __init__(self, variables):
         self.col = {v.get_id(): i for i, v in enumerate(variables)}
         self.lines = []
@@ -60,12 +65,12 @@ class SsaWriter:
     def emit(self, e) -> str:
         """A name (or literal) holding e's value for every row."""
         if isinstance(e, (int, float)):
-            return repr(float(e))
+            return self.constant(float(e))
         if isinstance(e, Variable):
             e = Expression(e)
         kind = e.get_kind()
         if kind == ExpressionKind.Constant:
-            return repr(float(e.Evaluate()))
+            return self.constant(float(e.Evaluate()))
         key = e.to_string()
         if key in self.memo:
             return self.memo[key]
@@ -73,34 +78,42 @@ class SsaWriter:
             _, (var,) = e.Unapply()
             if var.get_id() not in self.col:
                 raise UnsupportedExpression(f"unknown variable {var} in {key[:80]}")
-            name = f"A[:, {self.col[var.get_id()]}]"
+            name = self.variable(self.col[var.get_id()])
         else:
             _, args = e.Unapply()
-            parts = [self.emit(a) for a in args]
-            if kind == ExpressionKind.Add:
-                # Drake keeps the constant term first, 0.0 when absent
-                if parts[0] == "0.0":
-                    parts = parts[1:]
-                code = " + ".join(parts).replace("+ -", "- ")
-            elif kind == ExpressionKind.Mul:
-                if parts[0] == "1.0":
-                    parts = parts[1:]
-                elif parts[0] == "-1.0":
-                    parts = ["-" + parts[1], *parts[2:]]
-                code = " * ".join(parts)
-            elif kind == ExpressionKind.Div:
-                code = f"{parts[0]} / {parts[1]}"
-            elif kind == ExpressionKind.Pow:
-                code = f"{parts[0]} ** {parts[1]}"
-            elif kind in _UNARY:
-                code = f"{_UNARY[kind]}({parts[0]})"
-            elif kind in _BINARY:
-                code = f"{_BINARY[kind]}({parts[0]}, {parts[1]})"
-            else:
-                raise UnsupportedExpression(f"{kind.name} in {key[:80]}")
-            name = self._new(code)
+            name = self.operation(kind, [self.emit(a) for a in args], key)
         self.memo[key] = name
         return name
+
+    def constant(self, c: float) -> str:
+        return repr(c)
+
+    def variable(self, j: int) -> str:
+        return f"A[:, {j}]"
+
+    def operation(self, kind, parts, key) -> str:
+        if kind == ExpressionKind.Add:
+            # Drake keeps the constant term first, 0.0 when absent
+            if parts[0] == "0.0":
+                parts = parts[1:]
+            code = " + ".join(parts).replace("+ -", "- ")
+        elif kind == ExpressionKind.Mul:
+            if parts[0] == "1.0":
+                parts = parts[1:]
+            elif parts[0] == "-1.0":
+                parts = ["-" + parts[1], *parts[2:]]
+            code = " * ".join(parts)
+        elif kind == ExpressionKind.Div:
+            code = f"{parts[0]} / {parts[1]}"
+        elif kind == ExpressionKind.Pow:
+            code = f"{parts[0]} ** {parts[1]}"
+        elif kind in _UNARY:
+            code = f"{_UNARY[kind]}({parts[0]})"
+        elif kind in _BINARY:
+            code = f"{_BINARY[kind]}({parts[0]}, {parts[1]})"
+        else:
+            raise UnsupportedExpression(f"{kind.name} in {key[:80]}")
+        return self._new(code)
 
 
 def batch_function(exprs, variables, name: str = "generated"):

@@ -21,7 +21,7 @@ else raises UnsupportedExpression.
 import math
 
 import numpy as np
-from pydrake.symbolic import Expression, ExpressionKind, Variable
+from pydrake.symbolic import Expression, ExpressionKind
 
 from .codegen import SsaWriter, UnsupportedExpression
 
@@ -218,39 +218,23 @@ OPERATIONS = {**_UNARY, **_BINARY, "add": _add, "mul": _mul}
 
 
 class _Writer(SsaWriter):
-    """Static single assignment over the expression DAG (the code
-    generator's), one interval operation per distinct subexpression."""
+    """The code generator's SSA walk, one interval operation per distinct
+    subexpression."""
 
-    def emit(self, e) -> str:
-        if isinstance(e, (int, float)):
-            return self._new(f"_point({float(e)!r}, S)")
-        if isinstance(e, Variable):
-            e = Expression(e)
-        kind = e.get_kind()
-        if kind == ExpressionKind.Constant:
-            return self._new(f"_point({float(e.Evaluate())!r}, S)")
-        key = e.to_string()
-        if key in self.memo:
-            return self.memo[key]
-        if kind == ExpressionKind.Var:
-            _, (var,) = e.Unapply()
-            if var.get_id() not in self.col:
-                raise UnsupportedExpression(f"unknown variable {var} in {key[:80]}")
-            j = self.col[var.get_id()]
-            name = self._new(f"(LO[:, {j}], HI[:, {j}])")
-        else:
-            _, args = e.Unapply()
-            parts = [self.emit(a) for a in args]
-            if kind == ExpressionKind.Add:
-                name = self._new(f"OPS['add']({', '.join(parts)})")
-            elif kind == ExpressionKind.Mul:
-                name = self._new(f"OPS['mul']({', '.join(parts)})")
-            elif kind in OPERATIONS:
-                name = self._new(f"OPS[K.{kind.name}]({', '.join(parts)})")
-            else:
-                raise UnsupportedExpression(f"{kind.name} in {key[:80]}")
-        self.memo[key] = name
-        return name
+    def constant(self, c: float) -> str:
+        return self._new(f"_point({c!r}, S)")
+
+    def variable(self, j: int) -> str:
+        return self._new(f"(LO[:, {j}], HI[:, {j}])")
+
+    def operation(self, kind, parts, key) -> str:
+        if kind == ExpressionKind.Add:
+            return self._new(f"OPS['add']({', '.join(parts)})")
+        if kind == ExpressionKind.Mul:
+            return self._new(f"OPS['mul']({', '.join(parts)})")
+        if kind in OPERATIONS:
+            return self._new(f"OPS[K.{kind.name}]({', '.join(parts)})")
+        raise UnsupportedExpression(f"{kind.name} in {key[:80]}")
 
 
 def interval_function(exprs, variables, name: str = "interval"):
