@@ -8,7 +8,9 @@ except Exception:  # pragma: no cover - not installed
     __version__ = "0.0.0+unknown"
 
 from .control.controller import DIAGNOSTICS, SAMPLE_STATUS, NmpcController
-from .control.sqp import SqpSolver
+from .control.nlp import NlpOcpSolver
+from .control.ocp import OcpDescription, OcpResult, SolveStatus
+from .control.sqp import RtiSolver, SqpSolver
 from .control.terminal import TerminalIngredients, compute_terminal_ingredients
 from .control.transcription import MultipleShootingOCP, TerminalSet
 from .estimation.observer import (
@@ -69,6 +71,11 @@ __all__ = [
     "restart_at_samples",
     "Scenario",
     "SqpSolver",
+    "RtiSolver",
+    "NlpOcpSolver",
+    "OcpDescription",
+    "OcpResult",
+    "SolveStatus",
     "SystemModel",
     "TerminalIngredients",
     "TerminalSet",

@@ -281,3 +281,89 @@ def input_bounds(owner, u_max, m, u_lower=None, u_upper=None):
                 "(the origin, u = 0, must lie strictly inside the input bounds)",
             )
     return lo.astype(float), hi.astype(float)
+
+
+def state_bounds(owner, n, x_max=None, x_lower=None, x_upper=None):
+    """(lower, upper) of the n state components at nodes 1 … N, or
+    (None, None) for none: `x_lower`/`x_upper` where given (±inf: that side
+    unbounded), else ∓x_max. The origin must lie strictly inside (every
+    lower < 0 < every upper), as for the inputs."""
+    if x_max is None and x_lower is None and x_upper is None:
+        return None, None
+    if x_max is not None:
+        sym = vector(owner, "x_max", x_max, n, positive=True, min_positive=1e-6)
+    else:
+        sym = np.full(n, math.inf)
+    out = []
+    for name, given, default, sign in (
+        ("x_lower", x_lower, -sym, -1.0),
+        ("x_upper", x_upper, sym, 1.0),
+    ):
+        if given is None:
+            out.append(np.asarray(default, float))
+            continue
+        v = _numeric_array(owner, name, given, "a list of numbers").reshape(-1)
+        if v.size != n:
+            raise _fail(owner, name, given, f"must have {n} entries, not {v.size}")
+        if np.isnan(v).any():
+            raise _fail(owner, name, given, "entries must not be NaN")
+        finite = np.isfinite(v)
+        if (np.abs(v[finite]) > MAX_MAGNITUDE).any():
+            raise _fail(
+                owner,
+                name,
+                given,
+                f"entries must be ≤ {MAX_MAGNITUDE:g} in magnitude",
+            )
+        if not (sign * v >= 1e-6).all():
+            raise _fail(
+                owner,
+                name,
+                given,
+                f"must be {'< 0' if sign < 0 else '> 0'} (or {'-' if sign < 0 else ''}"
+                "inf: unbounded) in every component (the origin must lie strictly "
+                "inside the state bounds)",
+            )
+        out.append(v)
+    return out[0], out[1]
+
+
+def index_set(owner, name, value, n) -> tuple:
+    """A list of distinct integer indices in 0 … n − 1, as a sorted tuple."""
+    allowed = f"must be a list of distinct indices in 0 … {n - 1}"
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise _fail(owner, name, value, allowed)
+    idx = list(value)
+    if not all(is_number(i) and float(i).is_integer() for i in idx):
+        raise _fail(owner, name, idx, allowed)
+    idx = [int(i) for i in idx]
+    if any(not 0 <= i < n for i in idx) or len(set(idx)) != len(idx):
+        raise _fail(owner, name, idx, allowed)
+    return tuple(sorted(idx))
+
+
+def weights(owner, name, value, n, zero_ok=False, hi=1e8) -> np.ndarray:
+    """One number or n numbers, each > 0 (≥ 0 if zero_ok) and ≤ hi, as n."""
+    if is_number(value):
+        w = np.full(n, float(value))
+    else:
+        w = _numeric_array(owner, name, value, "a number or a list").reshape(-1)
+        if w.size != n:
+            raise _fail(owner, name, value, f"must have {n} entries, not {w.size}")
+    if (
+        not np.isfinite(w).all()
+        or (w > hi).any()
+        or ((w < 0).any() if zero_ok else (w <= 0).any())
+    ):
+        raise _fail(
+            owner,
+            name,
+            value,
+            f"entries must be {'≥ 0' if zero_ok else '> 0'} and ≤ {hi:g}",
+        )
+    return w
+
+
+def refuse(owner, name, value, allowed) -> ValueError:
+    """The ValueError of this layer: `owner.name = value: allowed`."""
+    return _fail(owner, name, value, allowed)

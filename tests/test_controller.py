@@ -227,8 +227,8 @@ def test_never_needs_snopt(solver):
         assert c.sqp._solver.solver_id() == ClarabelSolver.id()
         res = c.sqp._solver.Solve(c.sqp.qp)  # the QP the SQP solves
     else:
-        assert c.ocp.nlp_solver.solver.solver_id() in free
-        res = c.ocp.nlp_solver.solver.Solve(c.ocp.nlp)
+        assert c.solver._solver.solver.solver_id() in free
+        res = c.solver._solver.solver.Solve(c.solver.nlp)
     assert res.get_solver_id() in free and res.get_solver_id() != SnoptSolver.id()
     import pathlib
 

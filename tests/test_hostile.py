@@ -16,12 +16,14 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from ocps import make_ocp
 
 from drake_ofnmpc import (
     ControllerConfig,
     ManipulatorParams,
-    MultipleShootingOCP,
+    OcpDescription,
     PredictionModel,
+    SolveStatus,
     SqpSolver,
     TerminalSet,
     compute_terminal_ingredients,
@@ -231,20 +233,92 @@ def test_stdout_json_is_strict(tmp_path, capsys):
         ),
         (lambda: simulate("state_feedback"), "simulate: scenario must be a Scenario"),
         (
-            lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], 0.2, 20, math.nan),
-            "MultipleShootingOCP.u_max = nan",
+            lambda: make_ocp(MODEL, np.eye(4), [[1.0]], 0.2, 20, math.nan),
+            "OcpDescription.u_lower = array([nan])",
         ),
         (
-            lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], -1, 20, 20.0),
-            "MultipleShootingOCP.Tp = -1",
+            lambda: make_ocp(MODEL, np.eye(4), [[1.0]], -1, 20, 20.0),
+            "OcpDescription.horizon = -1",
         ),
         (
-            lambda: MultipleShootingOCP(MODEL, -np.eye(4), [[1.0]], 0.2, 20, 20.0),
-            "MultipleShootingOCP.Q = ",
+            lambda: make_ocp(MODEL, -np.eye(4), [[1.0]], 0.2, 20, 20.0),
+            "OcpDescription.Q = ",
         ),
         (
-            lambda: MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], 0.2, 10**6, 20.0),
-            "MultipleShootingOCP.N = 1000000",
+            lambda: make_ocp(MODEL, np.eye(4), [[1.0]], 0.2, 10**6, 20.0),
+            "OcpDescription.nodes = 1000000",
+        ),
+        (
+            lambda: OcpDescription(
+                MODEL,
+                np.eye(4),
+                [[1.0]],
+                0.2,
+                20,
+                [-1],
+                [1],
+                soft_states=(4,),
+                x_lower=[-1] * 4,
+                x_upper=[1] * 4,
+            ),
+            "OcpDescription.soft_states = [4]: must be a list of distinct indices in 0 … 3",
+        ),
+        (
+            lambda: OcpDescription(
+                MODEL,
+                np.eye(4),
+                [[1.0]],
+                0.2,
+                20,
+                [-1],
+                [1],
+                x_lower=[-1, -1, 0.5, -1],
+                x_upper=[1] * 4,
+            ),
+            "OcpDescription.x_lower = [-1, -1, 0.5, -1]: must be < 0",
+        ),
+        (
+            lambda: OcpDescription(
+                MODEL,
+                np.eye(4),
+                [[1.0]],
+                0.2,
+                20,
+                [-1],
+                [1],
+                x_lower=[-1] * 4,
+                x_upper=[1, 1, math.nan, 1],
+            ),
+            "OcpDescription.x_upper = [1, 1, nan, 1]: entries must not be NaN",
+        ),
+        (
+            lambda: OcpDescription(
+                MODEL, np.eye(4), [[1.0]], 0.2, 20, [-1], [1], x_lower=[-1] * 4
+            ),
+            "give both x_lower and x_upper",
+        ),
+        (
+            lambda: OcpDescription(
+                MODEL,
+                np.eye(4),
+                [[1.0]],
+                0.2,
+                20,
+                [-1],
+                [1],
+                x_lower=[-1] * 4,
+                x_upper=[1] * 4,
+                soft_states=(0, 1),
+                state_l1=[1, 2, 1, 1],
+                penalty="group",
+            ),
+            "OcpDescription.state_l1 = [1.0, 2.0]: penalty 'group'",
+        ),
+        (
+            lambda: OcpDescription(
+                MODEL, np.eye(4), [[1.0]], 0.2, 20, [-1], [1], state_l2=-1.0
+            ),
+            "OcpDescription.state_l2 = -1.0: entries must be ≥ 0",
         ),
         (lambda: TerminalSet("circle"), "TerminalSet.kind = 'circle'"),
         (lambda: TerminalSet("box"), "TerminalSet.box = None"),
@@ -292,11 +366,12 @@ def test_model_without_equilibrium_at_the_origin_refused():
 
 
 def test_sqp_with_non_finite_state_fails_cleanly():
-    ocp = MultipleShootingOCP(MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, build_nlp=False)
+    ocp = make_ocp(MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0)
     for x0 in ([math.nan] * 4, [1e308] * 4, [math.inf, 0, 0, 0]):
         res = SqpSolver(ocp).solve(x0)
         assert not res.success and not res.usable
-        assert res.status == "invalid initial state" and np.isfinite(res.z).all()
+        assert res.status is SolveStatus.INVALID_INITIAL_STATE
+        assert np.isfinite(res.z).all()
 
 
 # ------------------------------------------- run-time containment, exit 3

@@ -33,6 +33,7 @@ SCHEMA = [
     (ControllerConfig, "state_slack_weight", "real", 0.0, True, 1e8, False, True),
     (ControllerConfig, "terminal_slack_weight", "real", 0.0, True, 1e8, False, True),
     (ControllerConfig, "feasibility_tol", "real", 0.0, True, 1.0, False, True),
+    (ControllerConfig, "slack_l2_weight", "real", 0.0, False, 1e8, False, True),
     (ControllerConfig, "sqp_max_iterations", "int", 1, False, 1000, False, True),
     (ControllerConfig, "sqp_tolerance", "real", 1e-14, False, 1.0, False, True),
     (ControllerConfig, "time_budget", "real", 0.0, True, 1.0, False, True),  # ≤ 100·δ

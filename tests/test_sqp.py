@@ -1,10 +1,11 @@
 import numpy as np
 import pytest
+from ocps import ipopt, make_ocp
 
 from drake_ofnmpc import ManipulatorParams
 from drake_ofnmpc.control.sqp import SqpSolver
 from drake_ofnmpc.control.terminal import compute_terminal_ingredients
-from drake_ofnmpc.control.transcription import MultipleShootingOCP, TerminalSet
+from drake_ofnmpc.control.transcription import TerminalSet
 from drake_ofnmpc.models.interface import PredictionModel
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
@@ -27,7 +28,7 @@ def test_sqp_agrees_with_ipopt(kind, x0):
     ti, term = terminal(kind)
     ocp = table_3_2_ocp(term, ti.P)
     x0 = np.array(x0)
-    ip = ocp.solve(x0)
+    ip = ipopt(ocp).solve(x0)
     # tol 5e-7: where slacks are positive every QP goes to Clarabel, whose
     # accuracy (~1e-8) leaves steps of up to 4e-8 at the fixed point
     # (measured from x0 = (0.9, 0, 0.9, 0), box and ellipsoid): ≥ 10× that.
@@ -45,14 +46,12 @@ def test_sqp_agrees_with_ipopt(kind, x0):
 
 def table_3_2_ocp(term, P, **kw):
     """The OCP with Table 3.2's weights, bounds, Tp and N."""
-    return MultipleShootingOCP(
-        MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, P, **kw
-    )
+    return make_ocp(MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, P, **kw)
 
 
 def box_free_ocp():
     """No terminal set, no terminal penalty, QP only."""
-    return table_3_2_ocp(TerminalSet(), None, build_nlp=False)
+    return table_3_2_ocp(TerminalSet(), None)
 
 
 def test_rti_step_from_converged_plan_stays_converged():
@@ -95,7 +94,7 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
     same step, to Clarabel's accuracy; the condensed path is taken for a
     good share of them (with active input bounds among them)."""
     ti, term = terminal(kind)
-    ocp = table_3_2_ocp(term, ti.P, soft=soft, build_nlp=False)
+    ocp = table_3_2_ocp(term, ti.P, soft=soft)
     sqp = SqpSolver(ocp)
     rng = np.random.default_rng(3)
     used = active = 0
@@ -144,7 +143,7 @@ def test_prepared_rti_step_equals_the_direct_one(kind):
     states where the condensed step, the active-set solver and Clarabel are
     each taken."""
     ti, term = terminal(kind)
-    ocp = table_3_2_ocp(term, ti.P, build_nlp=False)
+    ocp = table_3_2_ocp(term, ti.P)
     direct, split = SqpSolver(ocp), SqpSolver(ocp)
     rng = np.random.default_rng(5)
     paths = set()
@@ -187,7 +186,7 @@ def test_softening_per_constraint_group(soft, weights, penalty):
     ocp = table_3_2_ocp(term, ti.P, soft=soft, slack_weight=weights, penalty=penalty)
     x0 = np.array([0.9, 0.0, 0.9, 0.0])
     sq = SqpSolver(ocp).solve(x0, None, 50, 5e-7)
-    ip = ocp.solve(x0)
+    ip = ipopt(ocp).solve(x0)
     if not soft[1]:
         assert not sq.usable and not sq.success
         assert not ip.success
@@ -231,7 +230,6 @@ def test_the_condensed_certificate_is_the_softenings_own(penalty):
         soft=(True, False),
         slack_weight=(3.0, 1e4),
         penalty=penalty,
-        build_nlp=False,
     )
     sqp = SqpSolver(ocp)
     rng = np.random.default_rng(7)
@@ -266,7 +264,6 @@ def test_the_certificate_has_one_group_per_slack(penalty):
         soft=True,
         slack_weight=(7.0, 5.0),
         penalty=penalty,
-        build_nlp=False,
     )
     sqp = SqpSolver(ocp)
     L = ocp.layout
@@ -289,18 +286,16 @@ def test_asymmetric_input_bounds_bind_where_they_are(kind):
     step; the same problem with [−20, 20] has a different, cheaper plan."""
     ti, term = terminal(kind)
     x0 = np.array([0.3, 0.0, 0.3, 2.0])  # the rotor spinning: brake it
-    ocp = MultipleShootingOCP(
+    ocp = make_ocp(
         MODEL, np.eye(4), [[1.0]], 0.2, 20, ([-3.0], [12.0]), [1.5] * 4, term, ti.P
     )
     sq = SqpSolver(ocp).solve(x0, None, 50, 5e-7)
-    ip = ocp.solve(x0)
+    ip = ipopt(ocp).solve(x0)
     assert sq.success and ip.success
     assert sq.U.min() == pytest.approx(-3.0, abs=1e-7) and sq.U.max() <= 12.0 + 1e-7
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
     np.testing.assert_allclose(sq.U, ip.U, atol=2e-2 if sq.max_slack > 1e-5 else 5e-4)
-    sym = MultipleShootingOCP(
-        MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, ti.P, build_nlp=False
-    )
+    sym = make_ocp(MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, ti.P)
     wide = SqpSolver(sym).solve(x0, None, 50, 5e-7)
     assert wide.U.min() < -3.5 and wide.cost < sq.cost
     # the condensed path (active lower bounds) against Clarabel, one RTI step
@@ -326,7 +321,7 @@ def test_per_channel_bounds_of_a_two_input_model():
     ti = compute_terminal_ingredients(
         model, np.eye(n), np.eye(2), ([-2.0, -6.0], [5.0, 1.0])
     )
-    ocp = MultipleShootingOCP(
+    ocp = make_ocp(
         model,
         np.eye(n),
         np.eye(2),
@@ -339,7 +334,7 @@ def test_per_channel_bounds_of_a_two_input_model():
     )
     x0 = np.array([0.2, -0.2, 0.0, 0.0, 0.2, -0.2, 2.0, -2.0])  # rotors spinning
     sq = SqpSolver(ocp).solve(x0, None, 50, 5e-7)
-    ip = ocp.solve(x0)
+    ip = ipopt(ocp).solve(x0)
     assert sq.success and ip.success
     U = sq.U.reshape(-1, 2)
     assert (U[:, 0] >= -2 - 1e-7).all() and (U[:, 0] <= 5 + 1e-7).all()
@@ -361,7 +356,7 @@ def test_line_search_reaches_ipopts_solution_and_never_raises_the_merit(x0):
     ti, term = terminal("ellipsoid")
     ocp = table_3_2_ocp(term, ti.P)
     x0 = np.array(x0)
-    ip = ocp.solve(x0)
+    ip = ipopt(ocp).solve(x0)
     sqp = SqpSolver(ocp)
     sqp.globalize = True
     sqp.trace = []

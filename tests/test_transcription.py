@@ -1,12 +1,13 @@
 import numpy as np
 import pytest
+from ocps import ipopt, make_ocp
 from pydrake.math import DiscreteAlgebraicRiccatiEquation
 from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 
 from drake_ofnmpc import ManipulatorParams
 from drake_ofnmpc.control.prediction import rk4_batch, rk4_step
 from drake_ofnmpc.control.sqp import SqpSolver
-from drake_ofnmpc.control.transcription import MultipleShootingOCP, TerminalSet
+from drake_ofnmpc.control.transcription import TerminalSet
 from drake_ofnmpc.models.interface import PredictionModel
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
@@ -26,9 +27,7 @@ def test_prediction_converges_at_fourth_order_in_substeps():
     ref = fine_rollout(x0, U, 0.01)
     errs = []
     for M in (1, 2, 4, 8):
-        ocp = MultipleShootingOCP(
-            MODEL, np.eye(4), [[1]], 0.2, 20, 20, substeps=M, build_nlp=False
-        )
+        ocp = make_ocp(MODEL, np.eye(4), [[1]], 0.2, 20, 20, substeps=M)
         errs.append(np.abs(ocp.predict(x0, U) - ref).max())
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert errs[0] < 1e-5  # M = 1 (the default) is already accurate here
@@ -78,7 +77,7 @@ def test_lqr_oracle(solver):
     K = np.linalg.solve(h * R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
     Kd, _ = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, h * Q, h * R)
     np.testing.assert_allclose(K, Kd, rtol=1e-9)
-    ocp = MultipleShootingOCP(
+    ocp = make_ocp(
         lin,
         Q,
         R,
@@ -89,7 +88,6 @@ def test_lqr_oracle(solver):
         terminal=TerminalSet(),
         terminal_penalty=S - 0.5 * h * Q,
         soft=False,
-        build_nlp=solver == "ipopt",
     )
     del p
     for x0 in ([0.05, 0.0, 0.05, 0.0], [-0.02, 0.1, 0.03, -0.2]):
@@ -97,7 +95,7 @@ def test_lqr_oracle(solver):
         if solver == "sqp":
             res = SqpSolver(ocp).solve(x0, None, 5)
         else:
-            res = ocp.solve(x0)
+            res = ipopt(ocp).solve(x0)
         assert res.success
         np.testing.assert_allclose(res.U[0], -K @ x0, atol=1e-4)
         # The optimal cost is the quadratic form of the value function.
@@ -107,16 +105,14 @@ def test_lqr_oracle(solver):
 
 def test_soft_constraints_report_hard_feasibility():
     box = TerminalSet("box", box=np.array([0.5, 1.0, 0.5, 1.0]))
-    ocp = MultipleShootingOCP(
-        MODEL, np.eye(4), [[1]], 0.2, 20, 20, [1.5] * 4, box, build_nlp=False
-    )
+    ocp = make_ocp(MODEL, np.eye(4), [[1]], 0.2, 20, 20, [1.5] * 4, box)
     sqp = SqpSolver(ocp)
     far = sqp.solve(np.array([0.9, 0.0, 0.9, 0.0]), None, 50)
     assert far.success and not far.hard_feasible and far.max_slack > 0.1
     near = sqp.solve(np.array([0.3, 0.0, 0.3, 0.0]), None, 50)
     assert near.success and near.hard_feasible
     # Where the hard problem is feasible the soft solution is the hard one.
-    hard = MultipleShootingOCP(
+    hard = make_ocp(
         MODEL,
         np.eye(4),
         [[1]],
@@ -126,7 +122,6 @@ def test_soft_constraints_report_hard_feasibility():
         [1.5] * 4,
         box,
         soft=False,
-        build_nlp=False,
     )
     hres = SqpSolver(hard).solve(np.array([0.3, 0.0, 0.3, 0.0]), None, 50)
     np.testing.assert_allclose(near.U, hres.U, atol=1e-5)

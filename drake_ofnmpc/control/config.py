@@ -7,13 +7,13 @@ import typing
 import numpy as np
 
 from .. import validation as V
+from .ocp import PENALTIES
 from .solver_options import check_solver_options
 
 SolverOption = typing.Union[int, float, str]
 
 TERMINAL_SETS = ("box", "ellipsoid", "none")
 SOLVERS = ("sqp", "ipopt", "nlopt")
-PENALTIES = ("component", "group")
 MODES = ("converged", "rti", "sqp")
 
 
@@ -42,7 +42,13 @@ class ControllerConfig:
     """Upper bound of each input channel (m entries, each > 0); null: u_max."""
     x_max: list[float] | None = dataclasses.field(default_factory=lambda: [1.5] * 4)
     """State bounds |X_j| ≤ x_max[j] at the nodes after the initial one
-    (null: none)."""
+    (null: none), unless x_lower / x_upper give each component's own."""
+    x_lower: list[float] | None = None
+    """Lower bound of each state component at nodes 1 … N (n entries, each
+    < 0; -.inf: none); null: −x_max."""
+    x_upper: list[float] | None = None
+    """Upper bound of each state component at nodes 1 … N (n entries, each
+    > 0; .inf: none); null: x_max."""
     terminal_set: str = "box"
     """'box' (thesis section 3.6), 'ellipsoid' (QIH Ω_α), or 'none'."""
     terminal_box: list[float] = dataclasses.field(
@@ -66,6 +72,11 @@ class ControllerConfig:
     """Soften the state box (null: as soft_constraints)."""
     soft_terminal: bool | None = None
     """Soften the terminal set (null: as soft_constraints)."""
+    soft_state_components: list[int] | None = None
+    """Indices of the state components whose bounds are softened when the
+    state bounds are soft (null: all); the others stay hard."""
+    slack_l2_weight: float = 0.0
+    """L2 weight of every slack (w2·s² beside the L1 term; 0: none)."""
     state_slack_weight: float | None = None
     """L1 weight of the state-box slacks (null: slack_weight)."""
     terminal_slack_weight: float | None = None
@@ -153,8 +164,7 @@ class ControllerConfig:
                 f"Tp = {Tp:g}"
             )
         V.input_bounds(o, self.u_max, m, self.u_lower, self.u_upper)
-        if self.x_max is not None:
-            V.vector(o, "x_max", self.x_max, nx, positive=True, min_positive=1e-6)
+        x_lo, _ = V.state_bounds(o, nx, self.x_max, self.x_lower, self.x_upper)
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
         if self.terminal_set == "box":  # (sized by the model only when used)
             V.vector(
@@ -178,6 +188,16 @@ class ControllerConfig:
         for name in ("state_slack_weight", "terminal_slack_weight"):
             if getattr(self, name) is not None:
                 V.positive(o, name, getattr(self, name), hi=1e8)
+        if self.soft_state_components is not None:
+            idx = V.index_set(
+                o, "soft_state_components", self.soft_state_components, nx
+            )
+            if x_lo is None:
+                raise ValueError(
+                    f"{o}.soft_state_components = {V.show(idx)}: there are no state "
+                    "bounds to soften (x_max is null)"
+                )
+        V.number(o, "slack_l2_weight", self.slack_l2_weight, 0.0, 1e8)
         V.choice(o, "penalty", self.penalty, PENALTIES)
         V.number(o, "feasibility_tol", self.feasibility_tol, 0.0, 1.0, lo_open=True)
         V.choice(o, "mode", self.mode, MODES)
@@ -235,6 +255,13 @@ class ControllerConfig:
         """(lower, upper) of the m input channels (`validation.input_bounds`)."""
         return V.input_bounds(
             "ControllerConfig", self.u_max, m, self.u_lower, self.u_upper
+        )
+
+    def state_bounds(self, n: int):
+        """(lower, upper) of the n state components at nodes 1 … N, or
+        (None, None) (`validation.state_bounds`)."""
+        return V.state_bounds(
+            "ControllerConfig", n, self.x_max, self.x_lower, self.x_upper
         )
 
     @property

@@ -49,11 +49,13 @@ from .. import validation as V
 from ..models.interface import PredictionModel
 from ..validation import MAX_MAGNITUDE as MAX_STATE
 from .config import ControllerConfig
+from .nlp import NlpOcpSolver
+from .ocp import OcpDescription, SolveStatus, symmetric_state_bound
 from .prediction import rk4_step
-from .sqp import SqpSolver
+from .sqp import RtiSolver, SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
 from .threads import one_blas_thread
-from .transcription import MultipleShootingOCP, TerminalSet
+from .transcription import MultipleShootingOCP
 
 SAMPLE_STATUS = (
     "converged",  # SQP fixed point ‖Δz‖∞ ≤ sqp_tolerance, or the NLP solver's success
@@ -100,15 +102,6 @@ _D_QP_SOLVER_CALLS = DIAGNOSTICS.index("qp_solver_calls")
 _D_SAMPLE_TIME = DIAGNOSTICS.index("sample_time")
 _D_FEEDBACK_TIME = DIAGNOSTICS.index("feedback_time")
 _D_MAX_ABS_U_PLAN = DIAGNOSTICS.index("max_abs_u_plan")
-
-
-_STATUS_OF = {
-    "converged": "converged",
-    "rti step": "rti_step",
-    "iteration cap": "iteration_cap",
-    "time budget reached": "time_budget",
-    "no merit descent": "no_descent",
-}
 
 
 @dataclasses.dataclass
@@ -158,57 +151,39 @@ class NmpcController(LeafSystem):
         Q = np.asarray(config.Q, float)
         R = np.asarray(config.R, float)
         if terminal is None:
+            x_lo, x_hi = config.state_bounds(n)
             terminal = compute_terminal_ingredients(
                 model,
                 Q,
                 R,
                 config.input_bounds(model.m),
-                config.x_max,
+                symmetric_state_bound(x_lo, x_hi),
                 config.kappa_fraction,
                 alpha=config.terminal_alpha
                 if config.terminal_set == "ellipsoid"
                 else "sampled",
             )
         self.terminal = terminal
-        if config.terminal_set == "box":
-            tset = TerminalSet("box", box=np.asarray(config.terminal_box, float))
-        elif config.terminal_set == "ellipsoid":
-            tset = TerminalSet("ellipsoid", P=terminal.P, alpha=terminal.alpha)
-        else:
-            tset = TerminalSet()
+        self.description = OcpDescription.from_config(config, model, terminal)
+        """What the OCP is (`OcpDescription`); `ocp` its transcription."""
+        self.ocp = MultipleShootingOCP(self.description)
         solver = config.effective_solver
-        use_nlp = solver != "sqp"
-        self.ocp = MultipleShootingOCP(
-            model,
-            Q,
-            R,
-            config.Tp,
-            config.N,
-            config.input_bounds(model.m),
-            config.x_max,
-            tset,
-            terminal.P if config.terminal_penalty else None,
-            substeps=config.rk4_substeps,
-            soft=config.softening[0],
-            slack_weight=config.softening[1],
-            feasibility_tol=config.feasibility_tol,
-            penalty=config.penalty,
-            solver=solver if use_nlp else "ipopt",
-            solver_options=dict(config.solver_options) if use_nlp else {},
-            build_nlp=use_nlp,
-        )
-        self.sqp = (
-            None
-            if use_nlp
-            else SqpSolver(
+        if solver != "sqp":
+            self.solver = NlpOcpSolver(self.ocp, solver, dict(config.solver_options))
+        else:
+            kind = RtiSolver if config.mode == "rti" else SqpSolver
+            self.solver = kind(
                 self.ocp,
                 dict(config.solver_options),
                 fast_path=bool(config.condensed_qp),
                 clock=clock,
+                max_iterations=config.sqp_max_iterations,
+                tol=config.sqp_tolerance,
+                line_search=bool(config.sqp_line_search),
             )
-        )
-        if self.sqp is not None:
-            self.sqp.globalize = bool(config.sqp_line_search)
+        """The OCP's solver (`NlpOcpSolver`, `SqpSolver` or `RtiSolver`):
+        ``solve(x0, guess) -> OcpResult``."""
+        self.sqp = self.solver if isinstance(self.solver, SqpSolver) else None
         self._shift = config.shift
         self._budget = config.budget
         """Wall-clock budget of a sample [s] (inf: none)."""
@@ -344,41 +319,29 @@ class NmpcController(LeafSystem):
             plan_valid and self.sqp is not None and self.sqp.needs_full_qp(plan)
         )
         budget = self._budget
-        if self.sqp is None:
-            res = self.ocp.solve(x, z0)
-        elif cfg.mode == "rti":
-            if not plan_valid:
-                # a cold start: one RTI step from the saturated LQR law's
-                # rollout, refined by the next samples' steps (deterministic,
-                # and one QP within any budget)
-                z0 = self.lqr_rollout(x)
-                prep = None
-            res = self.sqp.solve(
-                x,
-                z0,
-                max_iterations=1,
-                defect_check=False,
-                infeasible_hint=hint,
-                prepared=prep,
-            )
-        else:
-            if z0 is None:
-                # a cold start: from the saturated LQR law's rollout
-                z0 = self.lqr_rollout(x)
+        if not plan_valid and self.sqp is not None:
+            # a cold start: from the saturated LQR law's rollout (rti: one
+            # RTI step from it, refined by the next samples' steps;
+            # deterministic, and one QP within any budget)
+            z0 = self.lqr_rollout(x)
+            prep = None
+        if self.sqp is not None and cfg.mode != "rti":
             iterations = (
                 cfg.sqp_max_iterations
                 if cfg.mode == "sqp" and plan_valid
                 else max(50, cfg.sqp_max_iterations)
             )
-            res = self.sqp.solve(
-                x,
-                z0,
-                iterations,
-                cfg.sqp_tolerance,
-                budget - (self.clock() - t0),
-                defect_check=False,
-                infeasible_hint=hint,
-            )
+        else:
+            iterations = None
+        res = self.solver.solve(
+            x,
+            z0,
+            max_iterations=iterations,
+            time_budget=budget - (self.clock() - t0),
+            defect_check=False,
+            infeasible_hint=hint,
+            prepared=prep,
+        )
         injected = bool(self.force_failure or fail)
         ok = res.usable and not injected
         if ok:
@@ -413,13 +376,11 @@ class NmpcController(LeafSystem):
         elif not ok:
             code = (
                 "time_budget"
-                if res.status == "time budget reached"
+                if res.status is SolveStatus.TIME_BUDGET
                 else "solver_failure"
             )
-        else:  # a usable solution: the SQP's status, or the NLP solver's success
-            code = _STATUS_OF.get(res.status) or (
-                "converged" if res.success else "solver_failure"
-            )
+        else:  # a usable solution: the solver's status
+            code = res.status.value
         diag[_D_STATUS] = SAMPLE_STATUS.index(code)
         diag[_D_SUCCESS] = float(code in ("converged", "rti_step"))
         diag[_D_HARD_FEASIBLE] = float(ok and res.hard_feasible)
@@ -442,7 +403,7 @@ class NmpcController(LeafSystem):
         new_meta = np.concatenate(
             [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]
         )
-        return u, new_plan, new_meta, diag, wall, res.status
+        return u, new_plan, new_meta, diag, wall, code
 
     def _warm_start(self, plan):
         """The guess for the next solve: `plan` shifted by one sample."""

@@ -2,6 +2,7 @@
 NLopt) through MathematicalProgram: their options, and the iteration count
 Ipopt reports (read from its output file)."""
 
+import math
 import os
 import re
 import shutil
@@ -53,7 +54,7 @@ class NlpSolver:
                 self._options.SetOption(NloptSolver.id(), k, v)
         else:
             raise ValueError(
-                f"solver = {solver!r}: MultipleShootingOCP supports 'ipopt' and "
+                f"solver = {solver!r}: the NLP of the OCP supports 'ipopt' and "
                 "'nlopt' (the 'sqp' modes live in sqp.py)"
             )
         if not self.solver.available() or not self.solver.enabled():
@@ -82,3 +83,69 @@ class NlpSolver:
             return int(m.group(1)) if m else -1
         except OSError:
             return -1
+
+
+class NlpOcpSolver:
+    """The NLP of a `MultipleShootingOCP` (its shared program plus the
+    RK4 defects as one nonlinear constraint, and the terminal ellipsoid
+    as a quadratic one), solved by Ipopt or NLopt: the converged mode's
+    independent reference. ``solve(x0, guess)`` as every OCP solver."""
+
+    def __init__(self, ocp, solver: str = "ipopt", options: dict | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"NlpOcpSolver.options = {options!r}: must be a dict")
+        self.ocp = ocp
+        self.nlp = self._build(ocp)
+        self._x0 = ocp.find_x0_binding(self.nlp)
+        self._solver = NlpSolver(solver, options or {})
+        self.name = solver
+
+    @staticmethod
+    def _build(ocp):
+        n, N = ocp.n, ocp.N
+        prog = ocp.base_program.Clone()
+        dyn_vars = np.concatenate([ocp.Xv.reshape(-1), ocp.Uv.reshape(-1)])
+        # Dynamics defects: one vectorised constraint with the exact RK4
+        # Jacobian (symbolic RK4 expressions evaluate ~20x slower).
+        binding = prog.AddConstraint(
+            ocp.defect_evaluator,
+            np.zeros(N * n),
+            np.zeros(N * n),
+            dyn_vars,
+            "rk4_defects",
+        )
+        binding.evaluator().SetGradientSparsityPattern(ocp.defect_sparsity())
+        term = ocp.terminal
+        if term.kind == "ellipsoid":
+            Pa = np.asarray(term.P, float).reshape(n, n) / term.alpha
+            xN = ocp.Xv[N]
+            with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
+                quad = xN.dot(Pa).dot(xN)
+            if ocp.soft_terminal:
+                # X_N'(P/α)X_N − s ≤ 1: the slack is a relative violation.
+                prog.AddConstraint(quad - ocp.Tv[0], -np.inf, 1.0)
+            else:
+                prog.AddConstraint(quad, -np.inf, 1.0)
+        return prog
+
+    def solve(self, x0, guess=None, time_budget=math.inf, **_ignored):
+        """Solves from the current state x0 with initial guess `guess` (None:
+        the state held constant and u = 0). The NLP solvers cannot be
+        interrupted: `time_budget` is not used (the converged mode has none
+        by default). Never raises on solver failure."""
+        from .ocp import SolveStatus
+
+        ocp = self.ocp
+        x0 = np.asarray(x0, float).reshape(ocp.n)
+        if not ocp.valid_state(x0):
+            return ocp.invalid_state_result()
+        self._x0.evaluator().set_bounds(x0, x0)
+        if guess is None:
+            guess = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
+        z0 = np.array(guess, float)
+        z0[ocp.layout.node(0)] = x0
+        ok, z, detail, iterations, wall = self._solver.solve(self.nlp, z0)
+        status = SolveStatus.CONVERGED if ok else SolveStatus.SOLVER_FAILURE
+        return ocp.make_result(
+            z, status, iterations, wall, usable=ok, detail=detail, defect_check=True
+        )

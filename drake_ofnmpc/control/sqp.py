@@ -48,10 +48,10 @@ import time
 import numpy as np
 from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
-from ..validation import MAX_MAGNITUDE as MAX_STATE
 from .dense_qp import solve_dense_qp
+from .ocp import OcpResult, SolveStatus
 from .prediction import rk4_linearise
-from .transcription import MultipleShootingOCP, OcpResult
+from .transcription import MultipleShootingOCP
 
 
 @dataclasses.dataclass
@@ -77,8 +77,19 @@ class SqpSolver:
         qp_solver: str = "clarabel",
         fast_path: bool = True,
         clock=time.perf_counter,
+        max_iterations: int = 20,
+        tol: float = 1e-8,
+        line_search: bool = False,
     ):
+        if not isinstance(ocp, MultipleShootingOCP):
+            raise ValueError(
+                f"SqpSolver: ocp must be a MultipleShootingOCP, got {type(ocp).__name__}"
+            )
         self.ocp = ocp
+        self.max_iterations = int(max_iterations)
+        """Iteration cap of a solve (a solve's own argument overrides it)."""
+        self.tol = float(tol)
+        """Step tolerance, relative: ‖Δz‖∞ ≤ tol·max(1, ‖z‖∞)."""
         self.clock = clock
         """Seconds, for the time budget (tests inject a fake one)."""
         n, m, N = ocp.n, ocp.m, ocp.N
@@ -138,7 +149,6 @@ class SqpSolver:
         """... condensed steps whose soft terminal ellipsoid is violated."""
         self.boundary_terminal_steps = 0
         """... condensed steps on the terminal ellipsoid's boundary."""
-        self._xmax_tiled = None if ocp.x_max is None else np.tile(ocp.x_max, N)
         self._init_condensing()
         self._init_constraint_rows()
         self._active_guess = None
@@ -149,7 +159,9 @@ class SqpSolver:
             else None
         )
         self._soft_last = False  # the last condensed step violated it
-        self.globalize = False
+        self._terminal_l1 = ocp.description.terminal_l1
+        self._terminal_l2 = ocp.description.terminal_l2
+        self.globalize = bool(line_search)
         """Converged and sqp modes: a backtracking line search on the
         exact-penalty merit J(z) + μ‖c(z)‖₁ (c: the shooting defects;
         `_line_search`); off by default (`ControllerConfig.sqp_line_search`)."""
@@ -301,16 +313,18 @@ class SqpSolver:
             self._rhs.shape,
         )
         self._xu = np.zeros((N, n + m))
-        self._xu_check = np.zeros(N * (n + m))
         self._v = np.zeros(n + N * m + 1)
         self._v[-1] = 1.0
-        # |X_1..X_N| and |U| limits, the terminal box folded into X_N
-        lim_x = np.full((N, n), np.inf)
-        if ocp.x_max is not None:
-            lim_x[:] = ocp.x_max
+        # the bounds of X_1..X_N (the terminal box folded into X_N) and of U
+        lo_x = np.full((N, n), -np.inf)
+        hi_x = np.full((N, n), np.inf)
+        if ocp.x_lo is not None:
+            lo_x[:] = ocp.x_lo
+            hi_x[:] = ocp.x_hi
         if ocp.terminal.kind == "box":
-            lim_x[-1] = np.minimum(lim_x[-1], ocp.terminal.box)
-        self._lim_x = lim_x.reshape(-1)
+            hi_x[-1] = np.minimum(hi_x[-1], ocp.terminal.box)
+            lo_x[-1] = np.maximum(lo_x[-1], -ocp.terminal.box)
+        self._lo_x, self._hi_x = lo_x.reshape(-1), hi_x.reshape(-1)
         self._u_lo, self._u_hi = np.tile(ocp.u_lo, N), np.tile(ocp.u_hi, N)
 
     def prepare(self, z0) -> RtiPreparation:
@@ -349,12 +363,12 @@ class SqpSolver:
         t = ocp.terminal
         soft_ellipsoid = t.kind == "ellipsoid" and ocp.soft_terminal
         terms = hi = None
-        if soft_ellipsoid and self._soft_last:
+        if soft_ellipsoid and self._soft_last and not self._terminal_l2:
             # the last step violated the ellipsoid: try that QP first (its
             # solution, when it stays violated, is the soft QP's solution
             # whatever the plain QP would give); kept for the boundary search
             terms = self._ellipsoid_terms(M, x0)
-            hi = self._penalised_qp(M, H, q, x0, ocp.terminal_slack_weight, terms)
+            hi = self._penalised_qp(M, H, q, x0, self._terminal_l1, terms)
             if hi is not None and hi[2] > 0.0:
                 self.soft_terminal_steps += 1
                 return self._condensed_result(x0, *hi, W)
@@ -391,7 +405,7 @@ class SqpSolver:
         cost = float(v @ (W @ v) + x0 @ (self._Hx[0] @ x0))
         if s_term > 0.0:
             z[ocp.layout.terminal_slack] = s_term
-            cost += ocp.terminal_slack_weight * s_term
+            cost += self._terminal_l1 * s_term + self._terminal_l2 * s_term**2
         self._soft_last = s_term > 0.0
         return z, cost
 
@@ -486,12 +500,15 @@ class SqpSolver:
         problem's KKT point with multiplier μ ≤ w, hence the soft problem's
         solution with s = 0. s = 0 is returned for it; None if no root is
         found to |g| ≤ 1e-10. hi: the μ = w solution when the caller has it."""
-        w = self.ocp.terminal_slack_weight
+        w = self._terminal_l1
         if hi is None:
             hi = self._penalised_qp(M, H, q, x0, w, terms)
         if hi is None:
             return None
         if hi[2] > 0.0:
+            if self._terminal_l2:
+                # w1·s + w2·s² is not w1·max(0, g): the full QP decides
+                return None
             self.soft_terminal_steps += 1
             return hi
         if not g0 > 0.0:
@@ -546,11 +563,10 @@ class SqpSolver:
 
     def _within_bounds(self, X, U):
         """Every input, state and terminal-box bound holds (False on NaN)."""
-        xu = self._xu_check
-        nx = X.size
-        np.abs(X.reshape(-1), out=xu[:nx])
+        x = X.reshape(-1)
         return bool(
-            (xu[:nx] <= self._lim_x).all()
+            (x >= self._lo_x).all()
+            and (x <= self._hi_x).all()
             and (U >= self._u_lo).all()
             and (U <= self._u_hi).all()
         )
@@ -563,13 +579,15 @@ class SqpSolver:
         C, lo = self._C, self._lo
         nu = Gam.shape[1]
         r = 2 * nu
-        if self._state_rows:
-            nx = Gam.shape[0]
-            C[r : r + nx] = Gam
-            np.negative(Gam, out=C[r + nx : r + 2 * nx])
-            np.subtract(-self._xmax_tiled, Xf, out=lo[r : r + nx])
-            np.add(-self._xmax_tiled, Xf, out=lo[r + nx : r + 2 * nx])
-            r += 2 * nx
+        il, ih = self._rows_lo, self._rows_hi
+        if il.size:  # Γ_i U ≥ lo_i − X̄_i
+            np.take(Gam, il, axis=0, out=C[r : r + il.size])
+            np.subtract(self._bound_lo, Xf[il], out=lo[r : r + il.size])
+            r += il.size
+        if ih.size:  # −Γ_i U ≥ X̄_i − hi_i
+            np.negative(Gam[ih], out=C[r : r + ih.size])
+            np.subtract(Xf[ih], self._bound_hi, out=lo[r : r + ih.size])
+            r += ih.size
         if self._box_rows:
             n = self.ocp.n
             box = self.ocp.terminal.box
@@ -580,14 +598,23 @@ class SqpSolver:
         return C, lo, self._groups
 
     def _init_constraint_rows(self):
-        """Buffers for `_condensed_constraints`: rows ±I (inputs), ±Γ (node
-        states, if bounded), ±Γ_N (terminal box), and the slack groups."""
+        """Buffers for `_condensed_constraints`: rows ±I (inputs), +Γ_i and
+        −Γ_i for the node-state entries i with a finite lower and upper
+        bound, ±Γ_N (terminal box), and the slack groups: which rows each
+        slack covers (its multipliers' sum must stay below its L1 weight)."""
         ocp = self.ocp
         n, m, N = ocp.n, ocp.m, ocp.N
         nu = N * m
-        self._state_rows = ocp.x_max is not None
+        if ocp.x_lo is not None:
+            lo_t, hi_t = np.tile(ocp.x_lo, N), np.tile(ocp.x_hi, N)
+            self._rows_lo = np.flatnonzero(np.isfinite(lo_t))
+            self._rows_hi = np.flatnonzero(np.isfinite(hi_t))
+            self._bound_lo, self._bound_hi = lo_t[self._rows_lo], hi_t[self._rows_hi]
+        else:
+            self._rows_lo = self._rows_hi = np.zeros(0, int)
         self._box_rows = ocp.terminal.kind == "box"
-        rows = 2 * nu + 2 * N * n * self._state_rows + 2 * n * self._box_rows
+        nl, nh = self._rows_lo.size, self._rows_hi.size
+        rows = 2 * nu + nl + nh + 2 * n * self._box_rows
         self._C = np.zeros((rows, nu))
         self._lo = np.zeros(rows)
         self._C[:nu] = np.eye(nu)
@@ -598,37 +625,42 @@ class SqpSolver:
         self._group_w = np.zeros(0)
         if not ocp.soft:
             return
-        # the softened groups (a hard group's rows stay hard constraints)
-        groups, weights = [], []
-        r = 2 * nu
+        # the softened entries (a hard entry's rows stay hard constraints)
         per = ocp.penalty == "component"
-        if self._state_rows:
-            if ocp.soft_state:
-                # slack s_kj covers row k·n + j of +Γ and of −Γ (component);
-                # node k's slack covers rows k·n..k·n+n−1 of both (group)
-                g = np.eye(N * n) if per else np.kron(np.eye(N), np.ones((1, n)))
-                block = np.zeros((g.shape[0], rows))
-                block[:, r : r + N * n] = g
-                block[:, r + N * n : r + 2 * N * n] = g
-                groups.append(block)
-                weights.append(np.full(g.shape[0], ocp.state_slack_weight))
-            r += 2 * N * n
+        L = ocp.layout
+        groups = []
+        S = ocp.soft_idx
+        if L.state_slack_count:
+            # slack of each node-state entry k·n + j (−1: hard)
+            owner = np.full(N * n, -1)
+            for k in range(N):
+                owner[k * n + S] = k * S.size + np.arange(S.size) if per else k
+            block = np.zeros((L.state_slack_count, rows))
+            for r0, idx in ((2 * nu, self._rows_lo), (2 * nu + nl, self._rows_hi)):
+                own = owner[idx]
+                soft_rows = np.flatnonzero(own >= 0)
+                block[own[soft_rows], r0 + soft_rows] = 1.0
+            groups.append(block)
         if self._box_rows and ocp.soft_terminal:
             g = np.eye(n) if per else np.ones((1, n))
             block = np.zeros((g.shape[0], rows))
+            r = 2 * nu + nl + nh
             block[:, r : r + n] = g
             block[:, r + n : r + 2 * n] = g
             groups.append(block)
-            weights.append(np.full(g.shape[0], ocp.terminal_slack_weight))
         self._groups = np.concatenate(groups) if groups else np.zeros((0, rows))
-        self._group_w = np.concatenate(weights) if weights else np.zeros(0)
+        # each slack's L1 weight (the ellipsoid's slack has no rows here)
+        w = ocp.slack_l1
+        if ocp.terminal.kind == "ellipsoid" and ocp.Tv is not None:
+            w = w[:-1]
+        self._group_w = w
 
     def solve(
         self,
         x0,
         z0=None,
-        max_iterations: int = 20,
-        tol: float = 1e-8,
+        max_iterations: int | None = None,
+        tol: float | None = None,
         time_budget: float = math.inf,
         defect_check: bool = True,
         infeasible_hint: bool = False,
@@ -643,11 +675,14 @@ class SqpSolver:
         first iteration uses its linearisation. Never raises on solver
         failure."""
         ocp = self.ocp
+        if max_iterations is None:
+            max_iterations = self.max_iterations
+        if tol is None:
+            tol = self.tol
         x0 = np.asarray(x0, float).reshape(ocp.n)
-        if not np.isfinite(x0).all() or np.abs(x0).max() > MAX_STATE:
+        if not ocp.valid_state(x0):
             # never hand a non-finite or overflowing state to the QP solvers
-            z = ocp.compose(np.zeros((ocp.N + 1, ocp.n)), np.zeros((ocp.N, ocp.m)))
-            return ocp.make_result(z, False, "invalid initial state", 0, 0.0)
+            return ocp.invalid_state_result()
         if prepared is not None:
             z0 = prepared.z
         if z0 is None or not np.isfinite(z0).all():
@@ -658,7 +693,7 @@ class SqpSolver:
         self._mu_since = 0
         t0 = self.clock()
         x0_set = False
-        ok, status, it = False, "not run", 0
+        ok, status, detail, it = False, SolveStatus.SOLVER_FAILURE, "not run", 0
         step = math.inf
         cost = None
         qp0 = self.qp_solves
@@ -689,8 +724,8 @@ class SqpSolver:
                     result = self._solver.Solve(self.qp, z, self._options)
                     self.qp_solves += 1
                     if not result.is_success():
-                        ok = False
-                        status = f"QP failed: {result.get_solution_result()}"
+                        ok, status = False, SolveStatus.SOLVER_FAILURE
+                        detail = f"QP failed: {result.get_solution_result()}"
                         break
                     z_new = np.asarray(result.GetSolution(self._vars), float)
                     # X_0 = x0 holds to Clarabel's accuracy; make it exact
@@ -699,7 +734,8 @@ class SqpSolver:
                     self.fast_steps += 1
                 step = float(np.abs(z_new - z).max())  # z is finite
                 if not math.isfinite(step):
-                    ok, status = False, "QP returned non-finite values"
+                    ok, status = False, SolveStatus.SOLVER_FAILURE
+                    detail = "QP returned non-finite values"
                     break
                 # relative to the iterate's size: Clarabel's QP solutions
                 # carry ~1e-9 relative noise (inputs at ±20 N·m moved by
@@ -722,11 +758,10 @@ class SqpSolver:
                     if self.trace is not None:
                         self.trace.append((it, step, t, merits[-1], self._mu))
                     if stationary:
-                        z, ok, status = z_new, True, "converged"
+                        z, ok, status = z_new, True, SolveStatus.CONVERGED
                         break
                     if t == 0.0:
-                        ok = True
-                        status = "no merit descent"
+                        ok, status = True, SolveStatus.NO_DESCENT
                         break
                     if t < 1.0:
                         z_new = z + t * (z_new - z)
@@ -734,7 +769,7 @@ class SqpSolver:
                 z = z_new
                 ok = True
                 if step <= step_tol:
-                    status = "converged"
+                    status = SolveStatus.CONVERGED
                     break
                 now = self.clock()
                 # stop when the next iteration, as long as the longest one
@@ -742,24 +777,59 @@ class SqpSolver:
                 # first QP is never interrupted)
                 longest = max(longest, now - t_iter)
                 t_iter = now
-                if now - t0 + longest > time_budget:
-                    status = "time budget reached"
+                if it < max_iterations and now - t0 + longest > time_budget:
+                    status = SolveStatus.TIME_BUDGET
                     break
             else:
-                status = "iteration cap" if max_iterations > 1 else "rti step"
+                status = (
+                    SolveStatus.ITERATION_CAP
+                    if max_iterations > 1
+                    else SolveStatus.RTI_STEP
+                )
         except Exception as err:  # never crash the loop
-            ok, status = False, f"exception: {err}"
+            ok, status, detail = False, SolveStatus.SOLVER_FAILURE, f"exception: {err}"
         wall = self.clock() - t0
         res = ocp.make_result(
             z,
-            ok,
             status,
             it,
             wall,
+            usable=ok,
+            detail="" if ok else detail,
             defect_check=defect_check,
             cost=cost,
             owned=True,
-            converged=status in ("converged", "rti step"),
         )
         res.qp_solver_calls = self.qp_solves - qp0
         return res
+
+
+class RtiSolver(SqpSolver):
+    """The real-time iteration: one Gauss–Newton QP per solve, from the
+    guess (the shifted previous plan), in two phases (`prepare` before the
+    state is known, `solve(..., prepared=...)` after). Its status is
+    RTI_STEP when the QP is solved."""
+
+    def solve(
+        self,
+        x0,
+        z0=None,
+        time_budget: float = math.inf,
+        defect_check: bool = False,
+        infeasible_hint: bool = False,
+        prepared: RtiPreparation | None = None,
+        **_ignored,
+    ) -> OcpResult:
+        """One QP from z0 (or `prepared`); the first QP is never
+        interrupted, so `time_budget` cannot stop it."""
+        return SqpSolver.solve(
+            self,
+            x0,
+            z0,
+            1,
+            self.tol,
+            time_budget,
+            defect_check=defect_check,
+            infeasible_hint=infeasible_hint,
+            prepared=prepared,
+        )

@@ -18,20 +18,20 @@ Discretisation
 - Terminal penalty: X_N' P X_N (any PSD matrix; the QIH P by default).
 - Input bounds u_lo ≤ u_k ≤ u_hi per channel (|u_k| ≤ u_max by default):
   hard, always (bounding boxes).
-- State bounds |X_kj| ≤ x_max_j at k = 1 … N and the terminal set
-  (box |X_Nj| ≤ b_j, or ellipsoid X_N'P_αX_N ≤ α): hard, or softened with
-  slacks s ≥ 0 and an L1 penalty ρ Σ s: by default one slack per
-  constraint component (s_kj, and s_j of the terminal box: the exact
-  penalty), or (`penalty='group'`) one per node and one for the terminal
-  set. The hard problem is feasible
-  at a solution iff every slack is zero (to `feasibility_tol`).
+- State bounds lo_j ≤ X_kj ≤ hi_j at k = 1 … N, per component (±inf: a
+  side without a bound), and the terminal set (box |X_Nj| ≤ b_j, or
+  ellipsoid X_N'P_αX_N ≤ α): hard, or softened, component by component as
+  the description says, with slacks s ≥ 0 and the penalty w1·s + w2·s²:
+  by default one slack per softened component (s_kj, and s_j of the
+  terminal box: the exact L1 penalty), or (`penalty='group'`) one per node
+  and one for the terminal set. The hard problem is feasible at a solution
+  iff every slack is zero (to `feasibility_tol`).
 
-The program is built once; `solve` updates X_0's bounds and the initial
-guess in place. The object holds no state between solves that influences a
-result: a solve depends only on its arguments.
+The program is built once; the solvers update X_0's bounds and the initial
+guess of their clones in place. The object holds no state between solves
+that influences a result: a solve depends only on its arguments.
 """
 
-import dataclasses
 import math
 
 import numpy as np
@@ -39,175 +39,54 @@ from pydrake.solvers import (
     MathematicalProgram,
 )
 
-from .. import validation as V
-from ..models.interface import PredictionModel
 from ..validation import MAX_MAGNITUDE
-from .config import PENALTIES
 from .layout import DecisionLayout
-from .nlp import NlpSolver
+from .ocp import OcpDescription, OcpResult, SolveStatus, TerminalSet
 from .prediction import rk4_batch, rk4_step
 from .warm_start import shifted_plan
 
-
-@dataclasses.dataclass
-class TerminalSet:
-    """kind 'box' (half-widths `box`), 'ellipsoid' (X'PX ≤ alpha) or 'none'."""
-
-    kind: str = "none"
-    box: np.ndarray | None = None
-    P: np.ndarray | None = None
-    alpha: float = math.inf
-
-    def __post_init__(self):
-        o = "TerminalSet"
-        V.choice(o, "kind", self.kind, ("box", "ellipsoid", "none"))
-        if self.kind == "box":
-            if self.box is None:
-                raise ValueError(f"{o}.box = None: kind 'box' needs half-widths")
-            self.box = V.vector(o, "box", self.box, positive=True, min_positive=1e-6)
-        elif self.kind == "ellipsoid":
-            if self.P is None:
-                raise ValueError(f"{o}.P = None: kind 'ellipsoid' needs P")
-            self.P = V.matrix(o, "P", self.P, definite="positive")
-            self.alpha = V.positive(o, "alpha", self.alpha)
-
-
-@dataclasses.dataclass
-class OcpResult:
-    """One solve. `z` is the full decision vector (warm start of the next)."""
-
-    success: bool
-    """The solve met its criterion (an SQP fixed point, the NLP solver's
-    own success, or, for one real-time iteration, its QP solved)."""
-    hard_feasible: bool
-    max_slack: float
-    cost: float
-    iterations: int
-    status: str
-    X: np.ndarray
-    U: np.ndarray
-    z: np.ndarray
-    wall_s: float
-    max_defect: float = math.nan
-    """Largest dynamics defect |X_{k+1} − F(X_k, u_k)| of the solution."""
-    qp_solver_calls: int = 0
-    """SQP: QPs that went to the QP solver (the rest were solved condensed)."""
-    usable: bool | None = None
-    """z is the solution of the last QP solved (finite), so its inputs may
-    be applied, even if `success` is false (iteration cap, time budget).
-    None: the same as `success`."""
-
-    def __post_init__(self):
-        if self.usable is None:
-            self.usable = bool(self.success)
+__all__ = ["MultipleShootingOCP", "OcpResult", "TerminalSet"]
 
 
 class MultipleShootingOCP:
-    """The finite-horizon OCP of eq 3.2 as one MathematicalProgram."""
+    """The transcription of an `OcpDescription` (eq 3.2) into one
+    MathematicalProgram: variables, costs and linear constraints. It only
+    transcribes; the solvers (`solvers.py`) add what they need to a clone
+    of `base_program` (the NLP its nonlinear defects, the SQP its
+    linearised ones) and solve it."""
 
-    def __init__(
-        self,
-        model: PredictionModel,
-        Q,
-        R,
-        Tp: float,
-        N: int,
-        u_max,
-        x_max=None,
-        terminal: TerminalSet | None = None,
-        terminal_penalty=None,
-        substeps: int = 1,
-        soft: bool = True,
-        slack_weight: float = 1e4,
-        feasibility_tol: float = 1e-5,
-        solver: str = "ipopt",
-        solver_options: dict | None = None,
-        build_nlp: bool = True,
-        penalty: str = "component",
-    ):
-        o = "MultipleShootingOCP"
-        V.choice(o, "penalty", penalty, PENALTIES)
-        if not isinstance(model, PredictionModel):
+    def __init__(self, description: OcpDescription):
+        if not isinstance(description, OcpDescription):
             raise ValueError(
-                f"{o}: model must be a PredictionModel, got {type(model).__name__}"
+                "MultipleShootingOCP: description must be an OcpDescription, got "
+                f"{type(description).__name__}"
             )
-        n, m = model.n, model.m
-        Q = V.matrix(o, "Q", Q, n, definite="semi")
-        R = V.matrix(o, "R", R, m, definite="positive")
-        Tp = V.positive(o, "Tp", Tp)
-        N = V.integer(o, "N", N, 1, V.MAX_HORIZON_NODES)
-        substeps = V.integer(o, "substeps", substeps, 1, V.MAX_RK4_STEPS)
-        if N * substeps > V.MAX_RK4_STEPS:
-            raise ValueError(
-                f"{o}: N × substeps = {N} × {substeps} must be ≤ {V.MAX_RK4_STEPS}"
-            )
-        # u_max: one bound for every channel, or (lower, upper) per channel
-        if isinstance(u_max, (tuple, list)) and len(u_max) == 2:
-            u_lo, u_hi = V.input_bounds(o, 1.0, m, u_max[0], u_max[1])
-        else:
-            u_lo, u_hi = V.input_bounds(o, u_max, m)
-        if x_max is not None:
-            x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
-        if terminal is not None and not isinstance(terminal, TerminalSet):
-            raise ValueError(
-                f"{o}: terminal must be a TerminalSet, got {type(terminal).__name__}"
-            )
-        if terminal_penalty is not None:
-            terminal_penalty = V.matrix(
-                o, "terminal_penalty", terminal_penalty, n, definite="semi"
-            )
-        # soft / slack_weight: one value for both constraint groups, or a
-        # pair (state box, terminal set)
-        soft_pair = tuple(soft) if isinstance(soft, (tuple, list)) else (soft, soft)
-        weight_pair = (
-            tuple(slack_weight)
-            if isinstance(slack_weight, (tuple, list))
-            else (slack_weight, slack_weight)
-        )
-        if len(soft_pair) != 2 or len(weight_pair) != 2:
-            raise ValueError(
-                f"{o}.soft/slack_weight: one value or a pair (state box, terminal set)"
-            )
-        for v in soft_pair:
-            V.flag(o, "soft", v)
-        for v in weight_pair:
-            V.positive(o, "slack_weight", v, hi=1e8)
-        V.number(o, "feasibility_tol", feasibility_tol, 0.0, 1.0, lo_open=True)
-        V.flag(o, "build_nlp", build_nlp)
-        if solver_options is not None and not isinstance(solver_options, dict):
-            raise ValueError(
-                f"{o}.solver_options = {V.show(solver_options)}: must be a dict"
-            )
-        self.model, self.n, self.m, self.N = model, n, m, int(N)
-        self.Tp, self.h, self.substeps = float(Tp), float(Tp) / N, int(substeps)
-        self.Q = np.asarray(Q, dtype=float).reshape(n, n)
-        self.R = np.asarray(R, dtype=float).reshape(m, m)
-        self.u_lo, self.u_hi = u_lo, u_hi
+        d = description
+        self.description = d
+        self.model, self.n, self.m, self.N = d.model, d.n, d.m, d.nodes
+        self.Tp, self.h, self.substeps = d.horizon, d.interval, d.substeps
+        self.Q, self.R = np.array(d.Q), np.array(d.R)
+        self.u_lo, self.u_hi = np.array(d.u_lower), np.array(d.u_upper)
         """Each input channel's bounds, u_lo ≤ u_k ≤ u_hi (m each)."""
-        self.x_max = None if x_max is None else np.asarray(x_max, float).reshape(n)
-        self.terminal = terminal or TerminalSet()
+        self.x_lo = None if d.x_lower is None else np.array(d.x_lower)
+        self.x_hi = None if d.x_upper is None else np.array(d.x_upper)
+        """Each state component's bounds at nodes 1 … N (±inf: none), or None."""
+        self.terminal = d.terminal
         self.P = (
-            np.zeros((n, n))
-            if terminal_penalty is None
-            else np.asarray(terminal_penalty, float).reshape(n, n)
+            np.zeros((self.n, self.n))
+            if d.terminal_penalty is None
+            else np.array(d.terminal_penalty)
         )
-        self.soft_state, self.soft_terminal = (bool(v) for v in soft_pair)
-        self.soft = self.soft_state or self.soft_terminal  # any group softened
-        self.state_slack_weight, self.terminal_slack_weight = (
-            float(v) for v in weight_pair
-        )
-        self.feasibility_tol = float(feasibility_tol)
-        self.penalty = penalty
+        self.soft_idx = np.array(d.soft_states, int)
+        """The softened state components."""
+        self.soft_terminal = d.soft_terminal
+        self.soft = d.soft
+        self.feasibility_tol = d.feasibility_tol
+        self.penalty = d.penalty
         """'component': one slack per softened constraint component (the
-        exact L1 penalty); 'group': one per node of the state box and one
+        exact L1 penalty); 'group': one per node of the state bounds and one
         for the terminal set (docs/theory.md §2)."""
-        self.solver_name = solver
-        self.nlp = None
-        self.nlp_solver = None
         self._build()
-        if build_nlp:
-            self._build_nlp()
-            self.nlp_solver = NlpSolver(solver, solver_options or {})
 
     # ----------------------------------------------------------------- build
     def _build(self):
@@ -243,39 +122,60 @@ class MultipleShootingOCP:
             prog.AddQuadraticCost(
                 2.0 * h * self.R, np.zeros(m), self.Uv[k], is_convex=True
             )
-        # Soft state constraints |X_kj| ≤ x_max_j + s: one slack per
-        # component s_kj (penalty 'component'), or one per node s_k ('group').
+        # State bounds at nodes 1 … N. Hard components: a bounding box.
+        # Softened ones, lo_j − s ≤ X_kj ≤ hi_j + s: one slack per component
+        # s_kj (penalty 'component'), or one per node s_k ('group').
+        d = self.description
         self.Sv = None
         self.Tv = None
         per = self.penalty == "component"
-        ones = np.eye(n) if per else np.ones((n, 1))  # slack of each row
-        if self.x_max is not None:
-            if self.soft_state:
-                self.Sv = prog.NewContinuousVariables(N * (n if per else 1), "s_state")
-                Sk = self.Sv.reshape(N, -1)
-                I = np.eye(n)
+        if self.x_lo is not None:
+            hard = list(d.hard_states)
+            if hard:
                 for k in range(1, N + 1):
-                    xs = np.concatenate([self.Xv[k], Sk[k - 1]])
-                    prog.AddLinearConstraint(
-                        np.hstack([I, -ones]), np.full(n, -np.inf), self.x_max, xs
+                    prog.AddBoundingBoxConstraint(
+                        self.x_lo[hard], self.x_hi[hard], self.Xv[k][hard]
                     )
-                    prog.AddLinearConstraint(
-                        np.hstack([I, ones]), -self.x_max, np.full(n, np.inf), xs
-                    )
+            S = self.soft_idx
+            if S.size:
+                ns = S.size if per else 1
+                self.Sv = prog.NewContinuousVariables(N * ns, "s_state")
+                Sk = self.Sv.reshape(N, ns)
+                I = np.eye(S.size)
+                ones = I if per else np.ones((S.size, 1))
+                lo, hi = self.x_lo[S], self.x_hi[S]
+                up, dn = np.isfinite(hi), np.isfinite(lo)
+                for k in range(1, N + 1):
+                    xs = np.concatenate([self.Xv[k][S], Sk[k - 1]])
+                    if up.any():  # X_kj − s ≤ hi_j
+                        prog.AddLinearConstraint(
+                            np.hstack([I, -ones])[up],
+                            np.full(up.sum(), -np.inf),
+                            hi[up],
+                            xs,
+                        )
+                    if dn.any():  # X_kj + s ≥ lo_j
+                        prog.AddLinearConstraint(
+                            np.hstack([I, ones])[dn],
+                            lo[dn],
+                            np.full(dn.sum(), np.inf),
+                            xs,
+                        )
                 prog.AddBoundingBoxConstraint(0, np.inf, self.Sv)
-                prog.AddLinearCost(
-                    self.state_slack_weight * np.ones(self.Sv.size), 0.0, self.Sv
-                )
-            else:
-                for k in range(1, N + 1):
-                    prog.AddBoundingBoxConstraint(-self.x_max, self.x_max, self.Xv[k])
+                w1 = np.tile(d.state_l1[S], N) if per else np.full(N, d.state_l1[S[0]])
+                w2 = np.tile(d.state_l2[S], N) if per else np.full(N, d.state_l2[S[0]])
+                prog.AddLinearCost(w1, 0.0, self.Sv)
+                if w2.any():
+                    prog.AddQuadraticCost(
+                        2.0 * np.diag(w2), np.zeros(w2.size), self.Sv, is_convex=True
+                    )
         term = self.terminal
-        self._ellipsoid_binding = None
         if term.kind == "box":
             b = np.asarray(term.box, float).reshape(n)
             if self.soft_terminal:
                 self.Tv = prog.NewContinuousVariables(n if per else 1, "s_term")
                 I = np.eye(n)
+                ones = I if per else np.ones((n, 1))
                 xs = np.concatenate([self.Xv[N], self.Tv])
                 prog.AddLinearConstraint(
                     np.hstack([I, -ones]), np.full(n, -np.inf), b, xs
@@ -283,23 +183,21 @@ class MultipleShootingOCP:
                 prog.AddLinearConstraint(
                     np.hstack([I, ones]), -b, np.full(n, np.inf), xs
                 )
-                prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
-                prog.AddLinearCost(
-                    self.terminal_slack_weight * np.ones(self.Tv.size), 0.0, self.Tv
-                )
             else:
                 prog.AddBoundingBoxConstraint(-b, b, self.Xv[N])
-        elif term.kind == "ellipsoid":
-            if self.soft_terminal:
-                self.Tv = prog.NewContinuousVariables(1, "s_term")
-                prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
-                prog.AddLinearCost(
-                    self.terminal_slack_weight * np.ones(1), 0.0, self.Tv
+        elif term.kind == "ellipsoid" and self.soft_terminal:
+            self.Tv = prog.NewContinuousVariables(1, "s_term")
+        if self.Tv is not None:
+            prog.AddBoundingBoxConstraint(0, np.inf, self.Tv)
+            nt = self.Tv.size
+            prog.AddLinearCost(np.full(nt, d.terminal_l1), 0.0, self.Tv)
+            if d.terminal_l2 > 0:
+                prog.AddQuadraticCost(
+                    2.0 * d.terminal_l2 * np.eye(nt),
+                    np.zeros(nt),
+                    self.Tv,
+                    is_convex=True,
                 )
-        elif term.kind != "none":
-            raise ValueError(
-                f"terminal.kind = {term.kind!r}: must be 'box', 'ellipsoid' or 'none'"
-            )
         self.node_weights = np.array(self._Hx)
         """H_k of the state cost Σ_k X_k'H_k X_k (trapezoid weights times Q,
         plus P at k = N), (N + 1, n, n)."""
@@ -334,38 +232,21 @@ class MultipleShootingOCP:
         ):
             raise RuntimeError("unexpected decision-variable order")
         self.base_program = prog  # shared part; NLP and QP are clones of it
-        # the L1 weight of each slack, in the order of z[layout.slacks]
-        self._slack_w = np.concatenate(
-            [
-                np.full(L.state_slack_count, self.state_slack_weight),
-                np.full(L.terminal_slack_count, self.terminal_slack_weight),
-            ]
-        )
-
-    def _build_nlp(self):
-        """The NLP: the shared part plus the nonlinear constraints."""
-        n, N = self.n, self.N
-        prog = self.base_program.Clone()
-        self.nlp = prog
-        dyn_vars = np.concatenate([self.Xv.reshape(-1), self.Uv.reshape(-1)])
-        # Dynamics defects: one vectorised constraint with the exact RK4
-        # Jacobian (symbolic RK4 expressions evaluate ~20x slower).
-        binding = prog.AddConstraint(
-            self._defects, np.zeros(N * n), np.zeros(N * n), dyn_vars, "rk4_defects"
-        )
-        binding.evaluator().SetGradientSparsityPattern(self._defect_sparsity())
-        term = self.terminal
-        if term.kind == "ellipsoid":
-            Pa = np.asarray(term.P, float).reshape(n, n) / term.alpha
-            xN = self.Xv[N]
-            with np.errstate(all="ignore"):  # numpy's object loops warn spuriously
-                quad = xN.dot(Pa).dot(xN)
-            if self.soft_terminal:
-                # X_N'(P/α)X_N − s ≤ 1: the slack is a relative violation.
-                prog.AddConstraint(quad - self.Tv[0], -np.inf, 1.0)
-            else:
-                prog.AddConstraint(quad, -np.inf, 1.0)
-        self._x0_nlp = self.find_x0_binding(prog)
+        # the L1 and L2 weights of each slack, in the order of z[layout.slacks]
+        S = self.soft_idx
+        ns = L.state_slack_count
+        if per:
+            sw1, sw2 = np.tile(d.state_l1[S], N), np.tile(d.state_l2[S], N)
+        else:
+            sw1 = np.full(ns, d.state_l1[S[0]] if S.size else 0.0)
+            sw2 = np.full(ns, d.state_l2[S[0]] if S.size else 0.0)
+        nt = L.terminal_slack_count
+        self.slack_l1 = np.concatenate([sw1[:ns], np.full(nt, d.terminal_l1)])
+        """L1 weight of every slack, in the order of z[layout.slacks]."""
+        self.slack_l2 = np.concatenate([sw2[:ns], np.full(nt, d.terminal_l2)])
+        """L2 weight (of s²) of every slack."""
+        self._slack_w = self.slack_l1
+        self._has_l2 = bool(self.slack_l2.any())
 
     def find_x0_binding(self, prog):
         """The bounding box that fixes X_0 in `prog` (a clone of the base)."""
@@ -389,7 +270,9 @@ class MultipleShootingOCP:
             J[r, (N + 1) * n + k * m : (N + 1) * n + (k + 1) * m] = -Fu[k]
         return c, J
 
-    def _defects(self, v):
+    def defect_evaluator(self, v):
+        """The defects as a MathematicalProgram constraint function (floats,
+        or AutoDiff with the exact RK4 Jacobian)."""
         n, m, N = self.n, self.m, self.N
         if v.dtype == object:
             from pydrake.autodiffutils import (
@@ -415,9 +298,10 @@ class MultipleShootingOCP:
 
     def defects(self, xu) -> np.ndarray:
         """c = X_{k+1} − F(X_k, u_k) stacked (N·n) at xu = [vec X, vec U]."""
-        return self._defects(np.asarray(xu, float))
+        return self.defect_evaluator(np.asarray(xu, float))
 
-    def _defect_sparsity(self):
+    def defect_sparsity(self):
+        """(row, column) pairs of the defects' Jacobian."""
         n, m, N = self.n, self.m, self.N
         pattern = []
         for k in range(N):
@@ -455,7 +339,11 @@ class MultipleShootingOCP:
         z[self.layout.states] = np.asarray(X).reshape(-1)
         z[self.layout.inputs] = np.asarray(U).reshape(-1)
         if self.Sv is not None:
-            over = (np.abs(np.asarray(X)[1:]) - self.x_max).clip(0.0)
+            Xs = np.asarray(X)[1:, self.soft_idx]
+            over = np.maximum(
+                Xs - self.x_hi[self.soft_idx], self.x_lo[self.soft_idx] - Xs
+            )
+            over = over.clip(0.0)
             z[self.layout.state_slacks] = (
                 over.reshape(-1) if self.penalty == "component" else over.max(axis=1)
             )
@@ -491,25 +379,11 @@ class MultipleShootingOCP:
         U = z[self.layout.inputs].reshape(self.N, self.m)
         c = float(x @ (self._H_dense @ x))
         c += self.h * float(((U @ self.R) * U).sum())
-        return c + float(self._slack_w @ z[self.layout.slacks].clip(0.0))
-
-    # ------------------------------------------------------------- solve
-    def solve(self, x0, z0=None) -> OcpResult:
-        """Solves from the current state x0 with initial guess z0 (None: the
-        state held constant and u = 0). Never raises on solver failure."""
-        x0 = np.asarray(x0, float).reshape(self.n)
-        if self.nlp is None:
-            raise RuntimeError("this OCP was built without its NLP (build_nlp=False)")
-        if not np.isfinite(x0).all() or np.abs(x0).max() > MAX_MAGNITUDE:
-            z = self.compose(np.zeros((self.N + 1, self.n)), np.zeros((self.N, self.m)))
-            return self.make_result(z, False, "invalid initial state", 0, 0.0)
-        self._x0_nlp.evaluator().set_bounds(x0, x0)
-        if z0 is None:
-            z0 = self.compose(np.tile(x0, (self.N + 1, 1)), np.zeros((self.N, self.m)))
-        z0 = np.array(z0, float)
-        z0[self.layout.node(0)] = x0
-        ok, z, status, iterations, wall = self.nlp_solver.solve(self.nlp, z0)
-        return self.make_result(z, ok, status, iterations, wall, defect_check=True)
+        sl = z[self.layout.slacks].clip(0.0)
+        c += float(self.slack_l1 @ sl)
+        if self._has_l2:
+            c += float(self.slack_l2 @ (sl * sl))
+        return c
 
     def max_defect(self, z) -> float:
         X, U = self.split(z)
@@ -521,23 +395,29 @@ class MultipleShootingOCP:
     def make_result(
         self,
         z,
-        ok,
-        status,
+        status: SolveStatus,
         iterations,
         wall,
+        usable=None,
+        detail="",
         defect_check=False,
         cost=None,
         owned=False,
-        converged=None,
-    ):
+    ) -> OcpResult:
         """OcpResult from a solver's z; non-finite values mark failure.
-        ok: z is usable; converged: the solve met its criterion (None: = ok).
-        cost: the cost at z when the caller already has it. owned: z is a
-        fresh array the result may keep (X and U are then views of it)."""
+        usable: z may be applied (None: the status says so — converged, an
+        rti step, an iteration cap or no descent). cost: the cost at z when
+        the caller already has it. owned: z is a fresh array the result may
+        keep (X and U are then views of it)."""
+        status = SolveStatus(status)
+        if usable is None:
+            usable = status in _USABLE
         z = np.asarray(z, float)
         if not np.isfinite(z).all():
-            ok = False
-            status = status + " (non-finite solution)"
+            if usable:
+                status = SolveStatus.SOLVER_FAILURE
+            usable = False
+            detail = (detail + " " if detail else "") + "(non-finite solution)"
             z = np.where(np.isfinite(z), z, 0.0)
         if owned:
             X = z[self.layout.states].reshape(self.N + 1, self.n)
@@ -546,16 +426,16 @@ class MultipleShootingOCP:
             X, U = self.split(z)
         slack = z[self.layout.slacks]
         max_slack = float(slack.max()) if slack.size else 0.0
-        if not ok:
+        if not usable:
             hard = False
         elif self.soft:
             hard = max_slack <= self.feasibility_tol
         else:
             hard = True
-        converged = ok if converged is None else (converged and ok)
+        ok = bool(usable)
         return OcpResult(
-            success=bool(converged),
-            usable=bool(ok),
+            success=ok and status in _CONVERGED,
+            usable=ok,
             hard_feasible=bool(hard),
             max_slack=max_slack,
             cost=(self.cost_of(z) if cost is None else float(cost)) if ok else math.nan,
@@ -566,4 +446,20 @@ class MultipleShootingOCP:
             z=z,
             wall_s=wall,
             max_defect=self.max_defect(z) if ok and defect_check else math.nan,
+            detail=detail,
         )
+
+    def invalid_state_result(self) -> OcpResult:
+        """The result of a solve refused because x0 is not finite or
+        exceeds the state limit (no solver sees it)."""
+        z = self.compose(np.zeros((self.N + 1, self.n)), np.zeros((self.N, self.m)))
+        return self.make_result(z, SolveStatus.INVALID_INITIAL_STATE, 0, 0.0)
+
+    @staticmethod
+    def valid_state(x0) -> bool:
+        """x0 is finite and within the package's state limit."""
+        return bool(np.isfinite(x0).all() and np.abs(x0).max() <= MAX_MAGNITUDE)
+
+
+_CONVERGED = (SolveStatus.CONVERGED, SolveStatus.RTI_STEP)
+_USABLE = _CONVERGED + (SolveStatus.ITERATION_CAP, SolveStatus.NO_DESCENT)

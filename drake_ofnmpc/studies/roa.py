@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import validation as V
+from ..control.ocp import symmetric_state_bound
 from ..systems.scenario import load_scenario
 from .analysis import channels, state_columns
 from .sweep import case_entry, run_cases, write_table
@@ -70,10 +71,11 @@ def roa_cases(
             f"roa.loop = 'output': scenario {sc.name!r} has no observer (use a "
             "scenario with one, e.g. output_feedback)"
         )
-    x_max = sc.controller.x_max
+    x_lo, x_hi = sc.controller.state_bounds(len(names))
+    x_max = symmetric_state_bound(x_lo, x_hi)
     grids = []
     for i in idx:
-        bound = float(x_max[i]) if x_max is not None else 1.0
+        bound = float(x_max[i]) if x_max is not None and x_max[i] < 1e6 else 1.0
         a = -bound if lo is None else float(V.number(o, "lo", lo, -1e6, 1e6))
         b = bound if hi is None else float(V.number(o, "hi", hi, -1e6, 1e6))
         if not a < b:

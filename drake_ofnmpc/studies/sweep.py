@@ -215,11 +215,12 @@ def scenario_case(
     )
     m["converged"] = bool(r.ok and m["final_state_norm"] < ball_radius)
     m["convergence_criterion"] = f"run completed and ||X(T)||_2 < {ball_radius:g}"
-    if s.controller.x_max is None:
+    x_lo, x_hi = s.controller.state_bounds(np.shape(r.X)[1])
+    if x_lo is None:
         m["max_state_violation"] = 0.0
     else:
-        x_max = np.asarray(s.controller.x_max, float)
-        m["max_state_violation"] = float(np.max(np.maximum(np.abs(r.X) - x_max, 0.0)))
+        over = np.maximum(r.X - x_hi, x_lo - r.X)
+        m["max_state_violation"] = float(np.max(np.maximum(over, 0.0)))
     if s.observer is not None and r.ok and twin:
         ref = simulate_state_feedback_twin(s, wall_limit)
         m.update(error_vs_reference(r, ref))

@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from ..control import certificate as C
+from ..control.ocp import symmetric_state_bound
 from ..control.terminal import compute_terminal_ingredients
 from ..models.interface import PredictionModel
 from ..systems.scenario import load_scenario
@@ -48,7 +49,8 @@ def terminal_level_case(label, name, overrides=(), repeats=1, curve_levels=14):
     model = _model(s)
     Q, R = np.asarray(c.Q, float), np.asarray(c.R, float)
     bounds = c.input_bounds(model.m)
-    args = (model, Q, R, bounds, c.x_max, c.kappa_fraction)
+    x_sym = symmetric_state_bound(*c.state_bounds(model.n))
+    args = (model, Q, R, bounds, x_sym, c.kappa_fraction)
     t0 = time.perf_counter()
     ti = compute_terminal_ingredients(*args, alpha="sampled", falsify=True)
     sampled = [
@@ -57,7 +59,7 @@ def terminal_level_case(label, name, overrides=(), repeats=1, curve_levels=14):
     ]
     AK = ti.A - ti.B @ ti.K
     u_lo, u_hi = bounds
-    rows, bnds, _ = C.linear_rows(ti.K, np.minimum(-np.asarray(u_lo), u_hi), c.x_max)
+    rows, bnds, _ = C.linear_rows(ti.K, np.minimum(-np.asarray(u_lo), u_hi), x_sym)
     a_lin = C.alpha_linear_closed_form(ti.P, rows, bnds)
     times, cert = [], None
     for _ in range(max(1, int(repeats))):
