@@ -115,15 +115,23 @@ def test_thesis_initial_state_is_hard_infeasible_but_handled():
     assert d["fallback"] == 0 and np.isfinite(u[0])
 
 
-def test_warm_start_needs_no_more_iterations_than_cold():
+def test_warm_start_needs_fewer_iterations_than_cold():
+    """Where the hard problem is feasible (from (0.2, −0.3, 0.1, 0.4)) and
+    the state is the one the last plan predicted, the shifted plan is one
+    iteration from converged: fewer iterations than the cold start from the
+    LQR rollout, and the same solution. (From Table 3.2's X(0) the terminal
+    box's slacks set the count, 4 either way.) Measured 2 against 3."""
     c = controller()
-    ctx, _, _ = step(c, X0)
+    ctx, _, _ = step(c, np.array([0.2, -0.3, 0.1, 0.4]))
     X, _ = c.plan_from_context(ctx)
     for _ in range(5):
         x1 = X[1]
         ctx, _, warm = step(c, x1, ctx)
-        _, _, cold = step(c, x1, None)
-        assert warm["iterations"] <= cold["iterations"]
+        cold_ctx, _, cold = step(c, x1, None)
+        assert warm["iterations"] < cold["iterations"]
+        np.testing.assert_allclose(
+            c.plan_from_context(ctx)[1], c.plan_from_context(cold_ctx)[1], atol=1e-6
+        )
         X, _ = c.plan_from_context(ctx)
 
 

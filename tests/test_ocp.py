@@ -214,6 +214,8 @@ def test_from_config_reads_every_bound_and_softening():
         soft_state_components=[1, 2],
         slack_l2_weight=7.0,
         state_slack_weight=30.0,
+        terminal_slack_weight=40.0,
+        terminal_set="ellipsoid",
         u_lower=[-3.0],
         u_upper=[12.0],
     )
@@ -222,7 +224,9 @@ def test_from_config_reads_every_bound_and_softening():
     np.testing.assert_array_equal(d.x_lower, [-1.0, -2.0, -inf, -4.0])
     np.testing.assert_array_equal(d.x_upper, [1.5, 2.5, inf, 4.5])
     assert d.soft_states == (1,) and d.hard_states == (0, 3)
-    assert d.state_l1[1] == 30.0 and d.state_l2[1] == 7.0 and d.terminal_l2 == 7.0
+    assert d.state_l1[1] == 30.0 and d.state_l2[1] == 7.0
+    assert d.terminal_l1 == 40.0 and d.terminal_l2 == 7.0 and d.soft_terminal
+    assert d.terminal.kind == "ellipsoid" and d.terminal.alpha == TI.alpha
     np.testing.assert_array_equal([d.u_lower[0], d.u_upper[0]], [-3.0, 12.0])
 
 

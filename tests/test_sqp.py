@@ -367,3 +367,36 @@ def test_line_search_reaches_ipopts_solution_and_never_raises_the_merit(x0):
     for (_, _, _, a, mu_a), (_, _, _, b, mu_b) in zip(sqp.trace, sqp.trace[1:]):
         if mu_a == mu_b:
             assert b <= a * (1 + 1e-11) + 1e-11
+
+
+@pytest.mark.parametrize(
+    "x0",
+    [
+        [0.458, -0.503, -3.431, -5.0, 0.49, -0.52, 0.401, -0.272],
+        [0.458, -0.499, -3.014, -4.095, 0.495, -0.524, 0.588, -0.417],
+    ],
+)
+def test_line_search_converges_where_full_steps_cycle(x0):
+    """Two states the two-link arm's output feedback meets while its
+    estimates peak (velocity estimates saturated near −5; the hard problem
+    far from feasible, slacks ~1e3, cost ~1e7). From the LQR rollout the
+    full-step SQP cycles to the cap (100 iterations); with the merit line
+    search it converges to Ipopt's KKT point of the same NLP (costs to 1e-8
+    relative: measured 3e-10 and 7e-10, the cost's round-off at 1e7 being
+    ~1e-10) with defects at round-off (bound 1e-8; measured 1e-12)."""
+    from drake_ofnmpc import load_scenario
+    from drake_ofnmpc.systems.diagrams import make_controller
+
+    ctrl = make_controller(load_scenario("two_link_output_feedback"))
+    x0 = np.array(x0)
+    z0 = ctrl.lqr_rollout(x0)
+    full = SqpSolver(ctrl.ocp, max_iterations=100, line_search=False)
+    cyc = full.solve(x0, z0)
+    assert cyc.status == "iteration_cap"
+    ls = SqpSolver(ctrl.ocp, max_iterations=200, line_search=True)
+    res = ls.solve(x0, z0, defect_check=True)
+    ip = ipopt(ctrl.ocp, {"bound_relax_factor": 0.0, "tol": 1e-10}).solve(x0, z0)
+    assert res.status == "converged" and ip.success
+    assert res.max_defect < 1e-8
+    assert res.cost == pytest.approx(ip.cost, rel=1e-8)
+    assert ls.damped_steps > 0  # the line search did shorten steps

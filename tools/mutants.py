@@ -24,6 +24,27 @@ PKG = ROOT / "drake_ofnmpc"
 # (name, file, original, mutated, tests)
 MUTANTS = [
     (
+        "condensed-path-ignores-lower-state-bounds",
+        "control/sqp.py",
+        "            (x >= self._lo_x).all()",
+        "            True",
+        ["tests/test_ocp.py"],
+    ),
+    (
+        "budget-relabels-the-last-iteration",  # an rti step reported time_budget
+        "control/sqp.py",
+        "if it < max_iterations and now - t0 + longest > time_budget:",
+        "if now - t0 + longest > time_budget:",
+        ["tests/test_ocp.py"],
+    ),
+    (
+        "hard-state-components-dropped",  # only the softened ones constrained
+        "control/transcription.py",
+        "            hard = list(d.hard_states)",
+        "            hard = []",
+        ["tests/test_ocp.py"],
+    ),
+    (
         "sin-enclosure-misses-its-minimum",  # −π/2 + 2kπ inside not checked
         "models/intervals.py",
         "    lo = np.where(bottom | wide, -1.0, np.minimum(s0, s1))",
@@ -47,8 +68,8 @@ MUTANTS = [
     (
         "cold-start-from-held-state",  # not the LQR rollout
         "control/controller.py",
-        "                z0 = self.lqr_rollout(x)\n            iterations = (",
-        "                z0 = None\n            iterations = (",
+        "            z0 = self.lqr_rollout(x)\n            prep = None",
+        "            z0 = None\n            prep = None",
         ["tests/test_controller.py"],
     ),
     (
@@ -137,9 +158,9 @@ MUTANTS = [
         "Q-and-R-swapped",
         "control/controller.py",
         "                Q,\n                R,\n                config.input_bounds(model.m),\n"
-        "                config.x_max,\n                config.kappa_fraction,",
+        "                symmetric_state_bound(x_lo, x_hi),",
         "                R,\n                Q,\n                config.input_bounds(model.m),\n"
-        "                config.x_max,\n                config.kappa_fraction,",
+        "                symmetric_state_bound(x_lo, x_hi),",
         ["tests/test_controller.py"],
     ),
     (
@@ -151,10 +172,11 @@ MUTANTS = [
     ),
     (
         "l1-weight-divided-by-1e4",
-        "control/transcription.py",
-        "            float(v) for v in weight_pair\n",
-        "            float(v) / 1e4 for v in weight_pair\n",
+        "control/ocp.py",
+        "            state_l1=w_x,\n",
+        "            state_l1=w_x / 1e4,\n",
         [
+            "tests/test_ocp.py",
             "tests/test_sqp.py",
             "tests/test_controller.py",
             "tests/test_transcription.py",
@@ -204,10 +226,10 @@ MUTANTS = [
     ),
     (
         "slack-weights-per-group-ignored",  # every slack charged the state weight
-        "control/transcription.py",
-        "                np.full(L.terminal_slack_count, self.terminal_slack_weight),",
-        "                np.full(L.terminal_slack_count, self.state_slack_weight),",
-        ["tests/test_sqp.py"],
+        "control/ocp.py",
+        "            terminal_l1=w_t,\n",
+        "            terminal_l1=w_x,\n",
+        ["tests/test_ocp.py", "tests/test_controller.py"],
     ),
     (
         "group-penalty-certified-per-row",  # a looser certificate: wrong QPs

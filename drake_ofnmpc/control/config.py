@@ -118,11 +118,11 @@ class ControllerConfig:
     sqp_tolerance: float = 1.0e-8
     """SQP: step tolerance, relative to the iterate's size: ‖Δz‖∞ ≤
     sqp_tolerance·max(1, ‖z‖∞)."""
-    sqp_line_search: bool = False
-    """SQP: shorten steps by a line search on the exact-penalty merit
-    (docs/theory.md §2). Off by default: measured on the peaking samples of
-    the two-link arm's output feedback, it leaves the converged answer
-    depending on the path to it, where the full steps converge."""
+    sqp_line_search: bool = True
+    """SQP (converged and sqp modes): shorten steps by a backtracking line
+    search on the exact-penalty merit (docs/theory.md §2), so the merit
+    never rises. false: full steps, which cycle on some of the two-link
+    arm's peaking samples (iteration caps)."""
     time_budget: float | None = None
     """Wall-clock budget of one sample [s], the first included (null: δ in
     modes 'sqp' and 'rti'; none in mode 'converged', the reference, whose

@@ -70,6 +70,12 @@ SAMPLE_STATUS = (
 )
 """Codes of the `status` diagnostic, one per sample (index = code)."""
 
+CONVERGED_MAX_ITERATIONS = 200
+"""The SQP's iteration cap in the converged mode (and at cold starts of the
+sqp mode): a safety net, not a budget. Measured with the line search on
+the two-link arm's peaking samples: up to 66 iterations (linear progress
+at a large penalty parameter), where Ipopt takes 18–32."""
+
 DIAGNOSTICS = (
     "success",  # 1 iff status is converged or rti_step (the mode's criterion)
     "status",  # index into SAMPLE_STATUS
@@ -329,7 +335,7 @@ class NmpcController(LeafSystem):
             iterations = (
                 cfg.sqp_max_iterations
                 if cfg.mode == "sqp" and plan_valid
-                else max(50, cfg.sqp_max_iterations)
+                else max(CONVERGED_MAX_ITERATIONS, cfg.sqp_max_iterations)
             )
         else:
             iterations = None

@@ -46,12 +46,19 @@ import math
 import time
 
 import numpy as np
-from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
+from pydrake.solvers import ClarabelSolver, OsqpSolver, SolutionResult, SolverOptions
 
 from .dense_qp import solve_dense_qp
 from .ocp import OcpResult, SolveStatus
 from .prediction import rk4_linearise
 from .transcription import MultipleShootingOCP
+
+_INFEASIBLE = (
+    SolutionResult.kInfeasibleConstraints,
+    SolutionResult.kUnbounded,
+    SolutionResult.kInfeasibleOrUnbounded,
+    SolutionResult.kDualInfeasible,
+)
 
 
 @dataclasses.dataclass
@@ -132,6 +139,17 @@ class SqpSolver:
         )
         for k, v in {**defaults, **(qp_options or {})}.items():
             self._options.SetOption(self._solver.solver_id(), k, v)
+        # A second attempt after a numerical failure (not an infeasibility):
+        # stronger static regularisation and more equilibration passes.
+        # Measured on the two-link arm's peaking samples (slacks ~1.6e3,
+        # cost ~1.6e7), where Clarabel's defaults (1e-8, 10 passes) return
+        # NumericalError and either change alone solves the same QP.
+        self._retry_options = None
+        if qp_solver == "clarabel":
+            retry = {**self.CLARABEL_RETRY, **(qp_options or {})}
+            self._retry_options = SolverOptions()
+            for k, v in retry.items():
+                self._retry_options.SetOption(self._solver.solver_id(), k, v)
         self._vars = qp.decision_variables()
         # Cost data of the condensed QPs.
         self._Hx = ocp.node_weights
@@ -145,6 +163,8 @@ class SqpSolver:
         """... of which needed the active-set solver (some bound active)."""
         self.qp_solves = 0
         """QP steps solved by the QP solver (Clarabel or OSQP)."""
+        self.qp_retries = 0
+        """... of which needed the second attempt (`CLARABEL_RETRY`)."""
         self.soft_terminal_steps = 0
         """... condensed steps whose soft terminal ellipsoid is violated."""
         self.boundary_terminal_steps = 0
@@ -164,14 +184,23 @@ class SqpSolver:
         self.globalize = bool(line_search)
         """Converged and sqp modes: a backtracking line search on the
         exact-penalty merit J(z) + μ‖c(z)‖₁ (c: the shooting defects;
-        `_line_search`); off by default (`ControllerConfig.sqp_line_search`)."""
+        `_line_search`); on by default in the controller
+        (`ControllerConfig.sqp_line_search`)."""
         self.damped_steps = 0
         """Steps the line search shortened."""
+
         self.trace = None
         """A list to append (iteration, ‖Δz‖∞, t, merit, μ) to, per
         globalised step (diagnostics; None: off)."""
         self._mu = 0.0
         self._mu_since = 0
+
+    CLARABEL_RETRY = {
+        "static_regularization_constant": 1e-7,
+        "equilibrate_max_iter": 50,
+    }
+    """Clarabel's options for the second attempt at a QP it failed
+    numerically (a user's qp_options take precedence)."""
 
     MERIT_ETA = 1e-4
     """Armijo constant of the line search."""
@@ -190,7 +219,7 @@ class SqpSolver:
         defect = float(np.abs(ocp.defects(xu)).sum())
         return ocp.cost_of(z), defect
 
-    def _line_search(self, z, z_full, cost_full, merits):
+    def _line_search(self, z, z_full, cost_full, merits, step_tol=0.0):
         """(t, cost at the accepted point or None, stationary): the longest step
         t ∈ {1, ½, ¼, …, 2⁻¹⁰} along Δ = z_full − z with
         φ(z + tΔ) ≤ max(recent φ) + η t D, φ = J + μ‖c‖₁ the exact-penalty
@@ -201,7 +230,9 @@ class SqpSolver:
         iterate is kept, so the merit never increases. J is quadratic along
         the segment (the slacks enter linearly and stay ≥ 0), so ∇J'Δ and
         Δ'∇²JΔ come from J at z, z + Δ/2 and z + Δ. stationary: the merit
-        does not change along Δ beyond round-off (the solve has converged)."""
+        does not change along Δ beyond round-off, or has not moved over the
+        last STALL_WINDOW steps at a point whose defects are within
+        `step_tol` (‖c‖₁): the solve has converged."""
         d = z_full - z
         J0, c0 = self._merit_terms(z)
         J1 = self.ocp.cost_of(z_full)
@@ -222,9 +253,15 @@ class SqpSolver:
         merits.append(phi0)
         ref = max(merits[-self.MERIT_MEMORY :])
         D = g - mu * c0
-        stalled = len(merits) - 1 - self._mu_since >= self.STALL_WINDOW and merits[
-            -1 - self.STALL_WINDOW
-        ] - phi0 <= self.STALL_TOL * max(1.0, abs(phi0))
+        # stalled: the merit has not moved over the last few steps, at a
+        # point that meets the dynamics to the step tolerance (a stall of an
+        # infeasible iterate is no KKT point: it goes on to the cap)
+        stalled = (
+            c0 <= step_tol
+            and len(merits) - 1 - self._mu_since >= self.STALL_WINDOW
+            and merits[-1 - self.STALL_WINDOW] - phi0
+            <= self.STALL_TOL * max(1.0, abs(phi0))
+        )
         if abs(g) + mu * c0 <= noise or stalled:
             # the merit is stationary to its evaluation's accuracy along the
             # step: a KKT point whose QP solutions move only in a flat
@@ -241,6 +278,33 @@ class SqpSolver:
                     return t, (cost_full if t == 1.0 else None), False
             t *= 0.5
         return 0.0, None, False
+
+    def _qp_step(self, F, c, x0, z, try_condensed, cond=None):
+        """(z_new, cost or None, "") of the QP linearised by (F, c) at z, or
+        (None, None, why) when the QP solver fails: condensed first (if
+        `try_condensed`), else the full QP in the QP solver, retried once
+        with `CLARABEL_RETRY` after a numerical failure."""
+        step_cost = self._condensed_step(F, c, x0, cond) if try_condensed else None
+        if step_cost is not None:
+            self.fast_steps += 1
+            return step_cost[0], step_cost[1], ""
+        self._x0.evaluator().set_bounds(x0, x0)
+        self._update_qp(F, c)
+        result = self._solver.Solve(self.qp, z, self._options)
+        self.qp_solves += 1
+        if (
+            not result.is_success()
+            and self._retry_options is not None
+            and result.get_solution_result() not in _INFEASIBLE
+        ):
+            result = self._solver.Solve(self.qp, z, self._retry_options)
+            self.qp_retries += 1
+        if not result.is_success():
+            return None, None, f"QP failed: {result.get_solution_result()}"
+        z_new = np.asarray(result.GetSolution(self._vars), float)
+        # X_0 = x0 holds to Clarabel's accuracy; make it exact
+        z_new[: self.ocp.n] = x0
+        return z_new, None, ""
 
     def _linearise(self, z):
         """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k,
@@ -692,7 +756,6 @@ class SqpSolver:
         merits = []
         self._mu_since = 0
         t0 = self.clock()
-        x0_set = False
         ok, status, detail, it = False, SolveStatus.SOLVER_FAILURE, "not run", 0
         step = math.inf
         cost = None
@@ -712,26 +775,10 @@ class SqpSolver:
                     try_condensed = self.fast_path and not infeasible_hint
                 else:
                     try_condensed = self.fast_path and not self.needs_full_qp(z)
-                step_cost = (
-                    self._condensed_step(F, c, x0, cond) if try_condensed else None
-                )
-                z_new, cost = step_cost if step_cost is not None else (None, None)
+                z_new, cost, detail = self._qp_step(F, c, x0, z, try_condensed, cond)
                 if z_new is None:
-                    if not x0_set:
-                        self._x0.evaluator().set_bounds(x0, x0)
-                        x0_set = True
-                    self._update_qp(F, c)
-                    result = self._solver.Solve(self.qp, z, self._options)
-                    self.qp_solves += 1
-                    if not result.is_success():
-                        ok, status = False, SolveStatus.SOLVER_FAILURE
-                        detail = f"QP failed: {result.get_solution_result()}"
-                        break
-                    z_new = np.asarray(result.GetSolution(self._vars), float)
-                    # X_0 = x0 holds to Clarabel's accuracy; make it exact
-                    z_new[: ocp.n] = x0
-                else:
-                    self.fast_steps += 1
+                    ok, status = False, SolveStatus.SOLVER_FAILURE
+                    break
                 step = float(np.abs(z_new - z).max())  # z is finite
                 if not math.isfinite(step):
                     ok, status = False, SolveStatus.SOLVER_FAILURE
@@ -754,11 +801,15 @@ class SqpSolver:
                     # merit, from iterates that meet the linear constraints
                     # (a warm start's X_0 is the old prediction: its first
                     # step is the full one, the RTI step)
-                    t, cost, stationary = self._line_search(z, z_new, cost, merits)
+                    t, cost, stationary = self._line_search(
+                        z, z_new, cost, merits, step_tol
+                    )
                     if self.trace is not None:
                         self.trace.append((it, step, t, merits[-1], self._mu))
                     if stationary:
-                        z, ok, status = z_new, True, SolveStatus.CONVERGED
+                        # z is the point found stationary (its defects
+                        # checked); z_new only moves along the flat direction
+                        ok, status, cost = True, SolveStatus.CONVERGED, None
                         break
                     if t == 0.0:
                         ok, status = True, SolveStatus.NO_DESCENT
