@@ -109,6 +109,11 @@ def main(argv=None) -> int:
         default=SCENARIOS,
         help="built-in scenarios to measure",
     )
+    p.add_argument(
+        "--no-caps",
+        action="store_true",
+        help="skip the table of iteration caps at e = 0.02, 0.01, 0.005",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -180,11 +185,82 @@ def main(argv=None) -> int:
             )
             report["rows"].append(peer_row)
             print(peer_row, flush=True)
+    if not args.no_caps:
+        report["caps"] = caps_table(args.duration_scale)
     (out / "nmpc.json").write_text(json.dumps(report, indent=2))
     md = _markdown(report)
     (out / "nmpc.md").write_text(header() + "\n" + md)
     print(md)
     return 0
+
+
+CAPS_E = (0.02, 0.01, 0.005)
+OUTPUT_FEEDBACK = ("output_feedback", "two_link_output_feedback")
+
+
+def caps_table(duration_scale):
+    """The converged mode of both output-feedback scenarios at each e of
+    CAPS_E, with the merit line search (the default) and with full steps:
+    samples per status, deadline misses, the most iterations of a sample."""
+    rows = []
+    for name in OUTPUT_FEEDBACK:
+        for e in CAPS_E:
+            for ls in (True, False):
+                s = load_scenario(
+                    name,
+                    [
+                        "controller.mode=converged",
+                        f"observer.e={e}",
+                        f"controller.sqp_line_search={str(ls).lower()}",
+                    ],
+                )
+                s.duration *= duration_scale
+                r = simulate(s)
+                status = r.diag("status").astype(int)
+                wall_ms = r.solve_wall_s * 1e3
+                row = dict(
+                    scenario=name,
+                    e=e,
+                    line_search=ls,
+                    samples=len(status),
+                    iteration_caps=int(
+                        np.sum(status == SAMPLE_STATUS.index("iteration_cap"))
+                    ),
+                    no_descent=int(np.sum(status == SAMPLE_STATUS.index("no_descent"))),
+                    failures=int(np.sum(r.diag("fallback") > 0)),
+                    max_iterations=int(r.diag("iterations").max()),
+                    deadline_misses=int(np.sum(wall_ms > 1e3 * s.controller.delta)),
+                    **stats(wall_ms),
+                    cost=closed_loop_cost(r),
+                )
+                rows.append(row)
+                print(row, flush=True)
+    return rows
+
+
+def _caps_markdown(rows):
+    lines = [
+        "",
+        "Iteration caps (converged mode, cap 200; the output-feedback "
+        "scenarios at three e, 5 s): the SQP with its merit line search "
+        "(`controller.sqp_line_search: true`, the default) against full "
+        "steps. No time budget in this mode, so deadline misses count "
+        "samples over δ that a real-time loop would have late.",
+        "",
+        "| scenario | e | line search | samples | iteration caps | no descent "
+        "| fallbacks | most iterations | deadline misses | median / p95 / max [ms] "
+        "| closed-loop cost |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['scenario']} | {r['e']:g} | {'yes' if r['line_search'] else 'no'} "
+            f"| {r['samples']} | {r['iteration_caps']} | {r['no_descent']} "
+            f"| {r['failures']} | {r['max_iterations']} | {r['deadline_misses']} "
+            f"| {r['median_ms']:.2f} / {r['p95_ms']:.2f} / {r['max_ms']:.1f} "
+            f"| {r['cost']:.4g} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _markdown(report):
@@ -230,7 +306,10 @@ def _markdown(report):
                 f"| {r['sim_wall_s']:.2f} | {r['max_dangle']:.1e} | {r['max_du']:.1e} | "
                 f"{r['cost_diff']:.1e} | {r['failures']} | {ratio} |"
             )
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    if report.get("caps"):
+        text += _caps_markdown(report["caps"])
+    return text
 
 
 if __name__ == "__main__":
