@@ -459,3 +459,51 @@ def test_every_sample_runs_with_one_blas_thread_and_restores_it():
         after = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
     assert seen and all(n == 1 for s in seen for n in s)
     assert after and all(n == 2 for n in after)
+
+
+def _run_on(diagram, parts, s, T):
+    """One simulation of the closed loop `diagram` of scenario s over
+    [0, T] in a fresh Simulator and Context; the logged plant states."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from drake_ofnmpc.systems.diagrams import restart_at_samples
+
+    sim = Simulator(diagram)
+    ApplySimulatorConfig(s.simulator, sim)
+    ctx = sim.get_mutable_context()
+    plant = parts["plant"]
+    if hasattr(plant, "set_state"):
+        plant.set_state(plant.GetMyMutableContextFromRoot(ctx), s.X0)
+    else:
+        plant.GetMyMutableContextFromRoot(ctx).SetContinuousState(s.X0)
+    obs = parts["observer"]
+    obs.set_observer_state(
+        obs.GetMyMutableContextFromRoot(ctx), s.observer.initial_estimate
+    )
+    sim.Initialize()
+    restart_at_samples(sim, s.controller.delta, T)
+    return parts["state_logger"].FindLog(ctx).data().T.copy()
+
+
+@pytest.mark.parametrize(
+    "name, mode",
+    [
+        ("output_feedback", "converged"),
+        ("output_feedback", "rti"),
+        ("two_link_output_feedback", "converged"),
+    ],
+)
+def test_a_diagram_run_twice_repeats_itself_exactly(name, mode):
+    """Two simulations of one diagram, one after the other, give the same
+    trajectory bit for bit: nothing a run leaves in the controller (the
+    line search's penalty parameter, the active-set guesses, the rti
+    preparation) reaches the next. Measured before: 7.3e-5 (two-link,
+    converged: the penalty parameter carried over) and 1e-8 / 3.8e-11 on
+    the single link (the active-set guesses)."""
+    from drake_ofnmpc.systems.diagrams import build_closed_loop
+
+    s = load_scenario(name, [f"controller.mode={mode}"])
+    diagram, parts = build_closed_loop(s)
+    a = _run_on(diagram, parts, s, 0.3)
+    b = _run_on(diagram, parts, s, 0.3)
+    np.testing.assert_array_equal(a, b)

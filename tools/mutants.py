@@ -24,6 +24,20 @@ PKG = ROOT / "drake_ofnmpc"
 # (name, file, original, mutated, tests)
 MUTANTS = [
     (
+        "merit-penalty-carried-between-solves",
+        "control/sqp.py",
+        "        self._mu = 0.0\n        self._mu_since = 0\n        t0 = self.clock()",
+        "        self._mu_since = 0\n        t0 = self.clock()",
+        ["tests/test_controller.py"],
+    ),
+    (
+        "solver-guesses-kept-across-runs",
+        "control/controller.py",
+        "        if self.sqp is not None:\n            self.sqp.reset()",
+        "        pass",
+        ["tests/test_controller.py"],
+    ),
+    (
         "condensed-path-ignores-lower-state-bounds",
         "control/sqp.py",
         "            (x >= self._lo_x).all()",

@@ -20,7 +20,9 @@ QP's active-set guess and the rti preparation (used only for the plan it
 was made from). So a cloned Context gives the same update to round-off —
 1e-12, tests/test_controller.py; measured 1.8e-15 on 2 of 13 active-set
 samples — but for the wall-clock entries of the diagnostics
-(`sample_time`, `feedback_time`, `over_budget`). `solve_log` collects
+(`sample_time`, `feedback_time`, `over_budget`). Both are forgotten at
+the initialization event, so a diagram simulated again repeats the earlier
+run bit for bit (tests/test_controller.py). `solve_log` collects
 per-sample records (time, u, diagnostics, wall time) for benchmarks and
 plots; it is cleared by the initialization event and never feeds back into
 behaviour.
@@ -443,6 +445,10 @@ class NmpcController(LeafSystem):
 
     def _initialize(self, context, state):
         self.solve_log.clear()  # a new simulation starts a new record
+        # and forgets the speed-ups earlier runs left outside the Context
+        self._prep_plan = self._prep = None
+        if self.sqp is not None:
+            self.sqp.reset()
         return self._update(context, state)
 
     def _update(self, context, state):

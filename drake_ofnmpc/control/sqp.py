@@ -195,6 +195,14 @@ class SqpSolver:
         self._mu = 0.0
         self._mu_since = 0
 
+    def reset(self):
+        """Forgets what earlier solves left to speed up later ones (the
+        active-set guesses, which softened-ellipsoid QP to try first): a
+        new simulation then repeats an earlier one bit for bit."""
+        self._active_guess = None
+        self._active_guess_soft = None
+        self._soft_last = False
+
     CLARABEL_RETRY = {
         "static_regularization_constant": 1e-7,
         "equilibrate_max_iter": 50,
@@ -754,6 +762,9 @@ class SqpSolver:
             prepared = None
         z = np.array(z0, float)
         merits = []
+        # the merit's penalty parameter starts afresh: a solve depends on
+        # its arguments, never on the solves before it
+        self._mu = 0.0
         self._mu_since = 0
         t0 = self.clock()
         ok, status, detail, it = False, SolveStatus.SOLVER_FAILURE, "not run", 0
