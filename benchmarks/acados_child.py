@@ -178,6 +178,12 @@ def run(folder):
     solver = build(spec, f, folder)
     N, shift = spec["N"], spec["shift"]
     out = []
+    if spec.get("guess"):  # the package's cold start: the LQR rollout
+        Xg, Ug = (np.array(v, float) for v in spec["guess"])
+        for k in range(N + 1):
+            solver.set(k, "x", Xg[k])
+        for k in range(N):
+            solver.set(k, "u", Ug[k])
     for x0 in np.array(spec["states"], float):
         t0 = time.perf_counter()
         solver.set(0, "lbx", x0)

@@ -142,6 +142,10 @@ def acados_times(controller, states, python, timeout=600, nlp_solver_type="SQP_R
         shift = controller.config.shift
         spec = spec_of(controller.description, states, shift)
         spec["nlp_solver_type"] = nlp_solver_type
+        # the same cold start as the package's: the saturated LQR law's
+        # rollout from the first state
+        X, U = controller.ocp.split(controller.lqr_rollout(np.asarray(states)[0]))
+        spec["guess"] = [X.tolist(), U.tolist()]
         (folder / "spec.json").write_text(json.dumps(spec))
         proc = subprocess.run(
             [str(python), str(HERE / "acados_child.py"), str(folder)],

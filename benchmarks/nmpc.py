@@ -23,6 +23,7 @@ nmpc.md.
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -110,6 +111,12 @@ def main(argv=None) -> int:
         help="built-in scenarios to measure",
     )
     p.add_argument(
+        "--acados-python",
+        default=os.environ.get("OFNMPC_ACADOS_PYTHON"),
+        help="python of an environment with comma-deps-acados: adds acados' "
+        "SQP_RTI as a second peer (benchmarks/acados_peer.py)",
+    )
+    p.add_argument(
         "--no-caps",
         action="store_true",
         help="skip the table of iteration caps at e = 0.02, 0.01, 0.005",
@@ -185,6 +192,11 @@ def main(argv=None) -> int:
             )
             report["rows"].append(peer_row)
             print(peer_row, flush=True)
+        if args.acados_python:
+            row = acados_row(name, args, ref)
+            if row is not None:
+                report["rows"].append(row)
+                print(row, flush=True)
     if not args.no_caps:
         report["caps"] = caps_table(args.duration_scale)
     (out / "nmpc.json").write_text(json.dumps(report, indent=2))
@@ -192,6 +204,37 @@ def main(argv=None) -> int:
     (out / "nmpc.md").write_text(header() + "\n" + md)
     print(md)
     return 0
+
+
+def acados_row(name, args, ref):
+    """acados' SQP_RTI on the rti controller's OCP at the states the
+    converged loop visited: its C timer `time_tot` and the wall time of a
+    call, QP failures (acados status ≠ 0), max |Δu| against the converged
+    loop at the same states."""
+    from acados_peer import acados_times
+
+    s = load_scenario(name, ["controller.mode=rti"])
+    ctrl = make_controller(s)
+    out = acados_times(ctrl, ref.x_samples, args.acados_python)
+    if out is None:
+        return None
+    u = np.array([o["u"] for o in out]).reshape(len(out), -1)
+    du = np.abs(u - ref.u_samples[: len(u)]).max(axis=1)
+    bad = np.array([o["status"] != 0 for o in out])
+    first_bad = int(np.argmax(bad)) if bad.any() else None
+    return dict(
+        scenario=name,
+        mode="acados SQP_RTI (peer)",
+        **stats([o["time_tot_ms"] for o in out]),
+        wall_median_ms=float(np.median([o["wall_ms"] for o in out])),
+        failures=int(bad.sum()),
+        first_failure=first_bad,
+        iterations_median=1.0,
+        max_du_same_state=float(du.max()),
+        max_du_before_failure=float(du[: first_bad if first_bad else len(du)].max())
+        if (first_bad is None or first_bad > 0)
+        else float("nan"),
+    )
 
 
 CAPS_E = (0.02, 0.01, 0.005)
@@ -278,7 +321,7 @@ def _markdown(report):
         "| peer median / ours |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    peers = {r["scenario"]: r for r in report["rows"] if "peer" in r["mode"]}
+    peers = {r["scenario"]: r for r in report["rows"] if "casadi" in r["mode"]}
     for r in report["rows"]:
         peer = peers.get(r["scenario"])
         ratio = (
@@ -286,7 +329,29 @@ def _markdown(report):
             if peer and "peer" not in r["mode"]
             else ""
         )
-        if "peer" in r["mode"]:
+        if "acados" in r["mode"]:
+            ours = next(
+                (
+                    x
+                    for x in report["rows"]
+                    if x["scenario"] == r["scenario"] and x["mode"] == "rti"
+                ),
+                None,
+            )
+            lines.append(
+                f"| {r['scenario']} | {r['mode']}: C timer `time_tot` "
+                f"(wall of a call {r['wall_median_ms']:.2f}) | {r['median_ms']:.2f} | "
+                f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | | | | | | 1 "
+                f"| | | | {r['max_du_same_state']:.1e} (same states) | | "
+                f"{r['failures']} QP failures | "
+                + (
+                    f"{r['median_ms'] / ours['median_ms']:.2f} (time_tot / our rti)"
+                    if ours
+                    else ""
+                )
+                + " |"
+            )
+        elif "peer" in r["mode"]:
             lines.append(
                 f"| {r['scenario']} | {r['mode']} | {r['median_ms']:.2f} | "
                 f"{r['p95_ms']:.2f} | {r['max_ms']:.2f} | | | | "
