@@ -184,6 +184,10 @@ def run(folder):
             solver.set(k, "x", Xg[k])
         for k in range(N):
             solver.set(k, "u", Ug[k])
+    last = (
+        [solver.get(k, "x") for k in range(N + 1)],
+        [solver.get(k, "u") for k in range(N)],
+    )
     for x0 in np.array(spec["states"], float):
         t0 = time.perf_counter()
         solver.set(0, "lbx", x0)
@@ -200,9 +204,14 @@ def run(folder):
             )
         )
         # the warm start of the next sample: the solution shifted (the
-        # tail holds the last node and input)
-        X = [solver.get(k, "x") for k in range(N + 1)]
-        U = [solver.get(k, "u") for k in range(N)]
+        # tail holds the last node and input); after a failed QP, the last
+        # solution that succeeded (a failed QP leaves no usable iterate)
+        if status == 0:
+            X = [solver.get(k, "x") for k in range(N + 1)]
+            U = [solver.get(k, "u") for k in range(N)]
+        else:
+            X, U = last
+        last = (X, U)
         for k in range(N + 1):
             solver.set(k, "x", X[min(k + shift, N)])
         for k in range(N):
