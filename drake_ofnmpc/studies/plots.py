@@ -10,6 +10,29 @@ import numpy as np  # noqa: E402
 
 from ..systems.diagrams import ClosedLoopResult  # noqa: E402
 
+LABELS = {
+    "observer.e": "high-gain parameter e",
+    "controller.delta": "sampling period δ [s]",
+    "uncertainty.noise_std": "noise std σ [rad]",
+    "uncertainty.noise_period": "noise hold h [s]",
+    "max_state_err_vs_sf": "max ‖X − X_s‖ (OF vs SF)",
+    "max_state_err_vs_sf_after_0.5s": "max ‖X − X_s‖ after 0.5 s",
+    "max_err_vs_sf_after_0.5s": "max angle error vs SF after 0.5 s [rad]",
+    "ball_entry_time_s": "ball entry time [s]",
+    "closed_loop_cost": "closed-loop cost ∫X'QX + u'Ru",
+    "converged": "converged",
+    "hard_feasible_at_0": "hard problem feasible at t = 0",
+    "final_state_norm": "‖X(T)‖",
+    "settling_time_s": "settling time [s]",
+}
+"""Human labels (with units) of the sweep and study keys used as axes,
+colour bars and titles; an unknown key is shown as it is."""
+
+
+def label(key: str) -> str:
+    """`LABELS[key]`, else the key itself."""
+    return LABELS.get(key, key)
+
 
 def _save(fig, path):
     fig.tight_layout()
@@ -33,17 +56,27 @@ def _line(path, t, ys, labels, ylabel, title, step=False):
     _save(fig, path)
 
 
+def _input_bounds(ax, result: ClosedLoopResult):
+    """The controller's input bounds as dashed lines (u_lo, u_hi of every
+    channel; one line where the channels share a value)."""
+    m = result.u_samples.shape[1]
+    lo, hi = result.scenario.controller.input_bounds(m)
+    for v in sorted({*np.asarray(lo, float).tolist(), *np.asarray(hi, float).tolist()}):
+        ax.axhline(v, color="0.4", ls="--", lw=0.8)
+    ax.plot([], [], color="0.4", ls="--", lw=0.8, label="input bounds")
+    ax.legend(fontsize=8)
+
+
 def _torque(path, result: ClosedLoopResult, title: str):
-    """The held input u(t_i) as a staircase."""
-    _line(
-        path,
-        result.t_samples,
-        [result.u_samples[:, 0]],
-        ["u"],
-        "u [N·m]",
-        title,
-        step=True,
-    )
+    """The held input u(t_i) as a staircase, with its bounds."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.step(result.t_samples, result.u_samples[:, 0], where="post", label="u")
+    _input_bounds(ax, result)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("u [N·m]")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    _save(fig, path)
 
 
 def state_feedback_figures(result: ClosedLoopResult, out: Path) -> list[Path]:
@@ -166,8 +199,8 @@ def heatmap(
     im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
     ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
-    ax.set_xlabel(xkey)
-    ax.set_ylabel(ykey)
+    ax.set_xlabel(label(xkey))
+    ax.set_ylabel(label(ykey))
     for i in range(len(ys)):
         for j in range(len(xs)):
             if np.isfinite(Z[i, j]):
@@ -180,21 +213,31 @@ def heatmap(
                     color="w",
                     fontsize=8,
                 )
-    fig.colorbar(im, ax=ax, label=("log10 " if log else "") + metric)
-    ax.set_title(title or metric)
+    fig.colorbar(im, ax=ax, label=("log10 " if log else "") + label(metric))
+    ax.set_title(title or label(metric))
     _save(fig, path)
 
 
-def value_function_figure(path, t, V, margin, feasible):
+def value_function_figure(path, t, V, margin, feasible, tol=None, terminal=""):
+    """Lemma 3.1's check: V along the loop, and the margin ΔV + ∫S per
+    sample (≤ tol where the lemma holds: the dashed line), titled with the
+    terminal set used."""
     fig, ax = plt.subplots(2, 1, figsize=(6.4, 4.6), sharex=True)
     ax[0].semilogy(t, np.maximum(V, 1e-12))
     ax[0].set_ylabel("V(X(t_i))")
     ax[0].grid(True, alpha=0.3)
-    ax[0].set_title("Lemma 3.1: value function along the state-feedback loop")
+    ax[0].set_title(
+        "Lemma 3.1: value function along the state-feedback loop"
+        + (f"\n(terminal set: {terminal})" if terminal else "")
+    )
     f = np.asarray(feasible[: len(margin)], bool)
     ax[1].plot(t[: len(margin)][f], margin[f], ".", ms=3, label="hard feasible")
     ax[1].plot(t[: len(margin)][~f], margin[~f], ".", ms=3, label="soft only")
     ax[1].axhline(0.0, color="k", lw=0.8)
+    if tol is not None:
+        ax[1].axhline(
+            tol, color="tab:red", ls="--", lw=0.8, label=f"tolerance {tol:.2g}"
+        )
     ax[1].set_ylabel("ΔV + ∫S")
     ax[1].set_xlabel("t [s]")
     ax[1].set_yscale("symlog", linthresh=1e-6)
@@ -211,7 +254,7 @@ def histograms(path, rows: list[dict], metrics) -> None:
         v = v[np.isfinite(v)]
         if v.size:
             ax.hist(v, bins=min(20, max(3, v.size // 2)))
-        ax.set_title(m, fontsize=9)
+        ax.set_title(label(m), fontsize=9)
         ax.grid(True, alpha=0.3)
     _save(fig, path)
 
@@ -296,32 +339,41 @@ def two_link_figures(
     _pairs(
         files[1], result, ref, [4, 5], ["θ1", "θ2"], "θ [rad]", f"Rotor angles, {name}"
     )
-    _line(
-        files[2],
-        result.t_samples,
-        [result.u_samples[:, 0], result.u_samples[:, 1]],
-        ["u1", "u2"],
-        "u [N·m]",
-        f"Torques, {name}",
-        step=True,
-    )
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for i in range(result.u_samples.shape[1]):
+        ax.step(
+            result.t_samples, result.u_samples[:, i], where="post", label=f"u{i + 1}"
+        )
+    _input_bounds(ax, result)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("u [N·m]")
+    ax.set_title(f"Torques, {name}")
+    ax.grid(True, alpha=0.3)
+    _save(fig, files[2])
     _feasibility(out / "feasibility.png", result)
     files.append(out / "feasibility.png")
     if result.Xhat is not None:
-        fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.4), sharex=True)
-        labels = ("q", "q̇", "θ", "θ̇")
-        for i, ax in enumerate(axes):
-            for b, lab in enumerate(labels):
-                j = 2 * b + i
-                ax.plot(
-                    result.t, result.X[:, j] - result.Xhat[:, j], label=f"{lab}{i + 1}"
-                )
-            ax.set_ylabel(f"channel {i + 1} error")
-            ax.set_yscale("symlog", linthresh=1e-4)
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8, ncol=4)
-        axes[0].set_title(f"Estimation error (saturated estimate), {name}")
-        axes[-1].set_xlabel("t [s]")
+        # one unit per axis: angles [rad] left, velocities [rad/s] right,
+        # a row per channel
+        fig, axes = plt.subplots(2, 2, figsize=(8.4, 5.4), sharex=True)
+        kinds = ((("q", 0), ("θ", 2)), (("q̇", 1), ("θ̇", 3)))
+        for i in range(2):
+            for col, (pair, unit) in enumerate(zip(kinds, ("rad", "rad/s"))):
+                ax = axes[i, col]
+                for lab, b in pair:
+                    j = 2 * b + i
+                    ax.plot(
+                        result.t,
+                        result.X[:, j] - result.Xhat[:, j],
+                        label=f"{lab}{i + 1}",
+                    )
+                ax.set_ylabel(f"channel {i + 1} error [{unit}]")
+                ax.set_yscale("symlog", linthresh=1e-4)
+                ax.grid(True, alpha=0.3)
+                ax.legend(fontsize=8, ncol=2)
+        fig.suptitle(f"Estimation error X − X̂ (saturated estimate), {name}")
+        axes[-1, 0].set_xlabel("t [s]")
+        axes[-1, 1].set_xlabel("t [s]")
         _save(fig, out / "estimation_error.png")
         files.append(out / "estimation_error.png")
     return files
@@ -365,8 +417,8 @@ def roa_map(path, rows: list[dict], xkey: str, ykey: str, metric: str, title=Non
         cb.ax.set_yticklabels(["no", "yes"])
     else:
         im = ax.imshow(Z, origin="lower", extent=extent, aspect="auto", cmap="viridis")
-        fig.colorbar(im, ax=ax, label=metric)
+        fig.colorbar(im, ax=ax, label=label(metric))
     ax.set_xlabel(f"{xkey}(0)")
     ax.set_ylabel(f"{ykey}(0)")
-    ax.set_title(title or metric)
+    ax.set_title(title or label(metric))
     _save(fig, path)

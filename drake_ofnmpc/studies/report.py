@@ -156,7 +156,15 @@ def reproduce(
     tol = lemma_tolerance(V, feas)
     lemma = value_decrease(V, S_int, feas, tol)
     margin = V[1 : len(S_int) + 1] - V[: len(S_int)] + S_int
-    value_function_figure(out / "value_function.png", sf_res.t_samples, V, margin, feas)
+    value_function_figure(
+        out / "value_function.png",
+        sf_res.t_samples,
+        V,
+        margin,
+        feas,
+        tol,
+        _terminal_text(sf.controller),
+    )
     lemma["violations_at_s"] = _violation_times(sf_res.t_samples, margin, feas, tol)
     # The lemma's hypothesis is a QIH terminal region; the thesis's box is
     # not one. The same loop with the QIH ellipsoid Ω_α:
@@ -490,6 +498,58 @@ def _num(v):
         return math.nan
 
 
+def _terminal_text(c) -> str:
+    """The terminal set of a ControllerConfig, in words."""
+    if c.terminal_set == "box":
+        return f"box |X_j| ≤ {list(c.terminal_box)}"
+    if c.terminal_set == "ellipsoid":
+        return f"QIH ellipsoid Ω_α ({c.terminal_alpha} α)"
+    return "none"
+
+
+def _ball_radius(rows) -> float:
+    """The ball radius the sweep's cases were judged with (one value)."""
+    radii = {_num(r.get("ball_radius")) for r in rows}
+    radii = {r for r in radii if math.isfinite(r)}
+    return radii.pop() if len(radii) == 1 else math.nan
+
+
+def _vector_text(v) -> str:
+    return "(" + ", ".join(_fmt(float(x)) for x in v) + ")"
+
+
+def _roa_setup(roa, of) -> str:
+    """The ROA maps' set-up, in words, from their rows and the base
+    scenario `of`: the axes and their ranges, the weights, the initial
+    estimation error of the output-feedback map."""
+    any_loop = next(iter(roa.values()))
+    a, b = any_loop["axes"]
+    vals = [[_num(r.get(k)) for r in any_loop["rows"]] for k in (a, b)]
+    rng = [f"[{_fmt(min(v))}, {_fmt(max(v))}]" for v in vals]
+    c = of.controller
+    Q, R = np.asarray(c.Q, float), np.asarray(c.R, float)
+    q = (
+        f"{_fmt(Q[0, 0])} I"
+        if np.allclose(Q, Q[0, 0] * np.eye(len(Q)))
+        else f"diag{_vector_text(np.diag(Q))}"
+    )
+    r = _fmt(R[0, 0]) if R.size == 1 else f"diag{_vector_text(np.diag(R))}"
+    n = len(of.X0)
+    w0 = np.asarray(of.observer.initial_estimate, float)
+    offset = w0[:n] - np.asarray(of.X0, float)
+    text = (
+        f"({a}, {b}) ∈ {rng[0]} × {rng[1]}, the other states zero, both loops "
+        f"with the weights of scenario {of.name!r} (Q = {q}, R = {r})"
+    )
+    if "output" in roa:
+        text += (
+            "; output feedback starts every point with that scenario's initial "
+            f"estimation error, X̂(0) − X(0) = {_vector_text(offset)}, σ̂(0) = "
+            f"{_vector_text(w0[n:])}"
+        )
+    return text + "."
+
+
 def _report_md(
     sf, of, sf_sum, of_sum, lemma, rows, order_e, order_d, roa, cfg, wall, d_mid, e_mid
 ) -> str:
@@ -584,6 +644,10 @@ def _report_md(
         f"{_fmt(lemma['max_margin_where_infeasible'])}.\n"
     )
     L.append("- " + _lemma_sentence(lemma, "With the thesis's terminal box"))
+    L.append(
+        "  Figure: value_function.png (V along the loop, and ΔV + ∫S per sample "
+        "against the tolerance, dashed)."
+    )
     le = lemma.get("with_ellipsoid")
     if le is not None:
         L.append("- " + _lemma_sentence(le, "With the QIH terminal ellipsoid Ω_α"))
@@ -595,9 +659,10 @@ def _report_md(
                 "not, and it is with the box that the decrease fails."
             )
     L.append("\n### Theorems 4.2 and 4.3 (practical stability, trajectory recovery)\n")
+    radius = _ball_radius(rows)
     L.append(
         "max_t ‖X − X_s‖ (X_s: state feedback with the same δ, Q, R, X(0)); "
-        "ball entry time for ‖X‖ ≤ 0.05:\n"
+        f"ball entry time for ‖X‖ ≤ {_fmt(radius)}:\n"
     )
     L.append("| e | δ | N | max ‖X − X_s‖ | after 0.5 s | ball entry [s] | status |")
     L.append("|---|---|---|---|---|---|---|")
@@ -619,17 +684,16 @@ def _report_md(
         + " and "
         + _trend(order_d, "δ")
         + " (X_s uses the same δ, so only the output-feedback error is measured)."
-        + f" Verdict (4.2): {entered}/{len(rows)} cases enter the ball ‖X‖ ≤ 0.05"
+        + f" Verdict (4.2): {entered}/{len(rows)} cases enter the ball ‖X‖ ≤ "
+        f"{_fmt(radius)}"
         " within the run and stay there. Figures: sweep_e_delta/*.png."
     )
     L.append("\n### Region of attraction\n")
     n = cfg["roa_n"]
     L.append(
-        f"Initial states on a {n} × {n} grid over the whole state box, (z1, x1) ∈ "
-        "[−1.5, 1.5]², the velocities zero, Table 4.1's weights; output feedback "
-        "starts every point with Table 4.1's initial estimation error "
-        "(X̂(0) = X(0) + (0.4, 0, 0.4, 0), σ̂(0) = 0). Simulated "
-        f"{cfg['roa_duration']:g} s each. Figures: roa/state/*.png, "
+        f"Initial states on a {n} × {n} grid over "
+        + _roa_setup(roa, of)
+        + f" Simulated {cfg['roa_duration']:g} s each. Figures: roa/state/*.png, "
         "roa/output/*.png (converged, ball entry time, cost, hard feasibility "
         "at t = 0); tables roa/<loop>/roa.csv.\n"
     )

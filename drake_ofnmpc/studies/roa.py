@@ -138,7 +138,7 @@ def run_roa(
     out/runs/<loop>/cases/ (resumable); returns {loop: {'rows', 'axes',
     'verdict', 'wall_s'}}. planned: {loop: `roa_cases(...)`} already made
     (and so validated) by the caller."""
-    from .plots import roa_map
+    from .plots import label, roa_map
 
     out = Path(out)
     dest = Path(stage) if stage is not None else out
@@ -169,7 +169,7 @@ def run_roa(
                 ax[0],
                 ax[1],
                 metric,
-                f"{metric} ({loop} feedback)",
+                f"{label(metric)} ({loop} feedback)",
             )
         result[loop] = {
             "rows": rows,

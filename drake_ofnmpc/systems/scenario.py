@@ -96,8 +96,9 @@ class Scenario:
     over): the implicit integrators then start each sample with a fresh
     Jacobian instead of one reused from many steps back. Without it radau3
     holds ~5-10 µs steps on the output-feedback loop for stretches of
-    ~50 ms, and over the region-of-attraction grid one 6-s case took 132 s
-    (see `simulate`)."""
+    ~50 ms, and the region-of-attraction grid's wall time grows with them
+    (`simulate`; measured by benchmarks/roa_walltime.py, with and without
+    the restart, in docs/benchmarks/roa_walltime.md)."""
     dynamics: str = "symbolic"
     """How plant and observer are evaluated: 'symbolic' (the same equations
     as Drake symbolic expressions, run in C++; the observer's peaking states
