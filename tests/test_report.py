@@ -39,3 +39,28 @@ def test_terminal_set_in_words():
     assert report._terminal_text(c.controller) == "box |X_j| ≤ [0.1, 0.2, 0.3, 0.4]"
     e = load_scenario("two_link").controller
     assert report._terminal_text(e) == "QIH ellipsoid Ω_α (certified α)"
+
+
+def test_best_e_is_chosen_among_converged_loops_only():
+    """Where the cheapest loop has not settled and a dearer one has, the
+    dearer one is best; with none converged there is no best."""
+    from drake_ofnmpc.studies.robustness import _delay_finding, best_converged
+
+    rows = [
+        {"e": 0.01, "cost": 20.0, "converged": False},  # cheapest, not settled
+        {"e": 0.02, "cost": 30.0, "converged": "True"},
+        {"e": 0.04, "cost": 25.0, "converged": True},
+    ]
+    assert best_converged(rows)["e"] == 0.04
+    assert best_converged(rows[:1]) is None
+    finding = _delay_finding(
+        [
+            {"delay": 0.0, "compensation": False, "cost": 7.0},
+            {"delay": 0.01, "compensation": "False", "cost": 9.0},
+            {"delay": 0.01, "compensation": "True", "cost": 7.5},
+        ]
+    )
+    assert finding == (
+        "Finding: with no delay the cost is 7; τ = 0.01 s: cost 9 without "
+        "compensation, 7.5 with."
+    )

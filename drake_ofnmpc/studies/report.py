@@ -418,7 +418,10 @@ def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
         f"({_fmt(sf_sum.get('hard_feasible_from_s'))} s in state feedback); "
         "before that the softened terminal ellipsoid binds. Figures: "
         "two_link*/link_angles.png, rotor_angles.png, torques.png, "
-        "estimation_error.png (per channel), feasibility.png.\n"
+        "estimation_error.png (per channel), feasibility.png. Animations "
+        "(open in a browser; no server): "
+        "[state feedback](two_link/animation.html), "
+        "[output feedback](two_link_output_feedback/animation.html).\n"
     )
     write_json(out / "two_link_verdicts.json", {"order_e": order})
     return "\n".join(L)

@@ -4,9 +4,11 @@ computation delay. Each part is a set of cases run with `sweep.run_cases`
 
 - noise × e: held white noise of std σ (new sample every δ) on y, for
   several e: the high-gain trade-off (small e recovers state feedback but
-  amplifies noise); the best e per noise level is the one of least cost.
+  amplifies noise); the best e per noise level is the one of least cost
+  among the loops that converged.
 - noise rate × σ × e: the same with the noise held for 1e-4, 1e-3 and
-  1e-2 s (encoders are read at 1-10 kHz), the best e per (σ, rate).
+  1e-2 s (encoders are read at 1-10 kHz), the best e per (σ, rate),
+  chosen the same way.
 - mismatch: one model parameter at a time scaled by 0.8, 0.9, 1.1, 1.2 in
   the controller's and observer's model; the plant keeps Table 3.1.
 - delay: τ ∈ {0, δ/2, δ}, with and without compensation.
@@ -54,6 +56,24 @@ def _fmt(v):
     return "—" if not math.isfinite(v) else f"{v:.3g}"
 
 
+def _converged(r) -> bool:
+    return r.get("converged") is True or str(r.get("converged")).lower() == "true"
+
+
+def best_converged(rows):
+    """The row of least cost among those whose loop converged (the run
+    completed and ‖X(T)‖₂ < the ball radius), or None if none did: a loop
+    that has not settled can cost less over a short run than one that has
+    (it has spent less on control so far), so cost alone is no criterion."""
+    ok = [r for r in rows if _converged(r) and math.isfinite(_num(r.get("cost")))]
+    return min(ok, key=lambda r: _num(r["cost"])) if ok else None
+
+
+def _radius(rows) -> str:
+    radii = {_num(r.get("ball_radius")) for r in rows}
+    return _fmt(radii.pop()) if len(radii) == 1 else "the ball radius"
+
+
 def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
     """Runs the three parts under `out`; returns the report's markdown."""
     cfg = QUICK if quick else FULL
@@ -79,6 +99,7 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
                 }
             )
     rows = run_cases(base, cases, out / "noise_e", jobs, scheduler=scheduler)
+    write_table(out / "noise_e" / "sweep.csv", rows)
     heatmap(
         out / "noise_e" / "cost.png",
         rows,
@@ -92,28 +113,36 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
         f"### Measurement noise and the observer gain e ({cfg['duration']:g} s, "
         "held white noise, a new sample every δ)\n"
     )
-    L.append("| noise std [rad] | e | cost | ‖X(T)‖ | max \\|u\\| | ball entry [s] |")
-    L.append("|---|---|---|---|---|---|")
+    L.append(
+        "| noise std [rad] | e | cost | ‖X(T)‖ | converged | max \\|u\\| "
+        "| ball entry [s] |"
+    )
+    L.append("|---|---|---|---|---|---|---|")
     for r in rows:
         L.append(
             f"| {r['noise_std']:g} | {r['e']:g} | {_fmt(r.get('cost'))} | "
-            f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} | "
+            f"{_fmt(r.get('final_state_norm'))} | "
+            f"{'yes' if _converged(r) else 'no'} | {_fmt(r.get('max_abs_u'))} | "
             f"{_fmt(r.get('ball_entry_time_s'))} |"
         )
     best = []
     for sd in cfg["noise"]:
-        rr = [
-            r
-            for r in rows
-            if r["noise_std"] == sd and math.isfinite(_num(r.get("cost")))
-        ]
-        if rr:
-            b = min(rr, key=lambda r: _num(r["cost"]))
-            best.append(f"σ = {sd:g}: e = {b['e']:g} (cost {_fmt(b['cost'])})")
+        rr = [r for r in rows if r["noise_std"] == sd]
+        b = best_converged(rr)
+        best.append(
+            f"σ = {sd:g}: "
+            + (
+                f"e = {b['e']:g} (cost {_fmt(b['cost'])})"
+                if b is not None
+                else f"none of the {len(rr)} e converged"
+            )
+        )
     L.append(
-        "\nBest e per noise level (least cost): "
+        f"\nBest e per noise level (least cost among the loops that converged: "
+        f"the run completed and ‖X(T)‖₂ < {_radius(rows)}): "
         + "; ".join(best)
-        + ". Figure: noise_e/cost.png.\n"
+        + ". Figure: robustness/noise_e/cost.png; table: "
+        "robustness/noise_e/sweep.csv.\n"
     )
 
     L += noise_rate_section(out, cfg, jobs, say, scheduler, base)
@@ -141,6 +170,7 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
                 }
             )
     rows = run_cases(base, cases, out / "mismatch", jobs, scheduler=scheduler)
+    write_table(out / "mismatch" / "sweep.csv", rows)
     L.append(
         f"### Model mismatch ({cfg['duration']:g} s; one parameter of the "
         "controller's and observer's model scaled, plant as Table 3.1)\n"
@@ -151,11 +181,23 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
         L.append(
             f"| {r['param']} | {r['factor']:g} | {_fmt(r.get('cost'))} | "
             f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} | "
-            f"{'yes' if r.get('converged') else 'no'} |"
+            f"{'yes' if _converged(r) else 'no'} |"
         )
+    failed = [
+        "the nominal model" if r["param"] == "none" else f"{r['param']}×{r['factor']:g}"
+        for r in rows
+        if not _converged(r)
+    ]
     L.append(
-        "\nconverged: the run completed and ‖X(T)‖₂ < 0.05 (the sweep's ball "
-        "criterion).\n"
+        f"\nconverged: the run completed and ‖X(T)‖₂ < {_radius(rows)} (the "
+        "sweep's ball criterion). Finding: "
+        + (
+            f"every one of the {len(rows)} mismatched models converges"
+            if not failed
+            else f"{len(rows) - len(failed)} of {len(rows)} converge; not: "
+            + ", ".join(failed)
+        )
+        + ". Table: robustness/mismatch/sweep.csv.\n"
     )
 
     # 3. delay
@@ -175,6 +217,7 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
                 }
             )
     rows = run_cases(base, cases, out / "delay", jobs, scheduler=scheduler)
+    write_table(out / "delay" / "sweep.csv", rows)
     L.append(
         f"\n### Computation delay ({cfg['delay_duration']:g} s; u_i applied at "
         "t_i + τ; compensation predicts X over τ)\n"
@@ -187,8 +230,26 @@ def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
             f"{_fmt(r.get('cost'))} | {_fmt(r.get('settling_time_s'))} | "
             f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} |"
         )
-    L.append("")
+    L.append("\n" + _delay_finding(rows) + " Table: robustness/delay/sweep.csv.\n")
     return "\n".join(L)
+
+
+def _delay_finding(rows) -> str:
+    """One line: how the cost moves with τ, and what compensation does."""
+    by = {
+        (float(r["delay"]), str(r["compensation"]).lower() == "true"): _num(
+            r.get("cost")
+        )
+        for r in rows
+    }
+    base = by.get((0.0, False), math.nan)
+    parts = []
+    for tau in sorted({k[0] for k in by if k[0] > 0}):
+        plain, comp = by.get((tau, False), math.nan), by.get((tau, True), math.nan)
+        parts.append(
+            f"τ = {tau:g} s: cost {_fmt(plain)} without compensation, {_fmt(comp)} with"
+        )
+    return f"Finding: with no delay the cost is {_fmt(base)}; " + "; ".join(parts) + "."
 
 
 RATE_INTEGRATION = [
@@ -228,12 +289,12 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
     write_table(out / "noise_rate" / "sweep.csv", rows)
     L = [
         f"### Noise at sensor rates ({T:g} s; held white noise, a new sample "
-        "every h; table: noise_rate/sweep.csv)\n",
+        "every h; table: robustness/noise_rate/sweep.csv)\n",
         "The observer's response to each held sample is integrated in closed "
         "form (docs/theory.md §6); integration RK3 at 1e-4.\n",
         "| noise std [rad] | h [s] | "
         + " | ".join(f"cost, e = {e:g}" for e in cfg["e"])
-        + " | best e | max \\|u\\| at best e |",
+        + " | best e (converged) | max \\|u\\| at best e |",
         "|---|---|" + "---|" * len(cfg["e"]) + "---|---|",
     ]
     best = {}
@@ -241,17 +302,23 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
         for h in cfg["periods"]:
             rr = [r for r in rows if r["noise_std"] == sd and r["noise_period"] == h]
             by_e = {r["e"]: r for r in rr}
-            ok = [r for r in rr if math.isfinite(_num(r.get("cost")))]
-            b = min(ok, key=lambda r: _num(r["cost"])) if ok else None
+            b = best_converged(rr)
             best[(sd, h)] = b
-            best_e = "—" if b is None else f"{b['e']:g}"
+            best_e = "none converged" if b is None else f"{b['e']:g}"
             best_u = "—" if b is None else _fmt(b.get("max_abs_u"))
             L.append(
                 f"| {sd:g} | {h:g} | "
-                + " | ".join(_fmt(by_e.get(e, {}).get("cost")) for e in cfg["e"])
+                + " | ".join(
+                    _fmt(by_e.get(e, {}).get("cost"))
+                    + ("" if _converged(by_e.get(e, {})) else " (n.c.)")
+                    for e in cfg["e"]
+                )
                 + f" | {best_e} | {best_u} |"
             )
-    L.append("")
+    L.append(
+        f"\n(n.c.: not converged — ‖X(T)‖₂ ≥ {_radius(rows)} at the end of the "
+        f"{T:g}-s run; the best e is the least cost among the converged ones.)\n"
+    )
     L.append(_thesis_e_sentence(rows, best, cfg))
     L.append("")
     return L
@@ -262,6 +329,7 @@ def _thesis_e_sentence(rows, best, cfg) -> str:
     parts = []
     for (sd, h), b in best.items():
         if b is None:
+            parts.append(f"σ = {sd:g}, h = {h:g}: no e converged within the run")
             continue
         r01 = next(
             (
