@@ -299,3 +299,36 @@ def test_max_error_after_a_time_between_samples():
     t = np.array([0.0, 0.5, 1.0])
     Xs = np.array([[9.0, 0.0], [0.0, 3.0], [0.0, 1.0]])
     assert max_error_after(t, np.zeros((3, 2)), Xs, 0.25) == 3.0
+
+
+@pytest.mark.parametrize(
+    "kind_e, kind_d, word",
+    [
+        ("shrinks", "shrinks", "holds"),
+        ("shrinks", "flat", "holds"),
+        ("shrinks", "grows", "holds in part"),
+        ("shrinks", "undetermined", "holds in part"),
+        ("flat", "shrinks", "holds in part"),
+        ("grows", "shrinks", "does not hold"),
+        ("undetermined", "shrinks", "cannot be judged"),
+    ],
+)
+def test_recovery_verdict_in_every_direction(kind_e, kind_d, word):
+    from drake_ofnmpc.studies.verdicts import recovery_verdict
+
+    assert recovery_verdict(kind_e, kind_d) == word
+
+
+@pytest.mark.parametrize(
+    "entered, total, word",
+    [
+        (5, 5, "holds"),
+        (4, 5, "holds in part"),
+        (0, 5, "does not hold"),
+        (0, 0, "cannot be judged"),
+    ],
+)
+def test_ball_verdict_at_and_around_its_boundaries(entered, total, word):
+    from drake_ofnmpc.studies.verdicts import ball_verdict
+
+    assert ball_verdict(entered, total) == word

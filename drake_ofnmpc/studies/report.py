@@ -34,9 +34,11 @@ from .sweep import run_sweep
 from .verdicts import (
     LEMMA_ABS_TOL,
     LEMMA_REL_TOL,
+    ball_verdict,
     classify_trend,
     fit_order,
     lemma_tolerance,
+    recovery_verdict,
     stage_integrals,
     value_decrease,
 )
@@ -682,13 +684,19 @@ def _report_md(
         f"\nObserved order in e (δ = {d_mid}): err ≈ C·e^p with p = "
         f"{_fmt(order_e['order'])} (R² {_fmt(order_e['r2'])}); in δ "
         f"(e = {e_mid}): p = {_fmt(order_d['order'])} (R² {_fmt(order_d['r2'])}). "
-        "Verdict (4.3): the error "
+        "Verdict (4.3): **"
+        + recovery_verdict(
+            classify_trend(order_e, "e")[0], classify_trend(order_d, "δ")[0]
+        )
+        + "** (it holds if the error shrinks as e → 0 and does not grow as "
+        "δ → 0): the error "
         + _trend(order_e, "e")
         + " and "
         + _trend(order_d, "δ")
         + " (X_s uses the same δ, so only the output-feedback error is measured)."
-        + f" Verdict (4.2): {entered}/{len(rows)} cases enter the ball ‖X‖ ≤ "
-        f"{_fmt(radius)}"
+        + f" Verdict (4.2): **{ball_verdict(entered, len(rows))}** (it holds if "
+        f"every case enters the ball): {entered}/{len(rows)} cases enter the ball "
+        f"‖X‖ ≤ {_fmt(radius)}"
         " within the run and stay there. Figures: sweep_e_delta/*.png."
     )
     L.append("\n### Region of attraction\n")

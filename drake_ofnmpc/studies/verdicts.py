@@ -157,3 +157,29 @@ def fit_order(h, err) -> dict:
         "r2": r2,
         "points": int(ok.sum()),
     }
+
+
+def recovery_verdict(kind_e: str, kind_delta: str) -> str:
+    """The verdict word on Theorem 4.3 (trajectory recovery: ‖X − X_s‖ → 0
+    as e → 0 and δ → 0) from the trends of `classify_trend`: 'holds' if the
+    error shrinks with e and does not grow as δ → 0; 'holds in part' if it
+    shrinks with e only, or is flat in e; 'does not hold' if it grows as
+    e → 0; 'cannot be judged' if the e trend is undetermined."""
+    if kind_e == "grows":
+        return "does not hold"
+    if kind_e == "undetermined":
+        return "cannot be judged"
+    if kind_e == "shrinks" and kind_delta in ("shrinks", "flat"):
+        return "holds"
+    return "holds in part"
+
+
+def ball_verdict(entered: int, total: int) -> str:
+    """The verdict word on Theorem 4.2 (practical stability: every case
+    enters the ball and stays): 'holds' if all `total` cases did, 'holds in
+    part' if some, 'does not hold' if none ('cannot be judged' with none)."""
+    if total <= 0:
+        return "cannot be judged"
+    if entered >= total:
+        return "holds"
+    return "holds in part" if entered > 0 else "does not hold"
