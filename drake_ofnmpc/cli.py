@@ -44,7 +44,13 @@ from pathlib import Path
 from .outdir import OutputError, OutputFolder
 from .progress import CaseProgress
 from .studies.engine import SchedulerLost
-from .systems.scenario import BUILTIN_SCENARIOS, MODES, load_scenario
+from .systems.scenario import (
+    BUILTIN_SCENARIOS,
+    MODES,
+    delta_rule,
+    load_scenario,
+    sets_key,
+)
 
 EXIT_USAGE, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 2, 3, 130
 
@@ -159,6 +165,26 @@ def _check_user_code(name_or_file, overrides, timeout=None) -> None:
         f"scenario {name_or_file!r}: loading its system {what} (user code: "
         "run its make() in Python to see why)"
     )
+
+
+def _apply_delta_rule(args) -> None:
+    """`--set controller.delta=…` without `controller.N`: N = Tp/δ is set
+    and said on stderr (`scenario.delta_rule`, the sweep's rule too)."""
+    overrides = getattr(args, "set", None)
+    if not overrides or not hasattr(args, "scenario"):
+        return
+    if not sets_key(overrides, "controller.delta"):
+        return
+    if _runs_user_code(args.scenario, overrides):
+        # user code is loaded in a child process first, never here before it
+        timeout = getattr(args, "timeout", None) or getattr(args, "case_timeout", None)
+        _check_user_code(args.scenario, overrides, timeout)
+    try:
+        args.set, note = delta_rule(args.scenario, overrides)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    if note:
+        print(f"ofnmpc {args.command}: {note}", file=sys.stderr)
 
 
 def _scenario(name_or_file, overrides, build=False, timeout=None):
@@ -906,6 +932,7 @@ def main(argv=None) -> int:
     except SystemExit as exit_:  # argparse: --help (0) or a bad option (2)
         return int(exit_.code or 0)
     try:
+        _apply_delta_rule(args)
         with _terminate_like_ctrl_c():
             return args.func(args)
     except UsageError as err:

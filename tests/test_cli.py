@@ -312,3 +312,61 @@ def test_run_writes_to_a_folder_named_after_its_scenario(tmp_path, monkeypatch, 
     (tmp_path / "mine.yaml").write_text("name: state_feedback\nduration: 0.02\n")
     assert main(["run", "--scenario", "mine.yaml", "--no-animation"]) == 0
     assert (tmp_path / "results" / "mine" / "summary.json").is_file()
+
+
+def test_delta_without_n_keeps_the_horizon_and_says_so(tmp_path, capsys):
+    """`--set controller.delta=0.02` alone: N = Tp/δ = 10 (Tp = 0.2 kept),
+    said on stderr; with controller.N given, N is the user's (20: δ is then
+    two intervals); the same rule as a sweep over δ, which also respects a
+    fixed N."""
+    import yaml
+
+    def n_of(folder):
+        return yaml.safe_load((folder / "scenario.yaml").read_text())["controller"]
+
+    a = tmp_path / "a"
+    assert (
+        main(
+            [
+                "run",
+                "--scenario",
+                "state_feedback",
+                "--set",
+                "duration=0.03",
+                "--set",
+                "controller.delta=0.02",
+                "--out",
+                str(a),
+            ]
+        )
+        == 0
+    )
+    c = n_of(a)
+    assert (c["delta"], c["N"], c["Tp"]) == (0.02, 10, 0.2)
+    assert "N = Tp/δ = 10" in capsys.readouterr().err
+    b = tmp_path / "b"
+    assert (
+        main(
+            [
+                "run",
+                "--scenario",
+                "state_feedback",
+                "--set",
+                "duration=0.03",
+                "--set",
+                "controller.delta=0.02",
+                "--set",
+                "controller.N=20",
+                "--out",
+                str(b),
+            ]
+        )
+        == 0
+    )
+    assert n_of(b)["N"] == 20 and "N = Tp/δ" not in capsys.readouterr().err
+    from drake_ofnmpc.studies.sweep import expand
+
+    kept = expand("state_feedback", ["controller.N=20"], {"controller.delta": [0.02]})
+    assert "controller.N=10" not in kept[0]["overrides"]
+    ruled = expand("state_feedback", [], {"controller.delta": [0.02]})
+    assert ruled[0]["overrides"][-1] == "controller.N=10"

@@ -35,6 +35,7 @@ from ..systems.scenario import (
     parse_value,
     scenario_from_yaml,
     scenario_to_yaml,
+    sets_key,
 )
 from .analysis import error_vs_reference, summary
 from .engine import Lost, run_tasks
@@ -109,21 +110,24 @@ def expand(
     keys = list(grid)
     total = math.prod(len(grid[k]) for k in keys)
     cases = []
-    fixed_only = None
+    fixed_only, fixed_sets_n = None, False
     for combo in itertools.product(*(grid[k] for k in keys)):
         values = dict(zip(keys, combo))
         overrides = list(fixed) + [
             f"{k}={_override_text(v)}" for k, v in values.items()
         ]
         if "controller.delta" in values and "controller.N" not in values:
+            # `scenario.delta_rule`, with Tp read once for the whole grid
             if fixed_only is None:
                 fixed_only = load_scenario(base, fixed)
+                fixed_sets_n = sets_key(fixed, "controller.N")
             delta = V.positive(
                 "", "--grid controller.delta", values["controller.delta"]
             )
-            overrides.append(
-                f"controller.N={max(1, round(fixed_only.controller.Tp / delta))}"
-            )
+            if not fixed_sets_n:
+                overrides.append(
+                    f"controller.N={max(1, round(fixed_only.controller.Tp / delta))}"
+                )
         # raises ValueError naming the problem; kept for the run
         cases.append(case_entry(values, overrides, load_scenario(base, overrides)))
         if progress:

@@ -772,6 +772,32 @@ def _fast_load(text: str):
     return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
 
 
+def sets_key(overrides, key: str) -> bool:
+    """Some `key=value` of `overrides` sets `key`."""
+    return any(str(o).split("=", 1)[0].strip() == key for o in overrides)
+
+
+def delta_rule(name_or_file, overrides) -> tuple[list[str], str | None]:
+    """The rule for a sampling period given without a horizon node count:
+    when `overrides` set `controller.delta` and not `controller.N`, N =
+    round(Tp/δ) is added (one input interval per sample, Tp kept, as in the
+    thesis). Returns (overrides, a sentence saying what was set, or None).
+    The command line's `--set` and a sweep's grid both follow it."""
+    overrides = list(overrides)
+    if not sets_key(overrides, "controller.delta") or sets_key(
+        overrides, "controller.N"
+    ):
+        return overrides, None
+    sc = load_scenario(name_or_file, overrides)
+    c = sc.controller
+    N = max(1, round(c.Tp / c.delta))
+    return overrides + [f"controller.N={N}"], (
+        f"controller.delta = {c.delta:g} without controller.N: N = Tp/δ = {N} "
+        f"(Tp = {c.Tp:g} kept, one input interval per sample; set controller.N "
+        "to choose another)"
+    )
+
+
 def load_scenario(
     name_or_file: str | Path = "state_feedback",
     overrides: typing.Iterable[str] = (),
