@@ -37,6 +37,12 @@ from drake_ofnmpc.studies.sweep import parse_grid, run_case, run_cases
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 
 
+def _description(**kw):
+    """An OcpDescription of the single link (|u| ≤ 1, N = 20, Tp = 0.2)
+    with the given fields."""
+    return OcpDescription(MODEL, np.eye(4), [[1.0]], 0.2, 20, [-1], [1], **kw)
+
+
 def cli(argv, tmp_path, capsys):
     """Runs the CLI in-process with --out under tmp_path; returns
     (exit code, stderr, out folder)."""
@@ -249,14 +255,7 @@ def test_stdout_json_is_strict(tmp_path, capsys):
             "OcpDescription.nodes = 1000000",
         ),
         (
-            lambda: OcpDescription(
-                MODEL,
-                np.eye(4),
-                [[1.0]],
-                0.2,
-                20,
-                [-1],
-                [1],
+            lambda: _description(
                 soft_states=(4,),
                 x_lower=[-1] * 4,
                 x_upper=[1] * 4,
@@ -264,48 +263,25 @@ def test_stdout_json_is_strict(tmp_path, capsys):
             "OcpDescription.soft_states = [4]: must be a list of distinct indices in 0 … 3",
         ),
         (
-            lambda: OcpDescription(
-                MODEL,
-                np.eye(4),
-                [[1.0]],
-                0.2,
-                20,
-                [-1],
-                [1],
+            lambda: _description(
                 x_lower=[-1, -1, 0.5, -1],
                 x_upper=[1] * 4,
             ),
             "OcpDescription.x_lower = [-1, -1, 0.5, -1]: must be < 0",
         ),
         (
-            lambda: OcpDescription(
-                MODEL,
-                np.eye(4),
-                [[1.0]],
-                0.2,
-                20,
-                [-1],
-                [1],
+            lambda: _description(
                 x_lower=[-1] * 4,
                 x_upper=[1, 1, math.nan, 1],
             ),
             "OcpDescription.x_upper = [1, 1, nan, 1]: entries must not be NaN",
         ),
         (
-            lambda: OcpDescription(
-                MODEL, np.eye(4), [[1.0]], 0.2, 20, [-1], [1], x_lower=[-1] * 4
-            ),
+            lambda: _description(x_lower=[-1] * 4),
             "give both x_lower and x_upper",
         ),
         (
-            lambda: OcpDescription(
-                MODEL,
-                np.eye(4),
-                [[1.0]],
-                0.2,
-                20,
-                [-1],
-                [1],
+            lambda: _description(
                 x_lower=[-1] * 4,
                 x_upper=[1] * 4,
                 soft_states=(0, 1),
@@ -315,9 +291,7 @@ def test_stdout_json_is_strict(tmp_path, capsys):
             "OcpDescription.state_l1 = [1.0, 2.0]: penalty 'group'",
         ),
         (
-            lambda: OcpDescription(
-                MODEL, np.eye(4), [[1.0]], 0.2, 20, [-1], [1], state_l2=-1.0
-            ),
+            lambda: _description(state_l2=-1.0),
             "OcpDescription.state_l2 = -1.0: entries must be ≥ 0",
         ),
         (lambda: TerminalSet("circle"), "TerminalSet.kind = 'circle'"),
