@@ -245,7 +245,6 @@ class MultipleShootingOCP:
         """L1 weight of every slack, in the order of z[layout.slacks]."""
         self.slack_l2 = np.concatenate([sw2[:ns], np.full(nt, d.terminal_l2)])
         """L2 weight (of s²) of every slack."""
-        self._slack_w = self.slack_l1
         self._has_l2 = bool(self.slack_l2.any())
 
     def find_x0_binding(self, prog):
