@@ -4,6 +4,7 @@ source tree (the installed copy, not the checkout, is what a user gets)."""
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -19,8 +20,17 @@ PKG = ROOT / "drake_ofnmpc"
 def wheel_site(tmp_path_factory):
     """(the wheel, a folder with the wheel installed alone in it)."""
     tmp = tmp_path_factory.mktemp("wheel")
+    # built from a copy: setuptools writes build/ and *.egg-info next to the
+    # sources, and two test workers must not share them
+    src = tmp / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, src / name)
+    shutil.copytree(
+        PKG, src / "drake_ofnmpc", ignore=shutil.ignore_patterns("__pycache__")
+    )
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps",
+        [sys.executable, "-m", "pip", "wheel", str(src), "--no-deps",
          "--no-build-isolation", "-w", str(tmp / "dist"), "-q"],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
