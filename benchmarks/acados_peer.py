@@ -62,22 +62,9 @@ class _CasadiWriter(SsaWriter):
         return super().operation(kind, parts, key)
 
 
-def symbolic_f(model):
-    """(f as Drake Expressions, X Variables, u Variables) of a
-    `PredictionModel`: its own, or traced through f on symbolic scalars."""
-    if model.symbolic is not None:
-        return model.symbolic
-    from pydrake.symbolic import Variable
-
-    X = [Variable(f"x{i}") for i in range(model.n)]
-    u = [Variable(f"u{i}") for i in range(model.m)]
-    f = model.f(np.array(X, dtype=object), np.array(u, dtype=object))
-    return list(np.asarray(f, dtype=object).reshape(-1)), X, u
-
-
 def casadi_source(symbolic) -> str:
     """Python source of `f(x, u)` (lists of CasADi scalars) from a symbolic
-    f (`symbolic_f`: (f, X, u))."""
+    f (`PredictionModel.symbolic_dynamics`: (f, X, u))."""
     f, X, u = symbolic
     w = _CasadiWriter([*X, *u])
     outs = [w.emit(e) for e in f]
@@ -135,7 +122,7 @@ def acados_times(controller, states, python, timeout=600, nlp_solver_type="SQP_R
     if controller.description.state_l2.any() or controller.description.terminal_l2:
         print("acados peer: L2 slack weights are not posed; skipped", file=sys.stderr)
         return None
-    symbolic = symbolic_f(controller.model)
+    symbolic = controller.model.symbolic_dynamics()
     with tempfile.TemporaryDirectory(prefix="ofnmpc-acados-") as tmp:
         folder = Path(tmp)
         (folder / "model.py").write_text(casadi_source(symbolic))

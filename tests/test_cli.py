@@ -324,45 +324,19 @@ def test_delta_without_n_keeps_the_horizon_and_says_so(tmp_path, capsys):
     def n_of(folder):
         return yaml.safe_load((folder / "scenario.yaml").read_text())["controller"]
 
+    def run(folder, *sets):
+        argv = ["run", "--scenario", "state_feedback", "--set", "duration=0.03"]
+        for kv in sets:
+            argv += ["--set", kv]
+        return main([*argv, "--out", str(folder)])
+
     a = tmp_path / "a"
-    assert (
-        main(
-            [
-                "run",
-                "--scenario",
-                "state_feedback",
-                "--set",
-                "duration=0.03",
-                "--set",
-                "controller.delta=0.02",
-                "--out",
-                str(a),
-            ]
-        )
-        == 0
-    )
+    assert run(a, "controller.delta=0.02") == 0
     c = n_of(a)
     assert (c["delta"], c["N"], c["Tp"]) == (0.02, 10, 0.2)
     assert "N = Tp/δ = 10" in capsys.readouterr().err
     b = tmp_path / "b"
-    assert (
-        main(
-            [
-                "run",
-                "--scenario",
-                "state_feedback",
-                "--set",
-                "duration=0.03",
-                "--set",
-                "controller.delta=0.02",
-                "--set",
-                "controller.N=20",
-                "--out",
-                str(b),
-            ]
-        )
-        == 0
-    )
+    assert run(b, "controller.delta=0.02", "controller.N=20") == 0
     assert n_of(b)["N"] == 20 and "N = Tp/δ" not in capsys.readouterr().err
     from drake_ofnmpc.studies.sweep import expand
 

@@ -146,35 +146,15 @@ def alpha_linear_closed_form(P, rows, bounds) -> float:
 
 def _symbolic(model):
     """(f_expr, X variables, U variables) of a PredictionModel."""
-    sym = getattr(model, "symbolic", None)
-    if sym is not None:
-        return sym
-    from pydrake.symbolic import Expression, Variable
-
-    X = [Variable(f"x{i}") for i in range(model.n)]
-    U = [Variable(f"u{i}") for i in range(model.m)]
     try:
-        with np.errstate(all="ignore"):
-            f = model.f(
-                np.array([Expression(v) for v in X]),
-                np.array([Expression(v) for v in U]),
-            )
-        f = np.array(
-            [
-                e if isinstance(e, Expression) else Expression(e)
-                for e in np.asarray(f, dtype=object).reshape(-1)
-            ],
-            dtype=object,
-        )
-    except Exception as err:
+        return model.symbolic_dynamics()
+    except ValueError as err:
         raise CertificateUnavailable(
-            "the model's f cannot be evaluated on Drake symbolic scalars "
-            f"({str(err).splitlines()[0][:100] if str(err) else type(err).__name__}): "
+            f"the model's f cannot be evaluated on Drake symbolic scalars ({err}): "
             "the certificate differentiates f symbolically; give the model as a "
             "SystemModel, or set controller.terminal_alpha to 'falsified', "
             "'sampled' or a number"
         ) from None
-    return f, X, U
 
 
 class _Taylor:

@@ -126,6 +126,33 @@ class PredictionModel:
     """Optional (f as Drake Expressions, X Variables, u Variables): what the
     terminal-level certificate differentiates (None: traced from dynamics)."""
 
+    def symbolic_dynamics(self):
+        """(f as Drake Expressions, X Variables, u Variables): `symbolic`
+        when given, else f traced once on Drake symbolic scalars. Raises
+        ValueError (its first line naming the cause) when f cannot be
+        evaluated on them."""
+        if self.symbolic is not None:
+            return self.symbolic
+        X = [Variable(f"x{i}") for i in range(self.n)]
+        U = [Variable(f"u{i}") for i in range(self.m)]
+        try:
+            with np.errstate(all="ignore"):
+                f = self.f(
+                    np.array([Expression(v) for v in X]),
+                    np.array([Expression(v) for v in U]),
+                )
+            f = np.array(
+                [
+                    e if isinstance(e, Expression) else Expression(e)
+                    for e in np.asarray(f, dtype=object).reshape(-1)
+                ],
+                dtype=object,
+            )
+        except Exception as err:
+            msg = str(err).splitlines()[0][:100] if str(err) else type(err).__name__
+            raise ValueError(msg) from None
+        return f, X, U
+
     @classmethod
     def for_manipulator(cls, params) -> "PredictionModel":
         """The manipulator model with a snapshot of `params` (later changes
