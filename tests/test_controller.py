@@ -141,25 +141,36 @@ def test_clone_gives_the_same_update_to_round_off(mode):
     keeps outside it (the active-set guess of the condensed QP, the rti
     preparation, keyed by the plan it was made for) changes only the path to
     the same QP solution. Two controllers with different histories, given
-    copies of one Context, agree to round-off (measured 1.8e-15 on 2 of 13
-    active-set samples; bound 1e-12), the timing entries included (the
-    clock is frozen: they are 0 for both)."""
+    copies of one Context, agree to round-off where both solved every QP
+    condensed (measured 1.8e-15; bound 1e-12), the timing entries included
+    (the clock is frozen: they are 0 for both). Where one of them needed
+    Clarabel for a QP (its guess left the active set past its iteration
+    cap) they agree to Clarabel's accuracy on these soft QPs (measured
+    7.6e-7; bound 1e-5)."""
     a_ctrl, b_ctrl = controller(mode=mode), controller(mode=mode)
     rng = np.random.default_rng(11)
     plan, meta = b_ctrl.plan_and_meta(b_ctrl.CreateDefaultContext())
     for x in rng.uniform(-1.2, 1.2, size=(8, 4)):  # only b_ctrl has a history
         _, plan, meta, *_ = b_ctrl.compute(x, plan, meta)
     ctx, _, _ = step(a_ctrl, X0)
+    exact = 0
     for x in [np.array([0.85, -0.4, 0.8, -1.0]), *rng.uniform(-1, 1, (4, 4))]:
         plan, meta = a_ctrl.plan_and_meta(ctx)
+        qp0 = a_ctrl.sqp.qp_solves + b_ctrl.sqp.qp_solves
         ub, plan_b, meta_b, diag_b, *_ = b_ctrl.compute(x, plan, meta)
         ctx, ua, _ = step(a_ctrl, x, ctx.Clone())
         plan_a, meta_a = a_ctrl.plan_and_meta(ctx)
         diag_a = a_ctrl.get_output_port_diagnostics().Eval(ctx)
-        np.testing.assert_allclose(ua, ub, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(plan_a, plan_b, rtol=0, atol=1e-12)
+        condensed = a_ctrl.sqp.qp_solves + b_ctrl.sqp.qp_solves == qp0
+        exact += condensed
+        tol = 1e-12 if condensed else 1e-5
+        np.testing.assert_allclose(ua, ub, rtol=0, atol=tol)
+        np.testing.assert_allclose(plan_a, plan_b, rtol=0, atol=tol * 100)
         np.testing.assert_allclose(meta_a, meta_b, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(diag_a, diag_b, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(diag_a[:3], diag_b[:3], rtol=0, atol=1e-12)
+        if condensed:
+            np.testing.assert_allclose(diag_a, diag_b, rtol=0, atol=1e-12)
+    assert exact >= 1
 
 
 def test_forced_failure_uses_shifted_plan_then_lqr():

@@ -102,3 +102,123 @@ def test_wrong_guesses_give_the_same_solution(seed):
         assert out is not None
         np.testing.assert_allclose(out[0], ref[0], atol=1e-9 * (1 + np.abs(xc).max()))
         np.testing.assert_allclose(out[0], xc, atol=1e-7 * (1 + np.abs(xc).max()))
+
+
+def clarabel_l1(H, q, C, b, w):
+    """minimise ½x'Hx + q'x + Σ_r w_r·max(0, b_r − C_r x) (w_r = ∞: a hard
+    row) in slack form, by Clarabel at tolerances 1e-12."""
+    soft = np.flatnonzero(np.isfinite(w))
+    hard = np.flatnonzero(~np.isfinite(w))
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(q.size)
+    s = prog.NewContinuousVariables(soft.size)
+    prog.AddQuadraticCost(H, q, x, is_convex=True)
+    prog.AddLinearCost(w[soft], 0.0, s)
+    if hard.size:
+        prog.AddLinearConstraint(C[hard], b[hard], np.full(hard.size, np.inf), x)
+    prog.AddLinearConstraint(
+        np.hstack([C[soft], np.eye(soft.size)]),
+        b[soft],
+        np.full(soft.size, np.inf),
+        np.concatenate([x, s]),
+    )
+    prog.AddBoundingBoxConstraint(0.0, np.inf, s)
+    opts = SolverOptions()
+    for k in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio"):
+        opts.SetOption(ClarabelSolver.id(), k, 1e-12)
+    r = ClarabelSolver().Solve(prog, None, opts)
+    return r.is_success(), r.GetSolution(x)
+
+
+def l1_qp(rng, n, m):
+    """A random QP whose hard rows (a box on x) hold and whose soft rows
+    mostly cannot all hold: a point far outside most of them is wanted."""
+    H, q, C, b = random_qp(rng, n, m, feasible=False)
+    b = b * 3.0
+    C = np.vstack([np.eye(n), -np.eye(n), C])
+    b = np.concatenate([np.full(2 * n, -2.0), b])
+    w = np.concatenate([np.full(2 * n, np.inf), rng.uniform(0.1, 5.0, m)])
+    return H, q, C, b, w
+
+
+def l1_cost(H, q, C, b, w, x):
+    soft = np.isfinite(w)
+    return 0.5 * x @ H @ x + q @ x + w[soft] @ (b[soft] - C[soft] @ x).clip(0.0)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_bounded_multipliers_solve_the_l1_penalty_qp(seed):
+    """With multiplier bounds w the solver returns the minimiser of the
+    exact-penalty QP (soft rows violated where that is cheaper), equal to
+    Clarabel's slack form; its λ is the KKT multiplier: stationarity, 0 ≤ λ
+    ≤ w, λ = w on violated rows, λ = 0 on satisfied ones."""
+    rng = np.random.default_rng(500 + seed)
+    n, m = int(rng.integers(2, 20)), int(rng.integers(10, 60))
+    H, q, C, b, w = l1_qp(rng, n, m)
+    out = solve_dense_qp(H, q, C, b, upper=w, max_iter=10 * b.size)
+    ok, xc = clarabel_l1(H, q, C, b, w)
+    assert ok and out is not None
+    x, lam, _ = out
+    s = C @ x - b
+    soft = np.isfinite(w)
+    assert (s[soft] < -1e-6).any()  # some soft row is violated at the optimum
+    # the minimiser of a QP with cond(H) up to ~1e4 is determined to
+    # ~cond·1e-12 by Clarabel at 1e-12 (as for the hard QP above)
+    np.testing.assert_allclose(x, xc, atol=1e-6 * (1 + np.abs(xc).max()))
+    fx, fc = l1_cost(H, q, C, b, w, x), l1_cost(H, q, C, b, w, xc)
+    assert fx <= fc + 1e-10 * (1 + abs(fc))
+    np.testing.assert_allclose(H @ x + q, C.T @ lam, atol=1e-7 * (1 + np.abs(q).max()))
+    assert (lam >= 0).all() and (lam[soft] <= w[soft]).all()
+    np.testing.assert_allclose(lam[soft & (s < -1e-7)], w[soft & (s < -1e-7)])
+    assert (lam[s > 1e-7] == 0).all()
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_bounded_multipliers_from_wrong_guesses(seed):
+    """Guessed active and saturated rows that are wrong (the saturated ones
+    swapped for others, rows dropped and added) give the same minimiser as
+    the solve without a guess; the hard solver with every w = ∞ is the plain
+    solver, step for step."""
+    rng = np.random.default_rng(900 + seed)
+    n, m = int(rng.integers(3, 15)), int(rng.integers(10, 50))
+    H, q, C, b, w = l1_qp(rng, n, m)
+    ref = solve_dense_qp(H, q, C, b, upper=w, max_iter=10 * b.size)
+    assert ref is not None
+    lam = ref[1]
+    active = np.flatnonzero((lam > 0) & (lam < w))
+    sat = np.flatnonzero(lam >= w)
+    others = np.setdiff1d(np.arange(b.size), np.union1d(active, sat))
+    soft_others = others[np.isfinite(w[others])]
+    for guess, saturated in (
+        (active, sat),
+        (np.union1d(active, sat), []),
+        (active[1:], soft_others[:3]),
+        (others[:4], sat),
+        (active, others[:3]),  # hard rows guessed saturated: ignored
+    ):
+        out = solve_dense_qp(
+            H, q, C, b, upper=w, guess=guess, saturated=saturated, max_iter=10 * b.size
+        )
+        assert out is not None
+        np.testing.assert_allclose(
+            out[0], ref[0], atol=1e-8 * (1 + np.abs(ref[0]).max())
+        )
+    Hh, qh, Ch, bh = random_qp(rng, n, m)
+    plain = solve_dense_qp(Hh, qh, Ch, bh)
+    inf = solve_dense_qp(Hh, qh, Ch, bh, upper=np.full(m, np.inf))
+    assert plain[2] == inf[2] and np.array_equal(plain[0], inf[0])
+
+
+def test_a_bounded_multiplier_that_binds_closed_form():
+    """min ½(x − 3)² + w·max(0, x − 1) (the row −x ≥ −1): with w = 1 the
+    penalty's slope cannot hold x at 1 (the cost's slope there is −2):
+    x = 3 − 1 = 2, violated by 1, λ = w = 1; with w = 5 the row holds,
+    x = 1, λ = 2 < w."""
+    H, q = np.array([[1.0]]), np.array([-3.0])
+    C, b = np.array([[-1.0]]), np.array([-1.0])
+    x, lam, _ = solve_dense_qp(H, q, C, b, upper=[1.0])
+    np.testing.assert_allclose(x, [2.0], atol=1e-14)
+    np.testing.assert_allclose(lam, [1.0], atol=1e-14)
+    x, lam, _ = solve_dense_qp(H, q, C, b, upper=[5.0])
+    np.testing.assert_allclose(x, [1.0], atol=1e-14)
+    np.testing.assert_allclose(lam, [2.0], atol=1e-14)

@@ -132,23 +132,39 @@ def test_condensed_qp_setting_gives_the_same_loop():
 
 def test_condensed_path_equals_clarabel_on_the_loop():
     """The rti loop of Table 3.2 over 1 s with the condensed QP path (the
-    default) and with every QP solved by Clarabel: the same inputs to the
-    accuracy of Clarabel's interior point."""
+    default; its first samples violate the softened state box) and with
+    every QP solved by Clarabel at tolerances 1e-12: the same inputs to the
+    accuracy of Clarabel's interior point (at its defaults, 1e-8, the
+    inputs that only the slack penalties pin down are off by 1e-5)."""
     s = load_scenario("state_feedback", ["controller.mode=rti", "duration=1.0"])
     ctrl = make_controller(s)
     xs = [np.array(s.X0, float)]
     plan, meta = ctrl.plan_and_meta(ctrl.CreateDefaultContext())
-    ctrl2 = make_controller(s)
+    tight = {
+        k: 1e-12 for k in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
+    }
+    ctrl2 = make_controller(
+        load_scenario(
+            "state_feedback",
+            [
+                "controller.mode=rti",
+                "duration=1.0",
+                f"controller.solver_options={tight}",
+            ],
+        )
+    )
     ctrl2.sqp.fast_path = False
+    slack = 0.0
     plan2, meta2 = plan.copy(), meta.copy()
     for _ in range(60):
         x = xs[-1]
         u, plan, meta, d, *_ = ctrl.compute(x, plan, meta)
         u2, plan2, meta2, *_ = ctrl2.compute(x, plan2, meta2)
-        np.testing.assert_allclose(u, u2, atol=1e-5)
+        np.testing.assert_allclose(u, u2, atol=1e-6)
+        slack = max(slack, ctrl.ocp.slacks(plan).max())
         X, _ = ctrl.ocp.split(plan)
         xs.append(X[1])  # the model's own prediction: a nominal loop
-    assert ctrl.sqp.fast_steps > 20 and ctrl.sqp.qp_solves > 0
+    assert ctrl.sqp.fast_steps == 60 and ctrl.sqp.qp_solves == 0 and slack > 0.1
     assert ctrl2.sqp.fast_steps == 0
 
 

@@ -10,6 +10,12 @@ from drake_ofnmpc.models.interface import PredictionModel
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 
+TIGHT_QP = {k: 1e-12 for k in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")}
+"""Clarabel's tolerances for a reference QP solution: at its defaults (1e-8)
+a QP whose softened rows are violated is solved to ~1e-3 in the inputs that
+only the linear slack penalties pin down (measured 4.5e-3); at 1e-12 to
+1.6e-6."""
+
 
 def terminal(kind):
     """(terminal ingredients of Table 3.2's weights, the TerminalSet `kind`)."""
@@ -96,9 +102,11 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
     ti, term = terminal(kind)
     ocp = table_3_2_ocp(term, ti.P, soft=soft)
     sqp = SqpSolver(ocp)
+    ref = SqpSolver(ocp, qp_options=TIGHT_QP, fast_path=False)
     rng = np.random.default_rng(3)
     used = active = 0
-    soft_cases = []
+    soft_cases, slack_rows = [], []
+    ellipsoid = int(kind == "ellipsoid" and soft)  # its slack is the last
     for i in range(25):
         x = rng.uniform(-1.0, 1.0, 4) * (0.1 if i % 3 == 0 else 1.0)
         conv = sqp.solve(x, None, 50)
@@ -106,27 +114,33 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
         z0 = ocp.shifted(conv.z, 1, ti.K, tail_states=False)
         f0, a0 = sqp.fast_steps, sqp.active_set_steps
         e0 = sqp.soft_terminal_steps + sqp.boundary_terminal_steps
-        sqp.fast_path = True
         a = sqp.solve(x1, z0, 1)
-        sqp.fast_path = False
-        b = sqp.solve(x1, z0, 1)
+        b = ref.solve(x1, z0, 1)
         if sqp.fast_steps > f0 and b.success:
             used += 1
             active += sqp.active_set_steps > a0
-            if sqp.soft_terminal_steps + sqp.boundary_terminal_steps > e0:
-                # the soft ellipsoid violated: the condensed step is the exact
-                # minimiser, so its cost is no higher than Clarabel's (which
-                # is feasible for the same QP); z only to the interior
-                # point's accuracy in the cost's flat directions (eigenvalue
-                # ~h·R = 0.01 against the 1e4-weighted cone): measured 6.4e-5
+            slack = ocp.slacks(a.z)
+            slack_rows.append(bool(slack[: slack.size - ellipsoid].clip(0).sum() > 0))
+            if (
+                sqp.soft_terminal_steps + sqp.boundary_terminal_steps > e0
+                or slack_rows[-1]
+            ):
+                # a softened constraint violated (the ellipsoid, or state or
+                # box rows by the bounded-multiplier active set): the
+                # condensed step is the exact minimiser, so its cost is no
+                # higher than Clarabel's (which is feasible for the same
+                # QP); z only to the interior point's accuracy in the
+                # cost's flat directions (eigenvalue ~h·R = 0.01 against
+                # the 1e4-weighted slacks and cone): measured 9.7e-5 at
+                # TIGHT_QP (the ellipsoid's), 1.6e-6 (state rows)
                 soft_cases.append(i)
                 assert a.cost <= b.cost * (1 + 1e-12) + 1e-12
                 np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-3)
             else:
-                # measured: z and U to 6.5e-9, cost to 6.4e-10 relative
-                # (Clarabel's interior point at its default 1e-8 tolerances)
+                # measured: z and U to 6.5e-9 at Clarabel's defaults
                 np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-7)
-            assert a.cost == pytest.approx(b.cost, rel=1e-8, abs=1e-10)
+            # measured 1.2e-11 relative at TIGHT_QP
+            assert a.cost == pytest.approx(b.cost, rel=1e-9, abs=1e-10)
     # coverage: the comparison ran on the condensed path, and (without a
     # terminal set, where input bounds bind) on the active-set solver
     assert used >= 1
@@ -134,6 +148,8 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
         assert active >= 1
     if kind == "ellipsoid" and soft:  # the soft-ellipsoid branch was compared
         assert soft_cases
+    if soft:  # and slacks of the state (and box) rows from the condensed path
+        assert any(slack_rows)
 
 
 @pytest.mark.parametrize("kind", ["box", "ellipsoid", "none"])
@@ -141,9 +157,10 @@ def test_prepared_rti_step_equals_the_direct_one(kind):
     """`prepare(z0)` then `solve(x0, prepared=...)` (the RTI preparation and
     feedback phases) gives the direct `solve(x0, z0)` to the last bit, at
     states where the condensed step, the active-set solver and Clarabel are
-    each taken."""
+    each taken (the 'group' softening, whose positive slacks the condensed
+    path leaves to Clarabel)."""
     ti, term = terminal(kind)
-    ocp = table_3_2_ocp(term, ti.P)
+    ocp = table_3_2_ocp(term, ti.P, penalty="group")
     direct, split = SqpSolver(ocp), SqpSolver(ocp)
     rng = np.random.default_rng(5)
     paths = set()
@@ -217,12 +234,13 @@ def test_softening_per_constraint_group(soft, weights, penalty):
 @pytest.mark.parametrize("penalty", ["component", "group"])
 def test_the_condensed_certificate_is_the_softenings_own(penalty):
     """With a small L1 weight (w = 3: the state box's multipliers exceed
-    it), the condensed path may return a hard solution only where the soft
-    QP of the chosen softening has zero slacks: each component's multiplier
-    ≤ w ('component'), or the sum over a node's rows ≤ w ('group'). Steps
-    from states driven into the state box: condensed and Clarabel agree
-    (cost to 1e-7 relative: Clarabel's accuracy) on every one, and both
-    paths occur."""
+    it). 'group': the condensed path may return a hard solution only where
+    the soft QP has zero slacks (the sum of a node's multipliers ≤ w), else
+    Clarabel solves it, and both paths occur. 'component': the condensed
+    path solves the soft QP itself (each row's multiplier bounded by w) on
+    every step, slacks included. Steps from states driven into the state
+    box: condensed and Clarabel agree (cost to 1e-7 relative: Clarabel's
+    accuracy) on every one."""
     ti, term = terminal("none")
     ocp = table_3_2_ocp(
         term,
@@ -233,7 +251,7 @@ def test_the_condensed_certificate_is_the_softenings_own(penalty):
     )
     sqp = SqpSolver(ocp)
     rng = np.random.default_rng(7)
-    paths = set()
+    paths, positive = set(), False
     for _ in range(40):
         x = np.array([1.3, 2.0, 1.3, 2.0]) * rng.uniform(0.2, 1.1, 4)
         x *= rng.choice([-1.0, 1.0])
@@ -247,7 +265,11 @@ def test_the_condensed_certificate_is_the_softenings_own(penalty):
         assert a.usable and b.usable
         assert a.cost == pytest.approx(b.cost, rel=1e-7, abs=1e-9), took
         paths.add(took)
-    assert paths == {"condensed", "clarabel"}
+        positive |= took == "condensed" and ocp.slacks(a.z).max() > 1e-3
+    if penalty == "group":
+        assert paths == {"condensed", "clarabel"}
+    else:
+        assert paths == {"condensed"} and positive
 
 
 @pytest.mark.parametrize("penalty", ["component", "group"])
@@ -302,12 +324,10 @@ def test_asymmetric_input_bounds_bind_where_they_are(kind):
     sqp = SqpSolver(ocp)
     z0 = ocp.shifted(sq.z, 1, ti.K, tail_states=False)
     x1 = x0 + np.array([0.01, -0.02, 0.0, 0.03])
-    sqp.fast_path = True
     a = sqp.solve(x1, z0, 1)
-    sqp.fast_path = False
-    b = sqp.solve(x1, z0, 1)
-    assert a.cost == pytest.approx(b.cost, rel=1e-7)
-    np.testing.assert_allclose(a.U, b.U, atol=1e-5)
+    b = SqpSolver(ocp, qp_options=TIGHT_QP, fast_path=False).solve(x1, z0, 1)
+    assert a.cost == pytest.approx(b.cost, rel=1e-9)
+    np.testing.assert_allclose(a.U, b.U, atol=2e-5)  # TIGHT_QP's accuracy
 
 
 def test_per_channel_bounds_of_a_two_input_model():

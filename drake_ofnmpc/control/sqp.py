@@ -165,6 +165,9 @@ class SqpSolver:
         """QP steps solved by the QP solver (Clarabel or OSQP)."""
         self.qp_retries = 0
         """... of which needed the second attempt (`CLARABEL_RETRY`)."""
+        self.polished_steps = 0
+        """... whose solution the condensed solver made exact (`_polish`)."""
+        self._last_cond = None
         self.soft_terminal_steps = 0
         """... condensed steps whose soft terminal ellipsoid is violated."""
         self.boundary_terminal_steps = 0
@@ -292,6 +295,7 @@ class SqpSolver:
         (None, None, why) when the QP solver fails: condensed first (if
         `try_condensed`), else the full QP in the QP solver, retried once
         with `CLARABEL_RETRY` after a numerical failure."""
+        self._last_cond = cond
         step_cost = self._condensed_step(F, c, x0, cond) if try_condensed else None
         if step_cost is not None:
             self.fast_steps += 1
@@ -312,7 +316,54 @@ class SqpSolver:
         z_new = np.asarray(result.GetSolution(self._vars), float)
         # X_0 = x0 holds to Clarabel's accuracy; make it exact
         z_new[: self.ocp.n] = x0
+        if self.fast_path:
+            polished = self._polish(F, c, x0, z_new)
+            if polished is not None:
+                self.polished_steps += 1
+                return polished[0], polished[1], ""
         return z_new, None, ""
+
+    def _polish(self, F, c, x0, z):
+        """The QP solver's solution z made exact: the condensed QP solved
+        again from the rows z holds at equality and the softened rows it
+        violates (a guess a repair or two from the truth), accepted only
+        with the active-set solver's KKT certificate; (z, cost) or None.
+        An interior point's solution is accurate to its tolerances only
+        (1e-3 in the inputs that only linear slack penalties pin down, at
+        Clarabel's defaults); the polished one to round-off, whatever the
+        path to it. Only where the terminal ellipsoid does not bind at z
+        (the condensed QP without it then has the same solution)."""
+        ocp = self.ocp
+        t = ocp.terminal
+        n, N = ocp.n, ocp.N
+        X = z[ocp.layout.states].reshape(N + 1, n)
+        if t.kind == "ellipsoid" and X[-1] @ self._P_alpha @ X[-1] > 1.0 - 1e-6:
+            return None
+        cond = self._last_cond
+        if cond is None:
+            cond = self._condense(F, c)
+        M, H, Hinv, G, g, W = cond
+        if Hinv is None:
+            return None
+        U = z[ocp.layout.inputs]
+        Gam = M[:, n:-1]
+        Xf = M[:, :n] @ x0 + M[:, -1]
+        C, lo, _ = self._condensed_constraints(Gam, Xf)
+        sl = C @ U - lo
+        band = 1e-6 * (1.0 + np.abs(lo))
+        active = np.flatnonzero(np.abs(sl) <= band)
+        sat = None
+        if self._row_w is not None:
+            sat = np.flatnonzero((sl < -band) & np.isfinite(self._row_w))
+        out = self._bounded_qp(
+            M, H, Hinv, G @ x0 + g, x0, soft=False, guess=(active, sat)
+        )
+        if out is None:
+            return None
+        Up, Xp, s_rows = out
+        if t.kind == "ellipsoid" and Xp[-1] @ self._P_alpha @ Xp[-1] > 1.0:
+            return None
+        return self._condensed_result(x0, Up, Xp, 0.0, s_rows, W)
 
     def _linearise(self, z):
         """Dynamics linearised at z: X_{k+1} = Fx_k X_k + Fu_k u_k + c_k,
@@ -428,6 +479,7 @@ class SqpSolver:
         returned is the QP's unique solution, as Clarabel would return it."""
         ocp = self.ocp
         cond = condensed if condensed is not None else self._condense(F, c)
+        self._last_cond = cond  # (for `_polish`, if this step declines)
         M, H, Hinv, G, g, W = cond
         if Hinv is None:
             return None
@@ -448,7 +500,7 @@ class SqpSolver:
         out = self._bounded_qp(M, H, Hinv, q, x0, soft=False)
         if out is None:
             return None
-        Uf, X = out
+        Uf, X, s_rows = out
         if t.kind == "ellipsoid" and X[-1] @ t.P @ X[-1] > t.alpha:
             if not soft_ellipsoid:
                 return None
@@ -459,11 +511,12 @@ class SqpSolver:
             if out is None:
                 return None
             return self._condensed_result(x0, *out, W)
-        return self._condensed_result(x0, Uf, X, 0.0, W)
+        return self._condensed_result(x0, Uf, X, 0.0, s_rows, W)
 
-    def _condensed_result(self, x0, U, X, s_term, W):
+    def _condensed_result(self, x0, U, X, s_term, s_rows, W):
         """(z, cost) of a condensed step: inputs U, node states X_1..X_N
-        (N, n), the terminal slack s_term (all other slacks zero)."""
+        (N, n), the terminal ellipsoid's slack s_term, the slacks of the
+        state and terminal-box rows s_rows (None: all zero)."""
         ocp = self.ocp
         n, N = ocp.n, ocp.N
         v = self._v
@@ -478,6 +531,9 @@ class SqpSolver:
         if s_term > 0.0:
             z[ocp.layout.terminal_slack] = s_term
             cost += self._terminal_l1 * s_term + self._terminal_l2 * s_term**2
+        if s_rows is not None:  # L1 only (`_row_w`)
+            z[ocp.layout.slacks.start : ocp.layout.slacks.start + s_rows.size] = s_rows
+            cost += float(self._group_w @ s_rows)
         self._soft_last = s_term > 0.0
         return z, cost
 
@@ -493,9 +549,9 @@ class SqpSolver:
     def _penalised_qp(self, M, H, q, x0, mu, terms):
         """The condensed QP with μ·(X_N'(P/α)X_N − 1) added to its cost
         (`terms`: `_ellipsoid_terms`), under the input and (hard) state
-        bounds: (U, X (N, n), g) with g = X_N'(P/α)X_N − 1, or None (no
-        certified solution, or a state bound whose multipliers break the
-        exact-penalty condition)."""
+        bounds: (U, X (N, n), g, s_rows) with g = X_N'(P/α)X_N − 1 and the
+        rows' slacks (`_bounded_qp`), or None (no certified solution, or a
+        state bound whose multipliers break the exact-penalty condition)."""
         curvature, linear = terms
         H2 = H + mu * curvature
         q2 = q + mu * linear
@@ -506,19 +562,24 @@ class SqpSolver:
         out = self._bounded_qp(M, H2, H2inv, q2, x0, soft=True)
         if out is None:
             return None
-        U, X = out
-        return U, X, float(X[-1] @ self._P_alpha @ X[-1]) - 1.0
+        U, X, s_rows = out
+        return U, X, float(X[-1] @ self._P_alpha @ X[-1]) - 1.0, s_rows
 
-    def _bounded_qp(self, M, H, Hinv, q, x0, soft: bool):
-        """min U'HU + 2q'U under the input bounds and the (hard) state and
-        terminal-box bounds written in U: (U, X (N, n)) or None (no
-        certified solution, or a slack group whose multipliers exceed its
-        weight: the soft QP would have that slack positive). The
+    def _bounded_qp(self, M, H, Hinv, q, x0, soft: bool, guess=None):
+        """min U'HU + 2q'U under the input bounds and the state and
+        terminal-box bounds written in U: (U, X (N, n), s_rows) or None.
+        With `_row_w` the softened rows carry their L1 penalty (the soft QP
+        itself, solved by the bounded-multiplier dual active set) and s_rows
+        are their slacks (None if all zero); otherwise they are hard, and
+        None is returned when no certified solution exists or a slack
+        group's multipliers exceed its weight (the soft QP would have that
+        slack positive). The
         unconstrained minimiser first; if it violates a bound, the dual
         active-set solver, seeded with the rows active in the last solve of
         the same QP (`soft`: the soft-ellipsoid QP's own guess), since the
         row layout is fixed and the active set rarely changes from one
-        sample to the next."""
+        sample to the next (`guess`: (active rows, saturated rows) instead).
+        """
         ocp = self.ocp
         n, N = ocp.n, ocp.N
         U = -(Hinv @ q)
@@ -532,32 +593,46 @@ class SqpSolver:
             C, lo, groups = self._condensed_constraints(Gam, Xf)
             # Cap: a long active-set run means (near) infeasibility, which
             # Clarabel handles.
+            if guess is None:
+                guess = self._active_guess_soft if soft else self._active_guess
+            rw = self._row_w
             out = solve_dense_qp(
                 2.0 * H,
                 2.0 * q,
                 C,
                 lo,
-                max_iter=2 * U.size + 10,
-                guess=self._active_guess_soft if soft else self._active_guess,
+                max_iter=2 * U.size + 10 + (0 if rw is None else self._soft_rows),
+                guess=None if guess is None else guess[0],
                 Hinv=0.5 * Hinv,
+                upper=rw,
+                saturated=None if guess is None else guess[1],
             )
             if out is None:
                 return None
             U, lam, _ = out
-            active = np.flatnonzero(lam > 0.0)
-            if soft:
-                self._active_guess_soft = active
+            if rw is None:
+                active, sat = np.flatnonzero(lam > 0.0), None
             else:
-                self._active_guess = active
-            if groups is not None and (groups @ lam > self._group_w).any():
-                return None
+                sat = np.flatnonzero(lam >= rw)
+                active = np.flatnonzero((lam > 0.0) & (lam < rw))
+            if soft:
+                self._active_guess_soft = (active, sat)
+            else:
+                self._active_guess = (active, sat)
             X = Xf + Gam @ U
             self.active_set_steps += 1
-        return U, X.reshape(N, n)
+            if rw is not None:
+                if sat.size:  # the slacks of the violated rows
+                    viol = np.zeros(lo.size)
+                    viol[sat] = (lo[sat] - C[sat] @ U).clip(0.0)
+                    return U, X.reshape(N, n), groups @ viol
+            elif groups is not None and (groups @ lam > self._group_w).any():
+                return None
+        return U, X.reshape(N, n), None
 
     def _soft_ellipsoid_step(self, M, H, q, x0, g0, terms, hi=None):
         """The condensed QP when the softened terminal ellipsoid is violated
-        by the plain QP's solution: (U, X (N, n), s) or None.
+        by the plain QP's solution: (U, X (N, n), s, s_rows) or None.
 
         The soft terminal constraint ‖L'X_N‖² ≤ 1 + s, s ≥ 0 with weight w
         (LL' = P/α) adds w·max(0, g), g = X_N'(P/α)X_N − 1, to the QP's
@@ -607,7 +682,7 @@ class SqpSolver:
             g = out[2]
             if abs(g) <= 1e-10:
                 self.boundary_terminal_steps += 1
-                return out[0], out[1], 0.0
+                return out[0], out[1], 0.0, out[3]
             f = phi(g)
             if f > 0.0:
                 a, fa = t_mu, f
@@ -628,6 +703,8 @@ class SqpSolver:
         state-box or terminal-box slack > feasibility_tol): the next QP is
         then likely to need the QP solver (a hint; never changes results)."""
         ocp = self.ocp
+        if self._row_w is not None:
+            return False  # the condensed path produces these slacks itself
         sl = ocp.slacks(z)
         if ocp.terminal.kind == "ellipsoid" and ocp.Tv is not None:
             sl = sl[:-1]  # the condensed path handles the soft ellipsoid
@@ -695,6 +772,10 @@ class SqpSolver:
         self._lo[nu : 2 * nu] = -np.tile(ocp.u_hi, N)  # −U ≥ −u_hi
         self._groups = None
         self._group_w = np.zeros(0)
+        self._row_w = None
+        """Per row, the bound on its multiplier (∞: hard), when the condensed
+        path solves the soft QP itself ('component' softening, L1 only);
+        None: it solves the hard QP and declines when a slack is needed."""
         if not ocp.soft:
             return
         # the softened entries (a hard entry's rows stay hard constraints)
@@ -722,10 +803,18 @@ class SqpSolver:
             groups.append(block)
         self._groups = np.concatenate(groups) if groups else np.zeros((0, rows))
         # each slack's L1 weight (the ellipsoid's slack has no rows here)
-        w = ocp.slack_l1
+        w, w2 = ocp.slack_l1, ocp.slack_l2
         if ocp.terminal.kind == "ellipsoid" and ocp.Tv is not None:
-            w = w[:-1]
+            w, w2 = w[:-1], w2[:-1]
         self._group_w = w
+        if per and w.size and not w2.any():
+            # one slack per row (a component's lower and upper rows share
+            # one, but never bind together): the soft QP is the L1 penalty
+            # QP, whose multipliers are bounded by the rows' weights
+            self._row_w = np.full(rows, np.inf)
+            owned = self._groups.any(axis=0)
+            self._row_w[owned] = (self._groups.T @ w)[owned]
+            self._soft_rows = int(owned.sum())
 
     def solve(
         self,
