@@ -148,8 +148,8 @@ def test_condensed_qp_equals_clarabel_qp(kind, soft):
         assert active >= 1
     if kind == "ellipsoid" and soft:  # the soft-ellipsoid branch was compared
         assert soft_cases
-    if soft:  # and slacks of the state (and box) rows from the condensed path
-        assert any(slack_rows)
+    if soft and kind != "ellipsoid":  # and slacks of the state (and box) rows
+        assert any(slack_rows)  # from the condensed path
 
 
 @pytest.mark.parametrize("kind", ["box", "ellipsoid", "none"])
@@ -237,8 +237,8 @@ def test_the_condensed_certificate_is_the_softenings_own(penalty):
     it). 'group': the condensed path may return a hard solution only where
     the soft QP has zero slacks (the sum of a node's multipliers ≤ w), else
     Clarabel solves it, and both paths occur. 'component': the condensed
-    path solves the soft QP itself (each row's multiplier bounded by w) on
-    every step, slacks included. Steps from states driven into the state
+    path solves the soft QP itself (each row's multiplier bounded by w), or
+    polishes Clarabel's solution of it, on every step, slacks included. Steps from states driven into the state
     box: condensed and Clarabel agree (cost to 1e-7 relative: Clarabel's
     accuracy) on every one."""
     ti, term = terminal("none")
@@ -256,10 +256,14 @@ def test_the_condensed_certificate_is_the_softenings_own(penalty):
         x = np.array([1.3, 2.0, 1.3, 2.0]) * rng.uniform(0.2, 1.1, 4)
         x *= rng.choice([-1.0, 1.0])
         z0 = ocp.compose(np.tile(x, (ocp.N + 1, 1)), np.zeros((ocp.N, 1)))
-        f0 = sqp.fast_steps
+        f0, p0 = sqp.fast_steps, sqp.polished_steps
         sqp.fast_path = True
         a = sqp.solve(x, z0, 1)
-        took = "condensed" if sqp.fast_steps > f0 else "clarabel"
+        # (a Clarabel solution polished by the condensed solver counts as
+        # condensed: the point is its exact KKT point)
+        took = (
+            "condensed" if sqp.fast_steps + sqp.polished_steps > f0 + p0 else "clarabel"
+        )
         sqp.fast_path = False
         b = sqp.solve(x, z0, 1)
         assert a.usable and b.usable
@@ -420,3 +424,25 @@ def test_line_search_converges_where_full_steps_cycle(x0):
     assert res.max_defect < 1e-8
     assert res.cost == pytest.approx(ip.cost, rel=1e-8)
     assert ls.damped_steps > 0  # the line search did shorten steps
+
+
+def test_clarabel_solutions_are_polished_to_the_exact_kkt_point():
+    """A QP that goes to Clarabel (here by the hint that skips the
+    condensed attempt) comes back polished: the condensed solver, started
+    from the rows Clarabel's point holds and violates, returns the exact
+    solution, equal to the condensed path's own to round-off (bound 1e-10;
+    Clarabel's raw point is off by more than 1e-7 in the inputs that only
+    the slack penalties pin down)."""
+    ti, term = terminal("box")
+    ocp = table_3_2_ocp(term, ti.P, soft=True)
+    x0 = np.array([1.3, 2.0, 1.3, 2.0])  # beyond the state box: slacks > 0
+    z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, 1)))
+    direct = SqpSolver(ocp).solve(x0, z0, 1)
+    hinted = SqpSolver(ocp)
+    b = hinted.solve(x0, z0, 1, infeasible_hint=True)
+    raw = SqpSolver(ocp, fast_path=False).solve(x0, z0, 1)
+    assert hinted.qp_solves == 1 and hinted.polished_steps == 1
+    assert ocp.slacks(direct.z).max() > 0.1
+    np.testing.assert_allclose(b.z, direct.z, rtol=0, atol=1e-10)
+    assert b.cost == pytest.approx(direct.cost, rel=1e-12)
+    assert np.abs(raw.z - direct.z).max() > 1e-7

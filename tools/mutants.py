@@ -24,6 +24,34 @@ PKG = ROOT / "drake_ofnmpc"
 # (name, file, original, mutated, tests)
 MUTANTS = [
     (
+        "bounded-multiplier-never-saturates",
+        "control/dense_qp.py",
+        "            t3 = w_p - u_p  # p's multiplier reaches its bound",
+        "            t3 = np.inf  # p's multiplier reaches its bound",
+        ["tests/test_dense_qp.py"],
+    ),
+    (
+        "saturated-row-not-brought-back",
+        "control/dense_qp.py",
+        "            v[idx] = -v[idx]",
+        "            v[idx] = -np.inf",
+        ["tests/test_dense_qp.py"],
+    ),
+    (
+        "clarabel-solution-not-polished",
+        "control/sqp.py",
+        "        if self.fast_path:\n            polished = self._polish(F, c, x0, z_new)",
+        "        if False:\n            polished = self._polish(F, c, x0, z_new)",
+        ["tests/test_sqp.py"],
+    ),
+    (
+        "condensed-slacks-left-out-of-the-cost",
+        "control/sqp.py",
+        "            cost += float(self._group_w @ s_rows)",
+        "            cost += 0.0",
+        ["tests/test_sqp.py"],
+    ),
+    (
         "merit-penalty-carried-between-solves",
         "control/sqp.py",
         "        self._mu = 0.0\n        self._mu_since = 0\n        t0 = self.clock()",

@@ -11,6 +11,10 @@ the QP infeasible. The projections are recomputed from H⁻¹ at every step
 (|active set| ≪ dimension here, so the O(n²·|A|) recomputation is cheaper in
 numpy than the factorisation updates of the original paper).
 
+With `upper`, a bound on each row's multiplier, the same iteration solves
+the exact-penalty QP min ½x'Hx + q'x + Σ w_r·max(0, b_r − C_r x), whose
+dual is the hard QP's with the box 0 ≤ λ ≤ w (docs/theory.md §2).
+
 `solve_dense_qp` never raises: it returns None when the QP is infeasible, on
 an iteration cap, or when the result fails its own KKT check, and the caller
 falls back to a general QP solver.

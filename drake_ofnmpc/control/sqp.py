@@ -25,8 +25,13 @@ and the exact-penalty condition, so that the point is the soft QP's
 solution with all slacks zero. A soft terminal ellipsoid
 that binds is handled there too, violated (its penalty's curvature kept)
 or on its boundary (a one-dimensional search for its multiplier;
-`_soft_ellipsoid_step`). Only when that fails (the hard QP infeasible, a
-state slack would be positive) does the full QP above go to the QP solver. Both give the same solution (tests); the
+`_soft_ellipsoid_step`). With the `component` softening (L1 weights) the
+active-set solver solves the soft QP itself, each softened row's
+multiplier bounded by its weight (docs/theory.md §2). Only when that fails
+(an iteration cap, a hard row infeasible, the `group` softening's
+condition) does the full QP above go to the QP solver, whose solution is
+then polished by the condensed solver from its active rows (`_polish`).
+Both give the same solution (tests); the
 condensed path takes ~0.2 ms against ~2.5 ms (README, "NMPC speed").
 
 Real-time iteration in two phases: `prepare(z0)` does all that needs only
@@ -168,6 +173,7 @@ class SqpSolver:
         self.polished_steps = 0
         """... whose solution the condensed solver made exact (`_polish`)."""
         self._last_cond = None
+        self._declined = False  # the last QP step needed the QP solver
         self.soft_terminal_steps = 0
         """... condensed steps whose soft terminal ellipsoid is violated."""
         self.boundary_terminal_steps = 0
@@ -205,6 +211,7 @@ class SqpSolver:
         self._active_guess = None
         self._active_guess_soft = None
         self._soft_last = False
+        self._declined = False
 
     CLARABEL_RETRY = {
         "static_regularization_constant": 1e-7,
@@ -299,7 +306,9 @@ class SqpSolver:
         step_cost = self._condensed_step(F, c, x0, cond) if try_condensed else None
         if step_cost is not None:
             self.fast_steps += 1
+            self._declined = False
             return step_cost[0], step_cost[1], ""
+        self._declined = True
         self._x0.evaluator().set_bounds(x0, x0)
         self._update_qp(F, c)
         result = self._solver.Solve(self.qp, z, self._options)
@@ -319,7 +328,9 @@ class SqpSolver:
         if self.fast_path:
             polished = self._polish(F, c, x0, z_new)
             if polished is not None:
+                # its active set is the next step's guess: try condensed
                 self.polished_steps += 1
+                self._declined = False
                 return polished[0], polished[1], ""
         return z_new, None, ""
 
@@ -356,7 +367,7 @@ class SqpSolver:
         if self._row_w is not None:
             sat = np.flatnonzero((sl < -band) & np.isfinite(self._row_w))
         out = self._bounded_qp(
-            M, H, Hinv, G @ x0 + g, x0, soft=False, guess=(active, sat)
+            M, H, Hinv, G @ x0 + g, x0, soft=False, guess=(active, sat), polish=True
         )
         if out is None:
             return None
@@ -565,7 +576,7 @@ class SqpSolver:
         U, X, s_rows = out
         return U, X, float(X[-1] @ self._P_alpha @ X[-1]) - 1.0, s_rows
 
-    def _bounded_qp(self, M, H, Hinv, q, x0, soft: bool, guess=None):
+    def _bounded_qp(self, M, H, Hinv, q, x0, soft: bool, guess=None, polish=False):
         """min U'HU + 2q'U under the input bounds and the state and
         terminal-box bounds written in U: (U, X (N, n), s_rows) or None.
         With `_row_w` the softened rows carry their L1 penalty (the soft QP
@@ -578,7 +589,8 @@ class SqpSolver:
         active-set solver, seeded with the rows active in the last solve of
         the same QP (`soft`: the soft-ellipsoid QP's own guess), since the
         row layout is fixed and the active set rarely changes from one
-        sample to the next (`guess`: (active rows, saturated rows) instead).
+        sample to the next (`guess`: (active rows, saturated rows) instead;
+        `polish`: the guess's repairs only, no dual active-set iterations).
         """
         ocp = self.ocp
         n, N = ocp.n, ocp.N
@@ -601,7 +613,7 @@ class SqpSolver:
                 2.0 * q,
                 C,
                 lo,
-                max_iter=2 * U.size + 10 + (0 if rw is None else self._soft_rows),
+                max_iter=0 if polish else 2 * U.size + 10,
                 guess=None if guess is None else guess[0],
                 Hinv=0.5 * Hinv,
                 upper=rw,
@@ -699,12 +711,15 @@ class SqpSolver:
         return None
 
     def needs_full_qp(self, z) -> bool:
-        """Plan z carries slacks that the condensed path cannot produce (a
-        state-box or terminal-box slack > feasibility_tol): the next QP is
-        then likely to need the QP solver (a hint; never changes results)."""
+        """The next QP is likely to need the QP solver (a hint; it changes
+        the time taken, and the result only to the QP solver's accuracy
+        where its solution cannot be polished): plan z carries a state-box
+        or terminal-box slack > feasibility_tol, and, with `_row_w` (the
+        condensed path then produces those slacks itself), the last QP step
+        needed the QP solver too."""
         ocp = self.ocp
-        if self._row_w is not None:
-            return False  # the condensed path produces these slacks itself
+        if self._row_w is not None and not self._declined:
+            return False
         sl = ocp.slacks(z)
         if ocp.terminal.kind == "ellipsoid" and ocp.Tv is not None:
             sl = sl[:-1]  # the condensed path handles the soft ellipsoid
@@ -814,7 +829,6 @@ class SqpSolver:
             self._row_w = np.full(rows, np.inf)
             owned = self._groups.any(axis=0)
             self._row_w[owned] = (self._groups.T @ w)[owned]
-            self._soft_rows = int(owned.sum())
 
     def solve(
         self,
