@@ -120,6 +120,10 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
     iterations), or None (infeasible, or `cap` iterations)."""
     active = list(active)
     sat = set(sat)
+    # HiN = H⁻¹N and S = N'H⁻¹N for the active rows N = C_A', kept up to
+    # date as rows join and leave (a bordered S, a deleted row and column)
+    HiN = Hinv @ C[active].T if active else np.zeros((C.shape[1], 0))
+    S = C[active] @ HiN
     it = 0
     while it < cap:
         s = C @ x - b
@@ -143,18 +147,18 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
         u_p = 0.0  # p's multiplier, counted in the direction of n_p
         while it < cap:
             it += 1
+            hn = Hinv @ n_p
+            y = HiN.T @ n_p  # N'H⁻¹n_p (H⁻¹ symmetric)
             if active:
-                Nmat = C[active].T
-                HiN = Hinv @ Nmat
+                # r = S⁻¹N'H⁻¹n_p, z = H⁻¹n_p − H⁻¹N·r
                 try:
-                    Nstar = np.linalg.solve(Nmat.T @ HiN, HiN.T)
+                    r = np.linalg.solve(S, y)
                 except np.linalg.LinAlgError:
                     return None
-                r = Nstar @ n_p
-                z = Hinv @ n_p - HiN @ r
+                z = hn - HiN @ r
             else:
                 r = np.zeros(0)
-                z = Hinv @ n_p
+                z = hn
             # partial step: the largest that keeps every active multiplier
             # in [0, w] (k leaves to λ = 0, or with `to_bound` to λ = w)
             t1, k, to_bound = np.inf, -1, False
@@ -185,6 +189,13 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
             if t2 <= min(t1, t3):
                 active.append(p)
                 u = np.append(u, u_p if sigma > 0 else w_p - u_p)
+                k = y.size  # border S with row p (H⁻¹C_p = σ·hn)
+                S2 = np.empty((k + 1, k + 1))
+                S2[:k, :k] = S
+                S2[:k, k] = S2[k, :k] = sigma * y
+                S2[k, k] = float(n_p @ hn)
+                S = S2
+                HiN = np.column_stack([HiN, sigma * hn])
                 break
             if t3 <= t1:
                 if sigma > 0:
@@ -194,6 +205,9 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
                 sat.add(active[k])
             del active[k]
             u = np.delete(u, k)
+            keep = np.r_[0:k, k + 1 : S.shape[0]]
+            S = S[np.ix_(keep, keep)]
+            HiN = HiN[:, keep]
         else:
             return None
     else:
