@@ -151,7 +151,8 @@ def test_reproduce_quick(tmp_path):
         "Table 3.1",
         "Lemma 3.1",
         "Theorems 4.2 and 4.3",
-        "Region of attraction",
+        "Region of attraction, at chapter 4's settings",
+        "Region of attraction, at chapter 3's settings",
         "Robustness",
         "Model mismatch",
         "Computation delay",
@@ -168,6 +169,7 @@ def test_reproduce_quick(tmp_path):
         "sweep_e_delta/sweep.csv",
         "roa/state/converged.png",
         "roa/output/roa.csv",
+        "roa/chapter3/state/roa.csv",
         "verdicts.json",
         "two_link_output_feedback/estimation_error.png",
         "two_link_sweep_e/sweep.csv",
@@ -195,6 +197,11 @@ def test_reproduce_quick(tmp_path):
             f"{loop} feedback: {r['converged']}/{r['points']} initial states converge"
         )
         assert line in text
+    # the chapter-3 map's own sentence, in its own section, from its verdict
+    r = v["roa_chapter3"]
+    ch3 = text.split("at chapter 3's settings", 1)[1].split("\n### ", 1)[0]
+    assert f"state feedback: {r['converged']}/{r['points']} initial states" in ch3
+    assert "Q = 1 I, R = 1" in ch3 and "Simulated 0.05 s" in ch3
     # the chapter-3 loop with each softening, the one used named
     assert "### Chapter 3 with each softening" in text
     assert "`controller.penalty: component`" in text

@@ -81,8 +81,14 @@ def test_describe_against_hand_made_maps():
     text = sentence(v, ("z1", "x1"), "state")
     assert "8/9 initial states converge" in text and "(1, 1)" in text
     assert "does not converge within the run at 1 points" in text
+    assert "agree (both converge, or both do not)" in text
+    assert "(at (1, 1))" in text  # up to 8 failing points are listed
     ok = describe([dict(r, converged=True) for r in rows], ("z1", "x1"))
     assert "fails nowhere" in sentence(ok, ("z1", "x1"), "state")
+    many = describe([dict(r, converged=r["z1"] > 0) for r in rows], ("z1", "x1"))
+    assert many["failures"] and "(at " in sentence(many, ("z1", "x1"), "state")
+    nine = describe([dict(r, converged=False) for r in rows], ("z1", "x1"))
+    assert "(at " not in sentence(nine, ("z1", "x1"), "state")  # 9 > 8: box only
 
 
 def test_a_map_point_equals_its_direct_simulation(tmp_path):

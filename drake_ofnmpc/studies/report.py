@@ -5,7 +5,8 @@ Writes, under OUT:
                                      4.1-4.4, CSV, summary.json, scenario.yaml)
   value_function.png                 Lemma 3.1
   sweep_e_delta/                     Theorems 4.2, 4.3 (grid of e and δ)
-  roa/state/, roa/output/            region-of-attraction maps (z1, x1)
+  roa/state/, roa/output/            region-of-attraction maps (z1, x1), chapter 4
+  roa/chapter3/state/                the state-feedback map at chapter 3's settings
   robustness/                        noise × e, model mismatch, delay
   two_link/, two_link_output_feedback/, two_link_sweep_e/
                                      the MIMO arm: runs and the e sweep
@@ -48,7 +49,8 @@ FULL = dict(
     delta=[0.02, 0.01, 0.005],
     sweep_duration=3.0,
     roa_n=11,
-    roa_duration=6.0,
+    roa_duration=5.0,
+    roa3_duration=10.0,
     sf_duration=10.0,
     of_duration=5.0,
     mimo_e=[0.02, 0.01, 0.005],
@@ -60,6 +62,7 @@ QUICK = dict(
     sweep_duration=0.05,
     roa_n=3,
     roa_duration=0.05,
+    roa3_duration=0.05,
     sf_duration=0.05,
     of_duration=0.05,
     mimo_e=[0.02, 0.01],
@@ -84,6 +87,7 @@ PUBLISHED_FIGURES = {
     "of_error_rotor_angle.png": "output_feedback/error_rotor_angle.png",
     "value_function.png": "value_function.png",
     "noise_e_cost.png": "robustness/noise_e/cost.png",
+    "roa_chapter3_converged.png": "roa/chapter3/state/converged.png",
     "roa_state_converged.png": "roa/state/converged.png",
     "roa_output_converged.png": "roa/output/converged.png",
     "roa_output_entry_time.png": "roa/output/ball_entry_time_s.png",
@@ -226,9 +230,23 @@ def reproduce(
     )
 
     # 4. Region of attraction: a symmetric map over the whole state box on
-    # (z1, x1), the velocities zero; both loops with the chapter-4 weights
-    # (Q = 8 I, R = 0.35), so that they differ only by the observer.
+    # (z1, x1), the velocities zero. At chapter 3's own settings (Table 3.2,
+    # the state-feedback scenario, 10 s), and both loops at chapter 4's
+    # (Q = 8 I, R = 0.35, the output-feedback scenario's 5 s), so that those
+    # two differ only by the observer.
     say(f"region of attraction, {cfg['roa_n']}×{cfg['roa_n']} maps")
+    roa3 = run_roa(
+        "state_feedback",
+        [f"duration={cfg['roa3_duration']}"],
+        out / "roa" / "chapter3",
+        n=cfg["roa_n"],
+        loops=("state",),
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=(lambda loop: case_progress("ROA, chapter 3's settings"))
+        if case_progress
+        else None,
+    )
     roa = run_roa(
         "output_feedback",
         [f"duration={cfg['roa_duration']}"],
@@ -257,6 +275,7 @@ def reproduce(
         order_e=order_e,
         order_delta=order_d,
         roa={loop: r["verdict"] for loop, r in roa.items()},
+        roa_chapter3=roa3["state"]["verdict"],
         wall_s=wall,
         quick=quick,
     )
@@ -276,6 +295,7 @@ def reproduce(
         d_mid,
         e_mid,
     )
+    text += _roa_chapter3_md(roa3["state"], sf, cfg)
     text = text.replace(_SOFTENING_MARK, _softening_md(sf, softenings))
     cmd = command or ("ofnmpc reproduce" + (" --quick" if quick else ""))
     (out / "report.md").write_text(
@@ -539,20 +559,37 @@ def _roa_setup(roa, of) -> str:
         else f"diag{_vector_text(np.diag(Q))}"
     )
     r = _fmt(R[0, 0]) if R.size == 1 else f"diag{_vector_text(np.diag(R))}"
-    n = len(of.X0)
-    w0 = np.asarray(of.observer.initial_estimate, float)
-    offset = w0[:n] - np.asarray(of.X0, float)
     text = (
-        f"({a}, {b}) ∈ {rng[0]} × {rng[1]}, the other states zero, both loops "
-        f"with the weights of scenario {of.name!r} (Q = {q}, R = {r})"
+        f"({a}, {b}) ∈ {rng[0]} × {rng[1]}, the other states zero, "
+        + ("both loops" if len(roa) > 1 else f"the {next(iter(roa))}-feedback loop")
+        + f" with the weights of scenario {of.name!r} (Q = {q}, R = {r})"
     )
     if "output" in roa:
+        n = len(of.X0)
+        w0 = np.asarray(of.observer.initial_estimate, float)
+        offset = w0[:n] - np.asarray(of.X0, float)
         text += (
             "; output feedback starts every point with that scenario's initial "
             f"estimation error, X̂(0) − X(0) = {_vector_text(offset)}, σ̂(0) = "
             f"{_vector_text(w0[n:])}"
         )
     return text + "."
+
+
+def _roa_chapter3_md(r, sf, cfg) -> str:
+    """The region-of-attraction section at chapter 3's own settings: the
+    state-feedback loop with the weights of scenario `sf` (Table 3.2)."""
+    n = cfg["roa_n"]
+    return (
+        "\n### Region of attraction, at chapter 3's settings\n\n"
+        f"Initial states on a {n} × {n} grid over "
+        + _roa_setup({"state": r}, sf)
+        + f" Simulated {cfg['roa3_duration']:g} s each (the chapter's own run "
+        "length). Figures: roa/chapter3/state/*.png; table "
+        "roa/chapter3/state/roa.csv.\n\n- "
+        + roa_sentence(r["verdict"], r["axes"], "state")
+        + "\n"
+    )
 
 
 def _report_md(
@@ -699,14 +736,19 @@ def _report_md(
         f"‖X‖ ≤ {_fmt(radius)}"
         " within the run and stay there. Figures: sweep_e_delta/*.png."
     )
-    L.append("\n### Region of attraction\n")
+    L.append("\n### Region of attraction, at chapter 4's settings\n")
     n = cfg["roa_n"]
     L.append(
         f"Initial states on a {n} × {n} grid over "
         + _roa_setup(roa, of)
         + f" Simulated {cfg['roa_duration']:g} s each. Figures: roa/state/*.png, "
         "roa/output/*.png (converged, ball entry time, cost, hard feasibility "
-        "at t = 0); tables roa/<loop>/roa.csv.\n"
+        "at t = 0); tables roa/<loop>/roa.csv. A mirrored pair (X, −X) agrees "
+        "when both converge or both do not (the models are odd, so a "
+        "state-feedback map must be symmetric; an output-feedback one need "
+        "not be, its initial estimation error being the same offset at X and "
+        "−X). The state-feedback map at chapter 3's own weights is the next "
+        "section.\n"
     )
     for kind, r in roa.items():
         L.append("- " + roa_sentence(r["verdict"], r["axes"], kind))

@@ -218,6 +218,7 @@ def describe(rows, axes) -> dict:
         if np.isfinite(entry).any()
         else None,
     }
+    out["failures"] = fails
     if fails:
         d = [math.hypot(*p) for p in fails]
         out["nearest_failure"] = {"point": fails[int(np.argmin(d))], "radius": min(d)}
@@ -240,7 +241,8 @@ def sentence(verdict, axes, loop) -> str:
         f"{loop} feedback: {v['converged']}/{v['points']} initial states converge "
         f"(run completed and ‖X(T)‖ < the ball); the hard problem is feasible at "
         f"t = 0 for {v['hard_feasible_at_0']}/{v['points']}; "
-        f"{v['symmetric_pairs']} mirrored pairs (X, −X) agree"
+        f"{v['symmetric_pairs']} mirrored pairs (X, −X) agree (both converge, "
+        "or both do not)"
     )
     if v["nearest_failure"] is None:
         text += "; the loop fails nowhere on the map"
@@ -254,6 +256,9 @@ def sentence(verdict, axes, loop) -> str:
             f"all within {a} ∈ [{box[a][0]:.3g}, {box[a][1]:.3g}], "
             f"{b} ∈ [{box[b][0]:.3g}, {box[b][1]:.3g}]"
         )
+        if len(v.get("failures", ())) <= 8:
+            pts = ", ".join(f"({x:.3g}, {y:.3g})" for x, y in v["failures"])
+            text += f" (at {pts})"
     if v["slowest"] is not None:
         p = v["slowest"]["point"]
         text += (
