@@ -255,6 +255,7 @@ def _default_run_folder(name_or_file) -> str:
 
 def cmd_run(args) -> int:
     from .studies.experiments import run_experiment
+    from .systems.diagrams import fast_noise_note
 
     scenario = _scenario(args.scenario, args.set, build=True, timeout=args.timeout)
     folder = _output_dir(
@@ -265,6 +266,9 @@ def cmd_run(args) -> int:
     )
     out = folder.path
     limit = args.timeout if args.timeout is not None else math.inf
+    note = fast_noise_note(scenario)
+    if note:
+        print(f"ofnmpc run: {note}", file=sys.stderr)
     meshcat = None
     if args.meshcat:
         from .studies.experiments import shared_meshcat

@@ -97,3 +97,61 @@ def test_model_mismatch_runs_and_differs():
     assert np.abs(a.X - b.X).max() > 1e-4
     assert b.ok and np.all(np.isfinite(b.u_samples))
     assert np.nanmax(b.diag("max_abs_u_plan")) <= 20.0 + 1e-6
+
+
+def test_noise_held_faster_than_delta_selects_the_fast_integration():
+    """`uncertainty.noise_integration: auto` (the default) replaces the
+    simulator's scheme and accuracy, and resolves the noise response in the
+    integrator, exactly when white noise is held for less than δ into an
+    observer; the scenario itself is not changed. 'as_set', noise held for
+    δ, band-limited noise, no noise or no observer keep the settings."""
+    from drake_ofnmpc.systems.config import FAST_NOISE_INTEGRATION
+    from drake_ofnmpc.systems.diagrams import (
+        fast_noise,
+        fast_noise_note,
+        simulator_config,
+        split_noise,
+    )
+
+    fast = ["uncertainty.noise_std=1e-5", "uncertainty.noise_period=1e-4"]
+    s = load_scenario("output_feedback", fast)
+    cfg = simulator_config(s)
+    assert fast_noise(s) and not split_noise(s)
+    assert cfg.integration_scheme == FAST_NOISE_INTEGRATION["integration_scheme"]
+    assert cfg.accuracy == FAST_NOISE_INTEGRATION["accuracy"]
+    assert s.simulator.integration_scheme == "radau3"  # the scenario unchanged
+    assert "0.0001 s < δ = 0.01 s" in fast_noise_note(s)
+    for extra in (
+        ["uncertainty.noise_integration=as_set"],
+        ["uncertainty.noise_period=0.01"],  # held for δ itself
+        ["uncertainty.noise_bandwidth=100"],
+        ["uncertainty.noise_std=0"],
+        ["observer=null"],
+    ):
+        k = load_scenario("output_feedback", fast + extra)
+        assert not fast_noise(k) and fast_noise_note(k) is None, extra
+        assert simulator_config(k).integration_scheme == k.simulator.integration_scheme
+    with pytest.raises(ValueError, match="noise_integration.*'fast'"):
+        load_scenario("output_feedback", ["uncertainty.noise_integration=fast"])
+
+
+def test_the_fast_noise_integration_is_the_one_the_run_uses():
+    """The output-feedback scenario with noise at 1e-4 s (auto) and the
+    encoder_noise scenario (the same noise, the same integration set by
+    hand) give the same loop bit for bit; with 'as_set' the run keeps the
+    scenario's radau3 and the closed-form noise response, and differs."""
+    fast = [
+        "uncertainty.noise_std=1e-5",
+        "uncertainty.noise_period=1e-4",
+        "duration=0.1",
+    ]
+    a = simulate(load_scenario("output_feedback", fast))
+    b = simulate(load_scenario("encoder_noise", ["duration=0.1"]))
+    c = simulate(
+        load_scenario(
+            "output_feedback", fast + ["uncertainty.noise_integration=as_set"]
+        )
+    )
+    np.testing.assert_array_equal(a.X, b.X)
+    np.testing.assert_array_equal(a.u_samples, b.u_samples)
+    assert np.abs(a.X - c.X).max() > 0

@@ -27,8 +27,9 @@ FULL = dict(
     factors=[0.8, 0.9, 1.1, 1.2],
     params=["J_l", "J_r", "Mgl", "k"],
     delay_duration=3.0,
-    rate_duration=1.0,
-    rate_noise=[1e-5, 1e-4],
+    rate_duration=5.0,
+    rate_noise=[1e-5],
+    rate_e=[0.05, 0.02, 0.01, 0.005],
     periods=[1e-4, 1e-3, 1e-2],
 )
 QUICK = dict(
@@ -40,6 +41,7 @@ QUICK = dict(
     delay_duration=0.05,
     rate_duration=0.05,
     rate_noise=[1e-4],
+    rate_e=[0.02, 0.01],
     periods=[1e-4, 1e-2],
 )
 
@@ -252,18 +254,6 @@ def _delay_finding(rows) -> str:
     return f"Finding: with no delay the cost is {_fmt(base)}; " + "; ".join(parts) + "."
 
 
-RATE_INTEGRATION = [
-    "simulator.integration_scheme=runge_kutta3",
-    "simulator.accuracy=1e-4",
-]
-"""Integration of the noise-rate cases: RK3 at 1e-4 (with the observer's
-noise response in closed form). Where the noise alone drives σ̂ past its
-saturation (e = 0.01 at 1e-4 s) the saturation's kinks set the step count
-and radau3 at 1e-5 takes 6× longer; against scipy's Radau at rtol 1e-7
-(benchmarks/noise.py) RK3 at 1e-4 agrees to 4.4e-5 in X over 0.5 s and
-to 1 % in the 5-s cost at e = 0.01, σ = 1e-5."""
-
-
 def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
     """Noise period × σ × e: cases, table, best e per (σ, rate), and what it
     means for the thesis's e = 0.01. Returns the report's lines."""
@@ -272,7 +262,7 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
     cases = []
     for sd in cfg["rate_noise"]:
         for h in cfg["periods"]:
-            for e in cfg["e"]:
+            for e in cfg["rate_e"]:
                 cases.append(
                     {
                         "values": {"noise_std": sd, "noise_period": h, "e": e},
@@ -281,7 +271,6 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
                             f"observer.e={e}",
                             f"uncertainty.noise_std={sd}",
                             f"uncertainty.noise_period={h}",
-                            *RATE_INTEGRATION,
                         ],
                     }
                 )
@@ -290,12 +279,16 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
     L = [
         f"### Noise at sensor rates ({T:g} s; held white noise, a new sample "
         "every h; table: robustness/noise_rate/sweep.csv)\n",
-        "The observer's response to each held sample is integrated in closed "
-        "form (docs/theory.md §6); integration RK3 at 1e-4.\n",
+        "Noise held for less than δ is integrated with Bogacki–Shampine 3 at "
+        "1e-3, the noise response resolved by the integrator "
+        "(`uncertainty.noise_integration: auto`): within a few per cent of "
+        "scipy's Radau in the cost where the input chatters, not pointwise "
+        "(docs/theory.md §6). Noise held for δ: the scenario's radau3, the "
+        "observer's response to each sample in closed form.\n",
         "| noise std [rad] | h [s] | "
-        + " | ".join(f"cost, e = {e:g}" for e in cfg["e"])
+        + " | ".join(f"cost, e = {e:g}" for e in cfg["rate_e"])
         + " | best e (converged) | max \\|u\\| at best e |",
-        "|---|---|" + "---|" * len(cfg["e"]) + "---|---|",
+        "|---|---|" + "---|" * len(cfg["rate_e"]) + "---|---|",
     ]
     best = {}
     for sd in cfg["rate_noise"]:
@@ -311,7 +304,7 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
                 + " | ".join(
                     _fmt(by_e.get(e, {}).get("cost"))
                     + ("" if _converged(by_e.get(e, {})) else " (n.c.)")
-                    for e in cfg["e"]
+                    for e in cfg["rate_e"]
                 )
                 + f" | {best_e} | {best_u} |"
             )

@@ -42,6 +42,15 @@ class UncertaintyConfig:
     form (exact; docs/theory.md §6), so that the integrator never resolves
     the fast transient of each sample. false: the integrator resolves them
     (the direct integration; the same solution, many more steps)."""
+    noise_integration: str = "auto"
+    """'auto': when white noise is held for less than the controller's δ
+    (noise_std > 0, noise_period < δ, noise_bandwidth = 0) with an observer
+    in the loop, the run integrates with `FAST_NOISE_INTEGRATION` (the
+    explicit Bogacki–Shampine 3 at accuracy 1e-3, resolving each held
+    sample itself: split_noise_response off) in place of the scenario's
+    simulator settings, and says so; measured the fastest that agrees with
+    scipy's Radau (docs/theory.md §6). 'as_set': the simulator settings and
+    split_noise_response as given, always."""
 
     def validate(self) -> None:
         """Raises a ValueError naming the first bad field (docs/limits.md)."""
@@ -56,12 +65,33 @@ class UncertaintyConfig:
         V.number(o, "noise_period", self.noise_period, 1e-6, M)
         V.integer(o, "noise_seed", self.noise_seed, 0, V.MAX_SEED)
         V.flag(o, "split_noise_response", self.split_noise_response)
+        V.choice(o, "noise_integration", self.noise_integration, ("auto", "as_set"))
 
     @property
     def active(self) -> bool:
         return bool(
             self.noise_std or self.disturbance_offset or self.disturbance_amplitude
         )
+
+    def fast_noise(self, delta: float, observer: bool) -> bool:
+        """Whether `noise_integration: auto` replaces the integration: white
+        noise held for less than δ, read by an observer."""
+        return bool(
+            self.noise_integration == "auto"
+            and observer
+            and self.noise_std > 0
+            and self.noise_bandwidth == 0
+            and self.noise_period < delta * (1.0 - 1e-9)
+        )
+
+
+FAST_NOISE_INTEGRATION = {"integration_scheme": "bogacki_shampine3", "accuracy": 1e-3}
+"""The integration `noise_integration: auto` chooses for noise held faster
+than δ (with split_noise_response off): where the noise drives σ̂ past its
+saturation level, those kinks, not the observer's linear response to each
+sample, set the step count, and this explicit method with error control
+was the fastest accurate one measured against scipy's Radau
+(benchmarks/noise.py; docs/theory.md §6)."""
 
 
 @dataclasses.dataclass

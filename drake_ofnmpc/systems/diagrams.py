@@ -25,6 +25,7 @@ control is relative while they peak; tests/test_output_feedback.py checks
 the closed loop against scipy's Radau at rtol 1e-7 (tests/reference.py).
 """
 
+import copy
 import dataclasses
 import math
 import time
@@ -52,6 +53,7 @@ from ..models.flexible_joint import (
 )
 from ..models.interface import PredictionModel
 from ..validation import MAX_MAGNITUDE
+from .config import FAST_NOISE_INTEGRATION
 from .disturbance import DisturbanceSource
 from .measurement import MeasurementChannel, add_measurement_noise
 from .scenario import Scenario
@@ -128,6 +130,40 @@ def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
     return ctrl
 
 
+def fast_noise(scenario: Scenario) -> bool:
+    """Whether the run integrates with `FAST_NOISE_INTEGRATION`
+    (`UncertaintyConfig.noise_integration: auto` and noise held faster than
+    δ into an observer)."""
+    return scenario.uncertainty.fast_noise(
+        scenario.controller.delta, scenario.observer is not None
+    )
+
+
+def fast_noise_note(scenario: Scenario) -> str | None:
+    """What `fast_noise` changes, in one line (None where it does not)."""
+    if not fast_noise(scenario):
+        return None
+    u, f = scenario.uncertainty, FAST_NOISE_INTEGRATION
+    return (
+        f"noise held for {u.noise_period:g} s < δ = {scenario.controller.delta:g} s: "
+        f"integrating with {f['integration_scheme']} at {f['accuracy']:g}, the "
+        "noise response resolved by the integrator "
+        "(uncertainty.noise_integration=as_set keeps the scenario's settings)"
+    )
+
+
+def simulator_config(scenario: Scenario):
+    """The Drake SimulatorConfig the run applies: the scenario's, with
+    `FAST_NOISE_INTEGRATION` in place of its scheme and accuracy where
+    `fast_noise` (a copy; the scenario is not changed)."""
+    cfg = scenario.simulator
+    if fast_noise(scenario):
+        cfg = copy.copy(cfg)
+        for k, v in FAST_NOISE_INTEGRATION.items():
+            setattr(cfg, k, v)
+    return cfg
+
+
 def split_noise(scenario: Scenario) -> bool:
     """Whether the loop integrates the observer's response to the noise in
     closed form (`UncertaintyConfig.split_noise_response`): white held noise
@@ -138,6 +174,7 @@ def split_noise(scenario: Scenario) -> bool:
         scenario.observer is not None
         and unc.noise_std > 0
         and unc.split_noise_response
+        and not fast_noise(scenario)
         and unc.noise_bandwidth == 0
         and scenario.dynamics in ("symbolic", "symbolic_raw")
         and not f.measurement
@@ -525,7 +562,7 @@ def simulate(
     )
     diagram, parts = build_closed_loop(scenario, 1, meshcat=meshcat)
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    ApplySimulatorConfig(simulator_config(scenario), simulator)
     context = simulator.get_mutable_context()
     plant = parts["plant"]
     if hasattr(plant, "set_state"):  # its state is not X (multibody)

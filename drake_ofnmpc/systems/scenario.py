@@ -376,9 +376,11 @@ def encoder_noise_scenario() -> Scenario:
     noise of σ = 1e-5 rad every 1e-4 s on y (seed 0). The noise drives σ̂
     past its saturation level in ~40 % of the samples, and those kinks, not
     the observer's linear response to each sample, set the step count; the
-    fastest accurate integration measured (benchmarks/noise.py, against
-    scipy's Radau) is then the explicit Bogacki–Shampine 3 at 1e-3 with the
-    integrator resolving the noise response itself (direct)."""
+    fastest integration measured (benchmarks/noise.py) is then the explicit
+    Bogacki–Shampine 3 at 1e-3 with the integrator resolving the noise
+    response itself (direct): 25 s for 5 s, the cost 2.3 % off scipy's
+    Radau over 0.5 s. It is what `uncertainty.noise_integration: auto`
+    chooses for this noise in any scenario; it is set here explicitly."""
     s = output_feedback_scenario()
     s.name = "encoder_noise"
     s.uncertainty.noise_std = 1e-5
