@@ -43,9 +43,10 @@ def solve_dense_qp(
     equality-constrained QP on them is solved first and repaired by
     primal-dual active-set steps (`_warm_active_set`); its point is
     returned, with iterations = 0, if it passes the KKT certificate;
-    otherwise, or without a guess, the dual active-set iteration runs from
-    the unconstrained minimiser. Either way the result carries the same
-    certificate.
+    otherwise the dual active-set iteration runs from the guess reduced to
+    a dual-feasible start (`_dual_feasible_start`), or, without a guess,
+    from the unconstrained minimiser. Either way the result carries the
+    same certificate. max_iter = 0: the guess's repairs only.
     Hinv: H⁻¹ when the caller has it (H is then taken as positive
     definite); else it is formed here from a Cholesky factor, whose failure
     returns None.
@@ -82,16 +83,14 @@ def solve_dense_qp(
     sat0 = []  # (a hard row cannot be saturated: such a guess is ignored)
     if saturated is not None and w is not None:
         sat0 = [int(r) for r in saturated if np.isfinite(w[int(r)])]
+    start = None
     if (guess is not None and len(guess)) or sat0:
         rows = [] if guess is None else list(guess)
         out = _warm_active_set(H, q, C, b, Hinv, rows, scale, w, sat0)
         if out is not None:
             return out[0], out[1], 0
-    cap = max_iter if max_iter is not None else 3 * b.size + 10
-    start = None
-    if (guess is not None and len(guess)) or sat0:
-        rows = [] if guess is None else list(guess)
         start = _dual_feasible_start(q, C, b, Hinv, rows, w, sat0)
+    cap = max_iter if max_iter is not None else 3 * b.size + 10
     if start is None:
         start = (-Hinv @ q, [], np.zeros(0), set())
     out = _dual_active_set(Hinv, C, b, w, scale, cap, *start)
