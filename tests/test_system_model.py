@@ -159,6 +159,26 @@ def test_rejections_name_the_problem(kw, needle):
     assert needle in str(err.value)
 
 
+def _branching(X, u):
+    if X[0] > 0:  # a Python branch on the state: cannot be traced
+        return np.array([X[1], -X[0] + u[0]])
+    return np.array([X[1], -2.0 * X[0] + u[0]])
+
+
+def test_a_python_branch_on_the_state_is_named_with_its_line():
+    """Drake's "You should not call `__bool__` on `Formula`" becomes one
+    line naming the model, the function's file and line, and the fix."""
+    import inspect
+
+    line = inspect.getsourcelines(_branching)[1] + 1
+    with pytest.raises(ValueError) as err:
+        SystemModel(_branching, n=2, m=1, name="branchy")
+    msg = str(err.value)
+    assert msg.startswith("SystemModel('branchy').dynamics: branches on a symbolic")
+    assert f"(test_system_model.py, line {line})" in msg
+    assert "smooth functions" in msg and "__bool__" not in msg
+
+
 def test_normal_form_of_the_manipulator_equals_the_hand_derived_one():
     """SystemModel.normal_form() of the manipulator (derived from f alone)
     against manipulator_normal_form (written from docs/theory.md §4): the

@@ -95,6 +95,31 @@ _SCALAR_HINT = (
 )
 
 
+_BRANCH_HINT = (
+    "a Python `if`, `and`/`or`, `max`/`min` or a comparison on the state "
+    "or input needs a number, and f is traced once on symbolic scalars to "
+    "generate its code and derivatives: write f without branches, with "
+    "smooth functions (e.g. a branch between a and b as a blend "
+    "a + (b − a)·(1 + np.tanh(k·s))/2)"
+)
+
+
+def _user_line(err) -> str:
+    """' (file.py, line N)' of the innermost frame of `err`'s traceback
+    outside pydrake, numpy and this package: the line of the user's function
+    that raised (empty if none)."""
+    import traceback
+
+    pkg = __file__.rsplit("/models/", 1)[0]
+    where = ""
+    for fr in traceback.extract_tb(err.__traceback__):
+        name = fr.filename
+        if "pydrake" in name or "/numpy/" in name or name.startswith(pkg):
+            continue
+        where = f" ({name.rsplit('/', 1)[-1]}, line {fr.lineno})"
+    return where
+
+
 def _names(owner, what, names, k, default):
     if names is None:
         return [f"{default}{i}" for i in range(k)]
@@ -275,6 +300,13 @@ class SystemModel:
             raise ValueError(
                 f"{o}.{what}: cannot be evaluated on symbolic scalars ({msg}); "
                 + _SCALAR_HINT
+            ) from None
+        except RuntimeError as err:
+            if "__bool__" not in str(err):
+                raise
+            raise ValueError(
+                f"{o}.{what}: branches on a symbolic value{_user_line(err)}; "
+                + _BRANCH_HINT
             ) from None
         try:
             arr = np.asarray(value, dtype=object).reshape(-1)
