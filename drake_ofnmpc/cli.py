@@ -270,7 +270,14 @@ def cmd_run(args) -> int:
     if note:
         print(f"ofnmpc run: {note}", file=sys.stderr)
     meshcat = None
-    if args.meshcat:
+    if args.meshcat and scenario.system not in ("flexible_joint", "two_link"):
+        print(
+            f"ofnmpc run: --meshcat: system {scenario.system!r} has no geometry "
+            "to draw (the built-in flexible joint and two-link arm have one; a "
+            "user system's is not supported), so no Meshcat is started",
+            file=sys.stderr,
+        )
+    elif args.meshcat:
         from .studies.experiments import shared_meshcat
 
         meshcat = shared_meshcat()

@@ -259,3 +259,15 @@ def test_add_output_feedback_names_a_missing_port():
     sc = load_scenario("two_link_output_feedback")
     with pytest.raises(ValueError, match="plant 'no_y' has no output port 'y'"):
         add_output_feedback(DiagramBuilder(), model, sc.controller, sc.observer, d)
+
+
+def test_meshcat_on_a_user_system_says_there_is_nothing_to_draw(user_dir, capsys):
+    """`--meshcat` on a system without geometry: one line saying so, no
+    Meshcat server (no URL), and the run itself goes ahead."""
+    y = str(user_dir / "chain3.yaml")
+    out = user_dir / "o"
+    argv = ["run", "--scenario", y, "--set", "duration=0.05", "--meshcat"]
+    assert main([*argv, "--no-animation", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "has no geometry to draw" in err and "Meshcat at" not in err
+    assert (out / "summary.json").exists()
