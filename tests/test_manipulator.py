@@ -247,3 +247,38 @@ def test_unconnected_disturbance_is_named_in_the_error():
         RuntimeError, match=r"\(u1\) of System .*inputs_u_and_disturbance"
     ):
         sim.AdvanceTo(0.01)
+
+
+def _plants():
+    from drake_ofnmpc.models.flexible_joint import SymbolicFlexibleJointManipulator
+    from drake_ofnmpc.models.multibody import MultibodyFlexibleJointManipulator
+    from drake_ofnmpc.models.two_link import two_link_model
+
+    return {
+        "python": lambda: FlexibleJointManipulator(name="a"),
+        "symbolic": lambda: SymbolicFlexibleJointManipulator(name="b"),
+        "multibody": lambda: MultibodyFlexibleJointManipulator(name="c"),
+        "user model": lambda: two_link_model().plant("d"),
+    }
+
+
+@pytest.mark.parametrize("kind", ["python", "symbolic", "multibody", "user model"])
+def test_a_plant_clone_keeps_its_type_and_dynamics(kind):
+    """Clone() of every plant gives the same Python type, name and port
+    accessors, and the same derivatives at a state and input (pydrake's
+    own Clone of a Python system returns a wrapper without accessors)."""
+    plant = _plants()[kind]()
+    clone = plant.Clone()
+    assert type(clone) is type(plant) and clone.get_name() == plant.get_name()
+    derivs = []
+    for sys_ in (plant, clone):
+        ctx = sys_.CreateDefaultContext()
+        n = ctx.get_continuous_state_vector().size()
+        ctx.SetContinuousState(np.random.default_rng(4).uniform(-0.5, 0.5, n))
+        m = sys_.get_input_port_u().size()
+        sys_.get_input_port_u().FixValue(ctx, np.full(m, 0.3))
+        if hasattr(sys_, "get_input_port_disturbance"):
+            sys_.get_input_port_disturbance().FixValue(ctx, [0.0])
+        derivs.append(sys_.EvalTimeDerivatives(ctx).CopyToVector())
+        assert sys_.get_output_port_y().Eval(ctx).size >= 1
+    np.testing.assert_array_equal(derivs[0], derivs[1])

@@ -444,3 +444,35 @@ def test_two_channel_observer_against_the_written_out_equations(cfg):
         np.testing.assert_allclose(
             fast.get_output_port_estimated_state().Eval(ctx), est, rtol=1e-14, atol=0
         )
+
+
+@pytest.mark.parametrize(
+    "extra", [[], ["dynamics=python"], ["uncertainty.noise_std=1e-5"]]
+)
+def test_an_observer_clone_keeps_its_type_and_equations(extra):
+    """Clone() of the observer (C++ or Python, with the held-noise split)
+    gives the same Python type, name and accessors, and the same derivatives
+    from the same estimate and inputs."""
+    from drake_ofnmpc import load_scenario
+    from drake_ofnmpc.systems.diagrams import build_closed_loop
+
+    _, parts = build_closed_loop(load_scenario("output_feedback", extra))
+    obs = parts["observer"]
+    clone = obs.Clone()
+    assert type(clone) is type(obs) and clone.get_name() == obs.get_name()
+    out = []
+    for o in (obs, clone):
+        ctx = o.CreateDefaultContext()
+        o.get_input_port_observed_system_input().FixValue(ctx, [0.4])
+        o.get_input_port_observed_system_output().FixValue(ctx, [0.2])
+        for i in range(o.num_input_ports()):  # e.g. the noise's own inputs
+            if not o.get_input_port(i).HasValue(ctx):
+                o.get_input_port(i).FixValue(ctx, np.zeros(o.get_input_port(i).size()))
+        out.append(
+            (
+                o.EvalTimeDerivatives(ctx).CopyToVector(),
+                o.get_output_port_estimated_state().Eval(ctx),
+            )
+        )
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

@@ -34,6 +34,7 @@ The system is float-only: Drake's implicit integrators take their Jacobian by
 finite differences for a Python LeafSystem in any case.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -226,6 +227,12 @@ class ExtendedHighGainObserver(LeafSystem):
             prerequisites_of_calc={self.xc_ticket()},
         )
         self.set_name(V.system_name(type(self).__name__, name, "observer"))
+
+    def Clone(self):
+        """A new observer of the same normal form, configuration and name
+        (pydrake's Clone of a Python system returns a wrapper without the
+        port accessors)."""
+        return type(self)(self.nf, dataclasses.replace(self.config), self.get_name())
 
     # ---------------------------------------------------------------- ports
     def get_input_port_observed_system_input(self):
@@ -428,6 +435,7 @@ class SymbolicExtendedHighGainObserver(Diagram):
         held_noise=None,
     ):
         Diagram.__init__(self)
+        self._args = (normal_form, config, name, peaking_scales, held_noise)
         self.reference = ExtendedHighGainObserver(normal_form, config, name)
         ref = self.reference
         r, m, nw = ref.r, ref.m, ref.n_state
@@ -577,6 +585,15 @@ class SymbolicExtendedHighGainObserver(Diagram):
                 dyn_w[i] if np.isnan(c) else dyn_w[i] / (c * sym_cosh(arg[i]))
                 for i, c in enumerate(self.peaking_scale)
             ]
+        )
+
+    def Clone(self):
+        """A new observer built from the same arguments, with the same name
+        (Drake's Clone of a Python Diagram returns a plain Diagram, without
+        these accessors and `set_observer_state`)."""
+        nf, config, _, scales, noise = self._args
+        return type(self)(
+            nf, dataclasses.replace(config), self.get_name(), scales, noise
         )
 
     def get_input_port_observed_system_input(self):

@@ -213,6 +213,14 @@ def FlexibleJointManipulator_(T):
                 manipulator_dynamics(x, u, self.params)
             )
 
+        def Clone(self):
+            """A new plant of the same type, parameters and name (pydrake's
+            Clone of a Python system returns a wrapper without the port
+            accessors)."""
+            return FlexibleJointManipulator_[T](
+                params=dataclasses.replace(self.params), name=self.get_name()
+            )
+
         # Port accessors (Drake style).
         def get_input_port_u(self):
             return self._u_port
@@ -235,7 +243,12 @@ FlexibleJointManipulator = FlexibleJointManipulator_[None]
 
 class PlantPorts:
     """The ports every manipulator plant has, by name: inputs `u` and
-    `disturbance`, outputs `y` and `state` (indices in _u, _d, _y, _x)."""
+    `disturbance`, outputs `y` and `state` (indices in _u, _d, _y, _x), and
+    a Clone() that keeps the type (a new plant from the same parameters and
+    name: Drake's Clone of a Python Diagram returns a plain Diagram)."""
+
+    def Clone(self):
+        return type(self)(dataclasses.replace(self.params), self.get_name())
 
     def get_input_port_u(self):
         return self.get_input_port(self._u)

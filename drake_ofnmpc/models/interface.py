@@ -590,6 +590,7 @@ class ModelPlant(Diagram):
 
     def __init__(self, model: SystemModel, name: str):
         Diagram.__init__(self)
+        self.model = model
         b = DiagramBuilder()
         # one system with output [X; h(X)], split (a stateless
         # SymbolicVectorSystem cannot sit in a continuous diagram)
@@ -610,6 +611,11 @@ class ModelPlant(Diagram):
         self._y = b.ExportOutput(split.get_output_port(1), "y")
         b.BuildInto(self)
         self.set_name(name)
+
+    def Clone(self):
+        """A new plant of the same model and name (Drake's Clone of a
+        Python Diagram returns a plain Diagram, without these accessors)."""
+        return ModelPlant(self.model, self.get_name())
 
     def get_input_port_u(self):
         return self.get_input_port(self._u)
