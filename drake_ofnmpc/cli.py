@@ -319,10 +319,14 @@ def cmd_run(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies.report import publish, reproduce
 
+    if args.quick and args.full:
+        raise UsageError("reproduce: --quick and --full exclude each other")
     _check_scheduler(args.scheduler, args.startup_timeout)
     folder = _output_dir(args.out, "reproduce", args.force)
     out = folder.path
     command = "ofnmpc reproduce" + (" --quick" if args.quick else "")
+    command += " --full" if args.full else ""
+    command += f" --jobs {args.jobs}" if args.jobs else ""
     if args.publish:
         command += f" --publish {args.publish}"
     verdicts = _staged(
@@ -330,6 +334,7 @@ def cmd_reproduce(args) -> int:
         lambda stage: reproduce(
             stage,
             quick=args.quick,
+            full=args.full,
             jobs=args.jobs,
             scheduler=args.scheduler,
             progress=lambda msg: print(msg, file=sys.stderr, flush=True),
@@ -769,6 +774,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick",
         action="store_true",
         help="tiny grids and 0.05 s horizons (a smoke test, not a result)",
+    )
+    q.add_argument(
+        "--full",
+        action="store_true",
+        help="the complete noise-rate grid (e = 0.005 and σ = 1e-4 too; "
+        "longer than the default's 8 minutes)",
     )
     q.add_argument(
         "--jobs", type=_nonneg_int, default=0, help="processes (0: all cores)"

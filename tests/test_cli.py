@@ -351,3 +351,23 @@ def test_delta_without_n_keeps_the_horizon_and_says_so(tmp_path, capsys):
     assert "controller.N=10" not in kept[0]["overrides"]
     ruled = expand("state_feedback", [], {"controller.delta": [0.02]})
     assert ruled[0]["overrides"][-1] == "controller.N=10"
+
+
+def test_reproduce_refuses_quick_with_full(tmp_path):
+    """--quick and --full contradict each other: exit 2, nothing written."""
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--full", "--out", str(out)]) == 2
+    assert not out.exists()
+
+
+def test_the_full_noise_grid_holds_the_default_and_more():
+    """`--full` runs the default noise-rate grid and the cases it leaves
+    out (e = 0.005, σ = 1e-4); everything else is the default's."""
+    from drake_ofnmpc.studies.robustness import COMPLETE, FULL
+
+    for k in ("rate_e", "rate_noise"):
+        assert set(FULL[k]) < set(COMPLETE[k])
+    assert 0.005 in COMPLETE["rate_e"] and 1e-4 in COMPLETE["rate_noise"]
+    assert {k: v for k, v in COMPLETE.items() if k not in ("rate_e", "rate_noise")} == {
+        k: v for k, v in FULL.items() if k not in ("rate_e", "rate_noise")
+    }

@@ -102,12 +102,22 @@ PUBLISHED_FIGURES = {
 
 def publish(report_dir, docs_dir) -> None:
     """Copies report.md and the README's figures from a finished report
-    folder into docs_dir (docs/report.md, docs/figures/)."""
+    folder into docs_dir (docs/report.md, docs/figures/), and writes
+    docs_dir/reproduce_time.md: the report's provenance line and its wall
+    time, which the README quotes."""
+    import json
     import shutil
 
     report_dir, docs_dir = Path(report_dir), Path(docs_dir)
     (docs_dir / "figures").mkdir(parents=True, exist_ok=True)
     shutil.copyfile(report_dir / "report.md", docs_dir / "report.md")
+    head = (report_dir / "report.md").read_text().splitlines()[0]
+    wall = json.loads((report_dir / "verdicts.json").read_text())["wall_s"]
+    (docs_dir / "reproduce_time.md").write_text(
+        head
+        + "\n\n"
+        + f"The whole report took {wall:.0f} s ({wall / 60:.1f} min) of wall time.\n"
+    )
     for name, rel in PUBLISHED_FIGURES.items():
         if (report_dir / rel).exists():
             shutil.copyfile(report_dir / rel, docs_dir / "figures" / name)
@@ -121,8 +131,10 @@ def reproduce(
     scheduler=None,
     command=None,
     case_progress=None,
+    full: bool = False,
 ) -> dict:
-    """The whole reproduction into `out`. progress(msg): stage messages;
+    """The whole reproduction into `out`. full: the complete noise-rate
+    grid (`robustness.COMPLETE`). progress(msg): stage messages;
     case_progress(label): a progress(done, total, case) callback per study
     (e.g. progress.CaseProgress: a bar on a terminal, silent otherwise)."""
     cfg = QUICK if quick else FULL
@@ -260,7 +272,9 @@ def reproduce(
     )
 
     # 5. Beyond the thesis: robustness to noise, mismatch, delay.
-    robustness_md = robustness_study(out / "robustness", quick, jobs, say, scheduler)
+    robustness_md = robustness_study(
+        out / "robustness", quick, jobs, say, scheduler, complete=full
+    )
 
     # 6. Beyond the thesis: MIMO, the two-link arm (docs/theory.md §9).
     mimo_md = mimo_study(out, cfg, jobs, say, case_progress, scheduler)
@@ -297,7 +311,9 @@ def reproduce(
     )
     text += _roa_chapter3_md(roa3["state"], sf, cfg)
     text = text.replace(_SOFTENING_MARK, _softening_md(sf, softenings))
-    cmd = command or ("ofnmpc reproduce" + (" --quick" if quick else ""))
+    cmd = command or (
+        "ofnmpc reproduce" + (" --quick" if quick else "") + (" --full" if full else "")
+    )
     (out / "report.md").write_text(
         header(cmd)
         + "\n"

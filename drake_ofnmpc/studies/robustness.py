@@ -29,9 +29,13 @@ FULL = dict(
     delay_duration=3.0,
     rate_duration=5.0,
     rate_noise=[1e-5],
-    rate_e=[0.05, 0.02, 0.01, 0.005],
+    rate_e=[0.05, 0.02, 0.01],
     periods=[1e-4, 1e-3, 1e-2],
 )
+COMPLETE = dict(FULL, rate_noise=[1e-5, 1e-4], rate_e=[0.05, 0.02, 0.01, 0.005])
+"""`reproduce --full`: the noise-rate grid with e = 0.005 and σ = 1e-4 as
+well (the default leaves them out to keep the report within 8 minutes on 2
+cores: e = 0.005 at a 1e-4-s hold alone runs 63 s)."""
 QUICK = dict(
     duration=0.05,
     noise=[0.0, 1e-4],
@@ -76,9 +80,11 @@ def _radius(rows) -> str:
     return _fmt(radii.pop()) if len(radii) == 1 else "the ball radius"
 
 
-def robustness_study(out, quick=False, jobs=0, say=None, scheduler=None) -> str:
+def robustness_study(
+    out, quick=False, jobs=0, say=None, scheduler=None, complete=False
+) -> str:
     """Runs the three parts under `out`; returns the report's markdown."""
-    cfg = QUICK if quick else FULL
+    cfg = QUICK if quick else COMPLETE if complete else FULL
     out = Path(out)
     say = say or (lambda msg: None)
     base = "output_feedback"
@@ -340,7 +346,7 @@ def _thesis_e_sentence(rows, best, cfg) -> str:
             ratio = _num(r01["cost"]) / _num(b["cost"])
             parts.append(
                 f"σ = {sd:g}, h = {h:g}: e = {b['e']:g} is best; e = 0.01 costs "
-                f"{ratio:.2g}× as much"
+                f"{ratio:.3g}× as much"
             )
     trend = []
     for sd in cfg["rate_noise"]:
