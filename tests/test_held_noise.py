@@ -158,6 +158,7 @@ def test_two_channels_split_runs():
         "observer.e=0.02",
         "uncertainty.noise_std=1e-5",
         "uncertainty.noise_period=1e-4",
+        "uncertainty.noise_integration=as_set",  # the split and its integrator
     ]
     a = simulate(load_scenario("two_link_output_feedback", ov))
     b = simulate(

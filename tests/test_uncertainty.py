@@ -135,6 +135,46 @@ def test_noise_held_faster_than_delta_selects_the_fast_integration():
         load_scenario("output_feedback", ["uncertainty.noise_integration=fast"])
 
 
+@pytest.mark.parametrize(
+    "override",
+    [
+        "simulator.integration_scheme=runge_kutta3",
+        "simulator.accuracy=1e-4",
+        "uncertainty.split_noise_response=false",
+    ],
+)
+def test_an_integration_the_user_sets_wins_over_auto(override, tmp_path):
+    """Setting the integration (by override or in a scenario file) without
+    naming noise_integration keeps it as set; naming `auto` as well lets
+    the rule apply; a built-in scenario's own settings (encoder_noise) and a
+    saved scenario read back keep auto."""
+    from drake_ofnmpc.systems.diagrams import fast_noise
+    from drake_ofnmpc.systems.scenario import save_scenario
+
+    fast = ["uncertainty.noise_std=1e-5", "uncertainty.noise_period=1e-4"]
+    s = load_scenario("output_feedback", fast + [override])
+    assert s.uncertainty.noise_integration == "as_set" and not fast_noise(s)
+    auto = load_scenario(
+        "output_feedback", fast + [override, "uncertainty.noise_integration=auto"]
+    )
+    assert fast_noise(auto)
+    import yaml
+
+    group, key = override.split("=")[0].split(".")
+    data = {
+        "name": "output_feedback",
+        "uncertainty": {"noise_std": 1e-5, "noise_period": 1e-4},
+    }
+    data.setdefault(group, {})[key] = yaml.safe_load(override.split("=")[1])
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(data))
+    assert not fast_noise(load_scenario(str(f)))
+    assert fast_noise(load_scenario("encoder_noise"))
+    saved = tmp_path / "saved.yaml"
+    save_scenario(load_scenario("output_feedback", fast), saved)
+    assert fast_noise(load_scenario(str(saved)))
+
+
 def test_the_fast_noise_integration_is_the_one_the_run_uses():
     """The output-feedback scenario with noise at 1e-4 s (auto) and the
     encoder_noise scenario (the same noise, the same integration set by

@@ -48,9 +48,13 @@ class UncertaintyConfig:
     in the loop, the run integrates with `FAST_NOISE_INTEGRATION` (the
     explicit Bogacki–Shampine 3 at accuracy 1e-3, resolving each held
     sample itself: split_noise_response off) in place of the scenario's
-    simulator settings, and says so; measured the fastest that agrees with
-    scipy's Radau (docs/theory.md §6). 'as_set': the simulator settings and
-    split_noise_response as given, always."""
+    simulator settings, and says so: the fastest measured, its cost within
+    a few per cent of scipy's Radau where the input chatters
+    (docs/theory.md §6). 'as_set': the simulator settings and
+    split_noise_response as given, always. A scenario file or override that
+    sets simulator.integration_scheme, simulator.accuracy or
+    split_noise_response without naming noise_integration gets 'as_set':
+    an integration the user chose wins."""
 
     def validate(self) -> None:
         """Raises a ValueError naming the first bad field (docs/limits.md)."""

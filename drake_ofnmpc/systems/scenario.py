@@ -817,6 +817,7 @@ def load_scenario(
             f"scenario = {V.show(name_or_file)}: must be a built-in name or a path"
         )
     key = str(name_or_file)
+    file_data: dict = {}
     if key in BUILTIN_SCENARIOS:
         data = _fast_load(_builtin_yaml(BUILTIN_SCENARIOS[key]))
     else:
@@ -880,6 +881,7 @@ def load_scenario(
         data = _fast_load(scenario_to_yaml(base))
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)
+    _explicit_integration(data, file_data, overrides)
     _check_types(data, Scenario)
     # Drake's loader fills what the text omits with the schema's defaults,
     # so only what differs from Scenario() is written: its (pure-Python)
@@ -896,6 +898,37 @@ def load_scenario(
         raise ValueError(f"scenario {V.show(key)}{where}: {msg[:200]}") from None
     scenario.validate()
     return scenario
+
+
+_INTEGRATION_KEYS = (
+    ("simulator", "integration_scheme"),
+    ("simulator", "accuracy"),
+    ("uncertainty", "split_noise_response"),
+)
+
+
+def _explicit_integration(data: dict, file_data: dict, overrides) -> None:
+    """An integration the user sets wins over `noise_integration: auto`: a
+    scenario file or override that sets simulator.integration_scheme,
+    simulator.accuracy or uncertainty.split_noise_response (or a whole
+    `simulator`) and not uncertainty.noise_integration gets 'as_set'."""
+    paths = set()
+    for item in overrides:
+        key = str(item).split("=", 1)[0].strip()
+        paths.add(tuple(key.split(".")))
+    for group in ("simulator", "uncertainty"):
+        sub = file_data.get(group)
+        if isinstance(sub, dict):
+            paths |= {(group, k) for k in sub}
+    said = {("uncertainty", "noise_integration"), ("uncertainty",)}
+    if paths & said:
+        return
+    if any(p in paths or p[:1] in paths for p in _INTEGRATION_KEYS):
+        unc = data.get("uncertainty")
+        if isinstance(unc, dict):
+            unc["noise_integration"] = "as_set"
+        elif unc is None:
+            data["uncertainty"] = {"noise_integration": "as_set"}
 
 
 def _merge(base: dict, top: dict) -> dict:
