@@ -225,15 +225,14 @@ def _dual_feasible_start(q, C, b, Hinv, rows, w, sat):
     rows = sorted(set(int(r) for r in rows))
     sat = set(int(r) for r in sat)
     while True:
-        qt = q - C[sorted(sat)].T @ w[sorted(sat)] if sat else q
-        if not rows:
-            return (-Hinv @ qt, [], np.zeros(0), sat) if sat else None
-        N = C[rows].T
-        HiN = Hinv @ N
-        try:
-            lam = np.linalg.solve(N.T @ HiN, b[rows] + HiN.T @ qt)
-        except np.linalg.LinAlgError:
+        if not rows and not sat:
             return None
+        sol = _equality_qp(q, C, b, Hinv, rows, sorted(sat), w)
+        if sol is None:
+            return None
+        x, lam = sol
+        if not rows:
+            return x, [], lam, sat
         j = int(np.argmin(lam))
         if lam[j] < 0.0:
             del rows[j]
@@ -245,7 +244,23 @@ def _dual_feasible_start(q, C, b, Hinv, rows, w, sat):
                 sat.add(rows[j])
                 del rows[j]
                 continue
-        return HiN @ lam - Hinv @ qt, rows, lam, sat
+        return x, rows, lam, sat
+
+
+def _equality_qp(q, C, b, Hinv, rows, sat, w):
+    """(x, λ_rows): the minimiser with the rows held at equality and the
+    saturated rows' w_r·C_r in the linear term, and the rows' multipliers;
+    None if the rows are dependent."""
+    qt = q - C[sat].T @ w[sat] if sat else q
+    if not rows:
+        return -Hinv @ qt, np.zeros(0)
+    N = C[rows].T
+    HiN = Hinv @ N
+    try:
+        lam = np.linalg.solve(N.T @ HiN, b[rows] + HiN.T @ qt)
+    except np.linalg.LinAlgError:
+        return None
+    return HiN @ lam - Hinv @ qt, lam
 
 
 def _warm_active_set(H, q, C, b, Hinv, rows, scale, w=None, sat=(), repairs: int = 2):
@@ -262,18 +277,10 @@ def _warm_active_set(H, q, C, b, Hinv, rows, scale, w=None, sat=(), repairs: int
     rows = sorted(set(int(r) for r in rows))
     sat = sorted(set(int(r) for r in sat))
     for _ in range(repairs):
-        qt = q - C[sat].T @ w[sat] if sat else q
-        if rows:
-            N = C[rows].T
-            HiN = Hinv @ N
-            try:
-                lam_a = np.linalg.solve(N.T @ HiN, b[rows] + HiN.T @ qt)
-            except np.linalg.LinAlgError:
-                return None
-            x = HiN @ lam_a - Hinv @ qt
-        else:
-            lam_a = np.zeros(0)
-            x = -Hinv @ qt
+        sol = _equality_qp(q, C, b, Hinv, rows, sat, w)
+        if sol is None:
+            return None
+        x, lam_a = sol
         lam = np.zeros(b.size)
         lam[rows] = lam_a
         if sat:
