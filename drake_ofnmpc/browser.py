@@ -68,6 +68,35 @@ def screenshot(page, png, virtual_time_ms: int = 1000, size=(800, 600), timeout=
     return png
 
 
+def rendered_dom(page, virtual_time_ms: int = 1000, timeout=120) -> str:
+    """The page's DOM after `virtual_time_ms` of its (virtual) time, as
+    headless Chromium serialises it (what the page's scripts have written
+    by then). Raises RuntimeError if Chromium is missing or fails."""
+    exe = find_chromium()
+    if exe is None:
+        raise RuntimeError(
+            "headless Chromium not found: install Debian's `chromium` package"
+        )
+    with tempfile.TemporaryDirectory() as profile:
+        p = subprocess.run(
+            [
+                exe,
+                *FLAGS,
+                f"--user-data-dir={profile}",
+                f"--virtual-time-budget={int(virtual_time_ms)}",
+                "--dump-dom",
+                Path(page).resolve().as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env={**os.environ, "HOME": profile},
+        )
+    if p.returncode != 0 or not p.stdout:
+        raise RuntimeError(f"chromium failed ({p.returncode}): {p.stderr[-300:]}")
+    return p.stdout
+
+
 if __name__ == "__main__":
     page, out = sys.argv[1], sys.argv[2]
     ms = int(sys.argv[3]) if len(sys.argv) > 3 else 1000

@@ -154,3 +154,24 @@ def test_meshcat_serves_live(tmp_path):
     assert proc.poll() is None  # still running: live, not after the fact
     proc.communicate(timeout=120)
     assert proc.returncode == 0
+
+
+@needs_chromium
+def test_animation_shows_the_time_and_which_copy_is_the_estimate(tmp_path):
+    """The page's overlay, read from the DOM headless Chromium renders: a
+    time readout that Meshcat's animation clock has moved off its initial
+    0.00 s and that lies within the run, and, under output feedback only,
+    the legend of the true and estimated copies."""
+    from drake_ofnmpc.browser import rendered_dom
+
+    of, sf = tmp_path / "of", tmp_path / "sf"
+    argv = ["run", "--set", "duration=1.0"]
+    assert main([*argv, "--scenario", "output_feedback", "--out", str(of)]) == 0
+    assert main([*argv, "--scenario", "state_feedback", "--out", str(sf)]) == 0
+    dom = rendered_dom(of / "animation.html", 600)
+    m = re.search(r'id="ofnmpc-time">t = (\d+\.\d\d) s<', dom)
+    assert m, "no time readout"
+    assert 0.0 < float(m.group(1)) <= 1.0 + 0.01  # one frame per δ = 0.01 s
+    assert "opaque: true state · translucent: estimate" in dom
+    dom_sf = rendered_dom(sf / "animation.html", 600)
+    assert 'id="ofnmpc-time"' in dom_sf and "ofnmpc-legend" not in dom_sf

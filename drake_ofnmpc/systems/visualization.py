@@ -127,6 +127,40 @@ class AnimationScene:
         self.visualizer.PublishRecording()
 
     def write_html(self, path) -> None:
+        """The recording as a self-contained page, with an overlay: the
+        simulation time of the frame shown (Meshcat's animation clock, whose
+        seconds are the recording's: one frame per `period`) and, when the
+        estimate is drawn, which copy is which."""
         from pathlib import Path
 
-        Path(path).write_text(self.meshcat.StaticHtml())
+        html = self.meshcat.StaticHtml()
+        i = html.rfind("</body>")
+        if i < 0:  # not the page this was written for: leave it as it is
+            Path(path).write_text(html)
+            return
+        Path(path).write_text(html[:i] + self.overlay_html() + html[i:])
+
+    def overlay_html(self) -> str:
+        """The overlay's markup and script (no external resource)."""
+        legend = (
+            "<div id='ofnmpc-legend'>opaque: true state · translucent: estimate</div>"
+            if self.est is not None
+            else ""
+        )
+        return (
+            "<div id='ofnmpc-overlay' style='position:fixed;top:8px;left:8px;"
+            "z-index:10;font:15px sans-serif;padding:4px 8px;border-radius:4px;"
+            "background:rgba(255,255,255,0.85);color:#000'>"
+            "<div id='ofnmpc-time'>t = 0.00 s</div>" + legend + "</div>\n"
+            "<script>(function () {\n"
+            "  var el = document.getElementById('ofnmpc-time');\n"
+            "  function tick() {\n"
+            "    var a = (typeof viewer !== 'undefined') ? viewer.animator : null;\n"
+            "    if (a && isFinite(a.time)) {\n"
+            "      el.textContent = 't = ' + a.time.toFixed(2) + ' s';\n"
+            "    }\n"
+            "    window.requestAnimationFrame(tick);\n"
+            "  }\n"
+            "  window.requestAnimationFrame(tick);\n"
+            "})();</script>\n"
+        )
