@@ -197,6 +197,13 @@ def test_reproduce_quick(tmp_path):
             f"{loop} feedback: {r['converged']}/{r['points']} initial states converge"
         )
         assert line in text
+    # the results table: each loop beside its twin, run lengths stated
+    head = next(ln for ln in text.splitlines() if "(the twin)" in ln)
+    assert head.count("|") == 5
+    runs = next(ln for ln in text.splitlines() if ln.startswith("| run length [s] |"))
+    sf_T, twin_T, of_T = (float(c) for c in runs.strip("|").split("|")[1:])
+    assert twin_T == of_T and sf_T > 0
+    assert "| samples whose solve took longer than δ |" in text
     # the chapter-3 map's own sentence, in its own section, from its verdict
     r = v["roa_chapter3"]
     ch3 = text.split("at chapter 3's settings", 1)[1].split("\n### ", 1)[0]

@@ -112,6 +112,7 @@ def summary(result: ClosedLoopResult) -> dict:
         "solve_ms_median": float(np.median(w)),
         "solve_ms_p95": float(np.percentile(w, 95)),
         "solve_ms_max": float(np.max(w)),
+        "samples_over_delta": int(np.sum(w > cfg.delta * 1e3)),
         "sim_wall_s": float(result.sim_wall_s),
     }
     out["status"] = result.status

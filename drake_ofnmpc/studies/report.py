@@ -23,7 +23,7 @@ import numpy as np
 
 from ..control.config import PENALTIES
 from ..provenance import header
-from ..systems.diagrams import simulate
+from ..systems.diagrams import simulate, simulate_state_feedback_twin
 from ..systems.scenario import load_scenario
 from .analysis import summary, write_json
 from .experiments import run_experiment_result
@@ -163,6 +163,9 @@ def reproduce(
     say("output-feedback run (chapter 4) and its state-feedback twin")
     of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
     _, of_sum = run_experiment_result(of, out / "output_feedback")
+    # its twin (the same loop with the true state; deterministic, so the
+    # same run as the reference inside run_experiment_result)
+    twin_sum = summary(simulate_state_feedback_twin(of))
 
     # 2. Lemma 3.1 on the state-feedback loop.
     c = sf.controller
@@ -308,6 +311,7 @@ def reproduce(
         wall,
         d_mid,
         e_mid,
+        twin_sum,
     )
     text += _roa_chapter3_md(roa3["state"], sf, cfg)
     text = text.replace(_SOFTENING_MARK, _softening_md(sf, softenings))
@@ -609,7 +613,20 @@ def _roa_chapter3_md(r, sf, cfg) -> str:
 
 
 def _report_md(
-    sf, of, sf_sum, of_sum, lemma, rows, order_e, order_d, roa, cfg, wall, d_mid, e_mid
+    sf,
+    of,
+    sf_sum,
+    of_sum,
+    lemma,
+    rows,
+    order_e,
+    order_d,
+    roa,
+    cfg,
+    wall,
+    d_mid,
+    e_mid,
+    twin_sum=None,
 ) -> str:
     p, c, o = sf.plant, sf.controller, of.observer
     L = []
@@ -655,9 +672,17 @@ def _report_md(
         f"{_PENALTY_TEXT[oc.penalty]}, weight {oc.slack_weight:g} |"
     )
     L.append("\n## Results\n")
-    L.append("| | state feedback | output feedback |")
-    L.append("|---|---|---|")
+    L.append(
+        "Each output-feedback loop beside its twin: the same controller, δ, "
+        "weights and true X(0), fed the true state.\n"
+    )
+    L.append(
+        "| | state feedback, Table 3.2 | state feedback, Table 4.1 (the twin) "
+        "| output feedback, Table 4.1 |"
+    )
+    L.append("|---|---|---|---|")
     keys = [
+        ("duration_s", "run length [s]"),
         ("settling_time_s", "settling time [s] (2 % band)"),
         ("max_abs_u", "max \\|u\\| [N·m]"),
         ("cost", "cost ∫X'QX + u'Ru"),
@@ -667,16 +692,24 @@ def _report_md(
         ("solve_ms_median", "solve median [ms]"),
         ("solve_ms_p95", "solve p95 [ms]"),
         ("solve_ms_max", "solve max [ms]"),
+        ("samples_over_delta", "samples whose solve took longer than δ"),
         ("final_state_norm", "‖X(T)‖"),
     ]
     for k, label in keys:
-        L.append(f"| {label} | {_fmt(sf_sum.get(k))} | {_fmt(of_sum.get(k))} |")
-    for k in (
-        "max_err_vs_sf_after_0.5s",
-        "max_err_vs_sf_after_2s",
-        "max_err_vs_sf_after_4s",
-    ):
-        L.append(f"| {k} (link, rotor angle) | — | {_fmt(of_sum.get(k))} |")
+        L.append(
+            f"| {label} | {_fmt(sf_sum.get(k))} | {_fmt((twin_sum or {}).get(k))} | "
+            f"{_fmt(of_sum.get(k))} |"
+        )
+    for t in ("0.5s", "2s", "4s"):
+        L.append(
+            f"| max \\|X − X_twin\\| of the angles after {t[:-1]} s [rad] | — | — "
+            f"| {_fmt(of_sum.get(f'max_err_vs_sf_after_{t}'))} |"
+        )
+    L.append(
+        "\nSolve times over δ are wall-clock times of this machine in the "
+        "converged mode, which has no time budget (the sqp and rti modes "
+        "stop at δ: docs/benchmarks/nmpc.md).\n"
+    )
     L.append(
         "\nFigures: state_feedback/rotor_angle.png (fig 3.3), torque.png (3.4); "
         "output_feedback/rotor_angle.png (4.1), torque.png (4.2), "
