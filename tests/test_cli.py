@@ -250,6 +250,18 @@ def test_progress_is_quiet_off_a_terminal_and_ends_with_one_line(tmp_path, capsy
     for done in range(4):
         bar(done, 3, None)
     assert "3/3" in tty.getvalue() and "case" in tty.getvalue()
+    # off a terminal, a long study prints its counts and ETA every INTERVAL
+    # seconds (an injected clock: 10 s per case, 2 of 6 resumed)
+    log, now = io.StringIO(), [0.0]
+    bar = CaseProgress("roa", stream=log, clock=lambda: now[0])
+    for done in range(2, 7):
+        bar(done, 6, None)
+        now[0] += 10.0 * CaseProgress.INTERVAL / 30.0
+    lines = log.getvalue().splitlines()
+    assert lines and all(ln.startswith("roa: ") for ln in lines)
+    # at 30 s: 5/6 done, 3 cases in 30 s since the first call, 1 to go
+    assert "roa: 5/6 cases, 30 s, ETA 10 s" in lines
+    assert not any(ln.startswith("roa: 6/6") for ln in lines)  # the end: silent
 
 
 @pytest.mark.parametrize(
