@@ -633,7 +633,7 @@ SWEEP = [
     "--jobs",
     "2",
 ]
-TIMING = ("wall", "solve_ms")
+TIMING = ("wall", "solve_ms", "over_delta")  # wall-clock measurements
 
 
 def _table(path: Path) -> list[dict]:

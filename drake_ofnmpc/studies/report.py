@@ -706,9 +706,9 @@ def _report_md(
             f"| {_fmt(of_sum.get(f'max_err_vs_sf_after_{t}'))} |"
         )
     L.append(
-        "\nSolve times over δ are wall-clock times of this machine in the "
-        "converged mode, which has no time budget (the sqp and rti modes "
-        "stop at δ: docs/benchmarks/nmpc.md).\n"
+        "\nSolve times are wall-clock times of the machine the report ran on, "
+        "in the converged mode, which has no time budget (the sqp and rti "
+        "modes stop at δ: docs/benchmarks/nmpc.md).\n"
     )
     L.append(
         "\nFigures: state_feedback/rotor_angle.png (fig 3.3), torque.png (3.4); "
