@@ -9,6 +9,7 @@ Each test asserts what is left on disk file by file."""
 import errno
 import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -648,10 +649,21 @@ def _table(path: Path) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
+    """The sweep's table run without interruption, and how long it took
+    (only to choose kill times below; nothing asserts on it)."""
     out = tmp_path_factory.mktemp("fresh") / "sw"
+    t0 = time.time()
     p = ofnmpc(*SWEEP, "--out", str(out))
     assert p.returncode == 0, p.stderr
-    return _table(out / "sweep.csv")
+    return _table(out / "sweep.csv"), time.time() - t0
+
+
+def _resume_equals(out, table):
+    p = ofnmpc(*SWEEP, "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert _table(out / "sweep.csv") == table
+    assert len(list((out / "cases").glob("*.json"))) == 6
+    assert not list(out.glob(".partial-*")) and not list(out.glob(".trash-*"))
 
 
 @pytest.mark.parametrize("kill_after", [1, 4])
@@ -676,11 +688,31 @@ def test_a_sweep_killed_and_resumed_equals_an_uninterrupted_one(
     proc.wait()
     done = len(list((out / "cases").glob("*.json")))
     assert done >= kill_after
-    p = ofnmpc(*SWEEP, "--out", str(out))
-    assert p.returncode == 0, p.stderr
-    assert _table(out / "sweep.csv") == uninterrupted
-    assert len(list((out / "cases").glob("*.json"))) == 6
-    assert not list(out.glob(".partial-*")) and not list(out.glob(".trash-*"))
+    _resume_equals(out, uninterrupted[0])
+
+
+@pytest.mark.parametrize("seed", [1, 3, 0])  # at 16 %, 29 %, 101 % of its run
+def test_a_sweep_killed_at_a_random_moment_and_resumed_equals_an_uninterrupted_one(
+    tmp_path, uninterrupted, seed
+):
+    """kill -9 of the client at a random moment of its run (seeded; set-up,
+    pool start, mid-case, between writes or after the end): whatever was
+    left, the resume's table equals the uninterrupted run's, and nothing of
+    the killed run's stage or trash remains."""
+    table, wall = uninterrupted
+    delay = random.Random(seed).uniform(0.0, 1.2 * wall)
+    out = tmp_path / "sw"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "drake_ofnmpc", *SWEEP, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        proc.wait(timeout=delay)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    _resume_equals(out, table)
 
 
 def test_a_case_file_that_is_a_folder_is_one_line_exit_3(tmp_path, capsys):
