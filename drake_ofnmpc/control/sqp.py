@@ -357,9 +357,7 @@ class SqpSolver:
         if Hinv is None:
             return None
         U = z[ocp.layout.inputs]
-        Gam = M[:, n:-1]
-        Xf = M[:, :n] @ x0 + M[:, -1]
-        C, lo, _ = self._condensed_constraints(Gam, Xf)
+        C, lo, _, _, _ = self._condensed_constraints(M, x0)
         sl = C @ U - lo
         band = 1e-6 * (1.0 + np.abs(lo))
         active = np.flatnonzero(np.abs(sl) <= band)
@@ -600,9 +598,7 @@ class SqpSolver:
         v[n:-1] = U
         X = M @ v
         if not self._within_bounds(X, U):
-            Gam = M[:, n:-1]
-            Xf = M[:, :n] @ x0 + M[:, -1]
-            C, lo, groups = self._condensed_constraints(Gam, Xf)
+            C, lo, groups, Gam, Xf = self._condensed_constraints(M, x0)
             # Cap: a long active-set run means (near) infeasibility, which
             # Clarabel handles.
             if guess is None:
@@ -735,11 +731,15 @@ class SqpSolver:
             and (U <= self._u_hi).all()
         )
 
-    def _condensed_constraints(self, Gam, Xf):
-        """Rows C U ≥ lo of the hard QP in U, and the matrix that sums the
-        multipliers of each slack's rows (None for hard constraints). The
+    def _condensed_constraints(self, M, x0):
+        """Rows C U ≥ lo of the hard QP in U, the matrix that sums the
+        multipliers of each slack's rows (None for hard constraints), and
+        the node states' map X = Xf + Γ U (from the condensing M at x0). The
         row layout is fixed (`_init_constraint_rows`): only the state rows
         change with the linearisation."""
+        n = self.ocp.n
+        Gam = M[:, n:-1]
+        Xf = M[:, :n] @ x0 + M[:, -1]
         C, lo = self._C, self._lo
         nu = Gam.shape[1]
         r = 2 * nu
@@ -759,7 +759,7 @@ class SqpSolver:
             np.negative(Gam[-n:], out=C[r + n : r + 2 * n])
             np.subtract(-box, Xf[-n:], out=lo[r : r + n])
             np.add(-box, Xf[-n:], out=lo[r + n : r + 2 * n])
-        return C, lo, self._groups
+        return C, lo, self._groups, Gam, Xf
 
     def _init_constraint_rows(self):
         """Buffers for `_condensed_constraints`: rows ±I (inputs), +Γ_i and
