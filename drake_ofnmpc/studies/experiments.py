@@ -79,7 +79,9 @@ def run_experiment_result(
     meshcat=None,
 ):
     """Simulates `scenario`, writes its files to `out`; returns
-    (result, summary dict). summary.json is written last. animation: also
+    (result, summary dict); for output feedback the summary holds its
+    state-feedback twin's under `state_feedback_twin`. summary.json is
+    written last. animation: also
     write animation.html; meshcat: draw the run live in it as well."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -91,6 +93,7 @@ def run_experiment_result(
         ref = simulate_state_feedback_twin(scenario, wall_limit)
         if ref.ok:
             s.update(error_vs_reference(result, ref))
+            s["state_feedback_twin"] = summary(ref)
         else:
             s["status"] = f"state-feedback twin: {ref.status}"
             ref = None

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..control.config import PENALTIES
 from ..provenance import header
-from ..systems.diagrams import simulate, simulate_state_feedback_twin
+from ..systems.diagrams import simulate
 from ..systems.scenario import load_scenario
 from .analysis import summary, write_json
 from .experiments import run_experiment_result
@@ -163,9 +163,7 @@ def reproduce(
     say("output-feedback run (chapter 4) and its state-feedback twin")
     of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
     _, of_sum = run_experiment_result(of, out / "output_feedback")
-    # its twin (the same loop with the true state; deterministic, so the
-    # same run as the reference inside run_experiment_result)
-    twin_sum = summary(simulate_state_feedback_twin(of))
+    twin_sum = of_sum.get("state_feedback_twin", {})
 
     # 2. Lemma 3.1 on the state-feedback loop.
     c = sf.controller
