@@ -586,16 +586,21 @@ def parse_value(text: str, what: str):
     return _numeric_strings(value)
 
 
-def _parse_override(item) -> tuple[list[str], typing.Any]:
+def _override_key(item) -> list[str]:
+    """The dotted key of a 'key=value' override, as its parts."""
     if not isinstance(item, str):
         raise ValueError(f"override {V.show(item)}: must be a 'key=value' string")
     if "=" not in item:
         raise ValueError(f"override {V.show(item)}: must be key=value (dotted key)")
-    key, text = item.split("=", 1)
-    key = key.strip()
+    key = item.split("=", 1)[0].strip()
     if not key or any(not part for part in key.split(".")):
         raise ValueError(f"override {V.show(item)}: empty key")
-    return key.split("."), parse_value(text, f"override {V.show(item)}")
+    return key.split(".")
+
+
+def _parse_override(item) -> tuple[list[str], typing.Any]:
+    path = _override_key(item)
+    return path, parse_value(item.split("=", 1)[1], f"override {V.show(item)}")
 
 
 def _field_types(schema) -> dict[str, typing.Any] | None:
@@ -912,10 +917,7 @@ def _explicit_integration(data: dict, file_data: dict, overrides) -> None:
     scenario file or override that sets simulator.integration_scheme,
     simulator.accuracy or uncertainty.split_noise_response (or a whole
     `simulator`) and not uncertainty.noise_integration gets 'as_set'."""
-    paths = set()
-    for item in overrides:
-        key = str(item).split("=", 1)[0].strip()
-        paths.add(tuple(key.split(".")))
+    paths = {tuple(_override_key(item)) for item in overrides}
     for group in ("simulator", "uncertainty"):
         sub = file_data.get(group)
         if isinstance(sub, dict):
