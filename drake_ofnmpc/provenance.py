@@ -2,7 +2,7 @@
 and dependency versions, the commit and the machine.
 
 Every file the benchmarks and `ofnmpc reproduce` write under docs/ starts
-with `header(command)`; the README quotes those files (tools/sync_readme.py)
+with `header(command)`; the README and docs/guide quote those files (tools/sync_readme.py)
 instead of pasting numbers by hand.
 """
 

@@ -67,7 +67,7 @@ def test_worker_environment_is_what_dask_reads_and_what_the_readme_exports():
         check=True,
     ).stdout
     assert json.loads(out.splitlines()[-1]) == list(WORKER_CONFIG.values())
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    readme = (Path(__file__).parents[1] / "docs" / "guide" / "cli.md").read_text()
     exported = dict(re.findall(r"\b(DASK_[A-Z_]+)=(\S+)", readme))
     assert exported == env
 

@@ -1,4 +1,4 @@
-"""The package's layers (README, "Layout"): every import inside the
+"""The package's layers (docs/architecture.md): every import inside the
 package goes downward or within its own layer, and no module reads another
 module's private attributes.
 

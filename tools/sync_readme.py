@@ -1,7 +1,8 @@
-"""Copies generated tables into the README.
+"""Copies generated tables into the README and the documentation pages.
 
-The README quotes files that the benchmarks and `ofnmpc reproduce` write
-under docs/ (each with its provenance header) between markers
+The README and the pages of the user guide quote files that the benchmarks
+and `ofnmpc reproduce` write under docs/ (each with its provenance header)
+between markers
 
     <!-- quote docs/benchmarks/nmpc.md -->
     ...
@@ -21,6 +22,17 @@ ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- quote (\S+) -->\n)(.*?)(<!-- end quote -->)", re.S)
 
 
+def quoting_files() -> list[Path]:
+    """README.md and every Markdown page under docs/ with a quoted block."""
+    pages = [ROOT / "README.md"]
+    for p in sorted((ROOT / "docs").rglob("*.md")):
+        if "_build" in p.parts or "tutorials" in p.parts:
+            continue
+        if "<!-- quote " in p.read_text():
+            pages.append(p)
+    return pages
+
+
 def synced(text: str) -> str:
     def repl(m):
         src = (ROOT / m.group(2)).read_text()
@@ -31,17 +43,22 @@ def synced(text: str) -> str:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    readme = ROOT / "README.md"
-    text = readme.read_text()
-    new = synced(text)
-    if "--check" in argv:
-        if new != text:
-            print(
-                "README.md: quoted blocks differ from their files; run tools/sync_readme.py"
-            )
-            return 1
-        return 0
-    readme.write_text(new)
+    stale = []
+    for page in quoting_files():
+        text = page.read_text()
+        new = synced(text)
+        if new == text:
+            continue
+        if "--check" in argv:
+            stale.append(page.relative_to(ROOT).as_posix())
+        else:
+            page.write_text(new)
+    if stale:
+        print(
+            f"{', '.join(stale)}: quoted blocks differ from their files; "
+            "run tools/sync_readme.py"
+        )
+        return 1
     return 0
 
 

@@ -105,7 +105,9 @@ class TerminalCertificate:
     boxes: int
     """Sub-boxes kept in the enclosure at alpha."""
     levels_tested: int
+    """Levels at which the bound was evaluated (each one a proof or not)."""
     solve_time_s: float
+    """Wall time of the certificate [s]."""
 
 
 # -- linear rows ----------------------------------------------------------
@@ -429,7 +431,14 @@ def certify(
     model, K, P, A_K, kappa, alpha_linear, order=5, budget=BOX_BUDGET, clock=None
 ):
     """The largest level ≤ alpha_linear at which (D) is proved (see the
-    module docstring), as a TerminalCertificate."""
+    module docstring), as a TerminalCertificate.
+
+    model: the `PredictionModel` (its symbolic f is differentiated); K,
+    P, A_K, kappa: the terminal ingredients (the law u = −KX, the
+    ellipsoid's matrix, A − BK and κ); alpha_linear: the level the linear
+    rows allow (`alpha_linear_closed_form`); order: the order of the
+    Taylor remainder; budget: sub-boxes of the interval enclosure per
+    level; clock: seconds, for solve_time_s."""
     clock = clock or time.perf_counter
     t0 = clock()
     taylor = _Taylor(model, K, A_K, order)
@@ -532,13 +541,17 @@ def worst_on_level(f_batch, K, P, A_K, a, starts, seed):
 
 @dataclasses.dataclass
 class Falsification:
+    """What the falsifier found (`falsify`)."""
+
     alpha: float
     """α_fals: the smallest level where (D) or (L) was found violated
     (alpha_linear when (D) held at every level tried up to it)."""
     violation: np.ndarray | None
     """A state on X'PX = alpha where (D) fails (None if none was found)."""
     levels_tested: int
+    """Levels searched."""
     solve_time_s: float
+    """Wall time of the falsifier [s]."""
 
 
 def falsify(
@@ -546,7 +559,11 @@ def falsify(
 ) -> Falsification:
     """α_fals by a multi-start local search on the boundary of Ω_a at the
     levels alpha_linear·10^(−k) downwards until one holds, then bisection
-    (to rel_tol) between the last holding and the first failing level."""
+    (to rel_tol) between the last holding and the first failing level.
+
+    f_batch: f on stacked rows (X (S, n), U (S, m)) in floats; K, P, A_K,
+    kappa: the terminal ingredients (as `certify`); starts: local ascents
+    per level; seed: of the random starting points."""
     t0 = time.perf_counter()
     top = float(alpha_linear) if math.isfinite(alpha_linear) else 1e6
     tested = 0
@@ -587,7 +604,11 @@ def recheck(
     boundary, half uniform inside): (D) itself, that the stored Taylor
     polynomial and remainder bound enclose the actual φ, that the stated
     B(α) is above the actual ratio, and that B(α) ≤ κ. Returns a dict: ok,
-    and the worst margin of each check (> 0 is a failure)."""
+    and the worst margin of each check (> 0 is a failure).
+
+    f: the model's f(X, u) in floats; K, P, A_K, kappa: the terminal
+    ingredients; rows, bounds: the linear rows c'X and their bounds d
+    (`linear_rows`); samples, seed: the random states checked."""
     n = P.shape[0]
     a = cert.alpha
     w, V = np.linalg.eigh(P)

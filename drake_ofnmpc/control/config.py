@@ -138,7 +138,9 @@ class ControllerConfig:
     """Predict the state over the delay with the model before solving."""
 
     def validate(self, n: int | None = None, m: int | None = None) -> None:
-        """Raises a ValueError naming the first bad field (docs/limits.md)."""
+        """Raises a ValueError naming the first bad field (docs/limits.md);
+        n, m: the model's numbers of states and inputs, which the sizes of
+        Q, R and the bounds must match (None: not checked)."""
         o = "ControllerConfig"
         Q = V.matrix(o, "Q", self.Q, n, definite="semi")
         V.matrix(o, "R", self.R, m, definite="positive")

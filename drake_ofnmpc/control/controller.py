@@ -126,7 +126,17 @@ class SolveRecord:
 
 
 class NmpcController(LeafSystem):
-    """Sampled-data NMPC on a Drake MathematicalProgram built once."""
+    """Sampled-data NMPC on a Drake MathematicalProgram built once.
+
+    A discrete-update system: every δ it reads the estimated state X̂,
+    solves the finite-horizon OCP (docs/theory.md §2) and holds the first
+    input until the next sample (zero-order hold); its `diagnostics` port
+    reports each sample (`DIAGNOSTICS`, status codes `SAMPLE_STATUS`).
+
+    config: a `ControllerConfig`; model: the `PredictionModel` it predicts
+    with; terminal: the `TerminalIngredients` (None: computed from the
+    config, the level as `config.terminal_alpha` says); name: the system's
+    name (default 'nmpc')."""
 
     def __init__(
         self,
@@ -250,20 +260,25 @@ class NmpcController(LeafSystem):
 
     # ---------------------------------------------------------------- ports
     def get_input_port_estimated_state(self):
+        """The input port of the state (or its estimate) the OCP starts from."""
         return self._x_port
 
     def get_input_port_measurement_fault(self):
+        """The optional input port of the sensor's fault flag (1: the
+        measurement is missing; the controller keeps its safe input)."""
         return self._fault_port
 
     def get_output_port_control(self):
+        """The output port of the held input u (m wide)."""
         return self._u_port
 
     def get_output_port_diagnostics(self):
+        """The output port of the last sample's diagnostics (`DIAGNOSTICS`)."""
         return self._diag_port
 
     # --------------------------------------------------------------- logic
     def lqr_input(self, x) -> np.ndarray:
-        """The saturated LQR law clip(−Kx, u_lo, u_hi)."""
+        """The saturated LQR law clip(−Kx, u_lo, u_hi) at state x."""
         u = -self.terminal.K @ np.asarray(x, float)
         return np.clip(u, self.ocp.u_lo, self.ocp.u_hi)
 
@@ -285,8 +300,11 @@ class NmpcController(LeafSystem):
         return ocp.compose(X, U)
 
     def compute(self, x, plan, meta, u_during=None, fail=False):
-        """One sample: (u, new plan, new meta, diagnostics, record info),
-        with one BLAS thread (`threads.one_blas_thread`); see `_compute`."""
+        """One sample from state x and the discrete state (plan, meta)
+        (`plan_and_meta`): (u, new plan, new meta, diagnostics, record
+        info), with one BLAS thread (`threads.one_blas_thread`). u_during:
+        the input acting while the sample is computed (for delay
+        compensation); fail: an injected solver failure."""
         with one_blas_thread():
             return self._compute(x, plan, meta, u_during, fail)
 
@@ -488,7 +506,8 @@ class NmpcController(LeafSystem):
         return EventStatus.Succeeded()
 
     def plan_and_meta(self, context):
-        """Copies of the (plan, meta) discrete state that `compute` takes."""
+        """Copies of the (plan, meta) discrete state in `context` (this
+        system's context) that `compute` takes."""
         return (
             context.get_discrete_state(self._plan_index).CopyToVector(),
             context.get_discrete_state(self._meta_index).CopyToVector(),

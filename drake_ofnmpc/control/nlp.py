@@ -89,7 +89,10 @@ class NlpOcpSolver:
     """The NLP of a `MultipleShootingOCP` (its shared program plus the
     RK4 defects as one nonlinear constraint, and the terminal ellipsoid
     as a quadratic one), solved by Ipopt or NLopt: the converged mode's
-    independent reference. ``solve(x0, guess)`` as every OCP solver."""
+    independent reference. ``solve(x0, guess)`` as every OCP solver.
+
+    ocp: the `MultipleShootingOCP`; solver: 'ipopt' or 'nlopt'; options:
+    the solver's options (checked against its own option list)."""
 
     def __init__(self, ocp, solver: str = "ipopt", options: dict | None = None):
         if options is not None and not isinstance(options, dict):

@@ -60,9 +60,13 @@ class TerminalSet:
     """kind 'box' (half-widths `box`), 'ellipsoid' (X'PX ≤ alpha) or 'none'."""
 
     kind: str = "none"
+    """'box', 'ellipsoid' or 'none'."""
     box: np.ndarray | None = None
+    """Half-widths of the terminal box |X_j(N)| ≤ box_j (kind 'box')."""
     P: np.ndarray | None = None
+    """The ellipsoid's matrix (n × n, PD; kind 'ellipsoid')."""
     alpha: float = math.inf
+    """The ellipsoid's level α (kind 'ellipsoid')."""
 
     def __post_init__(self):
         o = "TerminalSet"
@@ -85,14 +89,24 @@ class OcpResult:
     success: bool
     """The solve met its criterion (status CONVERGED or RTI_STEP)."""
     hard_feasible: bool
+    """Every slack of the solution is zero (to the feasibility tolerance):
+    the hard-constrained problem is feasible there."""
     max_slack: float
+    """The largest slack of the solution."""
     cost: float
+    """The objective at the solution (the penalty included)."""
     iterations: int
+    """Iterations of the solver (SQP steps, or Ipopt's)."""
     status: SolveStatus
+    """How the solve ended."""
     X: np.ndarray
+    """The predicted states at nodes 0 … N, (N + 1, n)."""
     U: np.ndarray
+    """The inputs of the N intervals, (N, m)."""
     z: np.ndarray
+    """The full decision vector (the warm start of the next solve)."""
     wall_s: float
+    """Wall time of the solve [s]."""
     max_defect: float = math.nan
     """Largest dynamics defect |X_{k+1} − F(X_k, u_k)| of the solution."""
     qp_solver_calls: int = 0
@@ -132,6 +146,7 @@ class OcpDescription:
     `dataclasses.replace` (which validates again)."""
 
     model: PredictionModel
+    """The prediction model f(X, u)."""
     Q: np.ndarray
     """State weight of the stage cost (n × n, PSD)."""
     R: np.ndarray
@@ -149,6 +164,7 @@ class OcpDescription:
     x_upper: np.ndarray | None = None
     """Per-component upper state bounds at nodes 1 … N (n; inf: none)."""
     terminal: TerminalSet = dataclasses.field(default_factory=TerminalSet)
+    """The terminal set X_N ∈ Ω."""
     terminal_penalty: np.ndarray | None = None
     """P of the terminal penalty X_N'PX_N (n × n, PSD; None: none)."""
     substeps: int = 1
@@ -164,7 +180,9 @@ class OcpDescription:
     soft_terminal: bool = False
     """The terminal set is softened."""
     terminal_l1: float = 1.0e4
+    """L1 weight of the terminal set's slack (when soft)."""
     terminal_l2: float = 0.0
+    """L2 weight of the terminal set's slack (when soft)."""
     penalty: str = "component"
     """'component' (one slack per softened component: the exact L1
     penalty) or 'group' (one per node, one for the terminal set)."""
@@ -292,8 +310,9 @@ class OcpDescription:
 
     @classmethod
     def from_config(cls, config, model, terminal):
-        """The description a `ControllerConfig` asks for, with the terminal
-        ingredients `terminal` (P, α) of the model."""
+        """The description a `ControllerConfig` `config` asks for, on the
+        `PredictionModel` `model`, with the terminal ingredients `terminal`
+        (P, α) of the model."""
         n, m = model.n, model.m
         c = config
         u_lo, u_hi = c.input_bounds(m)

@@ -32,7 +32,7 @@ multiplier bounded by its weight (docs/theory.md §2). Only when that fails
 condition) does the full QP above go to the QP solver, whose solution is
 then polished by the condensed solver from its active rows (`_polish`).
 Both give the same solution (tests); the
-condensed path takes ~0.2 ms against ~2.5 ms (README, "NMPC speed").
+condensed path takes ~0.2 ms against ~2.5 ms (docs/guide/speed.md).
 
 Real-time iteration in two phases: `prepare(z0)` does all that needs only
 the guess (linearisation, condensing, H⁻¹) and `solve(x0, prepared=...)`
@@ -80,7 +80,15 @@ class RtiPreparation:
 
 
 class SqpSolver:
-    """SQP / RTI on a `MultipleShootingOCP` (one QP, built once)."""
+    """SQP / RTI on a `MultipleShootingOCP` (one QP, built once).
+
+    ocp: the transcription to solve; qp_solver: the QP solver of the steps
+    the condensed dual active-set method declines ('clarabel'), with
+    qp_options its options; fast_path: solve the QPs condensed where they
+    allow it (False: every QP goes to qp_solver); clock: seconds, for the
+    time budget; max_iterations, tol: the iteration cap and the relative
+    step tolerance; line_search: shorten each step by a line search on
+    the exact-penalty merit (docs/theory.md §2)."""
 
     def __init__(
         self,
@@ -841,8 +849,10 @@ class SqpSolver:
         infeasible_hint: bool = False,
         prepared: RtiPreparation | None = None,
     ) -> OcpResult:
-        """Iterates from z0 until ‖Δz‖∞ ≤ tol, `max_iterations` QPs, or the
-        time budget [s] is spent. max_iterations = 1 is the RTI step.
+        """Iterates from the guess z0 (None: the shifted previous solution)
+        at initial state x0 until ‖Δz‖∞ ≤ tol, `max_iterations` QPs, or
+        time_budget [s] is spent. max_iterations = 1 is the RTI step.
+        defect_check: measure the solution's dynamics defect (max_defect).
         infeasible_hint: the hard problem is expected infeasible (e.g. the
         previous solution needed slacks), so the first QP goes straight to
         the QP solver. It changes the time taken, never the solution.
@@ -985,8 +995,9 @@ class RtiSolver(SqpSolver):
         prepared: RtiPreparation | None = None,
         **_ignored,
     ) -> OcpResult:
-        """One QP from z0 (or `prepared`); the first QP is never
-        interrupted, so `time_budget` cannot stop it."""
+        """One QP at initial state x0 from the guess z0 (or `prepared`);
+        the first QP is never interrupted, so `time_budget` cannot stop it.
+        defect_check, infeasible_hint: as `SqpSolver.solve`."""
         return SqpSolver.solve(
             self,
             x0,

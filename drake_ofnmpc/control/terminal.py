@@ -41,11 +41,20 @@ from pydrake.systems.controllers import LinearQuadraticRegulator
 
 @dataclasses.dataclass
 class TerminalIngredients:
+    """The quasi-infinite-horizon terminal penalty X'PX and region
+    Ω_α = {X'PX ≤ α} of a model and weights (docs/theory.md §3), with the
+    local law u = −KX they rest on."""
+
     A: np.ndarray
+    """∂f/∂X at the origin (n × n)."""
     B: np.ndarray
+    """∂f/∂u at the origin (n × m)."""
     K: np.ndarray
+    """The LQR gain of (A, B, Q, R) (m × n): the local law u = −KX."""
     kappa: float
+    """κ of the Lyapunov equation (A_K + κI)'P + P(A_K + κI) = −(Q + K'RK)."""
     P: np.ndarray
+    """The terminal penalty's matrix and the region's shape (n × n, PD)."""
     alpha: float
     """The level of Ω_α the controller uses (see alpha_source)."""
     alpha_linear: float
@@ -54,6 +63,7 @@ class TerminalIngredients:
     """Largest sampled α (≤ alpha_linear) for which the decrease condition
     holds on the samples."""
     sdp_solver: str
+    """The solver of the SDP behind alpha_linear."""
     alpha_source: str = "sampled"
     """'certified', 'falsified', 'sampled' or 'given' (a number)."""
     alpha_sampled: float = math.nan
@@ -180,6 +190,14 @@ def compute_terminal_ingredients(
     falsify: bool = False,
 ) -> TerminalIngredients:
     """The QIH ingredients (docs/theory.md §3) for `model` (a PredictionModel).
+
+    Q, R: the stage cost's weights (n × n PSD, m × m PD); u_max: the input
+    bound, one number for every channel, a vector, or (lower, upper) per
+    channel; x_max: the state bound |X_j| ≤ x_max_j the terminal set must
+    keep (None: none); kappa_fraction: κ = kappa_fraction·(−max Re λ(A_K))
+    (docs/theory.md §3); sdp_solver: the
+    solver of the Lyapunov SDP; samples, seed: the random states of the
+    sampled estimate of α.
 
     alpha: which level the ingredients' `alpha` is — 'certified' (proved,
     the default), 'falsified', 'sampled', or a positive number (used as is).

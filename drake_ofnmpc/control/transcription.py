@@ -53,7 +53,9 @@ class MultipleShootingOCP:
     MathematicalProgram: variables, costs and linear constraints. It only
     transcribes; the solvers (`solvers.py`) add what they need to a clone
     of `base_program` (the NLP its nonlinear defects, the SQP its
-    linearised ones) and solve it."""
+    linearised ones) and solve it.
+
+    description: the `OcpDescription` to transcribe."""
 
     def __init__(self, description: OcpDescription):
         if not isinstance(description, OcpDescription):
@@ -270,8 +272,9 @@ class MultipleShootingOCP:
         return c, J
 
     def defect_evaluator(self, v):
-        """The defects as a MathematicalProgram constraint function (floats,
-        or AutoDiff with the exact RK4 Jacobian)."""
+        """The defects at v = [vec X, vec U] as a MathematicalProgram
+        constraint function (floats, or AutoDiff with the exact RK4
+        Jacobian)."""
         n, m, N = self.n, self.m, self.N
         if v.dtype == object:
             from pydrake.autodiffutils import (
@@ -318,7 +321,8 @@ class MultipleShootingOCP:
         return self.layout.split(z)
 
     def slacks(self, z):
-        """All slacks (state slacks, then the terminal one)."""
+        """All slacks of the decision vector z (state slacks, then the
+        terminal one)."""
         return np.asarray(z, float)[self.layout.slacks].copy()
 
     def predict(self, x0, U):
@@ -332,8 +336,8 @@ class MultipleShootingOCP:
         return X
 
     def compose(self, X, U) -> np.ndarray:
-        """Decision vector from node states and inputs (slacks set to the
-        smallest feasible values)."""
+        """Decision vector from node states X (N+1, n) and inputs U (N, m)
+        (slacks set to the smallest feasible values)."""
         z = np.zeros(self.nz)
         z[self.layout.states] = np.asarray(X).reshape(-1)
         z[self.layout.inputs] = np.asarray(U).reshape(-1)
@@ -372,6 +376,8 @@ class MultipleShootingOCP:
         return shifted_plan(self, z, shift, tail_gain, tail_states)
 
     def cost_of(self, z) -> float:
+        """The objective at the decision vector z (stage costs, terminal
+        penalty and the slacks' penalty)."""
         z = np.asarray(z, float)
         nx = (self.N + 1) * self.n
         x = z[:nx]
@@ -385,6 +391,7 @@ class MultipleShootingOCP:
         return c
 
     def max_defect(self, z) -> float:
+        """max |X_{k+1} − F(X_k, u_k)| at the decision vector z."""
         X, U = self.split(z)
         Xp = rk4_batch(
             self.model, X[:-1], U.reshape(self.N, self.m), self.h, self.substeps
@@ -403,7 +410,9 @@ class MultipleShootingOCP:
         cost=None,
         owned=False,
     ) -> OcpResult:
-        """OcpResult from a solver's z; non-finite values mark failure.
+        """OcpResult from a solver's z, its status, its iterations and
+        its wall time `wall` [s]; non-finite values mark failure. detail:
+        the solver's own words; defect_check: measure max_defect.
         usable: z may be applied (None: the status says so — converged, an
         rti step, an iteration cap or no descent). cost: the cost at z when
         the caller already has it. owned: z is a fresh array the result may

@@ -215,7 +215,7 @@ class HeldNoiseResponse(LeafSystem):
 
 class HeldNoise:
     """Held white noise on every output channel: std σ, a new sample every
-    `period`, seeded (`HeldNoiseSamples`)."""
+    `period`, seeded by `seed` (`HeldNoiseSamples`)."""
 
     def __init__(self, std: float, period: float, seed: int = 0):
         o = "HeldNoise"
@@ -224,4 +224,6 @@ class HeldNoise:
         self.seed = V.integer(o, "seed", seed, 0, V.MAX_SEED)
 
     def samples(self, m: int = 1) -> HeldNoiseSamples:
+        """The noise's samples on m channels (a pure function of the seed
+        and the sample index)."""
         return HeldNoiseSamples(self.std, self.seed, m)

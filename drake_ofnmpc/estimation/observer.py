@@ -115,8 +115,9 @@ def validate_gains(config: ObserverConfig, r: int = 2, m: int = 1) -> None:
 
 
 def designed_eigenvalues(config: ObserverConfig):
-    """(EHGO, HGO) designed eigenvalues of one channel: roots(β)/e²,
-    roots(α)/e (every channel has the same)."""
+    """(EHGO, HGO) designed eigenvalues of one channel of the observer of
+    `config` (an ObserverConfig): roots(β)/e², roots(α)/e (every channel
+    has the same)."""
     e = config.e
     ehgo = np.roots(np.concatenate([[1.0], config.beta])) / e**2
     hgo = np.roots(np.concatenate([[1.0], config.alpha])) / e
@@ -152,7 +153,11 @@ def saturation_levels(config: ObserverConfig, r: int, m: int = 1) -> np.ndarray:
 
 class ExtendedHighGainObserver(LeafSystem):
     """EHGO + HGO of section 4.2 as a continuous-state Drake system, one
-    EHGO per output channel and one HGO on the internal state z ∈ R^{2m}."""
+    EHGO per output channel and one HGO on the internal state z ∈ R^{2m}.
+
+    normal_form: the plant's `NormalForm` (r, m, φ, a, C_σ); config: an
+    `ObserverConfig` (e, α, β, saturation levels, initial estimate) sized
+    for it; name: the system's name (default 'observer')."""
 
     def __init__(
         self,
@@ -236,15 +241,19 @@ class ExtendedHighGainObserver(LeafSystem):
 
     # ---------------------------------------------------------------- ports
     def get_input_port_observed_system_input(self):
+        """The input port of the plant's input u (m wide)."""
         return self._u_port
 
     def get_input_port_observed_system_output(self):
+        """The input port of the measured output y (m wide)."""
         return self._y_port
 
     def get_output_port_estimated_state(self):
+        """The output port of the saturated estimate X̂ = (sat ẑ, sat x̂), what the controller reads."""
         return self._xhat_port
 
     def get_output_port_observer_state(self):
+        """The output port of the raw observer state (ẑ, x̂, σ̂), unsaturated."""
         return self._raw_port
 
     # ------------------------------------------------------------ equations
@@ -343,6 +352,8 @@ class ExtendedHighGainObserver(LeafSystem):
         return w
 
     def observer_state(self, internal) -> np.ndarray:
+        """Observer state (ẑ, x̂, σ̂) from the continuous state `internal`
+        (here the same coordinates)."""
         return np.asarray(internal, float).copy()
 
     def set_observer_state(self, context, w) -> None:
@@ -350,12 +361,13 @@ class ExtendedHighGainObserver(LeafSystem):
         context.SetContinuousState(self.internal_state(w))
 
     def raw_peak(self, internal_min, internal_max) -> np.ndarray:
-        """Peak |observer state| from the least and the greatest value of
-        each continuous state."""
+        """Peak |observer state| from the least (internal_min) and the
+        greatest (internal_max) value of each continuous state."""
         return np.maximum(np.abs(internal_min), np.abs(internal_max))
 
     def saturated_estimate(self, w) -> np.ndarray:
-        """(sat ẑ, sat x̂): what the controller sees (floats or Expressions)."""
+        """(sat ẑ, sat x̂) of observer state w: what the controller sees
+        (floats or Expressions)."""
         k = self.m * (2 + self.r)
         return saturate_vector(np.asarray(w).reshape(-1)[:k], self._sat_out)
 
@@ -381,6 +393,8 @@ class ExtendedHighGainObserver(LeafSystem):
         return self.jacobians(np.zeros(self.n_state), zero, zero)[0]
 
     def error_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of `error_dynamics_matrix` (compare with
+        `designed_eigenvalues`)."""
         return np.linalg.eigvals(self.error_dynamics_matrix())
 
 
@@ -424,7 +438,12 @@ class SymbolicExtendedHighGainObserver(Diagram):
     g the identity or c·sinh (peaking states) and s₀ = g⁻¹(the config's
     initial estimate), so that the default Context holds the initial
     estimate (s = 0). Read and write the estimate with `observer_state`,
-    `set_observer_state`, never the continuous state directly."""
+    `set_observer_state`, never the continuous state directly.
+
+    normal_form, config, name: as `ExtendedHighGainObserver`;
+    peaking_scales: the scales c of the peaking coordinates (x̂_2..x̂_r, σ̂),
+    None for none; held_noise: a `HeldNoise` added to y, split off in
+    closed form (w = v + ξ(t)), or None."""
 
     def __init__(
         self,
@@ -597,15 +616,19 @@ class SymbolicExtendedHighGainObserver(Diagram):
         )
 
     def get_input_port_observed_system_input(self):
+        """The input port of the plant's input u (m wide)."""
         return self.get_input_port(self._u_port)
 
     def get_input_port_observed_system_output(self):
+        """The input port of the measured output y (m wide)."""
         return self.get_input_port(self._y_port)
 
     def get_output_port_estimated_state(self):
+        """The output port of the saturated estimate X̂ = (sat ẑ, sat x̂), what the controller reads."""
         return self.get_output_port(self._xhat_port)
 
     def get_output_port_observer_state(self):
+        """The output port of the raw observer state (ẑ, x̂, σ̂), unsaturated."""
         return self.get_output_port(self._raw_port)
 
     def _g_inverse(self, w) -> np.ndarray:
@@ -620,7 +643,7 @@ class SymbolicExtendedHighGainObserver(Diagram):
         return self._g_inverse(self.reference._checked_state(w)) - self._offset
 
     def observer_state(self, internal) -> np.ndarray:
-        """Observer state (ẑ, x̂, σ̂) from the continuous state."""
+        """Observer state (ẑ, x̂, σ̂) from the continuous state `internal`."""
         v = np.asarray(internal, float) + self._offset
         k = self._scaled
         v[k] = self.peaking_scale[k] * np.sinh(v[k])
@@ -638,8 +661,8 @@ class SymbolicExtendedHighGainObserver(Diagram):
         eq.SetContinuousState(self.internal_state(v))
 
     def raw_peak(self, internal_min, internal_max) -> np.ndarray:
-        """Peak |observer state| from the least and the greatest value of
-        each continuous state (w is monotone in each internal coordinate).
+        """Peak |observer state| from the least (internal_min) and the
+        greatest (internal_max) value of each continuous state (w is monotone in each internal coordinate).
         With held noise the continuous state is v, not w: the run's monitor
         tracks the `observer_state` port instead."""
         return np.maximum(
@@ -648,24 +671,32 @@ class SymbolicExtendedHighGainObserver(Diagram):
         )
 
     def error_eigenvalues(self) -> np.ndarray:
+        """`ExtendedHighGainObserver.error_eigenvalues` of the same observer."""
         return self.reference.error_eigenvalues()
 
     def error_dynamics_matrix(self) -> np.ndarray:
+        """`ExtendedHighGainObserver.error_dynamics_matrix` of the same observer."""
         return self.reference.error_dynamics_matrix()
 
     # The analysis helpers of the reference implementation.
     def derivatives(self, w, u, y):
+        """The observer's right-hand side at observer state w, input u and
+        output y (`ExtendedHighGainObserver.derivatives`)."""
         return self.reference.derivatives(w, u, y)
 
     def jacobians(self, w, u, y):
+        """Its Jacobians in w, u and y (`ExtendedHighGainObserver.jacobians`)."""
         return self.reference.jacobians(w, u, y)
 
     def saturated_estimate(self, w):
+        """(sat ẑ, sat x̂) of observer state w
+        (`ExtendedHighGainObserver.saturated_estimate`)."""
         return self.reference.saturated_estimate(w)
 
 
 def time_scale_separation(config: ObserverConfig, plant_rate: float) -> dict:
-    """Designed EHGO and HGO eigenvalues and whether |EHGO| > |HGO| > plant.
+    """Designed EHGO and HGO eigenvalues of the observer of `config` (an
+    ObserverConfig) and whether |EHGO| > |HGO| > plant.
 
     plant_rate: the plant's fastest natural rate [rad/s], e.g.
     max |λ(A)| of the linearisation."""

@@ -43,7 +43,9 @@ STATE_NAMES = ("z1", "z2", "x1", "x2")
 """State order used everywhere in the project (docs/theory.md §1)."""
 
 ManipulatorState = namedview("ManipulatorState", list(STATE_NAMES))
-"""Named view of X: `ManipulatorState(x).z1` etc."""
+ManipulatorState.__doc__ = """A named view of the manipulator's state X =
+(z1, z2, x1, x2): ``ManipulatorState(x).z1`` reads and writes x[0], etc.
+(pydrake's namedview)."""
 
 
 @dataclasses.dataclass
@@ -63,6 +65,8 @@ class ManipulatorParams:
         self.validate()
 
     def validate(self) -> None:
+        """Raises ValueError naming a parameter that is not a positive,
+        finite number (run at construction)."""
         from .. import validation as V
 
         for f in dataclasses.fields(self):
@@ -83,7 +87,8 @@ def checked_params(owner: str, params) -> ManipulatorParams:
 def manipulator_dynamics(X, u, p: ManipulatorParams):
     """Returns X' = f(X, u) for any scalar type (float, AutoDiffXd, Expression).
 
-    X: length-4 sequence (z1, z2, x1, x2); u: scalar torque [N·m].
+    X: length-4 sequence (z1, z2, x1, x2); u: scalar torque [N·m];
+    p: the `ManipulatorParams`.
     """
     z1, z2, x1, x2 = X[0], X[1], X[2], X[3]
     # np.sin dispatches to AutoDiffXd.sin / Expression.sin on objects (numpy's
@@ -169,6 +174,10 @@ def FlexibleJointManipulator_(T):
 
         `disturbance` (an additive torque [N·m]) is optional: unconnected, it
         is zero. Neither output has direct feedthrough. Implements docs/theory.md §1.
+
+        Constructed as ``FlexibleJointManipulator(params=None, name=None)``:
+        params, the `ManipulatorParams` (None: Table 3.1's); name, the
+        system's name (default 'manipulator').
         """
 
         def _construct(self, params=None, name=None, converter=None):
@@ -223,15 +232,19 @@ def FlexibleJointManipulator_(T):
 
         # Port accessors (Drake style).
         def get_input_port_u(self):
+            """The input port of the motor torque u [N·m]."""
             return self._u_port
 
         def get_input_port_disturbance(self):
+            """The input port of the additive disturbance torque [N·m]."""
             return self._d_port
 
         def get_output_port_y(self):
+            """The output port of the measured output y = x1 (the rotor angle)."""
             return self._y_port
 
         def get_output_port_state(self):
+            """The output port of the state (z1, z2, x1, x2)."""
             return self._state_port
 
     return Impl
@@ -251,15 +264,19 @@ class PlantPorts:
         return type(self)(dataclasses.replace(self.params), self.get_name())
 
     def get_input_port_u(self):
+        """The input port of the motor torque u [N·m]."""
         return self.get_input_port(self._u)
 
     def get_input_port_disturbance(self):
+        """The input port of the additive disturbance torque [N·m]."""
         return self.get_input_port(self._d)
 
     def get_output_port_y(self):
+        """The output port of the measured output y = x1 (the rotor angle)."""
         return self.get_output_port(self._y)
 
     def get_output_port_state(self):
+        """The output port of the state (z1, z2, x1, x2)."""
         return self.get_output_port(self._x)
 
 
@@ -268,7 +285,8 @@ class SymbolicFlexibleJointManipulator(PlantPorts, Diagram):
     variables, once, in a SymbolicVectorSystem. Same ports and accessors as
     FlexibleJointManipulator (`u`, `disturbance` → `y`, `state`); here
     `disturbance` must be connected (build_closed_loop connects a zero source
-    when the scenario has none)."""
+    when the scenario has none). params: the `ManipulatorParams` (None:
+    Table 3.1's); name: the system's name."""
 
     def __init__(
         self, params: ManipulatorParams | None = None, name: str | None = None

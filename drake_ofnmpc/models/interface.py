@@ -62,6 +62,7 @@ class NormalForm:
         return np.asarray(self.c_sigma, float).reshape(self.m, self.m)
 
     def grad_phi(self, z, x) -> np.ndarray:
+        """∂φ/∂(z, x) at the point (z, x), shape (m, (2 + r)·m)."""
         if self.phi_gradient is not None:
             return np.asarray(self.phi_gradient(z, x), float).reshape(self.m, -1)
         v = np.concatenate([z, x]).astype(float)
@@ -69,6 +70,7 @@ class NormalForm:
         return _central_jacobian(lambda w: self.phi(w[:k], w[k:]), v, self.m)
 
     def grad_a(self, x, u) -> np.ndarray:
+        """∂a/∂(x, u) at the point (x, u), shape (m, (r + 1)·m)."""
         if self.a_gradient is not None:
             return np.asarray(self.a_gradient(x, u), float).reshape(self.m, -1)
         v = np.concatenate([x, np.atleast_1d(u)]).astype(float)
@@ -136,7 +138,9 @@ class PredictionModel:
     """X' = f(X, u), with f generic over float / AutoDiffXd / Expression."""
 
     n: int
+    """Number of states."""
     m: int
+    """Number of inputs."""
     dynamics: typing.Callable
     """f(X, u) -> array(n); X array(n), u array(m)."""
     jacobians: typing.Callable | None = None
@@ -187,6 +191,7 @@ class PredictionModel:
         return flexible_joint_model(params).prediction_model()
 
     def f(self, X, u):
+        """f(X, u) at one point X (n), u (m), any scalar type."""
         return self.dynamics(X, u)
 
     def f_batch(self, X, U):
@@ -208,6 +213,7 @@ class PredictionModel:
         return np.array([np.hstack(self.jac(r[:n], r[n:])) for r in XU])
 
     def jac(self, X, u):
+        """(∂f/∂X (n×n), ∂f/∂u (n×m)) at the float point X, u."""
         if self.jacobians is not None:
             return self.jacobians(X, u)
         from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
@@ -219,7 +225,15 @@ class PredictionModel:
 
 
 class SystemModel:
-    """X' = f(X, u), y = h(X), written once; everything else derived."""
+    """X' = f(X, u), y = h(X), written once; everything else derived.
+
+    dynamics: f(X, u) -> n values, written with numpy or pydrake.math
+    functions so that it evaluates on floats, AutoDiffXd and symbolic
+    Expressions; n, m: the numbers of states and inputs; output: h(X) -> p
+    values (None: no output; needed for output feedback), p: its size
+    (None: from h); name: the model's name in messages and systems;
+    state_names, input_names: names of the states and inputs (default
+    x0…, u0…), used in symbolic expressions and in files."""
 
     def __init__(
         self,
@@ -363,11 +377,13 @@ class SystemModel:
         input_port: int = 0,
         output_port: int | None = None,
     ):
-        """A model from a scalar-convertible Drake System with continuous
-        state X and one vector input port u: f and h are read from the
-        system itself (its time derivatives and, if given, an output port),
+        """A model from a scalar-convertible Drake System `system` with
+        continuous state X and a vector input port u (input_port, its
+        index): f and h are read from the system itself (its time
+        derivatives and, if output_port — an index — is given, that port),
         converted to symbolic once; the user's dynamics for the NLP solvers
-        evaluate the system's AutoDiffXd and float versions."""
+        evaluate the system's AutoDiffXd and float versions. name: the
+        model's name (default the system's)."""
         from pydrake.autodiffutils import AutoDiffXd
         from pydrake.symbolic import Expression as Expr
 
@@ -438,7 +454,8 @@ class SystemModel:
 
     # ------------------------------------------------------------ derived
     def f(self, X, u):
-        """f at one point, any scalar type (the user's own function)."""
+        """f(X, u) at one point X (n), u (m), any scalar type (the user's
+        own function)."""
         return self.dynamics(X, u)
 
     def jacobians(self, X, u):
@@ -578,7 +595,7 @@ class SystemModel:
         )
 
     def plant(self, name: str | None = None):
-        """The model as a Drake system (`ModelPlant`: SymbolicVectorSystems
+        """The model as a Drake system named `name` (`ModelPlant`: SymbolicVectorSystems
         evaluated in C++): input port `u` (m), output ports `state` (X, n;
         port 0) and `y` (h(X), p; port 1)."""
         return ModelPlant(self, V.system_name("SystemModel.plant", name, self.name))

@@ -107,7 +107,9 @@ class MultibodyFlexibleJointManipulator(PlantPorts, Diagram):
     multibody`). Same ports as the closed-form plants: inputs `u` and
     `disturbance` (added to u, both on the rotor joint's actuator), outputs
     `y` (θr) and `state` X = (θl, θl', θr, θr'). Its continuous state is the
-    plant's (θr, φ, θr', φ'), φ = θl − θr: write X with `set_state`."""
+    plant's (θr, φ, θr', φ'), φ = θl − θr: write X with `set_state`.
+    params: the `ManipulatorParams` of the SDF model (None: Table 3.1's);
+    name: the system's name."""
 
     def __init__(
         self, params: ManipulatorParams | None = None, name: str = "manipulator"

@@ -77,6 +77,8 @@ class TwoLinkParams:
         self.validate()
 
     def validate(self) -> None:
+        """Raises ValueError naming a parameter out of its range, or a mass
+        matrix that is singular (run at construction)."""
         o = "TwoLinkParams"
         for name in ("l1", "l2", "J1", "J2", "k1", "k2"):
             setattr(self, name, V.positive(o, name, getattr(self, name), hi=1e6))
@@ -143,7 +145,8 @@ def gravity_torque(q, p: TwoLinkParams):
 
 
 def two_link_dynamics(X, u, p: TwoLinkParams):
-    """X' = f(X, u) for any scalar type; X: 8 entries, u: 2."""
+    """X' = f(X, u) for any scalar type; X: 8 entries, u: 2; p: the
+    `TwoLinkParams`."""
     q, v, th, w = X[0:2], X[2:4], X[4:6], X[6:8]
     M = mass_matrix(q, p)
     spring = np.array([p.k1 * (th[0] - q[0]), p.k2 * (th[1] - q[1])])
@@ -172,8 +175,9 @@ _MODELS: dict = {}
 def two_link_model(params: TwoLinkParams | None = None):
     """The arm through the model interface (`SystemModel`, m = 2, y = θ):
     `two_link_dynamics` is its one f; Jacobians, batch functions and the
-    normal form (r = (2, 2), C_σ = J⁻¹K) are generated from it. One model
-    per parameter set (cached)."""
+    normal form (r = (2, 2), C_σ = J⁻¹K) are generated from it. params:
+    the `TwoLinkParams` (None: the defaults). One model per parameter set
+    (cached)."""
     from .interface import SystemModel
 
     p = dataclasses.replace(checked_params("two_link_model", params))

@@ -28,7 +28,7 @@ it: no profile page, slower live plots). One case on one worker took
 `WORKER_CONFIG` (`python benchmarks/studies.py`, the engines taking
 turns). `local_cluster` starts workers with it; for workers started by
 hand, `worker_environment()` gives the same settings as environment
-variables (the README's cluster commands export them).
+variables (the cluster commands of docs/guide/cli.md export them).
 """
 
 import concurrent.futures as cf
@@ -98,7 +98,9 @@ def worker_environment() -> dict[str, str]:
 @contextlib.contextmanager
 def local_cluster(n_workers: int = 2, processes: bool = True, **kwargs):
     """A `distributed.LocalCluster` of `n_workers` one-thread workers with
-    `WORKER_CONFIG` (no dashboard unless `dashboard_address` is given)."""
+    `WORKER_CONFIG` (no dashboard unless `dashboard_address` is given);
+    processes: workers in processes (False: threads of this process);
+    the other keyword arguments go to `LocalCluster`."""
     import dask
     from distributed import LocalCluster
 

@@ -124,6 +124,12 @@ def run_experiment(
     animation: bool = True,
     meshcat=None,
 ) -> dict:
+    """Simulates `scenario` and writes every file of a run into the
+    folder `out` (trajectory.csv and .npz, figures, summary.json,
+    scenario.yaml, animation.html unless animation is False; in output
+    feedback also the state-feedback twin's summary); returns the summary.
+    wall_limit: wall seconds before the run stops with status 'timeout';
+    meshcat: a pydrake Meshcat to draw the run in live."""
     return run_experiment_result(scenario, out, wall_limit, animation, meshcat)[1]
 
 

@@ -147,7 +147,18 @@ def run_montecarlo(
 ) -> dict:
     """Runs the study; cases are kept under out/cases (resumable), the
     tables and figures are written to `stage` (default: out). cases: the
-    `make_cases(...)` of these arguments when the caller has it already."""
+    `make_cases(...)` of these arguments when the caller has it already.
+
+    base, fixed: the scenario and its overrides (as `run_sweep`); n: the
+    number of cases, drawn with `seed`; noise_std: the measurement
+    noise's σ; disturbance: a constant torque drawn in ±disturbance;
+    mismatch: the plant's parameters drawn in ±mismatch (relative);
+    x0_spread: X(0) shifted by up to ±x0_spread per entry; jobs: local processes (0: one per core, 1: in
+    this process); scheduler: the address of a Dask scheduler to run the
+    cases on instead; case_timeout: wall seconds per case (it then fails
+    with status 'timeout'); progress(done, total, case): called as cases
+    finish; ball_radius: the radius of the ball ‖X‖ ≤ r the metrics time
+    the entry into."""
     from .plots import histograms
 
     out = Path(out)

@@ -100,6 +100,15 @@ PUBLISHED_FIGURES = {
 """docs/figures/<name> ← <report folder>/<path>, for `publish`."""
 
 
+def published_links(text: str) -> str:
+    """report.md for docs/: its links to files that stay in the report's
+    folder (the animations) become the file's name in code, so that the
+    published copy links to nothing that is not there."""
+    import re
+
+    return re.sub(r"\[([^\]]+)\]\(([^)\s]+\.html)\)", r"\1 (`\2`)", text)
+
+
 def publish(report_dir, docs_dir) -> None:
     """Copies report.md and the README's figures from a finished report
     folder into docs_dir (docs/report.md, docs/figures/), and writes
@@ -110,7 +119,8 @@ def publish(report_dir, docs_dir) -> None:
 
     report_dir, docs_dir = Path(report_dir), Path(docs_dir)
     (docs_dir / "figures").mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(report_dir / "report.md", docs_dir / "report.md")
+    text = (report_dir / "report.md").read_text()
+    (docs_dir / "report.md").write_text(published_links(text))
     head = (report_dir / "report.md").read_text().splitlines()[0]
     wall = json.loads((report_dir / "verdicts.json").read_text())["wall_s"]
     (docs_dir / "reproduce_time.md").write_text(

@@ -136,8 +136,20 @@ def run_roa(
     """The maps of `loops`: roa.csv and a heat map per metric in
     <stage>/<loop>/ (stage: default out), the cases under
     out/runs/<loop>/cases/ (resumable); returns {loop: {'rows', 'axes',
-    'verdict', 'wall_s'}}. planned: {loop: `roa_cases(...)`} already made
-    (and so validated) by the caller."""
+    'verdict', 'wall_s'}. planned: {loop: `roa_cases(...)`} already made
+    (and so validated) by the caller.
+
+    base, fixed: the scenario and its overrides (as `run_sweep`); axes:
+    the two state indices of the slice (default the first entry of each
+    of the first two blocks); n: grid points per axis; lo, hi: the range
+    of each axis (default the state bound); loops: 'state' and/or
+    'output'; estimate: the output-feedback loop's initial estimate,
+    'offset' (the scenario's offset from X(0)) or 'measured'; jobs: local processes (0: one per core, 1: in
+    this process); scheduler: the address of a Dask scheduler to run the
+    cases on instead; case_timeout: wall seconds per case (it then fails
+    with status 'timeout'); progress(done, total, case): called as cases
+    finish; ball_radius: the radius of the ball ‖X‖ ≤ r the metrics time
+    the entry into."""
     from .plots import label, roa_map
 
     out = Path(out)

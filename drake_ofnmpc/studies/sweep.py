@@ -139,7 +139,7 @@ def case_entry(values: dict, overrides: list, scenario) -> dict:
     """A planned case as a study keeps it: its grid values, its overrides,
     and its resolved scenario's YAML (compressed; `case_yaml` reads it) with
     the name of its system — under 1 kB, where the Scenario object takes
-    ~5 kB: the set-up of a 100 000-case study stays bounded (README)."""
+    ~5 kB: the set-up of a 100 000-case study stays bounded (docs/limits.md)."""
     return {
         "values": values,
         "overrides": overrides,
@@ -364,7 +364,16 @@ def run_sweep(
     """Runs every case of the grid not yet in out/cases; returns the rows of
     the table (grid values then metrics), also written to
     table_dir/sweep.csv (default: out). cases: `expand(base, fixed, grid)`
-    when the caller has it already."""
+    when the caller has it already.
+
+    base: the scenario (a built-in name or a YAML file); fixed: the
+    ``key=value`` overrides of every case; grid: {key: [values]}, the
+    product of which is the cases; jobs: local processes (0: one per core, 1: in
+    this process); scheduler: the address of a Dask scheduler to run the
+    cases on instead; case_timeout: wall seconds per case (it then fails
+    with status 'timeout'); progress(done, total, case): called as cases
+    finish; ball_radius: the radius of the ball ‖X‖ ≤ r the metrics time
+    the entry into."""
     rows = run_cases(
         base,
         cases if cases is not None else expand(base, fixed, grid),

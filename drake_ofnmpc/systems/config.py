@@ -79,7 +79,8 @@ class UncertaintyConfig:
 
     def fast_noise(self, delta: float, observer: bool) -> bool:
         """Whether `noise_integration: auto` replaces the integration: white
-        noise held for less than δ, read by an observer."""
+        noise held for less than delta (the controller's δ), read by an
+        observer (`observer`: the loop has one)."""
         return bool(
             self.noise_integration == "auto"
             and observer
@@ -108,13 +109,20 @@ class FaultConfig:
     finite or dropped, so the observer never integrates a NaN."""
 
     solver_failure_start: float = 0.0
+    """Start of the solver-failure window [s]."""
     solver_failure_end: float = 0.0
+    """End of the solver-failure window [s]."""
     measurement_nan_start: float = 0.0
+    """Start of the window where y reads NaN [s]."""
     measurement_nan_end: float = 0.0
+    """End of the window where y reads NaN [s]."""
     dropout_start: float = 0.0
+    """Start of the window where y freezes [s]."""
     dropout_end: float = 0.0
+    """End of the window where y freezes [s]."""
 
     def validate(self) -> None:
+        """Raises a ValueError naming the first bad field (docs/limits.md)."""
         for f in dataclasses.fields(self):
             V.number("FaultConfig", f.name, getattr(self, f.name), -1e9, 1e9)
 

@@ -64,6 +64,7 @@ class ClosedLoopResult:
     """Trajectories of one run. Sample arrays are at the controller's t_i."""
 
     scenario: Scenario
+    """The scenario that was run."""
     t: np.ndarray
     """Log times (every δ/log_substeps) [s]."""
     X: np.ndarray
@@ -86,16 +87,16 @@ class ClosedLoopResult:
     sim_wall_s: float
     """Wall time of the closed-loop simulation alone [s]."""
     status: str = "ok"
+    """'ok' (the run reached its duration), or why it stopped early:
+    'timeout' (the wall-clock limit), 'state_diverged' (a state not finite
+    or beyond 1e6), 'integration_failed: ...' (the integrator gave up, e.g.
+    its step size collapsed). The arrays then end where the run stopped."""
     integrator_steps: int = 0
     """Integrator steps taken over the run (a deterministic measure of the
     integration's cost)."""
     state_peaks: dict = dataclasses.field(default_factory=dict)
     """Peak |value| of each plant state ('plant') and raw observer estimate
     ('observer') over every integrator step, not only the logged instants."""
-    """'ok' (the run reached its duration), or why it stopped early:
-    'timeout' (the wall-clock limit), 'state_diverged' (a state not finite
-    or beyond 1e6), 'integration_failed: ...' (the integrator gave up, e.g.
-    its step size collapsed). The arrays then end where the run stopped."""
 
     @property
     def ok(self) -> bool:
@@ -115,10 +116,15 @@ class ClosedLoopResult:
         return np.where((idx >= 0)[:, None], u, 0.0)
 
     def diag(self, name: str) -> np.ndarray:
+        """The diagnostics column `name` (one of `DIAGNOSTICS`, e.g.
+        'status', 'iterations', 'cost'), one value per sample."""
         return self.diagnostics[:, DIAGNOSTICS.index(name)]
 
 
 def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
+    """The NMPC controller of `scenario` (its `controller` settings on the
+    prediction model of its system, with the scenario's injected solver
+    failures), as a Drake system named `name`, for a diagram of your own."""
     user = scenario.system_model()
     if user is not None:
         model = user.prediction_model()
@@ -183,6 +189,8 @@ def split_noise(scenario: Scenario) -> bool:
 
 def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     """Diagram for the scenario: output feedback iff scenario.observer is set.
+    log_substeps: the loggers publish every δ/log_substeps (1: at the
+    samples only, where the integrator stops anyway).
 
     The diagram exports the output ports `state` (the true X), `control`
     (u), `diagnostics` and, in output feedback, `estimated_state` (X̂), so
@@ -333,7 +341,9 @@ def add_output_feedback(
     plant (`model.plant()` unless given; it needs ports `u` and `y`), the
     extended high-gain observer of its normal form (C++ evaluation, peaking
     coordinates) and the NMPC controller on its prediction model, wired as
-    in docs/theory.md §4:
+    in docs/theory.md §4. controller_config: a `ControllerConfig`;
+    observer_config: an `ObserverConfig` sized for the normal form;
+    normal_form: the observer's `NormalForm` (default `model.normal_form()`):
 
         plant.y → observer;  nmpc.control → plant.u, observer;  observer.X̂ → nmpc
 
@@ -493,7 +503,8 @@ class _RunMonitor:
 
 
 def restart_at_samples(simulator: Simulator, delta: float, T: float) -> int:
-    """AdvanceTo(T), re-initialising the integrator at every sample t_k = kδ.
+    """simulator.AdvanceTo(T), re-initialising the integrator at every
+    sample t_k = kδ (delta: the controller's sample period).
 
     Drake's implicit integrators reuse their Jacobian (and the factored
     iteration matrix, even one built for another step size) until a Newton

@@ -82,6 +82,7 @@ class Scenario:
     model: ManipulatorParams | None = None
     """Parameters the controller and observer are built from (None: = plant)."""
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
+    """The NMPC controller's settings (docs/theory.md §2, §3)."""
     observer: ObserverConfig | None = None
     """None: state feedback (X measured); else output feedback from y = x1."""
     X0: list[float] = dataclasses.field(default_factory=lambda: [0.9, 0.0, 0.9, 0.0])
@@ -513,6 +514,8 @@ def scenario_from_yaml(text: str) -> Scenario:
 
 
 def save_scenario(scenario: Scenario, path) -> None:
+    """Writes `scenario` as YAML to the file `path` (what `load_scenario`
+    reads back; every field, resolved)."""
     Path(path).write_text(scenario_to_yaml(scenario))
 
 
@@ -809,7 +812,7 @@ def load_scenario(
     name_or_file: str | Path = "state_feedback",
     overrides: typing.Iterable[str] = (),
 ) -> Scenario:
-    """A built-in scenario by name, or a YAML file (on top of the built-in
+    """name_or_file: a built-in scenario by name, or a YAML file (on top of the built-in
     default of its ``name``, else of ``state_feedback``), then inline
     ``key=value`` overrides, e.g. ``controller.N=10`` or ``observer.e=0.005``.
     Raises ValueError naming the offending key or value.
