@@ -41,6 +41,7 @@ root_doc = "index"
 exclude_patterns = [
     "_build",
     "gallery",
+    "sg_execution_times.rst",
     "benchmarks/*.md",
     "reproduce_time.md",
     "**/*.json",
