@@ -73,7 +73,7 @@ diagram = builder.Build()
 simulator = Simulator(diagram)
 context = simulator.get_mutable_context()
 plant.GetMyMutableContextFromRoot(context).SetContinuousState([0.5, 0.3, 0.0, 0.0])
-simulator.AdvanceTo(3.0)
+simulator.AdvanceTo(6.0)
 
 # %%
 # The result
@@ -91,4 +91,4 @@ for b in (-config.u_max, config.u_max):
 ax[1].set_ylabel("force u [N]")
 ax[1].set_xlabel("time [s]")
 fig.tight_layout()
-print("final state:", np.round(X.data()[:, -1], 5))
+print("‖X(6 s)‖ =", np.linalg.norm(X.data()[:, -1]))
