@@ -53,12 +53,14 @@ def _env(site):
 
 
 @pytest.mark.slow
-def test_the_wheel_holds_every_module_and_the_sdf_files(wheel_site):
+def test_the_wheel_holds_every_module_the_sdf_files_and_the_scenarios(wheel_site):
     whl, _ = wheel_site
     names = set(zipfile.ZipFile(whl).namelist())
     modules = {p.relative_to(ROOT).as_posix() for p in PKG.rglob("*.py")}
     sdf = {p.relative_to(ROOT).as_posix() for p in PKG.rglob("*.sdf")}
-    assert sdf and modules and not (modules | sdf) - names
+    yaml = {p.relative_to(ROOT).as_posix() for p in PKG.rglob("*.yaml")}
+    assert len(yaml) == 5, yaml  # the built-in scenarios
+    assert sdf and modules and not (modules | sdf | yaml) - names
     assert not any(n.startswith(("tests/", "benchmarks/")) for n in names)
     meta = next(n for n in names if n.endswith(".dist-info/METADATA"))
     text = zipfile.ZipFile(whl).read(meta).decode()

@@ -100,14 +100,18 @@ def test_yaml_text_is_the_one_built_on_drakes_typed_dump(tmp_path, name, overrid
 
 
 @pytest.mark.parametrize("name", list(BUILTIN_SCENARIOS))
-def test_a_loaded_scenario_is_the_one_its_function_builds(name):
+def test_a_loaded_scenario_is_the_one_its_file_holds(name):
     """load_scenario writes Drake's loader only what differs from
     Scenario(); what it loads must still be, field for field, the scenario
-    the built-in's Python function makes (and, with overrides, that one
-    with the named fields replaced)."""
+    Drake's typed loader reads from the built-in's packaged YAML file (and,
+    with overrides, that one with the named fields replaced)."""
     import dataclasses
 
-    made = BUILTIN_SCENARIOS[name]()
+    from pydrake.common.yaml import yaml_load_typed
+
+    from drake_ofnmpc.systems.scenario import Scenario, builtin_scenario_text
+
+    made = yaml_load_typed(schema=Scenario, data=builtin_scenario_text(name))
     assert scenario_to_yaml(load_scenario(name)) == scenario_to_yaml(made)
     got = load_scenario(name, ["duration=0.5", "controller.u_max=15"])
     want = dataclasses.replace(

@@ -337,108 +337,51 @@ def user_system_scenario(spec: str, base_dir=None) -> Scenario:
     )
 
 
-def state_feedback_scenario() -> Scenario:
-    """Chapter 3.6, Tables 3.1-3.2, figs 3.3-3.4."""
-    sim = _simulator("runge_kutta3", 1e-8)
-    return Scenario(
-        name="state_feedback",
-        controller=ControllerConfig(),
-        observer=None,
-        X0=[0.9, 0.0, 0.9, 0.0],
-        duration=10.0,
-        simulator=sim,
+def builtin_scenario_text(name: str) -> str:
+    """The YAML file of the built-in scenario `name`, as shipped in the
+    package (drake_ofnmpc/scenarios/<name>.yaml): every field written out,
+    with a comment saying where its values come from."""
+    if name not in BUILTIN_NAMES:
+        raise ValueError(
+            f"scenario {V.show(name)}: not a built-in name ({', '.join(BUILTIN_NAMES)})"
+        )
+    return _builtin_text(name)
+
+
+@functools.cache
+def _builtin_text(name: str) -> str:
+    from importlib import resources
+
+    return (
+        resources.files("drake_ofnmpc")
+        .joinpath("scenarios", f"{name}.yaml")
+        .read_text(encoding="utf-8")
     )
 
 
-def output_feedback_scenario() -> Scenario:
-    """Chapter 4.5, Table 4.1, figs 4.1-4.4."""
-    # The observer is stiff (eigenvalues to ~1e5 rad/s at e = 0.01): an
-    # L-stable implicit scheme with error control; see diagrams.py.
-    # 5e-6 with the observer's peaking coordinates and the integrator
-    # restarted at every sample (Scenario.restart_integrator): X to ~5e-6
-    # and X̂ to ~5e-5 of the scipy reference in the converged and rti loops
-    # (benchmarks/integrators.py); 1e-5 reaches 1e-4 in X̂ in the rti loop.
-    sim = _simulator("radau3", 5e-6)
-    return Scenario(
-        name="output_feedback",
-        controller=ControllerConfig(
-            Q=(8.0 * np.eye(4)).tolist(),
-            R=[[0.35]],
-        ),
-        observer=ObserverConfig(),
-        X0=[0.5, 0.0, 0.5, 0.0],
-        duration=5.0,
-        simulator=sim,
-    )
+def _builtin(name: str) -> Scenario:
+    """A fresh Scenario of the built-in `name`, from its packaged file."""
+    scenario = yaml_load_typed(schema=Scenario, data=_builtin_text(name))
+    scenario.validate()
+    return scenario
 
 
-def encoder_noise_scenario() -> Scenario:
-    """`output_feedback_scenario` read by a 10 kHz rotor encoder: held white
-    noise of σ = 1e-5 rad every 1e-4 s on y (seed 0). The noise drives σ̂
-    past its saturation level in ~40 % of the samples, and those kinks, not
-    the observer's linear response to each sample, set the step count; the
-    fastest integration measured (benchmarks/noise.py) is then the explicit
-    Bogacki–Shampine 3 at 1e-3 with the integrator resolving the noise
-    response itself (direct): 25 s for 5 s, the cost 2.3 % off scipy's
-    Radau over 0.5 s. It is what `uncertainty.noise_integration: auto`
-    chooses for this noise in any scenario; it is set here explicitly."""
-    s = output_feedback_scenario()
-    s.name = "encoder_noise"
-    s.uncertainty.noise_std = 1e-5
-    s.uncertainty.noise_period = 1e-4
-    s.uncertainty.split_noise_response = False
-    s.simulator.integration_scheme = "bogacki_shampine3"
-    s.simulator.accuracy = 1e-3
-    return s
-
-
-def two_link_scenario() -> Scenario:
-    """The two-link flexible-joint arm (docs/theory.md §9) under state
-    feedback: δ = 0.01 s, Tp = 0.2 s, N = 20, Q = 8·I₈, R = 0.35·I₂,
-    |u_i| ≤ 20 N·m, |q_i|, |θ_i| ≤ 1.5 rad, |q̇_i|, |θ̇_i| ≤ 5 rad/s, the QIH
-    ellipsoid with its penalty, constraints softened; 5 s from
-    X(0) = (0.5, −0.5, 0, 0, 0.5, −0.5, 0, 0)."""
-    sim = _simulator("runge_kutta3", 1e-8)
-    return Scenario(
-        name="two_link",
-        system="two_link",
-        controller=ControllerConfig(
-            Q=(8.0 * np.eye(8)).tolist(),
-            R=(0.35 * np.eye(2)).tolist(),
-            x_max=[1.5, 1.5, 5.0, 5.0, 1.5, 1.5, 5.0, 5.0],
-            terminal_set="ellipsoid",
-            terminal_box=[1.0] * 8,
-        ),
-        observer=None,
-        X0=[0.5, -0.5, 0.0, 0.0, 0.5, -0.5, 0.0, 0.0],
-        duration=5.0,
-        simulator=sim,
-    )
-
-
-def two_link_output_feedback_scenario() -> Scenario:
-    """`two_link_scenario` from the rotor encoders y = (θ1, θ2): one
-    extended high-gain observer per channel (e = 0.01, α = (15, 6),
-    β = (12, 14, 1), the single link's saturation levels per channel),
-    (ẑ, x̂)(0) = (0.8, −0.2, 0, 0, 0.8, −0.2, 0, 0), σ̂(0) = 0; radau3 at
-    5e-6 as for the single link's output feedback."""
-    s = two_link_scenario()
-    s.name = "two_link_output_feedback"
-    s.observer = ObserverConfig(
-        initial_estimate=[0.8, -0.2, 0.0, 0.0, 0.8, -0.2, 0.0, 0.0, 0.0, 0.0]
-    )
-    s.simulator.integration_scheme = "radau3"
-    s.simulator.accuracy = 5e-6
-    return s
-
+BUILTIN_NAMES = (
+    "state_feedback",
+    "output_feedback",
+    "encoder_noise",
+    "two_link",
+    "two_link_output_feedback",
+)
+"""The built-in scenarios, each a YAML file in drake_ofnmpc/scenarios/:
+state_feedback (chapter 3.6, Tables 3.1-3.2), output_feedback (chapter
+4.5, Table 4.1), encoder_noise (output_feedback read by a 10 kHz encoder),
+two_link and two_link_output_feedback (the two-link arm, docs/theory.md §9)."""
 
 BUILTIN_SCENARIOS: dict[str, typing.Callable[[], Scenario]] = {
-    "state_feedback": state_feedback_scenario,
-    "output_feedback": output_feedback_scenario,
-    "encoder_noise": encoder_noise_scenario,
-    "two_link": two_link_scenario,
-    "two_link_output_feedback": two_link_output_feedback_scenario,
+    name: functools.partial(_builtin, name) for name in BUILTIN_NAMES
 }
+"""name -> a function that returns a fresh Scenario of that built-in."""
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -743,17 +686,10 @@ def _overrides_list(overrides) -> list:
         ) from None
 
 
-@functools.lru_cache(maxsize=64)
-def _builtin_yaml(make: typing.Callable[[], Scenario]) -> str:
-    """The YAML of the scenario a built-in's function makes, made once per
-    function (a string: every load parses its own copy)."""
-    return scenario_to_yaml(make())
-
-
 @functools.lru_cache(maxsize=1)
 def _default_data() -> dict:
     """Scenario()'s YAML data, parsed once (read, never modified)."""
-    return _fast_load(_builtin_yaml(Scenario))
+    return _fast_load(scenario_to_yaml(Scenario()))
 
 
 def _changed(data: dict, default: dict) -> dict:
@@ -827,7 +763,7 @@ def load_scenario(
     key = str(name_or_file)
     file_data: dict = {}
     if key in BUILTIN_SCENARIOS:
-        data = _fast_load(_builtin_yaml(BUILTIN_SCENARIOS[key]))
+        data = _fast_load(_builtin_text(key))
     else:
         path = Path(key)
         if not key or not path.is_file():
@@ -885,7 +821,7 @@ def load_scenario(
                     "initial_estimate": [0.0] * (um.n + um.m),  # m(r + 3)
                 }
         else:
-            base = state_feedback_scenario()
+            base = _builtin("state_feedback")
         data = _fast_load(scenario_to_yaml(base))
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)

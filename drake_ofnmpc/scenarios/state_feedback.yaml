@@ -1,0 +1,80 @@
+# Built-in scenario 'state_feedback' (`ofnmpc run --scenario state_feedback`).
+#
+# The thesis's chapter 3.6 loop: Tables 3.1-3.2, figures 3.3-3.4. State
+# feedback (the state X is measured); 10 s from X(0) = (0.9, 0, 0.9, 0).
+#
+# Every field is written out; a scenario file of your own needs only the
+# fields it changes (on top of the built-in its `name` gives).
+
+name: state_feedback
+system: flexible_joint
+plant:
+  J_l: 1.0
+  J_r: 1.0
+  Mgl: 9.8
+  k: 100.0
+controller:
+  Q:
+  - [1.0, 0.0, 0.0, 0.0]
+  - [0.0, 1.0, 0.0, 0.0]
+  - [0.0, 0.0, 1.0, 0.0]
+  - [0.0, 0.0, 0.0, 1.0]
+  R:
+  - [1.0]
+  Tp: 0.2
+  N: 20
+  delta: 0.01
+  rk4_substeps: 1
+  u_max: 20.0
+  x_max: [1.5, 1.5, 1.5, 1.5]
+  terminal_set: box
+  terminal_box: [0.5, 1.0, 0.5, 1.0]
+  terminal_penalty: true
+  kappa_fraction: 0.5
+  terminal_alpha: certified
+  soft_constraints: true
+  slack_weight: 10000.0
+  slack_l2_weight: 0.0
+  penalty: component
+  feasibility_tol: 1.0e-05
+  mode: converged
+  solver: sqp
+  solver_options: {}
+  condensed_qp: true
+  rti_preparation: true
+  sqp_max_iterations: 10
+  sqp_tolerance: 1.0e-08
+  sqp_line_search: true
+  delay: 0.0
+  delay_compensation: false
+X0: [0.9, 0.0, 0.9, 0.0]
+duration: 10.0
+simulator:
+  integration_scheme: runge_kutta3
+  max_step_size: 0.01
+  accuracy: 1.0e-08
+  use_error_control: true
+  start_time: 0.0
+  target_realtime_rate: 0.0
+  publish_every_time_step: false
+restart_integrator: true
+dynamics: symbolic
+plant_model: closed_form
+uncertainty:
+  disturbance_offset: 0.0
+  disturbance_amplitude: 0.0
+  disturbance_frequency: 0.0
+  disturbance_start: 0.0
+  noise_std: 0.0
+  noise_period: 0.001
+  noise_bandwidth: 0.0
+  noise_seed: 0
+  split_noise_response: true
+  noise_integration: auto
+faults:
+  solver_failure_start: 0.0
+  solver_failure_end: 0.0
+  measurement_nan_start: 0.0
+  measurement_nan_end: 0.0
+  dropout_start: 0.0
+  dropout_end: 0.0
