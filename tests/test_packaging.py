@@ -1,12 +1,20 @@
 """The wheel: what `pip wheel .` builds holds every module and the package
 data, and the command line and an example run from it alone, outside the
-source tree (the installed copy, not the checkout, is what a user gets)."""
+source tree (the installed copy, not the checkout, is what a user gets).
+
+The wheel is installed into a fresh virtual environment of its own (its
+`ofnmpc` script included). Its dependencies are not downloaded again: a
+`.pth` file puts this environment's site-packages after the new one's, as
+plain paths, so this checkout's editable install (a `.pth` hook there) is
+never loaded and the package imported is the wheel's."""
 
 import json
 import os
 import shutil
+import site
 import subprocess
 import sys
+import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -17,8 +25,8 @@ PKG = ROOT / "drake_ofnmpc"
 
 
 @pytest.fixture(scope="module")
-def wheel_site(tmp_path_factory):
-    """(the wheel, a folder with the wheel installed alone in it)."""
+def wheel_venv(tmp_path_factory):
+    """(the wheel, the bin folder of a fresh venv with the wheel installed)."""
     tmp = tmp_path_factory.mktemp("wheel")
     # built from a copy: setuptools writes build/ and *.egg-info next to the
     # sources, and two test workers must not share them
@@ -36,25 +44,30 @@ def wheel_site(tmp_path_factory):
     )  # fmt: skip
     assert build.returncode == 0, build.stderr[-2000:]
     (whl,) = (tmp / "dist").glob("drake_ofnmpc-*.whl")
-    site = tmp / "site"
+    venv = tmp / "venv"
+    made = subprocess.run(
+        [sys.executable, "-m", "venv", "--without-pip", str(venv)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr[-2000:]
+    py = venv / "bin" / "python"
+    purelib = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    ours = {sysconfig.get_paths()["purelib"], *site.getsitepackages()}
+    Path(purelib, "_outer_site.pth").write_text("\n".join(sorted(ours)) + "\n")
     inst = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
-         str(site), str(whl)],
+        [str(py), "-m", "pip", "install", "--no-deps", "-q", str(whl)],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert inst.returncode == 0, inst.stderr[-2000:]
-    return whl, site
-
-
-def _env(site):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(site)  # ahead of the editable checkout
-    return env
+    return whl, venv / "bin", Path(purelib)
 
 
 @pytest.mark.slow
-def test_the_wheel_holds_every_module_the_sdf_files_and_the_scenarios(wheel_site):
-    whl, _ = wheel_site
+def test_the_wheel_holds_every_module_the_sdf_files_and_the_scenarios(wheel_venv):
+    whl, _, _ = wheel_venv
     names = set(zipfile.ZipFile(whl).namelist())
     modules = {p.relative_to(ROOT).as_posix() for p in PKG.rglob("*.py")}
     sdf = {p.relative_to(ROOT).as_posix() for p in PKG.rglob("*.sdf")}
@@ -68,21 +81,27 @@ def test_the_wheel_holds_every_module_the_sdf_files_and_the_scenarios(wheel_site
 
 
 @pytest.mark.slow
-def test_the_command_line_and_an_example_run_from_the_wheel(wheel_site, tmp_path):
-    """`python -m drake_ofnmpc run --set duration=0.2` (the two-link arm,
-    whose animation reads the SDF files) and the output-feedback example,
-    with the wheel's copy of the package first on the path and
-    the working folder outside the checkout: the package imported is the
-    wheel's, and both write their results."""
-    _, site = wheel_site
-    env = _env(site)
+def test_the_installed_ofnmpc_and_an_example_run_from_the_wheel(wheel_venv, tmp_path):
+    """The venv's own `ofnmpc` script: --version, and `run --set
+    duration=0.2` of the two-link arm (whose animation reads the SDF files
+    and whose scenario is a packaged YAML file), then the output-feedback
+    example with the venv's python, all from a folder outside the
+    checkout: the package imported is the wheel's."""
+    _, bin_dir, purelib = wheel_venv
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     where = subprocess.run(
-        [sys.executable, "-c", "import drake_ofnmpc; print(drake_ofnmpc.__file__)"],
+        [str(bin_dir / "python"), "-c",
+         "import drake_ofnmpc; print(drake_ofnmpc.__file__)"],
         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120,
     )  # fmt: skip
-    assert Path(where.stdout.strip()).is_relative_to(site), where.stdout
+    assert Path(where.stdout.strip()).is_relative_to(purelib), where.stdout
+    version = subprocess.run(
+        [str(bin_dir / "ofnmpc"), "--version"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120,
+    )  # fmt: skip
+    assert version.returncode == 0 and "0." in version.stdout, version
     run = subprocess.run(
-        [sys.executable, "-m", "drake_ofnmpc", "run", "--scenario", "two_link",
+        [str(bin_dir / "ofnmpc"), "run", "--scenario", "two_link",
          "--set", "duration=0.2", "--out", str(tmp_path / "run")],
         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600,
     )  # fmt: skip
@@ -91,8 +110,8 @@ def test_the_command_line_and_an_example_run_from_the_wheel(wheel_site, tmp_path
     assert summary["status"] == "ok"
     assert (tmp_path / "run" / "animation.html").stat().st_size > 0  # SDF read
     ex = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "output_feedback.py"), "--out",
-         str(tmp_path / "ex"), "--duration", "0.1"],
+        [str(bin_dir / "python"), str(ROOT / "examples" / "output_feedback.py"),
+         "--out", str(tmp_path / "ex"), "--duration", "0.1"],
         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600,
     )  # fmt: skip
     assert ex.returncode == 0, ex.stderr[-2000:]
