@@ -103,7 +103,9 @@ def _protected(name_or_file, scenario, cases=()) -> list:
     files = []
     if name_or_file not in BUILTIN_SCENARIOS and Path(str(name_or_file)).is_file():
         files.append(Path(str(name_or_file)))
-    systems = {scenario.system} | {c["system"] for c in cases if "system" in c}
+    systems = set(scenario.user_systems()) | {scenario.system}
+    for c in cases:
+        systems |= {c[k] for k in ("system", "plant_system") if c.get(k)}
     for spec in sorted(systems):
         files += system_sources(spec)
     return files
@@ -114,7 +116,9 @@ def _runs_user_code(name_or_file, overrides) -> bool:
     package's: a scenario file, or an override of `system`."""
     if str(name_or_file) not in BUILTIN_SCENARIOS:
         return True
-    return any(str(o).split("=", 1)[0].strip() == "system" for o in overrides)
+    return any(
+        str(o).split("=", 1)[0].strip() in ("system", "plant_system") for o in overrides
+    )
 
 
 _CHECK_IN_CHILD = """

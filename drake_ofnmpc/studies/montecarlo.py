@@ -85,7 +85,8 @@ def make_cases(
     if sc.system != "flexible_joint" and mismatch > 0:
         raise ValueError(
             f"montecarlo --mismatch: scales the manipulator's parameters; system "
-            f"{sc.system!r} has none (vary it in its own module)"
+            f"{sc.system!r} has none (give the true plant as another system with "
+            "--set plant_system=module:function, or vary it in its own module)"
         )
     rng = np.random.default_rng(seed)
     cases = []

@@ -146,6 +146,7 @@ def case_entry(values: dict, overrides: list, scenario) -> dict:
         # zlib: a scenario's YAML is ~2 kB of text, ~0.5 kB compressed
         "scenario_yaml": zlib.compress(scenario_to_yaml(scenario).encode(), 6),
         "system": scenario.system,
+        **({"plant_system": scenario.plant_system} if scenario.plant_system else {}),
     }
 
 
@@ -160,18 +161,21 @@ def _yaml_text(v) -> str:
 
 def case_key(scenario, ball_radius: float, twin: bool = True, system=None) -> str:
     """The content key of a case: hash of the resolved scenario (its YAML;
-    `scenario` may be that text, then `system` names its system), the
+    `scenario` may be that text, then `system` names its system, or its
+    system and plant_system as a list), the
     source of the user modules its system loads (`sources.sources_digest`),
     the ball radius, the package and Drake versions and the case format
     (and whether the state-feedback twin is run, when it is not)."""
     if isinstance(scenario, str):
         text = scenario
     else:
-        text, system = scenario_to_yaml(scenario), scenario.system
+        text = scenario_to_yaml(scenario)
+        system = [scenario.system, scenario.plant_system]
     parts = [text, float(ball_radius), __version__, _drake_version(), CASE_FORMAT]
-    digest = sources_digest(system) if system else ""
-    if digest:
-        parts.append(digest)
+    for spec in system if isinstance(system, (list, tuple)) else [system]:
+        digest = sources_digest(spec) if spec else ""
+        if digest:
+            parts.append(digest)
     if not twin:
         parts.append("no state-feedback twin")
     text = json.dumps(parts)
@@ -418,7 +422,8 @@ def run_cases(
                     c["values"], c["overrides"], load_scenario(base, c["overrides"])
                 )
             )
-        c["key"] = case_key(case_yaml(c), ball_radius, twin, c["system"])
+        systems = [c["system"], c.get("plant_system")]
+        c["key"] = case_key(case_yaml(c), ball_radius, twin, systems)
         c["path"] = out / "cases" / f"{c['key']}.json"
         if read_record(c["path"], c["key"]) is None:
             todo.append(c)

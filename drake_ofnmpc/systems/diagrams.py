@@ -207,7 +207,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     unc = scenario.uncertainty
     user = scenario.system_model()
     if user is not None:
-        plant = builder.AddSystem(user.plant("plant"))
+        plant = builder.AddSystem(scenario.plant_system_model().plant("plant"))
     elif scenario.plant_model == "multibody":
         from ..models.multibody import MultibodyFlexibleJointManipulator
 

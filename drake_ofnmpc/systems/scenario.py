@@ -77,6 +77,12 @@ class Scenario:
     R = I_m, no state bounds, the QIH ellipsoid as terminal set, a zero
     initial estimate) and output feedback needs its states ordered
     (z1, z2, x1, …, x_r) with y = x1 (`SystemModel.normal_form`)."""
+    plant_system: str | None = None
+    """Model mismatch for a user's system: the true plant as another
+    'package.module:function' or 'path/to/file.py:function' returning a
+    `SystemModel` of the same numbers of states, inputs and outputs; the
+    controller and the observer keep `system`. None: the plant is `system`.
+    (The manipulator's mismatch is `plant` beside `model`.)"""
     plant: ManipulatorParams = dataclasses.field(default_factory=ManipulatorParams)
     """True plant parameters (Table 3.1)."""
     model: ManipulatorParams | None = None
@@ -125,6 +131,12 @@ class Scenario:
         V.text(o, "system", self.system, max_len=500)
         model = self.system_model()
         if model is None:
+            if self.plant_system is not None:
+                raise ValueError(
+                    f"{o}.plant_system = {self.plant_system!r}: applies to a user's "
+                    "system; the manipulator's model mismatch is `plant` beside "
+                    "`model`"
+                )
             self._validate_manipulator(o)
             n, m = 4, 1
         else:
@@ -191,9 +203,23 @@ class Scenario:
         if self.plant != ManipulatorParams() or self.model is not None:
             raise ValueError(
                 f"{o}.plant/model: the manipulator's parameters do not apply to "
-                f"system {self.system!r} (model mismatch: give the plant as another "
-                "system)"
+                f"system {self.system!r} (model mismatch: give the true plant as "
+                "another system in plant_system)"
             )
+        if self.plant_system is not None:
+            V.text(o, "plant_system", self.plant_system, max_len=500)
+            model, plant = self.system_model(), self.plant_system_model()
+            for what, a, b in (
+                ("states", model.n, plant.n),
+                ("inputs", model.m, plant.m),
+                ("outputs", model.p, plant.p),
+            ):
+                if a != b:
+                    raise ValueError(
+                        f"{o}.plant_system = {self.plant_system!r}: has {b} {what}, "
+                        f"system {self.system!r} has {a}; the plant must have the "
+                        "model's states, inputs and outputs"
+                    )
         if self.dynamics == "python" or self.plant_model != "closed_form":
             raise ValueError(
                 f"{o}.dynamics/plant_model: system {self.system!r} runs as its "
@@ -212,6 +238,20 @@ class Scenario:
             return None
         return resolve_system(self.system)
 
+    def plant_system_model(self):
+        """The SystemModel of the true plant: `plant_system`'s, else
+        `system_model()` (None for 'flexible_joint')."""
+        if self.plant_system is None:
+            return self.system_model()
+        return resolve_system(self.plant_system, what="Scenario.plant_system")
+
+    def user_systems(self) -> list:
+        """The specs of the user systems the run loads (system, plant_system)."""
+        out = [] if self.system == "flexible_joint" else [self.system]
+        if self.plant_system is not None:
+            out.append(self.plant_system)
+        return out
+
     @property
     def model_params(self) -> ManipulatorParams:
         return self.plant if self.model is None else self.model
@@ -226,7 +266,7 @@ BUILTIN_SYSTEMS: dict[str, str] = {
 (docs/theory.md §9: the two-link flexible-joint arm, m = 2)."""
 
 
-def resolve_system(spec: str, base_dir=None):
+def resolve_system(spec: str, base_dir=None, what: str = "Scenario.system"):
     """The SystemModel named by 'package.module:function' or
     'path/to/file.py:function' (a relative path is taken from base_dir, else
     the current folder); cached per process. ValueError naming the problem."""
@@ -235,7 +275,7 @@ def resolve_system(spec: str, base_dir=None):
 
     from ..models.interface import SystemModel
 
-    o = "Scenario.system"
+    o = what
     if isinstance(spec, str) and spec in BUILTIN_SYSTEMS:
         spec = BUILTIN_SYSTEMS[spec]
     if not isinstance(spec, str) or spec.count(":") != 1:
@@ -744,6 +784,16 @@ def delta_rule(name_or_file, overrides) -> tuple[list[str], str | None]:
     )
 
 
+def _from_folder(spec, base_dir: str):
+    """A 'file.py:function' spec with a relative path made absolute from
+    the scenario file's folder, and only from it (other specs as given)."""
+    if isinstance(spec, str) and spec.count(":") == 1:
+        mod, fn = spec.split(":")
+        if mod.endswith(".py") and not Path(mod).is_absolute():
+            return f"{(Path(base_dir) / mod).resolve()}:{fn}"
+    return spec
+
+
 def load_scenario(
     name_or_file: str | Path = "state_feedback",
     overrides: typing.Iterable[str] = (),
@@ -799,12 +849,11 @@ def load_scenario(
         _check_types(file_data, Scenario)
         system = file_data.get("system", "flexible_joint")
         base_dir = str(path.resolve().parent)
-        if isinstance(system, str) and system.count(":") == 1:
-            mod, fn = system.split(":")
-            if mod.endswith(".py") and not Path(mod).is_absolute():
-                # relative to the scenario file's folder, and only to it
-                system = f"{(Path(base_dir) / mod).resolve()}:{fn}"
-                file_data = {**file_data, "system": system}
+        for field in ("system", "plant_system"):
+            spec = file_data.get(field)
+            if _from_folder(spec, base_dir) != spec:
+                file_data = {**file_data, field: _from_folder(spec, base_dir)}
+        system = file_data.get("system", "flexible_joint")
         builtin = BUILTIN_SCENARIOS.get(base_name)
         builtin = builtin() if builtin is not None else None
         if builtin is not None and builtin.system == system:
