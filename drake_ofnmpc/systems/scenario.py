@@ -854,12 +854,13 @@ def load_scenario(
             if _from_folder(spec, base_dir) != spec:
                 file_data = {**file_data, field: _from_folder(spec, base_dir)}
         system = file_data.get("system", "flexible_joint")
-        builtin = BUILTIN_SCENARIOS.get(base_name)
-        builtin = builtin() if builtin is not None else None
-        if builtin is not None and builtin.system == system:
-            base = builtin  # e.g. a file on top of 'two_link'
+        builtin = None
+        if base_name in BUILTIN_SCENARIOS:
+            builtin = _fast_load(_builtin_text(base_name))
+        if builtin is not None and builtin.get("system", "flexible_joint") == system:
+            data = builtin  # e.g. a file on top of 'two_link'
         elif system != "flexible_joint":
-            base = user_system_scenario(system, base_dir)
+            data = _fast_load(scenario_to_yaml(user_system_scenario(system, base_dir)))
             obs = file_data.get("observer")
             if isinstance(obs, dict) and "initial_estimate" not in obs:
                 # the stated rule: a zero initial estimate unless given
@@ -870,8 +871,7 @@ def load_scenario(
                     "initial_estimate": [0.0] * (um.n + um.m),  # m(r + 3)
                 }
         else:
-            base = _builtin("state_feedback")
-        data = _fast_load(scenario_to_yaml(base))
+            data = _fast_load(_builtin_text("state_feedback"))
         data = _merge(data, file_data)
     data = _apply_overrides(data, overrides)
     _explicit_integration(data, file_data, overrides)
