@@ -33,6 +33,7 @@ from .models.flexible_joint import (
 from .models.interface import PredictionModel, SystemModel
 from .systems.diagrams import (
     ClosedLoopResult,
+    add_closed_loop,
     add_output_feedback,
     build_closed_loop,
     make_controller,
@@ -67,6 +68,7 @@ __all__ = [
     "STATE_NAMES",
     "SymbolicExtendedHighGainObserver",
     "SymbolicFlexibleJointManipulator",
+    "add_closed_loop",
     "add_output_feedback",
     "restart_at_samples",
     "Scenario",

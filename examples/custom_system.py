@@ -18,8 +18,15 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_ofnmpc import ControllerConfig, NmpcController, ObserverConfig, SystemModel
-from drake_ofnmpc.systems.diagrams import add_output_feedback, restart_at_samples
+from drake_ofnmpc import (
+    ControllerConfig,
+    NmpcController,
+    ObserverConfig,
+    SystemModel,
+    add_closed_loop,
+    add_output_feedback,
+    restart_at_samples,
+)
 
 
 def cart_pole(X, u, mc=1.0, mp=0.1, l=0.5, g=9.81):
@@ -105,12 +112,10 @@ def main(argv=None) -> int:
     model = SystemModel(cart_pole, n=4, m=1, name="cart_pole")
     config = ControllerConfig(**CART_POLE_CONTROLLER, mode=args.mode)
     builder = DiagramBuilder()
-    plant = builder.AddSystem(model.plant())
-    nmpc = builder.AddSystem(NmpcController(config, model.prediction_model()))
-    builder.Connect(
-        plant.get_output_port_state(), nmpc.get_input_port_estimated_state()
+    loop = add_closed_loop(
+        builder, model.plant(), NmpcController(config, model.prediction_model())
     )
-    builder.Connect(nmpc.get_output_port_control(), plant.get_input_port_u())
+    plant, nmpc = loop["plant"], loop["controller"]
     logger = LogVectorOutput(plant.get_output_port_state(), builder, config.delta)
     diagram = builder.Build()
 

@@ -23,7 +23,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_ofnmpc import ControllerConfig, NmpcController, SystemModel
+from drake_ofnmpc import ControllerConfig, NmpcController, SystemModel, add_closed_loop
 
 
 def cart_pole(X, u, mc=1.0, mp=0.1, l=0.5, g=9.81):
@@ -61,11 +61,12 @@ config = ControllerConfig(
 # -----------
 # The plant's state is fed back directly (state feedback); the controller
 # is a discrete-update system whose output is held between samples.
+# `add_closed_loop` adds both and wires plant.state → controller → plant.u.
 builder = DiagramBuilder()
-plant = builder.AddSystem(model.plant())
-nmpc = builder.AddSystem(NmpcController(config, model.prediction_model()))
-builder.Connect(plant.get_output_port_state(), nmpc.get_input_port_estimated_state())
-builder.Connect(nmpc.get_output_port_control(), plant.get_input_port_u())
+loop = add_closed_loop(
+    builder, model.plant(), NmpcController(config, model.prediction_model())
+)
+plant, nmpc = loop["plant"], loop["controller"]
 state_log = LogVectorOutput(plant.get_output_port_state(), builder, config.delta)
 input_log = LogVectorOutput(nmpc.get_output_port_control(), builder, config.delta)
 diagram = builder.Build()

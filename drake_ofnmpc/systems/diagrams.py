@@ -227,13 +227,9 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         zero.set_name("no_disturbance")
         builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
     ctrl = builder.AddSystem(make_controller(scenario))
-    builder.Connect(ctrl.get_output_port_control(), plant.get_input_port_u())
     period = scenario.controller.delta / log_substeps
-    parts = {"plant": plant, "controller": ctrl}
     if scenario.observer is None:
-        builder.Connect(
-            plant.get_output_port_state(), ctrl.get_input_port_estimated_state()
-        )
+        parts = add_closed_loop(builder, plant, ctrl)
     else:
         if user is not None:
             nf = user.normal_form()
@@ -258,25 +254,25 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         else:
             obs = ExtendedHighGainObserver(nf, scenario.observer, name="observer")
         obs = builder.AddSystem(obs)
-        y_port = plant.get_output_port_y()
+        sensor = []
         if unc.noise_std > 0 and held is None:
-            y_port = add_measurement_noise(builder, y_port, unc)
+            sensor.append(lambda b, y: add_measurement_noise(b, y, unc))
+        channel = []
         if f.measurement:
-            ch = builder.AddSystem(MeasurementChannel(f))
-            builder.Connect(y_port, ch.get_input_port(0))
-            y_port = ch.get_output_port(0)
-            builder.Connect(
-                ch.get_output_port(1), ctrl.get_input_port_measurement_fault()
-            )
-            parts["measurement_channel"] = ch
-        builder.Connect(y_port, obs.get_input_port_observed_system_output())
-        builder.Connect(
-            ctrl.get_output_port_control(), obs.get_input_port_observed_system_input()
-        )
-        builder.Connect(
-            obs.get_output_port_estimated_state(), ctrl.get_input_port_estimated_state()
-        )
-        parts["observer"] = obs
+
+            def through_channel(b, y):
+                ch = b.AddSystem(MeasurementChannel(f))
+                b.Connect(y, ch.get_input_port(0))
+                b.Connect(
+                    ch.get_output_port(1), ctrl.get_input_port_measurement_fault()
+                )
+                channel.append(ch)
+                return ch.get_output_port(0)
+
+            sensor.append(through_channel)
+        parts = add_closed_loop(builder, plant, ctrl, obs, measurement=sensor)
+        if channel:
+            parts["measurement_channel"] = channel[0]
         lx = LogVectorOutput(obs.get_output_port_estimated_state(), builder, period)
         lx.set_name("estimate_logger")
         lo = LogVectorOutput(obs.get_output_port_observer_state(), builder, period)
@@ -360,10 +356,8 @@ def add_output_feedback(
     if plant is None:
         plant = model.plant(f"{pre}plant" if name else None)
     plant = builder.AddSystem(plant) if not _in_builder(builder, plant) else plant
-    plant_u, plant_y = (
-        _port(plant, "input", "u", model.m),
-        _port(plant, "output", "y", nf.m),
-    )
+    _port(plant, "input", "u", model.m, "add_output_feedback")
+    _port(plant, "output", "y", nf.m, "add_output_feedback")
     obs = builder.AddSystem(
         SymbolicExtendedHighGainObserver(
             nf, observer_config, name=f"{pre}observer" if name else None
@@ -376,18 +370,57 @@ def add_output_feedback(
             name=f"{pre}nmpc" if name else None,
         )
     )
-    builder.Connect(plant_y, obs.get_input_port_observed_system_output())
-    builder.Connect(ctrl.get_output_port_control(), plant_u)
-    builder.Connect(
-        ctrl.get_output_port_control(), obs.get_input_port_observed_system_input()
-    )
-    builder.Connect(
-        obs.get_output_port_estimated_state(), ctrl.get_input_port_estimated_state()
-    )
-    return {"plant": plant, "observer": obs, "controller": ctrl}
+    return add_closed_loop(builder, plant, ctrl, obs)
 
 
-def _port(system, kind: str, name: str, size: int):
+def add_closed_loop(builder, plant, controller, observer=None, measurement=()):
+    """Wires a closed loop in `builder` — the one assembly every loop of the
+    package goes through (`build_closed_loop`, `add_output_feedback`):
+
+        state feedback:   plant.state → controller → plant.u
+        output feedback:  plant.y → measurement … → observer → X̂ →
+                          controller → plant.u and observer.u
+
+    plant: any Drake System (a LeafSystem or a Diagram) with an input port
+    named `u` and an output port `state` (state feedback) or `y` (output
+    feedback), of the controller's sizes; controller: an `NmpcController`;
+    observer: an `ExtendedHighGainObserver` or its symbolic version, or
+    None for state feedback; measurement: functions f(builder, y_port) ->
+    y_port applied in order to the measured output before the observer
+    (noise, faults, a sensor model of your own). Systems not yet in
+    `builder` are added, in the order plant, controller, observer.
+    Returns {'plant', 'controller'} (and 'observer')."""
+    for system in (plant, controller, observer):
+        if system is not None and not _in_builder(builder, system):
+            builder.AddSystem(system)
+    m, n = controller.m, controller.n
+    builder.Connect(controller.get_output_port_control(), _port(plant, "input", "u", m))
+    parts = {"plant": plant, "controller": controller}
+    if observer is None:
+        builder.Connect(
+            _port(plant, "output", "state", n),
+            controller.get_input_port_estimated_state(),
+        )
+        return parts
+    y = _port(
+        plant, "output", "y", observer.get_input_port_observed_system_output().size()
+    )
+    for step in measurement:
+        y = step(builder, y)
+    builder.Connect(y, observer.get_input_port_observed_system_output())
+    builder.Connect(
+        controller.get_output_port_control(),
+        observer.get_input_port_observed_system_input(),
+    )
+    builder.Connect(
+        observer.get_output_port_estimated_state(),
+        controller.get_input_port_estimated_state(),
+    )
+    parts["observer"] = observer
+    return parts
+
+
+def _port(system, kind: str, name: str, size: int, owner: str = "add_closed_loop"):
     """The `name` port of any Drake System (a LeafSystem or a Diagram that
     exports it), of the size the model says; ValueError naming what is
     missing or wrong."""
@@ -398,7 +431,7 @@ def _port(system, kind: str, name: str, size: int):
     if not has(name):
         names = [ports(i).get_name() for i in range(count)]
         raise ValueError(
-            f"add_output_feedback: plant {system.get_name()!r} has no {kind} port "
+            f"{owner}: plant {system.get_name()!r} has no {kind} port "
             f"{name!r} (its {kind} ports: {', '.join(names) or 'none'}); export "
             f"one named {name!r} (DiagramBuilder.Export{kind.title()}(..., "
             f"{name!r}))"
@@ -406,7 +439,7 @@ def _port(system, kind: str, name: str, size: int):
     port = get(name)
     if port.size() != size:
         raise ValueError(
-            f"add_output_feedback: plant {system.get_name()!r} {kind} port "
+            f"{owner}: plant {system.get_name()!r} {kind} port "
             f"{name!r} has size {port.size()}, the model needs {size}"
         )
     return port
