@@ -375,7 +375,7 @@ def add_output_feedback(
 
 def add_closed_loop(builder, plant, controller, observer=None, measurement=()):
     """Wires a closed loop in `builder` — the one assembly every loop of the
-    package goes through (`build_closed_loop`, `add_output_feedback`):
+    package goes through (`build_closed_loop`, `add_output_feedback`)::
 
         state feedback:   plant.state → controller → plant.u
         output feedback:  plant.y → measurement … → observer → X̂ →
