@@ -101,3 +101,18 @@ def test_output_feedback_example(tmp_path):
 def test_bad_arguments_exit_2(tmp_path):
     out = run("state_feedback.py", tmp_path, "--set", "controller.N=0")
     assert out.returncode == 2 and "ControllerConfig.N = 0" in out.stderr
+
+
+def test_mimo_example(tmp_path):
+    """examples/mimo_system.py: a user's m = 2 system with a non-diagonal
+    C_σ under output feedback through add_closed_loop, ≤ 60 lines of code;
+    it ends inside the report's ball ‖X‖ ≤ 0.05 (measured 6e-3 at 3 s)."""
+    src = (ROOT / "examples" / "mimo_system.py").read_text().splitlines()
+    code = [s for s in src if s.strip() and not s.strip().startswith("#")]
+    assert len(code) <= 60, len(code)
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "mimo_system.py")],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout)["final_norm"] < 0.05
