@@ -77,7 +77,7 @@ CONTROLLER_CASES = [
     "field, bad", [(f, b) for f, bs in CONTROLLER_CASES for b in bs]
 )
 def test_controller_config(field, bad):
-    cfg = ControllerConfig()
+    cfg = ControllerConfig(terminal_set="box", terminal_box=[0.5, 1.0, 0.5, 1.0])
     setattr(cfg, field, bad)
     needle = re.escape(f"ControllerConfig.{field} =")
     with pytest.raises(ValueError, match=needle):

@@ -278,3 +278,27 @@ def test_a_model_too_large_to_differentiate_is_declined_at_once():
         sm.prediction_model(), np.eye(n), [[1.0]], 1e3, alpha="sampled"
     )
     assert ti.alpha_source == "sampled" and math.isfinite(ti.alpha)
+
+
+def test_an_enclosure_that_overflows_proves_nothing():
+    """Where the interval enclosure of the top derivative overflows (inf
+    entries: the two-link arm without state bounds, at its vast α_lin), the
+    remainder bound is +inf — that level is not proved and the search goes
+    down — never NaN or a linear-algebra error that ends the run."""
+    c = 3.0
+    sm = SystemModel(
+        lambda X, u: np.array(
+            [X[1], u[0] + c * (np.sinh(X[0]) - X[0]) + np.sinh(X[1]) - X[1]]
+        ),
+        2,
+        1,
+    )
+    model = sm.prediction_model()
+    ti = compute_terminal_ingredients(model, np.eye(2), [[1.0]], 1e3, None, 0.5)
+    AK = ti.A - ti.B @ ti.K
+    bound = C._Bound(C._Taylor(model, ti.K, AK), ti.P, ti.kappa)
+    d = len(bound.t.variables)
+    assert d == 2  # (0·inf in the bound's products is what gave NaN)
+    D = np.full((d,) * bound.t.order, np.inf)
+    assert bound.remainder_form(D) == math.inf
+    assert math.isfinite(bound.remainder_form(np.ones((d,) * bound.t.order)))

@@ -31,8 +31,12 @@ def frozen_clock():
     return 0.0
 
 
+# the thesis's Table 3.2 settings (its scenario file), which these tests use
+THESIS = load_scenario("state_feedback").controller
+
+
 def controller(clock=frozen_clock, **kw):
-    return NmpcController(ControllerConfig(**kw), MODEL, clock=clock)
+    return NmpcController(dataclasses.replace(THESIS, **kw), MODEL, clock=clock)
 
 
 def step(ctrl, x, context=None):
@@ -274,7 +278,7 @@ def test_never_needs_snopt(solver):
 )
 def test_construction_errors(kw, needle):
     with pytest.raises(ValueError, match=needle):
-        NmpcController(dataclasses.replace(ControllerConfig(), **kw), MODEL)
+        NmpcController(dataclasses.replace(THESIS, **kw), MODEL)
 
 
 def test_wrong_argument_types():

@@ -190,7 +190,7 @@ def test_error_small_after_transient_and_shrinks_with_e():
 
 
 def test_saturated_estimate_respects_levels_during_peaking():
-    cfg = ObserverConfig(e=0.01)
+    cfg = ObserverConfig(e=0.01, initial_estimate=[0.9, 0.0, 0.9, 0.0, 0.0])
     X0 = np.array([0.5, 0.0, 0.5, 0.0])
     t, X, Xh, raw = open_loop(cfg, X0, cfg.initial_estimate, 0.03, accuracy=1e-3)
     assert np.abs(raw[:, 4]).max() > cfg.sat_sigma or np.abs(raw[:, 1]).max() > 5

@@ -201,10 +201,29 @@ def test_dataclass_validate_direct():
     with pytest.raises(ValueError, match="sat_sigma"):
         ObserverConfig(sat_sigma=float("nan")).validate()
     ControllerConfig().validate(n=4, m=1)
+    ControllerConfig().validate(n=3, m=1)  # its defaults are sized by the model
     with pytest.raises(ValueError, match=r"must be \(3, 3\)"):
-        ControllerConfig().validate(n=3, m=1)
+        ControllerConfig(Q=np.eye(4).tolist()).validate(n=3, m=1)
+    with pytest.raises(ValueError, match="terminal_box = null: terminal_set 'box'"):
+        ControllerConfig(terminal_set="box").validate(n=3, m=1)
     Scenario().validate()
     assert math.isclose(ControllerConfig().interval, 0.01)
+
+
+def test_python_defaults_follow_the_model_not_the_thesis():
+    """ControllerConfig() and ObserverConfig() carry nothing sized for the
+    manipulator: Q = I_n, R = I_m, no state bounds, the QIH ellipsoid, a
+    zero initial estimate — for any n, m, r."""
+    c = ControllerConfig()
+    for n, m in ((3, 1), (8, 2)):
+        Q, R = c.weights(n, m)
+        np.testing.assert_array_equal(Q, np.eye(n))
+        np.testing.assert_array_equal(R, np.eye(m))
+        assert c.state_bounds(n) == (None, None)
+    assert c.terminal_set == "ellipsoid" and c.terminal_box is None
+    o = ObserverConfig()
+    assert o.initial_state(2, 1) == [0.0] * 5
+    assert o.initial_state(3, 2) == [0.0] * 12
 
 
 def test_exponent_without_dot_is_a_float():

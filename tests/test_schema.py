@@ -78,6 +78,8 @@ def _validate(cls, field, value):
         end = field.replace("_start", "_end")
         setattr(cfg, end, 1e9)
     setattr(cfg, field, value)
+    if cls is ControllerConfig and field == "terminal_box":
+        cfg.terminal_set = "box"  # the box is checked where it is used
     if cls is ControllerConfig:
         cfg.validate(n=4, m=1)
     elif cls is ObserverConfig:

@@ -221,7 +221,7 @@ def test_channel_eigenvalues_against_drake_linearize():
 def test_observer_refuses_wrong_sizes_and_gains():
     nf = two_link_model().normal_form()
     with pytest.raises(ValueError, match="initial_estimate.*must have 10 entries"):
-        ExtendedHighGainObserver(nf, ObserverConfig())  # the single link's 5
+        ExtendedHighGainObserver(nf, ObserverConfig(initial_estimate=[0.0] * 5))
     with pytest.raises(ValueError, match="ObserverConfig.saturation = .*10 levels"):
         ExtendedHighGainObserver(
             nf, ObserverConfig(initial_estimate=[0.0] * 10, saturation=[1.0] * 5)
@@ -403,10 +403,17 @@ def test_scenarios_refuse_wrong_sizes():
         )
 
 
-def test_controller_config_defaults_refused_for_the_arm():
-    """The single link's default Q (4×4) does not fit n = 8: named error."""
+def test_controller_config_defaults_follow_the_arm():
+    """ControllerConfig() is sized by the model (Q = I_8, R = I_2, the QIH
+    ellipsoid), and a Q of the single link's size is refused, named."""
+    model = two_link_model().prediction_model()
+    # a given level: the certificate is not what this test is about
+    ctrl = NmpcController(ControllerConfig(terminal_alpha=1.0), model)
+    np.testing.assert_array_equal(ctrl.description.Q, np.eye(8))
+    np.testing.assert_array_equal(ctrl.description.R, np.eye(2))
+    assert ctrl.description.terminal.kind == "ellipsoid"
     with pytest.raises(ValueError, match="ControllerConfig.Q"):
-        NmpcController(ControllerConfig(), two_link_model().prediction_model())
+        NmpcController(ControllerConfig(Q=np.eye(4).tolist()), model)
 
 
 # ------------------------------------------------------------ closed loops

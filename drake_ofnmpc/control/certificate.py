@@ -394,6 +394,8 @@ class _Bound:
         (P⁻¹)_ZZ; the rows of C⁻¹(L⁻ᵀ)_Z are orthonormal, so this is the
         norm of the form in y)."""
         o, d = D.ndim, D.shape[0]
+        if not np.all(np.isfinite(D)):
+            return math.inf  # the enclosure overflowed: nothing proved here
         h = o // 2
         Dm = D.reshape(d**h, d ** (o - h))
         if self.signs is None:

@@ -19,12 +19,19 @@ MODES = ("converged", "rti", "sqp")
 
 @dataclasses.dataclass
 class ControllerConfig:
-    """Sampled-data QIH-NMPC settings (eq 3.2, Table 3.2, section 3.6)."""
+    """Sampled-data QIH-NMPC settings (eq 3.2, docs/theory.md §2, §3).
 
-    Q: list[list[float]] = dataclasses.field(default_factory=lambda: np.eye(4).tolist())
-    """State weight of the stage cost X'QX (positive semidefinite)."""
-    R: list[list[float]] = dataclasses.field(default_factory=lambda: [[1.0]])
-    """Input weight of the stage cost u'Ru (positive definite)."""
+    What depends on the model's size defaults to what the model implies:
+    Q = I_n, R = I_m, no state bounds, the QIH ellipsoid as terminal set.
+    The thesis's values (Table 3.2, section 3.6) are in its scenario files
+    (drake_ofnmpc/scenarios/)."""
+
+    Q: list[list[float]] | None = None
+    """State weight of the stage cost X'QX (n × n, positive semidefinite);
+    null: the identity I_n."""
+    R: list[list[float]] | None = None
+    """Input weight of the stage cost u'Ru (m × m, positive definite); null:
+    the identity I_m."""
     Tp: float = 0.2
     """Prediction horizon [s]."""
     N: int = 20
@@ -40,7 +47,7 @@ class ControllerConfig:
     """Lower bound of each input channel (m entries, each < 0); null: −u_max."""
     u_upper: list[float] | None = None
     """Upper bound of each input channel (m entries, each > 0); null: u_max."""
-    x_max: list[float] | None = dataclasses.field(default_factory=lambda: [1.5] * 4)
+    x_max: list[float] | None = None
     """State bounds |X_j| ≤ x_max[j] at the nodes after the initial one
     (null: none), unless x_lower / x_upper give each component's own."""
     x_lower: list[float] | None = None
@@ -49,12 +56,12 @@ class ControllerConfig:
     x_upper: list[float] | None = None
     """Upper bound of each state component at nodes 1 … N (n entries, each
     > 0; .inf: none); null: x_max."""
-    terminal_set: str = "box"
-    """'box' (thesis section 3.6), 'ellipsoid' (QIH Ω_α), or 'none'."""
-    terminal_box: list[float] = dataclasses.field(
-        default_factory=lambda: [0.5, 1.0, 0.5, 1.0]
-    )
-    """Half-widths of the terminal box |X_j(t+Tp)| ≤ terminal_box[j]."""
+    terminal_set: str = "ellipsoid"
+    """'ellipsoid' (the QIH region Ω_α), 'box' (thesis section 3.6: needs
+    terminal_box), or 'none'."""
+    terminal_box: list[float] | None = None
+    """Half-widths of the terminal box |X_j(t+Tp)| ≤ terminal_box[j] (n
+    entries; required by terminal_set 'box')."""
     terminal_penalty: bool = True
     """Add the QIH terminal penalty X'PX."""
     kappa_fraction: float = 0.5
@@ -142,9 +149,14 @@ class ControllerConfig:
         n, m: the model's numbers of states and inputs, which the sizes of
         Q, R and the bounds must match (None: not checked)."""
         o = "ControllerConfig"
-        Q = V.matrix(o, "Q", self.Q, n, definite="semi")
-        V.matrix(o, "R", self.R, m, definite="positive")
-        nx = Q.shape[0]
+        nx = n
+        if self.Q is not None:
+            nx = V.matrix(o, "Q", self.Q, n, definite="semi").shape[0]
+        for sized in (self.x_max, self.x_lower, self.x_upper, self.terminal_box):
+            if nx is None and isinstance(sized, (list, tuple)):
+                nx = len(sized)  # no model given: the first sized field says n
+        if self.R is not None:
+            V.matrix(o, "R", self.R, m, definite="positive")
         Tp = V.positive(o, "Tp", self.Tp)
         delta = V.positive(o, "delta", self.delta)
         N = V.integer(o, "N", self.N, 1, V.MAX_HORIZON_NODES)
@@ -169,6 +181,11 @@ class ControllerConfig:
         x_lo, _ = V.state_bounds(o, nx, self.x_max, self.x_lower, self.x_upper)
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
         if self.terminal_set == "box":  # (sized by the model only when used)
+            if self.terminal_box is None:
+                raise ValueError(
+                    f"{o}.terminal_box = null: terminal_set 'box' needs the box's "
+                    "half-widths, one per state (or terminal_set: ellipsoid)"
+                )
             V.vector(
                 o,
                 "terminal_box",
@@ -191,9 +208,9 @@ class ControllerConfig:
             if getattr(self, name) is not None:
                 V.positive(o, name, getattr(self, name), hi=1e8)
         if self.soft_state_components is not None:
-            idx = V.index_set(
-                o, "soft_state_components", self.soft_state_components, nx
-            )
+            idx = self.soft_state_components
+            if nx is not None:
+                idx = V.index_set(o, "soft_state_components", idx, nx)
             if x_lo is None:
                 raise ValueError(
                     f"{o}.soft_state_components = {V.show(idx)}: there are no state "
@@ -252,6 +269,13 @@ class ControllerConfig:
         """The solver actually used: `solver` in mode 'converged', else the
         SQP (the fast modes are SQP variants)."""
         return self.solver if self.mode == "converged" else "sqp"
+
+    def weights(self, n: int, m: int):
+        """(Q, R) as arrays for a model of n states and m inputs (the
+        identities where they are null)."""
+        Q = np.eye(n) if self.Q is None else np.asarray(self.Q, float)
+        R = np.eye(m) if self.R is None else np.asarray(self.R, float)
+        return Q, R
 
     def input_bounds(self, m: int):
         """(lower, upper) of the m input channels (`validation.input_bounds`)."""

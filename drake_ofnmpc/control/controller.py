@@ -166,8 +166,7 @@ class NmpcController(LeafSystem):
         self.model = model
         n, m = model.n, model.m
         self.n, self.m = n, m
-        Q = np.asarray(config.Q, float)
-        R = np.asarray(config.R, float)
+        Q, R = config.weights(n, m)
         if terminal is None:
             x_lo, x_hi = config.state_bounds(n)
             terminal = compute_terminal_ingredients(

@@ -333,8 +333,8 @@ class OcpDescription:
             soft_idx = tuple(int(j) for j in chosen if bounded[j])
         return cls(
             model=model,
-            Q=np.asarray(c.Q, float),
-            R=np.asarray(c.R, float),
+            Q=c.weights(n, m)[0],
+            R=c.weights(n, m)[1],
             horizon=c.Tp,
             nodes=c.N,
             u_lower=u_lo,

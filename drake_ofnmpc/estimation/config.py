@@ -37,10 +37,9 @@ class ObserverConfig:
     sat(ẑ2) and sat(σ̂); inf: no saturation. null: the per-channel levels
     sat_z1, sat_z2, sat_x (or sat_x1, sat_x2) and sat_sigma, for every
     channel."""
-    initial_estimate: list[float] = dataclasses.field(
-        default_factory=lambda: [0.9, 0.0, 0.9, 0.0, 0.0]
-    )
-    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂)(0), each block m wide."""
+    initial_estimate: list[float] | None = None
+    """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂)(0), each block m wide (m(r + 3) entries);
+    null: zero. (The thesis's, Table 4.1, is in its scenario files.)"""
 
     def validate(self, r: int = 2, m: int = 1) -> None:
         """r: relative degree of each output channel, m: number of channels
@@ -73,4 +72,12 @@ class ObserverConfig:
                     f"> 0 (inf: none), one per observer state (ẑ1, ẑ2, x̂1, …, x̂{r}, "
                     f"σ̂; each {m} wide)"
                 )
-        V.vector(o, "initial_estimate", self.initial_estimate, k)
+        if self.initial_estimate is not None:
+            V.vector(o, "initial_estimate", self.initial_estimate, k)
+
+    def initial_state(self, r: int = 2, m: int = 1) -> list[float]:
+        """The initial estimate (ẑ, x̂, σ̂)(0) of an observer with m channels
+        of relative degree r: `initial_estimate`, or zero where it is null."""
+        if self.initial_estimate is None:
+            return [0.0] * (m * (r + 3))
+        return [float(v) for v in self.initial_estimate]

@@ -217,7 +217,7 @@ class ExtendedHighGainObserver(LeafSystem):
         self._u_port = self.DeclareVectorInputPort("observed_system_input", m)
         self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
         # the default Context holds the config's initial estimate
-        initial = self._checked_state(config.initial_estimate)
+        initial = self._checked_state(config.initial_state(r, m))
         self.DeclareContinuousState(BasicVector(initial))
         self._xhat_port = self.DeclareVectorOutputPort(
             "estimated_state",
@@ -482,7 +482,9 @@ class SymbolicExtendedHighGainObserver(Diagram):
             self.peaking_scale[(2 + r) * m :] = c_sigma
         self._scaled = ~np.isnan(self.peaking_scale)
         # s₀ = g⁻¹(initial estimate): the default Context (s = 0) holds it
-        self._offset = self._g_inverse(ref._checked_state(config.initial_estimate))
+        self._offset = self._g_inverse(
+            ref._checked_state(config.initial_state(ref.r, ref.m))
+        )
         sv = np.array([Variable(f"s{i}") for i in range(nw)])
         arg = [sv[i] + o if o != 0.0 else sv[i] for i, o in enumerate(self._offset)]
         w = np.array(

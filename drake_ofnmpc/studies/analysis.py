@@ -64,8 +64,8 @@ def settling_time(t, X, band: float = 0.02) -> float:
 
 def closed_loop_cost(result: ClosedLoopResult) -> float:
     cfg = result.scenario.controller
-    Q = np.asarray(cfg.Q, float)
-    R = np.asarray(cfg.R, float)
+    U = result.u_samples
+    Q, R = cfg.weights(result.X.shape[1], U.shape[1] if U.ndim == 2 else 1)
     t, X = result.t, result.X
     s = np.einsum("ij,jk,ik->i", X, Q, X)
     cost = float(np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(t)))

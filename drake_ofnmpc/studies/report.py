@@ -177,8 +177,9 @@ def reproduce(
 
     # 2. Lemma 3.1 on the state-feedback loop.
     c = sf.controller
+    Q, R = c.weights(4, 1)  # the single link
     S_int = stage_integrals(
-        sf_res.t, sf_res.X, sf_res.t_samples, sf_res.u_samples, c.Q, c.R
+        sf_res.t, sf_res.X, sf_res.t_samples, sf_res.u_samples, Q, R
     )
     V = sf_res.diag("cost")
     feas = sf_res.diag("hard_feasible") > 0.5
@@ -204,7 +205,7 @@ def reproduce(
     )
 
     re_ = simulate(sfe)
-    S_e = stage_integrals(re_.t, re_.X, re_.t_samples, re_.u_samples, c.Q, c.R)
+    S_e = stage_integrals(re_.t, re_.X, re_.t_samples, re_.u_samples, Q, R)
     V_e, feas_e = re_.diag("cost"), re_.diag("hard_feasible") > 0.5
     tol_e = lemma_tolerance(V_e, feas_e)
     lemma_e = value_decrease(V_e, S_e, feas_e, tol_e)
@@ -580,7 +581,7 @@ def _roa_setup(roa, of) -> str:
     vals = [[_num(r.get(k)) for r in any_loop["rows"]] for k in (a, b)]
     rng = [f"[{_fmt(min(v))}, {_fmt(max(v))}]" for v in vals]
     c = of.controller
-    Q, R = np.asarray(c.Q, float), np.asarray(c.R, float)
+    Q, R = c.weights(4, 1)
     q = (
         f"{_fmt(Q[0, 0])} I"
         if np.allclose(Q, Q[0, 0] * np.eye(len(Q)))
@@ -594,7 +595,7 @@ def _roa_setup(roa, of) -> str:
     )
     if "output" in roa:
         n = len(of.X0)
-        w0 = np.asarray(of.observer.initial_estimate, float)
+        w0 = np.asarray(of.observer.initial_state(), float)  # the single link
         offset = w0[:n] - np.asarray(of.X0, float)
         text += (
             "; output feedback starts every point with that scenario's initial "

@@ -104,8 +104,8 @@ def _list(v) -> str:
 
 
 def _estimate(sc, X0, m, rule):
-    w0 = np.asarray(sc.observer.initial_estimate, float)
     nx = len(X0)
+    w0 = np.asarray(sc.observer.initial_state(nx // m - 2, m), float)
     if rule == "offset":
         w = w0.copy()
         w[:nx] = X0 + (w0[:nx] - np.asarray(sc.X0, float))

@@ -47,7 +47,7 @@ def terminal_level_case(label, name, overrides=(), repeats=1, curve_levels=14):
     s = load_scenario(name, list(overrides))
     c = s.controller
     model = _model(s)
-    Q, R = np.asarray(c.Q, float), np.asarray(c.R, float)
+    Q, R = c.weights(model.n, model.m)
     bounds = c.input_bounds(model.m)
     x_sym = symmetric_state_bound(*c.state_bounds(model.n))
     args = (model, Q, R, bounds, x_sym, c.kappa_fraction)

@@ -615,9 +615,10 @@ def simulate(
         plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
     if "observer" in parts:
         obs = parts["observer"]
+        r, m = obs.r, obs.m
         obs.set_observer_state(
             obs.GetMyMutableContextFromRoot(context),
-            scenario.observer.initial_estimate,
+            scenario.observer.initial_state(r, m),
         )
     ctrl = parts["controller"]
     ctrl.solve_log.clear()
