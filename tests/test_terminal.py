@@ -96,3 +96,23 @@ def test_an_unstabilisable_model_gets_an_error_naming_the_cause():
     stable = PredictionModel(n=2, m=1, dynamics=lambda X, u: np.array([-X[0], u[0]]))
     t = compute_terminal_ingredients(stable, np.eye(2), [[1.0]], 1.0)
     assert t.alpha > 0  # an unreachable but stable mode is fine
+
+
+def test_a_badly_scaled_input_bound_still_gives_ingredients():
+    """|u| ≤ 1e6 on x'' = u + 3(sinh x − x): α_lin ≈ 1.2e12 is exact in
+    closed form (an SDP for it failed numerically at this scale), and the
+    certified level is the same as at |u| ≤ 1e3, where the decrease
+    condition binds, not the input bound (to the bisection's 1 %)."""
+    from drake_ofnmpc import SystemModel
+    from drake_ofnmpc.control import certificate as C
+
+    sm = SystemModel(
+        lambda X, u: np.array([X[1], u[0] + 3.0 * (np.sinh(X[0]) - X[0])]), 2, 1
+    )
+    pm = sm.prediction_model()
+    vast = compute_terminal_ingredients(pm, np.eye(2), [[1.0]], 1e6)
+    modest = compute_terminal_ingredients(pm, np.eye(2), [[1.0]], 1e3)
+    # (L) scales with the bound's square: α_lin ∝ d²
+    assert vast.alpha_linear == pytest.approx(modest.alpha_linear * 1e6, rel=1e-12)
+    assert vast.certificate.binding == "decrease condition"
+    assert vast.alpha == pytest.approx(modest.alpha, rel=2 * C.REL_TOL)

@@ -8,11 +8,11 @@ Offline, for a model f with f(0, 0) = 0:
 3. κ = kappa_fraction · (−max Re λ(A_K)), so 0 < κ < −max Re λ(A_K).
 4. P solves (A_K + κI)'P + P(A_K + κI) = −(Q + K'RK).
 5. α = min(α_lin, α_nl), Ω_α = {X : X'PX ≤ α}:
-   - α_lin (condition (a)) from an SDP through MathematicalProgram: minimise
-     γ = 1/α subject to, for every constraint row |c'X| ≤ d (the input
-     |K_i X| ≤ min(−u_lo,i, u_hi,i) and the state bounds |X_j| ≤ x_max_j),
-     [[d² γ, c'], [c, P]] ⪰ 0 — by the Schur complement this is exactly
-     max_{X'PX≤α} |c'X| = √(α c'P⁻¹c) ≤ d. Solved with Clarabel (or SCS).
+   - α_lin (condition (a)) in closed form: for every constraint row
+     |c'X| ≤ d (the input |K_i X| ≤ min(−u_lo,i, u_hi,i) and the state
+     bounds |X_j| ≤ x_max_j), max_{X'PX≤α} |c'X| = √(α c'P⁻¹c) ≤ d, so
+     α_lin = min_i d_i² / (c_i'P⁻¹c_i) (`certificate.alpha_linear_closed_form`;
+     an SDP would give the same number, up to its solver's tolerance).
    - condition (b): with φ(X) = f(X, −KX) − A_K X,
      d/dt X'PX = −X'(Q+K'RK)X − 2κX'PX + 2X'Pφ, so the decrease
      d/dt X'PX ≤ −X'(Q+K'RK)X holds on Ω_α if X'Pφ(X) ≤ κ X'PX there.
@@ -35,7 +35,6 @@ import typing
 
 import numpy as np
 from pydrake.math import RealContinuousLyapunovEquation
-from pydrake.solvers import ClarabelSolver, MathematicalProgram, ScsSolver
 from pydrake.systems.controllers import LinearQuadraticRegulator
 
 
@@ -58,12 +57,10 @@ class TerminalIngredients:
     alpha: float
     """The level of Ω_α the controller uses (see alpha_source)."""
     alpha_linear: float
-    """Largest α for which u = −KX meets input and state bounds (SDP)."""
+    """Largest α for which u = −KX meets input and state bounds (closed form)."""
     alpha_nonlinear: float
     """Largest sampled α (≤ alpha_linear) for which the decrease condition
     holds on the samples."""
-    sdp_solver: str
-    """The solver of the SDP behind alpha_linear."""
     alpha_source: str = "sampled"
     """'certified', 'falsified', 'sampled' or 'given' (a number)."""
     alpha_sampled: float = math.nan
@@ -88,35 +85,6 @@ def solve_terminal_lyapunov(A_K, kappa, Qstar):
     n = A_K.shape[0]
     # Drake: RealContinuousLyapunovEquation(A, Q) solves A'X + XA + Q = 0.
     return np.asarray(RealContinuousLyapunovEquation(A_K + kappa * np.eye(n), Qstar))
-
-
-def alpha_linear_sdp(P, rows, bounds, solver: str = "clarabel"):
-    """max α s.t. max_{X'PX≤α} |c_i'X| ≤ d_i for each row: an SDP in γ = 1/α."""
-    n = P.shape[0]
-    prog = MathematicalProgram()
-    gamma = prog.NewContinuousVariables(1, "gamma")[0]
-    for c, d in zip(rows, bounds):
-        c = np.asarray(c, float).reshape(n)
-        if not np.any(c):
-            continue
-        # M(γ) = [[d²γ, c'], [c, P]] ⪰ 0, written as M0 + γ M1.
-        M0 = np.zeros((n + 1, n + 1))
-        M0[0, 1:] = c
-        M0[1:, 0] = c
-        M0[1:, 1:] = P
-        M1 = np.zeros((n + 1, n + 1))
-        M1[0, 0] = d**2
-        prog.AddLinearMatrixInequalityConstraint([M0, M1], [gamma])
-    prog.AddLinearCost(gamma)
-    prog.AddBoundingBoxConstraint(0.0, np.inf, gamma)
-    s = ClarabelSolver() if solver == "clarabel" else ScsSolver()
-    result = s.Solve(prog)
-    if not result.is_success():
-        raise RuntimeError(
-            f"terminal-set SDP failed with {solver}: {result.get_solution_result()}"
-        )
-    g = float(result.GetSolution(gamma))
-    return math.inf if g <= 0 else 1.0 / g
 
 
 def decrease_condition_ratio(f, K, P, A_K, X: np.ndarray) -> np.ndarray:
@@ -183,7 +151,6 @@ def compute_terminal_ingredients(
     u_max,
     x_max=None,
     kappa_fraction: float = 0.5,
-    sdp_solver: str = "clarabel",
     samples: int = 2000,
     seed: int = 0,
     alpha="certified",
@@ -195,8 +162,7 @@ def compute_terminal_ingredients(
     bound, one number for every channel, a vector, or (lower, upper) per
     channel; x_max: the state bound |X_j| ≤ x_max_j the terminal set must
     keep (None: none); kappa_fraction: κ = kappa_fraction·(−max Re λ(A_K))
-    (docs/theory.md §3); sdp_solver: the
-    solver of the Lyapunov SDP; samples, seed: the random states of the
+    (docs/theory.md §3); samples, seed: the random states of the
     sampled estimate of α.
 
     alpha: which level the ingredients' `alpha` is — 'certified' (proved,
@@ -260,7 +226,9 @@ def compute_terminal_ingredients(
             e[j] = 1.0
             rows.append(e)
             bounds.append(float(np.asarray(x_max).reshape(n)[j]))
-    a_lin = alpha_linear_sdp(P, rows, bounds, sdp_solver)
+    from . import certificate as C
+
+    a_lin = C.alpha_linear_closed_form(P, rows, bounds)
     a_nl = alpha_nonlinear_sampled(model.f, K, P, A_K, kappa, a_lin, samples, seed=seed)
     ti = TerminalIngredients(
         A=A,
@@ -271,16 +239,12 @@ def compute_terminal_ingredients(
         alpha=min(a_lin, a_nl),
         alpha_linear=a_lin,
         alpha_nonlinear=a_nl,
-        sdp_solver=sdp_solver,
         alpha_source="sampled",
         alpha_sampled=min(a_lin, a_nl),
     )
-    from . import certificate as C
-
     if alpha == "certified":
-        exact_lin = C.alpha_linear_closed_form(P, rows, bounds)
         try:
-            cert = _certify_cached(model, K, P, A_K, kappa, exact_lin)
+            cert = _certify_cached(model, K, P, A_K, kappa, a_lin)
         except C.CertificateUnavailable as err:
             raise ValueError(
                 f"{o}: no certificate for the terminal level: {err}"
