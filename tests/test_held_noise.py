@@ -13,6 +13,7 @@ from scipy.linalg import expm
 
 from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.estimation.held_noise import (
+    HeldNoise,
     HeldNoiseSamples,
     NoiseModes,
 )
@@ -168,3 +169,29 @@ def test_two_channels_split_runs():
     )
     assert a.ok and b.ok
     assert np.abs(a.X - b.X).max() < 1e-5
+
+
+@pytest.mark.parametrize(
+    "make, needle",
+    [
+        (lambda: HeldNoise(-1e-6, 1e-3), r"HeldNoise\.std = "),
+        (lambda: HeldNoise(1e-5, 1e-3, seed=-1), r"HeldNoise\.seed = "),
+        (lambda: HeldNoise(1e-5, 0.0), r"HeldNoise\.period = "),
+        (lambda: HeldNoiseSamples(-1e-6, 0), r"HeldNoiseSamples\.std = "),
+        (lambda: HeldNoiseSamples(1e-5, -1), r"HeldNoiseSamples\.seed = "),
+        (lambda: HeldNoiseSamples(1e-5, 0, m=0), r"HeldNoiseSamples\.m = "),
+        (lambda: HeldNoiseSamples(1e-5, 0, m=1001), r"HeldNoiseSamples\.m = "),
+    ],
+)
+def test_bad_noise_settings_are_refused_by_name(make, needle):
+    """The lower edges of each range (a negative σ or seed, no channel)
+    and the upper edge of the channel count (1000) are refused; the edges
+    themselves are accepted."""
+    with pytest.raises(ValueError, match=needle):
+        make()
+
+
+def test_the_edges_of_the_noise_ranges_are_accepted():
+    assert HeldNoise(0.0, 1e-3, seed=0).std == 0.0
+    assert HeldNoiseSamples(0.0, 0, m=1).m == 1
+    assert HeldNoiseSamples(1e-5, 0, m=1000).m == 1000
