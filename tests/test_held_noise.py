@@ -33,7 +33,7 @@ def test_samples_are_the_documented_sequence():
     )
 
 
-@pytest.mark.parametrize("kind", ["observer", "complex"])
+@pytest.mark.parametrize("kind", ["observer", "complex", "real_first"])
 def test_modal_response_matches_the_matrix_exponential(kind):
     """ξ(τ) from the modal form = e^{Aτ}ξ0 + (e^{Aτ} − I)A⁻¹B n, exactly."""
     if kind == "observer":
@@ -41,6 +41,10 @@ def test_modal_response_matches_the_matrix_exponential(kind):
         _, parts = build_closed_loop(sc)
         obs = parts["observer"]
         A, _, B = obs.jacobians(np.zeros(5), np.zeros(1), np.zeros(1))
+    elif kind == "real_first":
+        # the slowest mode real (column 0), then a pair at the odd column 1
+        A = np.array([[-0.5, 0.0, 0.0], [1.0, -2.0, 3.0], [0.0, -3.0, -2.0]])
+        B = np.array([[1.0], [0.0], [1.0]])
     else:  # complex pairs and a real mode
         A = np.array(
             [
@@ -52,7 +56,8 @@ def test_modal_response_matches_the_matrix_exponential(kind):
         )
         B = np.array([[0.0], [1.0], [0.5], [1.0]])
     modes = NoiseModes(A, B)
-    assert sum(b != 0.0 for _, _, b in modes.blocks) == (0 if kind == "observer" else 2)
+    pairs = {"observer": 0, "complex": 2, "real_first": 1}[kind]
+    assert sum(b != 0.0 for _, _, b in modes.blocks) == pairs
     rng = np.random.default_rng(0)
     xi0 = rng.standard_normal(len(A))
     noise = rng.standard_normal(1)
@@ -76,8 +81,19 @@ def test_modal_response_matches_the_matrix_exponential(kind):
 def test_modes_refuse_unstable_or_malformed():
     with pytest.raises(ValueError, match="Hurwitz"):
         NoiseModes(np.array([[1.0]]), np.array([[1.0]]))
+    for marginal in (0.0, 0.5):  # a zero and a small positive eigenvalue
+        with pytest.raises(ValueError, match="Hurwitz"):
+            NoiseModes(np.array([[marginal]]), np.array([[1.0]]))
     with pytest.raises(ValueError, match="square"):
         NoiseModes(np.ones((2, 3)), np.ones((2, 1)))
+    stable = -np.eye(2)
+    for B in (np.ones((3, 1)), np.ones((1, 1)), np.ones(2), np.ones((2, 1, 1))):
+        with pytest.raises(ValueError, match="as many rows as A"):
+            NoiseModes(stable, B)  # rows ≠ n, or not a matrix
+    for A, B in ((np.array([[-1.0, np.nan], [0, -1]]), np.ones((2, 1))),
+                 (stable, np.array([[np.inf], [1.0]]))):  # fmt: skip
+        with pytest.raises(ValueError, match="finite"):
+            NoiseModes(A, B)
     with pytest.raises(ValueError, match="std"):
         HeldNoiseSamples(-1.0, 0)
 
@@ -195,3 +211,58 @@ def test_the_edges_of_the_noise_ranges_are_accepted():
     assert HeldNoise(0.0, 1e-3, seed=0).std == 0.0
     assert HeldNoiseSamples(0.0, 0, m=1).m == 1
     assert HeldNoiseSamples(1e-5, 0, m=1000).m == 1000
+
+
+def test_defaults_split_and_the_held_response():
+    """The documented defaults (one channel, seed 0); `split` of a state
+    vector; HeldNoiseResponse draws n_k at t_k = k·period, holds it, and
+    its ξ(t) continues ξ across a sample (no jump) and follows the modal
+    response between samples, at any time after t_k."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_ofnmpc.estimation.held_noise import HeldNoiseResponse
+
+    assert HeldNoiseSamples(1.0, 0).m == 1
+    h = HeldNoise(1e-3, 0.01)
+    assert h.seed == 0 and h.samples().m == 1
+    A = np.array([[-0.5, 0.0, 0.0], [1.0, -2.0, 3.0], [0.0, -3.0, -2.0]])
+    B = np.array([[1.0], [0.0], [1.0]])
+    modes = NoiseModes(A, B)
+    src = HeldNoiseResponse(h.samples(1), h.period, modes)
+    parts = src.split(np.arange(1.0 + 1 + 2 * 3))
+    assert parts[0] == 0.0
+    np.testing.assert_array_equal(parts[1], [1.0])
+    np.testing.assert_array_equal(parts[2], [2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(parts[3], [5.0, 6.0, 7.0])
+    sim = Simulator(src)
+    ctx = sim.get_mutable_context()
+    xi = lambda: src.xi(ctx)  # noqa: E731
+    sim.Initialize()
+    k = 0
+    xi_exact = np.zeros(3)  # ξ(0) = 0; then ξ' = Aξ + B n_k on each hold
+    for t in (0.004, 0.01, 0.017, 0.02, 0.0301):
+        # Drake: AdvanceTo(t_k) stops before the update at t_k
+        while (k + 1) * h.period < t - 1e-12:
+            tau = (k + 1) * h.period - k * h.period
+            n_k = h.samples(1)(k)
+            E = expm(A * tau)
+            xi_exact = E @ xi_exact + (E - np.eye(3)) @ np.linalg.solve(A, B @ n_k)
+            k += 1
+        sim.AdvanceTo(t)
+        tau = t - k * h.period
+        n_k = h.samples(1)(k)
+        E = expm(A * tau)
+        want = E @ xi_exact + (E - np.eye(3)) @ np.linalg.solve(A, B @ n_k)
+        np.testing.assert_allclose(
+            src.GetOutputPort("noise").Eval(ctx), n_k, rtol=0, atol=0
+        )
+        # values ~6e-6, round-off of the modal basis and of expm: measured
+        # 6e-20 (bound 1e-15)
+        np.testing.assert_allclose(xi(), want, rtol=0, atol=1e-15)
+    assert np.abs(xi_exact).max() > 1e-6  # the response is not trivially zero
+    no_modes = HeldNoiseResponse(h.samples(1), h.period)
+    assert no_modes.xi(no_modes.CreateDefaultContext()).shape == (0,)
+    with pytest.raises(ValueError, match="k = -1: must be >= 0"):
+        HeldNoiseSamples(1.0, 0)(-1)
+    with pytest.raises(ValueError, match="the modes take 1 noise channels"):
+        HeldNoiseResponse(HeldNoiseSamples(1.0, 0, m=2), 0.01, modes)
