@@ -33,7 +33,9 @@ def test_samples_are_the_documented_sequence():
     )
 
 
-@pytest.mark.parametrize("kind", ["observer", "complex", "real_first"])
+@pytest.mark.parametrize(
+    "kind", ["observer", "complex", "real_first", "pair_first", "slow_pair"]
+)
 def test_modal_response_matches_the_matrix_exponential(kind):
     """ξ(τ) from the modal form = e^{Aτ}ξ0 + (e^{Aτ} − I)A⁻¹B n, exactly."""
     if kind == "observer":
@@ -41,6 +43,14 @@ def test_modal_response_matches_the_matrix_exponential(kind):
         _, parts = build_closed_loop(sc)
         obs = parts["observer"]
         A, _, B = obs.jacobians(np.zeros(5), np.zeros(1), np.zeros(1))
+    elif kind == "pair_first":
+        # the slowest modes a pair (columns 0, 1), then a real one (column 2)
+        A = np.array([[-0.5, 1.0, 0.0], [-1.0, -0.5, 0.0], [1.0, 0.0, -2.0]])
+        B = np.array([[0.0], [1.0], [1.0]])
+    elif kind == "slow_pair":
+        # |λ| = 0.05: a pair whose imaginary part (0.01) is small but not round-off
+        A = np.array([[-0.05, 0.01], [-0.01, -0.05]])
+        B = np.array([[1.0], [0.0]])
     elif kind == "real_first":
         # the slowest mode real (column 0), then a pair at the odd column 1
         A = np.array([[-0.5, 0.0, 0.0], [1.0, -2.0, 3.0], [0.0, -3.0, -2.0]])
@@ -56,7 +66,8 @@ def test_modal_response_matches_the_matrix_exponential(kind):
         )
         B = np.array([[0.0], [1.0], [0.5], [1.0]])
     modes = NoiseModes(A, B)
-    pairs = {"observer": 0, "complex": 2, "real_first": 1}[kind]
+    pairs = {"observer": 0, "complex": 2, "real_first": 1, "pair_first": 1}
+    pairs = pairs.get(kind, 1)
     assert sum(b != 0.0 for _, _, b in modes.blocks) == pairs
     rng = np.random.default_rng(0)
     xi0 = rng.standard_normal(len(A))
@@ -84,8 +95,9 @@ def test_modes_refuse_unstable_or_malformed():
     for marginal in (0.0, 0.5):  # a zero and a small positive eigenvalue
         with pytest.raises(ValueError, match="Hurwitz"):
             NoiseModes(np.array([[marginal]]), np.array([[1.0]]))
-    with pytest.raises(ValueError, match="square"):
-        NoiseModes(np.ones((2, 3)), np.ones((2, 1)))
+    for shape in ((2, 3), (3, 2)):  # the package's refusal, not numpy's
+        with pytest.raises(ValueError, match="NoiseModes: A .*must be square"):
+            NoiseModes(-np.ones(shape), np.ones((shape[0], 1)))
     stable = -np.eye(2)
     for B in (np.ones((3, 1)), np.ones((1, 1)), np.ones(2), np.ones((2, 1, 1))):
         with pytest.raises(ValueError, match="as many rows as A"):
@@ -213,7 +225,8 @@ def test_the_edges_of_the_noise_ranges_are_accepted():
     assert HeldNoiseSamples(1e-5, 0, m=1000).m == 1000
 
 
-def test_defaults_split_and_the_held_response():
+@pytest.mark.parametrize("n", [3, 2])  # m + n even and odd (the slices' ends)
+def test_defaults_split_and_the_held_response(n):
     """The documented defaults (one channel, seed 0); `split` of a state
     vector; HeldNoiseResponse draws n_k at t_k = k·period, holds it, and
     its ξ(t) continues ξ across a sample (no jump) and follows the modal
@@ -225,34 +238,38 @@ def test_defaults_split_and_the_held_response():
     assert HeldNoiseSamples(1.0, 0).m == 1
     h = HeldNoise(1e-3, 0.01)
     assert h.seed == 0 and h.samples().m == 1
-    A = np.array([[-0.5, 0.0, 0.0], [1.0, -2.0, 3.0], [0.0, -3.0, -2.0]])
-    B = np.array([[1.0], [0.0], [1.0]])
+    if n == 3:
+        A = np.array([[-0.5, 0.0, 0.0], [1.0, -2.0, 3.0], [0.0, -3.0, -2.0]])
+        B = np.array([[1.0], [0.0], [1.0]])
+    else:
+        A = np.array([[-1.0, 4.0], [-4.0, -1.0]])
+        B = np.array([[0.0], [1.0]])
     modes = NoiseModes(A, B)
     src = HeldNoiseResponse(h.samples(1), h.period, modes)
-    parts = src.split(np.arange(1.0 + 1 + 2 * 3))
+    parts = src.split(np.arange(1.0 + 1 + 2 * n))
     assert parts[0] == 0.0
     np.testing.assert_array_equal(parts[1], [1.0])
-    np.testing.assert_array_equal(parts[2], [2.0, 3.0, 4.0])
-    np.testing.assert_array_equal(parts[3], [5.0, 6.0, 7.0])
+    np.testing.assert_array_equal(parts[2], np.arange(2.0, 2 + n))
+    np.testing.assert_array_equal(parts[3], np.arange(2.0 + n, 2 + 2 * n))
     sim = Simulator(src)
     ctx = sim.get_mutable_context()
     xi = lambda: src.xi(ctx)  # noqa: E731
     sim.Initialize()
     k = 0
-    xi_exact = np.zeros(3)  # ξ(0) = 0; then ξ' = Aξ + B n_k on each hold
+    xi_exact = np.zeros(n)  # ξ(0) = 0; then ξ' = Aξ + B n_k on each hold
     for t in (0.004, 0.01, 0.017, 0.02, 0.0301):
         # Drake: AdvanceTo(t_k) stops before the update at t_k
         while (k + 1) * h.period < t - 1e-12:
             tau = (k + 1) * h.period - k * h.period
             n_k = h.samples(1)(k)
             E = expm(A * tau)
-            xi_exact = E @ xi_exact + (E - np.eye(3)) @ np.linalg.solve(A, B @ n_k)
+            xi_exact = E @ xi_exact + (E - np.eye(n)) @ np.linalg.solve(A, B @ n_k)
             k += 1
         sim.AdvanceTo(t)
         tau = t - k * h.period
         n_k = h.samples(1)(k)
         E = expm(A * tau)
-        want = E @ xi_exact + (E - np.eye(3)) @ np.linalg.solve(A, B @ n_k)
+        want = E @ xi_exact + (E - np.eye(n)) @ np.linalg.solve(A, B @ n_k)
         np.testing.assert_allclose(
             src.GetOutputPort("noise").Eval(ctx), n_k, rtol=0, atol=0
         )
