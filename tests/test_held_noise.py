@@ -283,3 +283,29 @@ def test_defaults_split_and_the_held_response(n):
         HeldNoiseSamples(1.0, 0)(-1)
     with pytest.raises(ValueError, match="the modes take 1 noise channels"):
         HeldNoiseResponse(HeldNoiseSamples(1.0, 0, m=2), 0.01, modes)
+
+
+def test_sizes_and_conditioning_of_the_modes():
+    """A nearly defective A (eigenvector condition above 1e12) is refused;
+    300 states and 300 noise channels (beyond the integers Python caches,
+    where `is` and `==` part) are accepted; the state and the split of a
+    two-channel response; a response without modes holds (t_k, n_k) only."""
+    from drake_ofnmpc.estimation.held_noise import HeldNoiseResponse
+
+    with pytest.raises(ValueError, match="diagonalisable"):
+        NoiseModes(np.array([[-1.0, 1.0], [0.0, -1.0 - 1e-15]]), np.ones((2, 1)))
+    big = 300
+    modes = NoiseModes(-np.diag(np.arange(1.0, big + 1)), np.eye(big))
+    assert (modes.n, modes.m) == (big, big)
+    src = HeldNoiseResponse(HeldNoiseSamples(1.0, 0, m=big), 0.01, modes)
+    assert src.size == 1 + big + 2 * big
+    two = NoiseModes(np.array([[-1.0, 4.0], [-4.0, -1.0]]), np.eye(2))
+    src2 = HeldNoiseResponse(HeldNoiseSamples(1.0, 0, m=2), 0.01, two)
+    tk, noise, d, qinf = src2.split(np.arange(7.0))
+    assert tk == 0.0
+    np.testing.assert_array_equal(noise, [1.0, 2.0])
+    np.testing.assert_array_equal(d, [3.0, 4.0])
+    np.testing.assert_array_equal(qinf, [5.0, 6.0])
+    plain = HeldNoiseResponse(HeldNoiseSamples(1.0, 0, m=2), 0.01)
+    assert plain.size == 3
+    assert plain.GetOutputPort("response").size() == 3
