@@ -306,6 +306,8 @@ def test_sizes_and_conditioning_of_the_modes():
     np.testing.assert_array_equal(noise, [1.0, 2.0])
     np.testing.assert_array_equal(d, [3.0, 4.0])
     np.testing.assert_array_equal(qinf, [5.0, 6.0])
+    with pytest.raises(ValueError, match="the modes take 2 noise channels"):
+        HeldNoiseResponse(HeldNoiseSamples(1.0, 0, m=1), 0.01, two)  # and 1 < 2
     plain = HeldNoiseResponse(HeldNoiseSamples(1.0, 0, m=2), 0.01)
     assert plain.size == 3
     assert plain.GetOutputPort("response").size() == 3
