@@ -407,9 +407,12 @@ class _Bound:
         sh = np.array([_kron_power(s[None, :], h)[0] for s in self.signs])
         sk = np.array([_kron_power(s[None, :], o - h)[0] for s in self.signs])
         # (SC)^⊗k = S^⊗k C^⊗k, S^⊗k the diagonal of signs s^⊗k
-        M = np.matmul(np.matmul(A.T, sh[:, :, None] * Dm[None] * sk[:, None, :]), B)
-        # ‖M‖² = λ_max(MM'), on the smaller side
-        G = np.matmul(M, np.swapaxes(M, 1, 2))
+        with np.errstate(over="ignore"):  # a bound too large: inf, checked below
+            M = np.matmul(np.matmul(A.T, sh[:, :, None] * Dm[None] * sk[:, None, :]), B)
+            # ‖M‖² = λ_max(MM'), on the smaller side
+            G = np.matmul(M, np.swapaxes(M, 1, 2))
+        if not np.all(np.isfinite(G)):
+            return math.inf  # beyond floating point: nothing proved at this level
         top = np.linalg.eigvalsh(G)[:, -1].max()
         return float(math.sqrt(max(top, 0.0)) * (1 + 1e-12))
 
