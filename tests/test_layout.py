@@ -2,7 +2,7 @@
 package goes downward or within its own layer, and no module reads another
 module's private attributes.
 
-    base (validation, provenance, progress, browser, outdir, sources)
+    base (validation, provenance, progress, browser, outdir, sources, exports)
     < models < estimation, control < systems < studies < cli"""
 
 import ast
@@ -16,6 +16,7 @@ LAYER = {
     "browser": 0,
     "outdir": 0,
     "sources": 0,
+    "exports": 0,
     "models": 1,
     "estimation": 2,
     "control": 2,

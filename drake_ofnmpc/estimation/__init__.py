@@ -1,21 +1,11 @@
 """State estimation: the extended high-gain + high-gain observer and its config."""
 
-# The names a user imports from this subpackage (docs/api), loaded on
-# first use so that importing one module does not import the others.
-_WHERE = {
-    "HeldNoise": "held_noise",
-}
+from ..exports import lazy_exports
 
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name):
-    if name in _WHERE:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_WHERE))
+# The names a user imports from this subpackage (docs/api).
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        "HeldNoise": "held_noise",
+    },
+)

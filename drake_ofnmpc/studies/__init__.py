@@ -1,28 +1,18 @@
 """Studies: experiments, sweeps, Monte Carlo, robustness, verdicts, report, metrics and figures."""
 
-# The names a user imports from this subpackage (docs/api), loaded on
-# first use so that importing one module does not import the others.
-_WHERE = {
-    "run_experiment": "experiments",
-    "run_sweep": "sweep",
-    "run_roa": "roa",
-    "run_montecarlo": "montecarlo",
-    "local_cluster": "engine",
-    "value_decrease": "verdicts",
-    "ball_entry_time": "verdicts",
-    "fit_order": "verdicts",
-}
+from ..exports import lazy_exports
 
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name):
-    if name in _WHERE:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_WHERE))
+# The names a user imports from this subpackage (docs/api).
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        "run_experiment": "experiments",
+        "run_sweep": "sweep",
+        "run_roa": "roa",
+        "run_montecarlo": "montecarlo",
+        "local_cluster": "engine",
+        "value_decrease": "verdicts",
+        "ball_entry_time": "verdicts",
+        "fit_order": "verdicts",
+    },
+)
