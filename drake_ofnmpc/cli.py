@@ -103,7 +103,7 @@ def _protected(name_or_file, scenario, cases=()) -> list:
     files = []
     if name_or_file not in BUILTIN_SCENARIOS and Path(str(name_or_file)).is_file():
         files.append(Path(str(name_or_file)))
-    systems = set(scenario.user_systems()) | {scenario.system}
+    systems = set(scenario.user_systems())
     for c in cases:
         systems |= {c[k] for k in ("system", "plant_system") if c.get(k)}
     for spec in sorted(systems):

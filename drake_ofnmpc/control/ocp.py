@@ -317,6 +317,7 @@ class OcpDescription:
         c = config
         u_lo, u_hi = c.input_bounds(m)
         x_lo, x_hi = c.state_bounds(n)
+        Q, R = c.weights(n, m)
         if c.terminal_set == "box":
             tset = TerminalSet("box", box=np.asarray(c.terminal_box, float))
         elif c.terminal_set == "ellipsoid":
@@ -333,8 +334,8 @@ class OcpDescription:
             soft_idx = tuple(int(j) for j in chosen if bounded[j])
         return cls(
             model=model,
-            Q=c.weights(n, m)[0],
-            R=c.weights(n, m)[1],
+            Q=Q,
+            R=R,
             horizon=c.Tp,
             nodes=c.N,
             u_lower=u_lo,

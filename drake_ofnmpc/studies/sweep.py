@@ -169,8 +169,7 @@ def case_key(scenario, ball_radius: float, twin: bool = True, system=None) -> st
     if isinstance(scenario, str):
         text = scenario
     else:
-        text = scenario_to_yaml(scenario)
-        system = [scenario.system, scenario.plant_system]
+        text, system = scenario_to_yaml(scenario), scenario.user_systems()
     parts = [text, float(ball_radius), __version__, _drake_version(), CASE_FORMAT]
     for spec in system if isinstance(system, (list, tuple)) else [system]:
         digest = sources_digest(spec) if spec else ""
