@@ -22,8 +22,9 @@ from .sweep import run_cases, write_table
 
 FULL = dict(
     duration=2.0,
+    noise_duration=5.0,
     noise=[0.0, 1e-5, 1e-4],
-    e=[0.04, 0.02, 0.01],
+    e=[0.05, 0.02, 0.01],
     factors=[0.8, 0.9, 1.1, 1.2],
     params=["J_l", "J_r", "Mgl", "k"],
     delay_duration=3.0,
@@ -32,12 +33,18 @@ FULL = dict(
     rate_e=[0.05, 0.02, 0.01],
     periods=[1e-4, 1e-3, 1e-2],
 )
-COMPLETE = dict(FULL, rate_noise=[1e-5, 1e-4], rate_e=[0.05, 0.02, 0.01, 0.005])
-"""`reproduce --full`: the noise-rate grid with e = 0.005 and σ = 1e-4 as
-well (the default leaves them out to keep the report within 8 minutes on 2
+COMPLETE = dict(
+    FULL,
+    e=[0.05, 0.02, 0.01, 0.005],
+    rate_noise=[1e-5, 1e-4],
+    rate_e=[0.05, 0.02, 0.01, 0.005],
+)
+"""`reproduce --full`: both noise grids with e = 0.005, and the noise-rate
+grid with σ = 1e-4 as well (the default leaves them out to keep the report within 8 minutes on 2
 cores: e = 0.005 at a 1e-4-s hold alone runs 63 s)."""
 QUICK = dict(
     duration=0.05,
+    noise_duration=0.05,
     noise=[0.0, 1e-4],
     e=[0.02, 0.01],
     factors=[0.9, 1.1],
@@ -99,7 +106,7 @@ def robustness_study(
                 {
                     "values": {"noise_std": sd, "e": e},
                     "overrides": [
-                        f"duration={cfg['duration']}",
+                        f"duration={cfg['noise_duration']}",
                         f"observer.e={e}",
                         f"uncertainty.noise_std={sd}",
                         "uncertainty.noise_period=0.01",
@@ -118,7 +125,7 @@ def robustness_study(
         log=True,
     )
     L.append(
-        f"### Measurement noise and the observer gain e ({cfg['duration']:g} s, "
+        f"### Measurement noise and the observer gain e ({cfg['noise_duration']:g} s, "
         "held white noise, a new sample every δ)\n"
     )
     L.append(
