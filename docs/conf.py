@@ -4,7 +4,8 @@
     sphinx-build -W -b html docs docs/_build
 
 Warnings are errors with -W: a broken cross-reference, a Markdown link to a
-missing page, a public name of the API without a docstring (the check in
+missing page, a public name of the API without a docstring or with an
+incomplete Parameters or Returns section (numpydoc's validation, and
 `_undocumented` below) or a tutorial that fails to run stops the build.
 The tutorials (docs/gallery/*.py) are executed by sphinx-gallery at every
 build; their pages and figures are written to docs/tutorials/.
@@ -58,8 +59,58 @@ autodoc_default_options = {"members": True, "undoc-members": False}
 autodoc_typehints = "none"
 autodoc_member_order = "bysource"
 numpydoc_show_class_members = False
-numpydoc_validation_checks = set()
 numpydoc_xref_param_type = False
+numpydoc_validation_checks = {"PR01", "PR02", "RT01"}
+"""numpydoc's own checks, warnings (so errors under -W) for every rendered
+docstring: a parameter not in its Parameters section (PR01) or one there
+that the signature does not have (PR02), no Returns section in a function
+that returns (RT01). A missing docstring is `_undocumented`'s check:
+numpydoc's GL08 cannot see the string under a dataclass field, which
+Sphinx renders."""
+
+
+def _generated_constructors() -> set:
+    """Public classes whose constructor is generated, not written: their
+    parameters are documented where the generator reads them. A dataclass
+    documents each field by the string under it (Sphinx renders those as
+    attributes; tests/test_api_docs.py requires one for every field); an
+    enum, a namedview and a Drake template system (whose signature is
+    pydrake's ``*args``; its Parameters section is written) have no
+    signature of their own to check against. A namedview's members are
+    pydrake's own, and excluded with it."""
+    import dataclasses
+    import enum
+    import importlib
+
+    from pydrake.common.containers import NamedViewBase
+
+    names = set()
+    mods = [drake_ofnmpc] + [
+        importlib.import_module(f"drake_ofnmpc.{sp}")
+        for sp in ("control", "estimation", "models", "systems", "studies")
+    ]
+    for mod in mods:
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            if not inspect.isclass(obj):
+                continue
+            templated = "𝓣" in type(obj).__name__ or "𝓣" in obj.__name__
+            if issubclass(obj, NamedViewBase):
+                # its members too: pydrake's generated properties, whose
+                # source numpydoc's validation cannot locate
+                names.add(rf"\.{name}(\.|$)")
+            elif dataclasses.is_dataclass(obj) or issubclass(obj, enum.Enum):
+                names.add(rf"\.{name}$")
+            elif templated:
+                names.add(rf"\.{name}$")
+    return names
+
+
+numpydoc_validation_exclude = {
+    # Drake's accessor conventions, one line each as in Drake's own API
+    r"\.get_(input|output)_port_\w+$",
+    r"\.Clone$",
+} | _generated_constructors()
 
 html_theme = "furo"
 html_title = f"drake_ofnmpc {release}"
@@ -79,29 +130,18 @@ sphinx_gallery_conf = {
 
 def _undocumented(app, what, name, obj, options, lines):
     """Warn (an error under -W) for a public name rendered without a
-    docstring, or a function whose docstring never names a parameter."""
+    docstring, a dataclass's generated signature included (numpydoc's GL08
+    takes that for a docstring)."""
     from sphinx.util import logging
 
-    log = logging.getLogger("drake_ofnmpc.docs")
     short = name.rsplit(".", 1)[-1]
     if short.startswith("_") or what in ("module", "attribute", "data", "property"):
         return
-    if not any(line.strip() for line in lines):
-        log.warning(f"{name}: public {what} without a docstring")
-        return
-    if what in ("function", "method") and callable(obj):
-        try:
-            params = inspect.signature(obj).parameters
-        except (TypeError, ValueError):
-            return
-        text = "\n".join(lines)
-        for p, v in params.items():
-            if p in ("self", "cls") or p.startswith("_"):
-                continue
-            if v.kind in (v.VAR_POSITIONAL, v.VAR_KEYWORD):
-                continue
-            if p not in text:
-                log.warning(f"{name}: parameter {p!r} is not described")
+    generated = what == "class" and lines and lines[0].startswith(f"{short}(")
+    if generated or not any(line.strip() for line in lines):
+        logging.getLogger("drake_ofnmpc.docs").warning(
+            f"{name}: public {what} without a docstring"
+        )
 
 
 def _plain_text(app, what, name, obj, options, lines):

@@ -2,8 +2,11 @@
 package's `__all__` and each subpackage's — has a docstring that names
 each of its parameters, and so has every public method of its classes
 (a dataclass field may be described by the string under it, as Sphinx
-reads it). docs/api/ lists exactly these names, so the site documents what
-this test counts."""
+reads it). The docstrings are numpydoc's: numpydoc's own validator, with
+the checks and exclusions of docs/conf.py, finds every parameter in a
+Parameters section and a Returns section wherever something is returned.
+docs/api/ lists exactly these names, so the site documents what this test
+counts."""
 
 import ast
 import dataclasses
@@ -121,6 +124,83 @@ def test_every_public_name_is_documented_with_its_parameters():
     assert not problems, f"{len(problems)} of {len(names)} names:\n" + "\n".join(
         problems
     )
+
+
+def _conf():
+    """docs/conf.py's namespace: the build's numpydoc checks and exclusions."""
+    import runpy
+
+    return runpy.run_path(str(ROOT / "docs" / "conf.py"))
+
+
+def _members(qual, obj):
+    """The public name and, for a class, its own public methods (Drake's
+    framework overrides aside), as numpydoc names them."""
+    yield qual, obj
+    if inspect.isclass(obj):
+        for name, member in vars(obj).items():
+            if isinstance(member, (staticmethod, classmethod)):
+                member = member.__func__
+            if inspect.isfunction(member) and not (
+                name.startswith("_") or framework(name)
+            ):
+                yield f"{qual}.{name}", member
+
+
+def test_every_docstring_passes_numpydocs_validation():
+    from numpydoc.validate import validate
+
+    conf = _conf()
+    checks = conf["numpydoc_validation_checks"]
+    exclude = re.compile("|".join(conf["numpydoc_validation_exclude"]))
+    assert {"PR01", "PR02", "RT01"} <= checks
+    problems, validated = [], 0
+    for qual, obj in _public():
+        if not (inspect.isclass(obj) or inspect.isfunction(obj)):
+            continue
+        for name, _ in _members(qual, obj):
+            if exclude.search(name):
+                continue
+            validated += 1
+            errors = [f"{c}: {m}" for c, m in validate(name)["errors"] if c in checks]
+            problems += [f"{name}: {e}" for e in errors]
+    assert validated >= 110, validated  # 119 names and methods when written
+    assert not problems, "\n".join(problems)
+
+
+def test_the_exclusions_are_generated_constructors_and_drake_accessors():
+    """Only classes whose signature is not theirs to document are excluded
+    (every dataclass among them: their fields are checked above), plus
+    Drake's port accessors and Clone."""
+    import dataclasses
+
+    exclude = re.compile("|".join(_conf()["numpydoc_validation_exclude"]))
+    for qual, obj in _public():
+        for name, member in _members(qual, obj):
+            if not exclude.search(name):
+                continue
+            short = name.rsplit(".", 1)[-1]
+            assert (
+                re.match(r"get_(input|output)_port_\w+$|Clone$", short)
+                or (inspect.isclass(member) and not _own_init(member))
+                or "ManipulatorState" in name
+            ), name
+        if dataclasses.is_dataclass(obj):
+            assert exclude.search(qual), qual
+
+
+def _own_init(cls) -> bool:
+    """The class's constructor is written in its own source (not generated
+    by dataclasses, enum or a Drake template)."""
+    import dataclasses
+    import enum
+
+    if dataclasses.is_dataclass(cls) or issubclass(cls, enum.Enum):
+        return False
+    if "𝓣" in cls.__name__:
+        return False
+    init = cls.__dict__.get("__init__")
+    return inspect.isfunction(init)
 
 
 @pytest.mark.parametrize("sp", SUBPACKAGES)

@@ -435,15 +435,32 @@ class _Bound:
 def certify(
     model, K, P, A_K, kappa, alpha_linear, order=5, budget=BOX_BUDGET, clock=None
 ):
-    """The largest level ≤ alpha_linear at which (D) is proved (see the
-    module docstring), as a TerminalCertificate.
+    """The largest level ≤ alpha_linear at which (D) is proved.
 
-    model: the `PredictionModel` (its symbolic f is differentiated); K,
-    P, A_K, kappa: the terminal ingredients (the law u = −KX, the
-    ellipsoid's matrix, A − BK and κ); alpha_linear: the level the linear
-    rows allow (`alpha_linear_closed_form`); order: the order of the
-    Taylor remainder; budget: sub-boxes of the interval enclosure per
-    level; clock: seconds, for solve_time_s."""
+    See the module's docstring and docs/theory.md §3.1 for the method.
+
+    Parameters
+    ----------
+    model : PredictionModel
+        The model (its symbolic f is differentiated).
+    K, P, A_K : numpy.ndarray
+        The local law u = −KX, the ellipsoid's matrix and A − BK.
+    kappa : float
+        κ of the decrease condition.
+    alpha_linear : float
+        The level the linear rows allow (`alpha_linear_closed_form`).
+    order : int
+        The order of the Taylor remainder.
+    budget : int
+        Sub-boxes of the interval enclosure per level.
+    clock : callable or None
+        Seconds, for `solve_time_s`.
+
+    Returns
+    -------
+    TerminalCertificate
+        The level proved and everything needed to check it.
+    """
     clock = clock or time.perf_counter
     t0 = clock()
     taylor = _Taylor(model, K, A_K, order)
@@ -562,13 +579,35 @@ class Falsification:
 def falsify(
     f_batch, K, P, A_K, kappa, alpha_linear, starts=24, seed=0, rel_tol=REL_TOL
 ) -> Falsification:
-    """α_fals by a multi-start local search on the boundary of Ω_a at the
-    levels alpha_linear·10^(−k) downwards until one holds, then bisection
-    (to rel_tol) between the last holding and the first failing level.
+    """α_fals, by a multi-start local search on the boundary of Ω_a.
 
-    f_batch: f on stacked rows (X (S, n), U (S, m)) in floats; K, P, A_K,
-    kappa: the terminal ingredients (as `certify`); starts: local ascents
-    per level; seed: of the random starting points."""
+    The levels alpha_linear·10^(−k) are tried downwards until one holds,
+    then bisected (to `rel_tol`) between the last holding and the first
+    failing level.
+
+    Parameters
+    ----------
+    f_batch : callable
+        f on stacked rows (X of shape (S, n), U of shape (S, m)), in floats.
+    K, P, A_K : numpy.ndarray
+        The terminal ingredients, as `certify`.
+    kappa : float
+        κ of the decrease condition.
+    alpha_linear : float
+        The highest level tried.
+    starts : int
+        Local ascents per level.
+    seed : int
+        The seed of the random starting points.
+    rel_tol : float
+        The bisection's relative tolerance.
+
+    Returns
+    -------
+    Falsification
+        The smallest level where a violation was found, and the violating
+        state.
+    """
     t0 = time.perf_counter()
     top = float(alpha_linear) if math.isfinite(alpha_linear) else 1e6
     tested = 0
@@ -603,17 +642,37 @@ def _at_rows(T, X):
 def recheck(
     cert: TerminalCertificate, f, K, P, A_K, kappa, rows, bounds, samples=4000, seed=1
 ) -> dict:
-    """Check a certificate from the model's f in floats, sharing nothing
-    with `certify` but its stored numbers: (L) at cert.alpha through P's
-    eigendecomposition; and at `samples` states of Ω_α (half on its
-    boundary, half uniform inside): (D) itself, that the stored Taylor
-    polynomial and remainder bound enclose the actual φ, that the stated
-    B(α) is above the actual ratio, and that B(α) ≤ κ. Returns a dict: ok,
-    and the worst margin of each check (> 0 is a failure).
+    """Checks a certificate from the model's f, in floats.
 
-    f: the model's f(X, u) in floats; K, P, A_K, kappa: the terminal
-    ingredients; rows, bounds: the linear rows c'X and their bounds d
-    (`linear_rows`); samples, seed: the random states checked."""
+    Shares nothing with `certify` but the certificate's stored numbers. It
+    checks (L) at ``cert.alpha`` through P's eigendecomposition; and, at
+    `samples` states of Ω_α (half on its boundary, half uniform inside),
+    (D) itself, that the stored Taylor polynomial and remainder bound
+    enclose the actual φ, that the stated B(α) is above the actual ratio,
+    and that B(α) ≤ κ.
+
+    Parameters
+    ----------
+    cert : TerminalCertificate
+        The certificate to check.
+    f : callable
+        The model's f(X, u), in floats.
+    K, P, A_K : numpy.ndarray
+        The terminal ingredients.
+    kappa : float
+        κ of the decrease condition.
+    rows, bounds : numpy.ndarray
+        The linear rows c'X and their bounds d (`linear_rows`).
+    samples : int
+        The random states checked.
+    seed : int
+        Their seed.
+
+    Returns
+    -------
+    dict
+        'ok', and the worst margin of each check (> 0 is a failure).
+    """
     n = P.shape[0]
     a = cert.alpha
     w, V = np.linalg.eigh(P)

@@ -145,9 +145,19 @@ class ControllerConfig:
     """Predict the state over the delay with the model before solving."""
 
     def validate(self, n: int | None = None, m: int | None = None) -> None:
-        """Raises a ValueError naming the first bad field (docs/limits.md);
-        n, m: the model's numbers of states and inputs, which the sizes of
-        Q, R and the bounds must match (None: not checked)."""
+        """Checks every field; raises on the first bad one (docs/limits.md).
+
+        Parameters
+        ----------
+        n, m : int or None
+            The model's numbers of states and inputs, which the sizes of Q, R and
+            the bounds must match; None: not checked.
+
+        Raises
+        ------
+        ValueError
+            Naming the field, its value and what is allowed.
+        """
         o = "ControllerConfig"
         nx = n
         if self.Q is not None:
@@ -271,21 +281,55 @@ class ControllerConfig:
         return self.solver if self.mode == "converged" else "sqp"
 
     def weights(self, n: int, m: int):
-        """(Q, R) as arrays for a model of n states and m inputs (the
-        identities where they are null)."""
+        """The stage-cost weights as arrays.
+
+        Parameters
+        ----------
+        n, m : int
+            The model's numbers of states and inputs.
+
+        Returns
+        -------
+        Q : numpy.ndarray
+            Shape (n, n); the identity where `Q` is null.
+        R : numpy.ndarray
+            Shape (m, m); the identity where `R` is null.
+        """
         Q = np.eye(n) if self.Q is None else np.asarray(self.Q, float)
         R = np.eye(m) if self.R is None else np.asarray(self.R, float)
         return Q, R
 
     def input_bounds(self, m: int):
-        """(lower, upper) of the m input channels (`validation.input_bounds`)."""
+        """The bounds of the input channels.
+
+        Parameters
+        ----------
+        m : int
+            The number of input channels.
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray
+            Shape (m,) each: `u_lower`/`u_upper`, else ∓`u_max`.
+        """
         return V.input_bounds(
             "ControllerConfig", self.u_max, m, self.u_lower, self.u_upper
         )
 
     def state_bounds(self, n: int):
-        """(lower, upper) of the n state components at nodes 1 … N, or
-        (None, None) (`validation.state_bounds`)."""
+        """The bounds of the state at nodes 1 … N.
+
+        Parameters
+        ----------
+        n : int
+            The number of states.
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray or None
+            Shape (n,) each, ±inf for a side without a bound; (None, None) when
+            no state is bounded.
+        """
         return V.state_bounds(
             "ControllerConfig", n, self.x_max, self.x_lower, self.x_upper
         )

@@ -133,10 +133,28 @@ class NmpcController(LeafSystem):
     input until the next sample (zero-order hold); its `diagnostics` port
     reports each sample (`DIAGNOSTICS`, status codes `SAMPLE_STATUS`).
 
-    config: a `ControllerConfig`; model: the `PredictionModel` it predicts
-    with; terminal: the `TerminalIngredients` (None: computed from the
-    config, the level as `config.terminal_alpha` says); name: the system's
-    name (default 'nmpc')."""
+    Parameters
+    ----------
+    config : ControllerConfig
+        The controller's settings.
+    model : PredictionModel
+        The model it predicts with.
+    terminal : TerminalIngredients or None
+        The terminal penalty and set; None: computed from the config, the
+        level as ``config.terminal_alpha`` says.
+    name : str or None
+        The system's name; None: 'nmpc'.
+    clock : callable
+        Seconds, for the time budget and the timing diagnostics (default
+        `time.perf_counter`; tests inject a fake one, so that no assertion
+        depends on the machine's speed).
+
+    Raises
+    ------
+    ValueError
+        A config or model of the wrong type, or a config field that does not
+        fit the model, named.
+    """
 
     def __init__(
         self,
@@ -146,9 +164,6 @@ class NmpcController(LeafSystem):
         name: str | None = None,
         clock=time.perf_counter,
     ):
-        """clock: seconds, for the time budget and the timing diagnostics
-        (default `time.perf_counter`; tests inject a fake one, so that no
-        assertion depends on the machine's speed)."""
         LeafSystem.__init__(self)
         self.clock = clock
         if not isinstance(config, ControllerConfig):
@@ -277,14 +292,35 @@ class NmpcController(LeafSystem):
 
     # --------------------------------------------------------------- logic
     def lqr_input(self, x) -> np.ndarray:
-        """The saturated LQR law clip(−Kx, u_lo, u_hi) at state x."""
+        """The saturated LQR law at a state.
+
+        Parameters
+        ----------
+        x : array_like
+            The state, shape (n,).
+
+        Returns
+        -------
+        numpy.ndarray
+            clip(−Kx, u_lo, u_hi), shape (m,).
+        """
         u = -self.terminal.K @ np.asarray(x, float)
         return np.clip(u, self.ocp.u_lo, self.ocp.u_hi)
 
     def lqr_rollout(self, x) -> np.ndarray:
-        """A plan from x under the saturated LQR law: X_{k+1} the
-        prediction model's RK4 step under u_k = clip(−K X_k) (the cold
-        start under a time budget)."""
+        """A plan under the saturated LQR law (the cold start under a time budget).
+
+        Parameters
+        ----------
+        x : array_like
+            The initial state, shape (n,).
+
+        Returns
+        -------
+        numpy.ndarray
+            The decision vector of the plan: X_{k+1} the prediction model's RK4
+            step from X_k under u_k = clip(−K X_k).
+        """
         ocp = self.ocp
         X = np.empty((ocp.N + 1, self.n))
         U = np.empty((ocp.N, self.m))
@@ -299,11 +335,36 @@ class NmpcController(LeafSystem):
         return ocp.compose(X, U)
 
     def compute(self, x, plan, meta, u_during=None, fail=False):
-        """One sample from state x and the discrete state (plan, meta)
-        (`plan_and_meta`): (u, new plan, new meta, diagnostics, record
-        info), with one BLAS thread (`threads.one_blas_thread`). u_during:
-        the input acting while the sample is computed (for delay
-        compensation); fail: an injected solver failure."""
+        """One sample, as the discrete update computes it.
+
+        Runs with one BLAS thread (`threads.one_blas_thread`). A pure function of
+        its arguments.
+
+        Parameters
+        ----------
+        x : array_like
+            The (estimated) state read at the sample, shape (n,).
+        plan, meta : numpy.ndarray
+            The discrete state, as `plan_and_meta` returns it.
+        u_during : array_like or None
+            The input acting while the sample is computed (for delay
+            compensation).
+        fail : bool
+            Treat this solve as failed (an injected solver failure).
+
+        Returns
+        -------
+        u : numpy.ndarray
+            The input to hold, shape (m,).
+        plan, meta : numpy.ndarray
+            The new discrete state.
+        diagnostics : numpy.ndarray
+            The sample's row of `DIAGNOSTICS`.
+        wall : float
+            The sample's time on the clock [s].
+        status : int
+            The sample's status code (`SAMPLE_STATUS`).
+        """
         with one_blas_thread():
             return self._compute(x, plan, meta, u_during, fail)
 
@@ -505,13 +566,36 @@ class NmpcController(LeafSystem):
         return EventStatus.Succeeded()
 
     def plan_and_meta(self, context):
-        """Copies of the (plan, meta) discrete state in `context` (this
-        system's context) that `compute` takes."""
+        """The discrete state a context holds, as `compute` takes it.
+
+        Parameters
+        ----------
+        context : pydrake.systems.framework.Context
+            This system's context.
+
+        Returns
+        -------
+        plan, meta : numpy.ndarray
+            Copies of the plan and of its bookkeeping.
+        """
         return (
             context.get_discrete_state(self._plan_index).CopyToVector(),
             context.get_discrete_state(self._meta_index).CopyToVector(),
         )
 
     def plan_from_context(self, context):
-        """(X, U) of the plan held in `context`."""
+        """The plan a context holds.
+
+        Parameters
+        ----------
+        context : pydrake.systems.framework.Context
+            This system's context.
+
+        Returns
+        -------
+        X : numpy.ndarray
+            The predicted states, shape (N + 1, n).
+        U : numpy.ndarray
+            The planned inputs, shape (N, m).
+        """
         return self.ocp.split(context.get_discrete_state(self._plan_index).get_value())

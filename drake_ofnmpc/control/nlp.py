@@ -86,13 +86,26 @@ class NlpSolver:
 
 
 class NlpOcpSolver:
-    """The NLP of a `MultipleShootingOCP` (its shared program plus the
-    RK4 defects as one nonlinear constraint, and the terminal ellipsoid
-    as a quadratic one), solved by Ipopt or NLopt: the converged mode's
+    """The NLP of a `MultipleShootingOCP`, solved by Ipopt or NLopt.
+
+    Its shared program plus the RK4 defects as one nonlinear constraint, and
+    the terminal ellipsoid as a quadratic one: the converged mode's
     independent reference. ``solve(x0, guess)`` as every OCP solver.
 
-    ocp: the `MultipleShootingOCP`; solver: 'ipopt' or 'nlopt'; options:
-    the solver's options (checked against its own option list)."""
+    Parameters
+    ----------
+    ocp : MultipleShootingOCP
+        The transcription.
+    solver : str
+        'ipopt' or 'nlopt'.
+    options : dict or None
+        The solver's options (checked against its own option list).
+
+    Raises
+    ------
+    ValueError
+        An option the solver does not have, or of the wrong type or range.
+    """
 
     def __init__(self, ocp, solver: str = "ipopt", options: dict | None = None):
         if options is not None and not isinstance(options, dict):
@@ -132,10 +145,27 @@ class NlpOcpSolver:
         return prog
 
     def solve(self, x0, guess=None, time_budget=math.inf, **_ignored):
-        """Solves from the current state x0 with initial guess `guess` (None:
-        the state held constant and u = 0). The NLP solvers cannot be
-        interrupted: `time_budget` is not used (the converged mode has none
-        by default). Never raises on solver failure."""
+        """Solves the NLP from the current state.
+
+        The NLP solvers cannot be interrupted: `time_budget` is not used (the
+        converged mode has none by default). Never raises on solver failure.
+
+        Parameters
+        ----------
+        x0 : array_like
+            The initial state of the horizon, shape (n,).
+        guess : numpy.ndarray or None
+            The initial guess; None: the state held constant and u = 0.
+        time_budget : float
+            Not used (see above).
+        **_ignored
+            Arguments of the other solvers' ``solve``, not used.
+
+        Returns
+        -------
+        OcpResult
+            The solution, its status and the solver's own words in `detail`.
+        """
         from .ocp import SolveStatus
 
         ocp = self.ocp

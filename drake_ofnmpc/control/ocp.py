@@ -310,9 +310,22 @@ class OcpDescription:
 
     @classmethod
     def from_config(cls, config, model, terminal):
-        """The description a `ControllerConfig` `config` asks for, on the
-        `PredictionModel` `model`, with the terminal ingredients `terminal`
-        (P, α) of the model."""
+        """The description a controller configuration asks for.
+
+        Parameters
+        ----------
+        config : ControllerConfig
+            The controller's settings.
+        model : PredictionModel
+            The model the OCP predicts with.
+        terminal : TerminalIngredients
+            The model's terminal penalty P and level α.
+
+        Returns
+        -------
+        OcpDescription
+            The frozen description.
+        """
         n, m = model.n, model.m
         c = config
         u_lo, u_hi = c.input_bounds(m)

@@ -80,15 +80,35 @@ class RtiPreparation:
 
 
 class SqpSolver:
-    """SQP / RTI on a `MultipleShootingOCP` (one QP, built once).
+    """Gauss–Newton SQP on a `MultipleShootingOCP` (one QP, built once).
 
-    ocp: the transcription to solve; qp_solver: the QP solver of the steps
-    the condensed dual active-set method declines ('clarabel'), with
-    qp_options its options; fast_path: solve the QPs condensed where they
-    allow it (False: every QP goes to qp_solver); clock: seconds, for the
-    time budget; max_iterations, tol: the iteration cap and the relative
-    step tolerance; line_search: shorten each step by a line search on
-    the exact-penalty merit (docs/theory.md §2)."""
+    Parameters
+    ----------
+    ocp : MultipleShootingOCP
+        The transcription to solve.
+    qp_options : dict or None
+        Options of `qp_solver`.
+    qp_solver : str
+        The QP solver of the steps the condensed dual active-set method
+        declines ('clarabel').
+    fast_path : bool
+        Solve the QPs condensed where they allow it (False: every QP goes to
+        `qp_solver`).
+    clock : callable
+        Seconds, for the time budget (tests inject a fake one).
+    max_iterations : int
+        The iteration cap of a solve.
+    tol : float
+        The relative step tolerance: ‖Δz‖∞ ≤ tol·max(1, ‖z‖∞).
+    line_search : bool
+        Shorten each step by a line search on the exact-penalty merit
+        (docs/theory.md §2).
+
+    Raises
+    ------
+    ValueError
+        `ocp` not a `MultipleShootingOCP`.
+    """
 
     def __init__(
         self,
@@ -468,10 +488,22 @@ class SqpSolver:
         self._u_lo, self._u_hi = np.tile(ocp.u_lo, N), np.tile(ocp.u_hi, N)
 
     def prepare(self, z0) -> RtiPreparation:
-        """The preparation phase of an RTI step from guess z0: everything
-        but what needs the current state (`solve(..., prepared=...)` does
-        the rest, the feedback phase). The result is the same as solving
-        from z0 directly."""
+        """The preparation phase of an RTI step.
+
+        Everything but what needs the current state; ``solve(...,
+        prepared=...)`` does the rest, the feedback phase. The result is the
+        same as solving from `z0` directly.
+
+        Parameters
+        ----------
+        z0 : numpy.ndarray
+            The guess (a decision vector).
+
+        Returns
+        -------
+        RtiPreparation
+            The linearisation at `z0` and its condensed form.
+        """
         z = np.array(z0, float)
         F, c = self._linearise(z)
         cond = None
@@ -715,12 +747,24 @@ class SqpSolver:
         return None
 
     def needs_full_qp(self, z) -> bool:
-        """The next QP is likely to need the QP solver (a hint; it changes
-        the time taken, and the result only to the QP solver's accuracy
-        where its solution cannot be polished): plan z carries a state-box
-        or terminal-box slack > feasibility_tol, and, with `_row_w` (the
-        condensed path then produces those slacks itself), the last QP step
-        needed the QP solver too."""
+        """Whether the next QP is likely to need the QP solver.
+
+        A hint: it changes the time taken, and the result only to the QP
+        solver's accuracy where its solution cannot be polished. True when the
+        plan carries a state-box or terminal-box slack above the feasibility
+        tolerance and (where the condensed path produces those slacks itself)
+        the last QP step needed the QP solver too.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            The plan (a decision vector).
+
+        Returns
+        -------
+        bool
+            The hint.
+        """
         ocp = self.ocp
         if self._row_w is not None and not self._declined:
             return False
@@ -849,16 +893,39 @@ class SqpSolver:
         infeasible_hint: bool = False,
         prepared: RtiPreparation | None = None,
     ) -> OcpResult:
-        """Iterates from the guess z0 (None: the shifted previous solution)
-        at initial state x0 until ‖Δz‖∞ ≤ tol, `max_iterations` QPs, or
-        time_budget [s] is spent. max_iterations = 1 is the RTI step.
-        defect_check: measure the solution's dynamics defect (max_defect).
-        infeasible_hint: the hard problem is expected infeasible (e.g. the
-        previous solution needed slacks), so the first QP goes straight to
-        the QP solver. It changes the time taken, never the solution.
-        prepared: `prepare(z0)` done beforehand (z0 is then ignored); the
-        first iteration uses its linearisation. Never raises on solver
-        failure."""
+        """Iterates from a guess until the step is small, the cap or the budget.
+
+        Stops when ‖Δz‖∞ ≤ tol·max(1, ‖z‖∞), after `max_iterations` QPs, or when
+        `time_budget` is spent. ``max_iterations = 1`` is the RTI step. Never
+        raises on solver failure.
+
+        Parameters
+        ----------
+        x0 : array_like
+            The initial state of the horizon, shape (n,).
+        z0 : numpy.ndarray or None
+            The guess; None: the shifted previous solution.
+        max_iterations : int or None
+            The cap; None: the solver's.
+        tol : float or None
+            The step tolerance; None: the solver's.
+        time_budget : float
+            Wall seconds for the solve (on `clock`).
+        defect_check : bool
+            Measure the solution's dynamics defect (`OcpResult.max_defect`).
+        infeasible_hint : bool
+            The hard problem is expected infeasible (e.g. the previous solution
+            needed slacks), so the first QP goes straight to the QP solver. It
+            changes the time taken, never the solution.
+        prepared : RtiPreparation or None
+            ``prepare(z0)`` done beforehand (`z0` is then ignored); the first
+            iteration uses its linearisation.
+
+        Returns
+        -------
+        OcpResult
+            The solution, its status and its statistics.
+        """
         ocp = self.ocp
         if max_iterations is None:
             max_iterations = self.max_iterations
@@ -980,10 +1047,34 @@ class SqpSolver:
 
 
 class RtiSolver(SqpSolver):
-    """The real-time iteration: one Gauss–Newton QP per solve, from the
-    guess (the shifted previous plan), in two phases (`prepare` before the
-    state is known, `solve(..., prepared=...)` after). Its status is
-    RTI_STEP when the QP is solved."""
+    """The real-time iteration: one Gauss–Newton QP per solve.
+
+    From the guess (the shifted previous plan), in two phases (`prepare`
+    before the state is known, ``solve(..., prepared=...)`` after). Its status
+    is RTI_STEP when the QP is solved.
+
+    Parameters
+    ----------
+    ocp : MultipleShootingOCP
+        The transcription to solve.
+    qp_options : dict or None
+        Options of `qp_solver`.
+    qp_solver : str
+        The QP solver of the steps the condensed dual active-set method
+        declines ('clarabel').
+    fast_path : bool
+        Solve the QPs condensed where they allow it (False: every QP goes to
+        `qp_solver`).
+    clock : callable
+        Seconds, for the time budget (tests inject a fake one).
+    max_iterations : int
+        The iteration cap of a solve.
+    tol : float
+        The relative step tolerance: ‖Δz‖∞ ≤ tol·max(1, ‖z‖∞).
+    line_search : bool
+        Shorten each step by a line search on the exact-penalty merit
+        (docs/theory.md §2).
+    """
 
     def solve(
         self,
@@ -995,9 +1086,32 @@ class RtiSolver(SqpSolver):
         prepared: RtiPreparation | None = None,
         **_ignored,
     ) -> OcpResult:
-        """One QP at initial state x0 from the guess z0 (or `prepared`);
-        the first QP is never interrupted, so `time_budget` cannot stop it.
-        defect_check, infeasible_hint: as `SqpSolver.solve`."""
+        """One QP at an initial state, from the guess or its preparation.
+
+        The first QP is never interrupted, so `time_budget` cannot stop it.
+
+        Parameters
+        ----------
+        x0 : array_like
+            The initial state of the horizon, shape (n,).
+        z0 : numpy.ndarray or None
+            The guess; None: the shifted previous solution.
+        time_budget : float
+            Wall seconds for the solve.
+        defect_check : bool
+            As `SqpSolver.solve`.
+        infeasible_hint : bool
+            As `SqpSolver.solve`.
+        prepared : RtiPreparation or None
+            ``prepare(z0)`` done beforehand.
+        **_ignored
+            Arguments of the other solvers' ``solve``, not used.
+
+        Returns
+        -------
+        OcpResult
+            The step's result.
+        """
         return SqpSolver.solve(
             self,
             x0,

@@ -156,19 +156,38 @@ def compute_terminal_ingredients(
     alpha="certified",
     falsify: bool = False,
 ) -> TerminalIngredients:
-    """The QIH ingredients (docs/theory.md §3) for `model` (a PredictionModel).
+    """The quasi-infinite-horizon ingredients of a model (docs/theory.md §3).
 
-    Q, R: the stage cost's weights (n × n PSD, m × m PD); u_max: the input
-    bound, one number for every channel, a vector, or (lower, upper) per
-    channel; x_max: the state bound |X_j| ≤ x_max_j the terminal set must
-    keep (None: none); kappa_fraction: κ = kappa_fraction·(−max Re λ(A_K))
-    (docs/theory.md §3); samples, seed: the random states of the
-    sampled estimate of α.
+    Parameters
+    ----------
+    model : PredictionModel
+        The model, linearised at the origin.
+    Q, R : array_like
+        The stage cost's weights (n × n positive semidefinite, m × m positive
+        definite).
+    u_max : float or array_like or tuple
+        The input bound: one number for every channel, a vector, or (lower,
+        upper) per channel.
+    x_max : array_like or None
+        The state bound |X_j| ≤ x_max_j the terminal set must keep; None:
+        none.
+    kappa_fraction : float
+        κ = kappa_fraction·(−max Re λ(A_K)) (docs/theory.md §3).
+    samples, seed : int
+        The random states of the sampled estimate of α.
+    alpha : str or float
+        Which level the ingredients' `alpha` is: 'certified' (proved, the
+        default), 'falsified', 'sampled', or a positive number (used as is).
+    falsify : bool
+        Also run the falsifier when `alpha` is not 'falsified' (for reports:
+        it takes seconds).
 
-    alpha: which level the ingredients' `alpha` is — 'certified' (proved,
-    the default), 'falsified', 'sampled', or a positive number (used as is).
-    falsify: also run the falsifier when alpha is not 'falsified' (for
-    reports: it takes seconds)."""
+    Returns
+    -------
+    TerminalIngredients
+        K, P, κ, the levels and, where computed, the certificate and the
+        falsification.
+    """
     from .. import validation as V
 
     o = "compute_terminal_ingredients"

@@ -49,13 +49,23 @@ __all__ = ["MultipleShootingOCP", "OcpResult", "TerminalSet"]
 
 
 class MultipleShootingOCP:
-    """The transcription of an `OcpDescription` (eq 3.2) into one
-    MathematicalProgram: variables, costs and linear constraints. It only
-    transcribes; the solvers (`solvers.py`) add what they need to a clone
-    of `base_program` (the NLP its nonlinear defects, the SQP its
+    """The transcription of an `OcpDescription` into one MathematicalProgram.
+
+    Variables, costs and linear constraints (eq 3.2). It only transcribes;
+    the solvers (`NlpOcpSolver`, `SqpSolver`, `RtiSolver`) add what they need
+    to a clone of `base_program` (the NLP its nonlinear defects, the SQP its
     linearised ones) and solve it.
 
-    description: the `OcpDescription` to transcribe."""
+    Parameters
+    ----------
+    description : OcpDescription
+        What to transcribe.
+
+    Raises
+    ------
+    ValueError
+        `description` not an `OcpDescription`.
+    """
 
     def __init__(self, description: OcpDescription):
         if not isinstance(description, OcpDescription):
@@ -250,7 +260,18 @@ class MultipleShootingOCP:
         self._has_l2 = bool(self.slack_l2.any())
 
     def find_x0_binding(self, prog):
-        """The bounding box that fixes X_0 in `prog` (a clone of the base)."""
+        """The bounding box that fixes X_0 in a clone of the base program.
+
+        Parameters
+        ----------
+        prog : pydrake.solvers.MathematicalProgram
+            A clone of `base_program`.
+
+        Returns
+        -------
+        pydrake.solvers.Binding
+            The binding of X_0's bounding box in `prog`.
+        """
         ids = [v.get_id() for v in self.Xv[0]]
         for b in prog.bounding_box_constraints():
             if [v.get_id() for v in b.variables()] == ids:
@@ -258,8 +279,22 @@ class MultipleShootingOCP:
         raise RuntimeError("X_0 bounding box not found")
 
     def defects_and_jacobian(self, X, U):
-        """c = X_{k+1} − F(X_k, u_k) stacked (N·n) and its Jacobian w.r.t.
-        [vec(X), vec(U)] (row-major), dense."""
+        """The dynamics defects and their Jacobian, dense.
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            Node states, shape (N + 1, n).
+        U : numpy.ndarray
+            Inputs, shape (N, m).
+
+        Returns
+        -------
+        c : numpy.ndarray
+            X_{k+1} − F(X_k, u_k) stacked, shape (N·n,).
+        J : numpy.ndarray
+            Its Jacobian with respect to [vec(X), vec(U)] (row-major).
+        """
         n, m, N = self.n, self.m, self.N
         Xp, Fx, Fu = rk4_batch(self.model, X[:-1], U, self.h, self.substeps, jac=True)
         c = (X[1:] - Xp).reshape(-1)
@@ -272,9 +307,19 @@ class MultipleShootingOCP:
         return c, J
 
     def defect_evaluator(self, v):
-        """The defects at v = [vec X, vec U] as a MathematicalProgram
-        constraint function (floats, or AutoDiff with the exact RK4
-        Jacobian)."""
+        """The defects as a MathematicalProgram constraint function.
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            [vec X, vec U], in floats or AutoDiffXd.
+
+        Returns
+        -------
+        numpy.ndarray
+            The defects at v, of v's scalar type (with the exact RK4 Jacobian for
+            AutoDiffXd).
+        """
         n, m, N = self.n, self.m, self.N
         if v.dtype == object:
             from pydrake.autodiffutils import (
@@ -299,11 +344,28 @@ class MultipleShootingOCP:
         return (X[1:] - Xp).reshape(-1)
 
     def defects(self, xu) -> np.ndarray:
-        """c = X_{k+1} − F(X_k, u_k) stacked (N·n) at xu = [vec X, vec U]."""
+        """The dynamics defects at a stacked point.
+
+        Parameters
+        ----------
+        xu : numpy.ndarray
+            [vec X, vec U].
+
+        Returns
+        -------
+        numpy.ndarray
+            X_{k+1} − F(X_k, u_k) stacked, shape (N·n,).
+        """
         return self.defect_evaluator(np.asarray(xu, float))
 
     def defect_sparsity(self):
-        """(row, column) pairs of the defects' Jacobian."""
+        """The sparsity of the defects' Jacobian.
+
+        Returns
+        -------
+        list of tuple
+            (row, column) pairs of its structural nonzeros.
+        """
         n, m, N = self.n, self.m, self.N
         pattern = []
         for k in range(N):
@@ -317,16 +379,52 @@ class MultipleShootingOCP:
 
     # ----------------------------------------------------------- helpers
     def split(self, z):
-        """(X (N+1, n), U (N, m)) copies from the decision vector z."""
+        """The node states and inputs of a decision vector.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A decision vector of this transcription.
+
+        Returns
+        -------
+        X : numpy.ndarray
+            Node states, shape (N + 1, n) (a copy).
+        U : numpy.ndarray
+            Inputs, shape (N, m) (a copy).
+        """
         return self.layout.split(z)
 
     def slacks(self, z):
-        """All slacks of the decision vector z (state slacks, then the
-        terminal one)."""
+        """The slacks of a decision vector.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A decision vector of this transcription.
+
+        Returns
+        -------
+        numpy.ndarray
+            Every slack: the state slacks, then the terminal one (a copy).
+        """
         return np.asarray(z, float)[self.layout.slacks].copy()
 
     def predict(self, x0, U):
-        """Node states of the discrete model from x0 under inputs U (N, m)."""
+        """The node states of the discrete model under given inputs.
+
+        Parameters
+        ----------
+        x0 : array_like
+            The initial state, shape (n,).
+        U : numpy.ndarray
+            Inputs, shape (N, m).
+
+        Returns
+        -------
+        numpy.ndarray
+            Node states, shape (N + 1, n).
+        """
         X = np.empty((self.N + 1, self.n))
         X[0] = x0
         for k in range(self.N):
@@ -336,8 +434,20 @@ class MultipleShootingOCP:
         return X
 
     def compose(self, X, U) -> np.ndarray:
-        """Decision vector from node states X (N+1, n) and inputs U (N, m)
-        (slacks set to the smallest feasible values)."""
+        """A decision vector from node states and inputs.
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            Node states, shape (N + 1, n).
+        U : numpy.ndarray
+            Inputs, shape (N, m).
+
+        Returns
+        -------
+        numpy.ndarray
+            The decision vector, its slacks set to the smallest feasible values.
+        """
         z = np.zeros(self.nz)
         z[self.layout.states] = np.asarray(X).reshape(-1)
         z[self.layout.inputs] = np.asarray(U).reshape(-1)
@@ -364,20 +474,48 @@ class MultipleShootingOCP:
         return np.zeros(0)
 
     def shifted(self, z, shift: int, tail_gain=None, tail_states=True):
-        """Warm start: the plan z shifted by `shift` intervals, its states
-        kept (the RTI linearisation point); the tail is extended with
-        u = −K X clipped to U (K = tail_gain; zero if None) and its states
-        simulated. tail_states=False holds the last state over the new tail
-        instead: the Gauss–Newton QP linearises interval k at (X_k, u_k)
-        only, so X_N of the guess never enters it (the SQP's first QP is
-        the same either way). The state slacks shift with the plan, zero
-        for the new tail (a guess only: the condensed QP fixes them,
-        Clarabel starts from its own interior point)."""
+        """A warm start: a plan shifted by some intervals.
+
+        Its states are kept (the RTI linearisation point); the tail is extended
+        with u = −K X clipped to the input bounds, and its states simulated. The
+        state slacks shift with the plan, zero for the new tail (a guess only:
+        the condensed QP fixes them, Clarabel starts from its own interior
+        point).
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A decision vector of this transcription.
+        shift : int
+            The number of intervals to shift by.
+        tail_gain : numpy.ndarray or None
+            K of the tail's law; None: u = 0.
+        tail_states : bool
+            False: hold the last state over the new tail instead of simulating
+            it. The Gauss–Newton QP linearises interval k at (X_k, u_k) only, so
+            X_N of the guess never enters it (the SQP's first QP is the same
+            either way).
+
+        Returns
+        -------
+        numpy.ndarray
+            The shifted decision vector.
+        """
         return shifted_plan(self, z, shift, tail_gain, tail_states)
 
     def cost_of(self, z) -> float:
-        """The objective at the decision vector z (stage costs, terminal
-        penalty and the slacks' penalty)."""
+        """The objective at a decision vector.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A decision vector of this transcription.
+
+        Returns
+        -------
+        float
+            The stage costs, the terminal penalty and the slacks' penalty.
+        """
         z = np.asarray(z, float)
         nx = (self.N + 1) * self.n
         x = z[:nx]
@@ -391,7 +529,18 @@ class MultipleShootingOCP:
         return c
 
     def max_defect(self, z) -> float:
-        """max |X_{k+1} − F(X_k, u_k)| at the decision vector z."""
+        """The largest dynamics defect at a decision vector.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A decision vector of this transcription.
+
+        Returns
+        -------
+        float
+            max |X_{k+1} − F(X_k, u_k)|.
+        """
         X, U = self.split(z)
         Xp = rk4_batch(
             self.model, X[:-1], U.reshape(self.N, self.m), self.h, self.substeps
@@ -410,13 +559,36 @@ class MultipleShootingOCP:
         cost=None,
         owned=False,
     ) -> OcpResult:
-        """OcpResult from a solver's z, its status, its iterations and
-        its wall time `wall` [s]; non-finite values mark failure. detail:
-        the solver's own words; defect_check: measure max_defect.
-        usable: z may be applied (None: the status says so — converged, an
-        rti step, an iteration cap or no descent). cost: the cost at z when
-        the caller already has it. owned: z is a fresh array the result may
-        keep (X and U are then views of it)."""
+        """An `OcpResult` from a solver's point; non-finite values mark failure.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A decision vector of this transcription.
+        status : SolveStatus
+            How the solve ended.
+        iterations : int
+            The solver's iterations.
+        wall : float
+            Its wall time [s].
+        usable : bool or None
+            Whether z may be applied; None: as the status says (converged, an
+            rti step, an iteration cap or no descent).
+        detail : str
+            The solver's own words.
+        defect_check : bool
+            Measure `max_defect`.
+        cost : float or None
+            The cost at z, when the caller already has it.
+        owned : bool
+            z is a fresh array the result may keep (X and U are then views of
+            it).
+
+        Returns
+        -------
+        OcpResult
+            The result.
+        """
         status = SolveStatus(status)
         if usable is None:
             usable = status in _USABLE
@@ -458,14 +630,31 @@ class MultipleShootingOCP:
         )
 
     def invalid_state_result(self) -> OcpResult:
-        """The result of a solve refused because x0 is not finite or
-        exceeds the state limit (no solver sees it)."""
+        """The result of a solve refused for its initial state.
+
+        Returns
+        -------
+        OcpResult
+            Status INVALID_INITIAL_STATE: x0 not finite or beyond the state limit (no
+            solver sees it).
+        """
         z = self.compose(np.zeros((self.N + 1, self.n)), np.zeros((self.N, self.m)))
         return self.make_result(z, SolveStatus.INVALID_INITIAL_STATE, 0, 0.0)
 
     @staticmethod
     def valid_state(x0) -> bool:
-        """x0 is finite and within the package's state limit."""
+        """Whether an initial state may be solved from.
+
+        Parameters
+        ----------
+        x0 : array_like
+            The initial state.
+
+        Returns
+        -------
+        bool
+            x0 is finite and within the package's state limit.
+        """
         return bool(np.isfinite(x0).all() and np.abs(x0).max() <= MAX_MAGNITUDE)
 
 

@@ -42,9 +42,20 @@ class ObserverConfig:
     null: zero. (The thesis's, Table 4.1, is in its scenario files.)"""
 
     def validate(self, r: int = 2, m: int = 1) -> None:
-        """r: relative degree of each output channel, m: number of channels
-        (the manipulator: r = 2, m = 1). Raises a ValueError naming the
-        first bad field (docs/limits.md)."""
+        """Checks every field; raises on the first bad one (docs/limits.md).
+
+        Parameters
+        ----------
+        r : int
+            The relative degree of each output channel (the manipulator: 2).
+        m : int
+            The number of output channels (the manipulator: 1).
+
+        Raises
+        ------
+        ValueError
+            Naming the field, its value and what is allowed.
+        """
         o = "ObserverConfig"
         V.number(o, "e", self.e, V.MIN_OBSERVER_E, 1.0)
         V.hurwitz(o, "alpha", self.alpha, 2)
@@ -76,8 +87,21 @@ class ObserverConfig:
             V.vector(o, "initial_estimate", self.initial_estimate, k)
 
     def initial_state(self, r: int = 2, m: int = 1) -> list[float]:
-        """The initial estimate (ẑ, x̂, σ̂)(0) of an observer with m channels
-        of relative degree r: `initial_estimate`, or zero where it is null."""
+        """The observer's initial estimate.
+
+        Parameters
+        ----------
+        r : int
+            The relative degree of each output channel.
+        m : int
+            The number of output channels.
+
+        Returns
+        -------
+        list of float
+            (ẑ, x̂, σ̂)(0), of length m·(r + 1): `initial_estimate`, or zeros
+            where it is null.
+        """
         if self.initial_estimate is None:
             return [0.0] * (m * (r + 3))
         return [float(v) for v in self.initial_estimate]

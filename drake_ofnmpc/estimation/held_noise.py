@@ -214,8 +214,25 @@ class HeldNoiseResponse(LeafSystem):
 
 
 class HeldNoise:
-    """Held white noise on every output channel: std σ, a new sample every
-    `period`, seeded by `seed` (`HeldNoiseSamples`)."""
+    """Held white noise on every output channel.
+
+    Gaussian with standard deviation σ, a new sample every `period`, held in
+    between (`HeldNoiseSamples`).
+
+    Parameters
+    ----------
+    std : float
+        σ, ≥ 0.
+    period : float
+        The hold [s], > 0.
+    seed : int
+        The seed of the samples.
+
+    Raises
+    ------
+    ValueError
+        A value out of range, named.
+    """
 
     def __init__(self, std: float, period: float, seed: int = 0):
         o = "HeldNoise"
@@ -224,6 +241,16 @@ class HeldNoise:
         self.seed = V.integer(o, "seed", seed, 0, V.MAX_SEED)
 
     def samples(self, m: int = 1) -> HeldNoiseSamples:
-        """The noise's samples on m channels (a pure function of the seed
-        and the sample index)."""
+        """The noise's samples.
+
+        Parameters
+        ----------
+        m : int
+            The number of channels.
+
+        Returns
+        -------
+        HeldNoiseSamples
+            A pure function of the seed and the sample index.
+        """
         return HeldNoiseSamples(self.std, self.seed, m)

@@ -63,9 +63,22 @@ from .config import ObserverConfig
 
 
 def manipulator_normal_form(params: ManipulatorParams) -> NormalForm:
-    """The manipulator in the form of section 4.2, derived from its one model
-    (`flexible_joint_model(params).normal_form()`): φ(z, x) = f_z2, a(x, u)
-    = f_x2 with z1 = 0, c_σ = ∂f_x2/∂z1 = k/J_r (f_x2 is affine in z1)."""
+    """The manipulator in the normal form of section 4.2.
+
+    Derived from its one model (``flexible_joint_model(params).normal_form()``):
+    φ(z, x) = f_z2, a(x, u) = f_x2 with z1 = 0, c_σ = ∂f_x2/∂z1 = k/J_r
+    (f_x2 is affine in z1).
+
+    Parameters
+    ----------
+    params : ManipulatorParams
+        The manipulator's parameters.
+
+    Returns
+    -------
+    NormalForm
+        Its normal form.
+    """
     from ..models.flexible_joint import flexible_joint_model
 
     return flexible_joint_model(params).normal_form()
@@ -115,9 +128,22 @@ def validate_gains(config: ObserverConfig, r: int = 2, m: int = 1) -> None:
 
 
 def designed_eigenvalues(config: ObserverConfig):
-    """(EHGO, HGO) designed eigenvalues of one channel of the observer of
-    `config` (an ObserverConfig): roots(β)/e², roots(α)/e (every channel
-    has the same)."""
+    """The designed eigenvalues of one channel of an observer.
+
+    Every channel has the same.
+
+    Parameters
+    ----------
+    config : ObserverConfig
+        The observer's settings.
+
+    Returns
+    -------
+    ehgo : numpy.ndarray
+        roots(β)/e², the EHGO's (docs/theory.md §4).
+    hgo : numpy.ndarray
+        roots(α)/e, the HGO's.
+    """
     e = config.e
     ehgo = np.roots(np.concatenate([[1.0], config.beta])) / e**2
     hgo = np.roots(np.concatenate([[1.0], config.alpha])) / e
@@ -152,12 +178,25 @@ def saturation_levels(config: ObserverConfig, r: int, m: int = 1) -> np.ndarray:
 
 
 class ExtendedHighGainObserver(LeafSystem):
-    """EHGO + HGO of section 4.2 as a continuous-state Drake system, one
-    EHGO per output channel and one HGO on the internal state z ∈ R^{2m}.
+    """The extended high-gain and high-gain observers of section 4.2.
 
-    normal_form: the plant's `NormalForm` (r, m, φ, a, C_σ); config: an
-    `ObserverConfig` (e, α, β, saturation levels, initial estimate) sized
-    for it; name: the system's name (default 'observer')."""
+    A continuous-state Drake system: one EHGO per output channel, and one HGO
+    on the internal state z (docs/theory.md §4).
+
+    Parameters
+    ----------
+    normal_form : NormalForm
+        The plant's normal form (r, m, φ, a, C_σ).
+    config : ObserverConfig
+        e, α, β, saturation levels and initial estimate, sized for it.
+    name : str or None
+        The system's name; None: 'observer'.
+
+    Raises
+    ------
+    ValueError
+        A config that does not fit the normal form, the field named.
+    """
 
     def __init__(
         self,
@@ -270,8 +309,23 @@ class ExtendedHighGainObserver(LeafSystem):
         return self._C @ z2_sat
 
     def derivatives(self, w, u, y) -> np.ndarray:
-        """(ẑ, x̂, σ̂)' for observer state w, input u ∈ R^m and output y ∈ R^m
-        (floats or symbolic Expressions)."""
+        """The observer's right-hand side.
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+        u : array_like
+            The plant's input, shape (m,).
+        y : array_like
+            The measured output, shape (m,).
+
+        Returns
+        -------
+        numpy.ndarray
+            (ẑ, x̂, σ̂)', of the arguments' scalar type (floats or symbolic
+            Expressions).
+        """
         nf, r, m = self.nf, self.r, self.m
         w = np.asarray(w).reshape(-1)
         u = np.asarray(u).reshape(-1)
@@ -293,9 +347,24 @@ class ExtendedHighGainObserver(LeafSystem):
         return np.concatenate(d)
 
     def jacobians(self, w, u, y):
-        """Analytic (∂w'/∂w, ∂w'/∂u, ∂w'/∂y) of `derivatives`, shapes
-        (n_w, n_w), (n_w, m), (n_w, m) (a saturated signal has zero
-        derivative while it saturates)."""
+        """The analytic Jacobians of `derivatives`.
+
+        A saturated signal has zero derivative while it saturates.
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+        u : array_like
+            The plant's input, shape (m,).
+        y : array_like
+            The measured output, shape (m,).
+
+        Returns
+        -------
+        dw, du, dy : numpy.ndarray
+            ∂w'/∂w, ∂w'/∂u, ∂w'/∂y, of shapes (n_w, n_w), (n_w, m), (n_w, m).
+        """
         nf, r, m = self.nf, self.r, self.m
         nw = self.n_state
         w = np.asarray(w, float).reshape(-1)
@@ -339,7 +408,18 @@ class ExtendedHighGainObserver(LeafSystem):
         return J, Ju, Jy
 
     def internal_state(self, w) -> np.ndarray:
-        """The continuous state for observer state w (the same coordinates)."""
+        """The continuous state that holds an observer state.
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+
+        Returns
+        -------
+        numpy.ndarray
+            The continuous state (here the same coordinates).
+        """
         return self._checked_state(w).copy()
 
     def _checked_state(self, w) -> np.ndarray:
@@ -352,22 +432,60 @@ class ExtendedHighGainObserver(LeafSystem):
         return w
 
     def observer_state(self, internal) -> np.ndarray:
-        """Observer state (ẑ, x̂, σ̂) from the continuous state `internal`
-        (here the same coordinates)."""
+        """The observer state a continuous state holds.
+
+        Parameters
+        ----------
+        internal : array_like
+            The continuous state.
+
+        Returns
+        -------
+        numpy.ndarray
+            (ẑ, x̂, σ̂) (here the same coordinates).
+        """
         return np.asarray(internal, float).copy()
 
     def set_observer_state(self, context, w) -> None:
-        """Writes observer state w = (ẑ, x̂, σ̂) into this system's context."""
+        """Writes an observer state into a context.
+
+        Parameters
+        ----------
+        context : pydrake.systems.framework.Context
+            This system's context.
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+        """
         context.SetContinuousState(self.internal_state(w))
 
     def raw_peak(self, internal_min, internal_max) -> np.ndarray:
-        """Peak |observer state| from the least (internal_min) and the
-        greatest (internal_max) value of each continuous state."""
+        """The peak |observer state| over a range of continuous states.
+
+        Parameters
+        ----------
+        internal_min, internal_max : array_like
+            The least and the greatest value of each continuous state.
+
+        Returns
+        -------
+        numpy.ndarray
+            The peak |value| of each entry of (ẑ, x̂, σ̂).
+        """
         return np.maximum(np.abs(internal_min), np.abs(internal_max))
 
     def saturated_estimate(self, w) -> np.ndarray:
-        """(sat ẑ, sat x̂) of observer state w: what the controller sees
-        (floats or Expressions)."""
+        """What the controller sees: the saturated estimate.
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+
+        Returns
+        -------
+        numpy.ndarray
+            (sat ẑ, sat x̂), of w's scalar type (floats or Expressions).
+        """
         k = self.m * (2 + self.r)
         return saturate_vector(np.asarray(w).reshape(-1)[:k], self._sat_out)
 
@@ -386,15 +504,27 @@ class ExtendedHighGainObserver(LeafSystem):
 
     # -------------------------------------------------------------- checks
     def error_dynamics_matrix(self) -> np.ndarray:
-        """∂(observer')/∂w at the origin (u = y = 0): with an exact model and
-        inactive saturations this is the linearised estimation-error dynamics
-        (ε' = f(X) − G(X_ext − ε, y) ⇒ ∂ε'/∂ε = ∂G/∂w)."""
+        """∂(observer')/∂w at the origin (u = y = 0).
+
+        With an exact model and inactive saturations this is the linearised
+        estimation-error dynamics (ε' = f(X) − G(X_ext − ε, y) ⇒ ∂ε'/∂ε = ∂G/∂w).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n_w, n_w).
+        """
         zero = np.zeros(self.m)
         return self.jacobians(np.zeros(self.n_state), zero, zero)[0]
 
     def error_eigenvalues(self) -> np.ndarray:
-        """Eigenvalues of `error_dynamics_matrix` (compare with
-        `designed_eigenvalues`)."""
+        """The eigenvalues of `error_dynamics_matrix`.
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex, shape (n_w,); compare with `designed_eigenvalues`.
+        """
         return np.linalg.eigvals(self.error_dynamics_matrix())
 
 
@@ -428,22 +558,33 @@ def _modal_expressions(modes, m: int, t, resp):
 
 
 class SymbolicExtendedHighGainObserver(Diagram):
-    """The same observer evaluated in C++: its equations are generated once as
-    Drake symbolic expressions from `ExtendedHighGainObserver.derivatives`
-    (the one implementation) and run in a SymbolicVectorSystem. Same ports
-    and accessors as `ExtendedHighGainObserver`; ~30x cheaper per
-    derivative evaluation, which is what the stiff integration needs.
+    """The same observer evaluated in C++.
 
-    Its continuous state s is in internal coordinates, w = g(s + s₀) with
-    g the identity or c·sinh (peaking states) and s₀ = g⁻¹(the config's
+    Its equations are generated once as Drake symbolic expressions from
+    `ExtendedHighGainObserver.derivatives` (the one implementation) and run
+    in a SymbolicVectorSystem. Same ports and accessors as
+    `ExtendedHighGainObserver`; ~30x cheaper per derivative evaluation, which
+    is what the stiff integration needs.
+
+    Its continuous state s is in internal coordinates, w = g(s + s₀) with g
+    the identity or c·sinh (peaking states) and s₀ = g⁻¹(the config's
     initial estimate), so that the default Context holds the initial
     estimate (s = 0). Read and write the estimate with `observer_state`,
     `set_observer_state`, never the continuous state directly.
 
-    normal_form, config, name: as `ExtendedHighGainObserver`;
-    peaking_scales: the scales c of the peaking coordinates (x̂_2..x̂_r, σ̂),
-    None for none; held_noise: a `HeldNoise` added to y, split off in
-    closed form (w = v + ξ(t)), or None."""
+    Parameters
+    ----------
+    normal_form : NormalForm
+        As `ExtendedHighGainObserver`.
+    config : ObserverConfig
+        As `ExtendedHighGainObserver`.
+    name : str or None
+        As `ExtendedHighGainObserver`.
+    peaking_scales : tuple of float or None
+        The scales c of the peaking coordinates (x̂_2..x̂_r, σ̂); None: none.
+    held_noise : HeldNoise or None
+        Noise added to y, split off in closed form (w = v + ξ(t)).
+    """
 
     def __init__(
         self,
@@ -641,19 +782,50 @@ class SymbolicExtendedHighGainObserver(Diagram):
         return v
 
     def internal_state(self, w) -> np.ndarray:
-        """The continuous state (internal coordinates) for observer state w."""
+        """The continuous state (internal coordinates) that holds an observer state.
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+
+        Returns
+        -------
+        numpy.ndarray
+            s with w = g(s + s₀).
+        """
         return self._g_inverse(self.reference._checked_state(w)) - self._offset
 
     def observer_state(self, internal) -> np.ndarray:
-        """Observer state (ẑ, x̂, σ̂) from the continuous state `internal`."""
+        """The observer state a continuous state holds.
+
+        Parameters
+        ----------
+        internal : array_like
+            The continuous state s.
+
+        Returns
+        -------
+        numpy.ndarray
+            (ẑ, x̂, σ̂) = g(s + s₀).
+        """
         v = np.asarray(internal, float) + self._offset
         k = self._scaled
         v[k] = self.peaking_scale[k] * np.sinh(v[k])
         return v
 
     def set_observer_state(self, context, w) -> None:
-        """Writes observer state w = (ẑ, x̂, σ̂) into this system's context
-        (with held noise: v = w − ξ(t) at the context's time)."""
+        """Writes an observer state into a context.
+
+        With held noise, v = w − ξ(t) at the context's time is written.
+
+        Parameters
+        ----------
+        context : pydrake.systems.framework.Context
+            This system's context.
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+        """
         w = self.reference._checked_state(w)
         if self.noise is None:
             context.SetContinuousState(self.internal_state(w))
@@ -663,45 +835,120 @@ class SymbolicExtendedHighGainObserver(Diagram):
         eq.SetContinuousState(self.internal_state(v))
 
     def raw_peak(self, internal_min, internal_max) -> np.ndarray:
-        """Peak |observer state| from the least (internal_min) and the
-        greatest (internal_max) value of each continuous state (w is monotone in each internal coordinate).
-        With held noise the continuous state is v, not w: the run's monitor
-        tracks the `observer_state` port instead."""
+        """The peak |observer state| over a range of continuous states.
+
+        w is monotone in each internal coordinate, so the extremes suffice. With
+        held noise the continuous state is v, not w: the run's monitor tracks the
+        `observer_state` port instead.
+
+        Parameters
+        ----------
+        internal_min, internal_max : array_like
+            The least and the greatest value of each continuous state.
+
+        Returns
+        -------
+        numpy.ndarray
+            The peak |value| of each entry of (ẑ, x̂, σ̂).
+        """
         return np.maximum(
             np.abs(self.observer_state(internal_min)),
             np.abs(self.observer_state(internal_max)),
         )
 
     def error_eigenvalues(self) -> np.ndarray:
-        """`ExtendedHighGainObserver.error_eigenvalues` of the same observer."""
+        """`ExtendedHighGainObserver.error_eigenvalues` of the same observer.
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex, shape (n_w,).
+        """
         return self.reference.error_eigenvalues()
 
     def error_dynamics_matrix(self) -> np.ndarray:
-        """`ExtendedHighGainObserver.error_dynamics_matrix` of the same observer."""
+        """`ExtendedHighGainObserver.error_dynamics_matrix` of the same observer.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n_w, n_w).
+        """
         return self.reference.error_dynamics_matrix()
 
     # The analysis helpers of the reference implementation.
     def derivatives(self, w, u, y):
-        """The observer's right-hand side at observer state w, input u and
-        output y (`ExtendedHighGainObserver.derivatives`)."""
+        """The observer's right-hand side (`ExtendedHighGainObserver.derivatives`).
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+        u : array_like
+            The plant's input, shape (m,).
+        y : array_like
+            The measured output, shape (m,).
+
+        Returns
+        -------
+        numpy.ndarray
+            (ẑ, x̂, σ̂)'.
+        """
         return self.reference.derivatives(w, u, y)
 
     def jacobians(self, w, u, y):
-        """Its Jacobians in w, u and y (`ExtendedHighGainObserver.jacobians`)."""
+        """Its Jacobians in w, u and y (`ExtendedHighGainObserver.jacobians`).
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+        u : array_like
+            The plant's input, shape (m,).
+        y : array_like
+            The measured output, shape (m,).
+
+        Returns
+        -------
+        dw, du, dy : numpy.ndarray
+            ∂w'/∂w, ∂w'/∂u, ∂w'/∂y.
+        """
         return self.reference.jacobians(w, u, y)
 
     def saturated_estimate(self, w):
-        """(sat ẑ, sat x̂) of observer state w
-        (`ExtendedHighGainObserver.saturated_estimate`)."""
+        """The saturated estimate (`ExtendedHighGainObserver.saturated_estimate`).
+
+        Parameters
+        ----------
+        w : array_like
+            Observer state (ẑ, x̂, σ̂), shape (n_w,).
+
+        Returns
+        -------
+        numpy.ndarray
+            (sat ẑ, sat x̂).
+        """
         return self.reference.saturated_estimate(w)
 
 
 def time_scale_separation(config: ObserverConfig, plant_rate: float) -> dict:
-    """Designed EHGO and HGO eigenvalues of the observer of `config` (an
-    ObserverConfig) and whether |EHGO| > |HGO| > plant.
+    """Whether an observer's time scales are separated from each other and the plant.
 
-    plant_rate: the plant's fastest natural rate [rad/s], e.g.
-    max |λ(A)| of the linearisation."""
+    Parameters
+    ----------
+    config : ObserverConfig
+        The observer's settings.
+    plant_rate : float
+        The plant's fastest natural rate [rad/s], e.g. max |λ(A)| of the
+        linearisation.
+
+    Returns
+    -------
+    dict
+        The designed eigenvalues 'ehgo' and 'hgo'; 'slowest_ehgo',
+        'fastest_hgo' and 'slowest_hgo' (moduli); 'plant_rate'; and
+        'separated': |EHGO| > |HGO| > plant.
+    """
     ehgo, hgo = designed_eigenvalues(config)
     slowest_ehgo = float(np.min(np.abs(ehgo)))
     fastest_hgo = float(np.max(np.abs(hgo)))

@@ -85,10 +85,21 @@ def checked_params(owner: str, params) -> ManipulatorParams:
 
 
 def manipulator_dynamics(X, u, p: ManipulatorParams):
-    """Returns X' = f(X, u) for any scalar type (float, AutoDiffXd, Expression).
+    """The manipulator's X' = f(X, u), for any scalar type.
 
-    X: length-4 sequence (z1, z2, x1, x2); u: scalar torque [N·m];
-    p: the `ManipulatorParams`.
+    Parameters
+    ----------
+    X : sequence
+        (z1, z2, x1, x2): float, AutoDiffXd or Expression.
+    u : scalar
+        The torque [N·m].
+    p : ManipulatorParams
+        The parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        X', of the arguments' scalar type, shape (4,).
     """
     z1, z2, x1, x2 = X[0], X[1], X[2], X[3]
     # np.sin dispatches to AutoDiffXd.sin / Expression.sin on objects (numpy's
@@ -175,9 +186,15 @@ def FlexibleJointManipulator_(T):
         `disturbance` (an additive torque [N·m]) is optional: unconnected, it
         is zero. Neither output has direct feedthrough. Implements docs/theory.md §1.
 
-        Constructed as ``FlexibleJointManipulator(params=None, name=None)``:
-        params, the `ManipulatorParams` (None: Table 3.1's); name, the
-        system's name (default 'manipulator').
+        A Drake template system: ``FlexibleJointManipulator`` is its
+        instantiation on floats, ``FlexibleJointManipulator_[T]`` on T.
+
+        Parameters
+        ----------
+        params : ManipulatorParams or None
+            The plant's parameters; None: Table 3.1's.
+        name : str or None
+            The system's name; None: 'manipulator'.
         """
 
         def _construct(self, params=None, name=None, converter=None):
@@ -281,12 +298,20 @@ class PlantPorts:
 
 
 class SymbolicFlexibleJointManipulator(PlantPorts, Diagram):
-    """The same plant evaluated in C++: `manipulator_dynamics` on symbolic
-    variables, once, in a SymbolicVectorSystem. Same ports and accessors as
-    FlexibleJointManipulator (`u`, `disturbance` → `y`, `state`); here
-    `disturbance` must be connected (build_closed_loop connects a zero source
-    when the scenario has none). params: the `ManipulatorParams` (None:
-    Table 3.1's); name: the system's name."""
+    """The same plant evaluated in C++.
+
+    `manipulator_dynamics` on symbolic variables, once, in a
+    SymbolicVectorSystem. Same ports and accessors as FlexibleJointManipulator
+    (`u`, `disturbance` → `y`, `state`); here `disturbance` must be connected
+    (build_closed_loop connects a zero source when the scenario has none).
+
+    Parameters
+    ----------
+    params : ManipulatorParams or None
+        The plant's parameters; None: Table 3.1's.
+    name : str or None
+        The system's name; None: 'manipulator'.
+    """
 
     def __init__(
         self, params: ManipulatorParams | None = None, name: str | None = None

@@ -62,7 +62,20 @@ class NormalForm:
         return np.asarray(self.c_sigma, float).reshape(self.m, self.m)
 
     def grad_phi(self, z, x) -> np.ndarray:
-        """∂φ/∂(z, x) at the point (z, x), shape (m, (2 + r)·m)."""
+        """∂φ/∂(z, x) at a point.
+
+        Parameters
+        ----------
+        z : array_like
+            The internal state, shape (2m,).
+        x : array_like
+            The output's chain, shape (r·m,).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (m, (2 + r)·m).
+        """
         if self.phi_gradient is not None:
             return np.asarray(self.phi_gradient(z, x), float).reshape(self.m, -1)
         v = np.concatenate([z, x]).astype(float)
@@ -70,7 +83,20 @@ class NormalForm:
         return _central_jacobian(lambda w: self.phi(w[:k], w[k:]), v, self.m)
 
     def grad_a(self, x, u) -> np.ndarray:
-        """∂a/∂(x, u) at the point (x, u), shape (m, (r + 1)·m)."""
+        """∂a/∂(x, u) at a point.
+
+        Parameters
+        ----------
+        x : array_like
+            The output's chain, shape (r·m,).
+        u : array_like
+            The input, shape (m,).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (m, (r + 1)·m).
+        """
         if self.a_gradient is not None:
             return np.asarray(self.a_gradient(x, u), float).reshape(self.m, -1)
         v = np.concatenate([x, np.atleast_1d(u)]).astype(float)
@@ -156,10 +182,23 @@ class PredictionModel:
     terminal-level certificate differentiates (None: traced from dynamics)."""
 
     def symbolic_dynamics(self):
-        """(f as Drake Expressions, X Variables, u Variables): `symbolic`
-        when given, else f traced once on Drake symbolic scalars. Raises
-        ValueError (its first line naming the cause) when f cannot be
-        evaluated on them."""
+        """f as Drake symbolic expressions.
+
+        `symbolic` when given, else f traced once on Drake symbolic scalars.
+
+        Returns
+        -------
+        f : numpy.ndarray of pydrake.symbolic.Expression
+            f(X, u), shape (n,).
+        X, u : numpy.ndarray of pydrake.symbolic.Variable
+            The variables it is written in.
+
+        Raises
+        ------
+        ValueError
+            Its first line naming the cause, when f cannot be evaluated on
+            symbolic scalars.
+        """
         if self.symbolic is not None:
             return self.symbolic
         X = [Variable(f"x{i}") for i in range(self.n)]
@@ -184,36 +223,110 @@ class PredictionModel:
 
     @classmethod
     def for_manipulator(cls, params) -> "PredictionModel":
-        """The manipulator model with a snapshot of `params` (later changes
-        to the object do not affect this model)."""
+        """The manipulator's model.
+
+        Parameters
+        ----------
+        params : ManipulatorParams
+            Its parameters; a snapshot is taken, so later changes to the object do
+            not affect the model.
+
+        Returns
+        -------
+        PredictionModel
+            The model.
+        """
         from .flexible_joint import flexible_joint_model
 
         return flexible_joint_model(params).prediction_model()
 
     def f(self, X, u):
-        """f(X, u) at one point X (n), u (m), any scalar type."""
+        """f(X, u) at one point, of any scalar type.
+
+        Parameters
+        ----------
+        X : array_like
+            The state, shape (n,).
+        u : array_like
+            The input, shape (m,).
+
+        Returns
+        -------
+        numpy.ndarray
+            X', shape (n,), of the arguments' scalar type.
+        """
         return self.dynamics(X, u)
 
     def f_batch(self, X, U):
-        """f at each row of (X (S, n), U (S, m)): (S, n)."""
+        """f at each row of stacked points.
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            States, shape (S, n).
+        U : numpy.ndarray
+            Inputs, shape (S, m).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (S, n).
+        """
         return self.f_batch_xu(np.hstack([X, U]))
 
     def f_batch_xu(self, XU):
-        """f at each row of XU = [X U] (S, n + m): (S, n)."""
+        """f at each row of stacked [X U].
+
+        Parameters
+        ----------
+        XU : numpy.ndarray
+            Shape (S, n + m).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (S, n).
+        """
         if self.dynamics_batch is not None:
             return self.dynamics_batch(XU)
         n = self.n
         return np.array([np.asarray(self.f(r[:n], r[n:]), float) for r in XU])
 
     def jac_batch_xu(self, XU):
-        """[∂f/∂X ∂f/∂u] at each row of XU = [X U]: (S, n, n + m)."""
+        """[∂f/∂X ∂f/∂u] at each row of stacked [X U].
+
+        Parameters
+        ----------
+        XU : numpy.ndarray
+            Shape (S, n + m).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (S, n, n + m).
+        """
         if self.jacobians_batch is not None:
             return self.jacobians_batch(XU)
         n = self.n
         return np.array([np.hstack(self.jac(r[:n], r[n:])) for r in XU])
 
     def jac(self, X, u):
-        """(∂f/∂X (n×n), ∂f/∂u (n×m)) at the float point X, u."""
+        """The Jacobians of f at one float point.
+
+        Parameters
+        ----------
+        X : array_like
+            The state, shape (n,).
+        u : array_like
+            The input, shape (m,).
+
+        Returns
+        -------
+        A : numpy.ndarray
+            ∂f/∂X, shape (n, n).
+        B : numpy.ndarray
+            ∂f/∂u, shape (n, m).
+        """
         if self.jacobians is not None:
             return self.jacobians(X, u)
         from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
@@ -227,13 +340,29 @@ class PredictionModel:
 class SystemModel:
     """X' = f(X, u), y = h(X), written once; everything else derived.
 
-    dynamics: f(X, u) -> n values, written with numpy or pydrake.math
-    functions so that it evaluates on floats, AutoDiffXd and symbolic
-    Expressions; n, m: the numbers of states and inputs; output: h(X) -> p
-    values (None: no output; needed for output feedback), p: its size
-    (None: from h); name: the model's name in messages and systems;
-    state_names, input_names: names of the states and inputs (default
-    x0…, u0…), used in symbolic expressions and in files."""
+    Parameters
+    ----------
+    dynamics : callable
+        f(X, u) -> n values, written with numpy or pydrake.math functions so
+        that it evaluates on floats, AutoDiffXd and symbolic Expressions.
+    n, m : int
+        The numbers of states and inputs.
+    output : callable or None
+        h(X) -> p values; None: no output (output feedback needs one).
+    p : int or None
+        The output's size; None: from h.
+    name : str
+        The model's name in messages and systems.
+    state_names, input_names : sequence of str or None
+        Names of the states and inputs (default x0…, u0…), used in symbolic
+        expressions and in files.
+
+    Raises
+    ------
+    ValueError
+        A size or name that does not fit, or an f or h that cannot be
+        evaluated, with the model named.
+    """
 
     def __init__(
         self,
@@ -377,13 +506,29 @@ class SystemModel:
         input_port: int = 0,
         output_port: int | None = None,
     ):
-        """A model from a scalar-convertible Drake System `system` with
-        continuous state X and a vector input port u (input_port, its
-        index): f and h are read from the system itself (its time
-        derivatives and, if output_port — an index — is given, that port),
-        converted to symbolic once; the user's dynamics for the NLP solvers
-        evaluate the system's AutoDiffXd and float versions. name: the
-        model's name (default the system's)."""
+        """A model from a scalar-convertible Drake System.
+
+        f and h are read from the system itself (its time derivatives and, if
+        `output_port` is given, that port), converted to symbolic once; the
+        dynamics the NLP solvers evaluate are the system's AutoDiffXd and float
+        versions.
+
+        Parameters
+        ----------
+        system : pydrake.systems.framework.System
+            A system with continuous state X and a vector input port u.
+        name : str or None
+            The model's name; None: the system's.
+        input_port : int
+            The index of the input port u.
+        output_port : int or None
+            The index of the output port y; None: no output.
+
+        Returns
+        -------
+        SystemModel
+            The model.
+        """
         from pydrake.autodiffutils import AutoDiffXd
         from pydrake.symbolic import Expression as Expr
 
@@ -454,18 +599,51 @@ class SystemModel:
 
     # ------------------------------------------------------------ derived
     def f(self, X, u):
-        """f(X, u) at one point X (n), u (m), any scalar type (the user's
-        own function)."""
+        """f(X, u) at one point, of any scalar type (the user's own function).
+
+        Parameters
+        ----------
+        X : array_like
+            The state, shape (n,).
+        u : array_like
+            The input, shape (m,).
+
+        Returns
+        -------
+        numpy.ndarray
+            X', shape (n,).
+        """
         return self.dynamics(X, u)
 
     def jacobians(self, X, u):
-        """(∂f/∂X, ∂f/∂u) at one float point (generated code)."""
+        """(∂f/∂X, ∂f/∂u) at one float point (generated code).
+
+        Parameters
+        ----------
+        X : array_like
+            The state, shape (n,).
+        u : array_like
+            The input, shape (m,).
+
+        Returns
+        -------
+        A : numpy.ndarray
+            ∂f/∂X, shape (n, n).
+        B : numpy.ndarray
+            ∂f/∂u, shape (n, m).
+        """
         J = self.jac_batch(np.concatenate([np.asarray(X, float), np.asarray(u, float)]))
         return J[:, : self.n], J[:, self.n :]
 
     def prediction_model(self):
-        """The controller's model: the user's f for the NLP solvers (AutoDiff),
-        the generated batch functions for the SQP/RTI fast path."""
+        """The controller's model.
+
+        Returns
+        -------
+        PredictionModel
+            The user's f for the NLP solvers (AutoDiffXd), the generated batch
+            functions for the SQP/RTI fast path.
+        """
         return PredictionModel(
             n=self.n,
             m=self.m,
@@ -477,13 +655,29 @@ class SystemModel:
         )
 
     def normal_form(self, r: int | None = None):
-        """The observer's normal form (docs/theory.md §4) for a model of the
-        class with m = `self.m` output channels of relative degree r, whose
-        states are ordered in blocks of m, X = (z1, z2, x_1, …, x_r), with
+        """The observer's normal form (docs/theory.md §4).
+
+        For a model of the class with m output channels of relative degree r,
+        whose states are ordered in blocks of m, X = (z1, z2, x_1, …, x_r), with
         y = x_1: z1' = z2, z2' = φ(z, x) (no u), x_i' = x_{i+1},
         x_r' = C_σ z1 + a(x, u) with C_σ a constant invertible m×m matrix.
-        Checked on the generated derivatives at random points; a ValueError
-        names the condition that fails."""
+        Checked on the generated derivatives at random points.
+
+        Parameters
+        ----------
+        r : int or None
+            The relative degree; None: n/m − 2.
+
+        Returns
+        -------
+        NormalForm
+            φ, a, C_σ and their gradients.
+
+        Raises
+        ------
+        ValueError
+            Naming the condition that fails.
+        """
         o = f"SystemModel({self.name!r}).normal_form"
         m, n = self.m, self.n
         if r is None:
@@ -595,9 +789,21 @@ class SystemModel:
         )
 
     def plant(self, name: str | None = None):
-        """The model as a Drake system named `name` (`ModelPlant`: SymbolicVectorSystems
-        evaluated in C++): input port `u` (m), output ports `state` (X, n;
-        port 0) and `y` (h(X), p; port 1)."""
+        """The model as a Drake system.
+
+        A `ModelPlant` (SymbolicVectorSystems evaluated in C++).
+
+        Parameters
+        ----------
+        name : str or None
+            The system's name; None: the model's.
+
+        Returns
+        -------
+        ModelPlant
+            Input port `u` (m); output ports `state` (X, n; port 0) and `y`
+            (h(X), p; port 1).
+        """
         return ModelPlant(self, V.system_name("SystemModel.plant", name, self.name))
 
 

@@ -102,14 +102,21 @@ _Q_FROM_X = np.linalg.inv(_X_FROM_Q)
 
 
 class MultibodyFlexibleJointManipulator(PlantPorts, Diagram):
-    """The single-link manipulator simulated by Drake's MultibodyPlant (a
-    truth plant for model-mismatch studies, `Scenario.plant_model:
-    multibody`). Same ports as the closed-form plants: inputs `u` and
+    """The single-link manipulator simulated by Drake's MultibodyPlant.
+
+    A truth plant for model-mismatch studies (``Scenario.plant_model:
+    multibody``). Same ports as the closed-form plants: inputs `u` and
     `disturbance` (added to u, both on the rotor joint's actuator), outputs
     `y` (θr) and `state` X = (θl, θl', θr, θr'). Its continuous state is the
     plant's (θr, φ, θr', φ'), φ = θl − θr: write X with `set_state`.
-    params: the `ManipulatorParams` of the SDF model (None: Table 3.1's);
-    name: the system's name."""
+
+    Parameters
+    ----------
+    params : ManipulatorParams or None
+        The parameters of the SDF model; None: Table 3.1's.
+    name : str
+        The system's name.
+    """
 
     def __init__(
         self, params: ManipulatorParams | None = None, name: str = "manipulator"
@@ -142,7 +149,15 @@ class MultibodyFlexibleJointManipulator(PlantPorts, Diagram):
         self.set_name(V.system_name(type(self).__name__, name, "manipulator"))
 
     def set_state(self, context, X) -> None:
-        """Writes X = (z1, z2, x1, x2) into this system's context."""
+        """Writes a state X into a context.
+
+        Parameters
+        ----------
+        context : pydrake.systems.framework.Context
+            This system's context.
+        X : array_like
+            (z1, z2, x1, x2).
+        """
         q_v = _Q_FROM_X @ np.asarray(X, float).reshape(4)
         plant_context = self.GetMutableSubsystemContext(self.plant, context)
         self.plant.SetPositionsAndVelocities(plant_context, q_v)

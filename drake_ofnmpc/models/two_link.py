@@ -97,7 +97,13 @@ class TwoLinkParams:
             )
 
     def inertia_coefficients(self) -> tuple[float, float, float]:
-        """(a1, a2, a3) of M(q)."""
+        """The coefficients of the links' inertia matrix M(q).
+
+        Returns
+        -------
+        tuple of float
+            (a1, a2, a3): M(q) = [[a1 + 2a2 cos q2, a3 + a2 cos q2], [a3 + a2 cos q2, a3]].
+        """
         a1 = self.I1 + self.I2 + self.m1 * self.lc1**2
         a1 += self.m2 * (self.l1**2 + self.lc2**2)
         return a1, self.m2 * self.l1 * self.lc2, self.I2 + self.m2 * self.lc2**2
@@ -145,8 +151,22 @@ def gravity_torque(q, p: TwoLinkParams):
 
 
 def two_link_dynamics(X, u, p: TwoLinkParams):
-    """X' = f(X, u) for any scalar type; X: 8 entries, u: 2; p: the
-    `TwoLinkParams`."""
+    """The arm's X' = f(X, u), for any scalar type.
+
+    Parameters
+    ----------
+    X : sequence
+        (q, q', θ, θ'), 8 entries: float, AutoDiffXd or Expression.
+    u : sequence
+        The two motor torques [N·m].
+    p : TwoLinkParams
+        The parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        X', of the arguments' scalar type, shape (8,).
+    """
     q, v, th, w = X[0:2], X[2:4], X[4:6], X[6:8]
     M = mass_matrix(q, p)
     spring = np.array([p.k1 * (th[0] - q[0]), p.k2 * (th[1] - q[1])])
@@ -173,11 +193,22 @@ _MODELS: dict = {}
 
 
 def two_link_model(params: TwoLinkParams | None = None):
-    """The arm through the model interface (`SystemModel`, m = 2, y = θ):
-    `two_link_dynamics` is its one f; Jacobians, batch functions and the
-    normal form (r = (2, 2), C_σ = J⁻¹K) are generated from it. params:
-    the `TwoLinkParams` (None: the defaults). One model per parameter set
-    (cached)."""
+    """The arm through the model interface.
+
+    A `SystemModel` with m = 2 and y = θ: `two_link_dynamics` is its one f;
+    Jacobians, batch functions and the normal form (r = (2, 2), C_σ = J⁻¹K)
+    are generated from it. One model per parameter set (cached).
+
+    Parameters
+    ----------
+    params : TwoLinkParams or None
+        The parameters; None: the defaults.
+
+    Returns
+    -------
+    SystemModel
+        The model.
+    """
     from .interface import SystemModel
 
     p = dataclasses.replace(checked_params("two_link_model", params))

@@ -97,10 +97,25 @@ def worker_environment() -> dict[str, str]:
 
 @contextlib.contextmanager
 def local_cluster(n_workers: int = 2, processes: bool = True, **kwargs):
-    """A `distributed.LocalCluster` of `n_workers` one-thread workers with
-    `WORKER_CONFIG` (no dashboard unless `dashboard_address` is given);
-    processes: workers in processes (False: threads of this process);
-    the other keyword arguments go to `LocalCluster`."""
+    """A Dask `distributed.LocalCluster` of one-thread workers.
+
+    The workers use `WORKER_CONFIG` (BLAS pinned to one thread). There is no
+    dashboard unless `dashboard_address` is given.
+
+    Parameters
+    ----------
+    n_workers : int
+        The number of workers.
+    processes : bool
+        Workers in processes (False: threads of this process).
+    **kwargs
+        Passed on to `distributed.LocalCluster`.
+
+    Returns
+    -------
+    distributed.LocalCluster
+        The running cluster; close it (or use it as a context manager).
+    """
     import dask
     from distributed import LocalCluster
 

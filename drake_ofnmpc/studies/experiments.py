@@ -124,12 +124,30 @@ def run_experiment(
     animation: bool = True,
     meshcat=None,
 ) -> dict:
-    """Simulates `scenario` and writes every file of a run into the
-    folder `out` (trajectory.csv and .npz, figures, summary.json,
-    scenario.yaml, animation.html unless animation is False; in output
-    feedback also the state-feedback twin's summary); returns the summary.
-    wall_limit: wall seconds before the run stops with status 'timeout';
-    meshcat: a pydrake Meshcat to draw the run in live."""
+    """Simulates a scenario and writes every file of a run.
+
+    The folder receives trajectory.csv and .npz, the figures, summary.json,
+    scenario.yaml, animation.html (unless `animation` is False) and, in output
+    feedback, the state-feedback twin's summary.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to run.
+    out : str or pathlib.Path
+        The folder to write into.
+    wall_limit : float
+        Wall seconds before the run stops with status 'timeout'.
+    animation : bool
+        Whether to write animation.html.
+    meshcat : pydrake.geometry.Meshcat or None
+        Draw the run in this Meshcat live.
+
+    Returns
+    -------
+    dict
+        The summary (what summary.json holds).
+    """
     return run_experiment_result(scenario, out, wall_limit, animation, meshcat)[1]
 
 

@@ -146,20 +146,52 @@ def run_montecarlo(
     stage=None,
     cases=None,
 ) -> dict:
-    """Runs the study; cases are kept under out/cases (resumable), the
-    tables and figures are written to `stage` (default: out). cases: the
-    `make_cases(...)` of these arguments when the caller has it already.
+    """Runs a Monte Carlo study of random uncertainties.
 
-    base, fixed: the scenario and its overrides (as `run_sweep`); n: the
-    number of cases, drawn with `seed`; noise_std: the measurement
-    noise's σ; disturbance: a constant torque drawn in ±disturbance;
-    mismatch: the plant's parameters drawn in ±mismatch (relative);
-    x0_spread: X(0) shifted by up to ±x0_spread per entry; jobs: local processes (0: one per core, 1: in
-    this process); scheduler: the address of a Dask scheduler to run the
-    cases on instead; case_timeout: wall seconds per case (it then fails
-    with status 'timeout'); progress(done, total, case): called as cases
-    finish; ball_radius: the radius of the ball ‖X‖ ≤ r the metrics time
-    the entry into."""
+    The cases are kept under out/cases (resumable); the tables and figures
+    are written to `stage`.
+
+    Parameters
+    ----------
+    base : str or pathlib.Path
+        The scenario: a built-in name or a YAML file.
+    fixed : list of str
+        The ``key=value`` overrides of every case.
+    out : str or pathlib.Path
+        The study's folder.
+    n : int
+        The number of cases.
+    seed : int
+        The seed the cases are drawn with.
+    noise_std : float
+        The measurement noise's σ.
+    disturbance : float
+        A constant torque drawn in ±disturbance.
+    mismatch : float
+        The plant's parameters drawn in ±mismatch (relative).
+    x0_spread : float
+        X(0) shifted by up to ±x0_spread per entry.
+    jobs : int
+        Local processes (0: one per core, 1: in this process).
+    scheduler : str or None
+        The address of a Dask scheduler to run the cases on instead.
+    case_timeout : float
+        Wall seconds per case; a case past it fails with status 'timeout'.
+    progress : callable or None
+        ``progress(done, total, case)``, called as cases finish.
+    stage : str or pathlib.Path or None
+        Where the tables and figures go; None: `out`.
+    cases : list or None
+        ``make_cases(...)`` of these arguments, when the caller has it.
+
+    Returns
+    -------
+    dict
+        What montecarlo.json holds: 'settings' (these arguments), 'stats'
+        (each metric's statistics over the cases) and 'counts' (the cases;
+        those in error, not converged, with solver failures, with
+        constraint violations; the solver failures in all).
+    """
     from .plots import histograms
 
     out = Path(out)

@@ -133,23 +133,52 @@ def run_roa(
     stage=None,
     planned=None,
 ) -> dict:
-    """The maps of `loops`: roa.csv and a heat map per metric in
-    <stage>/<loop>/ (stage: default out), the cases under
-    out/runs/<loop>/cases/ (resumable); returns {loop: {'rows', 'axes',
-    'verdict', 'wall_s'}. planned: {loop: `roa_cases(...)`} already made
-    (and so validated) by the caller.
+    """Region-of-attraction maps on a grid of initial states.
 
-    base, fixed: the scenario and its overrides (as `run_sweep`); axes:
-    the two state indices of the slice (default the first entry of each
-    of the first two blocks); n: grid points per axis; lo, hi: the range
-    of each axis (default the state bound); loops: 'state' and/or
-    'output'; estimate: the output-feedback loop's initial estimate,
-    'offset' (the scenario's offset from X(0)) or 'measured'; jobs: local processes (0: one per core, 1: in
-    this process); scheduler: the address of a Dask scheduler to run the
-    cases on instead; case_timeout: wall seconds per case (it then fails
-    with status 'timeout'); progress(done, total, case): called as cases
-    finish; ball_radius: the radius of the ball ‖X‖ ≤ r the metrics time
-    the entry into."""
+    Writes roa.csv and a heat map per metric in <stage>/<loop>/, and keeps
+    the cases under out/runs/<loop>/cases/ (resumable).
+
+    Parameters
+    ----------
+    base : str or pathlib.Path
+        The scenario: a built-in name or a YAML file.
+    fixed : list of str
+        The ``key=value`` overrides of every case.
+    out : str or pathlib.Path
+        The study's folder.
+    axes : tuple of int or None
+        The two state indices of the slice; None: the first entry of each of
+        the first two blocks.
+    n : int
+        Grid points per axis.
+    lo, hi : sequence of float or None
+        The range of each axis; None: the state bound.
+    loops : sequence of str
+        'state' and/or 'output'.
+    estimate : str
+        The output-feedback loop's initial estimate: 'offset' (the
+        scenario's offset from X(0)) or 'measured'.
+    jobs : int
+        Local processes (0: one per core, 1: in this process).
+    scheduler : str or None
+        The address of a Dask scheduler to run the cases on instead.
+    case_timeout : float
+        Wall seconds per case; a case past it fails with status 'timeout'.
+    progress : callable or None
+        ``progress(done, total, case)``, called as cases finish.
+    ball_radius : float
+        The radius r of the ball ‖X‖₂ ≤ r whose entry the metrics time.
+    stage : str or pathlib.Path or None
+        Where the tables and figures go; None: `out`.
+    planned : dict or None
+        {loop: ``roa_cases(...)``}, already made (and so validated) by the
+        caller.
+
+    Returns
+    -------
+    dict
+        {loop: {'rows', 'axes', 'verdict', 'wall_s'}}.
+    """
     from .plots import label, roa_map
 
     out = Path(out)

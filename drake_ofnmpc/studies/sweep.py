@@ -364,19 +364,41 @@ def run_sweep(
     cases=None,
     table_dir=None,
 ) -> list[dict]:
-    """Runs every case of the grid not yet in out/cases; returns the rows of
-    the table (grid values then metrics), also written to
-    table_dir/sweep.csv (default: out). cases: `expand(base, fixed, grid)`
-    when the caller has it already.
+    """Runs every case of a grid not yet in out/cases.
 
-    base: the scenario (a built-in name or a YAML file); fixed: the
-    ``key=value`` overrides of every case; grid: {key: [values]}, the
-    product of which is the cases; jobs: local processes (0: one per core, 1: in
-    this process); scheduler: the address of a Dask scheduler to run the
-    cases on instead; case_timeout: wall seconds per case (it then fails
-    with status 'timeout'); progress(done, total, case): called as cases
-    finish; ball_radius: the radius of the ball ‖X‖ ≤ r the metrics time
-    the entry into."""
+    The table (grid values, then metrics) is also written to
+    ``table_dir/sweep.csv``.
+
+    Parameters
+    ----------
+    base : str or pathlib.Path
+        The scenario: a built-in name or a YAML file.
+    fixed : list of str
+        The ``key=value`` overrides of every case.
+    grid : dict
+        {key: [values]}; the cases are their product.
+    out : str or pathlib.Path
+        The study's folder.
+    jobs : int
+        Local processes (0: one per core, 1: in this process).
+    ball_radius : float
+        The radius r of the ball ‖X‖₂ ≤ r whose entry the metrics time.
+    progress : callable or None
+        ``progress(done, total, case)``, called as cases finish.
+    case_timeout : float
+        Wall seconds per case; a case past it fails with status 'timeout'.
+    scheduler : str or None
+        The address of a Dask scheduler to run the cases on instead.
+    cases : list or None
+        ``expand(base, fixed, grid)``, when the caller has it.
+    table_dir : str or pathlib.Path or None
+        Where sweep.csv goes; None: `out`.
+
+    Returns
+    -------
+    list of dict
+        The rows of the table.
+    """
     rows = run_cases(
         base,
         cases if cases is not None else expand(base, fixed, grid),

@@ -29,12 +29,30 @@ def stage_integrals(t, X, t_samples, u_samples, Q, R) -> np.ndarray:
 
 
 def value_decrease(V, S_int, feasible, tol: float) -> dict:
-    """Lemma 3.1 on a sampled trajectory.
+    """Lemma 3.1's inequality on a sampled trajectory.
 
-    V: value-function estimates V(X(t_i)) (the optimal costs), S_int: the
-    stage-cost integrals over [t_i, t_{i+1}], feasible: hard feasibility per
-    sample. The inequality is checked on intervals whose both ends are hard
-    feasible; `margin` = ΔV + ∫S (≤ tol means it holds)."""
+    The inequality V(X(t_{i+1})) − V(X(t_i)) ≤ −∫S is checked on the
+    intervals whose both ends are hard feasible.
+
+    Parameters
+    ----------
+    V : array_like
+        Value-function estimates V(X(t_i)) (the optimal costs), per sample.
+    S_int : array_like
+        The stage-cost integrals over [t_i, t_{i+1}].
+    feasible : array_like of bool
+        Hard feasibility per sample.
+    tol : float
+        The tolerance: an interval holds when ΔV + ∫S ≤ tol.
+
+    Returns
+    -------
+    dict
+        'intervals_checked' and 'intervals_total'; over the checked ones,
+        'holds_fraction' (margin ≤ tol), 'max_margin' and 'holds' (every
+        one); 'tolerance'; and 'max_margin_where_infeasible' over the
+        others. The margin of an interval is ΔV + ∫S.
+    """
     V = np.asarray(V, float)
     S_int = np.asarray(S_int, float)
     feas = np.asarray(feasible, bool)
@@ -56,8 +74,23 @@ def value_decrease(V, S_int, feasible, tol: float) -> dict:
 
 
 def ball_entry_time(t, X, radius: float) -> float:
-    """The earliest t after which ‖X(τ)‖₂ ≤ radius for all logged τ ≥ t
-    (NaN if the run ends outside the ball)."""
+    """When a trajectory enters a ball for good.
+
+    Parameters
+    ----------
+    t : array_like
+        Log times [s], shape (k,).
+    X : array_like
+        States at t, shape (k, n).
+    radius : float
+        The ball's radius r.
+
+    Returns
+    -------
+    float
+        The earliest t after which ‖X(τ)‖₂ ≤ r for every logged τ ≥ t; NaN
+        if the run ends outside the ball.
+    """
     norms = np.linalg.norm(np.asarray(X), axis=1)
     outside = norms > radius
     if outside[-1]:
@@ -135,7 +168,22 @@ def lemma_tolerance(V, feasible) -> float:
 
 
 def fit_order(h, err) -> dict:
-    """Least-squares fit of log err = p log h + c; returns p, C and R²."""
+    """Least-squares fit of an order: log err = p·log h + log C.
+
+    Parameters
+    ----------
+    h : array_like
+        The parameter's values (e or δ).
+    err : array_like
+        The errors at those values; pairs with a non-positive or non-finite
+        entry are left out.
+
+    Returns
+    -------
+    dict
+        'order' (p), 'C', 'r2' (the fit's R²) and 'points' (the pairs
+        used); NaN where fewer than two remain.
+    """
     h = np.asarray(h, float)
     err = np.asarray(err, float)
     ok = np.isfinite(err) & (err > 0) & (h > 0)

@@ -78,9 +78,21 @@ class UncertaintyConfig:
         )
 
     def fast_noise(self, delta: float, observer: bool) -> bool:
-        """Whether `noise_integration: auto` replaces the integration: white
-        noise held for less than delta (the controller's δ), read by an
-        observer (`observer`: the loop has one)."""
+        """Whether ``noise_integration: auto`` replaces the integration.
+
+        Parameters
+        ----------
+        delta : float
+            The controller's sample period δ [s].
+        observer : bool
+            Whether the loop has an observer.
+
+        Returns
+        -------
+        bool
+            True for white noise held for less than `delta` and read by an
+            observer.
+        """
         return bool(
             self.noise_integration == "auto"
             and observer
@@ -128,7 +140,20 @@ class FaultConfig:
 
     @staticmethod
     def active(t: float, start: float, end: float) -> bool:
-        """t ∈ [start, end), tolerant to the round-off of sample times."""
+        """Whether a fault window is open at time t.
+
+        Parameters
+        ----------
+        t : float
+            The time [s].
+        start, end : float
+            The window [start, end) [s]; end ≤ start: never open.
+
+        Returns
+        -------
+        bool
+            t ∈ [start, end), tolerant to the round-off of sample times.
+        """
         return V.in_window(t, start, end)
 
     @property

@@ -68,7 +68,7 @@ class ClosedLoopResult:
     t: np.ndarray
     """Log times (every δ/log_substeps) [s]."""
     X: np.ndarray
-    """True state at t, (len(t), 4)."""
+    """True state at t, (len(t), n)."""
     Xhat: np.ndarray | None
     """Saturated estimate seen by the controller at t (output feedback)."""
     observer_state: np.ndarray | None
@@ -108,23 +108,58 @@ class ClosedLoopResult:
         return self.t_samples + self.scenario.controller.delay
 
     def u_at(self, t: np.ndarray) -> np.ndarray:
-        """The input acting at times t, shape (len(t), m) (zero-order hold
-        of u_samples from t_applied; zero before the first one acts)."""
+        """The input acting at the given times (the zero-order hold).
+
+        Parameters
+        ----------
+        t : numpy.ndarray
+            Times [s], shape (k,).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (k, m): at each time, the last of `u_samples` that started to
+            act by then (from `t_applied`); zero before the first one acts.
+        """
         t = np.asarray(t)
         idx = np.searchsorted(self.t_applied, t + 1e-12, side="right") - 1
         u = self.u_samples[np.clip(idx, 0, len(self.u_samples) - 1)]
         return np.where((idx >= 0)[:, None], u, 0.0)
 
     def diag(self, name: str) -> np.ndarray:
-        """The diagnostics column `name` (one of `DIAGNOSTICS`, e.g.
-        'status', 'iterations', 'cost'), one value per sample."""
+        """One column of the controller's diagnostics.
+
+        Parameters
+        ----------
+        name : str
+            One of `DIAGNOSTICS`, e.g. 'status', 'iterations', 'cost'.
+
+        Returns
+        -------
+        numpy.ndarray
+            One value per sample, shape (len(t_samples),).
+        """
         return self.diagnostics[:, DIAGNOSTICS.index(name)]
 
 
 def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
-    """The NMPC controller of `scenario` (its `controller` settings on the
-    prediction model of its system, with the scenario's injected solver
-    failures), as a Drake system named `name`, for a diagram of your own."""
+    """The NMPC controller of a scenario, for a diagram of your own.
+
+    Its `controller` settings act on the prediction model of the scenario's
+    system, with the scenario's injected solver failures.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario whose controller to build.
+    name : str
+        The Drake system's name.
+
+    Returns
+    -------
+    NmpcController
+        The controller, not yet in any diagram.
+    """
     user = scenario.system_model()
     if user is not None:
         model = user.prediction_model()
@@ -188,19 +223,33 @@ def split_noise(scenario: Scenario) -> bool:
 
 
 def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
-    """Diagram for the scenario: output feedback iff scenario.observer is set.
-    log_substeps: the loggers publish every δ/log_substeps (1: at the
-    samples only, where the integrator stops anyway).
+    """The Drake diagram of a scenario's closed loop.
 
+    Output feedback if `scenario.observer` is set, state feedback otherwise.
     The diagram exports the output ports `state` (the true X), `control`
     (u), `diagnostics` and, in output feedback, `estimated_state` (X̂), so
-    that other systems (a visualizer, a logger) can be attached. meshcat: a
-    pydrake Meshcat to draw the loop in while it runs (the true
-    configuration, and the estimated one translucent); its frames are
-    published at the samples, so it never changes the integration.
+    that other systems (a visualizer, a logger) can be attached.
 
-    Returns (diagram, parts) with parts a dict of the named subsystems and
-    loggers."""
+    Parameters
+    ----------
+    scenario : Scenario
+        What to build: plant, controller, observer, noise and faults.
+    log_substeps : int
+        The loggers publish every δ/log_substeps (1: at the samples only,
+        where the integrator stops anyway).
+    meshcat : pydrake.geometry.Meshcat or None
+        Draw the loop in this Meshcat while it runs (the true configuration,
+        and the estimated one translucent). Its frames are published at the
+        samples, so it never changes the integration.
+
+    Returns
+    -------
+    diagram : pydrake.systems.framework.Diagram
+        The closed loop.
+    parts : dict
+        Its named subsystems and loggers ('plant', 'controller', 'observer',
+        'state_log', ...).
+    """
     scenario.validate()
     builder = DiagramBuilder()
     symbolic = scenario.dynamics != "python"
@@ -333,21 +382,41 @@ def add_output_feedback(
     name: str = "",
     normal_form=None,
 ):
-    """Adds an output-feedback loop of a `SystemModel` to `builder`: the
-    plant (`model.plant()` unless given; it needs ports `u` and `y`), the
-    extended high-gain observer of its normal form (C++ evaluation, peaking
-    coordinates) and the NMPC controller on its prediction model, wired as
-    in docs/theory.md §4. controller_config: a `ControllerConfig`;
-    observer_config: an `ObserverConfig` sized for the normal form;
-    normal_form: the observer's `NormalForm` (default `model.normal_form()`):
+    """Adds an output-feedback loop of a `SystemModel` to a builder.
+
+    The plant, the extended high-gain observer of its normal form (C++
+    evaluation, peaking coordinates) and the NMPC controller on its
+    prediction model, wired as in docs/theory.md §4::
 
         plant.y → observer;  nmpc.control → plant.u, observer;  observer.X̂ → nmpc
 
-    Returns {'plant', 'observer', 'controller'}, every system named with the
-    prefix `name` (unique defaults without it). Write the initial estimate
-    with `observer.set_observer_state(observer_context,
-    observer_config.initial_estimate)` (the observer may integrate in
-    other coordinates, so do not write its continuous state directly)."""
+    Write the initial estimate with ``observer.set_observer_state(
+    observer_context, observer_config.initial_estimate)``: the observer may
+    integrate in other coordinates, so do not write its continuous state
+    directly.
+
+    Parameters
+    ----------
+    builder : pydrake.systems.framework.DiagramBuilder
+        Where to add the loop.
+    model : SystemModel
+        The model the controller predicts with and the observer is built on.
+    controller_config : ControllerConfig
+        The controller's settings.
+    observer_config : ObserverConfig
+        The observer's settings, sized for the normal form.
+    plant : pydrake.systems.framework.System or None
+        The plant to control (ports `u` and `y`); None: ``model.plant()``.
+    name : str
+        Prefix of every added system's name (unique defaults without it).
+    normal_form : NormalForm or None
+        The observer's normal form; None: ``model.normal_form()``.
+
+    Returns
+    -------
+    dict
+        {'plant', 'observer', 'controller'}: the systems in `builder`.
+    """
     from ..estimation.observer import SymbolicExtendedHighGainObserver
 
     nf = normal_form if normal_form is not None else model.normal_form()
@@ -374,22 +443,45 @@ def add_output_feedback(
 
 
 def add_closed_loop(builder, plant, controller, observer=None, measurement=()):
-    """Wires a closed loop in `builder` — the one assembly every loop of the
-    package goes through (`build_closed_loop`, `add_output_feedback`)::
+    """Wires a closed loop in a builder.
+
+    The one assembly every loop of the package goes through
+    (`build_closed_loop`, `add_output_feedback`)::
 
         state feedback:   plant.state → controller → plant.u
         output feedback:  plant.y → measurement … → observer → X̂ →
                           controller → plant.u and observer.u
 
-    plant: any Drake System (a LeafSystem or a Diagram) with an input port
-    named `u` and an output port `state` (state feedback) or `y` (output
-    feedback), of the controller's sizes; controller: an `NmpcController`;
-    observer: an `ExtendedHighGainObserver` or its symbolic version, or
-    None for state feedback; measurement: functions f(builder, y_port) ->
-    y_port applied in order to the measured output before the observer
-    (noise, faults, a sensor model of your own). Systems not yet in
-    `builder` are added, in the order plant, controller, observer.
-    Returns {'plant', 'controller'} (and 'observer')."""
+    Systems not yet in `builder` are added, in the order plant, controller,
+    observer.
+
+    Parameters
+    ----------
+    builder : pydrake.systems.framework.DiagramBuilder
+        Where to wire the loop.
+    plant : pydrake.systems.framework.System
+        Any Drake System (a LeafSystem or a Diagram) with an input port named
+        `u` and an output port `state` (state feedback) or `y` (output
+        feedback), of the controller's sizes.
+    controller : NmpcController
+        The controller.
+    observer : ExtendedHighGainObserver or SymbolicExtendedHighGainObserver or None
+        The observer; None for state feedback.
+    measurement : sequence of callable
+        Functions ``f(builder, y_port) -> y_port`` applied in order to the
+        measured output before the observer (noise, faults, a sensor model of
+        your own).
+
+    Returns
+    -------
+    dict
+        {'plant', 'controller'} and, in output feedback, 'observer'.
+
+    Raises
+    ------
+    ValueError
+        A port missing or of the wrong size, named with its system.
+    """
     for system in (plant, controller, observer):
         if system is not None and not _in_builder(builder, system):
             builder.AddSystem(system)
@@ -536,8 +628,7 @@ class _RunMonitor:
 
 
 def restart_at_samples(simulator: Simulator, delta: float, T: float) -> int:
-    """simulator.AdvanceTo(T), re-initialising the integrator at every
-    sample t_k = kδ (delta: the controller's sample period).
+    """Advances a simulator to T, re-initialising the integrator at every sample.
 
     Drake's implicit integrators reuse their Jacobian (and the factored
     iteration matrix, even one built for another step size) until a Newton
@@ -552,8 +643,23 @@ def restart_at_samples(simulator: Simulator, delta: float, T: float) -> int:
     starts from a fresh Jacobian at the state where the input jumps
     (docs/theory.md §6). The sampled-data semantics are unchanged:
     AdvanceTo(t_k) stops before the update at t_k, which the next AdvanceTo
-    performs first. A monitor's termination ends the run early. Returns the number of integrator steps taken (Initialize() resets the
-    integrator's own statistics, so they are summed here)."""
+    performs first. A monitor's termination ends the run early.
+
+    Parameters
+    ----------
+    simulator : pydrake.systems.analysis.Simulator
+        The simulator, initialised, at a time on the sample grid.
+    delta : float
+        The controller's sample period δ [s]; the samples are t_k = kδ.
+    T : float
+        The final time [s].
+
+    Returns
+    -------
+    int
+        The number of integrator steps taken (Initialize() resets the
+        integrator's own statistics, so they are summed here).
+    """
     integrator = simulator.get_mutable_integrator()
     steps = 0
     k = 1
@@ -574,19 +680,37 @@ def simulate(
     wall_limit: float = math.inf,
     meshcat=None,
 ) -> ClosedLoopResult:
-    """Builds and runs the closed loop of `scenario` for `duration` seconds
-    (None: scenario.duration).
+    """Builds and runs the closed loop of a scenario.
 
-    Logging: the loggers publish at the sample instants t_i = iδ only, where
-    the integrator stops for the controller update anyway, so logging never
-    adds a step boundary and never changes the closed loop (finer logging
-    would: Drake's integrators stop at every publish time). The peak of
-    every state over all integrator steps is kept in `state_peaks`.
-    wall_limit [s]: the run stops with status 'timeout' past it. A run that
-    cannot continue stops with its reason in `status`; it never raises for
-    it (bad arguments raise ValueError before anything is built).
-    meshcat: draw the loop live in this pydrake Meshcat (see
-    `build_closed_loop`; set simulator.target_realtime_rate to watch it)."""
+    The loggers publish at the sample instants t_i = iδ only, where the
+    integrator stops for the controller update anyway, so logging never adds
+    a step boundary and never changes the closed loop (finer logging would:
+    Drake's integrators stop at every publish time). The peak of every state
+    over all integrator steps is kept in `state_peaks`. A run that cannot
+    continue stops with its reason in `status`; it never raises for it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to run.
+    duration : float or None
+        How long to simulate [s]; None: ``scenario.duration``.
+    wall_limit : float
+        Wall-clock limit [s]; past it the run stops with status 'timeout'.
+    meshcat : pydrake.geometry.Meshcat or None
+        Draw the loop live in this Meshcat (see `build_closed_loop`; set
+        ``simulator.target_realtime_rate`` to watch it).
+
+    Returns
+    -------
+    ClosedLoopResult
+        The trajectories, the controller's diagnostics and the status.
+
+    Raises
+    ------
+    ValueError
+        Bad arguments, before anything is built.
+    """
     if not isinstance(scenario, Scenario):
         raise ValueError(
             f"simulate: scenario must be a Scenario, got {type(scenario).__name__}"

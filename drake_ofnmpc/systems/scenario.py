@@ -233,20 +233,38 @@ class Scenario:
             )
 
     def system_model(self):
-        """The SystemModel of a user system (None for 'flexible_joint')."""
+        """The `SystemModel` of a user system.
+
+        Returns
+        -------
+        SystemModel or None
+            The model `system` names; None for 'flexible_joint'.
+        """
         if self.system == "flexible_joint":
             return None
         return resolve_system(self.system)
 
     def plant_system_model(self):
-        """The SystemModel of the true plant: `plant_system`'s, else
-        `system_model()` (None for 'flexible_joint')."""
+        """The `SystemModel` of the true plant.
+
+        Returns
+        -------
+        SystemModel or None
+            `plant_system`'s model if set, else `system_model()`'s (None for
+            'flexible_joint').
+        """
         if self.plant_system is None:
             return self.system_model()
         return resolve_system(self.plant_system, what="Scenario.plant_system")
 
     def user_systems(self) -> list:
-        """The specs of the user systems the run loads (system, plant_system)."""
+        """The user systems a run of this scenario loads.
+
+        Returns
+        -------
+        list of str
+            The specs of `system` and `plant_system` that name user code.
+        """
         out = [] if self.system == "flexible_joint" else [self.system]
         if self.plant_system is not None:
             out.append(self.plant_system)
@@ -497,8 +515,15 @@ def scenario_from_yaml(text: str) -> Scenario:
 
 
 def save_scenario(scenario: Scenario, path) -> None:
-    """Writes `scenario` as YAML to the file `path` (what `load_scenario`
-    reads back; every field, resolved)."""
+    """Writes a scenario as YAML, every field resolved.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to write.
+    path : str or pathlib.Path
+        The file to write; `load_scenario` reads it back to an equal scenario.
+    """
     Path(path).write_text(scenario_to_yaml(scenario))
 
 
@@ -798,10 +823,27 @@ def load_scenario(
     name_or_file: str | Path = "state_feedback",
     overrides: typing.Iterable[str] = (),
 ) -> Scenario:
-    """name_or_file: a built-in scenario by name, or a YAML file (on top of the built-in
-    default of its ``name``, else of ``state_feedback``), then inline
-    ``key=value`` overrides, e.g. ``controller.N=10`` or ``observer.e=0.005``.
-    Raises ValueError naming the offending key or value.
+    """A scenario: built-in or from a file, then inline overrides.
+
+    Parameters
+    ----------
+    name_or_file : str or pathlib.Path
+        A built-in scenario by name (`BUILTIN_NAMES`), or a YAML file, read
+        on top of the built-in default of its ``name`` (else of
+        ``state_feedback``).
+    overrides : iterable of str
+        ``key=value`` settings applied in order, e.g. ``controller.N=10`` or
+        ``observer.e=0.005``.
+
+    Returns
+    -------
+    Scenario
+        The resolved and validated scenario.
+
+    Raises
+    ------
+    ValueError
+        Naming the offending key or value.
     """
     import yaml
 
