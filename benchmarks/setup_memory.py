@@ -4,10 +4,11 @@ resuming 100 000 cases.
     python benchmarks/setup_memory.py [--cases 100000] [--out docs/benchmarks]
 
 The study: a sweep of the state-feedback scenario over a grid of X(0)
-(`--cases` points), as `ofnmpc sweep` plans it: `expand` (every case
-resolved and validated; each kept as its compressed scenario YAML), then
-`run_cases` on a store where every case is already done (keyed, found,
-read, the table rebuilt; nothing simulates). Memory: the process's
+(`--cases` points), as `ofnmpc sweep` plans it: `expand` (a lazy
+`CasePlan`; each grid value checked once), `CasePlan.check` (every case
+resolved and validated, none kept), then `run_cases` on a store where every
+case is already done (each case made again, keyed, found, read, the table
+rebuilt; nothing simulates). Memory: the process's
 resident set (VmRSS) before, and its peak (VmHWM) after each phase, from
 /proc/self/status (tracemalloc would slow the set-up tenfold). The
 store's records are written here with the metrics of one real case.
@@ -49,14 +50,21 @@ def main(argv=None) -> int:
         round(-1.0 + 2.0 * i / (args.cases // side - 1), 9)
         for i in range(args.cases // side)
     ]
-    grid = {"X0": [[x, 0.0, y, 0.0] for x in xs for y in ys]}
-    n = len(grid["X0"])
-    expand("state_feedback", ["duration=1.0"], {"X0": grid["X0"][:2]})  # imports
+    # two keys, so that `expand` checks each value once and `check` the
+    # product (with one key they are the same cases)
+    X0 = [[x, 0.0, y, 0.0] for x in xs for y in ys]
+    grid = {"X0": X0[: len(X0) // 2], "duration": [1.0, 1.1]}
+    n = 2 * (len(X0) // 2)
+    expand("state_feedback", [], {"X0": X0[:2]})  # imports
     rss0 = _mb("VmRSS")
     t0 = time.perf_counter()
-    cases = expand("state_feedback", ["duration=1.0"], grid)
+    cases = expand("state_feedback", [], grid)
     t_expand = time.perf_counter() - t0
     hwm_expand, rss_expand = _mb("VmHWM"), _mb("VmRSS")
+    t0 = time.perf_counter()
+    cases.check()
+    t_check = time.perf_counter() - t0
+    hwm_check, rss_check = _mb("VmHWM"), _mb("VmRSS")
     tmp = Path(tempfile.mkdtemp(prefix="ofnmpc-setup-"))
     (tmp / "cases").mkdir()
     metrics = compute_case(
@@ -73,10 +81,13 @@ def main(argv=None) -> int:
     t_resume = time.perf_counter() - t0
     hwm_resume = _mb("VmHWM")
     assert len(rows) == n and all(r["status"] == "ok" for r in rows)
+    assert len(cases) == n
     md = [
         f"A {n}-case sweep's set-up (state feedback, a grid of X(0)): `expand` "
-        "(resolve and validate every case) and `run_cases` resuming a store "
-        "where every case is done (nothing simulates).",
+        "(a lazy plan; each grid value checked once), `CasePlan.check` (every "
+        "case resolved and validated, none kept: what `ofnmpc sweep` does "
+        "before it opens its folder) and `run_cases` resuming a store where "
+        "every case is done (nothing simulates).",
         "",
         f"Resident set before: {rss0:.0f} MB (Python, numpy, Drake).",
         "",
@@ -84,7 +95,9 @@ def main(argv=None) -> int:
         "above the start, per case [kB] |",
         "|---|---|---|---|---|",
         f"| expand | {t_expand:.0f} | {1e3 * t_expand / n:.2f} | {hwm_expand:.0f} "
-        f"| {1024 * (rss_expand - rss0) / n:.1f} (held after) |",
+        f"| {1024 * (rss_expand - rss0) / n:.2f} (held after) |",
+        f"| check | {t_check:.0f} | {1e3 * t_check / n:.2f} | {hwm_check:.0f} "
+        f"| {1024 * (rss_check - rss0) / n:.2f} (held after) |",
         f"| resume (key, find, read, table) | {t_resume:.0f} | "
         f"{1e3 * t_resume / n:.2f} | {hwm_resume:.0f} | "
         f"{1024 * (hwm_resume - rss0) / n:.1f} (peak) |",

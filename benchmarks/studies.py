@@ -25,10 +25,11 @@
    turns `--pair-rounds` times (one core busy at a time, so the machine's
    own two-at-a-time slowdown is out of it): median, p95 and max of the
    case time, and the median of the per-round ratio to the pool's.
-3. A 10 000-case study's set-up: `expand` (every case resolved and
-   validated, as `sweep` does before anything runs) and `run_cases` on a
-   store where every case is already done (each case keyed, its record
-   found and read, the table rebuilt; nothing runs).
+3. A 10 000-case study's set-up: `expand` (a lazy plan, each grid value
+   checked once), `CasePlan.check` (every case resolved and validated,
+   none kept, as `sweep` does before anything runs) and `run_cases` on a
+   store where every case is already done (each case made again, keyed,
+   its record found and read, the table rebuilt; nothing runs).
 4. The case store at 10 000 cases: the package's one-JSON-file-per-case
    store (`sweep.write_record`, `sweep.read_record`: atomic replace)
    against one SQLite table (WAL, one transaction per case) written here:
@@ -212,10 +213,15 @@ def study_setup(n: int, tmp: Path) -> dict:
 
     xs = [round(-1.0 + 2.0 * i / max(1, n - 1), 9) for i in range(n)]
     t0 = time.perf_counter()
-    cases = expand(
-        "state_feedback", ["duration=1.0"], {"X0": [[x, 0, x, 0] for x in xs]}
-    )
+    # two keys, so that `expand` checks each value once and `check` the
+    # product (with one key they are the same cases)
+    grid = {"X0": [[x, 0, x, 0] for x in xs[: n // 2]], "duration": [1.0, 1.1]}
+    cases = expand("state_feedback", [], grid)
+    n = len(cases)
     t_expand = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cases.check()
+    t_check = time.perf_counter() - t0
     (tmp / "cases").mkdir(parents=True)
     # the metrics of one real case, in every record (they pass the
     # store's schema check as any finished case does)
@@ -240,6 +246,8 @@ def study_setup(n: int, tmp: Path) -> dict:
         cases=n,
         expand_s=t_expand,
         expand_ms_per_case=1e3 * t_expand / n,
+        check_s=t_check,
+        check_ms_per_case=1e3 * t_check / n,
         resume_s=t_resume,
         resume_ms_per_case=1e3 * t_resume / n,
     )
@@ -385,10 +393,12 @@ def main(argv=None) -> int:
         )
     lines += [
         "",
-        f"A {su['cases']}-case study's set-up: `expand` (every case resolved and "
-        f"validated) {su['expand_s']:.1f} s ({su['expand_ms_per_case']:.2f} ms per "
-        f"case); resuming it with every case done (keyed, found, read, the table "
-        f"rebuilt) {su['resume_s']:.1f} s ({su['resume_ms_per_case']:.2f} ms per case).",
+        f"A {su['cases']}-case study's set-up: `expand` (a lazy plan, each grid "
+        f"value checked once) {su['expand_s']:.2f} s; checking every case "
+        f"(resolved and validated, none kept) {su['check_s']:.1f} s "
+        f"({su['check_ms_per_case']:.2f} ms per case); resuming it with every case "
+        f"done (made again, keyed, found, read, the table rebuilt) "
+        f"{su['resume_s']:.1f} s ({su['resume_ms_per_case']:.2f} ms per case).",
         "",
         f"Case store at {args.store_cases} cases:",
         "",

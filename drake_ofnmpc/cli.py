@@ -95,17 +95,16 @@ def _check_study_size(n: int, option: str, allow_large: bool) -> None:
         )
 
 
-def _protected(name_or_file, scenario, cases=()) -> list:
+def _protected(name_or_file, scenario, systems=()) -> list:
     """The files a study reads, which --force must never remove: the
-    scenario file and the source of every user module its systems load."""
+    scenario file and the source of every user module its systems load
+    (the scenario's, and `systems`: those its cases set)."""
     from .sources import system_sources
 
     files = []
     if name_or_file not in BUILTIN_SCENARIOS and Path(str(name_or_file)).is_file():
         files.append(Path(str(name_or_file)))
-    systems = set(scenario.user_systems())
-    for c in cases:
-        systems |= {c[k] for k in ("system", "plant_system") if c.get(k)}
+    systems = set(scenario.user_systems()) | set(systems)
     for spec in sorted(systems):
         files += system_sources(spec)
     return files
@@ -352,7 +351,7 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-def _study_folder(args, command: str, stores, base, cases):
+def _study_folder(args, command: str, stores, base, systems=()):
     """What every study command does before it runs: the scheduler checked,
     the output folder opened (its case stores kept, the files the scenario
     reads protected); returns (folder, the per-case wall-clock limit)."""
@@ -362,7 +361,7 @@ def _study_folder(args, command: str, stores, base, cases):
         command,
         args.force,
         stores=stores,
-        protect=_protected(args.scenario, base, cases),
+        protect=_protected(args.scenario, base, systems),
     )
     limit = args.case_timeout if args.case_timeout is not None else math.inf
     return folder, limit
@@ -378,12 +377,11 @@ def cmd_sweep(args) -> int:
             math.prod(len(v) for v in grid.values()), "--grid", args.allow_large
         )
         base = _scenario(args.scenario, args.set, timeout=args.case_timeout)
-        cases = expand(
-            args.scenario, args.set, grid, progress=CaseProgress("sweep: checking")
-        )
+        cases = expand(args.scenario, args.set, grid)
+        cases.check(progress=CaseProgress("sweep: checking"))  # keeps none
     except ValueError as err:
         raise UsageError(str(err)) from None
-    folder, limit = _study_folder(args, "sweep", ("cases",), base, cases)
+    folder, limit = _study_folder(args, "sweep", ("cases",), base, cases.systems())
     out = folder.path
     bar = CaseProgress("sweep")
 
@@ -445,7 +443,8 @@ def cmd_montecarlo(args) -> int:
         cases = make_cases(args.scenario, args.set, **kw)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    folder, limit = _study_folder(args, "montecarlo", ("cases",), base, cases)
+    # its cases draw noise, parameters and X(0): they load the scenario's systems
+    folder, limit = _study_folder(args, "montecarlo", ("cases",), base)
     out = folder.path
     bar = CaseProgress("montecarlo")
     summary = _staged(
@@ -505,9 +504,8 @@ def cmd_roa(args) -> int:
         }
     except ValueError as err:
         raise UsageError(str(err)) from None
-    folder, limit = _study_folder(
-        args, "roa", ("runs",), base, [c for p in planned.values() for c in p[0]]
-    )
+    # its cases set X(0) and the initial estimate: the scenario's systems
+    folder, limit = _study_folder(args, "roa", ("runs",), base)
     out = folder.path
 
     def progress(loop):

@@ -380,13 +380,16 @@ def test_reproduce_refuses_quick_with_full(tmp_path):
 
 
 def test_the_full_noise_grid_holds_the_default_and_more():
-    """`--full` runs the default noise-rate grid and the cases it leaves
-    out (e = 0.005, σ = 1e-4); everything else is the default's."""
+    """`--full` runs the default noise grids and the cases they leave out
+    (e = 0.005 in both, σ = 1e-4 at sensor rates); everything else is the
+    default's."""
     from drake_ofnmpc.studies.robustness import COMPLETE, FULL
 
-    for k in ("rate_e", "rate_noise"):
+    grown = ("e", "rate_e", "rate_noise")
+    for k in grown:
         assert set(FULL[k]) < set(COMPLETE[k])
-    assert 0.005 in COMPLETE["rate_e"] and 1e-4 in COMPLETE["rate_noise"]
-    assert {k: v for k, v in COMPLETE.items() if k not in ("rate_e", "rate_noise")} == {
-        k: v for k, v in FULL.items() if k not in ("rate_e", "rate_noise")
+    assert 0.005 in COMPLETE["e"] and 0.005 in COMPLETE["rate_e"]
+    assert 1e-4 in COMPLETE["rate_noise"]
+    assert {k: v for k, v in COMPLETE.items() if k not in grown} == {
+        k: v for k, v in FULL.items() if k not in grown
     }

@@ -230,3 +230,58 @@ def test_exponent_without_dot_is_a_float():
     # YAML 1.1 (PyYAML) reads "1e-4" as a string; it must still work.
     s = load_scenario("output_feedback", ["uncertainty.noise_std=1e-4"])
     assert s.uncertainty.noise_std == 1e-4
+
+
+# ScenarioResolver: a study's fast way to load_scenario(base, fixed + case).
+def _resolver_cases(base):
+    """(override) per valid change of every leaf field of `base` (as the
+    key test draws them), and refused ones: a wrong type, out of range."""
+    import json
+
+    import yaml
+    from test_case_keys import _changed, _leaves
+
+    data = yaml.safe_load(scenario_to_yaml(load_scenario(base)))
+    out = []
+    for field, value in _leaves(data):
+        for new in _changed(field, value):
+            out.append(f"{field}={json.dumps(new)}")
+        out.append(f"{field}=abc")
+    out += ["observer.e=-1", "controller.N=0", "X0=[1, 2]", "nosuch.key=1"]
+    return out
+
+
+@pytest.mark.parametrize(
+    "base, fixed",
+    [
+        ("output_feedback", ["duration=1.5"]),
+        ("two_link_output_feedback", ["observer.e=0.02"]),
+        ("examples/mismatch/scenario.yaml", []),
+    ],
+)
+def test_the_resolver_gives_load_scenarios_scenario_or_its_error(base, fixed):
+    from drake_ofnmpc.systems.scenario import ScenarioResolver
+
+    root = Path(__file__).resolve().parents[1]
+    base = str(root / base) if base.endswith(".yaml") else base
+    resolve = ScenarioResolver(base, fixed)
+    before = scenario_to_yaml(resolve.base)
+    fast = 0
+    for item in _resolver_cases(base):
+        try:
+            want = scenario_to_yaml(load_scenario(base, fixed + [item]))
+        except ValueError as err:
+            with pytest.raises(ValueError) as got:
+                resolve([item])
+            assert str(got.value) == str(err), item
+            continue
+        assert scenario_to_yaml(resolve([item])) == want, item
+        fast += resolve._is_leaf(tuple(item.split("=")[0].split(".")))
+    # two overrides in one case, a later one winning
+    x0 = [0.1 * (i + 1) for i in range(len(resolve.base.X0))]
+    two = ["observer.e=0.03", f"X0={x0}", "observer.e=0.04"]
+    assert scenario_to_yaml(resolve(two)) == scenario_to_yaml(
+        load_scenario(base, fixed + two)
+    )
+    assert scenario_to_yaml(resolve.base) == before  # the base is never changed
+    assert fast >= 40  # most fields take the fast merge (measured: 50+ each)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import validation as V
-from ..systems.scenario import load_scenario
+from ..systems.scenario import ScenarioResolver, load_scenario
 from .analysis import write_json
 from .sweep import case_entry, run_cases, write_table
 
@@ -89,6 +89,7 @@ def make_cases(
             "--set plant_system=module:function, or vary it in its own module)"
         )
     rng = np.random.default_rng(seed)
+    resolve = ScenarioResolver(base, fixed)
     cases = []
     for i in range(n):
         f = [float(v) for v in rng.uniform(1 - mismatch, 1 + mismatch, size=4)]
@@ -125,7 +126,8 @@ def make_cases(
                 f"uncertainty.noise_seed={seed + i}",
             ]
         # validated before anything runs
-        cases.append(case_entry(values, overrides, load_scenario(base, overrides)))
+        scenario = resolve(overrides[len(fixed) :])
+        cases.append(case_entry(values, overrides, scenario))
     return cases
 
 

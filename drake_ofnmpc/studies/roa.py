@@ -27,7 +27,7 @@ import numpy as np
 
 from .. import validation as V
 from ..control.ocp import symmetric_state_bound
-from ..systems.scenario import load_scenario
+from ..systems.scenario import ScenarioResolver, load_scenario
 from .analysis import channels, state_columns
 from .sweep import case_entry, run_cases, write_table
 
@@ -84,6 +84,7 @@ def roa_cases(
     extra = ["observer=null"] if loop == "state" else []
     m = channels(sc)
     nx = len(names)
+    resolve = ScenarioResolver(base, [*fixed, *extra])
     cases = []
     for v1 in grids[0]:
         for v2 in grids[1]:
@@ -95,7 +96,8 @@ def roa_cases(
                     f"observer.initial_estimate={_list(_estimate(sc, X0, m, estimate))}"
                 )
             values = {axes[0]: float(v1), axes[1]: float(v2)}
-            cases.append(case_entry(values, ov, load_scenario(base, ov)))
+            scenario = resolve(ov[len(fixed) + len(extra) :])
+            cases.append(case_entry(values, ov, scenario))
     return cases, axes, grids
 
 

@@ -31,6 +31,7 @@ from .. import validation as V
 from ..sources import sources_digest
 from ..systems.diagrams import simulate, simulate_state_feedback_twin
 from ..systems.scenario import (
+    ScenarioResolver,
     load_scenario,
     parse_value,
     scenario_from_yaml,
@@ -99,40 +100,168 @@ def _override_text(value) -> str:
     return json.dumps(value) if isinstance(value, (list, dict, str)) else repr(value)
 
 
-def expand(
-    base: str, fixed: list[str], grid: dict[str, list], progress=None
-) -> list[dict]:
-    """All cases of the grid; each a `case_entry`: {'values': {...},
-    'overrides': [...], 'scenario_yaml': the resolved scenario's YAML,
-    'system': its system}. Every case is validated here, before
-    anything runs; `progress(done, total, None)` is called as cases are
-    (2.5 ms each: 25 s for 10 000)."""
-    keys = list(grid)
-    total = math.prod(len(grid[k]) for k in keys)
-    cases = []
-    fixed_only, fixed_sets_n = None, False
-    for combo in itertools.product(*(grid[k] for k in keys)):
-        values = dict(zip(keys, combo))
-        overrides = list(fixed) + [
-            f"{k}={_override_text(v)}" for k, v in values.items()
-        ]
-        if "controller.delta" in values and "controller.N" not in values:
+class CasePlan:
+    """The cases of a grid, made one at a time as they are iterated.
+
+    Nothing per case is kept: a case (a `case_entry`) is resolved when it is
+    reached, by a `ScenarioResolver` of the base and the fixed overrides, so
+    the memory of a plan does not grow with its size (docs/limits.md).
+    Supports ``len``, iteration in grid order and indexing.
+
+    Parameters
+    ----------
+    base : str or pathlib.Path
+        The scenario: a built-in name or a YAML file.
+    fixed : list of str
+        The ``key=value`` overrides of every case.
+    grid : dict
+        {key: [values]}; the cases are their product, the last key varying
+        fastest.
+    """
+
+    def __init__(self, base, fixed, grid: dict):
+        self.base, self.fixed = base, list(fixed)
+        self.keys = list(grid)
+        self.grid = {k: list(grid[k]) for k in self.keys}
+        self._resolve = ScenarioResolver(base, self.fixed)
+        self._checked = False  # every case checked already (`expand`)
+        self._extra_n = None
+        if "controller.delta" in self.keys and "controller.N" not in self.keys:
             # `scenario.delta_rule`, with Tp read once for the whole grid
-            if fixed_only is None:
-                fixed_only = load_scenario(base, fixed)
-                fixed_sets_n = sets_key(fixed, "controller.N")
+            if not sets_key(self.fixed, "controller.N"):
+                self._extra_n = self._resolve.base.controller.Tp
+
+    def __len__(self) -> int:
+        return math.prod(len(self.grid[k]) for k in self.keys)
+
+    def __iter__(self):
+        for combo in itertools.product(*(self.grid[k] for k in self.keys)):
+            yield self._entry(dict(zip(self.keys, combo)))
+
+    def __getitem__(self, i: int) -> dict:
+        """The i-th case in grid order (the last key varying fastest)."""
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"case {i} of {n}")
+        i %= n
+        values = {}
+        for k in reversed(self.keys):
+            i, j = divmod(i, len(self.grid[k]))
+            values[k] = self.grid[k][j]
+        return self._entry({k: values[k] for k in self.keys})
+
+    def overrides(self, values: dict) -> list:
+        """The overrides of the case with grid values `values`.
+
+        Parameters
+        ----------
+        values : dict
+            {key: value} of one grid point.
+
+        Returns
+        -------
+        list of str
+            The fixed overrides, then the grid's (and N = round(Tp/δ) where
+            the grid varies δ alone).
+        """
+        out = list(self.fixed) + [f"{k}={_override_text(v)}" for k, v in values.items()]
+        if self._extra_n is not None:
             delta = V.positive(
                 "", "--grid controller.delta", values["controller.delta"]
             )
-            if not fixed_sets_n:
-                overrides.append(
-                    f"controller.N={max(1, round(fixed_only.controller.Tp / delta))}"
-                )
-        # raises ValueError naming the problem; kept for the run
-        cases.append(case_entry(values, overrides, load_scenario(base, overrides)))
+            out.append(f"controller.N={max(1, round(self._extra_n / delta))}")
+        return out
+
+    def _entry(self, values: dict) -> dict:
+        overrides = self.overrides(values)
+        # raises ValueError naming the problem
+        scenario = self._resolve(overrides[len(self.fixed) :])
+        return case_entry(values, overrides, scenario)
+
+    def systems(self) -> set:
+        """The user systems the cases load.
+
+        Returns
+        -------
+        set of str
+            The base's, and every `system` or `plant_system` the grid sets.
+        """
+        out = set(self._resolve.base.user_systems())
+        for k in ("system", "plant_system"):
+            out |= {v for v in self.grid.get(k, []) if isinstance(v, str) and v}
+        return out
+
+    def check(self, progress=None) -> None:
+        """Resolves and validates every case, keeping none of them.
+
+        Parameters
+        ----------
+        progress : callable or None
+            ``progress(done, total, None)``, called as cases are checked.
+
+        Raises
+        ------
+        ValueError
+            The first case refused, named by its grid values.
+        """
+        total = len(self)
+        if self._checked:
+            if progress:
+                progress(total, total, None)
+            return
+        for done, combo in enumerate(
+            itertools.product(*(self.grid[k] for k in self.keys)), 1
+        ):
+            values = dict(zip(self.keys, combo))
+            overrides = self.overrides(values)
+            self._resolve(overrides[len(self.fixed) :])
+            if progress:
+                progress(done, total, None)
+        self._checked = True
+
+
+def expand(
+    base: str, fixed: list[str], grid: dict[str, list], progress=None
+) -> CasePlan:
+    """The cases of a grid, as a `CasePlan` made lazily.
+
+    Every value of each key is checked here (with the other keys at their
+    first values); the full product is checked as it is run (`run_cases`
+    resolves every case before the first one runs) or by `CasePlan.check`.
+
+    Parameters
+    ----------
+    base : str or pathlib.Path
+        The scenario: a built-in name or a YAML file.
+    fixed : list of str
+        The ``key=value`` overrides of every case.
+    grid : dict
+        {key: [values]}.
+    progress : callable or None
+        ``progress(done, total, None)``, called as the values are checked.
+
+    Returns
+    -------
+    CasePlan
+        The cases, in grid order.
+
+    Raises
+    ------
+    ValueError
+        A value refused, named.
+    """
+    plan = CasePlan(base, fixed, grid)
+    if len(plan) == 0:
+        return plan
+    first = {k: plan.grid[k][0] for k in plan.keys}
+    points = [first] + [{**first, k: v} for k in plan.keys for v in plan.grid[k][1:]]
+    for done, values in enumerate(points, 1):
+        overrides = plan.overrides(values)
+        plan._resolve(overrides[len(plan.fixed) :])
         if progress:
-            progress(len(cases), total, None)
-    return cases
+            progress(done, len(points), None)
+    plan._checked = len(points) == len(plan)  # one key varies: all checked
+    return plan
 
 
 def case_entry(values: dict, overrides: list, scenario) -> dict:
@@ -424,78 +553,109 @@ def run_cases(
     scheduler=None,
     twin: bool = True,
 ) -> list[dict]:
-    """Runs the cases ({'values', 'overrides'}) not yet finished in
-    out/cases on the engine (`engine.run_tasks`: serial, `jobs` processes,
-    or the Dask cluster at `scheduler`); the client writes each case file
-    as its result comes back; `progress(done, total, case)` is called as
-    cases finish. Returns one row per case: its values, status, metrics.
-    case_timeout [s]: wall-clock limit of each simulation of a case (the
-    simulation stops itself, recorded as failed: timeout)."""
+    """Runs the cases not yet finished in out/cases on the engine.
+
+    `engine.run_tasks` runs them serially, in `jobs` processes, or on the
+    Dask cluster at `scheduler`; the client writes each case file as its
+    result comes back. Every case is resolved, validated and keyed before
+    the first one runs, in one pass that keeps only what running needs: a
+    finished case its grid values and file, a case to run its compressed
+    scenario. A `CasePlan` is made one case at a time during that pass.
+
+    Parameters
+    ----------
+    base : str or pathlib.Path
+        The scenario: a built-in name or a YAML file.
+    cases : iterable of dict
+        {'values', 'overrides'} (the case's overrides, all of them) or a
+        `case_entry`; a `CasePlan`.
+    out : str or pathlib.Path
+        The study's folder; the case files go to out/cases.
+    jobs : int
+        Local processes (0: one per core, 1: in this process).
+    ball_radius : float
+        The radius r of the ball ‖X‖₂ ≤ r whose entry the metrics time.
+    progress : callable or None
+        ``progress(done, total, case)``, called as cases finish.
+    case_timeout : float
+        Wall seconds per simulation of a case; past it the simulation stops
+        itself, recorded as failed: timeout.
+    scheduler : str or None
+        The address of a Dask scheduler to run the cases on instead.
+    twin : bool
+        Also run an output-feedback case's state-feedback twin.
+
+    Returns
+    -------
+    list of dict
+        One row per case, in order: its values, status and metrics.
+
+    Raises
+    ------
+    ValueError
+        A case refused, before any case runs.
+    """
     V.positive("run_cases", "ball_radius", ball_radius)
     jobs = V.integer("run_cases", "jobs", jobs, 0, 4096)
     out = Path(out)
-    (out / "cases").mkdir(parents=True, exist_ok=True)
-    todo = []
+    store = out / "cases"
+    resolve = None
+    slots, todo = [], []
     for c in cases:
         if "scenario_yaml" not in c:
-            c.update(
-                case_entry(
-                    c["values"], c["overrides"], load_scenario(base, c["overrides"])
-                )
-            )
+            if resolve is None:
+                resolve = ScenarioResolver(base)
+            c = case_entry(c["values"], c["overrides"], resolve(c["overrides"]))
         systems = [c["system"], c.get("plant_system")]
-        c["key"] = case_key(case_yaml(c), ball_radius, twin, systems)
-        c["path"] = out / "cases" / f"{c['key']}.json"
-        if read_record(c["path"], c["key"]) is None:
-            todo.append(c)
-        else:
-            del c["scenario_yaml"]  # done: only its file is read again
-    total, done = len(cases), len(cases) - len(todo)
+        key = case_key(case_yaml(c), ball_radius, twin, systems)
+        path = store / f"{key}.json"
+        slots.append((c["values"], path))
+        if read_record(path, key) is None:
+            todo.append((c["values"], c["overrides"], key, path, c["scenario_yaml"]))
+    store.mkdir(parents=True, exist_ok=True)
+    total, done = len(slots), len(slots) - len(todo)
     if progress:
         progress(done, total, None)
     tasks = [
-        (
-            c["scenario_yaml"],
-            str(base),
-            c["overrides"],
-            ball_radius,
-            c["key"],
-            case_timeout,
-            twin,
-        )
-        for c in todo
+        (yaml_z, str(base), overrides, ball_radius, key, case_timeout, twin)
+        for _, overrides, key, _, yaml_z in todo
     ]
     for i, record in run_tasks(compute_case, tasks, jobs, scheduler):
-        c = todo[i]
+        values, overrides, key, path, _ = todo[i]
         if isinstance(record, Lost):
             record = {
-                "key": c["key"],
+                "key": key,
                 "base": str(base),
-                "overrides": c["overrides"],
+                "overrides": overrides,
                 "status": f"failed: {record.reason}",
                 "metrics": {},
             }
-        write_record(c["path"], record)
+        write_record(path, record)
         done += 1
         if progress:
-            progress(done, total, c)
-    rows = []
-    for c in cases:
-        try:
-            rec = json.loads(c["path"].read_text())
-        except (OSError, ValueError):
-            rec = {"status": "failed: worker died", "metrics": {}}
-        row = dict(c["values"])
-        row.update(
-            {
-                ("run_status" if k == "status" else k): v
-                for k, v in rec["metrics"].items()
-                if not isinstance(v, (dict, list))
-            }
-        )
-        row["status"] = rec["status"]
-        rows.append(row)
-    return rows
+            progress(
+                done, total, {"values": values, "overrides": overrides, "key": key}
+            )
+    return [_row(values, path) for values, path in slots]
+
+
+def _row(values: dict, path: Path) -> dict:
+    """The table row of a case: its grid values, then its record's scalar
+    metrics and status."""
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, ValueError):
+        rec = {"status": "failed: worker died", "metrics": {}}
+    row = dict(values)
+    row.update(
+        {
+            ("run_status" if k == "status" else k): v
+            for k, v in rec["metrics"].items()
+            if not isinstance(v, (dict, list))
+        }
+    )
+    row["status"] = rec["status"]
+    return row
 
 
 def failed_count(rows) -> int:

@@ -972,3 +972,121 @@ def _merge(base: dict, top: dict) -> dict:
         else:
             out[k] = v
     return out
+
+
+_SLOW_KEYS = (
+    ("name",),
+    ("system",),
+    ("plant_system",),
+    ("simulator",),
+    ("uncertainty", "split_noise_response"),
+    ("uncertainty", "noise_integration"),
+)
+"""Override keys `ScenarioResolver` always passes to `load_scenario`: they
+choose the base a file is read on, or take part in the rule for an
+explicit integration (`_explicit_integration`)."""
+
+
+class ScenarioResolver:
+    """``load_scenario(name_or_file, fixed + extra)`` for many `extra`.
+
+    A study resolves every case from the same scenario and fixed overrides;
+    this resolves those once and applies each case's own overrides on top.
+    An override of a leaf field (a number, a string, a flag or a list of
+    numbers, reached through fields that are set in the resolved scenario)
+    is merged by Drake's typed loader into a copy of it, the way
+    `load_scenario` merges it into the scenario's data; anything else, and
+    any override that fails there, goes through `load_scenario` itself, so
+    the result and every error are the same (tests/test_scenarios.py
+    compares the two over every field). About six times faster per case.
+
+    Parameters
+    ----------
+    name_or_file : str or pathlib.Path
+        As `load_scenario`.
+    fixed : iterable of str
+        The overrides every case shares, applied first.
+    """
+
+    def __init__(self, name_or_file, fixed=()):
+        self.name_or_file = name_or_file
+        self.fixed = _overrides_list(fixed)
+        self.base = load_scenario(name_or_file, self.fixed)
+        self._leaf_cache: dict[tuple, bool] = {}
+
+    def __call__(self, extra=()) -> Scenario:
+        """The scenario with `extra` applied after the fixed overrides.
+
+        Parameters
+        ----------
+        extra : iterable of str
+            This case's ``key=value`` overrides.
+
+        Returns
+        -------
+        Scenario
+            Equal to ``load_scenario(name_or_file, fixed + extra)``.
+        """
+        extra = _overrides_list(extra)
+        try:
+            scenario = self._merged(extra)
+        except Exception:  # noqa: BLE001 - the full load gives its own error
+            scenario = None
+        if scenario is None:
+            return load_scenario(self.name_or_file, self.fixed + extra)
+        return scenario
+
+    def _merged(self, extra) -> Scenario | None:
+        import yaml
+
+        if not extra:
+            return copy.deepcopy(self.base)
+        nested: dict = {}
+        for item in extra:
+            path, value = _parse_override(item)
+            if not self._is_leaf(tuple(path)):
+                return None
+            node = nested
+            for part in path[:-1]:
+                node = node.setdefault(part, {})
+            node[path[-1]] = value
+        _check_types(nested, Scenario)
+        text = yaml.dump(nested, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper))
+        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=self.base)
+        scenario.validate()
+        return scenario
+
+    def _is_leaf(self, path: tuple) -> bool:
+        if path not in self._leaf_cache:
+            self._leaf_cache[path] = self._leaf(path)
+        return self._leaf_cache[path]
+
+    def _leaf(self, path: tuple) -> bool:
+        if any(path[: len(k)] == k for k in _SLOW_KEYS):
+            return False
+        node, schema = self.base, Scenario
+        for part in path[:-1]:
+            types_ = _field_types(schema)
+            if types_ is None or part not in types_ or node is None:
+                return False
+            schema = _unwrap_optional(types_[part])
+            node = getattr(node, part, None)
+            if node is None or not dataclasses.is_dataclass(node):
+                return False
+        types_ = _field_types(schema)
+        if types_ is None or path[-1] not in types_:
+            return False
+        return _replaced_whole(types_[path[-1]])
+
+
+def _replaced_whole(t) -> bool:
+    """A type whose value an override replaces whole: a scalar, or a
+    (nested) list of scalars, or an optional or a union of those."""
+    if t in (int, float, str, bool, type(None)):
+        return True
+    origin = typing.get_origin(t)
+    if origin in _UNION:
+        return all(_replaced_whole(a) for a in typing.get_args(t))
+    if origin is list:
+        return all(_replaced_whole(a) for a in typing.get_args(t))
+    return False
