@@ -53,6 +53,28 @@ def test_local_cluster_workers_run_without_the_profiler_and_slow_ticks(cluster):
         assert tick_ms == 1000.0 and monitor_ms == 5000.0
 
 
+def _listening(cluster) -> list:
+    return [
+        s.getsockname()[:2] for s in cluster.scheduler.http_server._sockets.values()
+    ]
+
+
+def test_local_cluster_serves_http_on_the_loopback_only(cluster):
+    """Dask's scheduler always starts an HTTP server (health and metrics
+    routes); Dask's default puts it on every interface at port 8787. Here it
+    is on 127.0.0.1 at a free port, and no dashboard is served."""
+    (host, port), *more = _listening(cluster)
+    assert not more and host == "127.0.0.1" and port != 8787
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=0, processes=False, dashboard_address=None
+    ) as dask_default:  # what local_cluster keeps clear of
+        assert ("0.0.0.0", 8787) in _listening(dask_default) or any(
+            h in ("0.0.0.0", "::") for h, _ in _listening(dask_default)
+        )
+
+
 def test_worker_environment_is_what_dask_reads_and_what_the_readme_exports():
     env = worker_environment()
     code = (

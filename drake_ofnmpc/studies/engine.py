@@ -100,7 +100,9 @@ def local_cluster(n_workers: int = 2, processes: bool = True, **kwargs):
     """A Dask `distributed.LocalCluster` of one-thread workers.
 
     The workers use `WORKER_CONFIG` (BLAS pinned to one thread). There is no
-    dashboard unless `dashboard_address` is given.
+    dashboard unless `dashboard_address` is given; without it, the HTTP
+    server Dask's scheduler always starts listens on the loopback only, at
+    a free port (Dask's own default is port 8787 on every interface).
 
     Parameters
     ----------
@@ -122,7 +124,15 @@ def local_cluster(n_workers: int = 2, processes: bool = True, **kwargs):
     from .. import validation as V
 
     n_workers = V.integer("local_cluster", "n_workers", n_workers, 1, 4096)
-    kwargs.setdefault("dashboard_address", None)
+    if "dashboard_address" not in kwargs:
+        # Dask's scheduler serves HTTP (health and metrics routes) even
+        # without a dashboard, by default on every interface at port 8787:
+        # here on the loopback only, at a free port, with no dashboard
+        kwargs["dashboard_address"] = "127.0.0.1:0"
+        kwargs["scheduler_kwargs"] = {
+            "dashboard": False,
+            **kwargs.get("scheduler_kwargs", {}),
+        }
     with dask.config.set(WORKER_CONFIG):
         cluster = LocalCluster(
             n_workers=n_workers, threads_per_worker=1, processes=processes, **kwargs
