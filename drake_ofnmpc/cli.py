@@ -441,6 +441,7 @@ def cmd_montecarlo(args) -> int:
         _check_study_size(args.n, "--n", args.allow_large)
         base = _scenario(args.scenario, args.set, timeout=args.case_timeout)
         cases = make_cases(args.scenario, args.set, **kw)
+        cases.check(progress=CaseProgress("montecarlo: checking"))  # keeps none
     except ValueError as err:
         raise UsageError(str(err)) from None
     # its cases draw noise, parameters and X(0): they load the scenario's systems

@@ -123,10 +123,10 @@ def test_the_plan_names_the_systems_its_cases_load():
     root = Path(__file__).resolve().parents[1]
     mismatch = str(root / "examples" / "mismatch" / "scenario.yaml")
     base = load_scenario(mismatch)
-    assert CasePlan(mismatch, [], {"observer.e": [0.01]}).systems() == set(
+    assert expand(mismatch, [], {"observer.e": [0.01]}).systems() == set(
         base.user_systems()
     )
-    assert CasePlan("output_feedback", [], {"observer.e": [0.01]}).systems() == set()
+    assert expand("output_feedback", [], {"observer.e": [0.01]}).systems() == set()
     other = base.user_systems()[0]
-    plan = CasePlan("output_feedback", [], {"plant_system": [other]})
+    plan = CasePlan("state_feedback", [], lambda: iter([({}, [f"system={other}"])]), 1)
     assert plan.systems() == {other}

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import validation as V
-from ..systems.scenario import ScenarioResolver, load_scenario
+from ..systems.scenario import load_scenario
 from .analysis import write_json
-from .sweep import case_entry, run_cases, write_table
+from .sweep import CasePlan, run_cases, write_table
 
 METRICS = (
     "settling_time_s",
@@ -31,7 +31,10 @@ METRICS = (
 
 def make_cases(
     base, fixed, n, seed=0, noise_std=0.0, disturbance=0.0, mismatch=0.0, x0_spread=0.0
-) -> list[dict]:
+) -> CasePlan:
+    """The study's cases, drawn with `seed`, as a lazy `CasePlan` (the same
+    draws at every iteration); the arguments as `run_montecarlo`'s, checked
+    here (ValueError naming the problem)."""
     for name, v in (("n", n), ("seed", seed)):
         if (
             isinstance(v, bool)
@@ -88,15 +91,19 @@ def make_cases(
             f"{sc.system!r} has none (give the true plant as another system with "
             "--set plant_system=module:function, or vary it in its own module)"
         )
-    rng = np.random.default_rng(seed)
-    resolve = ScenarioResolver(base, fixed)
-    cases = []
-    for i in range(n):
+    p = sc.model_params  # the user's model (model.k=... honoured), scaled
+    x0_base = [float(v) for v in sc.X0]
+
+    def points():
+        rng = np.random.default_rng(seed)  # the same draws at every call
+        for i in range(n):
+            yield _draw(i, rng)
+
+    def _draw(i, rng):
         f = [float(v) for v in rng.uniform(1 - mismatch, 1 + mismatch, size=4)]
         d = float(rng.uniform(-disturbance, disturbance))
         dx = [float(v) for v in rng.uniform(-x0_spread, x0_spread, size=2)]
-        p = sc.model_params  # the user's model (model.k=... honoured), scaled
-        X0 = [float(v) for v in sc.X0]
+        X0 = list(x0_base)
         X0[0] += dx[0]
         X0[2] += dx[1]
         values = {
@@ -110,7 +117,7 @@ def make_cases(
             "z1_0": X0[0],
             "x1_0": X0[2],
         }
-        overrides = list(fixed)
+        overrides = []
         if mismatch > 0:
             overrides.append(
                 f"model={{J_l: {values['J_l']!r}, J_r: {values['J_r']!r}, "
@@ -125,10 +132,9 @@ def make_cases(
                 f"uncertainty.noise_std={noise_std!r}",
                 f"uncertainty.noise_seed={seed + i}",
             ]
-        # validated before anything runs
-        scenario = resolve(overrides[len(fixed) :])
-        cases.append(case_entry(values, overrides, scenario))
-    return cases
+        return values, overrides
+
+    return CasePlan(base, fixed, points, n)
 
 
 def run_montecarlo(
@@ -183,7 +189,7 @@ def run_montecarlo(
         ``progress(done, total, case)``, called as cases finish.
     stage : str or pathlib.Path or None
         Where the tables and figures go; None: `out`.
-    cases : list or None
+    cases : CasePlan or None
         ``make_cases(...)`` of these arguments, when the caller has it.
 
     Returns

@@ -27,9 +27,9 @@ import numpy as np
 
 from .. import validation as V
 from ..control.ocp import symmetric_state_bound
-from ..systems.scenario import ScenarioResolver, load_scenario
+from ..systems.scenario import load_scenario
 from .analysis import channels, state_columns
-from .sweep import case_entry, run_cases, write_table
+from .sweep import CasePlan, run_cases, write_table
 
 ESTIMATE_RULES = ("offset", "measured")
 METRICS = ("converged", "ball_entry_time_s", "cost", "hard_feasible_at_0")
@@ -51,8 +51,9 @@ def roa_cases(
     loop: str = "state",
     estimate: str = "offset",
 ):
-    """(cases, (name1, name2), (grid1, grid2)) of the map; every case is
-    validated here (ValueError naming the problem)."""
+    """(cases, (name1, name2), (grid1, grid2)) of the map, the cases a lazy
+    `CasePlan`; every case is validated here, none kept (ValueError naming
+    the problem)."""
     o = "roa"
     V.choice(o, "loop", loop, ("state", "output"))
     V.choice(o, "estimate", estimate, ESTIMATE_RULES)
@@ -84,20 +85,20 @@ def roa_cases(
     extra = ["observer=null"] if loop == "state" else []
     m = channels(sc)
     nx = len(names)
-    resolve = ScenarioResolver(base, [*fixed, *extra])
-    cases = []
-    for v1 in grids[0]:
-        for v2 in grids[1]:
-            X0 = np.zeros(nx)
-            X0[idx[0]], X0[idx[1]] = v1, v2
-            ov = [*fixed, *extra, f"X0={_list(X0)}"]
-            if loop == "output":
-                ov.append(
-                    f"observer.initial_estimate={_list(_estimate(sc, X0, m, estimate))}"
-                )
-            values = {axes[0]: float(v1), axes[1]: float(v2)}
-            scenario = resolve(ov[len(fixed) + len(extra) :])
-            cases.append(case_entry(values, ov, scenario))
+
+    def points():
+        for v1 in grids[0]:
+            for v2 in grids[1]:
+                X0 = np.zeros(nx)
+                X0[idx[0]], X0[idx[1]] = v1, v2
+                ov = [f"X0={_list(X0)}"]
+                if loop == "output":
+                    guess = _estimate(sc, X0, m, estimate)
+                    ov.append(f"observer.initial_estimate={_list(guess)}")
+                yield {axes[0]: float(v1), axes[1]: float(v2)}, ov
+
+    cases = CasePlan(base, [*fixed, *extra], points, n * n)
+    cases.check()
     return cases, axes, grids
 
 

@@ -101,12 +101,13 @@ def _override_text(value) -> str:
 
 
 class CasePlan:
-    """The cases of a grid, made one at a time as they are iterated.
+    """A study's cases, made one at a time as they are iterated.
 
     Nothing per case is kept: a case (a `case_entry`) is resolved when it is
     reached, by a `ScenarioResolver` of the base and the fixed overrides, so
     the memory of a plan does not grow with its size (docs/limits.md).
-    Supports ``len``, iteration in grid order and indexing.
+    Supports ``len``, iteration in order and indexing. `expand` makes the
+    plan of a grid; Monte Carlo draws and ROA grids are plans too.
 
     Parameters
     ----------
@@ -114,69 +115,44 @@ class CasePlan:
         The scenario: a built-in name or a YAML file.
     fixed : list of str
         The ``key=value`` overrides of every case.
-    grid : dict
-        {key: [values]}; the cases are their product, the last key varying
-        fastest.
+    points : callable
+        ``points()`` -> an iterator of (values, overrides): each case's
+        values (its table columns) and its own overrides, applied after
+        `fixed`; the same sequence at every call.
+    size : int
+        The number of points.
     """
 
-    def __init__(self, base, fixed, grid: dict):
+    def __init__(self, base, fixed, points, size: int):
         self.base, self.fixed = base, list(fixed)
-        self.keys = list(grid)
-        self.grid = {k: list(grid[k]) for k in self.keys}
+        self._points = points
+        self._size = int(size)
         self._resolve = ScenarioResolver(base, self.fixed)
-        self._checked = False  # every case checked already (`expand`)
-        self._extra_n = None
-        if "controller.delta" in self.keys and "controller.N" not in self.keys:
-            # `scenario.delta_rule`, with Tp read once for the whole grid
-            if not sets_key(self.fixed, "controller.N"):
-                self._extra_n = self._resolve.base.controller.Tp
+        self._checked = False  # every case checked already
+
+    @property
+    def scenario(self):
+        """The base with the fixed overrides: what every case starts from."""
+        return self._resolve.base
 
     def __len__(self) -> int:
-        return math.prod(len(self.grid[k]) for k in self.keys)
+        return self._size
 
     def __iter__(self):
-        for combo in itertools.product(*(self.grid[k] for k in self.keys)):
-            yield self._entry(dict(zip(self.keys, combo)))
+        for values, extra in self._points():
+            yield self._entry(values, extra)
 
     def __getitem__(self, i: int) -> dict:
-        """The i-th case in grid order (the last key varying fastest)."""
+        """The i-th case."""
         n = len(self)
         if not -n <= i < n:
             raise IndexError(f"case {i} of {n}")
-        i %= n
-        values = {}
-        for k in reversed(self.keys):
-            i, j = divmod(i, len(self.grid[k]))
-            values[k] = self.grid[k][j]
-        return self._entry({k: values[k] for k in self.keys})
+        values, extra = next(itertools.islice(self._points(), i % n, None))
+        return self._entry(values, extra)
 
-    def overrides(self, values: dict) -> list:
-        """The overrides of the case with grid values `values`.
-
-        Parameters
-        ----------
-        values : dict
-            {key: value} of one grid point.
-
-        Returns
-        -------
-        list of str
-            The fixed overrides, then the grid's (and N = round(Tp/δ) where
-            the grid varies δ alone).
-        """
-        out = list(self.fixed) + [f"{k}={_override_text(v)}" for k, v in values.items()]
-        if self._extra_n is not None:
-            delta = V.positive(
-                "", "--grid controller.delta", values["controller.delta"]
-            )
-            out.append(f"controller.N={max(1, round(self._extra_n / delta))}")
-        return out
-
-    def _entry(self, values: dict) -> dict:
-        overrides = self.overrides(values)
-        # raises ValueError naming the problem
-        scenario = self._resolve(overrides[len(self.fixed) :])
-        return case_entry(values, overrides, scenario)
+    def _entry(self, values: dict, extra: list) -> dict:
+        scenario = self._resolve(extra)  # raises ValueError naming the problem
+        return case_entry(values, self.fixed + list(extra), scenario)
 
     def systems(self) -> set:
         """The user systems the cases load.
@@ -184,11 +160,16 @@ class CasePlan:
         Returns
         -------
         set of str
-            The base's, and every `system` or `plant_system` the grid sets.
+            The base's, and every `system` or `plant_system` a case sets.
         """
-        out = set(self._resolve.base.user_systems())
-        for k in ("system", "plant_system"):
-            out |= {v for v in self.grid.get(k, []) if isinstance(v, str) and v}
+        out = set(self.scenario.user_systems())
+        for _, extra in self._points():
+            for item in extra:
+                key, _, text = str(item).partition("=")
+                if key.strip() in ("system", "plant_system"):
+                    value = parse_value(text, f"override {item!r}")
+                    if isinstance(value, str) and value:
+                        out.add(value)
         return out
 
     def check(self, progress=None) -> None:
@@ -202,22 +183,17 @@ class CasePlan:
         Raises
         ------
         ValueError
-            The first case refused, named by its grid values.
+            The first case refused.
         """
         total = len(self)
-        if self._checked:
-            if progress:
-                progress(total, total, None)
-            return
-        for done, combo in enumerate(
-            itertools.product(*(self.grid[k] for k in self.keys)), 1
-        ):
-            values = dict(zip(self.keys, combo))
-            overrides = self.overrides(values)
-            self._resolve(overrides[len(self.fixed) :])
-            if progress:
-                progress(done, total, None)
-        self._checked = True
+        if not self._checked:
+            for done, (_, extra) in enumerate(self._points(), 1):
+                self._resolve(extra)
+                if progress:
+                    progress(done, total, None)
+            self._checked = True
+        elif progress:
+            progress(total, total, None)
 
 
 def expand(
@@ -228,6 +204,9 @@ def expand(
     Every value of each key is checked here (with the other keys at their
     first values); the full product is checked as it is run (`run_cases`
     resolves every case before the first one runs) or by `CasePlan.check`.
+    When the grid varies `controller.delta` and not `controller.N` (nor do
+    the fixed overrides), each case gets N = round(Tp/δ) (Tp kept, one
+    input interval per sample: `scenario.delta_rule`).
 
     Parameters
     ----------
@@ -236,7 +215,8 @@ def expand(
     fixed : list of str
         The ``key=value`` overrides of every case.
     grid : dict
-        {key: [values]}.
+        {key: [values]}; the cases are their product, the last key varying
+        fastest.
     progress : callable or None
         ``progress(done, total, None)``, called as the values are checked.
 
@@ -250,17 +230,37 @@ def expand(
     ValueError
         A value refused, named.
     """
-    plan = CasePlan(base, fixed, grid)
+    keys = list(grid)
+    grid = {k: list(grid[k]) for k in keys}
+    tp = None
+    if "controller.delta" in keys and "controller.N" not in keys:
+        if not sets_key(fixed, "controller.N"):
+            tp = load_scenario(base, fixed).controller.Tp
+
+    def overrides(values: dict) -> list:
+        out = [f"{k}={_override_text(v)}" for k, v in values.items()]
+        if tp is not None:
+            delta = V.positive(
+                "", "--grid controller.delta", values["controller.delta"]
+            )
+            out.append(f"controller.N={max(1, round(tp / delta))}")
+        return out
+
+    def points():
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            values = dict(zip(keys, combo))
+            yield values, overrides(values)
+
+    plan = CasePlan(base, fixed, points, math.prod(len(grid[k]) for k in keys))
     if len(plan) == 0:
         return plan
-    first = {k: plan.grid[k][0] for k in plan.keys}
-    points = [first] + [{**first, k: v} for k in plan.keys for v in plan.grid[k][1:]]
-    for done, values in enumerate(points, 1):
-        overrides = plan.overrides(values)
-        plan._resolve(overrides[len(plan.fixed) :])
+    first = {k: grid[k][0] for k in keys}
+    checks = [first] + [{**first, k: v} for k in keys for v in grid[k][1:]]
+    for done, values in enumerate(checks, 1):
+        plan._resolve(overrides(values))
         if progress:
-            progress(done, len(points), None)
-    plan._checked = len(points) == len(plan)  # one key varies: all checked
+            progress(done, len(checks), None)
+    plan._checked = len(checks) == len(plan)  # one key varies: all checked
     return plan
 
 
