@@ -130,3 +130,21 @@ def test_the_plan_names_the_systems_its_cases_load():
     other = base.user_systems()[0]
     plan = CasePlan("state_feedback", [], lambda: iter([({}, [f"system={other}"])]), 1)
     assert plan.systems() == {other}
+
+
+def test_monte_carlo_and_roa_cases_are_plans_that_repeat_themselves():
+    from drake_ofnmpc.studies.montecarlo import make_cases
+    from drake_ofnmpc.studies.roa import roa_cases
+
+    mc = make_cases("state_feedback", [], 6, seed=2, mismatch=0.1, x0_spread=0.1)
+    first, again = list(mc), list(mc)
+    assert len(mc) == 6 and [c["overrides"] for c in first] == [
+        c["overrides"] for c in again
+    ]
+    assert case_yaml(mc[3]) == case_yaml(first[3])
+    assert len({c["overrides"][-1] for c in first}) == 6  # six draws of X(0)
+    roa, axes, grids = roa_cases("output_feedback", [], n=3, loop="output")
+    assert len(roa) == 9
+    for case in roa:
+        want = load_scenario("output_feedback", case["overrides"])
+        assert case_yaml(case) == scenario_to_yaml(want)
