@@ -346,7 +346,7 @@ def cmd_reproduce(args) -> int:
         ),
     )
     if args.publish:
-        publish(out, args.publish)
+        publish(out, args.publish, full=args.full)
     print(f"report: {out / 'report.md'} ({verdicts['wall_s']:.0f} s)")
     return 0
 
@@ -792,7 +792,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--publish",
         metavar="DOCS",
         default=None,
-        help="also copy report.md and the README's figures into DOCS (e.g. docs)",
+        help="also copy report.md and the README's figures into DOCS (e.g. docs); "
+        "with --full, only its wall time (DOCS/reproduce_full_time.md)",
     )
     q.set_defaults(func=cmd_reproduce)
     s = sub.add_parser(

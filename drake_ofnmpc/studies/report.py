@@ -109,25 +109,43 @@ def published_links(text: str) -> str:
     return re.sub(r"\[([^\]]+)\]\(([^)\s]+\.html)\)", r"\1 (`\2`)", text)
 
 
-def publish(report_dir, docs_dir) -> None:
-    """Copies report.md and the README's figures from a finished report
-    folder into docs_dir (docs/report.md, docs/figures/), and writes
-    docs_dir/reproduce_time.md: the report's provenance line and its wall
-    time, which the README quotes."""
+def publish(report_dir, docs_dir, full: bool = False) -> None:
+    """Publishes a finished report folder into a documentation folder.
+
+    The default report: report.md and the README's figures are copied into
+    docs_dir (docs/report.md, docs/figures/), and docs_dir/reproduce_time.md
+    gets the report's provenance line and its wall time, which the README
+    quotes. A ``--full`` report: only its provenance and wall time, in
+    docs_dir/reproduce_full_time.md (the published report stays the
+    default one).
+
+    Parameters
+    ----------
+    report_dir : str or pathlib.Path
+        The folder `reproduce` wrote.
+    docs_dir : str or pathlib.Path
+        Where to publish (e.g. docs).
+    full : bool
+        The report was made with ``--full``.
+    """
     import json
     import shutil
 
     report_dir, docs_dir = Path(report_dir), Path(docs_dir)
+    head = (report_dir / "report.md").read_text().splitlines()[0]
+    wall = json.loads((report_dir / "verdicts.json").read_text())["wall_s"]
+    what = "The report with `--full`" if full else "The whole report"
+    docs_dir.mkdir(parents=True, exist_ok=True)
+    (docs_dir / ("reproduce_full_time.md" if full else "reproduce_time.md")).write_text(
+        head
+        + "\n\n"
+        + f"{what} took {wall:.0f} s ({wall / 60:.1f} min) of wall time.\n"
+    )
+    if full:
+        return
     (docs_dir / "figures").mkdir(parents=True, exist_ok=True)
     text = (report_dir / "report.md").read_text()
     (docs_dir / "report.md").write_text(published_links(text))
-    head = (report_dir / "report.md").read_text().splitlines()[0]
-    wall = json.loads((report_dir / "verdicts.json").read_text())["wall_s"]
-    (docs_dir / "reproduce_time.md").write_text(
-        head
-        + "\n\n"
-        + f"The whole report took {wall:.0f} s ({wall / 60:.1f} min) of wall time.\n"
-    )
     for name, rel in PUBLISHED_FIGURES.items():
         if (report_dir / rel).exists():
             shutil.copyfile(report_dir / rel, docs_dir / "figures" / name)
