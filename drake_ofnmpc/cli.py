@@ -348,6 +348,14 @@ def cmd_reproduce(args) -> int:
     if args.publish:
         publish(out, args.publish, full=args.full)
     print(f"report: {out / 'report.md'} ({verdicts['wall_s']:.0f} s)")
+    failed, missing = verdicts["failed_cases"]["count"], verdicts["missing_sections"]
+    if failed or missing:
+        print(
+            f"ofnmpc reproduce: {failed} case(s) failed, "
+            f"{len(missing)} section(s) not made (the report says which)",
+            file=sys.stderr,
+        )
+        return EXIT_RUN_FAILED
     return 0
 
 

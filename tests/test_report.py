@@ -105,3 +105,58 @@ def test_publishing_a_full_report_writes_its_time_only(tmp_path):
     assert (docs / "report.md").read_text() == "the default report\n"
     assert (docs / "reproduce_time.md").read_text() == "its time\n"
     assert not (docs / "figures").exists()
+
+
+def test_a_section_that_cannot_be_made_says_so_and_the_command_exits_3(
+    tmp_path, monkeypatch, capsys
+):
+    """The report is still written: the failing sections say why, the
+    others are there, and `reproduce` ends with exit 3."""
+    import json
+
+    import drake_ofnmpc.studies.report as report
+    from drake_ofnmpc.cli import main
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the data of this section is missing")
+
+    for name in ("robustness_study", "mimo_study", "terminal_study"):
+        monkeypatch.setattr(report, name, broken)
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--out", str(out), "--jobs", "1"]) == 3
+    text = (out / "report.md").read_text()
+    assert text.count("This section could not be made: RuntimeError: the data") == 3
+    assert "**Sections not made:** Robustness (beyond the thesis)" in text
+    assert "Lemma 3.1" in text and "Region of attraction" in text  # the rest
+    v = json.loads((out / "verdicts.json").read_text())
+    assert len(v["missing_sections"]) == 3 and v["failed_cases"]["count"] == 0
+    assert "3 section(s) not made" in capsys.readouterr().err
+
+
+def test_failed_cases_are_found_in_every_store_and_run(tmp_path):
+    import json
+
+    from drake_ofnmpc.studies.report import _failures_md, failed_cases
+
+    def put(rel, status):
+        path = tmp_path / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"status": status, "metrics": {}}))
+
+    put("sweep/cases/a.json", "ok")
+    put("sweep/cases/b.json", "failed: timeout")
+    put("roa/runs/state/cases/c.json", "failed: worker died")
+    put("state_feedback/summary.json", "ok")
+    put("output_feedback/summary.json", "state_diverged")
+    put("terminal/terminal.json", "not a case")  # neither a case nor a run
+    (tmp_path / "roa/runs/state/cases/d.json").write_text("{broken")
+    got = failed_cases(tmp_path)
+    assert got["count"] == 4
+    assert {w["file"] for w in got["where"]} == {
+        "sweep/cases/b.json",
+        "roa/runs/state/cases/c.json",
+        "roa/runs/state/cases/d.json",
+        "output_feedback/summary.json",
+    }
+    assert _failures_md(got, []).startswith("**4 case(s) failed**")
+    assert _failures_md({"count": 0, "where": []}, []) == ""

@@ -301,17 +301,34 @@ def reproduce(
         else None,
     )
 
+    # 5-7: sections that stand alone; one that cannot be made says so in
+    # the report, and the others are still made.
+    missing = []
     # 5. Beyond the thesis: robustness to noise, mismatch, delay.
-    robustness_md = robustness_study(
-        out / "robustness", quick, jobs, say, scheduler, complete=full
+    robustness_md = _guarded(
+        "Robustness (beyond the thesis)",
+        lambda: robustness_study(
+            out / "robustness", quick, jobs, say, scheduler, complete=full
+        ),
+        say,
+        missing,
     )
-
     # 6. Beyond the thesis: MIMO, the two-link arm (docs/theory.md §9).
-    mimo_md = mimo_study(out, cfg, jobs, say, case_progress, scheduler)
-
+    mimo_md = _guarded(
+        "Beyond the thesis: MIMO, the two-link flexible-joint arm",
+        lambda: mimo_study(out, cfg, jobs, say, case_progress, scheduler),
+        say,
+        missing,
+    )
     # 7. The terminal level: certified, falsified, sampled (§3.1).
     say("terminal levels: certificate, falsifier, samples")
-    terminal_md = terminal_study(out / "terminal", quick, say)
+    terminal_md = _guarded(
+        "The terminal region: certified, falsified, sampled",
+        lambda: terminal_study(out / "terminal", quick, say),
+        say,
+        missing,
+    )
+    failures = failed_cases(out)
 
     wall = time.perf_counter() - t_start
     verdicts = dict(
@@ -322,6 +339,8 @@ def reproduce(
         roa_chapter3=roa3["state"]["verdict"],
         wall_s=wall,
         quick=quick,
+        failed_cases=failures,
+        missing_sections=missing,
     )
     write_json(out / "verdicts.json", verdicts)
     text = _report_md(
@@ -348,6 +367,7 @@ def reproduce(
     (out / "report.md").write_text(
         header(cmd)
         + "\n"
+        + _failures_md(failures, missing)
         + text
         + "\n"
         + robustness_md
@@ -357,6 +377,68 @@ def reproduce(
         + terminal_md
     )
     return verdicts
+
+
+def _guarded(title: str, make, say, missing: list) -> str:
+    """The markdown `make()` returns; if it raises, a section `title` that
+    says it could not be made and why, and `title` appended to `missing`."""
+    try:
+        return make()
+    except Exception as err:  # noqa: BLE001 - reported in the report
+        msg = str(err).splitlines()[0][:300] if str(err) else ""
+        say(f"{title}: not made ({type(err).__name__}: {msg})")
+        missing.append(title)
+        return (
+            f"## {title}\n\nThis section could not be made: "
+            f"{type(err).__name__}: {msg}\n"
+        )
+
+
+def failed_cases(out) -> dict:
+    """The cases of a report folder that did not end 'ok': every case
+    record under a case store (``**/cases/*.json``) and every run's
+    summary.json.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The report folder.
+
+    Returns
+    -------
+    dict
+        'count', and 'where': up to 10 of them (path from `out`, status).
+    """
+    import json
+
+    out = Path(out)
+    bad = []
+    for path in sorted(out.rglob("*.json")):
+        if path.parent.name != "cases" and path.name != "summary.json":
+            continue
+        try:
+            status = json.loads(path.read_text()).get("status", "ok")
+        except (OSError, ValueError, AttributeError):
+            status = "unreadable"
+        if status != "ok":
+            bad.append({"file": str(path.relative_to(out)), "status": str(status)})
+    return {"count": len(bad), "where": bad[:10]}
+
+
+def _failures_md(failures: dict, missing: list) -> str:
+    """The report's opening warning when something failed ('' when not)."""
+    lines = []
+    if failures["count"]:
+        shown = "; ".join(f"{w['file']}: {w['status']}" for w in failures["where"])
+        lines.append(
+            f"**{failures['count']} case(s) failed** (their rows and figures show "
+            f"no value; the verdicts that need them say so): {shown}."
+        )
+    if missing:
+        lines.append(
+            f"**Sections not made:** {', '.join(missing)} (each says why below)."
+        )
+    return "\n\n".join(lines) + ("\n\n" if lines else "")
 
 
 def terminal_study(out, quick, say) -> str:
