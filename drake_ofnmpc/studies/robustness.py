@@ -113,7 +113,10 @@ def robustness_study(
                     ],
                 }
             )
-    rows = run_cases(base, cases, out / "noise_e", jobs, scheduler=scheduler)
+    # one case store for both noise studies (robustness/noise/cases): a
+    # case of both (noise held for δ, the same σ and e) runs once
+    rows = run_cases(base, cases, out / "noise", jobs, scheduler=scheduler)
+    (out / "noise_e").mkdir(parents=True, exist_ok=True)
     write_table(out / "noise_e" / "sweep.csv", rows)
     heatmap(
         out / "noise_e" / "cost.png",
@@ -287,7 +290,8 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
                         ],
                     }
                 )
-    rows = run_cases(base, cases, out / "noise_rate", jobs, scheduler=scheduler)
+    rows = run_cases(base, cases, out / "noise", jobs, scheduler=scheduler)
+    (out / "noise_rate").mkdir(parents=True, exist_ok=True)
     write_table(out / "noise_rate" / "sweep.csv", rows)
     L = [
         f"### Noise at sensor rates ({T:g} s; held white noise, a new sample "
