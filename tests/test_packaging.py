@@ -116,3 +116,33 @@ def test_the_installed_ofnmpc_and_an_example_run_from_the_wheel(wheel_venv, tmp_
     )  # fmt: skip
     assert ex.returncode == 0, ex.stderr[-2000:]
     assert (tmp_path / "ex" / "trajectory.csv").exists()
+
+
+def test_the_sdist_holds_the_sources_the_package_data_and_the_license(tmp_path):
+    """What `python -m build --sdist` makes, through setuptools' own PEP 517
+    hook (no download): every module, the SDF files, the scenarios, the
+    license and the README, under one top folder."""
+    import tarfile
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, src / name)
+    shutil.copytree(
+        PKG, src / "drake_ofnmpc", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    made = subprocess.run(
+        [sys.executable, "-c",
+         "import sys; from setuptools import build_meta as b; "
+         "print(b.build_sdist(sys.argv[1]))", str(tmp_path / "dist")],
+        cwd=src, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr[-2000:]
+    name = made.stdout.strip().splitlines()[-1]
+    with tarfile.open(tmp_path / "dist" / name) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    wanted = {p.relative_to(src).as_posix() for p in src.rglob("*") if p.is_file()}
+    assert not {n for n in wanted if not n.startswith("drake_ofnmpc.egg")} - names
+    assert {"LICENSE", "README.md", "pyproject.toml"} <= names
+    assert any(n.endswith(".sdf") for n in names)
+    assert sum(n.startswith("drake_ofnmpc/scenarios/") for n in names) == 5
