@@ -542,8 +542,11 @@ def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
         ("solve_ms_max", "solve max [ms]"),
     ):
         L.append(f"| {label} | {_fmt(sf_sum.get(k))} | {_fmt(of_sum.get(k))} |")
-    for k in ("max_err_vs_sf_after_0.5s", "max_err_vs_sf_after_2s"):
-        L.append(f"| {k} (link, rotor angles) | — | {_fmt(of_sum.get(k))} |")
+    for k, after in (("max_err_vs_sf_after_0.5s", 0.5), ("max_err_vs_sf_after_2s", 2)):
+        L.append(
+            f"| max \\|X − X_twin\\| of the link and rotor angles after {after:g} s "
+            f"[rad] | — | {_fmt(of_sum.get(k))} |"
+        )
     L.append(
         "\nOF−SF gap over e (max_t ‖X − X_s‖ over the whole state, velocities "
         "and the observer's peaking transient included; and the largest gap in "
