@@ -45,6 +45,7 @@ exclude_patterns = [
     "sg_execution_times.rst",
     "benchmarks/*.md",
     "reproduce_time.md",
+    "reproduce_full_time.md",
     "**/*.json",
 ]
 templates_path = ["_templates"]
