@@ -24,12 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "drake_ofnmpc"
 
 
-@pytest.fixture(scope="module")
-def wheel_venv(tmp_path_factory):
-    """(the wheel, the bin folder of a fresh venv with the wheel installed)."""
-    tmp = tmp_path_factory.mktemp("wheel")
-    # built from a copy: setuptools writes build/ and *.egg-info next to the
-    # sources, and two test workers must not share them
+def _sources(tmp: Path) -> Path:
+    """A copy of what a build reads: setuptools writes build/ and
+    *.egg-info next to the sources, and two test workers must not share
+    them."""
     src = tmp / "src"
     src.mkdir()
     for name in ("pyproject.toml", "README.md", "LICENSE"):
@@ -37,6 +35,14 @@ def wheel_venv(tmp_path_factory):
     shutil.copytree(
         PKG, src / "drake_ofnmpc", ignore=shutil.ignore_patterns("__pycache__")
     )
+    return src
+
+
+@pytest.fixture(scope="module")
+def wheel_venv(tmp_path_factory):
+    """(the wheel, the bin folder of a fresh venv with the wheel installed)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = _sources(tmp)
     build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", str(src), "--no-deps",
          "--no-build-isolation", "-w", str(tmp / "dist"), "-q"],
@@ -124,13 +130,7 @@ def test_the_sdist_holds_the_sources_the_package_data_and_the_license(tmp_path):
     license and the README, under one top folder."""
     import tarfile
 
-    src = tmp_path / "src"
-    src.mkdir()
-    for name in ("pyproject.toml", "README.md", "LICENSE"):
-        shutil.copy(ROOT / name, src / name)
-    shutil.copytree(
-        PKG, src / "drake_ofnmpc", ignore=shutil.ignore_patterns("__pycache__")
-    )
+    src = _sources(tmp_path)
     made = subprocess.run(
         [sys.executable, "-c",
          "import sys; from setuptools import build_meta as b; "
