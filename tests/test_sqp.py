@@ -446,3 +446,37 @@ def test_clarabel_solutions_are_polished_to_the_exact_kkt_point():
     np.testing.assert_allclose(b.z, direct.z, rtol=0, atol=1e-10)
     assert b.cost == pytest.approx(direct.cost, rel=1e-12)
     assert np.abs(raw.z - direct.z).max() > 1e-7
+
+
+def test_the_qp_solvers_info_lines_stay_off_the_console(caplog):
+    """Drake's INFO line for a QP the SQP retries ("Clarabel returns
+    NumericalError") is held back while the QP solver runs; a warning is
+    not, and the 'drake' logger's level is restored after."""
+    import logging
+
+    ti, term = terminal("box")
+    ocp = table_3_2_ocp(term, ti.P, soft=True)
+    sqp = SqpSolver(ocp, fast_path=False)  # every QP goes to the QP solver
+    real = sqp._solver
+
+    class Talking:
+        def Solve(self, *args):
+            logging.getLogger("drake").info("Clarabel returns NumericalError")
+            logging.getLogger("drake").warning("a warning passes")
+            return real.Solve(*args)
+
+    sqp._solver = Talking()
+    drake_log = logging.getLogger("drake")
+    before = drake_log.level
+    x0 = np.array([0.9, 0.0, 0.9, 0.0])
+    with caplog.at_level(logging.INFO, logger="drake"):
+        drake_log.setLevel(logging.INFO)
+        res = sqp.solve(
+            x0, ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, 1))), 1
+        )
+        assert drake_log.level == logging.INFO
+    drake_log.setLevel(before)
+    assert res.usable and sqp.qp_solves == 1
+    said = [(r.levelno, r.getMessage()) for r in caplog.records if r.name == "drake"]
+    assert (logging.WARNING, "a warning passes") in said
+    assert not [m for lvl, m in said if lvl == logging.INFO]

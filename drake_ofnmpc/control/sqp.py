@@ -46,7 +46,9 @@ near the origin, iteration limit from X(0) of Table 3.2, against 2.5 ms for
 Clarabel).
 """
 
+import contextlib
 import dataclasses
+import logging
 import math
 import time
 
@@ -64,6 +66,22 @@ _INFEASIBLE = (
     SolutionResult.kInfeasibleOrUnbounded,
     SolutionResult.kDualInfeasible,
 )
+
+
+@contextlib.contextmanager
+def _quiet_solver_info():
+    """Drake logs a QP solver's numerical failure at INFO ("Clarabel returns
+    NumericalError") on the console. The SQP retries such a QP and reports
+    what happened on the diagnostics port, so the line is noise there:
+    INFO from the 'drake' logger is held back while the QP solver runs
+    (warnings and errors still pass)."""
+    log = logging.getLogger("drake")
+    level = log.level
+    log.setLevel(max(level, logging.WARNING))
+    try:
+        yield
+    finally:
+        log.setLevel(level)
 
 
 @dataclasses.dataclass
@@ -339,15 +357,16 @@ class SqpSolver:
         self._declined = True
         self._x0.evaluator().set_bounds(x0, x0)
         self._update_qp(F, c)
-        result = self._solver.Solve(self.qp, z, self._options)
-        self.qp_solves += 1
-        if (
-            not result.is_success()
-            and self._retry_options is not None
-            and result.get_solution_result() not in _INFEASIBLE
-        ):
-            result = self._solver.Solve(self.qp, z, self._retry_options)
-            self.qp_retries += 1
+        with _quiet_solver_info():
+            result = self._solver.Solve(self.qp, z, self._options)
+            self.qp_solves += 1
+            if (
+                not result.is_success()
+                and self._retry_options is not None
+                and result.get_solution_result() not in _INFEASIBLE
+            ):
+                result = self._solver.Solve(self.qp, z, self._retry_options)
+                self.qp_retries += 1
         if not result.is_success():
             return None, None, f"QP failed: {result.get_solution_result()}"
         z_new = np.asarray(result.GetSolution(self._vars), float)
