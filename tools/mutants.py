@@ -227,9 +227,9 @@ MUTANTS = [
     (
         "sweep-ignores-a-grid-key",
         "studies/sweep.py",
-        '            f"{k}={_override_text(v)}" for k, v in values.items()',
-        '            f"{k}={_override_text(v)}" for k, v in list(values.items())[:-1]',
-        ["tests/test_cli.py", "tests/test_hostile.py"],
+        '        out = [f"{k}={_override_text(v)}" for k, v in values.items()]',
+        '        out = [f"{k}={_override_text(v)}" for k, v in list(values.items())[:-1]]',
+        ["tests/test_cli.py", "tests/test_hostile.py", "tests/test_plan.py"],
     ),
     (
         "clip-instead-of-constraint",  # the QP's input bound dropped, u clipped
