@@ -232,17 +232,19 @@ def expand(
     """
     keys = list(grid)
     grid = {k: list(grid[k]) for k in keys}
-    tp = None
-    if "controller.delta" in keys and "controller.N" not in keys:
-        if not sets_key(fixed, "controller.N"):
-            tp = load_scenario(base, fixed).controller.Tp
+    set_n = (
+        "controller.delta" in keys
+        and "controller.N" not in keys
+        and not sets_key(fixed, "controller.N")
+    )
 
     def overrides(values: dict) -> list:
         out = [f"{k}={_override_text(v)}" for k, v in values.items()]
-        if tp is not None:
+        if set_n:  # Tp of the base with the fixed overrides, resolved once
             delta = V.positive(
                 "", "--grid controller.delta", values["controller.delta"]
             )
+            tp = plan.scenario.controller.Tp
             out.append(f"controller.N={max(1, round(tp / delta))}")
         return out
 
