@@ -95,7 +95,7 @@ def output_feedback(mode: str, duration: float) -> dict:
     )
     simulator.Initialize()
     restart_at_samples(simulator, config.delta, duration)  # stiff observer
-    return logger.FindLog(context).data().T, loop["controller"].solve_log
+    return logger.FindLog(context).data().T, loop["controller"].solve_log(context)
 
 
 def main(argv=None) -> int:
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     plant.GetMyMutableContextFromRoot(context).SetContinuousState([0.5, 0.3, 0.0, 0.0])
     simulator.AdvanceTo(args.duration)
 
-    return report(logger.FindLog(context).data().T, nmpc.solve_log)
+    return report(logger.FindLog(context).data().T, nmpc.solve_log(context))
 
 
 def report(X, log) -> int:

@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     simulator.Initialize()
     of.restart_at_samples(simulator, ctrl.delta, args.duration)  # stiff observer
     X = log.FindLog(context).data()
-    walls = [r.wall_s * 1e3 for r in loop["controller"].solve_log]
+    walls = [r.wall_s * 1e3 for r in loop["controller"].solve_log(context)]
     out = {"final_norm": float(np.linalg.norm(X[:, -1])),
            "sample_ms_median": float(np.median(walls))}  # fmt: skip
     print(json.dumps(out))

@@ -94,7 +94,7 @@ def test_output_is_held_between_samples_in_a_diagram():
         sim.AdvanceTo(t)
         np.testing.assert_array_equal(c.get_output_port_control().Eval(cc), u0)
     sim.AdvanceTo(0.0101)
-    assert len(c.solve_log) == 2  # init at 0 and periodic at 0.01, not twice at 0
+    assert len(c.solve_log(ctx)) == 2  # init at 0 and periodic at 0.01, not twice at 0
 
 
 def test_input_bounds_and_predicted_state_bounds():
@@ -331,8 +331,8 @@ def test_delay_compensation_predicts_the_state():
 
 
 def test_solve_log_restarts_with_each_simulation():
-    """The initialization event clears `solve_log`: a second Initialize of
-    a simulator holds only that run's samples."""
+    """The initialization event clears the Context's `solve_log`: a second
+    Initialize of a simulator holds only that run's samples."""
     b = DiagramBuilder()
     c = b.AddSystem(controller())
     src = b.AddSystem(ConstantVectorSource(X0))
@@ -340,11 +340,11 @@ def test_solve_log_restarts_with_each_simulation():
     d = b.Build()
     sim = Simulator(d)
     sim.AdvanceTo(0.05)
-    assert len(c.solve_log) == 5  # AdvanceTo(t) stops before the update at t
+    assert len(c.solve_log(sim.get_context())) == 5  # AdvanceTo(t) stops before t
     sim.get_mutable_context().SetTime(0.0)
     sim.Initialize()
     sim.AdvanceTo(0.02)
-    assert [r.t for r in c.solve_log] == pytest.approx([0.0, 0.01])
+    assert [r.t for r in c.solve_log(sim.get_context())] == pytest.approx([0.0, 0.01])
 
 
 def test_two_instances_in_one_diagram_and_cloning():
@@ -479,11 +479,24 @@ def test_every_sample_runs_with_one_blas_thread_and_restores_it():
 def _run_on(diagram, parts, s, T):
     """One simulation of the closed loop `diagram` of scenario s over
     [0, T] in a fresh Simulator and Context; the logged plant states."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-
     from drake_ofnmpc.systems.diagrams import restart_at_samples
 
-    sim = Simulator(diagram)
+    sim = _started(diagram, parts, s)
+    restart_at_samples(sim, s.controller.delta, T)
+    return parts["state_logger"].FindLog(sim.get_context()).data().T.copy()
+
+
+def _started(diagram, parts, s, context=None):
+    """A fresh Simulator of the closed loop `diagram` of scenario s, at its
+    initial state, initialised; on `context` (reset to the defaults, its
+    state log emptied) if given, else on a new Context."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    if context is not None:
+        context.SetTime(0.0)
+        diagram.SetDefaultContext(context)
+        parts["state_logger"].FindMutableLog(context).Clear()
+    sim = Simulator(diagram, context) if context is not None else Simulator(diagram)
     ApplySimulatorConfig(s.simulator, sim)
     ctx = sim.get_mutable_context()
     plant = parts["plant"]
@@ -496,8 +509,7 @@ def _run_on(diagram, parts, s, T):
         obs.GetMyMutableContextFromRoot(ctx), s.observer.initial_estimate
     )
     sim.Initialize()
-    restart_at_samples(sim, s.controller.delta, T)
-    return parts["state_logger"].FindLog(ctx).data().T.copy()
+    return sim
 
 
 @pytest.mark.parametrize(
@@ -509,8 +521,9 @@ def _run_on(diagram, parts, s, T):
     ],
 )
 def test_a_diagram_run_twice_repeats_itself_exactly(name, mode):
-    """Two simulations of one diagram, one after the other, give the same
-    trajectory bit for bit: nothing a run leaves in the controller (the
+    """Two simulations of one diagram, one after the other, and a run again
+    on the first one's Context, give the same trajectory bit for bit:
+    nothing a run leaves in the controller or its Context (the
     line search's penalty parameter, the active-set guesses, the rti
     preparation) reaches the next. Measured before: 7.3e-5 (two-link,
     converged: the penalty parameter carried over) and 1e-8 / 3.8e-11 on
@@ -519,6 +532,48 @@ def test_a_diagram_run_twice_repeats_itself_exactly(name, mode):
 
     s = load_scenario(name, [f"controller.mode={mode}"])
     diagram, parts = build_closed_loop(s)
+    from drake_ofnmpc.systems.diagrams import restart_at_samples
+
     a = _run_on(diagram, parts, s, 0.3)
     b = _run_on(diagram, parts, s, 0.3)
     np.testing.assert_array_equal(a, b)
+    # and a run again on the same Context, reset and initialised afresh
+    sim = _started(diagram, parts, s)
+    restart_at_samples(sim, s.controller.delta, 0.3)
+    sim = _started(diagram, parts, s, sim.get_mutable_context())
+    restart_at_samples(sim, s.controller.delta, 0.3)
+    c = parts["state_logger"].FindLog(sim.get_context()).data().T
+    np.testing.assert_array_equal(c, a)
+
+
+@pytest.mark.parametrize("mode", ["converged", "rti"])
+def test_two_simulators_of_one_diagram_share_nothing(mode):
+    """Two Simulators of one diagram advanced in turn, sample by sample,
+    each give the trajectory of a run alone bit for bit, and each Context
+    holds its own sample records: the records, the active-set guesses and
+    the rti preparation live in the Context (a per-Context cache entry),
+    not in the controller. (Kept in the controller, the records of both
+    runs interleave, and the guesses of one run steer the other's QPs.)"""
+    from drake_ofnmpc.systems.diagrams import build_closed_loop
+
+    s = load_scenario("output_feedback", [f"controller.mode={mode}"])
+    diagram, parts = build_closed_loop(s)
+    alone = _run_on(diagram, parts, s, 0.2)
+    delta = s.controller.delta
+    sims = [_started(diagram, parts, s) for _ in range(2)]
+    # the second one starts 3 samples later, so the two plans differ
+    for k in range(1, 4):
+        sims[0].AdvanceTo(k * delta)
+        sims[0].get_mutable_integrator().Initialize()
+    for k in range(1, 21):
+        for i, sim in enumerate(sims):
+            t = min(k + 3 * (1 - i), 20) * delta
+            if t > sim.get_context().get_time():
+                sim.AdvanceTo(t)
+                sim.get_mutable_integrator().Initialize()
+    ctrl = parts["controller"]
+    for sim in sims:
+        X = parts["state_logger"].FindLog(sim.get_context()).data().T
+        np.testing.assert_array_equal(X, alone)
+        times = [r.t for r in ctrl.solve_log(sim.get_context())]
+        np.testing.assert_allclose(times, delta * np.arange(20), rtol=0, atol=1e-12)

@@ -189,15 +189,18 @@ def test_rti_preparation_is_used_only_for_its_plan():
     """A preparation is kept for the plan the sample returned; a call with
     any other plan prepares afresh, so `compute` stays a function of its
     arguments: the same result as a new controller's."""
+    from drake_ofnmpc.control.controller import RunMemory
+
     s = load_scenario("state_feedback", ["controller.mode=rti"])
     c = make_controller(s)
     plan, meta = c.plan_and_meta(c.CreateDefaultContext())
     x = np.array([0.3, 0.1, 0.2, 0.0])
-    _, plan_a, meta_a, *_ = c.compute(x, plan, meta)  # cold solve
-    _, plan_b, meta_b, *_ = c.compute(x * 0.9, plan_a, meta_a)  # prepared for a
-    assert c._prep is not None and np.array_equal(c._prep_plan, plan_b)
+    mem = RunMemory(sqp=True)
+    _, plan_a, meta_a, *_ = c.compute(x, plan, meta, memory=mem)  # cold solve
+    _, plan_b, meta_b, *_ = c.compute(x * 0.9, plan_a, meta_a, memory=mem)
+    assert mem.prep is not None and np.array_equal(mem.prep_plan, plan_b)
     x2 = x * 0.8
-    u, plan_c, *_ = c.compute(x2, plan_a, meta_a)  # not the kept plan
+    u, plan_c, *_ = c.compute(x2, plan_a, meta_a, memory=mem)  # not the kept plan
     fresh = make_controller(s)
     u_f, plan_f, *_ = fresh.compute(x2, plan_a, meta_a)
     np.testing.assert_allclose(u, u_f, rtol=0, atol=1e-12)

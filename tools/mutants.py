@@ -61,7 +61,7 @@ MUTANTS = [
     (
         "solver-guesses-kept-across-runs",
         "control/controller.py",
-        "        if self.sqp is not None:\n            self.sqp.reset()",
+        "        if self.sqp is not None:\n            self.sqp = SqpMemory()",
         "        pass",
         ["tests/test_controller.py"],
     ),

@@ -13,19 +13,20 @@ Ports::
                         │                ├──► diagnostics  (see DIAGNOSTICS)
                         └────────────────┘
 
-What determines an update lives in the Context (the held u, the last plan,
-its age, the last valid state). Two things are kept outside it and change
-only the path to the same QP solution, not the solution: the condensed
-QP's active-set guess and the rti preparation (used only for the plan it
-was made from). So a cloned Context gives the same update to round-off —
-1e-12, tests/test_controller.py; measured 1.8e-15 on 2 of 13 active-set
-samples — but for the wall-clock entries of the diagnostics
-(`sample_time`, `feedback_time`, `over_budget`). Both are forgotten at
-the initialization event, so a diagram simulated again repeats the earlier
-run bit for bit (tests/test_controller.py). `solve_log` collects
-per-sample records (time, u, diagnostics, wall time) for benchmarks and
-plots; it is cleared by the initialization event and never feeds back into
-behaviour.
+Everything a run carries lives in the Context: what determines an update
+in its discrete state (the held u, the last plan, its age, the last valid
+state), and in a per-Context cache entry (`RunMemory`, Drake's way for a
+logger's log) the sample records and two speed-ups that change only the
+path to the same QP solution, not the solution: the condensed QP's
+active-set guess and the rti preparation (used only for the plan it was
+made from). Two Simulators on one diagram, or two runs of one, never
+share or carry anything; `solve_log(context)` gives a run's records. A
+cloned Context gives the same update to round-off — 1e-12,
+tests/test_controller.py; measured 1.8e-15 on 2 of 13 active-set samples
+— but for the wall-clock entries of the diagnostics (`sample_time`,
+`feedback_time`, `over_budget`). The initialization event empties the
+memory, so a diagram simulated again repeats the earlier run bit for bit
+(tests/test_controller.py). The records never feed back into behaviour.
 
 Event order at a sample t_i (Drake: unrestricted updates, then publishes):
 the update reads `estimated_state` at t_i and writes the new u into the
@@ -45,7 +46,8 @@ import math
 import time
 
 import numpy as np
-from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.common.value import Value
+from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
 from .. import validation as V
 from ..models.interface import PredictionModel
@@ -54,7 +56,7 @@ from .config import ControllerConfig
 from .nlp import NlpOcpSolver
 from .ocp import OcpDescription, SolveStatus, symmetric_state_bound
 from .prediction import rk4_step
-from .sqp import RtiSolver, SqpSolver
+from .sqp import RtiSolver, SqpMemory, SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
 from .threads import one_blas_thread
 from .transcription import MultipleShootingOCP
@@ -123,6 +125,30 @@ class SolveRecord:
     status: str
     feedback_s: float = math.nan
     """From reading X̂ to u (equal to wall_s without the rti split)."""
+
+
+class RunMemory:
+    """What one run of a controller carries besides its discrete state,
+    kept per Context (a cache entry): the sample records and the speed-ups
+    of its solves. Copied with the Context; emptied by the initialization
+    event."""
+
+    def __init__(self, sqp: bool):
+        self.records: list[SolveRecord] = []
+        """One `SolveRecord` per sample, in order."""
+        self.prep_plan = None
+        """The plan the kept rti preparation was made for."""
+        self.prep = None
+        """That preparation (`RtiPreparation`)."""
+        self.sqp = SqpMemory() if sqp else None
+        """The SQP's active-set guesses (`SqpMemory`; None: no SQP)."""
+
+    def clear(self):
+        """Forgets the records and the speed-ups (a new run)."""
+        self.records.clear()
+        self.prep_plan = self.prep = None
+        if self.sqp is not None:
+            self.sqp = SqpMemory()
 
 
 class NmpcController(LeafSystem):
@@ -224,9 +250,16 @@ class NmpcController(LeafSystem):
         self._rti_split = (
             self.sqp is not None and config.mode == "rti" and config.rti_preparation
         )
-        self._prep_plan = None
-        self._prep = None
-        self.solve_log: list[SolveRecord] = []
+        self._memory = RunMemory(self.sqp is not None)
+        """The memory of `compute` calls made without a Context."""
+        self._memory_entry = self.DeclareCacheEntry(
+            "run_memory",
+            ValueProducer(
+                allocate=lambda: Value[object](RunMemory(self.sqp is not None)),
+                calc=lambda context, value: None,
+            ),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
         self.force_failure = False
         """Test hook: when True every solve is treated as failed."""
         self.failure_window = (0.0, 0.0)
@@ -334,11 +367,12 @@ class NmpcController(LeafSystem):
                 break
         return ocp.compose(X, U)
 
-    def compute(self, x, plan, meta, u_during=None, fail=False):
+    def compute(self, x, plan, meta, u_during=None, fail=False, memory=None):
         """One sample, as the discrete update computes it.
 
         Runs with one BLAS thread (`threads.one_blas_thread`). A pure function of
-        its arguments.
+        its arguments, but for the path its solver takes to the solution
+        (`memory`).
 
         Parameters
         ----------
@@ -351,6 +385,9 @@ class NmpcController(LeafSystem):
             compensation).
         fail : bool
             Treat this solve as failed (an injected solver failure).
+        memory : RunMemory or None
+            The run's speed-ups, updated (a Context's: `run_memory`); None:
+            the controller's own, shared by every call without one.
 
         Returns
         -------
@@ -365,10 +402,13 @@ class NmpcController(LeafSystem):
         status : int
             The sample's status code (`SAMPLE_STATUS`).
         """
+        memory = self._memory if memory is None else memory
+        if self.sqp is not None:
+            self.sqp.memory = memory.sqp
         with one_blas_thread():
-            return self._compute(x, plan, meta, u_during, fail)
+            return self._compute(x, plan, meta, u_during, fail, memory)
 
-    def _compute(self, x, plan, meta, u_during=None, fail=False):
+    def _compute(self, x, plan, meta, u_during, fail, memory):
         """One sample: (u, new plan, new meta, diagnostics, record info).
 
         fail: treat this solve as failed (fault injection).
@@ -393,11 +433,11 @@ class NmpcController(LeafSystem):
         diag = np.zeros(len(DIAGNOSTICS))
         diag[_D_INVALID_STATE] = float(invalid)
         split = self._rti_split
-        prep = self._preparation_for(plan) if (split and plan_valid) else None
+        prep = self._preparation_for(memory, plan) if (split and plan_valid) else None
         if plan_valid and prep is None:
             z0 = self._warm_start(plan)
             if split:  # no preparation was made for this plan: make it now
-                prep = self._keep_preparation(plan, self.sqp.prepare(z0))
+                prep = self._keep_preparation(memory, plan, self.sqp.prepare(z0))
         else:
             z0 = None
         # the previous solution needed slacks: the hard QP is likely infeasible
@@ -480,7 +520,7 @@ class NmpcController(LeafSystem):
         if split and new_meta_plan[0] > 0.5 and new_plan is not plan:
             # (a fallback keeps `plan`, whose preparation is kept already)
             self._keep_preparation(
-                new_plan, self.sqp.prepare(self._warm_start(new_plan))
+                memory, new_plan, self.sqp.prepare(self._warm_start(new_plan))
             )
         wall = self.clock() - t0
         diag[_D_SAMPLE_TIME] = wall
@@ -500,18 +540,20 @@ class NmpcController(LeafSystem):
             tail_states=self.sqp is None,  # the NLP solvers use all of it
         )
 
-    def _preparation_for(self, plan):
+    @staticmethod
+    def _preparation_for(memory, plan):
         """The rti preparation made for `plan`, if the last one was."""
-        key = self._prep_plan
+        key = memory.prep_plan
         if key is not None and key.shape == np.shape(plan) and (key == plan).all():
-            return self._prep
+            return memory.prep
         return None
 
-    def _keep_preparation(self, plan, prep):
+    @staticmethod
+    def _keep_preparation(memory, plan, prep):
         """Keeps `prep` (the preparation phase for the sample after the one
         that returned `plan`) until a call with another plan."""
-        self._prep_plan = np.array(plan, float)
-        self._prep = prep
+        memory.prep_plan = np.array(plan, float)
+        memory.prep = prep
         return prep
 
     def _input_during_delay(self, context):
@@ -521,12 +563,48 @@ class NmpcController(LeafSystem):
             return context.get_discrete_state(self._pending_index).get_value()
         return context.get_discrete_state(self._u_index).get_value()
 
+    def run_memory(self, context) -> RunMemory:
+        """The memory of the run a Context holds (its records and speed-ups).
+
+        Parameters
+        ----------
+        context : pydrake.systems.framework.Context
+            This system's context, or the root context of a diagram that
+            holds it.
+
+        Returns
+        -------
+        RunMemory
+            That Context's own memory (not a copy).
+        """
+        own = context
+        try:
+            self.ValidateContext(context)
+        except RuntimeError:
+            own = self.GetMyContextFromRoot(context)
+        return self._memory_entry.get_mutable_cache_entry_value(
+            own
+        ).GetMutableValueOrThrow()
+
+    def solve_log(self, context) -> list[SolveRecord]:
+        """The sample records of the run a Context holds.
+
+        Parameters
+        ----------
+        context : pydrake.systems.framework.Context
+            This system's context, or the root context of a diagram that
+            holds it.
+
+        Returns
+        -------
+        list of SolveRecord
+            One record per sample since the last initialization, in order
+            (the Context's own list: copy it to keep it past the next run).
+        """
+        return self.run_memory(context).records
+
     def _initialize(self, context, state):
-        self.solve_log.clear()  # a new simulation starts a new record
-        # and forgets the speed-ups earlier runs left outside the Context
-        self._prep_plan = self._prep = None
-        if self.sqp is not None:
-            self.sqp.reset()
+        self.run_memory(context).clear()  # a new run starts afresh
         return self._update(context, state)
 
     def _update(self, context, state):
@@ -536,7 +614,10 @@ class NmpcController(LeafSystem):
         u_during = self._input_during_delay(context) if self._tau > 0 else None
         t = context.get_time()
         fail = V.in_window(t, *self.failure_window)
-        u, plan, meta, diag, wall, status = self.compute(x, plan, meta, u_during, fail)
+        memory = self.run_memory(context)
+        u, plan, meta, diag, wall, status = self.compute(
+            x, plan, meta, u_during, fail, memory
+        )
         if self._fault_port.HasValue(context):
             diag[_D_MEASUREMENT_FAULT] = float(self._fault_port.Eval(context)[0])
         ds = state.get_mutable_discrete_state()
@@ -545,7 +626,7 @@ class NmpcController(LeafSystem):
         ds.get_mutable_vector(self._plan_index).SetFromVector(plan)
         ds.get_mutable_vector(self._meta_index).SetFromVector(meta)
         ds.get_mutable_vector(self._diag_index).SetFromVector(diag)
-        self.solve_log.append(
+        memory.records.append(
             SolveRecord(
                 context.get_time(),
                 np.array(x),

@@ -97,6 +97,22 @@ class RtiPreparation:
     the condensed path."""
 
 
+@dataclasses.dataclass
+class SqpMemory:
+    """What one solve leaves to speed up the next: it changes the path to a
+    QP's solution (which active set to try first, which QP to try first),
+    not the solution. A controller keeps one per Context."""
+
+    active_guess: tuple | None = None
+    """(active rows, saturated rows) of the last bounded condensed QP."""
+    active_guess_soft: tuple | None = None
+    """... of the last soft-ellipsoid condensed QP."""
+    soft_last: bool = False
+    """The last condensed step violated the soft terminal ellipsoid."""
+    declined: bool = False
+    """The last QP step needed the QP solver."""
+
+
 class SqpSolver:
     """Gauss–Newton SQP on a `MultipleShootingOCP` (one QP, built once).
 
@@ -219,21 +235,20 @@ class SqpSolver:
         self.polished_steps = 0
         """... whose solution the condensed solver made exact (`_polish`)."""
         self._last_cond = None
-        self._declined = False  # the last QP step needed the QP solver
+        self.memory = SqpMemory()
+        """What earlier solves leave to speed up later ones (`SqpMemory`);
+        a caller that keeps one per run swaps its own in."""
         self.soft_terminal_steps = 0
         """... condensed steps whose soft terminal ellipsoid is violated."""
         self.boundary_terminal_steps = 0
         """... condensed steps on the terminal ellipsoid's boundary."""
         self._init_condensing()
         self._init_constraint_rows()
-        self._active_guess = None
-        self._active_guess_soft = None  # of the soft-ellipsoid QP
         self._P_alpha = (
             np.asarray(ocp.terminal.P, float) / ocp.terminal.alpha
             if ocp.terminal.kind == "ellipsoid"
             else None
         )
-        self._soft_last = False  # the last condensed step violated it
         self._terminal_l1 = ocp.description.terminal_l1
         self._terminal_l2 = ocp.description.terminal_l2
         self.globalize = bool(line_search)
@@ -254,10 +269,7 @@ class SqpSolver:
         """Forgets what earlier solves left to speed up later ones (the
         active-set guesses, which softened-ellipsoid QP to try first): a
         new simulation then repeats an earlier one bit for bit."""
-        self._active_guess = None
-        self._active_guess_soft = None
-        self._soft_last = False
-        self._declined = False
+        self.memory = SqpMemory()
 
     CLARABEL_RETRY = {
         "static_regularization_constant": 1e-7,
@@ -352,9 +364,9 @@ class SqpSolver:
         step_cost = self._condensed_step(F, c, x0, cond) if try_condensed else None
         if step_cost is not None:
             self.fast_steps += 1
-            self._declined = False
+            self.memory.declined = False
             return step_cost[0], step_cost[1], ""
-        self._declined = True
+        self.memory.declined = True
         self._x0.evaluator().set_bounds(x0, x0)
         self._update_qp(F, c)
         with _quiet_solver_info():
@@ -377,7 +389,7 @@ class SqpSolver:
             if polished is not None:
                 # its active set is the next step's guess: try condensed
                 self.polished_steps += 1
-                self._declined = False
+                self.memory.declined = False
                 return polished[0], polished[1], ""
         return z_new, None, ""
 
@@ -555,7 +567,7 @@ class SqpSolver:
         t = ocp.terminal
         soft_ellipsoid = t.kind == "ellipsoid" and ocp.soft_terminal
         terms = hi = None
-        if soft_ellipsoid and self._soft_last and not self._terminal_l2:
+        if soft_ellipsoid and self.memory.soft_last and not self._terminal_l2:
             # the last step violated the ellipsoid: try that QP first (its
             # solution, when it stays violated, is the soft QP's solution
             # whatever the plain QP would give); kept for the boundary search
@@ -564,7 +576,7 @@ class SqpSolver:
             if hi is not None and hi[2] > 0.0:
                 self.soft_terminal_steps += 1
                 return self._condensed_result(x0, *hi, W)
-        self._soft_last = False
+        self.memory.soft_last = False
         out = self._bounded_qp(M, H, Hinv, q, x0, soft=False)
         if out is None:
             return None
@@ -602,7 +614,7 @@ class SqpSolver:
         if s_rows is not None:  # L1 only (`_row_w`)
             z[ocp.layout.slacks.start : ocp.layout.slacks.start + s_rows.size] = s_rows
             cost += float(self._group_w @ s_rows)
-        self._soft_last = s_term > 0.0
+        self.memory.soft_last = s_term > 0.0
         return z, cost
 
     def _ellipsoid_terms(self, M, x0):
@@ -661,7 +673,9 @@ class SqpSolver:
             # Cap: a long active-set run means (near) infeasibility, which
             # Clarabel handles.
             if guess is None:
-                guess = self._active_guess_soft if soft else self._active_guess
+                guess = (
+                    self.memory.active_guess_soft if soft else self.memory.active_guess
+                )
             rw = self._row_w
             out = solve_dense_qp(
                 2.0 * H,
@@ -683,9 +697,9 @@ class SqpSolver:
                 sat = np.flatnonzero(lam >= rw)
                 active = np.flatnonzero((lam > 0.0) & (lam < rw))
             if soft:
-                self._active_guess_soft = (active, sat)
+                self.memory.active_guess_soft = (active, sat)
             else:
-                self._active_guess = (active, sat)
+                self.memory.active_guess = (active, sat)
             X = Xf + Gam @ U
             self.active_set_steps += 1
             if rw is not None:
@@ -785,7 +799,7 @@ class SqpSolver:
             The hint.
         """
         ocp = self.ocp
-        if self._row_w is not None and not self._declined:
+        if self._row_w is not None and not self.memory.declined:
             return False
         sl = ocp.slacks(z)
         if ocp.terminal.kind == "ellipsoid" and ocp.Tv is not None:
@@ -923,7 +937,7 @@ class SqpSolver:
         x0 : array_like
             The initial state of the horizon, shape (n,).
         z0 : numpy.ndarray or None
-            The guess; None: the shifted previous solution.
+            The guess; None (or not finite): x0 at every node, zero inputs.
         max_iterations : int or None
             The cap; None: the solver's.
         tol : float or None
@@ -1114,7 +1128,7 @@ class RtiSolver(SqpSolver):
         x0 : array_like
             The initial state of the horizon, shape (n,).
         z0 : numpy.ndarray or None
-            The guess; None: the shifted previous solution.
+            The guess; None (or not finite): x0 at every node, zero inputs.
         time_budget : float
             Wall seconds for the solve.
         defect_check : bool

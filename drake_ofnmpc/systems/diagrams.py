@@ -745,7 +745,6 @@ def simulate(
             scenario.observer.initial_state(r, m),
         )
     ctrl = parts["controller"]
-    ctrl.solve_log.clear()
     monitor = _RunMonitor(diagram, plant, wall_limit, parts.get("observer"))
     simulator.set_monitor(monitor)
     status = "ok"
@@ -771,7 +770,7 @@ def simulate(
     if "observer" in parts:
         Xhat = parts["estimate_logger"].FindLog(context).data().T
         obs_state = parts["observer_state_logger"].FindLog(context).data().T
-    recs = ctrl.solve_log
+    recs = ctrl.solve_log(context)
     return ClosedLoopResult(
         scenario=scenario,
         t=t,
