@@ -244,7 +244,7 @@ def test_cli_refuses_a_listener_that_is_not_dask_without_hanging(tmp_path, capsy
     import socket
     import threading
 
-    import drake_ofnmpc.cli as cli
+    import drake_ofnmpc.commands.scheduler as scheduler
 
     def serve(sock, reply):
         while True:
@@ -267,12 +267,12 @@ def test_cli_refuses_a_listener_that_is_not_dask_without_hanging(tmp_path, capsy
         sock.listen()
         port = sock.getsockname()[1]
         threading.Thread(target=serve, args=(sock, reply), daemon=True).start()
-        old = cli.HANDSHAKE_TIMEOUT
-        cli.HANDSHAKE_TIMEOUT = 0.5  # the bound is the subject, not its size
+        old = scheduler.HANDSHAKE_TIMEOUT
+        scheduler.HANDSHAKE_TIMEOUT = 0.5  # the bound is the subject, not its size
         try:
             rc = main(_sweep_on(out, f"127.0.0.1:{port}"))
         finally:
-            cli.HANDSHAKE_TIMEOUT = old
+            scheduler.HANDSHAKE_TIMEOUT = old
             sock.close()
         err = capsys.readouterr().err.strip().splitlines()
         assert rc == 2 and len(err) == 1 and needle in err[0], err

@@ -3,7 +3,7 @@ package goes downward or within its own layer, and no module reads another
 module's private attributes.
 
     base (validation, provenance, progress, browser, outdir, sources, exports)
-    < models < estimation, control < systems < studies < cli"""
+    < models < estimation, control < systems < studies < commands, cli"""
 
 import ast
 from pathlib import Path
@@ -23,6 +23,7 @@ LAYER = {
     "systems": 3,
     "studies": 4,
     "cli": 5,
+    "commands": 5,
     "__main__": 5,
     "__init__": 6,  # the public API gathers every layer
 }
