@@ -151,6 +151,68 @@ class RunMemory:
             self.sqp = SqpMemory()
 
 
+def _status_code(invalid, injected, ok, res) -> str:
+    """The sample's `SAMPLE_STATUS` code."""
+    if invalid:
+        return "invalid_input"
+    if injected:
+        return "injected_failure"
+    if not ok:
+        return (
+            "time_budget" if res.status is SolveStatus.TIME_BUDGET else "solver_failure"
+        )
+    return res.status.value  # a usable solution: the solver's status
+
+
+def _record_solve(diag, code, ok, res, fallback) -> None:
+    """Writes what the solve gave into the sample's diagnostics row."""
+    diag[_D_STATUS] = SAMPLE_STATUS.index(code)
+    diag[_D_SUCCESS] = float(code in ("converged", "rti_step"))
+    diag[_D_HARD_FEASIBLE] = float(ok and res.hard_feasible)
+    diag[_D_MAX_SLACK] = res.max_slack if ok else math.nan
+    diag[_D_COST] = res.cost if ok else math.nan
+    diag[_D_ITERATIONS] = res.iterations
+    diag[_D_FALLBACK] = fallback
+    diag[_D_QP_SOLVER_CALLS] = res.qp_solver_calls
+    diag[_D_MAX_ABS_U_PLAN] = float(np.abs(res.U).max()) if ok else math.nan
+
+
+def _terminal_for(config, model):
+    """The terminal ingredients the config asks for (its level as
+    ``config.terminal_alpha`` says; a box terminal set samples it)."""
+    Q, R = config.weights(model.n, model.m)
+    x_lo, x_hi = config.state_bounds(model.n)
+    return compute_terminal_ingredients(
+        model,
+        Q,
+        R,
+        config.input_bounds(model.m),
+        symmetric_state_bound(x_lo, x_hi),
+        config.kappa_fraction,
+        alpha=config.terminal_alpha
+        if config.terminal_set == "ellipsoid"
+        else "sampled",
+    )
+
+
+def _solver_for(config, ocp, clock):
+    """The solver of the OCP the config names: Ipopt's NLP, or the SQP
+    (its rti variant in rti mode)."""
+    solver = config.effective_solver
+    if solver != "sqp":
+        return NlpOcpSolver(ocp, solver, dict(config.solver_options))
+    kind = RtiSolver if config.mode == "rti" else SqpSolver
+    return kind(
+        ocp,
+        dict(config.solver_options),
+        fast_path=bool(config.condensed_qp),
+        clock=clock,
+        max_iterations=config.sqp_max_iterations,
+        tol=config.sqp_tolerance,
+        line_search=bool(config.sqp_line_search),
+    )
+
+
 class NmpcController(LeafSystem):
     """Sampled-data NMPC on a Drake MathematicalProgram built once.
 
@@ -207,38 +269,13 @@ class NmpcController(LeafSystem):
         self.model = model
         n, m = model.n, model.m
         self.n, self.m = n, m
-        Q, R = config.weights(n, m)
-        if terminal is None:
-            x_lo, x_hi = config.state_bounds(n)
-            terminal = compute_terminal_ingredients(
-                model,
-                Q,
-                R,
-                config.input_bounds(model.m),
-                symmetric_state_bound(x_lo, x_hi),
-                config.kappa_fraction,
-                alpha=config.terminal_alpha
-                if config.terminal_set == "ellipsoid"
-                else "sampled",
-            )
-        self.terminal = terminal
-        self.description = OcpDescription.from_config(config, model, terminal)
+        self.terminal = (
+            terminal if terminal is not None else _terminal_for(config, model)
+        )
+        self.description = OcpDescription.from_config(config, model, self.terminal)
         """What the OCP is (`OcpDescription`); `ocp` its transcription."""
         self.ocp = MultipleShootingOCP(self.description)
-        solver = config.effective_solver
-        if solver != "sqp":
-            self.solver = NlpOcpSolver(self.ocp, solver, dict(config.solver_options))
-        else:
-            kind = RtiSolver if config.mode == "rti" else SqpSolver
-            self.solver = kind(
-                self.ocp,
-                dict(config.solver_options),
-                fast_path=bool(config.condensed_qp),
-                clock=clock,
-                max_iterations=config.sqp_max_iterations,
-                tol=config.sqp_tolerance,
-                line_search=bool(config.sqp_line_search),
-            )
+        self.solver = _solver_for(config, self.ocp, clock)
         """The OCP's solver (`NlpOcpSolver`, `SqpSolver` or `RtiSolver`):
         ``solve(x0, guess) -> OcpResult``."""
         self.sqp = self.solver if isinstance(self.solver, SqpSolver) else None
@@ -265,6 +302,12 @@ class NmpcController(LeafSystem):
         self.failure_window = (0.0, 0.0)
         """[start, end): solves at these times are treated as failed."""
 
+        self._declare_ports_and_events(config)
+        self.set_name(V.system_name("NmpcController", name, "nmpc"))
+
+    def _declare_ports_and_events(self, config):
+        """The ports, the discrete state groups and the sample events."""
+        n, m = self.n, self.m
         self._x_port = self.DeclareVectorInputPort("estimated_state", n)
         # Optional: a sensor's fault flag, reported on the diagnostics port.
         self._fault_port = self.DeclareVectorInputPort("measurement_fault", 1)
@@ -289,7 +332,6 @@ class NmpcController(LeafSystem):
             self.DeclarePeriodicUnrestrictedUpdateEvent(
                 config.delta, self._tau, self._apply_pending
             )
-        self.set_name(V.system_name("NmpcController", name, "nmpc"))
 
     def Clone(self):
         """A new controller with the same configuration, model, terminal
@@ -432,33 +474,12 @@ class NmpcController(LeafSystem):
             x = rk4_step(self.model.f, x, np.asarray(u_during, float), self._tau, steps)
         diag = np.zeros(len(DIAGNOSTICS))
         diag[_D_INVALID_STATE] = float(invalid)
-        split = self._rti_split
-        prep = self._preparation_for(memory, plan) if (split and plan_valid) else None
-        if plan_valid and prep is None:
-            z0 = self._warm_start(plan)
-            if split:  # no preparation was made for this plan: make it now
-                prep = self._keep_preparation(memory, plan, self.sqp.prepare(z0))
-        else:
-            z0 = None
+        z0, prep, iterations = self._guess(x, plan, plan_valid, memory)
         # the previous solution needed slacks: the hard QP is likely infeasible
         hint = bool(
             plan_valid and self.sqp is not None and self.sqp.needs_full_qp(plan)
         )
         budget = self._budget
-        if not plan_valid and self.sqp is not None:
-            # a cold start: from the saturated LQR law's rollout (rti: one
-            # RTI step from it, refined by the next samples' steps;
-            # deterministic, and one QP within any budget)
-            z0 = self.lqr_rollout(x)
-            prep = None
-        if self.sqp is not None and cfg.mode != "rti":
-            iterations = (
-                cfg.sqp_max_iterations
-                if cfg.mode == "sqp" and plan_valid
-                else max(CONVERGED_MAX_ITERATIONS, cfg.sqp_max_iterations)
-            )
-        else:
-            iterations = None
         res = self.solver.solve(
             x,
             z0,
@@ -476,48 +497,15 @@ class NmpcController(LeafSystem):
             new_meta_plan = (1.0, 0.0)
             fallback = 0
         else:
-            age = plan_age + 1
-            _, U = self.ocp.split(plan)
-            idx = self._shift * age
-            if plan_valid and idx < self.ocp.N:
-                u = np.clip(
-                    np.asarray(U).reshape(self.ocp.N, self.m)[idx],
-                    self.ocp.u_lo,
-                    self.ocp.u_hi,
-                )
-                fallback = 1
-                new_meta_plan = (1.0, float(age))
-            else:
-                u = self.lqr_input(x)
-                fallback = 2
-                new_meta_plan = (0.0, 0.0)
+            u, fallback, new_meta_plan = self._fallback(x, plan, plan_valid, plan_age)
             new_plan = plan
         if not np.isfinite(u).all():  # cannot happen; never emit NaN
             u = np.zeros(self.m)
             fallback = 2
-        if invalid:
-            code = "invalid_input"
-        elif injected:
-            code = "injected_failure"
-        elif not ok:
-            code = (
-                "time_budget"
-                if res.status is SolveStatus.TIME_BUDGET
-                else "solver_failure"
-            )
-        else:  # a usable solution: the solver's status
-            code = res.status.value
-        diag[_D_STATUS] = SAMPLE_STATUS.index(code)
-        diag[_D_SUCCESS] = float(code in ("converged", "rti_step"))
-        diag[_D_HARD_FEASIBLE] = float(ok and res.hard_feasible)
-        diag[_D_MAX_SLACK] = res.max_slack if ok else math.nan
-        diag[_D_COST] = res.cost if ok else math.nan
-        diag[_D_ITERATIONS] = res.iterations
-        diag[_D_FALLBACK] = fallback
-        diag[_D_QP_SOLVER_CALLS] = res.qp_solver_calls
-        diag[_D_MAX_ABS_U_PLAN] = float(np.abs(res.U).max()) if ok else math.nan
+        code = _status_code(invalid, injected, ok, res)
+        _record_solve(diag, code, ok, res, fallback)
         feedback = self.clock() - t0
-        if split and new_meta_plan[0] > 0.5 and new_plan is not plan:
+        if self._rti_split and new_meta_plan[0] > 0.5 and new_plan is not plan:
             # (a fallback keeps `plan`, whose preparation is kept already)
             self._keep_preparation(
                 memory, new_plan, self.sqp.prepare(self._warm_start(new_plan))
@@ -530,6 +518,45 @@ class NmpcController(LeafSystem):
             [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]
         )
         return u, new_plan, new_meta, diag, wall, code
+
+    def _guess(self, x, plan, plan_valid, memory):
+        """(z0, rti preparation or None, iteration cap or None) of a sample:
+        the shifted plan (and its preparation in rti), or at a cold start the
+        saturated LQR law's rollout (rti: one RTI step from it, refined by
+        the next samples' steps; deterministic, and one QP within any
+        budget)."""
+        cfg, split = self.config, self._rti_split
+        prep = self._preparation_for(memory, plan) if (split and plan_valid) else None
+        z0 = None
+        if plan_valid and prep is None:
+            z0 = self._warm_start(plan)
+            if split:  # no preparation was made for this plan: make it now
+                prep = self._keep_preparation(memory, plan, self.sqp.prepare(z0))
+        if not plan_valid and self.sqp is not None:
+            z0, prep = self.lqr_rollout(x), None
+        iterations = None
+        if self.sqp is not None and cfg.mode != "rti":
+            iterations = (
+                cfg.sqp_max_iterations
+                if cfg.mode == "sqp" and plan_valid
+                else max(CONVERGED_MAX_ITERATIONS, cfg.sqp_max_iterations)
+            )
+        return z0, prep, iterations
+
+    def _fallback(self, x, plan, plan_valid, plan_age):
+        """(u, fallback code, (plan_valid, plan_age)) of a failed sample: the
+        shifted previous plan while it lasts, else the saturated LQR law."""
+        age = plan_age + 1
+        idx = self._shift * age
+        if plan_valid and idx < self.ocp.N:
+            _, U = self.ocp.split(plan)
+            u = np.clip(
+                np.asarray(U).reshape(self.ocp.N, self.m)[idx],
+                self.ocp.u_lo,
+                self.ocp.u_hi,
+            )
+            return u, 1, (1.0, float(age))
+        return self.lqr_input(x), 2, (0.0, 0.0)
 
     def _warm_start(self, plan):
         """The guess for the next solve: `plan` shifted by one sample."""
