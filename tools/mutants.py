@@ -54,8 +54,8 @@ MUTANTS = [
     (
         "merit-penalty-carried-between-solves",
         "control/sqp.py",
-        "        self._mu = 0.0\n        self._mu_since = 0\n        t0 = self.clock()",
-        "        self._mu_since = 0\n        t0 = self.clock()",
+        "        self._mu = 0.0\n        self._mu_since = 0\n        longest,",
+        "        self._mu_since = 0\n        longest,",
         ["tests/test_controller.py"],
     ),
     (

@@ -98,6 +98,18 @@ class RtiPreparation:
 
 
 @dataclasses.dataclass
+class _Iterate:
+    """Where `SqpSolver.solve`'s iterations are."""
+
+    z: np.ndarray
+    ok: bool = False
+    status: SolveStatus = SolveStatus.SOLVER_FAILURE
+    detail: str = "not run"
+    it: int = 0
+    cost: float | None = None
+
+
+@dataclasses.dataclass
 class SqpMemory:
     """What one solve leaves to speed up the next: it changes the path to a
     QP's solution (which active set to try first, which QP to try first),
@@ -166,58 +178,10 @@ class SqpSolver:
         """Step tolerance, relative: ‖Δz‖∞ ≤ tol·max(1, ‖z‖∞)."""
         self.clock = clock
         """Seconds, for the time budget (tests inject a fake one)."""
-        n, m, N = ocp.n, ocp.m, ocp.N
-        qp = ocp.base_program.Clone()
-        self.qp = qp
-        self._x0 = ocp.find_x0_binding(qp)
-        self._dyn = []
-        I = np.eye(n)
-        for k in range(N):
-            A = np.hstack([-I, I, np.zeros((n, m))])
-            vars_k = np.concatenate([ocp.Xv[k], ocp.Xv[k + 1], ocp.Uv[k]])
-            self._dyn.append(qp.AddLinearEqualityConstraint(A, np.zeros(n), vars_k))
-        if ocp.terminal.kind == "ellipsoid":
-            # Exact convex form in the QP (no linearisation): with
-            # P/α = L L', the rotated Lorentz cone (1 + s)·1 ≥ ‖L'X_N‖².
-            t = ocp.terminal
-            L = np.linalg.cholesky(np.asarray(t.P, float) / t.alpha)
-            soft = ocp.soft_terminal
-            ns = 1 if soft else 0
-            A = np.zeros((2 + n, n + ns))
-            A[2:, :n] = L.T
-            if soft:
-                A[0, n] = 1.0
-            vars_e = np.concatenate([ocp.Xv[N], ocp.Tv]) if soft else ocp.Xv[N]
-            b = np.zeros(2 + n)
-            b[0] = 1.0
-            b[1] = 1.0
-            qp.AddRotatedLorentzConeConstraint(A, b, vars_e)
-        if qp_solver == "clarabel":
-            self._solver = ClarabelSolver()
-        elif qp_solver == "osqp":
-            self._solver = OsqpSolver()
-        else:
-            raise ValueError(f"qp_solver = {qp_solver!r}: must be 'clarabel' or 'osqp'")
-        self._options = SolverOptions()
-        defaults = (
-            {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True, "max_iter": 20000}
-            if qp_solver == "osqp"
-            else {}
-        )
-        for k, v in {**defaults, **(qp_options or {})}.items():
-            self._options.SetOption(self._solver.solver_id(), k, v)
-        # A second attempt after a numerical failure (not an infeasibility):
-        # stronger static regularisation and more equilibration passes.
-        # Measured on the two-link arm's peaking samples (slacks ~1.6e3,
-        # cost ~1.6e7), where Clarabel's defaults (1e-8, 10 passes) return
-        # NumericalError and either change alone solves the same QP.
-        self._retry_options = None
-        if qp_solver == "clarabel":
-            retry = {**self.CLARABEL_RETRY, **(qp_options or {})}
-            self._retry_options = SolverOptions()
-            for k, v in retry.items():
-                self._retry_options.SetOption(self._solver.solver_id(), k, v)
-        self._vars = qp.decision_variables()
+        self._build_qp(ocp)
+        self._init_qp_solver(qp_solver, qp_options)
+        N = ocp.N
+        self._vars = self.qp.decision_variables()
         # Cost data of the condensed QPs.
         self._Hx = ocp.node_weights
         self._Rbar = np.kron(np.eye(N), ocp.h * ocp.R)
@@ -264,6 +228,65 @@ class SqpSolver:
         globalised step (diagnostics; None: off)."""
         self._mu = 0.0
         self._mu_since = 0
+
+    def _build_qp(self, ocp):
+        """The QP of a step: the OCP's program with the linearised shooting
+        constraints (their data set by `_update_qp`) and the terminal
+        ellipsoid in its exact convex form."""
+        n, m, N = ocp.n, ocp.m, ocp.N
+        qp = ocp.base_program.Clone()
+        self.qp = qp
+        self._x0 = ocp.find_x0_binding(qp)
+        self._dyn = []
+        I = np.eye(n)
+        for k in range(N):
+            A = np.hstack([-I, I, np.zeros((n, m))])
+            vars_k = np.concatenate([ocp.Xv[k], ocp.Xv[k + 1], ocp.Uv[k]])
+            self._dyn.append(qp.AddLinearEqualityConstraint(A, np.zeros(n), vars_k))
+        if ocp.terminal.kind == "ellipsoid":
+            # Exact convex form in the QP (no linearisation): with
+            # P/α = L L', the rotated Lorentz cone (1 + s)·1 ≥ ‖L'X_N‖².
+            t = ocp.terminal
+            L = np.linalg.cholesky(np.asarray(t.P, float) / t.alpha)
+            soft = ocp.soft_terminal
+            ns = 1 if soft else 0
+            A = np.zeros((2 + n, n + ns))
+            A[2:, :n] = L.T
+            if soft:
+                A[0, n] = 1.0
+            vars_e = np.concatenate([ocp.Xv[N], ocp.Tv]) if soft else ocp.Xv[N]
+            b = np.zeros(2 + n)
+            b[0] = 1.0
+            b[1] = 1.0
+            qp.AddRotatedLorentzConeConstraint(A, b, vars_e)
+
+    def _init_qp_solver(self, qp_solver, qp_options):
+        """The QP solver, its options and its retry options."""
+        if qp_solver == "clarabel":
+            self._solver = ClarabelSolver()
+        elif qp_solver == "osqp":
+            self._solver = OsqpSolver()
+        else:
+            raise ValueError(f"qp_solver = {qp_solver!r}: must be 'clarabel' or 'osqp'")
+        self._options = SolverOptions()
+        defaults = (
+            {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True, "max_iter": 20000}
+            if qp_solver == "osqp"
+            else {}
+        )
+        for k, v in {**defaults, **(qp_options or {})}.items():
+            self._options.SetOption(self._solver.solver_id(), k, v)
+        # A second attempt after a numerical failure (not an infeasibility):
+        # stronger static regularisation and more equilibration passes.
+        # Measured on the two-link arm's peaking samples (slacks ~1.6e3,
+        # cost ~1.6e7), where Clarabel's defaults (1e-8, 10 passes) return
+        # NumericalError and either change alone solves the same QP.
+        self._retry_options = None
+        if qp_solver == "clarabel":
+            retry = {**self.CLARABEL_RETRY, **(qp_options or {})}
+            self._retry_options = SolverOptions()
+            for k, v in retry.items():
+                self._retry_options.SetOption(self._solver.solver_id(), k, v)
 
     def reset(self):
         """Forgets what earlier solves left to speed up later ones (the
@@ -354,6 +377,106 @@ class SqpSolver:
                     return t, (cost_full if t == 1.0 else None), False
             t *= 0.5
         return 0.0, None, False
+
+    def _iterate(
+        self, run, x0, prepared, max_iterations, tol, time_budget, t0, infeasible_hint
+    ):
+        """The SQP iterations of `solve`, recorded in `run` as they go (so
+        that an exception leaves the last accepted iterate)."""
+        ocp, merits = self.ocp, []
+        # the merit's penalty parameter starts afresh: a solve depends on
+        # its arguments, never on the solves before it
+        self._mu = 0.0
+        self._mu_since = 0
+        longest, t_iter = 0.0, t0
+        while run.it < max_iterations:
+            run.it += 1
+            it, z = run.it, run.z
+            z_new, run.cost, run.detail, step = self._step(
+                it, z, x0, prepared if it == 1 else None, infeasible_hint
+            )
+            if z_new is None:
+                run.ok, run.status = False, SolveStatus.SOLVER_FAILURE
+                return
+            # relative to the iterate's size: Clarabel's QP solutions
+            # carry ~1e-9 relative noise (inputs at ±20 N·m moved by
+            # 2–9e-8 from one exact fixed point to the next). A test per
+            # entry was measured worse: on the two-link arm's peaking
+            # samples (slacks ~1e4) it turned converged samples into
+            # iteration caps whose last iterates depend on round-off.
+            step_tol = tol * max(1.0, float(np.abs(z_new).max()))
+            if (
+                max_iterations > 1
+                and step > step_tol
+                and self.globalize
+                and np.array_equal(z[: ocp.n], x0)
+            ):
+                z_new, run.cost, stop = self._globalised(
+                    z, z_new, run.cost, merits, step_tol, (it, step)
+                )
+                if stop is not None:
+                    run.ok, run.status = True, stop
+                    return
+            run.z, run.ok = z_new, True
+            if step <= step_tol:
+                run.status = SolveStatus.CONVERGED
+                return
+            now = self.clock()
+            # stop when the next iteration, as long as the longest one
+            # so far, would end past the budget (an anytime method: the
+            # first QP is never interrupted)
+            longest = max(longest, now - t_iter)
+            t_iter = now
+            if it < max_iterations and now - t0 + longest > time_budget:
+                run.status = SolveStatus.TIME_BUDGET
+                return
+        run.status = (
+            SolveStatus.ITERATION_CAP if max_iterations > 1 else SolveStatus.RTI_STEP
+        )
+
+    def _step(self, it, z, x0, prepared, infeasible_hint):
+        """One SQP step from z: (z_new, cost or None, "", ‖Δz‖∞), or (None,
+        None, why, inf) when the QP fails or returns non-finite values. The
+        first step uses `prepared` if given. A solution that needed slacks
+        predicts an infeasible hard QP: then the condensed solver (hard
+        constraints) is skipped."""
+        if prepared is not None:
+            F, c, cond = prepared.F, prepared.c, prepared.condensed
+        else:
+            (F, c), cond = self._linearise(z), None
+        if it == 1:
+            try_condensed = self.fast_path and not infeasible_hint
+        else:
+            try_condensed = self.fast_path and not self.needs_full_qp(z)
+        z_new, cost, detail = self._qp_step(F, c, x0, z, try_condensed, cond)
+        if z_new is None:
+            return None, None, detail, math.inf
+        step = float(np.abs(z_new - z).max())  # z is finite
+        if not math.isfinite(step):
+            return None, None, "QP returned non-finite values", math.inf
+        return z_new, cost, detail, step
+
+    def _globalised(self, z, z_new, cost, merits, step_tol, where):
+        """The step z → z_new shortened by the line search on the
+        exact-penalty merit (converged modes, from iterates that meet the
+        linear constraints: a warm start's X_0 is the old prediction, so its
+        first step is the full one, the RTI step).
+
+        Returns (the accepted iterate, its cost or None, None) or, when the
+        search ends the solve, (z, cost or None, CONVERGED at a stationary
+        point — z_new only moves along the flat direction — or NO_DESCENT).
+        `where` is (iteration, ‖Δz‖∞) for the trace."""
+        t, cost, stationary = self._line_search(z, z_new, cost, merits, step_tol)
+        if self.trace is not None:
+            self.trace.append((*where, t, merits[-1], self._mu))
+        if stationary:
+            return z, None, SolveStatus.CONVERGED
+        if t == 0.0:
+            return z, cost, SolveStatus.NO_DESCENT
+        if t < 1.0:
+            self.damped_steps += 1
+            return z + t * (z_new - z), cost, None
+        return z_new, cost, None
 
     def _qp_step(self, F, c, x0, z, try_condensed, cond=None):
         """(z_new, cost or None, "") of the QP linearised by (F, c) at z, or
@@ -960,10 +1083,10 @@ class SqpSolver:
             The solution, its status and its statistics.
         """
         ocp = self.ocp
-        if max_iterations is None:
-            max_iterations = self.max_iterations
-        if tol is None:
-            tol = self.tol
+        max_iterations = (
+            self.max_iterations if max_iterations is None else max_iterations
+        )
+        tol = self.tol if tol is None else tol
         x0 = np.asarray(x0, float).reshape(ocp.n)
         if not ocp.valid_state(x0):
             # never hand a non-finite or overflowing state to the QP solvers
@@ -973,106 +1096,25 @@ class SqpSolver:
         if z0 is None or not np.isfinite(z0).all():
             z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
             prepared = None
-        z = np.array(z0, float)
-        merits = []
-        # the merit's penalty parameter starts afresh: a solve depends on
-        # its arguments, never on the solves before it
-        self._mu = 0.0
-        self._mu_since = 0
         t0 = self.clock()
-        ok, status, detail, it = False, SolveStatus.SOLVER_FAILURE, "not run", 0
-        step = math.inf
-        cost = None
+        run = _Iterate(np.array(z0, float))
         qp0 = self.qp_solves
         try:
-            longest, t_iter = 0.0, t0
-            while it < max_iterations:
-                if it == 0 and prepared is not None:
-                    F, c, cond = prepared.F, prepared.c, prepared.condensed
-                else:
-                    F, c = self._linearise(z)
-                    cond = None
-                it += 1
-                # A solution that needed slacks predicts an infeasible hard
-                # QP: then the condensed solver (hard constraints) is skipped.
-                if it == 1:
-                    try_condensed = self.fast_path and not infeasible_hint
-                else:
-                    try_condensed = self.fast_path and not self.needs_full_qp(z)
-                z_new, cost, detail = self._qp_step(F, c, x0, z, try_condensed, cond)
-                if z_new is None:
-                    ok, status = False, SolveStatus.SOLVER_FAILURE
-                    break
-                step = float(np.abs(z_new - z).max())  # z is finite
-                if not math.isfinite(step):
-                    ok, status = False, SolveStatus.SOLVER_FAILURE
-                    detail = "QP returned non-finite values"
-                    break
-                # relative to the iterate's size: Clarabel's QP solutions
-                # carry ~1e-9 relative noise (inputs at ±20 N·m moved by
-                # 2–9e-8 from one exact fixed point to the next). A test per
-                # entry was measured worse: on the two-link arm's peaking
-                # samples (slacks ~1e4) it turned converged samples into
-                # iteration caps whose last iterates depend on round-off.
-                step_tol = tol * max(1.0, float(np.abs(z_new).max()))
-                if (
-                    max_iterations > 1
-                    and step > step_tol
-                    and self.globalize
-                    and np.array_equal(z[: ocp.n], x0)
-                ):
-                    # converged modes: a line search on the exact-penalty
-                    # merit, from iterates that meet the linear constraints
-                    # (a warm start's X_0 is the old prediction: its first
-                    # step is the full one, the RTI step)
-                    t, cost, stationary = self._line_search(
-                        z, z_new, cost, merits, step_tol
-                    )
-                    if self.trace is not None:
-                        self.trace.append((it, step, t, merits[-1], self._mu))
-                    if stationary:
-                        # z is the point found stationary (its defects
-                        # checked); z_new only moves along the flat direction
-                        ok, status, cost = True, SolveStatus.CONVERGED, None
-                        break
-                    if t == 0.0:
-                        ok, status = True, SolveStatus.NO_DESCENT
-                        break
-                    if t < 1.0:
-                        z_new = z + t * (z_new - z)
-                        self.damped_steps += 1
-                z = z_new
-                ok = True
-                if step <= step_tol:
-                    status = SolveStatus.CONVERGED
-                    break
-                now = self.clock()
-                # stop when the next iteration, as long as the longest one
-                # so far, would end past the budget (an anytime method: the
-                # first QP is never interrupted)
-                longest = max(longest, now - t_iter)
-                t_iter = now
-                if it < max_iterations and now - t0 + longest > time_budget:
-                    status = SolveStatus.TIME_BUDGET
-                    break
-            else:
-                status = (
-                    SolveStatus.ITERATION_CAP
-                    if max_iterations > 1
-                    else SolveStatus.RTI_STEP
-                )
+            self._iterate(
+                run, x0, prepared, max_iterations, tol, time_budget, t0, infeasible_hint
+            )
         except Exception as err:  # never crash the loop
-            ok, status, detail = False, SolveStatus.SOLVER_FAILURE, f"exception: {err}"
-        wall = self.clock() - t0
+            run.ok, run.status = False, SolveStatus.SOLVER_FAILURE
+            run.detail = f"exception: {err}"
         res = ocp.make_result(
-            z,
-            status,
-            it,
-            wall,
-            usable=ok,
-            detail="" if ok else detail,
+            run.z,
+            run.status,
+            run.it,
+            self.clock() - t0,
+            usable=run.ok,
+            detail="" if run.ok else run.detail,
             defect_check=defect_check,
-            cost=cost,
+            cost=run.cost,
             owned=True,
         )
         res.qp_solver_calls = self.qp_solves - qp0
