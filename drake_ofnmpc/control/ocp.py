@@ -208,6 +208,13 @@ class OcpDescription:
             )
         s(self, "nodes", N)
         s(self, "substeps", sub)
+        self._check_bounds(o, n, m)
+        self._check_terminal(o, n)
+        self._check_softening(o, n)
+
+    def _check_bounds(self, o, n, m):
+        """Validates and freezes the input and state bounds."""
+        s = object.__setattr__
         lo, hi = V.input_bounds(o, 1.0, m, self.u_lower, self.u_upper)
         s(self, "u_lower", _frozen(lo))
         s(self, "u_upper", _frozen(hi))
@@ -220,6 +227,10 @@ class OcpDescription:
             xl, xu = V.state_bounds(o, n, None, self.x_lower, self.x_upper)
             s(self, "x_lower", _frozen(xl))
             s(self, "x_upper", _frozen(xu))
+
+    def _check_terminal(self, o, n):
+        """Validates the terminal set against n, and the terminal penalty."""
+        s = object.__setattr__
         if not isinstance(self.terminal, TerminalSet):
             raise ValueError(
                 f"{o}.terminal: must be a TerminalSet, got {type(self.terminal).__name__}"
@@ -241,6 +252,11 @@ class OcpDescription:
                     V.matrix(o, "terminal_penalty", self.terminal_penalty, n, "semi")
                 ),
             )
+
+    def _check_softening(self, o, n):
+        """Validates which constraints are soft and their weights."""
+        s = object.__setattr__
+        t = self.terminal
         idx = V.index_set(o, "soft_states", self.soft_states, n)
         if idx and self.x_lower is None:
             raise V.refuse(

@@ -104,7 +104,7 @@ class MultipleShootingOCP:
     def _build(self):
         """Decision variables, costs and the linear constraints shared by the
         NLP and the QP of the SQP: z = [vec X, vec U, s_state, s_term]."""
-        n, m, N, h = self.n, self.m, self.N, self.h
+        n, m, N = self.n, self.m, self.N
         prog = MathematicalProgram()
         # Flat, then reshaped row-major: z[:(N+1)n] is X node by node
         # (a matrix of variables would be stored column-major).
@@ -119,6 +119,28 @@ class MultipleShootingOCP:
             np.tile(self.u_hi, N),
             self.Uv.reshape(-1),
         )
+        self._add_costs(prog)
+        # State bounds at nodes 1 … N. Hard components: a bounding box.
+        # Softened ones, lo_j − s ≤ X_kj ≤ hi_j + s: one slack per component
+        # s_kj (penalty 'component'), or one per node s_k ('group').
+        self.Sv = None
+        self.Tv = None
+        per = self.penalty == "component"
+        self._add_state_bounds(prog, per)
+        self._add_terminal_set(prog, per)
+        self.node_weights = np.array(self._Hx)
+        """H_k of the state cost Σ_k X_k'H_k X_k (trapezoid weights times Q,
+        plus P at k = N), (N + 1, n, n)."""
+        self._H_dense = np.zeros(((N + 1) * n, (N + 1) * n))
+        for k in range(N + 1):
+            self._H_dense[k * n : (k + 1) * n, k * n : (k + 1) * n] = self._Hx[k]
+        self._check_layout(prog)
+        self.base_program = prog  # shared part; NLP and QP are clones of it
+        self._slack_weights(per)
+
+    def _add_costs(self, prog):
+        """The quadratic cost, node by node."""
+        n, m, N, h = self.n, self.m, self.N, self.h
         # Quadratic cost: trapezoid on states, exact on inputs; one small
         # binding per node (Drake evaluates each binding with AutoDiff over its
         # own variables, so one dense cost over all of z costs O(nz³)).
@@ -134,13 +156,11 @@ class MultipleShootingOCP:
             prog.AddQuadraticCost(
                 2.0 * h * self.R, np.zeros(m), self.Uv[k], is_convex=True
             )
-        # State bounds at nodes 1 … N. Hard components: a bounding box.
-        # Softened ones, lo_j − s ≤ X_kj ≤ hi_j + s: one slack per component
-        # s_kj (penalty 'component'), or one per node s_k ('group').
-        d = self.description
-        self.Sv = None
-        self.Tv = None
-        per = self.penalty == "component"
+
+    def _add_state_bounds(self, prog, per):
+        """The state bounds at nodes 1 … N, hard and softened (`per`: one slack per
+        component)."""
+        N, d = self.N, self.description
         if self.x_lo is not None:
             hard = list(d.hard_states)
             if hard:
@@ -181,6 +201,10 @@ class MultipleShootingOCP:
                     prog.AddQuadraticCost(
                         2.0 * np.diag(w2), np.zeros(w2.size), self.Sv, is_convex=True
                     )
+
+    def _add_terminal_set(self, prog, per):
+        """The terminal set (box or ellipsoid's slack) and its slacks' cost."""
+        n, N, d = self.n, self.N, self.description
         term = self.terminal
         if term.kind == "box":
             b = np.asarray(term.box, float).reshape(n)
@@ -210,12 +234,10 @@ class MultipleShootingOCP:
                     self.Tv,
                     is_convex=True,
                 )
-        self.node_weights = np.array(self._Hx)
-        """H_k of the state cost Σ_k X_k'H_k X_k (trapezoid weights times Q,
-        plus P at k = N), (N + 1, n, n)."""
-        self._H_dense = np.zeros(((N + 1) * n, (N + 1) * n))
-        for k in range(N + 1):
-            self._H_dense[k * n : (k + 1) * n, k * n : (k + 1) * n] = self._Hx[k]
+
+    def _check_layout(self, prog):
+        """Sets `nz` and `layout`; checks that z is [vec X, vec U, slacks]."""
+        n, N = self.n, self.N
         self.nz = prog.num_vars()
         self.layout = DecisionLayout(
             n,
@@ -243,8 +265,10 @@ class MultipleShootingOCP:
             and np.array_equal(np.asarray(it, int), L.terminal_slack)
         ):
             raise RuntimeError("unexpected decision-variable order")
-        self.base_program = prog  # shared part; NLP and QP are clones of it
-        # the L1 and L2 weights of each slack, in the order of z[layout.slacks]
+
+    def _slack_weights(self, per):
+        """The L1 and L2 weights of each slack, in the order of z[layout.slacks]."""
+        N, d, L = self.N, self.description, self.layout
         S = self.soft_idx
         ns = L.state_slack_count
         if per:
@@ -606,13 +630,8 @@ class MultipleShootingOCP:
             X, U = self.split(z)
         slack = z[self.layout.slacks]
         max_slack = float(slack.max()) if slack.size else 0.0
-        if not usable:
-            hard = False
-        elif self.soft:
-            hard = max_slack <= self.feasibility_tol
-        else:
-            hard = True
         ok = bool(usable)
+        hard = ok and (not self.soft or max_slack <= self.feasibility_tol)
         return OcpResult(
             success=ok and status in _CONVERGED,
             usable=ok,
