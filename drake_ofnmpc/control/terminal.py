@@ -206,6 +206,34 @@ def compute_terminal_ingredients(
     V.number(o, "kappa_fraction", kappa_fraction, 0.0, 1.0, True, True)
     V.integer(o, "samples", samples, 1, 10**7)
     alpha = check_alpha_choice(o, "alpha", alpha)
+    A, B, K, A_K, kappa, P = _linear_ingredients(o, model, Q, R, kappa_fraction)
+    rows, bounds = _bound_rows(K, u_sym, x_max)
+    from . import certificate as C
+
+    a_lin = C.alpha_linear_closed_form(P, rows, bounds)
+    a_nl = alpha_nonlinear_sampled(model.f, K, P, A_K, kappa, a_lin, samples, seed=seed)
+    ti = TerminalIngredients(
+        A=A,
+        B=B,
+        K=K,
+        kappa=kappa,
+        P=P,
+        alpha=min(a_lin, a_nl),
+        alpha_linear=a_lin,
+        alpha_nonlinear=a_nl,
+        alpha_source="sampled",
+        alpha_sampled=min(a_lin, a_nl),
+    )
+    _set_alpha(o, ti, alpha, falsify, model, rows, bounds, seed)
+    return ti
+
+
+def _linear_ingredients(o, model, Q, R, kappa_fraction):
+    """(A, B, K, A_K, κ, P) at the origin, which must be an equilibrium with
+    a stabilisable linearisation; each failure named in one line."""
+    from .. import validation as V
+
+    n, m = model.n, model.m
     f0 = np.asarray(model.f(np.zeros(n), np.zeros(m)), float)
     if not np.all(np.isfinite(f0)) or np.abs(f0).max() > 1e-9:
         raise ValueError(
@@ -237,6 +265,13 @@ def compute_terminal_ingredients(
     Qstar = Q + K.T @ R @ K
     P = solve_terminal_lyapunov(A_K, kappa, Qstar)
     P = 0.5 * (P + P.T)
+    return A, B, K, A_K, kappa, P
+
+
+def _bound_rows(K, u_sym, x_max):
+    """The rows c_i and bounds d_i of |c_i'X| ≤ d_i the terminal set keeps:
+    the inputs −KX (symmetric bounds) and the state bounds."""
+    n, m = K.shape[1], K.shape[0]
     rows = [K[i] for i in range(m)]
     bounds = [float(b) for b in u_sym]
     if x_max is not None:
@@ -245,22 +280,16 @@ def compute_terminal_ingredients(
             e[j] = 1.0
             rows.append(e)
             bounds.append(float(np.asarray(x_max).reshape(n)[j]))
+    return rows, bounds
+
+
+def _set_alpha(o, ti, alpha, falsify, model, rows, bounds, seed):
+    """Sets the level `alpha` asks for (certified, falsified, sampled or
+    given), with the certificate and the falsification where computed."""
     from . import certificate as C
 
-    a_lin = C.alpha_linear_closed_form(P, rows, bounds)
-    a_nl = alpha_nonlinear_sampled(model.f, K, P, A_K, kappa, a_lin, samples, seed=seed)
-    ti = TerminalIngredients(
-        A=A,
-        B=B,
-        K=K,
-        kappa=kappa,
-        P=P,
-        alpha=min(a_lin, a_nl),
-        alpha_linear=a_lin,
-        alpha_nonlinear=a_nl,
-        alpha_source="sampled",
-        alpha_sampled=min(a_lin, a_nl),
-    )
+    K, P, kappa, a_lin = ti.K, ti.P, ti.kappa, ti.alpha_linear
+    A_K = ti.A - ti.B @ K
     if alpha == "certified":
         try:
             cert = _certify_cached(model, K, P, A_K, kappa, a_lin)
@@ -293,7 +322,6 @@ def compute_terminal_ingredients(
             ti.alpha, ti.alpha_source = fa.alpha, "falsified"
     if not isinstance(alpha, str):
         ti.alpha, ti.alpha_source = float(alpha), "given"
-    return ti
 
 
 ALPHA_CHOICES = ("certified", "falsified", "sampled")
