@@ -167,6 +167,15 @@ class ControllerConfig:
                 nx = len(sized)  # no model given: the first sized field says n
         if self.R is not None:
             V.matrix(o, "R", self.R, m, definite="positive")
+        delta = self._validate_horizon(o)
+        V.input_bounds(o, self.u_max, m, self.u_lower, self.u_upper)
+        x_lo, _ = V.state_bounds(o, nx, self.x_max, self.x_lower, self.x_upper)
+        self._validate_terminal(o, nx)
+        self._validate_softening(o, nx, x_lo)
+        self._validate_solver(o, delta)
+
+    def _validate_horizon(self, o) -> float:
+        """Tp, δ, N and the RK4 substeps; returns δ."""
         Tp = V.positive(o, "Tp", self.Tp)
         delta = V.positive(o, "delta", self.delta)
         N = V.integer(o, "N", self.N, 1, V.MAX_HORIZON_NODES)
@@ -187,8 +196,10 @@ class ControllerConfig:
                 f"{o}.delta = {V.show(self.delta)}: must not exceed the horizon "
                 f"Tp = {Tp:g}"
             )
-        V.input_bounds(o, self.u_max, m, self.u_lower, self.u_upper)
-        x_lo, _ = V.state_bounds(o, nx, self.x_max, self.x_lower, self.x_upper)
+        return delta
+
+    def _validate_terminal(self, o, nx):
+        """The terminal set, its penalty and its level."""
         V.choice(o, "terminal_set", self.terminal_set, TERMINAL_SETS)
         if self.terminal_set == "box":  # (sized by the model only when used)
             if self.terminal_box is None:
@@ -209,6 +220,9 @@ class ControllerConfig:
         from .terminal import check_alpha_choice
 
         check_alpha_choice(o, "terminal_alpha", self.terminal_alpha)
+
+    def _validate_softening(self, o, nx, x_lo):
+        """Which constraints are soft, and their weights."""
         V.flag(o, "soft_constraints", self.soft_constraints)
         V.positive(o, "slack_weight", self.slack_weight, hi=1e8)
         for name in ("soft_state", "soft_terminal"):
@@ -229,6 +243,9 @@ class ControllerConfig:
         V.number(o, "slack_l2_weight", self.slack_l2_weight, 0.0, 1e8)
         V.choice(o, "penalty", self.penalty, PENALTIES)
         V.number(o, "feasibility_tol", self.feasibility_tol, 0.0, 1.0, lo_open=True)
+
+    def _validate_solver(self, o, delta):
+        """The mode, the solver and its options, the budget and the delay."""
         V.choice(o, "mode", self.mode, MODES)
         if not isinstance(self.solver, str) or self.solver not in SOLVERS:
             raise ValueError(
