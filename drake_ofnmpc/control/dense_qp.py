@@ -96,9 +96,14 @@ def solve_dense_qp(
     out = _dual_active_set(Hinv, C, b, w, scale, cap, *start)
     if out is None:
         return None
-    x, active, u, sat, it = out
-    # x was reached by many steps: the equality QP on the final sets, solved
-    # afresh, removes their accumulated round-off (kept if it certifies)
+    return _refined(H, q, C, b, Hinv, scale, w, *out)
+
+
+def _refined(H, q, C, b, Hinv, scale, w, x, active, u, sat, it):
+    """The dual iteration's end, certified: x was reached by many steps, so
+    the equality QP on the final sets, solved afresh, removes their
+    accumulated round-off (kept if it certifies); else x itself if it
+    certifies; else None."""
     refined = _warm_active_set(H, q, C, b, Hinv, active, scale, w, sorted(sat), 1)
     if refined is not None:
         return refined[0], refined[1], it
@@ -110,6 +115,54 @@ def solve_dense_qp(
     if not _certified(H, q, C, b, x, lam, scale, w):
         return None
     return x, lam, it
+
+
+def _most_violated(C, b, x, scale, sat):
+    """The row the dual iteration adds next: the most violated relative to
+    its tolerance (a saturated row is violated when over-satisfied), or
+    None when every row is met."""
+    if not b.size:
+        return None
+    s = C @ x - b
+    if sat:
+        v = -s / scale
+        idx = np.fromiter(sat, int)
+        v[idx] = -v[idx]
+        p = int(np.argmax(v))
+        return None if v[p] <= 1.0 else p
+    p = int(np.argmin(s / scale))
+    return None if s[p] >= -scale[p] else p
+
+
+def _partial_step(u, r, wa):
+    """(t1, k, to_bound): the largest step along −r that keeps every active
+    multiplier u in [0, wa] (wa None: no upper bounds), and the row k that
+    leaves (to λ = 0, or with `to_bound` to λ = wa_k); t1 = inf, k = −1:
+    none."""
+    t1, k, to_bound = np.inf, -1, False
+    pos = np.flatnonzero(r > 1e-12) if r.size else r
+    if pos.size:
+        ratios = u[pos] / r[pos]
+        j = int(np.argmin(ratios))
+        t1, k = float(ratios[j]), int(pos[j])
+    if wa is not None and r.size:
+        neg = np.flatnonzero((r < -1e-12) & np.isfinite(wa))
+        if neg.size:
+            ratios = (u[neg] - wa[neg]) / r[neg]
+            j = int(np.argmin(ratios))
+            if ratios[j] < t1:
+                t1, k, to_bound = float(ratios[j]), int(neg[j]), True
+    return t1, k, to_bound
+
+
+def _bordered(S, col, corner):
+    """[[S, col], [col', corner]]."""
+    k = S.shape[0]
+    S2 = np.empty((k + 1, k + 1))
+    S2[:k, :k] = S
+    S2[:k, k] = S2[k, :k] = col
+    S2[k, k] = corner
+    return S2
 
 
 def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
@@ -125,20 +178,9 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
     S = C[active] @ HiN
     it = 0
     while it < cap:
-        s = C @ x - b
-        if not b.size:
+        p = _most_violated(C, b, x, scale, sat)
+        if p is None:
             break
-        if sat:  # a saturated row is violated when over-satisfied
-            v = -s / scale
-            idx = np.fromiter(sat, int)
-            v[idx] = -v[idx]
-            p = int(np.argmax(v))
-            if v[p] <= 1.0:
-                break
-        else:
-            p = int(np.argmin(s / scale))
-            if s[p] >= -scale[p]:
-                break
         sigma = -1.0 if p in sat else 1.0
         sat.discard(p)
         n_p = sigma * C[p]
@@ -160,20 +202,7 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
                 z = hn
             # partial step: the largest that keeps every active multiplier
             # in [0, w] (k leaves to λ = 0, or with `to_bound` to λ = w)
-            t1, k, to_bound = np.inf, -1, False
-            pos = np.flatnonzero(r > 1e-12) if r.size else r
-            if pos.size:
-                ratios = u[pos] / r[pos]
-                j = int(np.argmin(ratios))
-                t1, k = float(ratios[j]), int(pos[j])
-            if w is not None and r.size:
-                wa = w[active]
-                neg = np.flatnonzero((r < -1e-12) & np.isfinite(wa))
-                if neg.size:
-                    ratios = (u[neg] - wa[neg]) / r[neg]
-                    j = int(np.argmin(ratios))
-                    if ratios[j] < t1:
-                        t1, k, to_bound = float(ratios[j]), int(neg[j]), True
+            t1, k, to_bound = _partial_step(u, r, None if w is None else w[active])
             zn = float(z @ n_p)
             violation = float(sigma * b[p] - n_p @ x)
             t2 = violation / zn if zn > 1e-14 * (1.0 + n_p @ n_p) else np.inf
@@ -188,12 +217,8 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
             if t2 <= min(t1, t3):
                 active.append(p)
                 u = np.append(u, u_p if sigma > 0 else w_p - u_p)
-                k = y.size  # border S with row p (H⁻¹C_p = σ·hn)
-                S2 = np.empty((k + 1, k + 1))
-                S2[:k, :k] = S
-                S2[:k, k] = S2[k, :k] = sigma * y
-                S2[k, k] = float(n_p @ hn)
-                S = S2
+                # border S with row p (H⁻¹C_p = σ·hn)
+                S = _bordered(S, sigma * y, float(n_p @ hn))
                 HiN = np.column_stack([HiN, sigma * hn])
                 break
             if t3 <= t1:
