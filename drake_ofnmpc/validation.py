@@ -29,8 +29,8 @@ MAX_RK4_STEPS = 10_000
 """Largest N × rk4_substeps (RK4 steps of one prediction)."""
 MAX_SAMPLES = 1_000_000
 """Largest duration/δ (controller samples of one run)."""
-MAX_LOG_POINTS = 10_000_000
-"""Largest number of logged time points of one run."""
+MAX_NOISE_SAMPLES = 10_000_000
+"""Largest duration/noise_period (measurement-noise samples of one run)."""
 MAX_SEED = 2**32 - 1
 """Largest seed (Drake's RandomGenerator takes 32-bit seeds)."""
 MIN_OBSERVER_E = 1.0e-4
@@ -199,7 +199,7 @@ def hurwitz(owner, name, value, n) -> np.ndarray:
             owner,
             name,
             value,
-            f"s^{n} + ... must be Hurwitz (a root at {worst.real:.3g}"
+            f"s^{n} + ... must be Hurwitz (a root at {worst.real + 0.0:.3g}"
             f"{worst.imag:+.3g}j has Re ≥ 0)",
         )
     return c

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MODULES = {
     "validation": (
         "drake_ofnmpc/validation.py",
-        ["tests/test_schema.py", "tests/test_bad_input.py"],
+        ["tests/test_validation.py", "tests/test_schema.py", "tests/test_bad_input.py"],
     ),
     "verdicts": (
         "drake_ofnmpc/studies/verdicts.py",

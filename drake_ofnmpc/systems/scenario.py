@@ -177,11 +177,11 @@ class Scenario:
                 f"≤ {V.MAX_SAMPLES}"
             )
         noise = self.uncertainty
-        if noise.noise_std > 0 and duration / noise.noise_period > V.MAX_SAMPLES * 10:
+        if noise.noise_std > 0 and duration / noise.noise_period > V.MAX_NOISE_SAMPLES:
             raise ValueError(
                 f"{o}.duration / uncertainty.noise_period = "
                 f"{duration / noise.noise_period:.3g} noise samples: must be "
-                f"≤ {V.MAX_SAMPLES * 10}"
+                f"≤ {V.MAX_NOISE_SAMPLES}"
             )
 
     def _validate_manipulator(self, o) -> None:
