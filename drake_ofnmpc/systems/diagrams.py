@@ -222,6 +222,112 @@ def split_noise(scenario: Scenario) -> bool:
     )
 
 
+def _add_plant(builder, scenario):
+    """The scenario's plant, with its disturbance input fed (a user system
+    has none)."""
+    symbolic = scenario.dynamics != "python"
+    unc = scenario.uncertainty
+    user = scenario.system_model()
+    if user is not None:
+        plant = builder.AddSystem(scenario.plant_system_model().plant("plant"))
+    elif scenario.plant_model == "multibody":
+        from ..models.multibody import MultibodyFlexibleJointManipulator
+
+        plant = builder.AddSystem(MultibodyFlexibleJointManipulator(scenario.plant))
+    elif symbolic:
+        plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
+    else:
+        plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
+    plant.set_name("manipulator" if user is None else "plant")
+    if user is not None:
+        pass  # validated: a user system has no disturbance input
+    elif unc.disturbance_offset or unc.disturbance_amplitude:
+        dist = builder.AddSystem(DisturbanceSource(unc))
+        builder.Connect(dist.get_output_port(), plant.get_input_port_disturbance())
+    elif symbolic or scenario.plant_model == "multibody":
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
+        zero.set_name("no_disturbance")
+        builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
+    return plant
+
+
+def _make_observer(scenario, nf, held):
+    """The scenario's observer of the normal form `nf` (its C++ symbolic
+    evaluation, raw or scaled against peaking, or the Python one)."""
+    if scenario.dynamics == "symbolic":
+        obs = SymbolicExtendedHighGainObserver(
+            nf, scenario.observer, name="observer", held_noise=held
+        )
+    elif scenario.dynamics == "symbolic_raw":
+        obs = SymbolicExtendedHighGainObserver(
+            nf,
+            scenario.observer,
+            peaking_scales=None,
+            name="observer",
+            held_noise=held,
+        )
+    else:
+        obs = ExtendedHighGainObserver(nf, scenario.observer, name="observer")
+    return obs
+
+
+def _sensor(scenario, ctrl, held):
+    """The measurement chain between y and the observer (noise, unless held
+    inside the observer; the fault channel, whose flag goes to the
+    controller): a list of ``stage(builder, y) -> y'``, and a list that
+    will hold the fault channel once built."""
+    unc, f = scenario.uncertainty, scenario.faults
+    sensor = []
+    if unc.noise_std > 0 and held is None:
+        sensor.append(lambda b, y: add_measurement_noise(b, y, unc))
+    channel = []
+    if f.measurement:
+
+        def through_channel(b, y):
+            ch = b.AddSystem(MeasurementChannel(f))
+            b.Connect(y, ch.get_input_port(0))
+            b.Connect(ch.get_output_port(1), ctrl.get_input_port_measurement_fault())
+            channel.append(ch)
+            return ch.get_output_port(0)
+
+        sensor.append(through_channel)
+    return sensor, channel
+
+
+def _add_scene(builder, scenario, parts, meshcat):
+    """A Meshcat scene of the true configuration and the estimated one,
+    published at the samples."""
+    plant = parts["plant"]
+    user = scenario.system_model()
+    from pydrake.systems.primitives import Multiplexer
+
+    from .visualization import AnimationScene
+
+    scene = AnimationScene(
+        meshcat,
+        estimate="observer" in parts,
+        period=scenario.controller.delta,
+        system=scenario.system,
+        params=scenario.plant if user is None else None,
+    )
+    sub = builder.AddSystem(scene.diagram)
+    sub.set_name("meshcat_scene")
+    mux = builder.AddSystem(Multiplexer([scene.n, scene.n]))
+    mux.set_name("true_and_estimated_state")
+    builder.Connect(plant.get_output_port_state(), mux.get_input_port(0))
+    est = (
+        parts["observer"].get_output_port_estimated_state()
+        if "observer" in parts
+        else plant.get_output_port_state()
+    )
+    builder.Connect(est, mux.get_input_port(1))
+    to_q = builder.AddSystem(MatrixGain(scene.positions_matrix))
+    to_q.set_name("scene_positions")
+    builder.Connect(mux.get_output_port(0), to_q.get_input_port())
+    builder.Connect(to_q.get_output_port(), sub.get_input_port(0))
+    return scene
+
+
 def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     """The Drake diagram of a scenario's closed loop.
 
@@ -252,29 +358,9 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
     """
     scenario.validate()
     builder = DiagramBuilder()
-    symbolic = scenario.dynamics != "python"
-    unc = scenario.uncertainty
+    plant = _add_plant(builder, scenario)
     user = scenario.system_model()
-    if user is not None:
-        plant = builder.AddSystem(scenario.plant_system_model().plant("plant"))
-    elif scenario.plant_model == "multibody":
-        from ..models.multibody import MultibodyFlexibleJointManipulator
-
-        plant = builder.AddSystem(MultibodyFlexibleJointManipulator(scenario.plant))
-    elif symbolic:
-        plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
-    else:
-        plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
-    plant.set_name("manipulator" if user is None else "plant")
-    if user is not None:
-        pass  # validated: a user system has no disturbance input
-    elif unc.disturbance_offset or unc.disturbance_amplitude:
-        dist = builder.AddSystem(DisturbanceSource(unc))
-        builder.Connect(dist.get_output_port(), plant.get_input_port_disturbance())
-    elif symbolic or scenario.plant_model == "multibody":
-        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
-        zero.set_name("no_disturbance")
-        builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
+    unc = scenario.uncertainty
     ctrl = builder.AddSystem(make_controller(scenario))
     period = scenario.controller.delta / log_substeps
     if scenario.observer is None:
@@ -284,41 +370,12 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
             nf = user.normal_form()
         else:
             nf = manipulator_normal_form(scenario.model_params)
-        f = scenario.faults
         held = None
         if split_noise(scenario):
             held = HeldNoise(unc.noise_std, unc.noise_period, unc.noise_seed)
-        if scenario.dynamics == "symbolic":
-            obs = SymbolicExtendedHighGainObserver(
-                nf, scenario.observer, name="observer", held_noise=held
-            )
-        elif scenario.dynamics == "symbolic_raw":
-            obs = SymbolicExtendedHighGainObserver(
-                nf,
-                scenario.observer,
-                peaking_scales=None,
-                name="observer",
-                held_noise=held,
-            )
-        else:
-            obs = ExtendedHighGainObserver(nf, scenario.observer, name="observer")
+        obs = _make_observer(scenario, nf, held)
         obs = builder.AddSystem(obs)
-        sensor = []
-        if unc.noise_std > 0 and held is None:
-            sensor.append(lambda b, y: add_measurement_noise(b, y, unc))
-        channel = []
-        if f.measurement:
-
-            def through_channel(b, y):
-                ch = b.AddSystem(MeasurementChannel(f))
-                b.Connect(y, ch.get_input_port(0))
-                b.Connect(
-                    ch.get_output_port(1), ctrl.get_input_port_measurement_fault()
-                )
-                channel.append(ch)
-                return ch.get_output_port(0)
-
-            sensor.append(through_channel)
+        sensor, channel = _sensor(scenario, ctrl, held)
         parts = add_closed_loop(builder, plant, ctrl, obs, measurement=sensor)
         if channel:
             parts["measurement_channel"] = channel[0]
@@ -339,33 +396,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
             parts["observer"].get_output_port_estimated_state(), "estimated_state"
         )
     if meshcat is not None and scenario.system in ("flexible_joint", "two_link"):
-        from pydrake.systems.primitives import Multiplexer
-
-        from .visualization import AnimationScene
-
-        scene = AnimationScene(
-            meshcat,
-            estimate="observer" in parts,
-            period=scenario.controller.delta,
-            system=scenario.system,
-            params=scenario.plant if user is None else None,
-        )
-        sub = builder.AddSystem(scene.diagram)
-        sub.set_name("meshcat_scene")
-        mux = builder.AddSystem(Multiplexer([scene.n, scene.n]))
-        mux.set_name("true_and_estimated_state")
-        builder.Connect(plant.get_output_port_state(), mux.get_input_port(0))
-        est = (
-            parts["observer"].get_output_port_estimated_state()
-            if "observer" in parts
-            else plant.get_output_port_state()
-        )
-        builder.Connect(est, mux.get_input_port(1))
-        to_q = builder.AddSystem(MatrixGain(scene.positions_matrix))
-        to_q.set_name("scene_positions")
-        builder.Connect(mux.get_output_port(0), to_q.get_input_port())
-        builder.Connect(to_q.get_output_port(), sub.get_input_port(0))
-        parts["scene"] = scene
+        parts["scene"] = _add_scene(builder, scenario, parts, meshcat)
     diagram = builder.Build()
     diagram.set_name(
         "state_feedback_loop" if scenario.observer is None else "output_feedback_loop"
