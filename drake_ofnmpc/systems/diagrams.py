@@ -705,6 +705,65 @@ def restart_at_samples(simulator: Simulator, delta: float, T: float) -> int:
     return steps + integrator.get_num_steps_taken()
 
 
+def _duration(scenario, duration):
+    """The run's duration: `duration` checked, or the scenario's."""
+    if duration is None:
+        return scenario.duration
+    T = V.positive("simulate", "duration", duration, hi=1e5)
+    if T / scenario.controller.delta > V.MAX_SAMPLES:
+        raise ValueError(
+            f"simulate.duration = {T:g}: {T / scenario.controller.delta:.3g} "
+            f"samples, must be ≤ {V.MAX_SAMPLES}"
+        )
+    return T
+
+
+def set_initial_state(scenario, parts, context) -> None:
+    """Sets the plant's X(0) and the observer's initial state in a Context.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Where X(0) and the observer's initial estimate come from.
+    parts : dict
+        The named subsystems of `build_closed_loop`.
+    context : pydrake.systems.framework.Context
+        The closed loop's root Context.
+    """
+    plant = parts["plant"]
+    if hasattr(plant, "set_state"):  # its state is not X (multibody)
+        plant.set_state(plant.GetMyMutableContextFromRoot(context), scenario.X0)
+    else:
+        plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
+    if "observer" in parts:
+        obs = parts["observer"]
+        obs.set_observer_state(
+            obs.GetMyMutableContextFromRoot(context),
+            scenario.observer.initial_state(obs.r, obs.m),
+        )
+
+
+def _advance(simulator, scenario, T, monitor):
+    """Initialises and runs the simulator to T (restarting the integrator
+    at the samples if the scenario asks): (status, integrator steps). An
+    integrator that gives up, or the monitor's stop, is the status, never
+    an exception."""
+    status, steps = "ok", 0
+    try:
+        simulator.Initialize()
+        if scenario.restart_integrator:
+            steps = restart_at_samples(simulator, scenario.controller.delta, T)
+        else:
+            simulator.AdvanceTo(T)
+            steps = simulator.get_integrator().get_num_steps_taken()
+    except RuntimeError as err:
+        msg = str(err).strip().splitlines()[0] if str(err).strip() else "RuntimeError"
+        status = f"integration_failed: {msg[:200]}"
+    if monitor.reason is not None:
+        status = monitor.reason
+    return status, steps
+
+
 def simulate(
     scenario: Scenario,
     duration: float | None = None,
@@ -747,15 +806,7 @@ def simulate(
             f"simulate: scenario must be a Scenario, got {type(scenario).__name__}"
         )
     scenario.validate()
-    if duration is None:
-        T = scenario.duration
-    else:
-        T = V.positive("simulate", "duration", duration, hi=1e5)
-    if T / scenario.controller.delta > V.MAX_SAMPLES:
-        raise ValueError(
-            f"simulate.duration = {T:g}: {T / scenario.controller.delta:.3g} "
-            f"samples, must be ≤ {V.MAX_SAMPLES}"
-        )
+    T = _duration(scenario, duration)
     wall_limit = V.number(
         "simulate", "wall_limit", wall_limit, 0.0, math.inf, True, allow_inf=True
     )
@@ -763,40 +814,14 @@ def simulate(
     simulator = Simulator(diagram)
     ApplySimulatorConfig(simulator_config(scenario), simulator)
     context = simulator.get_mutable_context()
-    plant = parts["plant"]
-    if hasattr(plant, "set_state"):  # its state is not X (multibody)
-        plant.set_state(plant.GetMyMutableContextFromRoot(context), scenario.X0)
-    else:
-        plant.GetMyMutableContextFromRoot(context).SetContinuousState(scenario.X0)
-    if "observer" in parts:
-        obs = parts["observer"]
-        r, m = obs.r, obs.m
-        obs.set_observer_state(
-            obs.GetMyMutableContextFromRoot(context),
-            scenario.observer.initial_state(r, m),
-        )
-    ctrl = parts["controller"]
+    set_initial_state(scenario, parts, context)
+    plant, ctrl = parts["plant"], parts["controller"]
     monitor = _RunMonitor(diagram, plant, wall_limit, parts.get("observer"))
     simulator.set_monitor(monitor)
-    status = "ok"
-    steps = 0
     t0 = time.perf_counter()
-    try:
-        simulator.Initialize()
-        if scenario.restart_integrator:
-            steps = restart_at_samples(simulator, scenario.controller.delta, T)
-        else:
-            simulator.AdvanceTo(T)
-            steps = simulator.get_integrator().get_num_steps_taken()
-    except RuntimeError as err:
-        msg = str(err).strip().splitlines()[0] if str(err).strip() else "RuntimeError"
-        status = f"integration_failed: {msg[:200]}"
-    if monitor.reason is not None:
-        status = monitor.reason
+    status, steps = _advance(simulator, scenario, T, monitor)
     wall = time.perf_counter() - t0
     log = parts["state_logger"].FindLog(context)
-    t = log.sample_times()
-    X = log.data().T
     Xhat = obs_state = None
     if "observer" in parts:
         Xhat = parts["estimate_logger"].FindLog(context).data().T
@@ -804,8 +829,8 @@ def simulate(
     recs = ctrl.solve_log(context)
     return ClosedLoopResult(
         scenario=scenario,
-        t=t,
-        X=X,
+        t=log.sample_times(),
+        X=log.data().T,
         Xhat=Xhat,
         observer_state=obs_state,
         t_samples=np.array([r.t for r in recs]),
