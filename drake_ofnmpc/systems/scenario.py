@@ -819,6 +819,81 @@ def _from_folder(spec, base_dir: str):
     return spec
 
 
+def _read_scenario_file(key: str) -> dict:
+    """The mapping a scenario file holds, checked: it exists, ≤ 1 MB, UTF-8,
+    valid YAML without duplicate keys, ≤ MAX_YAML_NODES values, a mapping
+    whose fields have the schema's types."""
+    import yaml
+
+    path = Path(key)
+    if not key or not path.is_file():
+        raise ValueError(
+            f"scenario {V.show(key)}: not a built-in name "
+            f"({', '.join(BUILTIN_SCENARIOS)}) nor an existing YAML file"
+        )
+    if path.stat().st_size > 1_000_000:
+        raise ValueError(f"scenario file {key}: larger than 1 MB, refused")
+    try:
+        file_text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"scenario file {key}: not a UTF-8 text file") from None
+    except OSError as err:
+        raise ValueError(f"scenario file {key}: cannot be read ({err.strerror})")
+    try:
+        file_data = yaml.load(file_text, Loader=_StrictLoader)
+    except yaml.YAMLError as err:
+        raise ValueError(
+            f"scenario file {key}: invalid YAML ({_yaml_error_line(err)})"
+        ) from None
+    if file_data is None:
+        file_data = {}
+    if not isinstance(file_data, dict):
+        raise ValueError(f"scenario file {key}: must hold a mapping")
+    V.count_nodes(file_data)
+    file_data = _numeric_strings(file_data)
+    base_name = file_data.get("name", "state_feedback")
+    if not isinstance(base_name, str):
+        raise ValueError(
+            f"scenario file {key}: name = {V.show(base_name)}: must be a string"
+        )
+    _check_types(file_data, Scenario)
+    return file_data
+
+
+def _file_data(key: str):
+    """(the base data merged with the file's, the file's data): the base is
+    the built-in scenario the file names (`name`) if it is of the same
+    system, a user system's default scenario, or state_feedback."""
+    file_data = _read_scenario_file(key)
+    path = Path(key)
+    base_name = file_data.get("name", "state_feedback")
+    base_dir = str(path.resolve().parent)
+    for field in ("system", "plant_system"):
+        spec = file_data.get(field)
+        if _from_folder(spec, base_dir) != spec:
+            file_data = {**file_data, field: _from_folder(spec, base_dir)}
+    system = file_data.get("system", "flexible_joint")
+    builtin = None
+    if base_name in BUILTIN_SCENARIOS:
+        builtin = _fast_load(_builtin_text(base_name))
+    if builtin is not None and builtin.get("system", "flexible_joint") == system:
+        data = builtin  # e.g. a file on top of 'two_link'
+    elif system != "flexible_joint":
+        data = _fast_load(scenario_to_yaml(user_system_scenario(system, base_dir)))
+        obs = file_data.get("observer")
+        if isinstance(obs, dict) and "initial_estimate" not in obs:
+            # the stated rule: a zero initial estimate unless given
+            um = resolve_system(system, base_dir)
+            file_data = dict(file_data)
+            file_data["observer"] = {
+                **obs,
+                "initial_estimate": [0.0] * (um.n + um.m),  # m(r + 3)
+            }
+    else:
+        data = _fast_load(_builtin_text("state_feedback"))
+    return _merge(data, file_data), file_data
+
+
 def load_scenario(
     name_or_file: str | Path = "state_feedback",
     overrides: typing.Iterable[str] = (),
@@ -857,64 +932,7 @@ def load_scenario(
     if key in BUILTIN_SCENARIOS:
         data = _fast_load(_builtin_text(key))
     else:
-        path = Path(key)
-        if not key or not path.is_file():
-            raise ValueError(
-                f"scenario {V.show(key)}: not a built-in name "
-                f"({', '.join(BUILTIN_SCENARIOS)}) nor an existing YAML file"
-            )
-        if path.stat().st_size > 1_000_000:
-            raise ValueError(f"scenario file {key}: larger than 1 MB, refused")
-        try:
-            file_text = path.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise ValueError(f"scenario file {key}: not a UTF-8 text file") from None
-        except OSError as err:
-            raise ValueError(f"scenario file {key}: cannot be read ({err.strerror})")
-        try:
-            file_data = yaml.load(file_text, Loader=_StrictLoader)
-        except yaml.YAMLError as err:
-            raise ValueError(
-                f"scenario file {key}: invalid YAML ({_yaml_error_line(err)})"
-            ) from None
-        if file_data is None:
-            file_data = {}
-        if not isinstance(file_data, dict):
-            raise ValueError(f"scenario file {key}: must hold a mapping")
-        V.count_nodes(file_data)
-        file_data = _numeric_strings(file_data)
-        base_name = file_data.get("name", "state_feedback")
-        if not isinstance(base_name, str):
-            raise ValueError(
-                f"scenario file {key}: name = {V.show(base_name)}: must be a string"
-            )
-        _check_types(file_data, Scenario)
-        system = file_data.get("system", "flexible_joint")
-        base_dir = str(path.resolve().parent)
-        for field in ("system", "plant_system"):
-            spec = file_data.get(field)
-            if _from_folder(spec, base_dir) != spec:
-                file_data = {**file_data, field: _from_folder(spec, base_dir)}
-        system = file_data.get("system", "flexible_joint")
-        builtin = None
-        if base_name in BUILTIN_SCENARIOS:
-            builtin = _fast_load(_builtin_text(base_name))
-        if builtin is not None and builtin.get("system", "flexible_joint") == system:
-            data = builtin  # e.g. a file on top of 'two_link'
-        elif system != "flexible_joint":
-            data = _fast_load(scenario_to_yaml(user_system_scenario(system, base_dir)))
-            obs = file_data.get("observer")
-            if isinstance(obs, dict) and "initial_estimate" not in obs:
-                # the stated rule: a zero initial estimate unless given
-                um = resolve_system(system, base_dir)
-                file_data = dict(file_data)
-                file_data["observer"] = {
-                    **obs,
-                    "initial_estimate": [0.0] * (um.n + um.m),  # m(r + 3)
-                }
-        else:
-            data = _fast_load(_builtin_text("state_feedback"))
-        data = _merge(data, file_data)
+        data, file_data = _file_data(key)
     data = _apply_overrides(data, overrides)
     _explicit_integration(data, file_data, overrides)
     _check_types(data, Scenario)
