@@ -1091,8 +1091,7 @@ class SqpSolver:
         if not ocp.valid_state(x0):
             # never hand a non-finite or overflowing state to the QP solvers
             return ocp.invalid_state_result()
-        if prepared is not None:
-            z0 = prepared.z
+        z0 = prepared.z if prepared is not None else z0
         if z0 is None or not np.isfinite(z0).all():
             z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, ocp.m)))
             prepared = None

@@ -194,13 +194,7 @@ def compute_terminal_ingredients(
     n, m = model.n, model.m
     Q = V.matrix(o, "Q", Q, n, definite="semi")
     R = V.matrix(o, "R", R, m, definite="positive")
-    # u_max: one bound for every channel, or (lower, upper) per channel;
-    # the ellipsoid is symmetric, so channel i is bounded by min(−lo_i, hi_i)
-    if isinstance(u_max, (tuple, list)) and len(u_max) == 2:
-        u_lo, u_hi = V.input_bounds(o, 1.0, m, u_max[0], u_max[1])
-    else:
-        u_lo, u_hi = V.input_bounds(o, u_max, m)
-    u_sym = np.minimum(-u_lo, u_hi)
+    u_sym = _symmetric_input_bound(o, u_max, m)
     if x_max is not None:
         x_max = V.vector(o, "x_max", x_max, n, positive=True, min_positive=1e-6)
     V.number(o, "kappa_fraction", kappa_fraction, 0.0, 1.0, True, True)
@@ -226,6 +220,19 @@ def compute_terminal_ingredients(
     )
     _set_alpha(o, ti, alpha, falsify, model, rows, bounds, seed)
     return ti
+
+
+def _symmetric_input_bound(o, u_max, m):
+    """The bound |u_i| ≤ b_i the terminal set keeps. u_max: one bound for
+    every channel, or (lower, upper) per channel; the ellipsoid is
+    symmetric, so channel i is bounded by min(−lo_i, hi_i)."""
+    from .. import validation as V
+
+    if isinstance(u_max, (tuple, list)) and len(u_max) == 2:
+        u_lo, u_hi = V.input_bounds(o, 1.0, m, u_max[0], u_max[1])
+    else:
+        u_lo, u_hi = V.input_bounds(o, u_max, m)
+    return np.minimum(-u_lo, u_hi)
 
 
 def _linear_ingredients(o, model, Q, R, kappa_fraction):

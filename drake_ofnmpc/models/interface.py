@@ -679,6 +679,12 @@ class SystemModel:
             Naming the condition that fails.
         """
         o = f"SystemModel({self.name!r}).normal_form"
+        r = self._relative_degree(o, r)
+        C = self._class_coefficient(o, r)
+        return self._normal_form_of(r, C)
+
+    def _relative_degree(self, o, r):
+        """r checked against n and m (None: n/m − 2), and y = x_1."""
         m, n = self.m, self.n
         if r is None:
             if n % m or n // m < 3:
@@ -704,6 +710,12 @@ class SystemModel:
                 raise ValueError(
                     f"{o}: the output must be y = x_1 (states {2 * m + 1}…{3 * m})"
                 )
+        return r
+
+    def _class_coefficient(self, o, r):
+        """C_σ, after checking the class's structure on the generated
+        derivatives at random points (each failure named)."""
+        m, n = self.m, self.n
         rng = np.random.default_rng(1)
         pts = rng.uniform(-1.0, 1.0, size=(32, n + m))
         with np.errstate(all="ignore"):
@@ -739,6 +751,11 @@ class SystemModel:
             )
         if np.abs(J[:, xr, block(1)]).max() > tol:
             fail(f"x{r}' must not depend on z2")
+        return C
+
+    def _normal_form_of(self, r, C):
+        """The `NormalForm` (φ, a and their gradients) of a model of the class."""
+        m, n = self.m, self.n
         f = self.dynamics
         rows_phi = np.arange(m, 2 * m)
         rows_a = np.arange((1 + r) * m, (2 + r) * m)
