@@ -337,6 +337,53 @@ class PredictionModel:
         return G[:, : self.n], G[:, self.n :]
 
 
+def _system_evaluator(system, sym, ad, input_port, output_port):
+    """``evaluate(X, u, what)``: the time derivatives ('f') or the output
+    ('h') of `system` at (X, u), in the scalar type of X and u (float,
+    AutoDiffXd or symbolic: the system's own version for each, with one
+    Context each)."""
+    from pydrake.autodiffutils import AutoDiffXd
+    from pydrake.symbolic import Expression as Expr
+
+    versions = {float: system, AutoDiffXd: ad, Expr: sym}
+    contexts = {k: s.CreateDefaultContext() for k, s in versions.items()}
+
+    def kind(v):
+        return type(np.asarray(v, dtype=object).reshape(-1)[0])
+
+    def evaluate(X, u, what):
+        k = kind(
+            np.concatenate(
+                [
+                    np.asarray(X, dtype=object).reshape(-1),
+                    np.asarray(u, dtype=object).reshape(-1),
+                ]
+            )
+        )
+        k = (
+            Expr
+            if k in (Expr, Variable)
+            else (AutoDiffXd if k is AutoDiffXd else float)
+        )
+        s, ctx = versions[k], contexts[k]
+        X = np.asarray(X, dtype=object if k is not float else float).reshape(-1)
+        u = np.asarray(u, dtype=object if k is not float else float).reshape(-1)
+        if k is Expr:
+            X = np.array(
+                [v if isinstance(v, Expr) else Expr(v) for v in X], dtype=object
+            )
+            u = np.array(
+                [v if isinstance(v, Expr) else Expr(v) for v in u], dtype=object
+            )
+        ctx.SetContinuousState(X)
+        s.get_input_port(input_port).FixValue(ctx, u)
+        if what == "f":
+            return s.EvalTimeDerivatives(ctx).CopyToVector()
+        return s.get_output_port(output_port).Eval(ctx)
+
+    return evaluate
+
+
 class SystemModel:
     """X' = f(X, u), y = h(X), written once; everything else derived.
 
@@ -529,9 +576,6 @@ class SystemModel:
         SystemModel
             The model.
         """
-        from pydrake.autodiffutils import AutoDiffXd
-        from pydrake.symbolic import Expression as Expr
-
         o = "SystemModel.from_system"
         try:
             sym = system.ToSymbolic()
@@ -550,42 +594,7 @@ class SystemModel:
                 f"{system.num_input_ports()} input ports"
             )
         m = system.get_input_port(input_port).size()
-        versions = {float: system, AutoDiffXd: ad, Expr: sym}
-        contexts = {k: s.CreateDefaultContext() for k, s in versions.items()}
-
-        def kind(v):
-            return type(np.asarray(v, dtype=object).reshape(-1)[0])
-
-        def evaluate(X, u, what):
-            k = kind(
-                np.concatenate(
-                    [
-                        np.asarray(X, dtype=object).reshape(-1),
-                        np.asarray(u, dtype=object).reshape(-1),
-                    ]
-                )
-            )
-            k = (
-                Expr
-                if k in (Expr, Variable)
-                else (AutoDiffXd if k is AutoDiffXd else float)
-            )
-            s, ctx = versions[k], contexts[k]
-            X = np.asarray(X, dtype=object if k is not float else float).reshape(-1)
-            u = np.asarray(u, dtype=object if k is not float else float).reshape(-1)
-            if k is Expr:
-                X = np.array(
-                    [v if isinstance(v, Expr) else Expr(v) for v in X], dtype=object
-                )
-                u = np.array(
-                    [v if isinstance(v, Expr) else Expr(v) for v in u], dtype=object
-                )
-            ctx.SetContinuousState(X)
-            s.get_input_port(input_port).FixValue(ctx, u)
-            if what == "f":
-                return s.EvalTimeDerivatives(ctx).CopyToVector()
-            return s.get_output_port(output_port).Eval(ctx)
-
+        evaluate = _system_evaluator(system, sym, ad, input_port, output_port)
         output = (
             None if output_port is None else (lambda X: evaluate(X, np.zeros(m), "h"))
         )
