@@ -170,9 +170,35 @@ def zero_dynamics_lyapunov(z, p: ManipulatorParams) -> float:
     )
 
 
+class PlantPorts:
+    """The ports every manipulator plant has, by name: inputs `u` and
+    `disturbance`, outputs `y` and `state` (indices in _u, _d, _y, _x), and
+    a Clone() that keeps the type (a new plant from the same parameters and
+    name: Drake's Clone of a Python Diagram returns a plain Diagram)."""
+
+    def Clone(self):
+        return type(self)(dataclasses.replace(self.params), self.get_name())
+
+    def get_input_port_u(self):
+        """The input port of the motor torque u [N·m]."""
+        return self.get_input_port(self._u)
+
+    def get_input_port_disturbance(self):
+        """The input port of the additive disturbance torque [N·m]."""
+        return self.get_input_port(self._d)
+
+    def get_output_port_y(self):
+        """The output port of the measured output y = x1 (the rotor angle)."""
+        return self.get_output_port(self._y)
+
+    def get_output_port_state(self):
+        """The output port of the state (z1, z2, x1, x2)."""
+        return self.get_output_port(self._x)
+
+
 @TemplateSystem.define("FlexibleJointManipulator_")
 def FlexibleJointManipulator_(T):
-    class Impl(LeafSystem_[T]):
+    class Impl(PlantPorts, LeafSystem_[T]):
         """The flexible-joint manipulator as a continuous-time Drake system.
 
         Ports::
@@ -214,6 +240,8 @@ def FlexibleJointManipulator_(T):
             self._state_port = self.DeclareStateOutputPort(
                 "state", ContinuousStateIndex(0)
             )
+            self._u, self._d = self._u_port.get_index(), self._d_port.get_index()
+            self._y, self._x = self._y_port.get_index(), self._state_port.get_index()
             self.set_name(
                 V.system_name("FlexibleJointManipulator", name, "manipulator")
             )
@@ -239,62 +267,11 @@ def FlexibleJointManipulator_(T):
                 manipulator_dynamics(x, u, self.params)
             )
 
-        def Clone(self):
-            """A new plant of the same type, parameters and name (pydrake's
-            Clone of a Python system returns a wrapper without the port
-            accessors)."""
-            return FlexibleJointManipulator_[T](
-                params=dataclasses.replace(self.params), name=self.get_name()
-            )
-
-        # Port accessors (Drake style).
-        def get_input_port_u(self):
-            """The input port of the motor torque u [N·m]."""
-            return self._u_port
-
-        def get_input_port_disturbance(self):
-            """The input port of the additive disturbance torque [N·m]."""
-            return self._d_port
-
-        def get_output_port_y(self):
-            """The output port of the measured output y = x1 (the rotor angle)."""
-            return self._y_port
-
-        def get_output_port_state(self):
-            """The output port of the state (z1, z2, x1, x2)."""
-            return self._state_port
-
     return Impl
 
 
 FlexibleJointManipulator = FlexibleJointManipulator_[None]
 """Default (float) instantiation."""
-
-
-class PlantPorts:
-    """The ports every manipulator plant has, by name: inputs `u` and
-    `disturbance`, outputs `y` and `state` (indices in _u, _d, _y, _x), and
-    a Clone() that keeps the type (a new plant from the same parameters and
-    name: Drake's Clone of a Python Diagram returns a plain Diagram)."""
-
-    def Clone(self):
-        return type(self)(dataclasses.replace(self.params), self.get_name())
-
-    def get_input_port_u(self):
-        """The input port of the motor torque u [N·m]."""
-        return self.get_input_port(self._u)
-
-    def get_input_port_disturbance(self):
-        """The input port of the additive disturbance torque [N·m]."""
-        return self.get_input_port(self._d)
-
-    def get_output_port_y(self):
-        """The output port of the measured output y = x1 (the rotor angle)."""
-        return self.get_output_port(self._y)
-
-    def get_output_port_state(self):
-        """The output port of the state (z1, z2, x1, x2)."""
-        return self.get_output_port(self._x)
 
 
 class SymbolicFlexibleJointManipulator(PlantPorts, Diagram):
