@@ -31,6 +31,11 @@ class AnimationScene:
         from pydrake.math import RigidTransform
         from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
+        if system not in ("flexible_joint", "two_link"):
+            raise ValueError(
+                f"AnimationScene.system = {system!r}: must be 'flexible_joint' or "
+                "'two_link'"
+            )
         self.meshcat = meshcat if meshcat is not None else Meshcat()
         from pydrake.geometry import SceneGraph
 
@@ -39,27 +44,8 @@ class AnimationScene:
         # geometry only: the plant is not simulated, only its geometry posed
         plant = MultibodyPlant(0.0)
         plant.RegisterAsSourceForSceneGraph(scene_graph)
-        if system not in ("flexible_joint", "two_link"):
-            raise ValueError(
-                f"AnimationScene.system = {system!r}: must be 'flexible_joint' or "
-                "'two_link'"
-            )
         self.system = system
-        if system == "two_link":
-            from ..models.two_link import two_link_sdf
-
-            def add(name, alpha=1.0):
-                (inst,) = Parser(plant).AddModelsFromString(
-                    two_link_sdf(params, name, alpha), "sdf"
-                )
-                return inst
-        else:
-
-            def add(name, alpha=1.0):
-                return add_flexible_joint(plant, params, name=name, alpha=alpha)
-
-        self.true = add("true_state")
-        self.est = add("estimated_state", alpha=0.3) if estimate else None
+        self._add_models(plant, params, estimate)
         plant.Finalize()
         to_pose = b.AddSystem(MultibodyPositionToGeometryPose(plant))
         self._plant_keepalive = plant
@@ -80,23 +66,9 @@ class AnimationScene:
         # q of the scene from (X, X̂) (public: build_closed_loop feeds the
         # same map in the live loop). The manipulator: θr and φ = θl − θr of
         # each copy; the arm: its link angles (q1, q2) = X[0:2].
-        nq = plant.num_positions()
         self.n = 8 if system == "two_link" else 4
         """Length of the state X each copy is drawn from."""
-        self.positions_matrix = np.zeros((nq, 2 * self.n))
-        for inst, off in ((self.true, 0), (self.est, self.n)):
-            if inst is None:
-                continue
-            if system == "two_link":
-                for i, joint in enumerate(("joint1", "joint2")):
-                    j = plant.GetJointByName(joint, inst).position_start()
-                    self.positions_matrix[j, off + i] = 1.0
-                continue
-            jr = plant.GetJointByName("rotor_joint", inst).position_start()
-            jl = plant.GetJointByName("link_joint", inst).position_start()
-            self.positions_matrix[jr, off + 2] = 1.0
-            self.positions_matrix[jl, off + 0] = 1.0
-            self.positions_matrix[jl, off + 2] = -1.0
+        self.positions_matrix = self._positions_matrix(plant)
         reach = 2.2 if system == "two_link" else 1.6
         self.meshcat.Set2dRenderMode(
             X_WC=RigidTransform([0.0, -1.0, 0.0]),
@@ -105,6 +77,46 @@ class AnimationScene:
             ymin=-reach + 0.1 if system == "two_link" else -1.5,
             ymax=0.8,
         )
+
+    def _add_models(self, plant, params, estimate):
+        """The true copy of the arm and, with `estimate`, the translucent one."""
+        if self.system == "two_link":
+            from ..models.two_link import two_link_sdf
+
+            def add(name, alpha=1.0):
+                (inst,) = Parser(plant).AddModelsFromString(
+                    two_link_sdf(params, name, alpha), "sdf"
+                )
+                return inst
+        else:
+
+            def add(name, alpha=1.0):
+                return add_flexible_joint(plant, params, name=name, alpha=alpha)
+
+        self.true = add("true_state")
+        self.est = add("estimated_state", alpha=0.3) if estimate else None
+
+    def _positions_matrix(self, plant):
+        """q of the scene from (X, X̂) (public as `positions_matrix`:
+        build_closed_loop feeds the same map in the live loop). The
+        manipulator: θr and φ = θl − θr of each copy; the arm: its link
+        angles (q1, q2) = X[0:2]."""
+        nq = plant.num_positions()
+        M = np.zeros((nq, 2 * self.n))
+        for inst, off in ((self.true, 0), (self.est, self.n)):
+            if inst is None:
+                continue
+            if self.system == "two_link":
+                for i, joint in enumerate(("joint1", "joint2")):
+                    j = plant.GetJointByName(joint, inst).position_start()
+                    M[j, off + i] = 1.0
+                continue
+            jr = plant.GetJointByName("rotor_joint", inst).position_start()
+            jl = plant.GetJointByName("link_joint", inst).position_start()
+            M[jr, off + 2] = 1.0
+            M[jl, off + 0] = 1.0
+            M[jl, off + 2] = -1.0
+        return M
 
     def positions(self, X, Xhat=None) -> np.ndarray:
         Xhat = X if Xhat is None else Xhat
