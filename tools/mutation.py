@@ -19,6 +19,7 @@ mechanical mutation cosmic-ray can make.
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -131,7 +132,13 @@ def run_module(name, work: Path, timeout: float) -> dict:
     module_file, tests = MODULES[name]
     cfg, session = work / f"cr-{name}.toml", work / f"cr-{name}.sqlite"
     _config(cfg, module_file, tests, timeout)
-    env = dict(os.environ, PYTHONPATH=str(work))
+    # No bytecode: a mutant of the same size written within the same second
+    # as the file it replaces would otherwise run from the stale .pyc
+    # (Python checks a source's mtime to the second, and its size), and
+    # survive without being tested.
+    env = dict(os.environ, PYTHONPATH=str(work), PYTHONDONTWRITEBYTECODE="1")
+    for cache in work.rglob("__pycache__"):
+        shutil.rmtree(cache, ignore_errors=True)
     t0 = time.time()
     subprocess.run(
         ["cosmic-ray", "init", str(cfg), str(session)], cwd=work, env=env, check=True
