@@ -151,31 +151,8 @@ def publish(report_dir, docs_dir, full: bool = False) -> None:
             shutil.copyfile(report_dir / rel, docs_dir / "figures" / name)
 
 
-def reproduce(
-    out,
-    quick: bool = False,
-    jobs: int = 0,
-    progress=None,
-    scheduler=None,
-    command=None,
-    case_progress=None,
-    full: bool = False,
-) -> dict:
-    """The whole reproduction into `out`. full: the complete noise-rate
-    grid (`robustness.COMPLETE`). progress(msg): stage messages;
-    case_progress(label): a progress(done, total, case) callback per study
-    (e.g. progress.CaseProgress: a bar on a terminal, silent otherwise)."""
-    cfg = QUICK if quick else FULL
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    say = progress or (lambda msg: None)
-
-    # 1. The two thesis runs.
-    say("state-feedback run (chapter 3)")
-    sf = load_scenario("state_feedback", [f"duration={cfg['sf_duration']}"])
-    sf_res, sf_sum = run_experiment_result(sf, out / "state_feedback")
-    say("chapter 3 with the other softening")
+def _softenings(sf, sf_res, sf_sum, cfg) -> dict:
+    """Chapter 3's loop with each softening: {penalty: summary, first_u}."""
     penalties = [sf.controller.penalty] + [
         x for x in PENALTIES if x != sf.controller.penalty
     ]
@@ -188,12 +165,12 @@ def reproduce(
         r_alt = simulate(alt)
         softenings[pen] = dict(summary(r_alt), first_u=float(r_alt.u_samples[0, 0]))
     softenings[sf.controller.penalty]["first_u"] = float(sf_res.u_samples[0, 0])
-    say("output-feedback run (chapter 4) and its state-feedback twin")
-    of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
-    _, of_sum = run_experiment_result(of, out / "output_feedback")
-    twin_sum = of_sum.get("state_feedback_twin", {})
+    return softenings
 
-    # 2. Lemma 3.1 on the state-feedback loop.
+
+def _lemma_section(out, cfg, sf, sf_res, say) -> dict:
+    """Lemma 3.1 on the state-feedback loop (and with the QIH ellipsoid),
+    with its figure."""
     c = sf.controller
     Q, R = c.weights(4, 1)  # the single link
     S_int = stage_integrals(
@@ -232,8 +209,12 @@ def reproduce(
         re_.t_samples, V_e[1 : n_e + 1] - V_e[:n_e] + S_e, feas_e, tol_e
     )
     lemma["with_ellipsoid"] = lemma_e
+    return lemma
 
-    # 3. Theorems 4.2 and 4.3: grid of e and δ.
+
+def _theorem_section(out, cfg, jobs, scheduler, case_progress, say):
+    """Theorems 4.2 and 4.3: the sweep over e and δ, its maps and the fitted
+    orders: (rows, order in e, order in δ, the middle δ, the middle e)."""
     say("sweep over e and δ (Theorems 4.2, 4.3)")
     grid = {"observer.e": cfg["e"], "controller.delta": cfg["delta"]}
     rows = run_sweep(
@@ -270,7 +251,11 @@ def reproduce(
         [r["controller.delta"] for r in by_d],
         [_num(r.get("max_state_err_vs_sf")) for r in by_d],
     )
+    return rows, order_e, order_d, d_mid, e_mid
 
+
+def _roa_section(out, cfg, jobs, scheduler, case_progress, say):
+    """The region-of-attraction maps: (chapter 3's, both loops at chapter 4's)."""
     # 4. Region of attraction: a symmetric map over the whole state box on
     # (z1, x1), the velocities zero. At chapter 3's own settings (Table 3.2,
     # the state-feedback scenario, 10 s), and both loops at chapter 4's
@@ -300,7 +285,12 @@ def reproduce(
         if case_progress
         else None,
     )
+    return roa3, roa
 
+
+def _standalone_sections(out, cfg, quick, full, jobs, scheduler, case_progress, say):
+    """The robustness, MIMO and terminal-level sections (markdown each), and
+    the titles of those that could not be made."""
     # 5-7: sections that stand alone; one that cannot be made says so in
     # the report, and the others are still made.
     missing = []
@@ -327,6 +317,51 @@ def reproduce(
         lambda: terminal_study(out / "terminal", quick, say),
         say,
         missing,
+    )
+    return robustness_md, mimo_md, terminal_md, missing
+
+
+def reproduce(
+    out,
+    quick: bool = False,
+    jobs: int = 0,
+    progress=None,
+    scheduler=None,
+    command=None,
+    case_progress=None,
+    full: bool = False,
+) -> dict:
+    """The whole reproduction into `out`. full: the complete noise-rate
+    grid (`robustness.COMPLETE`). progress(msg): stage messages;
+    case_progress(label): a progress(done, total, case) callback per study
+    (e.g. progress.CaseProgress: a bar on a terminal, silent otherwise)."""
+    cfg = QUICK if quick else FULL
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    say = progress or (lambda msg: None)
+
+    # 1. The two thesis runs.
+    say("state-feedback run (chapter 3)")
+    sf = load_scenario("state_feedback", [f"duration={cfg['sf_duration']}"])
+    sf_res, sf_sum = run_experiment_result(sf, out / "state_feedback")
+    say("chapter 3 with the other softening")
+    softenings = _softenings(sf, sf_res, sf_sum, cfg)
+    say("output-feedback run (chapter 4) and its state-feedback twin")
+    of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
+    _, of_sum = run_experiment_result(of, out / "output_feedback")
+    twin_sum = of_sum.get("state_feedback_twin", {})
+
+    lemma = _lemma_section(out, cfg, sf, sf_res, say)
+
+    rows, order_e, order_d, d_mid, e_mid = _theorem_section(
+        out, cfg, jobs, scheduler, case_progress, say
+    )
+
+    roa3, roa = _roa_section(out, cfg, jobs, scheduler, case_progress, say)
+
+    robustness_md, mimo_md, terminal_md, missing = _standalone_sections(
+        out, cfg, quick, full, jobs, scheduler, case_progress, say
     )
     failures = failed_cases(out)
 
@@ -361,22 +396,26 @@ def reproduce(
     )
     text += _roa_chapter3_md(roa3["state"], sf, cfg)
     text = text.replace(_SOFTENING_MARK, _softening_md(sf, softenings))
+    _write_report(
+        out,
+        command,
+        quick,
+        full,
+        _failures_md(failures, missing) + text,
+        (robustness_md, mimo_md, terminal_md),
+    )
+    return verdicts
+
+
+def _write_report(out, command, quick, full, text, sections) -> None:
+    """report.md: the header (command, versions, commit, machine), then
+    `text` and the stand-alone sections."""
     cmd = command or (
         "ofnmpc reproduce" + (" --quick" if quick else "") + (" --full" if full else "")
     )
     (out / "report.md").write_text(
-        header(cmd)
-        + "\n"
-        + _failures_md(failures, missing)
-        + text
-        + "\n"
-        + robustness_md
-        + "\n"
-        + mimo_md
-        + "\n"
-        + terminal_md
+        header(cmd) + "\n" + text + "".join("\n" + md for md in sections)
     )
-    return verdicts
 
 
 def _guarded(title: str, make, say, missing: list) -> str:
@@ -724,33 +763,106 @@ def _roa_chapter3_md(r, sf, cfg) -> str:
     )
 
 
-def _report_md(
-    sf,
-    of,
-    sf_sum,
-    of_sum,
-    lemma,
-    rows,
-    order_e,
-    order_d,
-    roa,
-    cfg,
-    wall,
-    d_mid,
-    e_mid,
-    twin_sum=None,
-) -> str:
+def _lemma_md(lemma) -> list:
+    """The Verdicts heading and Lemma 3.1's verdicts."""
+    L = []
+    L.append("## Verdicts\n")
+    L.append("### Lemma 3.1 (value function decrease)\n")
+    L.append(
+        f"Along the state-feedback loop, on the sample intervals whose both ends "
+        f"are hard feasible ({lemma['intervals_checked']} of "
+        f"{lemma['intervals_total']}), with tol = {LEMMA_ABS_TOL:g} + "
+        f"{LEMMA_REL_TOL:g}·max V over the hard-feasible samples (where V has no "
+        "slack penalty). Where the hard problem is infeasible (soft solution, "
+        f"slacks > 0) the max of ΔV + ∫S is "
+        f"{_fmt(lemma['max_margin_where_infeasible'])}.\n"
+    )
+    L.append("- " + _lemma_sentence(lemma, "With the thesis's terminal box"))
+    L.append(
+        "  Figure: value_function.png (V along the loop, and ΔV + ∫S per sample "
+        "against the tolerance, dashed)."
+    )
+    le = lemma.get("with_ellipsoid")
+    if le is not None:
+        L.append("- " + _lemma_sentence(le, "With the QIH terminal ellipsoid Ω_α"))
+        if le["holds"] and not lemma["holds"]:
+            L.append(
+                "\nThe lemma's proof needs a terminal region on which the local "
+                "LQR law keeps feasibility and the terminal penalty decreases "
+                "(docs/theory.md §3); Ω_α is such a region, the thesis's box is "
+                "not, and it is with the box that the decrease fails."
+            )
+    return L
+
+
+def _theorems_md(rows, oc, order_e, order_d, d_mid, e_mid) -> list:
+    """Theorems 4.2 and 4.3: the sweep's table, the fitted orders, the verdicts."""
+    L = []
+    L.append("\n### Theorems 4.2 and 4.3 (practical stability, trajectory recovery)\n")
+    radius = _ball_radius(rows)
+    L.append(
+        "max_t ‖X − X_s‖ (X_s: state feedback with the same δ, Q, R, X(0)); "
+        f"ball entry time for ‖X‖ ≤ {_fmt(radius)}:\n"
+    )
+    L.append("| e | δ | N | max ‖X − X_s‖ | after 0.5 s | ball entry [s] | status |")
+    L.append("|---|---|---|---|---|---|---|")
+    for r in rows:
+        N = round(oc.Tp / float(r["controller.delta"]))
+        L.append(
+            f"| {r['observer.e']} | {r['controller.delta']} | {N} | "
+            f"{_fmt(_num(r.get('max_state_err_vs_sf')))} | "
+            f"{_fmt(_num(r.get('max_state_err_vs_sf_after_0.5s')))} | "
+            f"{_fmt(_num(r.get('ball_entry_time_s')))} | {r['status']} |"
+        )
+    entered = sum(math.isfinite(_num(r.get("ball_entry_time_s"))) for r in rows)
+    L.append(
+        f"\nObserved order in e (δ = {d_mid}): err ≈ C·e^p with p = "
+        f"{_fmt(order_e['order'])} (R² {_fmt(order_e['r2'])}); in δ "
+        f"(e = {e_mid}): p = {_fmt(order_d['order'])} (R² {_fmt(order_d['r2'])}). "
+        "Verdict (4.3): **"
+        + recovery_verdict(
+            classify_trend(order_e, "e")[0], classify_trend(order_d, "δ")[0]
+        )
+        + "** (it holds if the error shrinks as e → 0 and does not grow as "
+        "δ → 0): the error "
+        + _trend(order_e, "e")
+        + " and "
+        + _trend(order_d, "δ")
+        + " (X_s uses the same δ, so only the output-feedback error is measured)."
+        + f" Verdict (4.2): **{ball_verdict(entered, len(rows))}** (it holds if "
+        f"every case enters the ball): {entered}/{len(rows)} cases enter the ball "
+        f"‖X‖ ≤ {_fmt(radius)}"
+        " within the run and stay there. Figures: sweep_e_delta/*.png."
+    )
+    return L
+
+
+def _roa_md(roa, of, cfg) -> list:
+    """The region of attraction at chapter 4's settings."""
+    L = []
+    L.append("\n### Region of attraction, at chapter 4's settings\n")
+    n = cfg["roa_n"]
+    L.append(
+        f"Initial states on a {n} × {n} grid over "
+        + _roa_setup(roa, of)
+        + f" Simulated {cfg['roa_duration']:g} s each. Figures: roa/state/*.png, "
+        "roa/output/*.png (converged, ball entry time, cost, hard feasibility "
+        "at t = 0); tables roa/<loop>/roa.csv. A mirrored pair (X, −X) agrees "
+        "when both converge or both do not (the models are odd, so a "
+        "state-feedback map must be symmetric; an output-feedback one need "
+        "not be, its initial estimation error being the same offset at X and "
+        "−X). The state-feedback map at chapter 3's own weights is the next "
+        "section.\n"
+    )
+    for kind, r in roa.items():
+        L.append("- " + roa_sentence(r["verdict"], r["axes"], kind))
+    return L
+
+
+def _parameters_md(sf, of) -> list:
+    """The parameters of both thesis runs, as used (Tables 3.1, 3.2, 4.1)."""
     p, c, o = sf.plant, sf.controller, of.observer
     L = []
-    L.append("# Reproduction of the thesis: report\n")
-    L.append(
-        f"Generated by `ofnmpc reproduce` in {wall:.0f} s"
-        + (
-            " (quick mode: short horizons, tiny grids — not a result)."
-            if cfg is QUICK
-            else "."
-        )
-    )
     L.append("\n## Parameters as used\n")
     L.append(
         "Table 3.1 (plant): "
@@ -783,6 +895,12 @@ def _report_md(
         f"{c.slack_weight:g} (`controller.penalty: {c.penalty}`) | "
         f"{_PENALTY_TEXT[oc.penalty]}, weight {oc.slack_weight:g} |"
     )
+    return L
+
+
+def _results_md(sf_sum, of_sum, twin_sum) -> list:
+    """Both thesis runs and the output-feedback twin, side by side."""
+    L = []
     L.append("\n## Results\n")
     L.append(
         "Each output-feedback loop beside its twin: the same controller, δ, "
@@ -834,84 +952,40 @@ def _report_md(
         "[output feedback](output_feedback/animation.html) — in the folder "
         "`ofnmpc reproduce` writes.\n"
     )
+    return L
+
+
+def _report_md(
+    sf,
+    of,
+    sf_sum,
+    of_sum,
+    lemma,
+    rows,
+    order_e,
+    order_d,
+    roa,
+    cfg,
+    wall,
+    d_mid,
+    e_mid,
+    twin_sum=None,
+) -> str:
+    L = []
+    L.append("# Reproduction of the thesis: report\n")
+    L.append(
+        f"Generated by `ofnmpc reproduce` in {wall:.0f} s"
+        + (
+            " (quick mode: short horizons, tiny grids — not a result)."
+            if cfg is QUICK
+            else "."
+        )
+    )
+    L += _parameters_md(sf, of)
+    L += _results_md(sf_sum, of_sum, twin_sum)
     L.append(_SOFTENING_MARK)
-    L.append("## Verdicts\n")
-    L.append("### Lemma 3.1 (value function decrease)\n")
-    L.append(
-        f"Along the state-feedback loop, on the sample intervals whose both ends "
-        f"are hard feasible ({lemma['intervals_checked']} of "
-        f"{lemma['intervals_total']}), with tol = {LEMMA_ABS_TOL:g} + "
-        f"{LEMMA_REL_TOL:g}·max V over the hard-feasible samples (where V has no "
-        "slack penalty). Where the hard problem is infeasible (soft solution, "
-        f"slacks > 0) the max of ΔV + ∫S is "
-        f"{_fmt(lemma['max_margin_where_infeasible'])}.\n"
-    )
-    L.append("- " + _lemma_sentence(lemma, "With the thesis's terminal box"))
-    L.append(
-        "  Figure: value_function.png (V along the loop, and ΔV + ∫S per sample "
-        "against the tolerance, dashed)."
-    )
-    le = lemma.get("with_ellipsoid")
-    if le is not None:
-        L.append("- " + _lemma_sentence(le, "With the QIH terminal ellipsoid Ω_α"))
-        if le["holds"] and not lemma["holds"]:
-            L.append(
-                "\nThe lemma's proof needs a terminal region on which the local "
-                "LQR law keeps feasibility and the terminal penalty decreases "
-                "(docs/theory.md §3); Ω_α is such a region, the thesis's box is "
-                "not, and it is with the box that the decrease fails."
-            )
-    L.append("\n### Theorems 4.2 and 4.3 (practical stability, trajectory recovery)\n")
-    radius = _ball_radius(rows)
-    L.append(
-        "max_t ‖X − X_s‖ (X_s: state feedback with the same δ, Q, R, X(0)); "
-        f"ball entry time for ‖X‖ ≤ {_fmt(radius)}:\n"
-    )
-    L.append("| e | δ | N | max ‖X − X_s‖ | after 0.5 s | ball entry [s] | status |")
-    L.append("|---|---|---|---|---|---|---|")
-    for r in rows:
-        N = round(oc.Tp / float(r["controller.delta"]))
-        L.append(
-            f"| {r['observer.e']} | {r['controller.delta']} | {N} | "
-            f"{_fmt(_num(r.get('max_state_err_vs_sf')))} | "
-            f"{_fmt(_num(r.get('max_state_err_vs_sf_after_0.5s')))} | "
-            f"{_fmt(_num(r.get('ball_entry_time_s')))} | {r['status']} |"
-        )
-    entered = sum(math.isfinite(_num(r.get("ball_entry_time_s"))) for r in rows)
-    L.append(
-        f"\nObserved order in e (δ = {d_mid}): err ≈ C·e^p with p = "
-        f"{_fmt(order_e['order'])} (R² {_fmt(order_e['r2'])}); in δ "
-        f"(e = {e_mid}): p = {_fmt(order_d['order'])} (R² {_fmt(order_d['r2'])}). "
-        "Verdict (4.3): **"
-        + recovery_verdict(
-            classify_trend(order_e, "e")[0], classify_trend(order_d, "δ")[0]
-        )
-        + "** (it holds if the error shrinks as e → 0 and does not grow as "
-        "δ → 0): the error "
-        + _trend(order_e, "e")
-        + " and "
-        + _trend(order_d, "δ")
-        + " (X_s uses the same δ, so only the output-feedback error is measured)."
-        + f" Verdict (4.2): **{ball_verdict(entered, len(rows))}** (it holds if "
-        f"every case enters the ball): {entered}/{len(rows)} cases enter the ball "
-        f"‖X‖ ≤ {_fmt(radius)}"
-        " within the run and stay there. Figures: sweep_e_delta/*.png."
-    )
-    L.append("\n### Region of attraction, at chapter 4's settings\n")
-    n = cfg["roa_n"]
-    L.append(
-        f"Initial states on a {n} × {n} grid over "
-        + _roa_setup(roa, of)
-        + f" Simulated {cfg['roa_duration']:g} s each. Figures: roa/state/*.png, "
-        "roa/output/*.png (converged, ball entry time, cost, hard feasibility "
-        "at t = 0); tables roa/<loop>/roa.csv. A mirrored pair (X, −X) agrees "
-        "when both converge or both do not (the models are odd, so a "
-        "state-feedback map must be symmetric; an output-feedback one need "
-        "not be, its initial estimation error being the same offset at X and "
-        "−X). The state-feedback map at chapter 3's own weights is the next "
-        "section.\n"
-    )
-    for kind, r in roa.items():
-        L.append("- " + roa_sentence(r["verdict"], r["axes"], kind))
+    L += _lemma_md(lemma)
+    L += _theorems_md(rows, of.controller, order_e, order_d, d_mid, e_mid)
+    L += _roa_md(roa, of, cfg)
     L.append("")
     return "\n".join(L)
