@@ -87,17 +87,10 @@ def _radius(rows) -> str:
     return _fmt(radii.pop()) if len(radii) == 1 else "the ball radius"
 
 
-def robustness_study(
-    out, quick=False, jobs=0, say=None, scheduler=None, complete=False
-) -> str:
-    """Runs the three parts under `out`; returns the report's markdown."""
-    cfg = QUICK if quick else COMPLETE if complete else FULL
-    out = Path(out)
-    say = say or (lambda msg: None)
-    base = "output_feedback"
-    L = ["## Robustness (beyond the thesis)\n"]
-
-    # 1. noise × e
+def _noise_e_section(out, cfg, jobs, say, scheduler, base) -> list:
+    """Measurement noise against e (noise held for δ): the table and the
+    best e per noise level."""
+    L = []
     say("robustness: noise × e")
     cases = []
     for sd in cfg["noise"]:
@@ -162,10 +155,12 @@ def robustness_study(
         + ". Figure: robustness/noise_e/cost.png; table: "
         "robustness/noise_e/sweep.csv.\n"
     )
+    return L
 
-    L += noise_rate_section(out, cfg, jobs, say, scheduler, base)
 
-    # 2. model mismatch
+def _mismatch_section(out, cfg, jobs, say, scheduler, base) -> list:
+    """One parameter of the controller's and observer's model scaled."""
+    L = []
     say("robustness: model mismatch")
     from ..systems.scenario import load_scenario
 
@@ -217,8 +212,12 @@ def robustness_study(
         )
         + ". Table: robustness/mismatch/sweep.csv.\n"
     )
+    return L
 
-    # 3. delay
+
+def _delay_section(out, cfg, jobs, say, scheduler, base) -> list:
+    """Computation delay, with and without compensation."""
+    L = []
     say("robustness: computation delay")
     cases = []
     for tau_frac in (0.0, 0.5, 1.0):
@@ -249,6 +248,24 @@ def robustness_study(
             f"{_fmt(r.get('final_state_norm'))} | {_fmt(r.get('max_abs_u'))} |"
         )
     L.append("\n" + _delay_finding(rows) + " Table: robustness/delay/sweep.csv.\n")
+    return L
+
+
+def robustness_study(
+    out, quick=False, jobs=0, say=None, scheduler=None, complete=False
+) -> str:
+    """Runs the three parts under `out`; returns the report's markdown."""
+    cfg = QUICK if quick else COMPLETE if complete else FULL
+    out = Path(out)
+    say = say or (lambda msg: None)
+    base = "output_feedback"
+    L = ["## Robustness (beyond the thesis)\n"]
+
+    L += _noise_e_section(out, cfg, jobs, say, scheduler, base)
+    L += noise_rate_section(out, cfg, jobs, say, scheduler, base)
+
+    L += _mismatch_section(out, cfg, jobs, say, scheduler, base)
+    L += _delay_section(out, cfg, jobs, say, scheduler, base)
     return "\n".join(L)
 
 
