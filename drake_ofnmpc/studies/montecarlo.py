@@ -29,12 +29,9 @@ METRICS = (
 )
 
 
-def make_cases(
-    base, fixed, n, seed=0, noise_std=0.0, disturbance=0.0, mismatch=0.0, x0_spread=0.0
-) -> CasePlan:
-    """The study's cases, drawn with `seed`, as a lazy `CasePlan` (the same
-    draws at every iteration); the arguments as `run_montecarlo`'s, checked
-    here (ValueError naming the problem)."""
+def _check_study(fixed, n, seed, noise_std, disturbance, mismatch, x0_spread):
+    """The study's arguments checked, and no fixed override of a varied field
+    (ValueError naming the problem)."""
     for name, v in (("n", n), ("seed", seed)):
         if (
             isinstance(v, bool)
@@ -84,6 +81,15 @@ def make_cases(
                 raise ValueError(
                     f"--set {key}: montecarlo {option} varies {field}; drop one of them"
                 )
+
+
+def make_cases(
+    base, fixed, n, seed=0, noise_std=0.0, disturbance=0.0, mismatch=0.0, x0_spread=0.0
+) -> CasePlan:
+    """The study's cases, drawn with `seed`, as a lazy `CasePlan` (the same
+    draws at every iteration); the arguments as `run_montecarlo`'s, checked
+    here (ValueError naming the problem)."""
+    _check_study(fixed, n, seed, noise_std, disturbance, mismatch, x0_spread)
     sc = load_scenario(base, fixed)
     if sc.system != "flexible_joint" and mismatch > 0:
         raise ValueError(
@@ -137,6 +143,46 @@ def make_cases(
     return CasePlan(base, fixed, points, n)
 
 
+def _statistics(rows):
+    """(each metric's median, p5, p95, max and finite count; the counts of
+    cases in error, not converged, with solver failures and constraint
+    violations)."""
+    stats = {}
+    for m in METRICS:
+        v = np.array([float(r[m]) if r.get(m) is not None else np.nan for r in rows])
+        fin = v[np.isfinite(v)]
+        stats[m] = dict(
+            median=float(np.median(fin)) if fin.size else math.nan,
+            p5=float(np.percentile(fin, 5)) if fin.size else math.nan,
+            p95=float(np.percentile(fin, 95)) if fin.size else math.nan,
+            max=float(fin.max()) if fin.size else math.nan,
+            finite=int(fin.size),
+        )
+    counts = dict(
+        cases=len(rows),
+        errors=sum(r["status"] != "ok" for r in rows),
+        not_converged=sum(not r.get("converged") for r in rows),
+        with_solver_failures=sum((r.get("solve_failures") or 0) > 0 for r in rows),
+        solver_failures=int(sum(r.get("solve_failures") or 0 for r in rows)),
+        constraint_violations=sum(
+            (r.get("max_state_violation") or 0) > 1e-6 for r in rows
+        ),
+    )
+    return stats, counts
+
+
+def _write_results(dest, rows, settings) -> dict:
+    """montecarlo.csv, montecarlo.json (returned) and distributions.png."""
+    from .plots import histograms
+
+    write_table(dest / "montecarlo.csv", rows)
+    stats, counts = _statistics(rows)
+    summary = dict(settings=settings, stats=stats, counts=counts)
+    write_json(dest / "montecarlo.json", summary)
+    histograms(dest / "distributions.png", rows, METRICS)
+    return summary
+
+
 def run_montecarlo(
     base,
     fixed,
@@ -167,18 +213,12 @@ def run_montecarlo(
         The ``key=value`` overrides of every case.
     out : str or pathlib.Path
         The study's folder.
-    n : int
-        The number of cases.
-    seed : int
-        The seed the cases are drawn with.
-    noise_std : float
-        The measurement noise's σ.
-    disturbance : float
-        A constant torque drawn in ±disturbance.
-    mismatch : float
-        The plant's parameters drawn in ±mismatch (relative).
-    x0_spread : float
-        X(0) shifted by up to ±x0_spread per entry.
+    n, seed : int
+        The number of cases, and the seed they are drawn with.
+    noise_std, disturbance, mismatch, x0_spread : float
+        The measurement noise's σ; a constant torque drawn in ±disturbance;
+        the plant's parameters drawn in ±mismatch (relative); X(0) shifted by
+        up to ±x0_spread per entry.
     jobs : int
         Local processes (0: one per core, 1: in this process).
     scheduler : str or None
@@ -200,13 +240,17 @@ def run_montecarlo(
         those in error, not converged, with solver failures, with
         constraint violations; the solver failures in all).
     """
-    from .plots import histograms
-
     out = Path(out)
+    draws = dict(
+        n=n,
+        seed=seed,
+        noise_std=noise_std,
+        disturbance=disturbance,
+        mismatch=mismatch,
+        x0_spread=x0_spread,
+    )
     if cases is None:
-        cases = make_cases(
-            base, fixed, n, seed, noise_std, disturbance, mismatch, x0_spread
-        )
+        cases = make_cases(base, fixed, **draws)
     rows = run_cases(
         base,
         cases,
@@ -217,42 +261,5 @@ def run_montecarlo(
         scheduler=scheduler,
     )
     dest = Path(stage) if stage is not None else out
-    write_table(dest / "montecarlo.csv", rows)
-    stats = {}
-    for m in METRICS:
-        v = np.array([float(r[m]) if r.get(m) is not None else np.nan for r in rows])
-        fin = v[np.isfinite(v)]
-        stats[m] = dict(
-            median=float(np.median(fin)) if fin.size else math.nan,
-            p5=float(np.percentile(fin, 5)) if fin.size else math.nan,
-            p95=float(np.percentile(fin, 95)) if fin.size else math.nan,
-            max=float(fin.max()) if fin.size else math.nan,
-            finite=int(fin.size),
-        )
-    counts = dict(
-        cases=len(rows),
-        errors=sum(r["status"] != "ok" for r in rows),
-        not_converged=sum(not r.get("converged") for r in rows),
-        with_solver_failures=sum((r.get("solve_failures") or 0) > 0 for r in rows),
-        solver_failures=int(sum(r.get("solve_failures") or 0 for r in rows)),
-        constraint_violations=sum(
-            (r.get("max_state_violation") or 0) > 1e-6 for r in rows
-        ),
-    )
-    summary = dict(
-        settings=dict(
-            base=str(base),
-            fixed=list(fixed),
-            n=n,
-            seed=seed,
-            noise_std=noise_std,
-            disturbance=disturbance,
-            mismatch=mismatch,
-            x0_spread=x0_spread,
-        ),
-        stats=stats,
-        counts=counts,
-    )
-    write_json(dest / "montecarlo.json", summary)
-    histograms(dest / "distributions.png", rows, METRICS)
-    return summary
+    settings = dict(base=str(base), fixed=list(fixed), **draws)
+    return _write_results(dest, rows, settings)
