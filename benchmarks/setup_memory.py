@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from drake_ofnmpc.provenance import header
+from drake_ofnmpc.studies.engine import Engine
 from drake_ofnmpc.studies.sweep import (
     case_key,
     case_yaml,
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
             tmp / "cases" / f"{key}.json", {**rec, "status": "ok", "metrics": metrics}
         )
     t0 = time.perf_counter()
-    rows = run_cases("state_feedback", cases, tmp, jobs=1)
+    rows = run_cases("state_feedback", cases, tmp, Engine(jobs=1))
     t_resume = time.perf_counter() - t0
     hwm_resume = _mb("VmHWM")
     assert len(rows) == n and all(r["status"] == "ok" for r in rows)

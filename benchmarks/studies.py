@@ -55,7 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_ofnmpc.provenance import header
-from drake_ofnmpc.studies.engine import local_cluster
+from drake_ofnmpc.studies.engine import Engine, local_cluster
 from drake_ofnmpc.studies.sweep import (
     case_yaml,
     compute_case,
@@ -92,7 +92,10 @@ def throughput(n_cases: int, rounds: int, tmp: Path) -> list[dict]:
     def one(label, n_workers, r, **kw):
         t0 = time.perf_counter()
         out = run_cases(
-            "output_feedback", [dict(c) for c in cases], tmp / f"{label}-{r}", **kw
+            "output_feedback",
+            [dict(c) for c in cases],
+            tmp / f"{label}-{r}",
+            Engine(**kw),
         )
         wall = time.perf_counter() - t0
         assert all(o["status"] == "ok" for o in out), label
@@ -238,7 +241,11 @@ def study_setup(n: int, tmp: Path) -> dict:
     calls = []
     t0 = time.perf_counter()
     rows = run_cases(
-        "state_feedback", cases, tmp, jobs=1, progress=lambda d, t, c: calls.append(d)
+        "state_feedback",
+        cases,
+        tmp,
+        Engine(jobs=1),
+        progress=lambda d, t, c: calls.append(d),
     )
     t_resume = time.perf_counter() - t0
     assert calls == [n] and len(rows) == n  # nothing ran

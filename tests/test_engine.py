@@ -4,6 +4,7 @@ results; the client alone writes the case files; failed cases are recorded
 and the study goes on; the CLI takes --scheduler."""
 
 import json
+import math
 import os
 import re
 import subprocess
@@ -18,6 +19,7 @@ from distributed import Client  # noqa: E402
 from drake_ofnmpc.cli import main  # noqa: E402
 from drake_ofnmpc.studies.engine import (  # noqa: E402
     WORKER_CONFIG,
+    Engine,
     Lost,
     local_cluster,
     run_tasks,
@@ -116,13 +118,13 @@ def test_cluster_sweep_equals_serial_and_resumes(cluster, tmp_path):
         "state_feedback", ["duration=0.3"], {"X0": [[0.9, 0, 0.9, 0], [0.3, 0, 0.6, 0]]}
     )
     serial = run_cases(
-        "state_feedback", [dict(c) for c in cases], tmp_path / "a", jobs=1
+        "state_feedback", [dict(c) for c in cases], tmp_path / "a", Engine(jobs=1)
     )
     dask_rows = run_cases(
         "state_feedback",
         [dict(c) for c in cases],
         tmp_path / "b",
-        scheduler=cluster.scheduler_address,
+        Engine(scheduler=cluster.scheduler_address),
     )
     assert [r["status"] for r in dask_rows] == ["ok", "ok"]
     for a, b in zip(serial, dask_rows):
@@ -138,7 +140,7 @@ def test_cluster_sweep_equals_serial_and_resumes(cluster, tmp_path):
         "state_feedback",
         [dict(c) for c in cases],
         tmp_path / "b",
-        scheduler=cluster.scheduler_address,
+        Engine(scheduler=cluster.scheduler_address),
         progress=lambda done, total, case: calls.append((done, total, case)),
     )
     assert calls == [(2, 2, None)]  # nothing ran again
@@ -153,8 +155,7 @@ def test_a_case_over_its_timeout_is_recorded_failed_and_the_study_goes_on(
         "output_feedback",
         cases,
         tmp_path / "t",
-        scheduler=cluster.scheduler_address,
-        case_timeout=0.05,
+        Engine(scheduler=cluster.scheduler_address, case_timeout=0.05),
     )
     assert [r["status"] for r in rows] == ["failed: timeout", "failed: timeout"]
     assert all(r["run_status"] == "timeout" for r in rows)
@@ -294,3 +295,19 @@ def test_cli_gives_up_on_a_scheduler_without_workers(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and "no worker joined within 1 s (--startup-timeout)" in err[-1]
     assert not out.exists()
+
+
+def test_engine_settings_are_checked_at_construction(tmp_path):
+    assert Engine() == Engine(jobs=0, scheduler=None, case_timeout=math.inf)
+    with pytest.raises(ValueError, match=r"^Engine\.jobs = -1: must be an integer"):
+        Engine(jobs=-1)
+    with pytest.raises(ValueError, match=r"^Engine\.jobs = 1\.0: must be an integer"):
+        Engine(jobs=1.0)
+    with pytest.raises(ValueError, match=r"^Engine\.case_timeout = 0\.0:"):
+        Engine(case_timeout=0.0)
+    with pytest.raises(ValueError, match=r"^Engine\.case_timeout = nan:"):
+        Engine(case_timeout=math.nan)
+    with pytest.raises(
+        ValueError, match="run_cases: engine must be an Engine, got int"
+    ):
+        run_cases("state_feedback", [], tmp_path, 2)

@@ -31,6 +31,7 @@ from drake_ofnmpc import (
     simulate,
 )
 from drake_ofnmpc.cli import main
+from drake_ofnmpc.studies.engine import Engine
 from drake_ofnmpc.studies.montecarlo import make_cases
 from drake_ofnmpc.studies.sweep import parse_grid, run_case, run_cases
 
@@ -462,19 +463,19 @@ def test_cases_keyed_by_content_not_path(tmp_path):
     f = tmp_path / "mine.yaml"
     f.write_text("name: state_feedback\nduration: 0.03\n")
     cases = lambda: [{"values": {"v": 1}, "overrides": []}]  # noqa: E731
-    a = run_cases(str(f), cases(), tmp_path / "s", jobs=1)
+    a = run_cases(str(f), cases(), tmp_path / "s", Engine(jobs=1))
     f.write_text("name: state_feedback\nduration: 0.05\n")
-    b = run_cases(str(f), cases(), tmp_path / "s", jobs=1)
+    b = run_cases(str(f), cases(), tmp_path / "s", Engine(jobs=1))
     assert a[0]["duration_s"] == pytest.approx(0.03) and b[0][
         "duration_s"
     ] == pytest.approx(0.05)
-    c = run_cases(str(f), cases(), tmp_path / "s", jobs=1, ball_radius=0.5)
+    c = run_cases(str(f), cases(), tmp_path / "s", Engine(jobs=1), ball_radius=0.5)
     assert c[0]["ball_radius"] == 0.5
     files = sorted((tmp_path / "s" / "cases").glob("*.json"))
     assert len(files) == 3
     newest = max(files, key=os.path.getmtime)
     newest.write_text('{"key": "trunc')  # a kill mid-write of an old version
-    d = run_cases(str(f), cases(), tmp_path / "s", jobs=1, ball_radius=0.5)
+    d = run_cases(str(f), cases(), tmp_path / "s", Engine(jobs=1), ball_radius=0.5)
     assert d[0]["status"] == "ok" and json.loads(newest.read_text())["status"] == "ok"
 
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from drake_ofnmpc.cli import main
+from drake_ofnmpc.studies.engine import Engine
 from drake_ofnmpc.studies.montecarlo import make_cases, run_montecarlo
 from drake_ofnmpc.studies.sweep import read_table
 from drake_ofnmpc.systems.scenario import load_scenario
@@ -27,7 +28,7 @@ def test_cases_are_seeded_and_bounded():
 
 def test_tiny_study_writes_distributions(tmp_path):
     out = tmp_path / "mc"
-    study = dict(n=3, seed=1, mismatch=0.1, disturbance=1.0, jobs=1)
+    study = dict(n=3, seed=1, mismatch=0.1, disturbance=1.0, engine=Engine(jobs=1))
     s = run_montecarlo("state_feedback", ["duration=0.05"], out, **study)
     assert s["counts"]["cases"] == 3 and s["counts"]["errors"] == 0
     # the statistics are those of the per-case table (recomputed here)

@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 from drake_ofnmpc.cli import main
 from drake_ofnmpc.outdir import MARKER, OutputError, OutputFolder
+from drake_ofnmpc.studies.engine import Engine
 
 RUN = ["run", "--scenario", "state_feedback", "--set", "duration=0.02"]
 
@@ -580,7 +581,7 @@ def test_a_case_file_of_the_wrong_shape_is_recomputed(tmp_path, metrics):
     from drake_ofnmpc.studies.sweep import run_cases
 
     cases = lambda: [{"values": {"v": 1}, "overrides": ["duration=0.02"]}]  # noqa: E731
-    first = run_cases("state_feedback", cases(), tmp_path, jobs=1)
+    first = run_cases("state_feedback", cases(), tmp_path, Engine(jobs=1))
     (path,) = (tmp_path / "cases").glob("*.json")
     rec = json.loads(path.read_text())
     good = dict(rec["metrics"])
@@ -588,7 +589,7 @@ def test_a_case_file_of_the_wrong_shape_is_recomputed(tmp_path, metrics):
     if not metrics:
         rec["metrics"] = {}
     path.write_text(json.dumps(rec))
-    again = run_cases("state_feedback", cases(), tmp_path, jobs=1)
+    again = run_cases("state_feedback", cases(), tmp_path, Engine(jobs=1))
     assert json.loads(path.read_text())["metrics"]["cost"] == pytest.approx(
         good["cost"], rel=1e-12
     )

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from drake_ofnmpc.cli import main
+from drake_ofnmpc.studies.engine import Engine
 from drake_ofnmpc.studies.sweep import CasePlan, case_yaml, expand, run_cases
 from drake_ofnmpc.systems import scenario as scenario_module
 from drake_ofnmpc.systems.scenario import load_scenario, scenario_to_yaml
@@ -85,7 +86,7 @@ BAD_COMBINATION = {"controller.N": [20, 30], "controller.delta": [0.04, 0.01]}
 def test_run_cases_refuses_a_bad_combination_before_anything_runs(tmp_path):
     plan = expand("state_feedback", ["duration=0.1"], BAD_COMBINATION)  # each value ok
     with pytest.raises(ValueError, match="integer multiple"):
-        run_cases("state_feedback", plan, tmp_path / "s", jobs=1)
+        run_cases("state_feedback", plan, tmp_path / "s", Engine(jobs=1))
     assert not (tmp_path / "s").exists()  # not even the case store
 
 
@@ -109,8 +110,8 @@ def test_the_sweep_command_refuses_it_with_nothing_written(tmp_path, capsys):
 
 def test_a_plan_runs_and_resumes_as_a_list_of_its_cases(tmp_path):
     plan = expand("state_feedback", ["duration=0.05"], {"controller.N": [20, 40]})
-    rows = run_cases("state_feedback", plan, tmp_path, jobs=1)
-    again = run_cases("state_feedback", list(plan), tmp_path, jobs=1)
+    rows = run_cases("state_feedback", plan, tmp_path, Engine(jobs=1))
+    again = run_cases("state_feedback", list(plan), tmp_path, Engine(jobs=1))
     assert [r["controller.N"] for r in rows] == [20, 40]
     assert [r["status"] for r in rows] == ["ok", "ok"]
     assert [r["cost"] for r in again] == [r["cost"] for r in rows]

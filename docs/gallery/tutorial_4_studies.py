@@ -25,7 +25,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from drake_ofnmpc.studies import local_cluster, run_sweep
+from drake_ofnmpc.studies import Engine, local_cluster, run_sweep
 
 # sphinx_gallery_start_ignore
 __import__("distributed")  # its loggers exist once it is imported
@@ -39,7 +39,7 @@ fixed = ["duration=1.5", "controller.mode=rti"]
 
 with local_cluster(n_workers=2, processes=False) as cluster:
     rows = run_sweep(
-        "output_feedback", fixed, grid, out, scheduler=cluster.scheduler_address
+        "output_feedback", fixed, grid, out, Engine(scheduler=cluster.scheduler_address)
     )
 
 # Each row: the grid values, then the case's metrics. The output-feedback
@@ -57,7 +57,7 @@ for r in rows:
 # --------
 # Run again into the same folder, the finished cases are read back, not
 # simulated (here: in this process, with no cluster at all).
-again = run_sweep("output_feedback", fixed, grid, out, jobs=1)
+again = run_sweep("output_feedback", fixed, grid, out, Engine(jobs=1))
 assert [r["cost"] for r in again] == [r["cost"] for r in rows]
 print(sorted(p.name for p in (out / "cases").iterdir())[:3], "...")
 

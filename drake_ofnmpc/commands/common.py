@@ -156,7 +156,10 @@ def checked_scenario(name_or_file, overrides, build=False, timeout=None):
 def study_folder(args, command: str, stores, base, systems=()):
     """What every study command does before it runs: the scheduler checked,
     the output folder opened (its case stores kept, the files the scenario
-    reads protected); returns (folder, the per-case wall-clock limit)."""
+    reads protected); returns (folder, the `Engine` of --jobs, --scheduler and
+    --case-timeout)."""
+    from ..studies.engine import Engine
+
     check_scheduler(args.scheduler, args.startup_timeout)
     folder = output_dir(
         args.out,
@@ -166,7 +169,7 @@ def study_folder(args, command: str, stores, base, systems=()):
         protect=protected(args.scenario, base, systems),
     )
     limit = args.case_timeout if args.case_timeout is not None else math.inf
-    return folder, limit
+    return folder, Engine(args.jobs, args.scheduler, limit)
 
 
 def study_options(p) -> None:

@@ -78,7 +78,7 @@ def main(args) -> int:
     except ValueError as err:
         raise UsageError(str(err)) from None
     # its cases draw noise, parameters and X(0): they load the scenario's systems
-    folder, limit = study_folder(args, "montecarlo", ("cases",), base)
+    folder, engine = study_folder(args, "montecarlo", ("cases",), base)
     out = folder.path
     bar = CaseProgress("montecarlo")
     summary = staged(
@@ -87,10 +87,8 @@ def main(args) -> int:
             args.scenario,
             args.set,
             out,
-            jobs=args.jobs,
-            scheduler=args.scheduler,
+            engine=engine,
             progress=bar,
-            case_timeout=limit,
             stage=stage,
             cases=cases,
             **kw,

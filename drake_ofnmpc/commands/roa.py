@@ -98,7 +98,7 @@ def main(args) -> int:
     except ValueError as err:
         raise UsageError(str(err)) from None
     # its cases set X(0) and the initial estimate: the scenario's systems
-    folder, limit = study_folder(args, "roa", ("runs",), base)
+    folder, engine = study_folder(args, "roa", ("runs",), base)
     out = folder.path
 
     def progress(loop):
@@ -116,10 +116,8 @@ def main(args) -> int:
             hi,
             loops,
             args.initial_estimate,
-            jobs=args.jobs,
-            scheduler=args.scheduler,
+            engine=engine,
             ball_radius=args.ball,
-            case_timeout=limit,
             progress=progress,
             stage=stage,
             planned=planned,

@@ -61,7 +61,7 @@ def main(args) -> int:
         cases.check(progress=CaseProgress("sweep: checking"))  # keeps none
     except ValueError as err:
         raise UsageError(str(err)) from None
-    folder, limit = study_folder(args, "sweep", ("cases",), base, cases.systems())
+    folder, engine = study_folder(args, "sweep", ("cases",), base, cases.systems())
     out = folder.path
     bar = CaseProgress("sweep")
 
@@ -71,11 +71,9 @@ def main(args) -> int:
             args.set,
             grid,
             out,
-            jobs=args.jobs,
+            engine=engine,
             ball_radius=args.ball,
             progress=bar,
-            case_timeout=limit,
-            scheduler=args.scheduler,
             cases=cases,
             table_dir=stage,
         )

@@ -11,6 +11,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
         "run_roa": "roa",
         "run_montecarlo": "montecarlo",
         "local_cluster": "engine",
+        "Engine": "engine",
         "value_decrease": "verdicts",
         "ball_entry_time": "verdicts",
         "fit_order": "verdicts",

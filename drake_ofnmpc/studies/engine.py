@@ -33,10 +33,43 @@ variables (the cluster commands of docs/guide/cli.md export them).
 
 import concurrent.futures as cf
 import contextlib
+import dataclasses
+import math
 import multiprocessing
 import os
 import typing
 from concurrent.futures import CancelledError
+
+from .. import validation as V
+
+
+@dataclasses.dataclass(frozen=True)
+class Engine:
+    """Where a study's cases run, and how long each may take: the settings
+    every study shares (`run_cases`, `run_sweep`, `run_montecarlo`,
+    `run_roa`; the command line's --jobs, --scheduler and --case-timeout).
+
+    Raises
+    ------
+    ValueError
+        A field out of range, named, at construction.
+    """
+
+    jobs: int = 0
+    """Local processes (0: one per core, 1: serially in this process)."""
+    scheduler: typing.Any = None
+    """A Dask scheduler's address (tcp://host:8786) or a `distributed.Client`
+    to run the cases on instead; None: local."""
+    case_timeout: float = math.inf
+    """Wall seconds per simulation of a case; past it the simulation stops
+    itself and the case is recorded failed: timeout (inf: no limit)."""
+
+    def __post_init__(self):
+        V.integer("Engine", "jobs", self.jobs, 0, 4096)
+        V.positive(
+            "Engine", "case_timeout", self.case_timeout, hi=math.inf, allow_inf=True
+        )
+
 
 _STARTED = None
 """In a pool worker: the queue on which it says which task it starts."""

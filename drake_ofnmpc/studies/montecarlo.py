@@ -193,10 +193,8 @@ def run_montecarlo(
     disturbance=0.0,
     mismatch=0.0,
     x0_spread=0.0,
-    jobs=0,
-    scheduler=None,
+    engine=None,
     progress=None,
-    case_timeout=math.inf,
     stage=None,
     cases=None,
 ) -> dict:
@@ -219,12 +217,8 @@ def run_montecarlo(
         The measurement noise's σ; a constant torque drawn in ±disturbance;
         the plant's parameters drawn in ±mismatch (relative); X(0) shifted by
         up to ±x0_spread per entry.
-    jobs : int
-        Local processes (0: one per core, 1: in this process).
-    scheduler : str or None
-        The address of a Dask scheduler to run the cases on instead.
-    case_timeout : float
-        Wall seconds per case; a case past it fails with status 'timeout'.
+    engine : Engine or None
+        Where the cases run and their time limit; None: ``Engine()``.
     progress : callable or None
         ``progress(done, total, case)``, called as cases finish.
     stage : str or pathlib.Path or None
@@ -251,15 +245,7 @@ def run_montecarlo(
     )
     if cases is None:
         cases = make_cases(base, fixed, **draws)
-    rows = run_cases(
-        base,
-        cases,
-        out,
-        jobs,
-        progress=progress,
-        case_timeout=case_timeout,
-        scheduler=scheduler,
-    )
+    rows = run_cases(base, cases, out, engine, progress=progress)
     dest = Path(stage) if stage is not None else out
     settings = dict(base=str(base), fixed=list(fixed), **draws)
     return _write_results(dest, rows, settings)

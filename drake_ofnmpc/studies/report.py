@@ -26,6 +26,7 @@ from ..provenance import header
 from ..systems.diagrams import simulate
 from ..systems.scenario import load_scenario
 from .analysis import summary, write_json
+from .engine import Engine
 from .experiments import run_experiment_result
 from .plots import heatmap, value_function_figure
 from .roa import run_roa
@@ -222,8 +223,7 @@ def _theorem_section(out, cfg, jobs, scheduler, case_progress, say):
         [f"duration={cfg['sweep_duration']}"],
         grid,
         out / "sweep_e_delta",
-        jobs=jobs,
-        scheduler=scheduler,
+        engine=Engine(jobs, scheduler),
         progress=case_progress("e/δ sweep") if case_progress else None,
     )
     for metric in (
@@ -268,8 +268,7 @@ def _roa_section(out, cfg, jobs, scheduler, case_progress, say):
         out / "roa" / "chapter3",
         n=cfg["roa_n"],
         loops=("state",),
-        jobs=jobs,
-        scheduler=scheduler,
+        engine=Engine(jobs, scheduler),
         progress=(lambda loop: case_progress("ROA, chapter 3's settings"))
         if case_progress
         else None,
@@ -279,8 +278,7 @@ def _roa_section(out, cfg, jobs, scheduler, case_progress, say):
         [f"duration={cfg['roa_duration']}"],
         out / "roa",
         n=cfg["roa_n"],
-        jobs=jobs,
-        scheduler=scheduler,
+        engine=Engine(jobs, scheduler),
         progress=(lambda loop: case_progress(f"ROA, {loop} feedback"))
         if case_progress
         else None,
@@ -547,8 +545,7 @@ def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
         [f"duration={cfg['mimo_duration']}"],
         {"observer.e": cfg["mimo_e"]},
         out / "two_link_sweep_e",
-        jobs=jobs,
-        scheduler=scheduler,
+        engine=Engine(jobs, scheduler),
         progress=case_progress("two-link e sweep") if case_progress else None,
     )
     order = fit_order(

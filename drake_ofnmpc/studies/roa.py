@@ -118,6 +118,23 @@ def _estimate(sc, X0, m, rule):
     return w
 
 
+def _write_maps(folder, rows, ax, loop) -> None:
+    """roa.csv and a map per metric of one loop's cases."""
+    from .plots import label, roa_map
+
+    folder.mkdir(parents=True, exist_ok=True)
+    write_table(folder / "roa.csv", rows)
+    for metric in METRICS:
+        roa_map(
+            folder / f"{metric}.png",
+            rows,
+            ax[0],
+            ax[1],
+            metric,
+            f"{label(metric)} ({loop} feedback)",
+        )
+
+
 def run_roa(
     base,
     fixed,
@@ -128,10 +145,8 @@ def run_roa(
     hi=None,
     loops=("state", "output"),
     estimate: str = "offset",
-    jobs: int = 0,
-    scheduler=None,
+    engine=None,
     ball_radius: float = 0.05,
-    case_timeout: float = math.inf,
     progress=None,
     stage=None,
     planned=None,
@@ -161,14 +176,11 @@ def run_roa(
     estimate : str
         The output-feedback loop's initial estimate: 'offset' (the
         scenario's offset from X(0)) or 'measured'.
-    jobs : int
-        Local processes (0: one per core, 1: in this process).
-    scheduler : str or None
-        The address of a Dask scheduler to run the cases on instead.
-    case_timeout : float
-        Wall seconds per case; a case past it fails with status 'timeout'.
+    engine : Engine or None
+        Where the cases run and their time limit; None: ``Engine()``.
     progress : callable or None
-        ``progress(done, total, case)``, called as cases finish.
+        ``progress(loop)``: the loop's ``progress(done, total, case)``
+        callback, called as its cases finish.
     ball_radius : float
         The radius r of the ball ‖X‖₂ ≤ r whose entry the metrics time.
     stage : str or pathlib.Path or None
@@ -182,8 +194,6 @@ def run_roa(
     dict
         {loop: {'rows', 'axes', 'verdict', 'wall_s'}}.
     """
-    from .plots import label, roa_map
-
     out = Path(out)
     dest = Path(stage) if stage is not None else out
     result = {}
@@ -197,24 +207,12 @@ def run_roa(
             base,
             cases,
             out / "runs" / loop,
-            jobs,
+            engine,
             ball_radius,
             progress(loop) if progress else None,
-            case_timeout,
-            scheduler,
             twin=False,
         )
-        (dest / loop).mkdir(parents=True, exist_ok=True)
-        write_table(dest / loop / "roa.csv", rows)
-        for metric in METRICS:
-            roa_map(
-                dest / loop / f"{metric}.png",
-                rows,
-                ax[0],
-                ax[1],
-                metric,
-                f"{label(metric)} ({loop} feedback)",
-            )
+        _write_maps(dest / loop, rows, ax, loop)
         result[loop] = {
             "rows": rows,
             "axes": ax,

@@ -17,6 +17,7 @@ computation delay. Each part is a set of cases run with `sweep.run_cases`
 import math
 from pathlib import Path
 
+from .engine import Engine
 from .plots import heatmap
 from .sweep import run_cases, write_table
 
@@ -108,7 +109,7 @@ def _noise_e_section(out, cfg, jobs, say, scheduler, base) -> list:
             )
     # one case store for both noise studies (robustness/noise/cases): a
     # case of both (noise held for δ, the same σ and e) runs once
-    rows = run_cases(base, cases, out / "noise", jobs, scheduler=scheduler)
+    rows = run_cases(base, cases, out / "noise", Engine(jobs, scheduler))
     (out / "noise_e").mkdir(parents=True, exist_ok=True)
     write_table(out / "noise_e" / "sweep.csv", rows)
     heatmap(
@@ -182,7 +183,7 @@ def _mismatch_section(out, cfg, jobs, say, scheduler, base) -> list:
                     ],
                 }
             )
-    rows = run_cases(base, cases, out / "mismatch", jobs, scheduler=scheduler)
+    rows = run_cases(base, cases, out / "mismatch", Engine(jobs, scheduler))
     write_table(out / "mismatch" / "sweep.csv", rows)
     L.append(
         f"### Model mismatch ({cfg['duration']:g} s; one parameter of the "
@@ -233,7 +234,7 @@ def _delay_section(out, cfg, jobs, say, scheduler, base) -> list:
                     ],
                 }
             )
-    rows = run_cases(base, cases, out / "delay", jobs, scheduler=scheduler)
+    rows = run_cases(base, cases, out / "delay", Engine(jobs, scheduler))
     write_table(out / "delay" / "sweep.csv", rows)
     L.append(
         f"\n### Computation delay ({cfg['delay_duration']:g} s; u_i applied at "
@@ -307,7 +308,7 @@ def noise_rate_section(out, cfg, jobs, say, scheduler, base) -> list[str]:
                         ],
                     }
                 )
-    rows = run_cases(base, cases, out / "noise", jobs, scheduler=scheduler)
+    rows = run_cases(base, cases, out / "noise", Engine(jobs, scheduler))
     (out / "noise_rate").mkdir(parents=True, exist_ok=True)
     write_table(out / "noise_rate" / "sweep.csv", rows)
     L = [

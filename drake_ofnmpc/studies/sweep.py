@@ -39,7 +39,7 @@ from ..systems.scenario import (
     sets_key,
 )
 from .analysis import error_vs_reference, summary
-from .engine import Lost, run_tasks
+from .engine import Engine, Lost, run_tasks
 from .verdicts import ball_entry_time, max_error_after
 
 
@@ -487,11 +487,9 @@ def run_sweep(
     fixed,
     grid,
     out,
-    jobs: int = 0,
+    engine: Engine | None = None,
     ball_radius: float = 0.05,
     progress=None,
-    case_timeout: float = math.inf,
-    scheduler=None,
     cases=None,
     table_dir=None,
 ) -> list[dict]:
@@ -510,16 +508,12 @@ def run_sweep(
         {key: [values]}; the cases are their product.
     out : str or pathlib.Path
         The study's folder.
-    jobs : int
-        Local processes (0: one per core, 1: in this process).
+    engine : Engine or None
+        Where the cases run and their time limit; None: ``Engine()``.
     ball_radius : float
         The radius r of the ball ‖X‖₂ ≤ r whose entry the metrics time.
     progress : callable or None
         ``progress(done, total, case)``, called as cases finish.
-    case_timeout : float
-        Wall seconds per case; a case past it fails with status 'timeout'.
-    scheduler : str or None
-        The address of a Dask scheduler to run the cases on instead.
     cases : list or None
         ``expand(base, fixed, grid)``, when the caller has it.
     table_dir : str or pathlib.Path or None
@@ -534,11 +528,9 @@ def run_sweep(
         base,
         cases if cases is not None else expand(base, fixed, grid),
         out,
-        jobs,
+        engine,
         ball_radius,
         progress,
-        case_timeout,
-        scheduler,
     )
     write_table(Path(table_dir if table_dir is not None else out) / "sweep.csv", rows)
     return rows
@@ -548,17 +540,15 @@ def run_cases(
     base,
     cases,
     out,
-    jobs: int = 0,
+    engine: Engine | None = None,
     ball_radius: float = 0.05,
     progress=None,
-    case_timeout: float = math.inf,
-    scheduler=None,
     twin: bool = True,
 ) -> list[dict]:
     """Runs the cases not yet finished in out/cases on the engine.
 
-    `engine.run_tasks` runs them serially, in `jobs` processes, or on the
-    Dask cluster at `scheduler`; the client writes each case file as its
+    `engine.run_tasks` runs them serially, in ``engine.jobs`` processes, or
+    on the Dask cluster at ``engine.scheduler``; the client writes each case file as its
     result comes back. Every case is resolved, validated and keyed before
     the first one runs, in one pass that keeps only what running needs: a
     finished case its grid values and file, a case to run its compressed
@@ -573,17 +563,12 @@ def run_cases(
         `case_entry`; a `CasePlan`.
     out : str or pathlib.Path
         The study's folder; the case files go to out/cases.
-    jobs : int
-        Local processes (0: one per core, 1: in this process).
+    engine : Engine or None
+        Where the cases run and their time limit; None: ``Engine()``.
     ball_radius : float
         The radius r of the ball ‖X‖₂ ≤ r whose entry the metrics time.
     progress : callable or None
         ``progress(done, total, case)``, called as cases finish.
-    case_timeout : float
-        Wall seconds per simulation of a case; past it the simulation stops
-        itself, recorded as failed: timeout.
-    scheduler : str or None
-        The address of a Dask scheduler to run the cases on instead.
     twin : bool
         Also run an output-feedback case's state-feedback twin.
 
@@ -598,7 +583,11 @@ def run_cases(
         A case refused, before any case runs.
     """
     V.positive("run_cases", "ball_radius", ball_radius)
-    jobs = V.integer("run_cases", "jobs", jobs, 0, 4096)
+    engine = Engine() if engine is None else engine
+    if not isinstance(engine, Engine):
+        raise ValueError(
+            f"run_cases: engine must be an Engine, got {type(engine).__name__}"
+        )
     out = Path(out)
     store = out / "cases"
     resolve = None
@@ -619,10 +608,10 @@ def run_cases(
     if progress:
         progress(done, total, None)
     tasks = [
-        (yaml_z, str(base), overrides, ball_radius, key, case_timeout, twin)
+        (yaml_z, str(base), overrides, ball_radius, key, engine.case_timeout, twin)
         for _, overrides, key, _, yaml_z in todo
     ]
-    for i, record in run_tasks(compute_case, tasks, jobs, scheduler):
+    for i, record in run_tasks(compute_case, tasks, engine.jobs, engine.scheduler):
         values, overrides, key, path, _ = todo[i]
         if isinstance(record, Lost):
             record = {
