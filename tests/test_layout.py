@@ -109,3 +109,35 @@ def test_no_private_attributes_across_modules():
                             f"{path.relative_to(PKG)}:{n.lineno} imports {alias.name}"
                         )
     assert not bad, "private attributes read across modules:\n" + "\n".join(bad)
+
+
+MAX_FUNCTION_LINES = 80
+"""The longest a function may be, its docstring included (CONTRIBUTING.md)."""
+MAX_CONSTRUCTOR_PARAMETERS = 8
+"""The most parameters a constructor may take; more are grouped in config
+objects (CONTRIBUTING.md)."""
+
+
+def test_functions_are_short_and_constructors_take_few_parameters():
+    long, wide = [], []
+    for path in sorted(PKG.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            where = f"{path.relative_to(PKG)}:{node.lineno} {node.name}"
+            lines = node.end_lineno - node.lineno + 1
+            if lines > MAX_FUNCTION_LINES:
+                long.append(f"{where}: {lines} lines")
+            a = node.args
+            count = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) - 1
+            if node.name in ("__init__", "_construct") and count > (
+                MAX_CONSTRUCTOR_PARAMETERS
+            ):
+                wide.append(f"{where}: {count} parameters")
+    assert not long, "functions over 80 lines:\n" + "\n".join(long)
+    assert not wide, "constructors over 8 parameters:\n" + "\n".join(wide)
+
+
+def test_the_command_line_module_is_small():
+    lines = len((PKG / "cli.py").read_text().splitlines())
+    assert lines <= 400, f"cli.py has {lines} lines; the commands go in commands/"

@@ -319,6 +319,23 @@ def _standalone_sections(out, cfg, quick, full, jobs, scheduler, case_progress, 
     return robustness_md, mimo_md, terminal_md, missing
 
 
+def _thesis_runs(out, cfg, say):
+    """The two thesis runs (chapter 3 with each softening; chapter 4 and its
+    state-feedback twin): (sf, its result, its summary, {penalty: summary},
+    of, its summary, the twin's summary)."""
+    say("state-feedback run (chapter 3)")
+    sf = load_scenario("state_feedback", [f"duration={cfg['sf_duration']}"])
+    sf_res, sf_sum = run_experiment_result(sf, out / "state_feedback")
+    say("chapter 3 with the other softening")
+    softenings = _softenings(sf, sf_res, sf_sum, cfg)
+    say("output-feedback run (chapter 4) and its state-feedback twin")
+    of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
+    _, of_sum = run_experiment_result(of, out / "output_feedback")
+    twin_sum = of_sum.get("state_feedback_twin", {})
+
+    return sf, sf_res, sf_sum, softenings, of, of_sum, twin_sum
+
+
 def reproduce(
     out,
     quick: bool = False,
@@ -339,16 +356,7 @@ def reproduce(
     t_start = time.perf_counter()
     say = progress or (lambda msg: None)
 
-    # 1. The two thesis runs.
-    say("state-feedback run (chapter 3)")
-    sf = load_scenario("state_feedback", [f"duration={cfg['sf_duration']}"])
-    sf_res, sf_sum = run_experiment_result(sf, out / "state_feedback")
-    say("chapter 3 with the other softening")
-    softenings = _softenings(sf, sf_res, sf_sum, cfg)
-    say("output-feedback run (chapter 4) and its state-feedback twin")
-    of = load_scenario("output_feedback", [f"duration={cfg['of_duration']}"])
-    _, of_sum = run_experiment_result(of, out / "output_feedback")
-    twin_sum = of_sum.get("state_feedback_twin", {})
+    sf, sf_res, sf_sum, softenings, of, of_sum, twin_sum = _thesis_runs(out, cfg, say)
 
     lemma = _lemma_section(out, cfg, sf, sf_res, say)
 
@@ -528,30 +536,8 @@ def terminal_study(out, quick, say) -> str:
     )
 
 
-def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
-    """The two-link arm (m = 2): its state- and output-feedback runs, the
-    OF−SF gap over e with its observed order, hard feasibility over time
-    and solve times; returns the report's section (markdown)."""
-    out = Path(out)
-    say("two-link arm (MIMO): state feedback")
-    sf = load_scenario("two_link", [f"duration={cfg['mimo_duration']}"])
-    sf_res, sf_sum = run_experiment_result(sf, out / "two_link")
-    say("two-link arm (MIMO): output feedback and its state-feedback twin")
-    of = load_scenario("two_link_output_feedback", [f"duration={cfg['mimo_duration']}"])
-    of_res, of_sum = run_experiment_result(of, out / "two_link_output_feedback")
-    say("two-link arm: sweep over e")
-    rows = run_sweep(
-        "two_link_output_feedback",
-        [f"duration={cfg['mimo_duration']}"],
-        {"observer.e": cfg["mimo_e"]},
-        out / "two_link_sweep_e",
-        engine=Engine(jobs, scheduler),
-        progress=case_progress("two-link e sweep") if case_progress else None,
-    )
-    order = fit_order(
-        [r["observer.e"] for r in rows],
-        [_num(r.get("max_state_err_vs_sf")) for r in rows],
-    )
+def _mimo_md(of, sf_sum, of_sum, rows, order) -> list:
+    """The two-link section's text: the setting, both runs, the gap over e."""
     c, o = of.controller, of.observer
     L = ["## Beyond the thesis: MIMO, the two-link flexible-joint arm\n"]
     L.append(
@@ -613,6 +599,34 @@ def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
         "[state feedback](two_link/animation.html), "
         "[output feedback](two_link_output_feedback/animation.html).\n"
     )
+    return L
+
+
+def mimo_study(out, cfg, jobs, say, case_progress=None, scheduler=None) -> str:
+    """The two-link arm (m = 2): its state- and output-feedback runs, the
+    OF−SF gap over e with its observed order, hard feasibility over time
+    and solve times; returns the report's section (markdown)."""
+    out = Path(out)
+    say("two-link arm (MIMO): state feedback")
+    sf = load_scenario("two_link", [f"duration={cfg['mimo_duration']}"])
+    sf_res, sf_sum = run_experiment_result(sf, out / "two_link")
+    say("two-link arm (MIMO): output feedback and its state-feedback twin")
+    of = load_scenario("two_link_output_feedback", [f"duration={cfg['mimo_duration']}"])
+    of_res, of_sum = run_experiment_result(of, out / "two_link_output_feedback")
+    say("two-link arm: sweep over e")
+    rows = run_sweep(
+        "two_link_output_feedback",
+        [f"duration={cfg['mimo_duration']}"],
+        {"observer.e": cfg["mimo_e"]},
+        out / "two_link_sweep_e",
+        engine=Engine(jobs, scheduler),
+        progress=case_progress("two-link e sweep") if case_progress else None,
+    )
+    order = fit_order(
+        [r["observer.e"] for r in rows],
+        [_num(r.get("max_state_err_vs_sf")) for r in rows],
+    )
+    L = _mimo_md(of, sf_sum, of_sum, rows, order)
     write_json(out / "two_link_verdicts.json", {"order_e": order})
     return "\n".join(L)
 

@@ -164,18 +164,12 @@ def run_roa(
         The ``key=value`` overrides of every case.
     out : str or pathlib.Path
         The study's folder.
-    axes : tuple of int or None
-        The two state indices of the slice; None: the first entry of each of
-        the first two blocks.
-    n : int
-        Grid points per axis.
-    lo, hi : sequence of float or None
-        The range of each axis; None: the state bound.
-    loops : sequence of str
-        'state' and/or 'output'.
-    estimate : str
-        The output-feedback loop's initial estimate: 'offset' (the
-        scenario's offset from X(0)) or 'measured'.
+    axes, n, lo, hi, loops, estimate
+        The grid: the two states of the slice, by name (None: the first
+        entry of each of the first two blocks); n points per axis over
+        [lo, hi] (None: each state's bound); the loops mapped, one map each
+        ('state' and/or 'output'); the output-feedback loop's initial
+        estimate ('offset': the scenario's offset from X(0), or 'measured').
     engine : Engine or None
         Where the cases run and their time limit; None: ``Engine()``.
     progress : callable or None
@@ -203,14 +197,9 @@ def run_roa(
             cases, ax, _ = planned[loop]
         else:
             cases, ax, _ = roa_cases(base, fixed, axes, n, lo, hi, loop, estimate)
+        bar = progress(loop) if progress else None
         rows = run_cases(
-            base,
-            cases,
-            out / "runs" / loop,
-            engine,
-            ball_radius,
-            progress(loop) if progress else None,
-            twin=False,
+            base, cases, out / "runs" / loop, engine, ball_radius, bar, False
         )
         _write_maps(dest / loop, rows, ax, loop)
         result[loop] = {

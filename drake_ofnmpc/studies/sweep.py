@@ -536,6 +536,27 @@ def run_sweep(
     return rows
 
 
+def _plan_pass(base, cases, store, ball_radius, twin):
+    """One pass over the cases: each resolved, validated and keyed. Returns
+    (slots: (values, record path) of every case, in order; todo: (values,
+    overrides, key, path, compressed scenario) of those with no finished
+    record)."""
+    resolve = None
+    slots, todo = [], []
+    for c in cases:
+        if "scenario_yaml" not in c:
+            if resolve is None:
+                resolve = ScenarioResolver(base)
+            c = case_entry(c["values"], c["overrides"], resolve(c["overrides"]))
+        systems = [c["system"], c.get("plant_system")]
+        key = case_key(case_yaml(c), ball_radius, twin, systems)
+        path = store / f"{key}.json"
+        slots.append((c["values"], path))
+        if read_record(path, key) is None:
+            todo.append((c["values"], c["overrides"], key, path, c["scenario_yaml"]))
+    return slots, todo
+
+
 def run_cases(
     base,
     cases,
@@ -590,19 +611,7 @@ def run_cases(
         )
     out = Path(out)
     store = out / "cases"
-    resolve = None
-    slots, todo = [], []
-    for c in cases:
-        if "scenario_yaml" not in c:
-            if resolve is None:
-                resolve = ScenarioResolver(base)
-            c = case_entry(c["values"], c["overrides"], resolve(c["overrides"]))
-        systems = [c["system"], c.get("plant_system")]
-        key = case_key(case_yaml(c), ball_radius, twin, systems)
-        path = store / f"{key}.json"
-        slots.append((c["values"], path))
-        if read_record(path, key) is None:
-            todo.append((c["values"], c["overrides"], key, path, c["scenario_yaml"]))
+    slots, todo = _plan_pass(base, cases, store, ball_radius, twin)
     store.mkdir(parents=True, exist_ok=True)
     total, done = len(slots), len(slots) - len(todo)
     if progress:
