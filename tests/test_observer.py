@@ -1,5 +1,6 @@
 import dataclasses
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -476,3 +477,56 @@ def test_an_observer_clone_keeps_its_type_and_equations(extra):
         )
     np.testing.assert_array_equal(out[0][0], out[1][0])
     np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+# ---------------------------------------------------- the observer's config
+THEORY = (Path(__file__).resolve().parents[1] / "docs" / "theory.md").read_text()
+
+
+def test_the_default_gains_and_levels_are_table_4_1s():
+    """ObserverConfig() carries Table 4.1's gains and saturation levels, as
+    docs/theory.md §4 states them."""
+    c = ObserverConfig()
+    assert "Table 4.1: e = 0.01, α = (15, 6), β = (12, 14, 1)." in THEORY
+    assert "(|ẑ1| ≤ 5, |ẑ2| ≤ 5), the observer uses sat_σ (|σ̂| ≤ 70)" in THEORY
+    assert (c.e, c.alpha, c.beta) == (0.01, [15.0, 6.0], [12.0, 14.0, 1.0])
+    assert (c.sat_z1, c.sat_z2, c.sat_sigma) == (5.0, 5.0, 70.0)
+    assert c.sat_x1 == c.sat_x2 == np.inf and c.sat_x is c.saturation is None
+
+
+@pytest.mark.parametrize("r, m", [(2, 1), (3, 1), (3, 2), (1, 4)])
+def test_what_the_relative_degree_and_channels_size(r, m):
+    """β has r + 1 coefficients, sat_x r levels, `saturation` and the
+    initial estimate m·(r + 3) entries: one more or one fewer is refused."""
+    from math import comb
+
+    beta = [float(comb(r + 1, i)) for i in range(1, r + 2)]  # (s + 1)^(r+1)
+    ObserverConfig(beta=beta).validate(r, m)
+    for bad in (beta[:-1], beta + [1.0]):
+        with pytest.raises(ValueError, match=r"^ObserverConfig\.beta = "):
+            ObserverConfig(beta=bad).validate(r, m)
+    ObserverConfig(beta=beta, sat_x=[1.0] * r).validate(r, m)
+    for bad in ([1.0] * (r - 1), [1.0] * (r + 1), 1.0):
+        msg = f"must be {r} levels > 0 (inf: no saturation), one per x̂1, …, x̂r"
+        with pytest.raises(ValueError, match=re.escape(msg)):
+            ObserverConfig(beta=beta, sat_x=bad).validate(r, m)
+    k = m * (r + 3)
+    ObserverConfig(beta=beta, saturation=[2.0] * k).validate(r, m)
+    for bad in ([2.0] * (k - 1), [2.0] * (k + 1), 2.0):
+        with pytest.raises(ValueError, match=rf"must be {k} levels > 0 \(inf: none\)"):
+            ObserverConfig(beta=beta, saturation=bad).validate(r, m)
+    ObserverConfig(beta=beta, initial_estimate=[0.1] * k).validate(r, m)
+    with pytest.raises(ValueError, match=f"must have {k} entries, not {k + 1}"):
+        ObserverConfig(beta=beta, initial_estimate=[0.1] * (k + 1)).validate(r, m)
+    assert ObserverConfig().initial_state(r, m) == [0.0] * k
+    given = ObserverConfig(initial_estimate=list(range(k))).initial_state(r, m)
+    assert given == [float(i) for i in range(k)]
+
+
+def test_observer_config_needs_the_model_sizes():
+    with pytest.raises(TypeError):
+        ObserverConfig().validate()  # r and m come from the model
+    with pytest.raises(ValueError, match=r"^ObserverConfig\.validate\.r = 0:"):
+        ObserverConfig().validate(0, 1)
+    with pytest.raises(ValueError, match=r"^ObserverConfig\.validate\.m = 0:"):
+        ObserverConfig().validate(2, 0)

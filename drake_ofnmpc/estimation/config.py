@@ -41,13 +41,14 @@ class ObserverConfig:
     """(ẑ1, ẑ2, x̂1, …, x̂r, σ̂)(0), each block m wide (m(r + 3) entries);
     null: zero. (The thesis's, Table 4.1, is in its scenario files.)"""
 
-    def validate(self, r: int = 2, m: int = 1) -> None:
+    def validate(self, r: int, m: int) -> None:
         """Checks every field; raises on the first bad one (docs/limits.md).
 
         Parameters
         ----------
         r : int
-            The relative degree of each output channel (the manipulator: 2).
+            The relative degree of each output channel (the manipulator: 2),
+            which sizes β, sat_x and the observer state.
         m : int
             The number of output channels (the manipulator: 1).
 
@@ -57,6 +58,8 @@ class ObserverConfig:
             Naming the field, its value and what is allowed.
         """
         o = "ObserverConfig"
+        V.integer(o + ".validate", "r", r, 1, 1000)
+        V.integer(o + ".validate", "m", m, 1, 1000)
         V.number(o, "e", self.e, V.MIN_OBSERVER_E, 1.0)
         V.hurwitz(o, "alpha", self.alpha, 2)
         V.hurwitz(o, "beta", self.beta, r + 1)
@@ -86,7 +89,7 @@ class ObserverConfig:
         if self.initial_estimate is not None:
             V.vector(o, "initial_estimate", self.initial_estimate, k)
 
-    def initial_state(self, r: int = 2, m: int = 1) -> list[float]:
+    def initial_state(self, r: int, m: int) -> list[float]:
         """The observer's initial estimate.
 
         Parameters
@@ -99,8 +102,8 @@ class ObserverConfig:
         Returns
         -------
         list of float
-            (ẑ, x̂, σ̂)(0), of length m·(r + 1): `initial_estimate`, or zeros
-            where it is null.
+            (ẑ1, ẑ2, x̂1, …, x̂r, σ̂)(0), of length m·(r + 3):
+            `initial_estimate`, or zeros where it is null.
         """
         if self.initial_estimate is None:
             return [0.0] * (m * (r + 3))

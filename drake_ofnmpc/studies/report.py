@@ -748,7 +748,7 @@ def _roa_setup(roa, of) -> str:
     )
     if "output" in roa:
         n = len(of.X0)
-        w0 = np.asarray(of.observer.initial_state(), float)  # the single link
+        w0 = np.asarray(of.observer.initial_state(2, 1), float)  # the single link
         offset = w0[:n] - np.asarray(of.X0, float)
         text += (
             "; output feedback starts every point with that scenario's initial "
