@@ -197,9 +197,9 @@ def test_unknown_scenario_and_bad_yaml(tmp_path):
 
 def test_dataclass_validate_direct():
     with pytest.raises(ValueError, match="beta"):
-        ObserverConfig(beta=[1.0, 2.0]).validate()
+        ObserverConfig(beta=[1.0, 2.0]).validate(2, 1)
     with pytest.raises(ValueError, match="sat_sigma"):
-        ObserverConfig(sat_sigma=float("nan")).validate()
+        ObserverConfig(sat_sigma=float("nan")).validate(2, 1)
     ControllerConfig().validate(n=4, m=1)
     ControllerConfig().validate(n=3, m=1)  # its defaults are sized by the model
     with pytest.raises(ValueError, match=r"must be \(3, 3\)"):
