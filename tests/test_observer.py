@@ -494,7 +494,9 @@ def test_the_default_gains_and_levels_are_table_4_1s():
     assert c.sat_x1 == c.sat_x2 == np.inf and c.sat_x is c.saturation is None
 
 
-@pytest.mark.parametrize("r, m", [(2, 1), (3, 1), (3, 2), (1, 4)])
+# m = 60: m·(r + 3) = 300, past the small integers CPython caches (a size
+# compared with `is` instead of `==` fails there)
+@pytest.mark.parametrize("r, m", [(2, 1), (3, 1), (3, 2), (1, 4), (2, 60)])
 def test_what_the_relative_degree_and_channels_size(r, m):
     """β has r + 1 coefficients, sat_x r levels, `saturation` and the
     initial estimate m·(r + 3) entries: one more or one fewer is refused."""
