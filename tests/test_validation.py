@@ -406,3 +406,84 @@ def test_weights():
     assert refused(V.weights, "o", "w", [1, math.inf], 2)
     assert refused(V.weights, "o", "w", [1, math.nan], 2, zero_ok=True)
     np.testing.assert_array_equal(V.weights("o", "w", 5.0, 1, hi=5.0), [5.0])
+
+
+# ------------------------------------------- where the alternatives differ
+def test_matrix_refusals_where_a_looser_check_would_pass():
+    """Shapes with more rows than columns, three dimensions, a size past
+    the integers CPython caches; an asymmetry that a relative tolerance
+    would forgive; definiteness asked with a string built at run time."""
+    assert refused(V.matrix, "o", "M", [[1, 2], [3, 4], [5, 6]]).endswith(
+        "has shape (3, 2): must be square"
+    )
+    cube = np.ones((2, 2, 2))
+    assert refused(V.matrix, "o", "M", cube).endswith(
+        "has shape (2, 2, 2): must be square"
+    )
+    assert refused(V.matrix, "o", "M", np.eye(3), 2).endswith(
+        "has shape (3, 3): must be (2, 2)"
+    )
+    V.matrix("o", "M", np.eye(300), 300)  # 300 × 300: sizes compared by value
+    assert refused(V.matrix, "o", "M", [[1, 2], [1, 1]]).endswith("must be symmetric")
+    near = np.array([[1e3, 1e3 + 0.5e-9], [1e3, 1e3]])  # within 1e-12·1e3
+    V.matrix("o", "M", near)
+    small = np.array([[0.5, 0.8e-12], [0.0, 0.5]])  # within 1e-12 (not 0.5e-12)
+    V.matrix("o", "M", small)
+    semi, positive = "".join(["se", "mi"]), "".join(["posi", "tive"])
+    assert refused(V.matrix, "o", "M", np.diag([1.0, -1.0]), definite=semi).endswith(
+        "must be positive semidefinite"
+    )
+    assert refused(V.matrix, "o", "M", np.eye(2) * [1, 0], definite=positive).endswith(
+        "must be positive definite"
+    )
+    # an indefinite matrix asked to be positive definite says so (not "semi")
+    assert refused(
+        V.matrix, "o", "M", np.diag([1.0, -1.0]), definite="positive"
+    ).endswith("must be positive definite")
+    empty = V.matrix("o", "M", np.zeros((0, 0)), definite="positive")
+    assert empty.shape == (0, 0)  # nothing to be definite about
+
+
+def test_sizes_past_the_cached_integers_and_entries_beyond_n():
+    V.vector("o", "v", [1.0] * 300, 300)
+    lo, hi = V.state_bounds("o", 300, x_upper=[1.0] * 300)
+    assert hi.size == 300 and np.isneginf(lo).all()
+    assert V.weights("o", "w", [1.0] * 300, 300).size == 300
+    assert V.index_set("o", "i", range(300), 300) == tuple(range(300))
+    assert refused(V.state_bounds, "o", 2, x_upper=[1, 1, 1]).endswith(
+        "must have 2 entries, not 3"
+    )
+    assert refused(V.weights, "o", "w", [1, 2, 3], 2).endswith(
+        "must have 2 entries, not 3"
+    )
+    assert refused(V.index_set, "o", "i", [5], 4).endswith(
+        "must be a list of distinct indices in 0 … 3"
+    )
+
+
+def test_weights_sign_rules_on_both_sides():
+    np.testing.assert_array_equal(
+        V.weights("o", "w", [1.0, 0.0], 2, zero_ok=True), [1, 0]
+    )
+    assert refused(V.weights, "o", "w", -1.0, 1).endswith(
+        "entries must be > 0 and ≤ 1e+08"
+    )
+    assert refused(V.weights, "o", "w", 1e8 + 0.5, 1)  # just past hi's default
+
+
+def test_in_window_at_exactly_the_tolerance():
+    start, end, eps = 1.0, 2.0, 1e-9
+    assert V.in_window(start - eps, start, end)  # the shifted start is in
+    assert not V.in_window(end - eps, start, end)  # the shifted end is out
+
+
+def test_a_sequence_that_fails_to_convert_is_refused_in_one_line():
+    class Broken:
+        def __len__(self):
+            return 2
+
+        def __getitem__(self, i):
+            raise RuntimeError("no")
+
+    msg = refused(V.vector, "o", "v", Broken())
+    assert msg.endswith(": must be a list of numbers") and msg.startswith("o.v = ")
