@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -175,3 +176,92 @@ def test_animation_shows_the_time_and_which_copy_is_the_estimate(tmp_path):
     assert "opaque: true state · translucent: estimate" in dom
     dom_sf = rendered_dom(sf / "animation.html", 600)
     assert 'id="ofnmpc-time"' in dom_sf and "ofnmpc-legend" not in dom_sf
+
+
+# ------------------------------------------------ a user system's geometry
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "mismatch"
+
+
+def _chain3_geometry(**kw):
+    from drake_ofnmpc.systems.config import GeometryConfig
+
+    base = dict(
+        model_file=str(EXAMPLE / "chain3.urdf"),
+        positions=[[0, 0, 1, 0, 0], [1, 0, 0, 0, 0]],
+    )
+    return GeometryConfig(**{**base, **kw})
+
+
+def test_the_geometry_map_puts_each_state_on_its_joint():
+    """q of each copy, read back by MultibodyPlant from the scene's full q,
+    is positions · X for the true copy and positions · X̂ for the estimate;
+    the estimate is drawn at alpha 0.3, the true copy opaque."""
+    from drake_ofnmpc.studies.experiments import shared_meshcat
+    from drake_ofnmpc.systems.visualization import AnimationScene
+
+    g = _chain3_geometry()
+    scene = AnimationScene(shared_meshcat(), estimate=True, geometry=g)
+    X = np.array([0.3, -1.0, 0.7, 2.0, 5.0])
+    Xhat = np.array([-0.2, 4.0, 0.1, -3.0, 9.0])
+    q = scene.positions(X, Xhat)
+    P = np.asarray(g.positions, float)
+    plant = scene.plant
+    np.testing.assert_array_equal(plant.GetPositionsFromArray(scene.true, q), P @ X)
+    np.testing.assert_array_equal(plant.GetPositionsFromArray(scene.est, q), P @ Xhat)
+    names = plant.GetPositionNames(scene.true, add_model_instance_prefix=False)
+    assert list(names) == ["rotor_joint_q", "pendulum_joint_q"]  # the map's rows
+    inspector = scene.scene_graph.model_inspector()
+    for inst, alpha in ((scene.true, 1.0), (scene.est, 0.3)):
+        for body in plant.GetBodyIndices(inst):
+            for gid in plant.GetVisualGeometriesForBody(plant.get_body(body)):
+                props = inspector.GetIllustrationProperties(gid)
+                assert props.GetProperty("phong", "diffuse").a() == alpha
+
+
+def test_a_geometry_that_does_not_fit_is_refused_before_the_run(tmp_path):
+    from drake_ofnmpc.systems.diagrams import check_buildable
+    from drake_ofnmpc.systems.scenario import load_scenario
+
+    y = EXAMPLE / "scenario.yaml"
+    sc = load_scenario(str(y))
+    assert Path(sc.geometry.model_file) == EXAMPLE / "chain3.urdf"  # the file's folder
+    sc.geometry.positions = [[0, 0, 1, 0, 0]]  # the model has two positions
+    with pytest.raises(ValueError, match=r"positions has 1 rows: the model .* has 2 "):
+        check_buildable(sc)
+    for bad, needle in (
+        (dict(model_file=str(tmp_path / "none.urdf")), "existing .sdf or .urdf"),
+        (dict(model_file=str(y)), "existing .sdf or .urdf"),  # a YAML file
+        (dict(positions=[]), "must be a list of rows of 5 numbers"),
+        (dict(positions=[[0, 0, 1, 0]]), "must have 5 entries, not 4"),
+    ):
+        with pytest.raises(ValueError, match=re.escape(needle)):
+            _chain3_geometry(**bad).validate(5)
+    two = load_scenario("two_link")
+    two.geometry = _chain3_geometry()
+    with pytest.raises(ValueError, match="'two_link' brings its own geometry"):
+        two.validate()
+
+
+def test_a_user_systems_run_writes_its_animation(tmp_path):
+    out = tmp_path / "chain3"
+    argv = ["run", "--scenario", str(EXAMPLE / "scenario.yaml")]
+    assert main([*argv, "--set", "duration=0.5", "--out", str(out)]) == 0
+    html = (out / "animation.html").read_text()
+    assert len(html) > 100_000 and "opaque: true state" in html  # the legend
+
+
+@needs_chromium
+def test_a_user_systems_animation_draws_its_model_and_moves(tmp_path):
+    """chain3's page: the rotor (blue) and the pendulum (orange) are drawn,
+    and the pendulum's pixels differ between two instants."""
+    out = tmp_path / "chain3"
+    argv = ["run", "--scenario", str(EXAMPLE / "scenario.yaml")]
+    assert main([*argv, "--set", "duration=2.0", "--out", str(out)]) == 0
+    pa, pb = tmp_path / "a.png", tmp_path / "b.png"
+    screenshot(out / "animation.html", pa, 100)
+    screenshot(out / "animation.html", pb, 1500)
+    for png in (pa, pb):
+        assert blue(png).sum() > 500, "the rotor is not drawn"
+        assert orange(png).sum() > 500, "the pendulum is not drawn"
+    moved = np.logical_xor(orange(pa), orange(pb)).sum()
+    assert moved > 100, "the pendulum did not move between the two instants"

@@ -270,4 +270,5 @@ def test_meshcat_on_a_user_system_says_there_is_nothing_to_draw(user_dir, capsys
     assert main([*argv, "--no-animation", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "has no geometry to draw" in err and "Meshcat at" not in err
+    assert "give the scenario a `geometry:`" in err  # and says how to give one
     assert (out / "summary.json").exists()

@@ -64,7 +64,7 @@ def add_parser(sub, names: str) -> None:
 def main(args) -> int:
     """Runs the command; returns its exit code."""
     from ..studies.experiments import run_experiment
-    from ..systems.diagrams import fast_noise_note
+    from ..systems.diagrams import fast_noise_note, has_geometry
 
     scenario = checked_scenario(
         args.scenario, args.set, build=True, timeout=args.timeout
@@ -81,11 +81,12 @@ def main(args) -> int:
     if note:
         print(f"ofnmpc run: {note}", file=sys.stderr)
     meshcat = None
-    if args.meshcat and scenario.system not in ("flexible_joint", "two_link"):
+    if args.meshcat and not has_geometry(scenario):
         print(
             f"ofnmpc run: --meshcat: system {scenario.system!r} has no geometry "
-            "to draw (the built-in flexible joint and two-link arm have one; a "
-            "user system's is not supported), so no Meshcat is started",
+            "to draw, so no Meshcat is started (give the scenario a `geometry:` "
+            "with an SDF or URDF `model_file` and the `positions` map from X to "
+            "its joints; docs/guide/visualisation.md)",
             file=sys.stderr,
         )
     elif args.meshcat:

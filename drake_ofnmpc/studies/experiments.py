@@ -65,6 +65,7 @@ def write_animation(result: ClosedLoopResult, path, meshcat=None) -> float:
         period=sc.controller.delta,
         system=sc.system,
         params=sc.plant if sc.system == "flexible_joint" else None,
+        geometry=sc.geometry,
     )
     scene.record(result.t, result.X, result.Xhat)
     scene.write_html(path)
@@ -100,8 +101,8 @@ def run_experiment_result(
     if scenario.system == "two_link":
         two_link_figures(result, ref, out)
     elif scenario.system != "flexible_joint":
-        # figures for any system; the animation needs the manipulator's SDF
-        animation = False
+        # figures for any system; the animation needs its geometry
+        animation = animation and scenario.geometry is not None
         system_figures(result, ref, out)
     elif ref is not None:
         output_feedback_figures(result, ref, out)

@@ -8,5 +8,6 @@ __getattr__, __dir__, __all__ = lazy_exports(
     {
         "UncertaintyConfig": "config",
         "FaultConfig": "config",
+        "GeometryConfig": "config",
     },
 )

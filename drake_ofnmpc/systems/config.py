@@ -171,3 +171,59 @@ class FaultConfig:
             getattr(self, f"{k}_end") > getattr(self, f"{k}_start")
             for k in ("solver_failure", "measurement_nan", "dropout")
         )
+
+
+GEOMETRY_SUFFIXES = (".sdf", ".urdf")
+
+
+@dataclasses.dataclass
+class GeometryConfig:
+    """How a user system is drawn in Meshcat and in animation.html: a model
+    file whose joints the state poses, q = positions · X.
+
+    The model is only drawn, never simulated: its masses do not matter, and
+    a body that should not float must be welded to the world in the file
+    (a free body adds 7 positions). The true configuration is drawn opaque
+    and, in output feedback, the estimated one translucent (alpha 0.3)."""
+
+    model_file: str = ""
+    """An SDF or URDF file; relative to the scenario file's folder in a
+    scenario file, to the working folder in a ``--set``."""
+    positions: list[list[float]] = dataclasses.field(default_factory=list)
+    """The map from X to the model's positions: one row per position, in
+    the order `MultibodyPlant.GetPositionNames` lists them, one column per
+    state."""
+    planar: bool = False
+    """Look at the x–z plane, as for the built-in arms (False: a 3-D view)."""
+
+    def validate(self, n: int) -> None:
+        """Checks the fields against a model of n states.
+
+        Parameters
+        ----------
+        n : int
+            The number of states, the number of columns of `positions`.
+
+        Raises
+        ------
+        ValueError
+            Naming the field, its value and what is allowed.
+        """
+        from pathlib import Path
+
+        o = "GeometryConfig"
+        V.text(o, "model_file", self.model_file, max_len=4096)
+        path = Path(self.model_file)
+        if path.suffix.lower() not in GEOMETRY_SUFFIXES or not path.is_file():
+            raise V.refuse(
+                o,
+                "model_file",
+                self.model_file,
+                "must be an existing .sdf or .urdf file",
+            )
+        P = self.positions
+        if not isinstance(P, (list, tuple)) or not P:
+            raise V.refuse(o, "positions", P, f"must be a list of rows of {n} numbers")
+        for row in P:
+            V.vector(o, "positions", row, n)
+        V.flag(o, "planar", self.planar)

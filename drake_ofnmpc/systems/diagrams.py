@@ -309,6 +309,7 @@ def _add_scene(builder, scenario, parts, meshcat):
         period=scenario.controller.delta,
         system=scenario.system,
         params=scenario.plant if user is None else None,
+        geometry=scenario.geometry,
     )
     sub = builder.AddSystem(scene.diagram)
     sub.set_name("meshcat_scene")
@@ -395,7 +396,7 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         builder.ExportOutput(
             parts["observer"].get_output_port_estimated_state(), "estimated_state"
         )
-    if meshcat is not None and scenario.system in ("flexible_joint", "two_link"):
+    if meshcat is not None and has_geometry(scenario):
         parts["scene"] = _add_scene(builder, scenario, parts, meshcat)
     diagram = builder.Build()
     diagram.set_name(
@@ -581,11 +582,35 @@ def simulate_state_feedback_twin(
     return simulate(twin, wall_limit=wall_limit)
 
 
+def has_geometry(scenario: Scenario) -> bool:
+    """Whether a scenario's system can be drawn: a built-in arm, or a user
+    system with a `geometry`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    bool
+        True if Meshcat and animation.html can draw it.
+    """
+    return scenario.system in ("flexible_joint", "two_link") or (
+        scenario.geometry is not None
+    )
+
+
 def check_buildable(scenario: Scenario) -> None:
     """Builds the closed loop once and discards it: a scenario whose blocks
     cannot be built (e.g. terminal ingredients that do not exist for these
-    weights and bounds) gives a ValueError here, before anything runs."""
+    weights and bounds, a geometry whose model does not fit its positions)
+    gives a ValueError here, before anything runs."""
     try:
+        if scenario.geometry is not None:
+            from .visualization import check_geometry
+
+            check_geometry(scenario.geometry)
         build_closed_loop(scenario)
     except ValueError:
         raise

@@ -31,7 +31,7 @@ from ..control.config import (  # noqa: F401 - part of the scenario schema
 )
 from ..estimation.config import ObserverConfig
 from ..models.flexible_joint import ManipulatorParams
-from .config import FaultConfig, UncertaintyConfig
+from .config import FaultConfig, GeometryConfig, UncertaintyConfig
 
 DYNAMICS = ("symbolic", "symbolic_raw", "python")
 PLANT_MODELS = ("closed_form", "multibody")
@@ -122,6 +122,9 @@ class Scenario:
     """Disturbance torque and measurement noise (none by default)."""
     faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
     """Injected faults (none by default)."""
+    geometry: GeometryConfig | None = None
+    """How a user system is drawn (Meshcat, animation.html); null: it is
+    not drawn. The built-in systems bring their own."""
 
     def validate(self) -> None:
         """Every field, and the resources the run will take (docs/limits.md);
@@ -163,6 +166,7 @@ class Scenario:
                     )
             self.observer.validate(r=r, m=m_out)
         V.vector(o, "X0", self.X0, n)
+        self._validate_geometry(o, model, n)
         self.uncertainty.validate()
         self.faults.validate()
         V.choice(o, "dynamics", self.dynamics, DYNAMICS)
@@ -183,6 +187,21 @@ class Scenario:
                 f"{duration / noise.noise_period:.3g} noise samples: must be "
                 f"≤ {V.MAX_NOISE_SAMPLES}"
             )
+
+    def _validate_geometry(self, o, model, n) -> None:
+        """A geometry is a user system's, and fits its n states."""
+        if self.geometry is None:
+            return
+        if model is None or self.system == "two_link":
+            raise ValueError(
+                f"{o}.geometry: system {self.system!r} brings its own geometry; "
+                "a geometry is for a user system"
+            )
+        if not isinstance(self.geometry, GeometryConfig):
+            raise ValueError(
+                f"{o}.geometry = {V.show(self.geometry)}: must be GeometryConfig or null"
+            )
+        self.geometry.validate(n)
 
     def _validate_manipulator(self, o) -> None:
         """The manipulator's own parameters (plant, model)."""
@@ -872,6 +891,12 @@ def _file_data(key: str):
         spec = file_data.get(field)
         if _from_folder(spec, base_dir) != spec:
             file_data = {**file_data, field: _from_folder(spec, base_dir)}
+    geometry = file_data.get("geometry")
+    if isinstance(geometry, dict) and isinstance(geometry.get("model_file"), str):
+        f = Path(geometry["model_file"])
+        if not f.is_absolute():
+            f = (Path(base_dir) / f).resolve()
+            file_data = {**file_data, "geometry": {**geometry, "model_file": str(f)}}
     system = file_data.get("system", "flexible_joint")
     builtin = None
     if base_name in BUILTIN_SCENARIOS:

@@ -1,4 +1,5 @@
-"""Meshcat scenes of the package's arms: the true configuration and the
+"""Meshcat scenes of the package's arms, and of a user system from the
+geometry it gives (`GeometryConfig`): the true configuration and the
 estimated one (translucent), replayed from a finished run or drawn live."""
 
 import numpy as np
@@ -10,8 +11,9 @@ from ..models.multibody import add_flexible_joint
 
 
 class AnimationScene:
-    """A geometry-only scene of the manipulator for Meshcat: the true
-    configuration (opaque) and the estimated one (translucent, alpha 0.3).
+    """A geometry-only scene for Meshcat: the true configuration (opaque)
+    and the estimated one (translucent, alpha 0.3) of the manipulator, the
+    two-link arm, or a user system's model (`geometry`).
 
     `record(t, X, Xhat)` replays logged states as a Meshcat recording at
     simulation time; `write_html(path)` saves it as a self-contained page.
@@ -26,16 +28,20 @@ class AnimationScene:
         period: float = 0.01,
         system: str = "flexible_joint",
         params=None,
+        geometry=None,
     ):
         from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
         from pydrake.math import RigidTransform
         from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-        if system not in ("flexible_joint", "two_link"):
+        if geometry is not None:
+            system = "user"
+        elif system not in ("flexible_joint", "two_link"):
             raise ValueError(
                 f"AnimationScene.system = {system!r}: must be 'flexible_joint' or "
-                "'two_link'"
+                "'two_link', or a user system with its geometry"
             )
+        self.geometry = geometry
         self.meshcat = meshcat if meshcat is not None else Meshcat()
         from pydrake.geometry import SceneGraph
 
@@ -47,6 +53,9 @@ class AnimationScene:
         self.system = system
         self._add_models(plant, params, estimate)
         plant.Finalize()
+        self.scene_graph = scene_graph
+        if geometry is not None and self.est is not None:
+            _translucent(plant, scene_graph, self.est, 0.3)
         to_pose = b.AddSystem(MultibodyPositionToGeometryPose(plant))
         self._plant_keepalive = plant
         b.Connect(
@@ -66,9 +75,15 @@ class AnimationScene:
         # q of the scene from (X, X̂) (public: build_closed_loop feeds the
         # same map in the live loop). The manipulator: θr and φ = θl − θr of
         # each copy; the arm: its link angles (q1, q2) = X[0:2].
-        self.n = 8 if system == "two_link" else 4
+        self.n = {"two_link": 8, "flexible_joint": 4}.get(system) or len(
+            geometry.positions[0]
+        )
         """Length of the state X each copy is drawn from."""
         self.positions_matrix = self._positions_matrix(plant)
+        if geometry is not None:
+            if geometry.planar:
+                self.meshcat.Set2dRenderMode(X_WC=RigidTransform([0.0, -1.0, 0.0]))
+            return
         reach = 2.2 if system == "two_link" else 1.6
         self.meshcat.Set2dRenderMode(
             X_WC=RigidTransform([0.0, -1.0, 0.0]),
@@ -80,7 +95,18 @@ class AnimationScene:
 
     def _add_models(self, plant, params, estimate):
         """The true copy of the arm and, with `estimate`, the translucent one."""
-        if self.system == "two_link":
+        if self.system == "user":
+
+            def add(name, alpha=1.0):
+                parser = Parser(plant, name)
+                (inst, *more) = parser.AddModels(self.geometry.model_file)
+                if more:
+                    raise ValueError(
+                        f"GeometryConfig.model_file = {self.geometry.model_file!r}: "
+                        f"holds {1 + len(more)} models, must hold one"
+                    )
+                return inst
+        elif self.system == "two_link":
             from ..models.two_link import two_link_sdf
 
             def add(name, alpha=1.0):
@@ -105,6 +131,9 @@ class AnimationScene:
         M = np.zeros((nq, 2 * self.n))
         for inst, off in ((self.true, 0), (self.est, self.n)):
             if inst is None:
+                continue
+            if self.system == "user":
+                M[:, off : off + self.n] = _instance_map(plant, inst, self.geometry)
                 continue
             if self.system == "two_link":
                 for i, joint in enumerate(("joint1", "joint2")):
@@ -176,3 +205,81 @@ class AnimationScene:
             "  window.requestAnimationFrame(tick);\n"
             "})();</script>\n"
         )
+
+
+def check_geometry(geometry) -> None:
+    """Parses a user system's model and checks that `positions` has one row
+    per position of it (a ValueError naming the model's positions if not),
+    without starting Meshcat.
+
+    Parameters
+    ----------
+    geometry : GeometryConfig
+        The geometry to check.
+    """
+    plant = MultibodyPlant(0.0)
+    try:
+        models = Parser(plant).AddModels(geometry.model_file)
+    except RuntimeError as err:
+        msg = (str(err).strip().splitlines() or ["cannot be parsed"])[0][:200]
+        raise ValueError(
+            f"GeometryConfig.model_file = {geometry.model_file!r}: {msg}"
+        ) from None
+    if len(models) != 1:
+        raise ValueError(
+            f"GeometryConfig.model_file = {geometry.model_file!r}: holds "
+            f"{len(models)} models, must hold one"
+        )
+    plant.Finalize()
+    _instance_map(plant, models[0], geometry)
+
+
+def _instance_map(plant, inst, geometry) -> np.ndarray:
+    """The columns of the scene's map for one copy: q_full = M X, where the
+    copy's own positions are geometry.positions · X."""
+    P = np.asarray(geometry.positions, float)
+    nq_i = plant.num_positions(inst)
+    if P.shape[0] != nq_i:
+        names = plant.GetPositionNames(inst, add_model_instance_prefix=False)
+        raise ValueError(
+            f"GeometryConfig.positions has {P.shape[0]} rows: the model "
+            f"{geometry.model_file!r} has {nq_i} positions ({', '.join(names)}); "
+            "a body not welded to the world adds 7 (weld its base in the file)"
+        )
+    M = np.zeros((plant.num_positions(), P.shape[1]))
+    for j in range(P.shape[1]):
+        q = np.zeros(M.shape[0])
+        plant.SetPositionsInArray(inst, P[:, j], q)  # fills q in place
+        M[:, j] = q
+    return M
+
+
+def _translucent(plant, scene_graph, inst, alpha) -> None:
+    """Gives every visual geometry of a model instance the opacity alpha."""
+    import logging
+
+    from pydrake.geometry import IllustrationProperties, Rgba, RoleAssign
+
+    inspector = scene_graph.model_inspector()
+    # Drake warns that a replaced role reaches a visualizer only if it is
+    # not initialised yet: this scene's is not even built
+    log = logging.getLogger("drake")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        for body in plant.GetBodyIndices(inst):
+            for gid in plant.GetVisualGeometriesForBody(plant.get_body(body)):
+                props = IllustrationProperties(inspector.GetIllustrationProperties(gid))
+                rgba = (
+                    props.GetProperty("phong", "diffuse")
+                    if props.HasProperty("phong", "diffuse")
+                    else Rgba(0.7, 0.7, 0.7, 1.0)
+                )
+                props.UpdateProperty(
+                    "phong", "diffuse", Rgba(rgba.r(), rgba.g(), rgba.b(), alpha)
+                )
+                scene_graph.AssignRole(
+                    plant.get_source_id(), gid, props, RoleAssign.kReplace
+                )
+    finally:
+        log.setLevel(level)

@@ -22,3 +22,9 @@ observer:
   sat_sigma: 20.0
 X0: [0.3, 0.0, 0.2, 0.0, 0.0]
 duration: 10.0
+geometry:                      # how animation.html and --meshcat draw it
+  model_file: chain3.urdf      # relative to this file's folder
+  positions:                   # (rotor, pendulum) = (x1, z1)
+    - [0, 0, 1, 0, 0]
+    - [1, 0, 0, 0, 0]
+  planar: true
