@@ -393,3 +393,34 @@ def test_the_full_noise_grid_holds_the_default_and_more():
     assert {k: v for k, v in COMPLETE.items() if k not in grown} == {
         k: v for k, v in FULL.items() if k not in grown
     }
+
+
+def test_a_run_validates_once_and_builds_its_loops_once(tmp_path, monkeypatch):
+    """`ofnmpc run` of an output-feedback scenario: the scenario validated
+    once, the closed loop built once (the check before staging is the run's
+    loop) and its state-feedback twin once, the terminal ingredients
+    computed at most once (the twin's controller shares them; a cache may
+    hold them already)."""
+    import drake_ofnmpc.control.controller as C
+    import drake_ofnmpc.systems.diagrams as D
+    from drake_ofnmpc.systems.scenario import Scenario
+
+    calls = {"validate": 0, "build": 0, "terminal": 0}
+
+    def counting(key, fn):
+        def wrapper(*a, **k):
+            calls[key] += 1
+            return fn(*a, **k)
+
+        return wrapper
+
+    monkeypatch.setattr(Scenario, "validate", counting("validate", Scenario.validate))
+    monkeypatch.setattr(D, "build_closed_loop", counting("build", D.build_closed_loop))
+    monkeypatch.setattr(
+        C,
+        "compute_terminal_ingredients",
+        counting("terminal", C.compute_terminal_ingredients),
+    )
+    argv = ["run", "--set", "duration=0.03", "--no-animation", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    assert calls["validate"] == 1 and calls["build"] == 2 and calls["terminal"] <= 1

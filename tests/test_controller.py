@@ -577,3 +577,16 @@ def test_two_simulators_of_one_diagram_share_nothing(mode):
         np.testing.assert_array_equal(X, alone)
         times = [r.t for r in ctrl.solve_log(sim.get_context())]
         np.testing.assert_allclose(times, delta * np.arange(20), rtol=0, atol=1e-12)
+
+
+def test_terminal_ingredients_are_shared_per_model_and_weights_not_beyond():
+    """Two controllers of one model and config get equal terminal
+    ingredients, each its own copy; another Q gives other ones."""
+    a, b = controller(), controller()
+    assert a.terminal is not b.terminal
+    np.testing.assert_array_equal(a.terminal.P, b.terminal.P)
+    assert a.terminal.alpha == b.terminal.alpha
+    a.terminal.alpha = -1.0  # a copy: the other controller's is untouched
+    assert b.terminal.alpha > 0 and controller().terminal.alpha > 0
+    other = NmpcController(ControllerConfig(Q=(2 * np.eye(4)).tolist()), MODEL)
+    assert np.abs(other.terminal.P - b.terminal.P).max() > 1e-3

@@ -135,20 +135,26 @@ def apply_delta_rule(args) -> None:
         print(f"ofnmpc {args.command}: {note}", file=sys.stderr)
 
 
-def checked_scenario(name_or_file, overrides, build=False, timeout=None):
-    """The validated scenario; build: also build its closed loop once (the
-    terminal ingredients and the observer), so that nothing fails after
-    staging. A scenario that runs user code is loaded in a child process
-    first (`check_user_code`)."""
+def checked_scenario(name_or_file, overrides, timeout=None):
+    """The validated scenario. A scenario that runs user code is loaded in a
+    child process first (`check_user_code`)."""
     if runs_user_code(name_or_file, overrides):
         check_user_code(name_or_file, overrides, timeout)
     try:
-        scenario = load_scenario(name_or_file, overrides)
-        if build:
-            from ..systems.diagrams import check_buildable
+        return load_scenario(name_or_file, overrides)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
 
-            check_buildable(scenario)
-        return scenario
+
+def checked_loop(name_or_file, overrides, timeout=None):
+    """(the validated scenario, its closed loop built once: the terminal
+    ingredients and the observer), so that nothing fails after staging and
+    the run does not build it again."""
+    scenario = checked_scenario(name_or_file, overrides, timeout)
+    from ..systems.diagrams import check_buildable
+
+    try:
+        return scenario, check_buildable(scenario, validate=False)
     except ValueError as err:
         raise UsageError(str(err)) from None
 

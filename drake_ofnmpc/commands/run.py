@@ -9,7 +9,7 @@ from pathlib import Path
 from ..systems.scenario import BUILTIN_SCENARIOS, MODES
 from .base import EXIT_RUN_FAILED, EXIT_USAGE, UsageError, positive_float, to_json
 from .common import (
-    checked_scenario,
+    checked_loop,
     force_option,
     output_dir,
     protected,
@@ -66,9 +66,7 @@ def main(args) -> int:
     from ..studies.experiments import run_experiment
     from ..systems.diagrams import fast_noise_note, has_geometry
 
-    scenario = checked_scenario(
-        args.scenario, args.set, build=True, timeout=args.timeout
-    )
+    scenario, loop = checked_loop(args.scenario, args.set, timeout=args.timeout)
     folder = output_dir(
         args.out if args.out is not None else default_run_folder(args.scenario),
         "run",
@@ -101,7 +99,12 @@ def main(args) -> int:
     summary = staged(
         folder,
         lambda stage: run_experiment(
-            scenario, stage, limit, animation=not args.no_animation, meshcat=meshcat
+            scenario,
+            stage,
+            limit,
+            animation=not args.no_animation,
+            meshcat=meshcat,
+            loop=loop if meshcat is None else None,  # (drawn live: built with it)
         ),
     )
     print(to_json(summary))
@@ -155,15 +158,14 @@ def example_main(
     set_option(p, "scenario override, e.g. controller.N=10 (repeatable)")
     args = p.parse_args(argv)
     try:
-        scenario = checked_scenario(
+        scenario, loop = checked_loop(
             scenario_name,
             [f"controller.mode={args.mode}", f"duration={args.duration}", *args.set],
-            build=True,
         )
         out = output_dir(args.out, "run", True)
     except UsageError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    summary = staged(out, lambda stage: run_experiment(scenario, stage))
+    summary = staged(out, lambda stage: run_experiment(scenario, stage, loop=loop))
     print(to_json(summary))
     return 0 if summary.get("status") == "ok" else EXIT_RUN_FAILED

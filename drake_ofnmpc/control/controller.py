@@ -44,6 +44,7 @@ while it lasts, else the LQR law saturated to U, and says so on
 import dataclasses
 import math
 import time
+import weakref
 
 import numpy as np
 from pydrake.common.value import Value
@@ -177,22 +178,44 @@ def _record_solve(diag, code, ok, res, fallback) -> None:
     diag[_D_MAX_ABS_U_PLAN] = float(np.abs(res.U).max()) if ok else math.nan
 
 
+_TERMINAL_CACHE: dict = {}
+"""id(model) -> (a weak reference to it, {what the ingredients depend on:
+TerminalIngredients}); an entry goes with its model."""
+
+
 def _terminal_for(config, model):
     """The terminal ingredients the config asks for (its level as
-    ``config.terminal_alpha`` says; a box terminal set samples it)."""
+    ``config.terminal_alpha`` says; a box terminal set samples it), computed
+    once per model, weights, bounds, κ fraction and level choice (a run's
+    state-feedback twin and a study's cases share them). Each controller
+    gets its own copy."""
     Q, R = config.weights(model.n, model.m)
     x_lo, x_hi = config.state_bounds(model.n)
-    return compute_terminal_ingredients(
-        model,
-        Q,
-        R,
-        config.input_bounds(model.m),
-        symmetric_state_bound(x_lo, x_hi),
-        config.kappa_fraction,
-        alpha=config.terminal_alpha
-        if config.terminal_set == "ellipsoid"
-        else "sampled",
+    u_bounds = config.input_bounds(model.m)
+    x_max = symmetric_state_bound(x_lo, x_hi)
+    alpha = config.terminal_alpha if config.terminal_set == "ellipsoid" else "sampled"
+    key = repr(
+        (
+            np.asarray(Q, float).tolist(),
+            np.asarray(R, float).tolist(),
+            np.asarray(u_bounds, float).tolist(),
+            None if x_max is None else np.asarray(x_max, float).tolist(),
+            float(config.kappa_fraction),
+            alpha,
+        )
     )
+    key += repr((id(model.dynamics), id(model.symbolic)))  # (fields replaced)
+    entry = _TERMINAL_CACHE.get(id(model))
+    if entry is None or entry[0]() is not model:
+        entry = (weakref.ref(model), {})
+        _TERMINAL_CACHE[id(model)] = entry
+        weakref.finalize(model, _TERMINAL_CACHE.pop, id(model), None)
+    per_model = entry[1]
+    if key not in per_model:
+        per_model[key] = compute_terminal_ingredients(
+            model, Q, R, u_bounds, x_max, config.kappa_fraction, alpha=alpha
+        )
+    return dataclasses.replace(per_model[key])
 
 
 def _solver_for(config, ocp, clock):

@@ -651,17 +651,20 @@ class SystemModel:
         -------
         PredictionModel
             The user's f for the NLP solvers (AutoDiffXd), the generated batch
-            functions for the SQP/RTI fast path.
+            functions for the SQP/RTI fast path. The same object at every call
+            (what the terminal ingredients are cached by).
         """
-        return PredictionModel(
-            n=self.n,
-            m=self.m,
-            dynamics=self.dynamics,
-            jacobians=self.jacobians,
-            dynamics_batch=self.f_batch,
-            jacobians_batch=self.jac_batch,
-            symbolic=(self.f_expr, list(self._X), list(self._U)),
-        )
+        if self.__dict__.get("_prediction") is None:
+            self._prediction = PredictionModel(
+                n=self.n,
+                m=self.m,
+                dynamics=self.dynamics,
+                jacobians=self.jacobians,
+                dynamics_batch=self.f_batch,
+                jacobians_batch=self.jac_batch,
+                symbolic=(self.f_expr, list(self._X), list(self._U)),
+            )
+        return self._prediction
 
     def normal_form(self, r: int | None = None):
         """The observer's normal form (docs/theory.md §4).

@@ -78,16 +78,18 @@ def run_experiment_result(
     wall_limit: float = float("inf"),
     animation: bool = True,
     meshcat=None,
+    loop=None,
 ):
     """Simulates `scenario`, writes its files to `out`; returns
     (result, summary dict); for output feedback the summary holds its
     state-feedback twin's under `state_feedback_twin`. summary.json is
     written last. animation: also
-    write animation.html; meshcat: draw the run live in it as well."""
+    write animation.html; meshcat: draw the run live in it as well; loop:
+    its closed loop, already built (`simulate`'s)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    result = simulate(scenario, wall_limit=wall_limit, meshcat=meshcat)
+    result = simulate(scenario, wall_limit=wall_limit, meshcat=meshcat, loop=loop)
     s = summary(result)
     ref = None
     if scenario.observer is not None and result.ok:
@@ -124,6 +126,7 @@ def run_experiment(
     wall_limit: float = float("inf"),
     animation: bool = True,
     meshcat=None,
+    loop=None,
 ) -> dict:
     """Simulates a scenario and writes every file of a run.
 
@@ -143,13 +146,16 @@ def run_experiment(
         Whether to write animation.html.
     meshcat : pydrake.geometry.Meshcat or None
         Draw the run in this Meshcat live.
+    loop : tuple or None
+        Its closed loop, already built (``check_buildable(scenario)``); None:
+        built here.
 
     Returns
     -------
     dict
         The summary (what summary.json holds).
     """
-    return run_experiment_result(scenario, out, wall_limit, animation, meshcat)[1]
+    return run_experiment_result(scenario, out, wall_limit, animation, meshcat, loop)[1]
 
 
 def write_npz(path, result: ClosedLoopResult, ref: ClosedLoopResult | None) -> None:

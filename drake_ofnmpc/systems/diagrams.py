@@ -329,7 +329,9 @@ def _add_scene(builder, scenario, parts, meshcat):
     return scene
 
 
-def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
+def build_closed_loop(
+    scenario: Scenario, log_substeps: int = 1, meshcat=None, validate: bool = True
+):
     """The Drake diagram of a scenario's closed loop.
 
     Output feedback if `scenario.observer` is set, state feedback otherwise.
@@ -348,6 +350,9 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         Draw the loop in this Meshcat while it runs (the true configuration,
         and the estimated one translucent). Its frames are published at the
         samples, so it never changes the integration.
+    validate : bool
+        Validate the scenario first; False: it is known valid (just loaded,
+        or derived from a valid one).
 
     Returns
     -------
@@ -357,7 +362,8 @@ def build_closed_loop(scenario: Scenario, log_substeps: int = 1, meshcat=None):
         Its named subsystems and loggers ('plant', 'controller', 'observer',
         'state_log', ...).
     """
-    scenario.validate()
+    if validate:
+        scenario.validate()
     builder = DiagramBuilder()
     plant = _add_plant(builder, scenario)
     user = scenario.system_model()
@@ -579,7 +585,9 @@ def simulate_state_feedback_twin(
     """The state-feedback loop with the same controller, δ, Q, R and true
     X(0) as an output-feedback scenario: its reference X_s (docs/theory.md §7)."""
     twin = dataclasses.replace(scenario, name="state_feedback_reference", observer=None)
-    return simulate(twin, wall_limit=wall_limit)
+    # valid as its output-feedback scenario is: built once, not validated again
+    loop = build_closed_loop(twin, validate=False)
+    return simulate(twin, wall_limit=wall_limit, loop=loop)
 
 
 def has_geometry(scenario: Scenario) -> bool:
@@ -601,17 +609,36 @@ def has_geometry(scenario: Scenario) -> bool:
     )
 
 
-def check_buildable(scenario: Scenario) -> None:
-    """Builds the closed loop once and discards it: a scenario whose blocks
-    cannot be built (e.g. terminal ingredients that do not exist for these
-    weights and bounds, a geometry whose model does not fit its positions)
-    gives a ValueError here, before anything runs."""
+def check_buildable(scenario: Scenario, validate: bool = True):
+    """Builds the closed loop once: a scenario whose blocks cannot be built
+    (e.g. terminal ingredients that do not exist for these weights and
+    bounds, a geometry whose model does not fit its positions) gives a
+    ValueError here, before anything runs.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    validate : bool
+        Validate it first; False: it is known valid (just loaded).
+
+    Returns
+    -------
+    tuple
+        ``build_closed_loop(scenario)``: (diagram, parts), for `simulate`'s
+        ``loop`` (so that a checked run is built once).
+
+    Raises
+    ------
+    ValueError
+        What cannot be built, in one line.
+    """
     try:
         if scenario.geometry is not None:
             from .visualization import check_geometry
 
             check_geometry(scenario.geometry)
-        build_closed_loop(scenario)
+        return build_closed_loop(scenario, validate=validate)
     except ValueError:
         raise
     except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:
@@ -794,6 +821,7 @@ def simulate(
     duration: float | None = None,
     wall_limit: float = math.inf,
     meshcat=None,
+    loop=None,
 ) -> ClosedLoopResult:
     """Builds and runs the closed loop of a scenario.
 
@@ -815,6 +843,10 @@ def simulate(
     meshcat : pydrake.geometry.Meshcat or None
         Draw the loop live in this Meshcat (see `build_closed_loop`; set
         ``simulator.target_realtime_rate`` to watch it).
+    loop : tuple or None
+        (diagram, parts) that ``build_closed_loop(scenario)`` returned for
+        this scenario (valid, as built), simulated in a new Context instead
+        of building it again; None: built here (with `meshcat`).
 
     Returns
     -------
@@ -830,12 +862,15 @@ def simulate(
         raise ValueError(
             f"simulate: scenario must be a Scenario, got {type(scenario).__name__}"
         )
-    scenario.validate()
+    if loop is None:
+        scenario.validate()
     T = _duration(scenario, duration)
     wall_limit = V.number(
         "simulate", "wall_limit", wall_limit, 0.0, math.inf, True, allow_inf=True
     )
-    diagram, parts = build_closed_loop(scenario, 1, meshcat=meshcat)
+    if loop is None:
+        loop = build_closed_loop(scenario, 1, meshcat=meshcat, validate=False)
+    diagram, parts = loop
     simulator = Simulator(diagram)
     ApplySimulatorConfig(simulator_config(scenario), simulator)
     context = simulator.get_mutable_context()
