@@ -22,15 +22,15 @@ import time
 from pathlib import Path
 
 from drake_ofnmpc.provenance import header
-from drake_ofnmpc.studies.engine import Engine
-from drake_ofnmpc.studies.sweep import (
+from drake_ofnmpc.studies.cases import (
     case_key,
     case_yaml,
     compute_case,
-    expand,
     run_cases,
     write_record,
 )
+from drake_ofnmpc.studies.engine import Engine
+from drake_ofnmpc.studies.sweep import expand
 
 
 def _mb(field: str) -> float:

@@ -55,14 +55,9 @@ from pathlib import Path
 import numpy as np
 
 from drake_ofnmpc.provenance import header
+from drake_ofnmpc.studies.cases import case_yaml, compute_case, run_cases, write_record
 from drake_ofnmpc.studies.engine import Engine, local_cluster
-from drake_ofnmpc.studies.sweep import (
-    case_yaml,
-    compute_case,
-    expand,
-    run_cases,
-    write_record,
-)
+from drake_ofnmpc.studies.sweep import expand
 
 SAME = ("cost", "final_state_norm", "max_abs_u", "max_state_err_vs_sf")
 SERIAL = "serial"
@@ -150,7 +145,7 @@ def one_worker(rounds: int) -> list[dict]:
     from distributed import Client, LocalCluster
 
     from drake_ofnmpc.studies import engine
-    from drake_ofnmpc.studies.sweep import compute_case
+    from drake_ofnmpc.studies.cases import compute_case
     from drake_ofnmpc.systems.scenario import load_scenario, scenario_to_yaml
 
     sc = load_scenario(
@@ -212,7 +207,7 @@ def one_worker(rounds: int) -> list[dict]:
 
 
 def study_setup(n: int, tmp: Path) -> dict:
-    from drake_ofnmpc.studies.sweep import case_key
+    from drake_ofnmpc.studies.cases import case_key
 
     xs = [round(-1.0 + 2.0 * i / max(1, n - 1), 9) for i in range(n)]
     t0 = time.perf_counter()
@@ -283,7 +278,7 @@ def _record(i):
 
 
 def case_store(n: int, tmp: Path) -> list[dict]:
-    from drake_ofnmpc.studies.sweep import read_record
+    from drake_ofnmpc.studies.cases import read_record
 
     recs = [_record(i) for i in range(n)]
     d = tmp / "files"

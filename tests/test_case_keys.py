@@ -1,4 +1,4 @@
-"""The case key (`studies/sweep.case_key`): every field of the resolved
+"""The case key (`studies/cases.case_key`): every field of the resolved
 scenario, the ball radius, the twin and the user's source are in it; how
 the scenario was reached (a built-in name or its saved file, the order of
 overrides, an override to the value already there) is not."""
@@ -9,7 +9,7 @@ import math
 import pytest
 import yaml
 
-from drake_ofnmpc.studies.sweep import case_key
+from drake_ofnmpc.studies.cases import case_key
 from drake_ofnmpc.systems.scenario import load_scenario, save_scenario, scenario_to_yaml
 
 CHOICES = {
@@ -72,7 +72,7 @@ def test_every_field_of_the_scenario_is_in_the_key(base):
 
 
 def test_the_ball_the_twin_the_versions_and_the_format_are_in_the_key(monkeypatch):
-    import drake_ofnmpc.studies.sweep as sweep
+    import drake_ofnmpc.studies.cases as sweep
 
     sc = load_scenario("output_feedback")
     keys = [

@@ -10,7 +10,8 @@ import pytest
 
 from drake_ofnmpc import load_scenario
 from drake_ofnmpc.cli import main
-from drake_ofnmpc.studies.sweep import read_table, run_case
+from drake_ofnmpc.studies.cases import run_case
+from drake_ofnmpc.studies.sweep import read_table
 
 
 def test_run_writes_files_that_load_back(tmp_path, capsys):

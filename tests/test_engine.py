@@ -17,6 +17,7 @@ pytest.importorskip("distributed")
 from distributed import Client  # noqa: E402
 
 from drake_ofnmpc.cli import main  # noqa: E402
+from drake_ofnmpc.studies.cases import case_yaml, run_cases  # noqa: E402
 from drake_ofnmpc.studies.engine import (  # noqa: E402
     WORKER_CONFIG,
     Engine,
@@ -25,7 +26,7 @@ from drake_ofnmpc.studies.engine import (  # noqa: E402
     run_tasks,
     worker_environment,
 )
-from drake_ofnmpc.studies.sweep import case_yaml, expand, run_cases  # noqa: E402
+from drake_ofnmpc.studies.sweep import expand  # noqa: E402
 from drake_ofnmpc.systems.scenario import scenario_from_yaml  # noqa: E402
 
 # deterministic metrics (timings excluded)

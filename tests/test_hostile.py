@@ -31,9 +31,10 @@ from drake_ofnmpc import (
     simulate,
 )
 from drake_ofnmpc.cli import main
+from drake_ofnmpc.studies.cases import run_case, run_cases
 from drake_ofnmpc.studies.engine import Engine
 from drake_ofnmpc.studies.montecarlo import make_cases
-from drake_ofnmpc.studies.sweep import parse_grid, run_case, run_cases
+from drake_ofnmpc.studies.sweep import parse_grid
 
 MODEL = PredictionModel.for_manipulator(ManipulatorParams())
 

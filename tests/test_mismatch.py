@@ -16,7 +16,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from drake_ofnmpc import load_scenario, simulate
-from drake_ofnmpc.studies.sweep import case_key
+from drake_ofnmpc.studies.cases import case_key
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "mismatch"

@@ -528,7 +528,7 @@ def test_a_relative_system_path_is_taken_from_the_scenario_folder_only(tmp_path)
 
 
 def test_editing_a_user_module_or_its_local_import_reruns_the_cases(tmp_path):
-    from drake_ofnmpc.studies.sweep import case_key
+    from drake_ofnmpc.studies.cases import case_key
     from drake_ofnmpc.systems.scenario import _SYSTEMS, load_scenario
 
     (tmp_path / "helper.py").write_text("K = 1.0\n")
@@ -578,7 +578,7 @@ def test_a_resumed_sweep_reruns_cases_of_an_edited_model(tmp_path):
     ],
 )
 def test_a_case_file_of_the_wrong_shape_is_recomputed(tmp_path, metrics):
-    from drake_ofnmpc.studies.sweep import run_cases
+    from drake_ofnmpc.studies.cases import run_cases
 
     cases = lambda: [{"values": {"v": 1}, "overrides": ["duration=0.02"]}]  # noqa: E731
     first = run_cases("state_feedback", cases(), tmp_path, Engine(jobs=1))
@@ -717,7 +717,7 @@ def test_a_sweep_killed_at_a_random_moment_and_resumed_equals_an_uninterrupted_o
 
 
 def test_a_case_file_that_is_a_folder_is_one_line_exit_3(tmp_path, capsys):
-    from drake_ofnmpc.studies.sweep import case_key
+    from drake_ofnmpc.studies.cases import case_key
     from drake_ofnmpc.systems.scenario import load_scenario
 
     out = tmp_path / "sw"

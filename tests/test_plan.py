@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 from drake_ofnmpc.cli import main
+from drake_ofnmpc.studies.cases import case_yaml, run_cases
 from drake_ofnmpc.studies.engine import Engine
-from drake_ofnmpc.studies.sweep import CasePlan, case_yaml, expand, run_cases
+from drake_ofnmpc.studies.sweep import CasePlan, expand
 from drake_ofnmpc.systems import scenario as scenario_module
 from drake_ofnmpc.systems.scenario import load_scenario, scenario_to_yaml
 

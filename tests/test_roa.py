@@ -149,7 +149,7 @@ def test_convergence_and_entry_use_the_2_norm_where_the_norms_disagree():
     and ‖X(T)‖₂ of a run (they differ by > 10 % here), the run has not
     converged; with r just above ‖X(T)‖₂ it has; the entry time is the
     2-norm's, from numpy on the simulated trajectory."""
-    from drake_ofnmpc.studies.sweep import run_case
+    from drake_ofnmpc.studies.cases import run_case
     from drake_ofnmpc.studies.verdicts import ball_entry_time
 
     over = ["duration=0.6", "observer=null"]

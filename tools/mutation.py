@@ -81,7 +81,11 @@ MODULES = {
     ),
     "sweep": (
         "drake_ofnmpc/studies/sweep.py",
-        ["tests/test_case_keys.py", "tests/test_outdir.py"],
+        ["tests/test_plan.py", "tests/test_cli.py"],
+    ),
+    "cases": (
+        "drake_ofnmpc/studies/cases.py",
+        ["tests/test_case_keys.py", "tests/test_outdir.py", "tests/test_plan.py"],
     ),
     "engine": (
         "drake_ofnmpc/studies/engine.py",

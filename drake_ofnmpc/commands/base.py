@@ -13,7 +13,7 @@ class UsageError(Exception):
 
 def to_json(data) -> str:
     """JSON with NaN/inf as null (strict JSON)."""
-    from ..studies.sweep import clean_json
+    from ..studies.cases import clean_json
 
     return json.dumps(clean_json(data), indent=2, allow_nan=False)
 

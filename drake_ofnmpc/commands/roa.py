@@ -67,8 +67,8 @@ def add_parser(sub, names: str) -> None:
 
 def main(args) -> int:
     """Runs the command; returns its exit code."""
+    from ..studies.cases import failed_count
     from ..studies.roa import roa_cases, run_roa, sentence
-    from ..studies.sweep import failed_count
 
     axes = None
     if args.axes:

@@ -48,8 +48,9 @@ def add_parser(sub, names: str) -> None:
 
 def main(args) -> int:
     """Runs the command; returns its exit code."""
+    from ..studies.cases import failed_count
     from ..studies.plots import heatmap
-    from ..studies.sweep import expand, failed_count, parse_grid, run_sweep
+    from ..studies.sweep import expand, parse_grid, run_sweep
 
     try:
         grid = parse_grid(args.grid)

@@ -18,7 +18,8 @@ import numpy as np
 from .. import validation as V
 from ..systems.scenario import load_scenario
 from .analysis import write_json
-from .sweep import CasePlan, run_cases, write_table
+from .cases import run_cases
+from .sweep import CasePlan, write_table
 
 METRICS = (
     "settling_time_s",

@@ -29,7 +29,8 @@ from .. import validation as V
 from ..control.ocp import symmetric_state_bound
 from ..systems.scenario import load_scenario
 from .analysis import channels, state_columns
-from .sweep import CasePlan, run_cases, write_table
+from .cases import run_cases
+from .sweep import CasePlan, write_table
 
 ESTIMATE_RULES = ("offset", "measured")
 METRICS = ("converged", "ball_entry_time_s", "cost", "hard_feasible_at_0")

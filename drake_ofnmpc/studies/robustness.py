@@ -17,9 +17,10 @@ computation delay. Each part is a set of cases run with `sweep.run_cases`
 import math
 from pathlib import Path
 
+from .cases import run_cases
 from .engine import Engine
 from .plots import heatmap
-from .sweep import run_cases, write_table
+from .sweep import write_table
 
 FULL = dict(
     duration=2.0,

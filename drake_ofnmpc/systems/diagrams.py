@@ -816,6 +816,21 @@ def _advance(simulator, scenario, T, monitor):
     return status, steps
 
 
+def _run_arguments(scenario, duration, wall_limit, validate):
+    """`simulate`'s arguments checked: (the duration, the wall-clock limit)."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(
+            f"simulate: scenario must be a Scenario, got {type(scenario).__name__}"
+        )
+    if validate:
+        scenario.validate()
+    T = _duration(scenario, duration)
+    wall_limit = V.number(
+        "simulate", "wall_limit", wall_limit, 0.0, math.inf, True, allow_inf=True
+    )
+    return T, wall_limit
+
+
 def simulate(
     scenario: Scenario,
     duration: float | None = None,
@@ -858,16 +873,7 @@ def simulate(
     ValueError
         Bad arguments, before anything is built.
     """
-    if not isinstance(scenario, Scenario):
-        raise ValueError(
-            f"simulate: scenario must be a Scenario, got {type(scenario).__name__}"
-        )
-    if loop is None:
-        scenario.validate()
-    T = _duration(scenario, duration)
-    wall_limit = V.number(
-        "simulate", "wall_limit", wall_limit, 0.0, math.inf, True, allow_inf=True
-    )
+    T, wall_limit = _run_arguments(scenario, duration, wall_limit, loop is None)
     if loop is None:
         loop = build_closed_loop(scenario, 1, meshcat=meshcat, validate=False)
     diagram, parts = loop
