@@ -529,7 +529,8 @@ def test_a_relative_system_path_is_taken_from_the_scenario_folder_only(tmp_path)
 
 def test_editing_a_user_module_or_its_local_import_reruns_the_cases(tmp_path):
     from drake_ofnmpc.studies.cases import case_key
-    from drake_ofnmpc.systems.scenario import _SYSTEMS, load_scenario
+    from drake_ofnmpc.systems.registry import _SYSTEMS
+    from drake_ofnmpc.systems.scenario import load_scenario
 
     (tmp_path / "helper.py").write_text("K = 1.0\n")
     s = user_scenario(tmp_path, extra="import helper")

@@ -308,4 +308,4 @@ def test_a_saturation_level_for_every_estimate():
     ):
         ObserverConfig(
             beta=[4.0, 6.0, 4.0, 1.0], initial_estimate=[0.0] * 6, sat_x=[1.0, 1.0]
-        ).validate(r=3)
+        ).validate(r=3, m=1)

@@ -1,25 +1,21 @@
-"""The thesis's scenarios as typed configuration (docs/theory.md §5, Tables 3.1, 3.2, 4.1).
-
-A `Scenario` holds everything one closed-loop run needs: the true plant's
-parameters, the model parameters the controller and observer are built from
-(``None``: the same as the plant), controller and observer settings, X(0), the
-duration and a Drake `SimulatorConfig`. Scenarios load and save through
-`pydrake.common.yaml`; `load_scenario` takes a built-in name or a YAML file and
-applies inline ``key=value`` overrides (dotted keys) on top.
+"""Scenarios in and out of YAML: `load_scenario` takes a built-in name or a
+YAML file and applies inline ``key=value`` overrides (dotted keys) on top,
+`save_scenario` / `scenario_to_yaml` write one back, `ScenarioResolver`
+resolves a study's cases from one base. The schema (`Scenario`) is in
+`schema.py` and the built-in systems and scenarios in `registry.py`; both
+are re-exported here, the one place to import the scenario API from.
+Scenarios load through Drake's typed YAML (`pydrake.common.yaml`).
 """
 
-import contextlib
 import copy
 import dataclasses
 import functools
-import sys
 import types
 import typing
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from .. import validation as V
 from ..control.config import (  # noqa: F401 - part of the scenario schema
@@ -29,436 +25,27 @@ from ..control.config import (  # noqa: F401 - part of the scenario schema
     ControllerConfig,
     SolverOption,
 )
-from ..estimation.config import ObserverConfig
-from ..models.flexible_joint import ManipulatorParams
-from .config import FaultConfig, GeometryConfig, UncertaintyConfig
-
-DYNAMICS = ("symbolic", "symbolic_raw", "python")
-PLANT_MODELS = ("closed_form", "multibody")
-INTEGRATION_SCHEMES = tuple(GetIntegrationSchemes())
-_UNION = (typing.Union, types.UnionType)
-
-
-def validate_simulator_config(cfg) -> None:
-    """A Drake SimulatorConfig that cannot hang or abort the simulation:
-    a known scheme, 0 < accuracy ≤ 1 (NaN would turn error control off),
-    max_step_size in [1e-9, 1e3] (0 never advances), start_time 0 (the
-    controller samples at t_i = iδ from 0)."""
-    o = "simulator"
-    if not isinstance(cfg, SimulatorConfig):
-        raise ValueError(f"{o} = {V.show(cfg)}: must be a SimulatorConfig")
-    V.choice(o, "integration_scheme", cfg.integration_scheme, INTEGRATION_SCHEMES)
-    V.number(o, "accuracy", cfg.accuracy, 1e-14, 1.0, lo_open=False)
-    V.number(o, "max_step_size", cfg.max_step_size, 1e-9, 1e3)
-    if not V.is_number(cfg.start_time) or cfg.start_time != 0:
-        raise ValueError(
-            f"{o}.start_time = {V.show(cfg.start_time)}: must be 0 (the controller "
-            "samples at t_i = iδ from 0)"
-        )
-    V.number(o, "target_realtime_rate", cfg.target_realtime_rate, 0.0, 1e6)
-    V.flag(o, "use_error_control", cfg.use_error_control)
-    V.flag(o, "publish_every_time_step", cfg.publish_every_time_step)
-
-
-@dataclasses.dataclass
-class Scenario:
-    """One closed-loop experiment."""
-
-    name: str = "state_feedback"
-    """Label used in reports and file names."""
-    system: str = "flexible_joint"
-    """The system: 'flexible_joint' (the manipulator of docs/theory.md §1,
-    with `plant` and `model` parameters), 'two_link' (the two-link arm of
-    docs/theory.md §9, m = 2), or a user's model as
-    'package.module:function' or 'path/to/file.py:function' (relative to
-    the scenario file's folder only; to the working folder in a `--set`),
-    the function returning a `SystemModel`. For a user
-    model the controller's and observer's defaults follow its size (Q = I_n,
-    R = I_m, no state bounds, the QIH ellipsoid as terminal set, a zero
-    initial estimate) and output feedback needs its states ordered
-    (z1, z2, x1, …, x_r) with y = x1 (`SystemModel.normal_form`)."""
-    plant_system: str | None = None
-    """Model mismatch for a user's system: the true plant as another
-    'package.module:function' or 'path/to/file.py:function' returning a
-    `SystemModel` of the same numbers of states, inputs and outputs; the
-    controller and the observer keep `system`. None: the plant is `system`.
-    (The manipulator's mismatch is `plant` beside `model`.)"""
-    plant: ManipulatorParams = dataclasses.field(default_factory=ManipulatorParams)
-    """True plant parameters (Table 3.1)."""
-    model: ManipulatorParams | None = None
-    """Parameters the controller and observer are built from (None: = plant)."""
-    controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
-    """The NMPC controller's settings (docs/theory.md §2, §3)."""
-    observer: ObserverConfig | None = None
-    """None: state feedback (X measured); else output feedback from y = x1."""
-    X0: list[float] = dataclasses.field(default_factory=lambda: [0.9, 0.0, 0.9, 0.0])
-    """Initial plant state (z1, z2, x1, x2)."""
-    duration: float = 10.0
-    """Simulated time [s]."""
-    simulator: SimulatorConfig = dataclasses.field(default_factory=SimulatorConfig)
-    """Integrator settings (Drake SimulatorConfig)."""
-    restart_integrator: bool = True
-    """Re-initialise the integrator at every controller sample, where the
-    held input jumps (`IntegratorBase.Initialize()`; the step size carries
-    over): the implicit integrators then start each sample with a fresh
-    Jacobian instead of one reused from many steps back. Without it radau3
-    holds ~5-10 µs steps on the output-feedback loop for stretches of
-    ~50 ms, and the region-of-attraction grid's wall time grows with them
-    (`simulate`; measured by benchmarks/roa_walltime.py, with and without
-    the restart, in docs/benchmarks/roa_walltime.md)."""
-    dynamics: str = "symbolic"
-    """How plant and observer are evaluated: 'symbolic' (the same equations
-    as Drake symbolic expressions, run in C++; the observer's peaking states
-    in asinh coordinates), 'symbolic_raw' (the same without the change of
-    coordinates) or 'python' (LeafSystems, raw coordinates)."""
-    plant_model: str = "closed_form"
-    """The true plant: 'closed_form' (the equations of docs/theory.md §1, as
-    `dynamics` says) or 'multibody' (Drake's MultibodyPlant of the package's
-    SDF model, `models.multibody.MultibodyFlexibleJointManipulator`; the
-    controller and observer keep their model)."""
-    uncertainty: UncertaintyConfig = dataclasses.field(
-        default_factory=UncertaintyConfig
-    )
-    """Disturbance torque and measurement noise (none by default)."""
-    faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
-    """Injected faults (none by default)."""
-    geometry: GeometryConfig | None = None
-    """How a user system is drawn (Meshcat, animation.html); null: it is
-    not drawn. The built-in systems bring their own."""
-
-    def validate(self) -> None:
-        """Every field, and the resources the run will take (docs/limits.md);
-        raises a ValueError naming the first problem."""
-        o = "Scenario"
-        V.text(o, "name", self.name)
-        V.text(o, "system", self.system, max_len=500)
-        model = self.system_model()
-        if model is None:
-            if self.plant_system is not None:
-                raise ValueError(
-                    f"{o}.plant_system = {self.plant_system!r}: applies to a user's "
-                    "system; the manipulator's model mismatch is `plant` beside "
-                    "`model`"
-                )
-            self._validate_manipulator(o)
-            n, m = 4, 1
-        else:
-            self._validate_user_system(o)
-            n, m = model.n, model.m
-        if not isinstance(self.controller, ControllerConfig):
-            raise ValueError(
-                f"{o}.controller = {V.show(self.controller)}: must be ControllerConfig"
-            )
-        self.controller.validate(n=n, m=m)
-        if self.observer is not None:
-            if not isinstance(self.observer, ObserverConfig):
-                raise ValueError(
-                    f"{o}.observer = {V.show(self.observer)}: must be ObserverConfig or null"
-                )
-            r, m_out = 2, 1
-            if model is not None:
-                nf = model.normal_form()
-                r, m_out = nf.r, nf.m
-                if model.p != nf.m:
-                    raise ValueError(
-                        f"{o}.observer: needs {nf.m} outputs (y = x_1), the model "
-                        f"has {model.p}"
-                    )
-            self.observer.validate(r=r, m=m_out)
-        V.vector(o, "X0", self.X0, n)
-        self._validate_geometry(o, model, n)
-        self.uncertainty.validate()
-        self.faults.validate()
-        V.choice(o, "dynamics", self.dynamics, DYNAMICS)
-        V.choice(o, "plant_model", self.plant_model, PLANT_MODELS)
-        duration = V.positive(o, "duration", self.duration, hi=1e5)
-        V.flag(o, "restart_integrator", self.restart_integrator)
-        validate_simulator_config(self.simulator)
-        samples = duration / self.controller.delta
-        if samples > V.MAX_SAMPLES:
-            raise ValueError(
-                f"{o}.duration / controller.delta = {samples:.3g} samples: must be "
-                f"≤ {V.MAX_SAMPLES}"
-            )
-        noise = self.uncertainty
-        if noise.noise_std > 0 and duration / noise.noise_period > V.MAX_NOISE_SAMPLES:
-            raise ValueError(
-                f"{o}.duration / uncertainty.noise_period = "
-                f"{duration / noise.noise_period:.3g} noise samples: must be "
-                f"≤ {V.MAX_NOISE_SAMPLES}"
-            )
-
-    def _validate_geometry(self, o, model, n) -> None:
-        """A geometry is a user system's, and fits its n states."""
-        if self.geometry is None:
-            return
-        if model is None or self.system == "two_link":
-            raise ValueError(
-                f"{o}.geometry: system {self.system!r} brings its own geometry; "
-                "a geometry is for a user system"
-            )
-        if not isinstance(self.geometry, GeometryConfig):
-            raise ValueError(
-                f"{o}.geometry = {V.show(self.geometry)}: must be GeometryConfig or null"
-            )
-        self.geometry.validate(n)
-
-    def _validate_manipulator(self, o) -> None:
-        """The manipulator's own parameters (plant, model)."""
-        if not isinstance(self.plant, ManipulatorParams):
-            raise ValueError(
-                f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams"
-            )
-        self.plant.validate()
-        if self.model is not None:
-            if not isinstance(self.model, ManipulatorParams):
-                raise ValueError(
-                    f"{o}.model = {V.show(self.model)}: must be ManipulatorParams or null"
-                )
-            self.model.validate()
-
-    def _validate_user_system(self, o) -> None:
-        """What does not apply to a user's system is refused."""
-        if self.plant != ManipulatorParams() or self.model is not None:
-            raise ValueError(
-                f"{o}.plant/model: the manipulator's parameters do not apply to "
-                f"system {self.system!r} (model mismatch: give the true plant as "
-                "another system in plant_system)"
-            )
-        if self.plant_system is not None:
-            V.text(o, "plant_system", self.plant_system, max_len=500)
-            model, plant = self.system_model(), self.plant_system_model()
-            for what, a, b in (
-                ("states", model.n, plant.n),
-                ("inputs", model.m, plant.m),
-                ("outputs", model.p, plant.p),
-            ):
-                if a != b:
-                    raise ValueError(
-                        f"{o}.plant_system = {self.plant_system!r}: has {b} {what}, "
-                        f"system {self.system!r} has {a}; the plant must have the "
-                        "model's states, inputs and outputs"
-                    )
-        if self.dynamics == "python" or self.plant_model != "closed_form":
-            raise ValueError(
-                f"{o}.dynamics/plant_model: system {self.system!r} runs as its "
-                "generated Drake system (dynamics symbolic, plant_model closed_form)"
-            )
-        u = self.uncertainty
-        if u.disturbance_offset or u.disturbance_amplitude:
-            raise ValueError(
-                f"{o}.uncertainty.disturbance_*: system {self.system!r} has no "
-                "disturbance input"
-            )
-
-    def system_model(self):
-        """The `SystemModel` of a user system.
-
-        Returns
-        -------
-        SystemModel or None
-            The model `system` names; None for 'flexible_joint'.
-        """
-        if self.system == "flexible_joint":
-            return None
-        return resolve_system(self.system)
-
-    def plant_system_model(self):
-        """The `SystemModel` of the true plant.
-
-        Returns
-        -------
-        SystemModel or None
-            `plant_system`'s model if set, else `system_model()`'s (None for
-            'flexible_joint').
-        """
-        if self.plant_system is None:
-            return self.system_model()
-        return resolve_system(self.plant_system, what="Scenario.plant_system")
-
-    def user_systems(self) -> list:
-        """The user systems a run of this scenario loads.
-
-        Returns
-        -------
-        list of str
-            The specs of `system` and `plant_system` that name user code.
-        """
-        out = [] if self.system == "flexible_joint" else [self.system]
-        if self.plant_system is not None:
-            out.append(self.plant_system)
-        return out
-
-    @property
-    def model_params(self) -> ManipulatorParams:
-        return self.plant if self.model is None else self.model
-
-
-_SYSTEMS: dict = {}
-
-BUILTIN_SYSTEMS: dict[str, str] = {
-    "two_link": "drake_ofnmpc.models.two_link:two_link_model",
-}
-"""Systems of the package that run through the model interface, by name
-(docs/theory.md §9: the two-link flexible-joint arm, m = 2)."""
-
-
-def resolve_system(spec: str, base_dir=None, what: str = "Scenario.system"):
-    """The SystemModel named by 'package.module:function' or
-    'path/to/file.py:function' (a relative path is taken from base_dir, else
-    the current folder); cached per process. ValueError naming the problem."""
-    import importlib
-    import importlib.util
-
-    from ..models.interface import SystemModel
-
-    o = what
-    if isinstance(spec, str) and spec in BUILTIN_SYSTEMS:
-        spec = BUILTIN_SYSTEMS[spec]
-    if not isinstance(spec, str) or spec.count(":") != 1:
-        raise ValueError(
-            f"{o} = {V.show(spec)}: must be 'flexible_joint', a built-in system "
-            f"({', '.join(BUILTIN_SYSTEMS)}), 'package.module:function' or "
-            "'file.py:function'"
-        )
-    key = (spec, str(base_dir))
-    if key in _SYSTEMS:
-        return _SYSTEMS[key]
-    mod_name, fn_name = spec.split(":")
-    try:
-        if mod_name.endswith(".py"):
-            path = Path(mod_name)
-            if not path.is_absolute():  # the scenario file's folder only
-                path = (Path(base_dir) if base_dir else Path.cwd()) / path
-            if not path.is_file():
-                raise ValueError(f"{o} = {V.show(spec)}: no file {path}")
-            ms = importlib.util.spec_from_file_location(
-                f"_ofnmpc_user_{path.stem}", path
-            )
-            module = importlib.util.module_from_spec(ms)
-            # as `python file.py` would: the file's folder first on the
-            # path while it runs, so that it imports the modules beside it
-            sys.path.insert(0, str(path.parent))
-            try:
-                ms.loader.exec_module(module)
-            finally:
-                with contextlib.suppress(ValueError):
-                    sys.path.remove(str(path.parent))
-        else:
-            module = importlib.import_module(mod_name)
-    except ValueError:
-        raise
-    except BaseException as err:  # SystemExit, KeyboardInterrupt included
-        msg = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
-        if isinstance(err, (SystemExit, KeyboardInterrupt)):
-            msg = f"it raised {type(err).__name__}({str(err)[:100]})"
-        raise ValueError(
-            f"{o} = {V.show(spec)}: cannot import {mod_name!r} ({msg})"
-        ) from None
-    fn = getattr(module, fn_name, None)
-    if not callable(fn):
-        raise ValueError(
-            f"{o} = {V.show(spec)}: {mod_name!r} has no function {fn_name!r}"
-        )
-    try:
-        model = fn()
-    except ValueError:
-        raise
-    except BaseException as err:  # SystemExit, KeyboardInterrupt included
-        msg = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
-        raise ValueError(
-            f"{o} = {V.show(spec)}: {fn_name}() raised {type(err).__name__}: {msg}"
-        ) from None
-    if not isinstance(model, SystemModel):
-        raise ValueError(
-            f"{o} = {V.show(spec)}: {fn_name}() returned {type(model).__name__}, "
-            "must return a SystemModel"
-        )
-    _SYSTEMS[key] = model
-    return model
-
-
-def _simulator(scheme: str, accuracy: float) -> SimulatorConfig:
-    """Error-controlled integration at `accuracy`, steps ≤ δ = 0.01 s, as
-    fast as possible, publishing only at the controller's samples."""
-    sim = SimulatorConfig()
-    sim.integration_scheme = scheme
-    sim.accuracy = accuracy
-    sim.max_step_size = 0.01
-    sim.use_error_control = True
-    sim.target_realtime_rate = 0.0
-    sim.publish_every_time_step = False
-    return sim
-
-
-def user_system_scenario(spec: str, base_dir=None) -> Scenario:
-    """Defaults for a user's system, sized by its model: Q = I_n, R = I_m, no
-    state bounds, the QIH ellipsoid with its penalty, X0 = 0, radau3 at 1e-6
-    (the observer is stiff), 5 s."""
-    model = resolve_system(spec, base_dir)
-    sim = _simulator("radau3", 1e-6)
-    return Scenario(
-        name=model.name,
-        system=spec,
-        controller=ControllerConfig(
-            Q=np.eye(model.n).tolist(),
-            R=np.eye(model.m).tolist(),
-            x_max=None,
-            terminal_set="ellipsoid",
-            terminal_box=[1.0] * model.n,
-        ),
-        observer=None,
-        X0=[0.0] * model.n,
-        duration=5.0,
-        simulator=sim,
-    )
-
-
-def builtin_scenario_text(name: str) -> str:
-    """The YAML file of the built-in scenario `name`, as shipped in the
-    package (drake_ofnmpc/scenarios/<name>.yaml): every field written out,
-    with a comment saying where its values come from."""
-    if name not in BUILTIN_NAMES:
-        raise ValueError(
-            f"scenario {V.show(name)}: not a built-in name ({', '.join(BUILTIN_NAMES)})"
-        )
-    return _builtin_text(name)
-
-
-@functools.cache
-def _builtin_text(name: str) -> str:
-    from importlib import resources
-
-    return (
-        resources.files("drake_ofnmpc")
-        .joinpath("scenarios", f"{name}.yaml")
-        .read_text(encoding="utf-8")
-    )
-
-
-def _builtin(name: str) -> Scenario:
-    """A fresh Scenario of the built-in `name`, from its packaged file."""
-    scenario = yaml_load_typed(schema=Scenario, data=_builtin_text(name))
-    scenario.validate()
-    return scenario
-
-
-BUILTIN_NAMES = (
-    "state_feedback",
-    "output_feedback",
-    "encoder_noise",
-    "two_link",
-    "two_link_output_feedback",
+from ..estimation.config import ObserverConfig  # noqa: F401
+from ..models.flexible_joint import ManipulatorParams  # noqa: F401
+from .config import FaultConfig, GeometryConfig, UncertaintyConfig  # noqa: F401
+from .registry import (  # noqa: F401 - the scenario API in one place
+    BUILTIN_NAMES,
+    BUILTIN_SCENARIOS,
+    BUILTIN_SYSTEMS,
+    builtin_scenario_text,
+    builtin_text,
+    resolve_system,
+    user_system_scenario,
 )
-"""The built-in scenarios, each a YAML file in drake_ofnmpc/scenarios/:
-state_feedback (chapter 3.6, Tables 3.1-3.2), output_feedback (chapter
-4.5, Table 4.1), encoder_noise (output_feedback read by a 10 kHz encoder),
-two_link and two_link_output_feedback (the two-link arm, docs/theory.md §9)."""
+from .schema import (  # noqa: F401
+    DYNAMICS,
+    INTEGRATION_SCHEMES,
+    PLANT_MODELS,
+    Scenario,
+    validate_simulator_config,
+)
 
-BUILTIN_SCENARIOS: dict[str, typing.Callable[[], Scenario]] = {
-    name: functools.partial(_builtin, name) for name in BUILTIN_NAMES
-}
-"""name -> a function that returns a fresh Scenario of that built-in."""
+_UNION = (typing.Union, types.UnionType)
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -900,7 +487,7 @@ def _file_data(key: str):
     system = file_data.get("system", "flexible_joint")
     builtin = None
     if base_name in BUILTIN_SCENARIOS:
-        builtin = _fast_load(_builtin_text(base_name))
+        builtin = _fast_load(builtin_text(base_name))
     if builtin is not None and builtin.get("system", "flexible_joint") == system:
         data = builtin  # e.g. a file on top of 'two_link'
     elif system != "flexible_joint":
@@ -915,7 +502,7 @@ def _file_data(key: str):
                 "initial_estimate": [0.0] * (um.n + um.m),  # m(r + 3)
             }
     else:
-        data = _fast_load(_builtin_text("state_feedback"))
+        data = _fast_load(builtin_text("state_feedback"))
     return _merge(data, file_data), file_data
 
 
@@ -955,7 +542,7 @@ def load_scenario(
     key = str(name_or_file)
     file_data: dict = {}
     if key in BUILTIN_SCENARIOS:
-        data = _fast_load(_builtin_text(key))
+        data = _fast_load(builtin_text(key))
     else:
         data, file_data = _file_data(key)
     data = _apply_overrides(data, overrides)
