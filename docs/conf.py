@@ -75,13 +75,14 @@ def _generated_constructors() -> set:
     parameters are documented where the generator reads them. A dataclass
     documents each field by the string under it (Sphinx renders those as
     attributes; tests/test_api_docs.py requires one for every field); an
-    enum, a namedview and a Drake template system (whose signature is
+    enum, a typing.Protocol, a namedview and a Drake template system (whose signature is
     pydrake's ``*args``; its Parameters section is written) have no
     signature of their own to check against. A namedview's members are
     pydrake's own, and excluded with it."""
     import dataclasses
     import enum
     import importlib
+    import typing
 
     from pydrake.common.containers import NamedViewBase
 
@@ -100,7 +101,11 @@ def _generated_constructors() -> set:
                 # its members too: pydrake's generated properties, whose
                 # source numpydoc's validation cannot locate
                 names.add(rf"\.{name}(\.|$)")
-            elif dataclasses.is_dataclass(obj) or issubclass(obj, enum.Enum):
+            elif (
+                dataclasses.is_dataclass(obj)
+                or issubclass(obj, enum.Enum)
+                or typing.Protocol in obj.__mro__  # typing's generated __init__
+            ):
                 names.add(rf"\.{name}$")
             elif templated:
                 names.add(rf"\.{name}$")

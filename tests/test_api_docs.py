@@ -191,11 +191,14 @@ def test_the_exclusions_are_generated_constructors_and_drake_accessors():
 
 def _own_init(cls) -> bool:
     """The class's constructor is written in its own source (not generated
-    by dataclasses, enum or a Drake template)."""
+    by dataclasses, enum, typing.Protocol or a Drake template)."""
     import dataclasses
     import enum
+    import typing
 
     if dataclasses.is_dataclass(cls) or issubclass(cls, enum.Enum):
+        return False
+    if typing.Protocol in cls.__mro__:
         return False
     if "𝓣" in cls.__name__:
         return False

@@ -49,7 +49,6 @@ def add_parser(sub, names: str) -> None:
 def main(args) -> int:
     """Runs the command; returns its exit code."""
     from ..studies.cases import failed_count
-    from ..studies.plots import heatmap
     from ..studies.sweep import expand, parse_grid, run_sweep
 
     try:
@@ -67,7 +66,7 @@ def main(args) -> int:
     bar = CaseProgress("sweep")
 
     def work(stage):
-        rows = run_sweep(
+        return run_sweep(
             args.scenario,
             args.set,
             grid,
@@ -77,23 +76,8 @@ def main(args) -> int:
             progress=bar,
             cases=cases,
             table_dir=stage,
+            maps=True,
         )
-        keys = list(grid)
-        if len(keys) == 2 and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool)
-            for k in keys
-            for v in grid[k]
-        ):
-            for metric in (
-                "cost",
-                "settling_time_s",
-                "ball_entry_time_s",
-                "max_state_err_vs_sf",
-                "max_abs_u",
-            ):
-                if any(metric in r for r in rows):
-                    heatmap(stage / f"{metric}.png", rows, keys[0], keys[1], metric)
-        return rows
 
     rows = staged(folder, work)
     failed = failed_count(rows)

@@ -10,7 +10,9 @@ reproducible and resumable):
 - measurement noise of std noise_std with noise seed seed + i.
 """
 
+import dataclasses
 import math
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +20,7 @@ import numpy as np
 from .. import validation as V
 from ..systems.scenario import load_scenario
 from .analysis import write_json
-from .cases import run_cases
+from .study import run_study
 from .sweep import CasePlan, write_table
 
 METRICS = (
@@ -172,16 +174,88 @@ def _statistics(rows):
     return stats, counts
 
 
-def _write_results(dest, rows, settings) -> dict:
-    """montecarlo.csv, montecarlo.json (returned) and distributions.png."""
-    from .plots import histograms
+@dataclasses.dataclass(frozen=True)
+class MonteCarloDraws:
+    """What a Monte Carlo study draws, and how many times (`make_cases`)."""
 
-    write_table(dest / "montecarlo.csv", rows)
-    stats, counts = _statistics(rows)
-    summary = dict(settings=settings, stats=stats, counts=counts)
-    write_json(dest / "montecarlo.json", summary)
-    histograms(dest / "distributions.png", rows, METRICS)
-    return summary
+    n: int
+    """The number of cases."""
+    seed: int = 0
+    """The seed the cases are drawn with."""
+    noise_std: float = 0.0
+    """The measurement noise's σ (every case, its own noise seed)."""
+    disturbance: float = 0.0
+    """A constant torque drawn in ±disturbance."""
+    mismatch: float = 0.0
+    """The model's parameters drawn in ±mismatch (relative)."""
+    x0_spread: float = 0.0
+    """X(0) shifted by up to ±x0_spread per drawn entry."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MonteCarloStudy:
+    """Seeded random cases (the `study.Study` of `ofnmpc montecarlo`)."""
+
+    base: typing.Any
+    """The scenario: a built-in name or a YAML file."""
+    fixed: tuple
+    """The ``key=value`` overrides of every case."""
+    draws: MonteCarloDraws
+    """What is drawn."""
+    ball_radius: float = 0.05
+    """The radius of the ball ‖X‖₂ ≤ r whose entry the metrics time."""
+    twin: bool = True
+    """Also run each output-feedback case's state-feedback twin."""
+
+    def plan(self) -> CasePlan:
+        """The drawn cases (`make_cases`).
+
+        Returns
+        -------
+        CasePlan
+            The cases, the same draws at every iteration.
+        """
+        return make_cases(self.base, list(self.fixed), **dataclasses.asdict(self.draws))
+
+    def tabulate(self, rows, folder) -> dict:
+        """montecarlo.csv and montecarlo.json.
+
+        Parameters
+        ----------
+        rows : list of dict
+            One per case.
+        folder : pathlib.Path
+            Where they go.
+
+        Returns
+        -------
+        dict
+            What montecarlo.json holds (settings, stats, counts).
+        """
+        write_table(folder / "montecarlo.csv", rows)
+        stats, counts = _statistics(rows)
+        settings = dict(
+            base=str(self.base),
+            fixed=list(self.fixed),
+            **dataclasses.asdict(self.draws),
+        )
+        summary = dict(settings=settings, stats=stats, counts=counts)
+        write_json(folder / "montecarlo.json", summary)
+        return summary
+
+    def figures(self, rows, folder) -> None:
+        """distributions.png: a histogram per metric.
+
+        Parameters
+        ----------
+        rows : list of dict
+            The table's rows.
+        folder : pathlib.Path
+            Where it goes.
+        """
+        from .plots import histograms
+
+        histograms(folder / "distributions.png", rows, METRICS)
 
 
 def run_montecarlo(
@@ -244,9 +318,5 @@ def run_montecarlo(
         mismatch=mismatch,
         x0_spread=x0_spread,
     )
-    if cases is None:
-        cases = make_cases(base, fixed, **draws)
-    rows = run_cases(base, cases, out, engine, progress=progress)
-    dest = Path(stage) if stage is not None else out
-    settings = dict(base=str(base), fixed=list(fixed), **draws)
-    return _write_results(dest, rows, settings)
+    study = MonteCarloStudy(base, tuple(fixed), MonteCarloDraws(**draws))
+    return run_study(study, out, engine, progress, stage, cases)

@@ -19,8 +19,10 @@ Output feedback needs a rule for the initial estimate; `estimate`:
 - "measured": x̂1(0) = y(0) (the measured output), every other estimate 0.
 """
 
+import dataclasses
 import math
 import time
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +31,7 @@ from .. import validation as V
 from ..control.ocp import symmetric_state_bound
 from ..systems.scenario import load_scenario
 from .analysis import channels, state_columns
-from .cases import run_cases
+from .study import run_study
 from .sweep import CasePlan, write_table
 
 ESTIMATE_RULES = ("offset", "measured")
@@ -119,21 +121,98 @@ def _estimate(sc, X0, m, rule):
     return w
 
 
-def _write_maps(folder, rows, ax, loop) -> None:
-    """roa.csv and a map per metric of one loop's cases."""
-    from .plots import label, roa_map
+@dataclasses.dataclass
+class RoaStudy:
+    """One loop's region-of-attraction map (the `study.Study` of `ofnmpc
+    roa`, once per loop): closed loops from a grid of initial states over
+    a 2-D slice of the state (`roa_cases`)."""
 
-    folder.mkdir(parents=True, exist_ok=True)
-    write_table(folder / "roa.csv", rows)
-    for metric in METRICS:
-        roa_map(
-            folder / f"{metric}.png",
-            rows,
-            ax[0],
-            ax[1],
-            metric,
-            f"{label(metric)} ({loop} feedback)",
-        )
+    base: typing.Any
+    """The scenario: a built-in name or a YAML file."""
+    fixed: tuple = ()
+    """The ``key=value`` overrides of every case."""
+    loop: str = "state"
+    """'state' or 'output' feedback."""
+    axes: typing.Any = None
+    """The two states of the slice, by name; None: the scenario's default."""
+    n: int = 21
+    """Points per axis."""
+    lo: typing.Any = None
+    """The lower end of both axes; None: each state's bound."""
+    hi: typing.Any = None
+    """The upper end; None: each state's bound."""
+    estimate: str = "offset"
+    """The output-feedback loop's initial estimate (`ESTIMATE_RULES`)."""
+    ball_radius: float = 0.05
+    """Convergence: ‖X(T)‖₂ below this radius."""
+    twin: bool = False
+    """A map runs no state-feedback twins."""
+    planned: typing.Any = None
+    """``roa_cases(...)`` of these settings, when made already (plan reuses
+    it)."""
+
+    def plan(self) -> CasePlan:
+        """The grid's cases (`roa_cases`, made once).
+
+        Returns
+        -------
+        CasePlan
+            The cases.
+        """
+        if self.planned is None:
+            self.planned = roa_cases(
+                self.base,
+                list(self.fixed),
+                self.axes,
+                self.n,
+                self.lo,
+                self.hi,
+                self.loop,
+                self.estimate,
+            )
+        return self.planned[0]
+
+    def tabulate(self, rows, folder) -> dict:
+        """roa.csv.
+
+        Parameters
+        ----------
+        rows : list of dict
+            One per initial state.
+        folder : pathlib.Path
+            Where it goes.
+
+        Returns
+        -------
+        dict
+            {'rows', 'axes' (the slice's states), 'verdict' (`describe`)}.
+        """
+        ax = self.planned[1]
+        write_table(folder / "roa.csv", rows)
+        return {"rows": rows, "axes": ax, "verdict": describe(rows, ax)}
+
+    def figures(self, rows, folder) -> None:
+        """A map per metric over the slice.
+
+        Parameters
+        ----------
+        rows : list of dict
+            The table's rows.
+        folder : pathlib.Path
+            Where they go (<metric>.png).
+        """
+        from .plots import label, roa_map
+
+        ax = self.planned[1]
+        for metric in METRICS:
+            roa_map(
+                folder / f"{metric}.png",
+                rows,
+                ax[0],
+                ax[1],
+                metric,
+                f"{label(metric)} ({self.loop} feedback)",
+            )
 
 
 def run_roa(
@@ -194,21 +273,21 @@ def run_roa(
     result = {}
     for loop in loops:
         t0 = time.perf_counter()
-        if planned and loop in planned:
-            cases, ax, _ = planned[loop]
-        else:
-            cases, ax, _ = roa_cases(base, fixed, axes, n, lo, hi, loop, estimate)
-        bar = progress(loop) if progress else None
-        rows = run_cases(
-            base, cases, out / "runs" / loop, engine, ball_radius, bar, False
+        study = RoaStudy(
+            base,
+            tuple(fixed),
+            loop,
+            axes,
+            n,
+            lo,
+            hi,
+            estimate,
+            ball_radius=ball_radius,
+            planned=(planned or {}).get(loop),
         )
-        _write_maps(dest / loop, rows, ax, loop)
-        result[loop] = {
-            "rows": rows,
-            "axes": ax,
-            "verdict": describe(rows, ax),
-            "wall_s": time.perf_counter() - t0,
-        }
+        bar = progress(loop) if progress else None
+        result[loop] = run_study(study, out / "runs" / loop, engine, bar, dest / loop)
+        result[loop]["wall_s"] = time.perf_counter() - t0
     return result
 
 

@@ -15,10 +15,12 @@ with it (one input interval per sample, as in the thesis).
 
 import contextlib
 import csv
+import dataclasses
 import itertools
 import json
 import math
 import os
+import typing
 from pathlib import Path
 
 from .. import validation as V
@@ -27,8 +29,9 @@ from ..systems.scenario import (
     parse_value,
     sets_key,
 )
-from .cases import case_entry, run_cases
+from .cases import case_entry
 from .engine import Engine
+from .study import run_study
 
 
 def _split_top_level(text: str) -> list[str]:
@@ -254,6 +257,87 @@ def expand(
     return plan
 
 
+@dataclasses.dataclass(frozen=True)
+class SweepStudy:
+    """A grid of overrides (the `study.Study` of `ofnmpc sweep`): every
+    combination of the grid's values on top of the fixed overrides."""
+
+    base: typing.Any
+    """The scenario: a built-in name or a YAML file."""
+    fixed: tuple = ()
+    """The ``key=value`` overrides of every case."""
+    grid: dict = dataclasses.field(default_factory=dict)
+    """{key: [values]}; the cases are their product."""
+    ball_radius: float = 0.05
+    """The radius of the ball ‖X‖₂ ≤ r whose entry the metrics time."""
+    twin: bool = True
+    """Also run each output-feedback case's state-feedback twin."""
+    maps: bool = False
+    """Draw a heat map per metric when the grid has two numeric keys."""
+
+    MAP_METRICS = (
+        "cost",
+        "settling_time_s",
+        "ball_entry_time_s",
+        "max_state_err_vs_sf",
+        "max_abs_u",
+    )
+    """The metrics `figures` maps."""
+
+    def plan(self) -> "CasePlan":
+        """The grid's cases (`expand`).
+
+        Returns
+        -------
+        CasePlan
+            The cases, made one at a time.
+        """
+        return expand(self.base, list(self.fixed), self.grid)
+
+    def tabulate(self, rows, folder) -> list[dict]:
+        """Writes sweep.csv.
+
+        Parameters
+        ----------
+        rows : list of dict
+            One per case: its grid values, status and metrics.
+        folder : pathlib.Path
+            Where it goes.
+
+        Returns
+        -------
+        list of dict
+            The rows.
+        """
+        write_table(Path(folder) / "sweep.csv", rows)
+        return rows
+
+    def figures(self, rows, folder) -> None:
+        """A heat map per metric over the two keys, if `maps` and the grid
+        has two numeric keys (else none).
+
+        Parameters
+        ----------
+        rows : list of dict
+            The table's rows.
+        folder : pathlib.Path
+            Where they go (<metric>.png).
+        """
+        keys = list(self.grid)
+        numeric = all(
+            isinstance(v, (int, float)) and not isinstance(v, bool)
+            for k in keys
+            for v in self.grid[k]
+        )
+        if not (self.maps and len(keys) == 2 and numeric):
+            return
+        from .plots import heatmap
+
+        for metric in self.MAP_METRICS:
+            if any(metric in r for r in rows):
+                heatmap(Path(folder) / f"{metric}.png", rows, keys[0], keys[1], metric)
+
+
 def run_sweep(
     base,
     fixed,
@@ -264,6 +348,7 @@ def run_sweep(
     progress=None,
     cases=None,
     table_dir=None,
+    maps: bool = False,
 ) -> list[dict]:
     """Runs every case of a grid not yet in out/cases.
 
@@ -289,23 +374,18 @@ def run_sweep(
     cases : list or None
         ``expand(base, fixed, grid)``, when the caller has it.
     table_dir : str or pathlib.Path or None
-        Where sweep.csv goes; None: `out`.
+        Where sweep.csv (and the maps) go; None: `out`.
+    maps : bool
+        Also draw a heat map per metric when the grid has two numeric keys
+        (`SweepStudy.figures`).
 
     Returns
     -------
     list of dict
         The rows of the table.
     """
-    rows = run_cases(
-        base,
-        cases if cases is not None else expand(base, fixed, grid),
-        out,
-        engine,
-        ball_radius,
-        progress,
-    )
-    write_table(Path(table_dir if table_dir is not None else out) / "sweep.csv", rows)
-    return rows
+    study = SweepStudy(base, tuple(fixed), grid, ball_radius, maps=maps)
+    return run_study(study, out, engine, progress, table_dir, cases)
 
 
 def write_table(path, rows: list[dict]) -> None:
