@@ -12,6 +12,7 @@ mutant survives. Needs the `test` extra.
 """
 
 import argparse
+import os
 import re
 import subprocess
 import sys
@@ -316,6 +317,8 @@ def run(mutant) -> tuple[bool, list[str], float]:
             f"mutant {name}: the snippet occurs {src.count(old)} times in {rel}"
         )
     t0 = time.perf_counter()
+    for cached in path.parent.glob(f"__pycache__/{path.stem}.*.pyc"):
+        cached.unlink()  # (and none is written while the mutant runs)
     try:
         path.write_text(src.replace(old, new))
         p = subprocess.run(
@@ -332,6 +335,9 @@ def run(mutant) -> tuple[bool, list[str], float]:
             cwd=ROOT,
             capture_output=True,
             text=True,
+            # no bytecode: a mutant of the source's size written within the
+            # same second would run from the stale .pyc
+            env=dict(os.environ, PYTHONDONTWRITEBYTECODE="1"),
         )
     finally:
         path.write_text(src)
