@@ -34,8 +34,8 @@ MUTANTS = [
     (
         "saturated-row-not-brought-back",
         "control/dense_qp.py",
-        "            v[idx] = -v[idx]",
-        "            v[idx] = -np.inf",
+        "        v[idx] = -v[idx]",
+        "        v[idx] = -np.inf",
         ["tests/test_dense_qp.py"],
     ),
     (
@@ -111,8 +111,8 @@ MUTANTS = [
     (
         "cold-start-from-held-state",  # not the LQR rollout
         "control/controller.py",
-        "            z0 = self.lqr_rollout(x)\n            prep = None",
-        "            z0 = None\n            prep = None",
+        "            z0, prep = self.lqr_rollout(x), None",
+        "            z0, prep = None, None",
         ["tests/test_controller.py"],
     ),
     (
@@ -171,15 +171,15 @@ MUTANTS = [
     (
         "sqp-one-iteration",
         "control/sqp.py",
-        "            while it < max_iterations:",
-        "            while it < min(max_iterations, 1):",
+        "        while run.it < max_iterations:",
+        "        while run.it < min(max_iterations, 1):",
         ["tests/test_sqp.py", "tests/test_controller.py"],
     ),
     (
         "slacks-ignored",  # hard feasibility reported whatever the slacks
         "control/transcription.py",
-        "            hard = max_slack <= self.feasibility_tol",
-        "            hard = True",
+        "        hard = ok and (not self.soft or max_slack <= self.feasibility_tol)",
+        "        hard = ok",
         ["tests/test_controller.py", "tests/test_state_feedback.py"],
     ),
     (
@@ -200,10 +200,8 @@ MUTANTS = [
     (
         "Q-and-R-swapped",
         "control/controller.py",
-        "                Q,\n                R,\n                config.input_bounds(model.m),\n"
-        "                symmetric_state_bound(x_lo, x_hi),",
-        "                R,\n                Q,\n                config.input_bounds(model.m),\n"
-        "                symmetric_state_bound(x_lo, x_hi),",
+        "            model, Q, R, u_bounds, x_max, config.kappa_fraction, alpha=alpha",
+        "            model, R, Q, u_bounds, x_max, config.kappa_fraction, alpha=alpha",
         ["tests/test_controller.py"],
     ),
     (
