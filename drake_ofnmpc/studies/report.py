@@ -387,18 +387,12 @@ def reproduce(
     text = _report_md(
         sf,
         of,
-        sf_sum,
-        of_sum,
+        (sf_sum, of_sum, twin_sum),
         lemma,
-        rows,
-        order_e,
-        order_d,
+        (rows, order_e, order_d, d_mid, e_mid),
         roa,
         cfg,
         wall,
-        d_mid,
-        e_mid,
-        twin_sum,
     )
     text += _roa_chapter3_md(roa3["state"], sf, cfg)
     text = text.replace(_SOFTENING_MARK, _softening_md(sf, softenings))
@@ -966,22 +960,11 @@ def _results_md(sf_sum, of_sum, twin_sum) -> list:
     return L
 
 
-def _report_md(
-    sf,
-    of,
-    sf_sum,
-    of_sum,
-    lemma,
-    rows,
-    order_e,
-    order_d,
-    roa,
-    cfg,
-    wall,
-    d_mid,
-    e_mid,
-    twin_sum=None,
-) -> str:
+def _report_md(sf, of, sums, lemma, theorems, roa, cfg, wall) -> str:
+    """The report's thesis sections. sums: the summaries of (sf, of, the
+    twin); theorems: what `_theorem_section` returns."""
+    sf_sum, of_sum, twin_sum = sums
+    rows, order_e, order_d, d_mid, e_mid = theorems
     L = []
     L.append("# Reproduction of the thesis: report\n")
     L.append(
