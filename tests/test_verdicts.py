@@ -326,6 +326,11 @@ def test_recovery_verdict_in_every_direction(kind_e, kind_d, word):
         (4, 5, "holds in part"),
         (0, 5, "does not hold"),
         (0, 0, "cannot be judged"),
+        (1, 1, "holds"),  # one case is a study
+        (1, 2, "holds in part"),  # one case in is "some"
+        (0, 1, "does not hold"),
+        (300, 300, "holds"),  # counts past the integers CPython caches
+        (299, 300, "holds in part"),
     ],
 )
 def test_ball_verdict_at_and_around_its_boundaries(entered, total, word):
