@@ -336,4 +336,5 @@ def test_recovery_verdict_in_every_direction(kind_e, kind_d, word):
 def test_ball_verdict_at_and_around_its_boundaries(entered, total, word):
     from drake_ofnmpc.studies.verdicts import ball_verdict
 
-    assert ball_verdict(entered, total) == word
+    # counts made at run time, as a study makes them (not the test's constants)
+    assert ball_verdict(int(str(entered)), int(str(total))) == word
