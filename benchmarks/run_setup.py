@@ -41,6 +41,20 @@ def _one(tree: Path, scenario: str, delta: float, tmp: Path) -> float:
     return time.perf_counter() - t0
 
 
+def _commit(tree: Path) -> str:
+    """The short commit of a checkout (with "+dirty" if it has changes)."""
+    git = ["git", "-C", str(tree)]
+    head = subprocess.run(
+        [*git, "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True
+    )
+    if head.returncode != 0:
+        return "unknown"
+    dirty = subprocess.run(
+        [*git, "status", "--porcelain"], capture_output=True, text=True
+    )
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
 def _stats(v):
     v = sorted(v)
     p95 = v[min(len(v) - 1, round(0.95 * (len(v) - 1)))]
@@ -65,6 +79,7 @@ def main(argv=None) -> int:
                     w = _one(tree, s, delta, tmp)
                     walls[t, s].append(w)
                     print(f"round {r}: {s}, {t}: {w:.2f} s", flush=True)
+    commits = ", ".join(f"{t}: commit {_commit(tree)}" for t, tree in trees.items())
     lines = [
         header(),
         "",
@@ -73,7 +88,8 @@ def main(argv=None) -> int:
         "the scenario, building the closed loop and its state-feedback twin "
         "(the models' symbolic derivatives, the terminal certificate) and "
         f"writing the files. {args.rounds} rounds"
-        + (", the two trees alternating in each." if args.before else "."),
+        + (", the two trees alternating in each" if args.before else "")
+        + f" ({commits}).",
         "",
         "| scenario | tree | median [s] | p95 [s] | max [s] |"
         + (" median / before |" if args.before else ""),
