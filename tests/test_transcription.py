@@ -34,19 +34,32 @@ def test_prediction_converges_at_fourth_order_in_substeps():
     assert np.all(ratios > 12) and np.all(ratios < 20)  # 2^4 = 16
 
 
-def test_rk4_jacobians_match_finite_differences():
+@pytest.mark.parametrize(
+    "h, substeps, atol_x, atol_u",
+    [
+        (0.01, 2, 1e-8, 1e-9),
+        # a long step, where each stage's own Jacobian matters (one taken for
+        # another is off by 5e-3 there): measured 1.1e-9 and 8.4e-10
+        (0.1, 1, 1e-7, 1e-7),
+    ],
+)
+def test_rk4_jacobians_match_finite_differences(h, substeps, atol_x, atol_u):
     rng = np.random.default_rng(1)
     X = rng.uniform(-1.5, 1.5, size=(5, 4))
     U = rng.uniform(-20, 20, size=(5, 1))
-    _, Fx, Fu = rk4_batch(MODEL, X, U, 0.01, 2, jac=True)
+    _, Fx, Fu = rk4_batch(MODEL, X, U, h, substeps, jac=True)
     eps = 1e-6
     for j in range(4):
         d = np.zeros(4)
         d[j] = eps
-        fd = rk4_batch(MODEL, X + d, U, 0.01, 2) - rk4_batch(MODEL, X - d, U, 0.01, 2)
-        np.testing.assert_allclose(Fx[:, :, j], fd / (2 * eps), atol=1e-8)
-    fd = rk4_batch(MODEL, X, U + eps, 0.01, 2) - rk4_batch(MODEL, X, U - eps, 0.01, 2)
-    np.testing.assert_allclose(Fu[:, :, 0], fd / (2 * eps), atol=1e-9)
+        fd = rk4_batch(MODEL, X + d, U, h, substeps) - rk4_batch(
+            MODEL, X - d, U, h, substeps
+        )
+        np.testing.assert_allclose(Fx[:, :, j], fd / (2 * eps), atol=atol_x)
+    fd = rk4_batch(MODEL, X, U + eps, h, substeps) - rk4_batch(
+        MODEL, X, U - eps, h, substeps
+    )
+    np.testing.assert_allclose(Fu[:, :, 0], fd / (2 * eps), atol=atol_u)
 
 
 def linear_model(A, B):
@@ -154,6 +167,11 @@ def test_rk4_of_a_linear_model_is_its_taylor_polynomial(substeps):
     U = rng.normal(size=(4, m))
     want = X @ Phi.T + U @ Gam.T
     np.testing.assert_allclose(rk4_batch(model, X, U, h, substeps), want, atol=1e-13)
+    if substeps == 1:  # the default
+        np.testing.assert_allclose(rk4_batch(model, X, U, h), want, atol=1e-13)
+        np.testing.assert_allclose(
+            rk4_step(model.f, X[0], U[0], h), want[0], atol=1e-13
+        )
     for i in range(4):
         np.testing.assert_allclose(
             rk4_step(model.f, X[i], U[i], h, substeps), want[i], atol=1e-13
