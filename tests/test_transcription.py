@@ -37,7 +37,7 @@ def test_prediction_converges_at_fourth_order_in_substeps():
 @pytest.mark.parametrize(
     "h, substeps, atol_x, atol_u",
     [
-        (0.01, 2, 1e-8, 1e-9),
+        (0.01, 2, 1e-8, 2e-9),  # measured 2.7e-10 and 1.4e-10
         # a long step, where each stage's own Jacobian matters (one taken for
         # another is off by 5e-3 there): measured 1.1e-9 and 8.4e-10
         (0.1, 1, 1e-7, 1e-7),
@@ -55,11 +55,11 @@ def test_rk4_jacobians_match_finite_differences(h, substeps, atol_x, atol_u):
         fd = rk4_batch(MODEL, X + d, U, h, substeps) - rk4_batch(
             MODEL, X - d, U, h, substeps
         )
-        np.testing.assert_allclose(Fx[:, :, j], fd / (2 * eps), atol=atol_x)
+        np.testing.assert_allclose(Fx[:, :, j], fd / (2 * eps), rtol=0, atol=atol_x)
     fd = rk4_batch(MODEL, X, U + eps, h, substeps) - rk4_batch(
         MODEL, X, U - eps, h, substeps
     )
-    np.testing.assert_allclose(Fu[:, :, 0], fd / (2 * eps), atol=atol_u)
+    np.testing.assert_allclose(Fu[:, :, 0], fd / (2 * eps), rtol=0, atol=atol_u)
 
 
 def linear_model(A, B):
@@ -166,18 +166,20 @@ def test_rk4_of_a_linear_model_is_its_taylor_polynomial(substeps):
     X = rng.normal(size=(4, n))
     U = rng.normal(size=(4, m))
     want = X @ Phi.T + U @ Gam.T
-    np.testing.assert_allclose(rk4_batch(model, X, U, h, substeps), want, atol=1e-13)
+    np.testing.assert_allclose(
+        rk4_batch(model, X, U, h, substeps), want, rtol=0, atol=1e-13
+    )
     if substeps == 1:  # the default
-        np.testing.assert_allclose(rk4_batch(model, X, U, h), want, atol=1e-13)
+        np.testing.assert_allclose(rk4_batch(model, X, U, h), want, rtol=0, atol=1e-13)
         np.testing.assert_allclose(
-            rk4_step(model.f, X[0], U[0], h), want[0], atol=1e-13
+            rk4_step(model.f, X[0], U[0], h), want[0], rtol=0, atol=1e-13
         )
     for i in range(4):
         np.testing.assert_allclose(
-            rk4_step(model.f, X[i], U[i], h, substeps), want[i], atol=1e-13
+            rk4_step(model.f, X[i], U[i], h, substeps), want[i], rtol=0, atol=1e-13
         )
     Xp, Fx, Fu = rk4_batch(model, X, U, h, substeps, jac=True)
-    np.testing.assert_allclose(Xp, want, atol=1e-13)
+    np.testing.assert_allclose(Xp, want, rtol=0, atol=1e-13)
     for i in range(4):
-        np.testing.assert_allclose(Fx[i], Phi, atol=1e-13)
-        np.testing.assert_allclose(Fu[i], Gam, atol=1e-13)
+        np.testing.assert_allclose(Fx[i], Phi, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(Fu[i], Gam, rtol=0, atol=1e-13)
