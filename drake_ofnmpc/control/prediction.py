@@ -42,7 +42,7 @@ def _eye_block(n: int, m: int) -> np.ndarray:
     return e
 
 
-def rk4_linearise(model: PredictionModel, X, U, h: float, substeps=1):
+def rk4_linearise(model: PredictionModel, X, U, h: float, substeps: int):
     """RK4 steps of S intervals and their exact Jacobians in one block:
     X (S, n), U (S, m) -> (X+ (S, n), F = [∂X+/∂X ∂X+/∂u] (S, n, n + m)).
 
