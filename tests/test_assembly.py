@@ -68,7 +68,7 @@ def test_add_closed_loop_state_feedback_of_a_plain_model():
     X = log.FindLog(ctx).data()
     assert np.linalg.norm(X[:, -1]) < 0.05 < np.linalg.norm(X[:, 0])
     first = loop["controller"].solve_log(ctx)[0]
-    np.testing.assert_allclose(first.x, [0.5, 0.0], atol=1e-15)
+    np.testing.assert_allclose(first.x, [0.5, 0.0], rtol=0, atol=1e-15)
 
 
 def test_add_closed_loop_refuses_a_plant_without_the_ports_it_needs():

@@ -45,7 +45,9 @@ def test_run_writes_files_that_load_back(tmp_path, capsys):
     with open(out / "trajectory.csv") as fh:
         rows = list(csv.reader(fh))
     assert rows[0][:6] == ["t", "z1", "z2", "x1", "x2", "u"]
-    np.testing.assert_allclose(np.array(rows[1:], float)[:, 1:5], z["X"], atol=1e-9)
+    np.testing.assert_allclose(
+        np.array(rows[1:], float)[:, 1:5], z["X"], rtol=0, atol=1e-9
+    )
     again = load_scenario(str(out / "scenario.yaml"))
     assert again.duration == 0.05 and again.observer.e == 0.01
 

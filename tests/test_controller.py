@@ -67,7 +67,7 @@ def test_sampled_data_zero_order_hold():
     assert r.t_samples[0] == 0.0 and len(r.t_samples) == 11
     # u(0) is computed from X(0): the same as a standalone solve at X0.
     _, u0, _ = step(controller(), X0)
-    np.testing.assert_allclose(r.u_samples[0], u0, atol=1e-9)
+    np.testing.assert_allclose(r.u_samples[0], u0, rtol=0, atol=1e-9)
     # Between samples the plant sees exactly the held value: an independent
     # integration (scipy DOP853 on the thesis equations, tests/reference.py)
     # of the plant open loop under the held inputs reproduces X at the
@@ -76,7 +76,7 @@ def test_sampled_data_zero_order_hold():
     for i in range(10):
         x = integrate_plant(x, r.t_samples[i], r.t_samples[i + 1], r.u_samples[i, 0])
         j = np.argmin(np.abs(r.t - r.t_samples[i + 1]))
-        np.testing.assert_allclose(r.X[j], x, atol=1e-6)
+        np.testing.assert_allclose(r.X[j], x, rtol=0, atol=1e-6)
 
 
 def test_output_is_held_between_samples_in_a_diagram():
@@ -134,7 +134,10 @@ def test_warm_start_needs_fewer_iterations_than_cold():
         cold_ctx, _, cold = step(c, x1, None)
         assert warm["iterations"] < cold["iterations"]
         np.testing.assert_allclose(
-            c.plan_from_context(ctx)[1], c.plan_from_context(cold_ctx)[1], atol=1e-6
+            c.plan_from_context(ctx)[1],
+            c.plan_from_context(cold_ctx)[1],
+            rtol=0,
+            atol=1e-6,
         )
         X, _ = c.plan_from_context(ctx)
 
@@ -228,7 +231,7 @@ def test_fast_modes_agree_with_converged_on_a_step(mode):
         cr, ur, _ = step(ref, x, cr)
         cf, uf, d = step(fast, x, cf)
         assert d["success"] == 1
-        np.testing.assert_allclose(uf, ur, atol=1e-3 if mode == "rti" else 1e-6)
+        np.testing.assert_allclose(uf, ur, rtol=0, atol=1e-3 if mode == "rti" else 1e-6)
 
 
 def test_ipopt_solver_selectable():
@@ -236,7 +239,7 @@ def test_ipopt_solver_selectable():
     _, u, d = step(c, np.array([0.3, 0.0, 0.3, 0.0]))
     _, u2, _ = step(controller(), np.array([0.3, 0.0, 0.3, 0.0]))
     assert d["success"] == 1
-    np.testing.assert_allclose(u, u2, atol=1e-4)
+    np.testing.assert_allclose(u, u2, rtol=0, atol=1e-4)
 
 
 @pytest.mark.parametrize("solver", ["sqp", "ipopt", "nlopt"])
@@ -307,7 +310,7 @@ def test_computation_delay_applies_u_late(tau):
             u = ui
         return integrate_plant(x, t, 0.1, u) if t < 0.1 else x
 
-    np.testing.assert_allclose(r.X[-1], replay(tau), atol=1e-6)
+    np.testing.assert_allclose(r.X[-1], replay(tau), rtol=0, atol=1e-6)
     assert np.abs(r.X[-1] - replay(0.0)).max() > 1e-3
     assert r.u_at(np.array([0.0]))[0, 0] == 0.0
 
@@ -326,7 +329,7 @@ def test_delay_compensation_predicts_the_state():
     x_pred = integrate_plant(x, 0.0, 0.01, u_during[0])
     u_ref, *_ = ref.compute(x_pred, *ref.plan_and_meta(ref.CreateDefaultContext()))
     u_now, *_ = ref.compute(x, *ref.plan_and_meta(ref.CreateDefaultContext()))
-    np.testing.assert_allclose(u, u_ref, atol=1e-5)
+    np.testing.assert_allclose(u, u_ref, rtol=0, atol=1e-5)
     assert abs(u[0] - u_now[0]) > 1e-2
 
 

@@ -43,18 +43,20 @@ def test_matches_clarabel_on_random_feasible_qps(seed):
     x, lam, _ = out
     # Clarabel at tolerances 1e-12; the minimiser of a QP with cond(H) up
     # to ~1e4 is determined to ~cond·1e-12.
-    np.testing.assert_allclose(x, xc, atol=1e-7 * (1 + np.abs(xc).max()))
+    np.testing.assert_allclose(x, xc, rtol=0, atol=1e-7 * (1 + np.abs(xc).max()))
     f = lambda v: 0.5 * v @ H @ v + q @ v  # noqa: E731
     assert f(x) <= f(xc) + 1e-9 * (1 + abs(f(xc)))
     assert (C @ x - b).min() > -1e-8
-    np.testing.assert_allclose(H @ x + q, C.T @ lam, atol=1e-7 * (1 + np.abs(q).max()))
+    np.testing.assert_allclose(
+        H @ x + q, C.T @ lam, rtol=0, atol=1e-7 * (1 + np.abs(q).max())
+    )
 
 
 def test_unconstrained_minimiser_when_no_constraint_binds():
     H = np.diag([2.0, 4.0])
     q = np.array([-2.0, -4.0])  # minimiser (1, 1)
     x, lam, it = solve_dense_qp(H, q, np.array([[1.0, 0.0]]), np.array([-5.0]))
-    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-14)
+    np.testing.assert_allclose(x, [1.0, 1.0], rtol=0, atol=1e-14)
     assert it == 0 and lam[0] == 0
 
 
@@ -64,8 +66,8 @@ def test_one_active_bound_closed_form():
     H = 2.0 * np.eye(2)
     q = np.array([-2.0, -2.0])
     x, lam, _ = solve_dense_qp(H, q, np.array([[-1.0, -1.0]]), np.array([-1.0]))
-    np.testing.assert_allclose(x, [0.5, 0.5], atol=1e-12)
-    np.testing.assert_allclose(lam, [1.0], atol=1e-12)
+    np.testing.assert_allclose(x, [0.5, 0.5], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lam, [1.0], rtol=0, atol=1e-12)
 
 
 def test_infeasible_returns_none():
@@ -100,8 +102,12 @@ def test_wrong_guesses_give_the_same_solution(seed):
     for guess in (np.setdiff1d(active, drop), np.union1d(active, add), add):
         out = solve_dense_qp(H, q, C, b, guess=guess)
         assert out is not None
-        np.testing.assert_allclose(out[0], ref[0], atol=1e-9 * (1 + np.abs(xc).max()))
-        np.testing.assert_allclose(out[0], xc, atol=1e-7 * (1 + np.abs(xc).max()))
+        np.testing.assert_allclose(
+            out[0], ref[0], rtol=0, atol=1e-9 * (1 + np.abs(xc).max())
+        )
+        np.testing.assert_allclose(
+            out[0], xc, rtol=0, atol=1e-7 * (1 + np.abs(xc).max())
+        )
 
 
 def clarabel_l1(H, q, C, b, w):
@@ -164,10 +170,12 @@ def test_bounded_multipliers_solve_the_l1_penalty_qp(seed):
     assert (s[soft] < -1e-6).any()  # some soft row is violated at the optimum
     # the minimiser of a QP with cond(H) up to ~1e4 is determined to
     # ~cond·1e-12 by Clarabel at 1e-12 (as for the hard QP above)
-    np.testing.assert_allclose(x, xc, atol=1e-6 * (1 + np.abs(xc).max()))
+    np.testing.assert_allclose(x, xc, rtol=0, atol=1e-6 * (1 + np.abs(xc).max()))
     fx, fc = l1_cost(H, q, C, b, w, x), l1_cost(H, q, C, b, w, xc)
     assert fx <= fc + 1e-10 * (1 + abs(fc))
-    np.testing.assert_allclose(H @ x + q, C.T @ lam, atol=1e-7 * (1 + np.abs(q).max()))
+    np.testing.assert_allclose(
+        H @ x + q, C.T @ lam, rtol=0, atol=1e-7 * (1 + np.abs(q).max())
+    )
     assert (lam >= 0).all() and (lam[soft] <= w[soft]).all()
     np.testing.assert_allclose(lam[soft & (s < -1e-7)], w[soft & (s < -1e-7)])
     assert (lam[s > 1e-7] == 0).all()
@@ -201,7 +209,7 @@ def test_bounded_multipliers_from_wrong_guesses(seed):
         )
         assert out is not None
         np.testing.assert_allclose(
-            out[0], ref[0], atol=1e-8 * (1 + np.abs(ref[0]).max())
+            out[0], ref[0], rtol=0, atol=1e-8 * (1 + np.abs(ref[0]).max())
         )
     Hh, qh, Ch, bh = random_qp(rng, n, m)
     plain = solve_dense_qp(Hh, qh, Ch, bh)
@@ -217,8 +225,8 @@ def test_a_bounded_multiplier_that_binds_closed_form():
     H, q = np.array([[1.0]]), np.array([-3.0])
     C, b = np.array([[-1.0]]), np.array([-1.0])
     x, lam, _ = solve_dense_qp(H, q, C, b, upper=[1.0])
-    np.testing.assert_allclose(x, [2.0], atol=1e-14)
-    np.testing.assert_allclose(lam, [1.0], atol=1e-14)
+    np.testing.assert_allclose(x, [2.0], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(lam, [1.0], rtol=0, atol=1e-14)
     x, lam, _ = solve_dense_qp(H, q, C, b, upper=[5.0])
-    np.testing.assert_allclose(x, [1.0], atol=1e-14)
-    np.testing.assert_allclose(lam, [2.0], atol=1e-14)
+    np.testing.assert_allclose(x, [1.0], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(lam, [2.0], rtol=0, atol=1e-14)

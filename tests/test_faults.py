@@ -102,7 +102,7 @@ def test_channel_holds_last_good_value():
     assert abs(y[nan_win][0] - math.sin(2 * 0.199)) < 3e-3
     assert np.all(flag[nan_win] == 1) and np.all(flag[drop_win] == 1)
     ok = (t < 0.199) | ((t > 0.301) & (t < 0.499)) | (t > 0.601)
-    np.testing.assert_allclose(y[ok], np.sin(2 * t[ok]), atol=1e-12)
+    np.testing.assert_allclose(y[ok], np.sin(2 * t[ok]), rtol=0, atol=1e-12)
     assert np.all(flag[ok] == 0)
 
 

@@ -67,7 +67,7 @@ def test_disturbance_port_adds_torque():
     plant.get_input_port_disturbance().FixValue(ctx, [2.0])
     xd = plant.EvalTimeDerivatives(ctx).CopyToVector()
     np.testing.assert_allclose(
-        xd, closed_form([0.1, 0.2, 0.3, 0.4], 3.0, P), atol=1e-12
+        xd, closed_form([0.1, 0.2, 0.3, 0.4], 3.0, P), rtol=0, atol=1e-12
     )
 
 
@@ -85,9 +85,11 @@ def test_scalar_types_agree_and_gradient_is_analytic():
         actx.SetContinuousState(xu[:4])
         ad_plant.get_input_port_u().FixValue(actx, xu[4:])
         fad = ad_plant.EvalTimeDerivatives(actx).CopyToVector()
-        np.testing.assert_allclose([v.value() for v in fad], f, atol=1e-12)
+        np.testing.assert_allclose([v.value() for v in fad], f, rtol=0, atol=1e-12)
         A, B = manipulator_jacobians(X, u, P)
-        np.testing.assert_allclose(ExtractGradient(fad), np.hstack([A, B]), atol=1e-12)
+        np.testing.assert_allclose(
+            ExtractGradient(fad), np.hstack([A, B]), rtol=0, atol=1e-12
+        )
         v = [Variable(n) for n in ("z1", "z2", "x1", "x2")]
         sctx = sym_plant.CreateDefaultContext()
         sctx.SetContinuousState(v)
@@ -95,7 +97,7 @@ def test_scalar_types_agree_and_gradient_is_analytic():
         fs = sym_plant.EvalTimeDerivatives(sctx).CopyToVector()
         env = dict(zip(v, X))
         np.testing.assert_allclose(
-            [Evaluate([e], env)[0, 0] for e in fs], f, atol=1e-12
+            [Evaluate([e], env)[0, 0] for e in fs], f, rtol=0, atol=1e-12
         )
 
 
@@ -118,8 +120,8 @@ def test_linearize_at_origin():
         ]
     )
     B = np.array([[0], [0], [0], [1 / P.J_r]])
-    np.testing.assert_allclose(lin.A(), A, atol=1e-12)
-    np.testing.assert_allclose(lin.B(), B, atol=1e-12)
+    np.testing.assert_allclose(lin.A(), A, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lin.B(), B, rtol=0, atol=1e-12)
 
 
 def _simulate(p, X0, gain, T):
@@ -169,7 +171,7 @@ def test_no_direct_feedthrough_and_named_view():
 def test_dynamics_function_generic_numpy():
     X = np.array([0.3, -0.2, 0.1, 0.5])
     np.testing.assert_allclose(
-        manipulator_dynamics(X, 2.0, P), closed_form(X, 2.0, P), atol=1e-14
+        manipulator_dynamics(X, 2.0, P), closed_form(X, 2.0, P), rtol=0, atol=1e-14
     )
 
 

@@ -59,7 +59,9 @@ def test_the_simulated_plant_is_plant_system(example):
     r = simulate(s)
     assert r.status == "ok"
     n = len(r.t_samples)
-    np.testing.assert_allclose(r.t[:n], r.t_samples, atol=1e-12)  # at the samples
+    np.testing.assert_allclose(
+        r.t[:n], r.t_samples, rtol=0, atol=1e-12
+    )  # at the samples
     X_log = r.X[:n]
     plant = replay(r, k=1.3, b=0.1)
     nominal = replay(r, k=1.0, b=0.0)
@@ -83,7 +85,7 @@ def test_the_controller_and_observer_keep_the_model(example):
     # two models differ (z1 − x1 = 1, z2 = 1)
     X, u = np.array([1.0, 1.0, 0.0, 0.0, 0.0]), np.array([0.0])
     f = parts["controller"].model.f(X, u)
-    np.testing.assert_allclose(f, chain3_oracle(X, 0.0, 1.0, 0.0), atol=1e-14)
+    np.testing.assert_allclose(f, chain3_oracle(X, 0.0, 1.0, 0.0), rtol=0, atol=1e-14)
 
 
 def test_a_plant_of_another_size_is_refused(example):

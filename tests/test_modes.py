@@ -126,8 +126,8 @@ def test_condensed_qp_setting_gives_the_same_loop():
         calls[0] >= 1 and (calls[1:] == 1).all()
     )  # the cold start: SQP to convergence
     assert (a.diag("qp_solver_calls") == 0).mean() > 0.9
-    np.testing.assert_allclose(a.u_samples, b.u_samples, atol=1e-4)
-    np.testing.assert_allclose(a.X, b.X, atol=1e-5)
+    np.testing.assert_allclose(a.u_samples, b.u_samples, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(a.X, b.X, rtol=0, atol=1e-5)
 
 
 def test_condensed_path_equals_clarabel_on_the_loop():
@@ -160,7 +160,7 @@ def test_condensed_path_equals_clarabel_on_the_loop():
         x = xs[-1]
         u, plan, meta, d, *_ = ctrl.compute(x, plan, meta)
         u2, plan2, meta2, *_ = ctrl2.compute(x, plan2, meta2)
-        np.testing.assert_allclose(u, u2, atol=1e-6)
+        np.testing.assert_allclose(u, u2, rtol=0, atol=1e-6)
         slack = max(slack, ctrl.ocp.slacks(plan).max())
         X, _ = ctrl.ocp.split(plan)
         xs.append(X[1])  # the model's own prediction: a nominal loop

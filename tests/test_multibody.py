@@ -57,7 +57,9 @@ def test_multibody_plant_derivatives_equal_the_closed_form(p):
         mb.set_state(ctx, X)
         mb.get_input_port_u().FixValue(ctx, [u])
         mb.get_input_port_disturbance().FixValue(ctx, [d])
-        np.testing.assert_allclose(mb.get_output_port_state().Eval(ctx), X, atol=1e-14)
+        np.testing.assert_allclose(
+            mb.get_output_port_state().Eval(ctx), X, rtol=0, atol=1e-14
+        )
         assert mb.get_output_port_y().Eval(ctx)[0] == pytest.approx(X[2], abs=1e-14)
         qv_dot = mb.EvalTimeDerivatives(ctx).CopyToVector()  # (θr', φ', θr'', φ'')
         Xdot = np.array(

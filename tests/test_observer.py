@@ -245,12 +245,12 @@ def test_analytic_jacobians_match_finite_differences():
             d = np.zeros(5)
             d[j] = 1e-6
             fd = (obs.derivatives(w + d, u, y) - obs.derivatives(w - d, u, y)) / 2e-6
-            np.testing.assert_allclose(J[:, j] / scale, fd / scale, atol=1e-6)
+            np.testing.assert_allclose(J[:, j] / scale, fd / scale, rtol=0, atol=1e-6)
         # w' is affine in u: a large step avoids round-off against ~1e9 terms
         fdu = (obs.derivatives(w, u + 0.5, y) - obs.derivatives(w, u - 0.5, y)) / 1.0
         fdy = (obs.derivatives(w, u, y + 1e-6) - obs.derivatives(w, u, y - 1e-6)) / 2e-6
-        np.testing.assert_allclose(Ju[:, 0], fdu, atol=1e-6)
-        np.testing.assert_allclose(Jy[:, 0] / scale, fdy / scale, atol=1e-6)
+        np.testing.assert_allclose(Ju[:, 0], fdu, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(Jy[:, 0] / scale, fdy / scale, rtol=0, atol=1e-6)
     # Generic path (no analytic gradients supplied) gives the same matrix.
     generic = dataclasses.replace(NF, phi_gradient=None, a_gradient=None)
     obs2 = ExtendedHighGainObserver(generic, ObserverConfig())
@@ -349,7 +349,7 @@ def test_peaking_coordinates_against_scipy_oracle():
     )
     Xs, Ws = ref.y.T[:, :4], ref.y.T[:, 4:]
     assert np.abs(W[:, 4]).max() > 1e5  # σ̂ peaks (1.2e5 at the 1 ms sample)
-    np.testing.assert_allclose(X, Xs, atol=1e-10)
+    np.testing.assert_allclose(X, Xs, rtol=0, atol=1e-10)
     err = np.abs(W[:n, :4] - Ws[:, :4]).max(axis=1)
     assert err.max() < 1.2e-2
     assert err[-1] < 1.2e-3

@@ -70,7 +70,7 @@ def test_asymmetric_state_bounds_bind_on_their_own_side():
     assert X[:, [1, 3]].min() == pytest.approx(-0.4, abs=1e-6)
     assert (X >= np.array(lo) - 1e-7).all() and (X <= np.array(hi) + 1e-7).all()
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
-    np.testing.assert_allclose(sq.U, ip.U, atol=5e-4)
+    np.testing.assert_allclose(sq.U, ip.U, rtol=0, atol=5e-4)
     _, wide, _ = both(describe(x_lower=[-1.5] * 4, x_upper=[1.5] * 4))
     assert wide.X[1:, [1, 3]].min() < -0.5 and wide.cost < sq.cost
 
@@ -86,7 +86,7 @@ def test_a_side_without_a_bound_is_not_a_constraint():
     assert a.success and ipa.success
     np.testing.assert_allclose(a.cost, ipa.cost, rtol=1e-6)
     np.testing.assert_allclose(a.cost, b.cost, rtol=1e-6)
-    np.testing.assert_allclose(a.U, b.U, atol=5e-4)
+    np.testing.assert_allclose(a.U, b.U, rtol=0, atol=5e-4)
 
 
 @pytest.mark.parametrize("penalty", ["component", "group"])
@@ -114,10 +114,10 @@ def test_softened_subset_relaxes_only_its_components(penalty):
     per_node = 1
     assert slacks.size == ocp.N * per_node
     viol = np.maximum(lo[1] - sq.X[1:, 1], 0.0)  # the softened violation
-    np.testing.assert_allclose(slacks, viol, atol=1e-6)
+    np.testing.assert_allclose(slacks, viol, rtol=0, atol=1e-6)
     assert sq.X[1:, 3].min() >= -2.0 - 1e-7  # the hard one holds
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
-    np.testing.assert_allclose(sq.U, ip.U, atol=2e-2)
+    np.testing.assert_allclose(sq.U, ip.U, rtol=0, atol=2e-2)
 
 
 def test_l2_weight_shrinks_the_slacks_and_matches_ipopt():
@@ -185,7 +185,7 @@ def test_every_solver_has_one_interface():
         bad = solver.solve([math.nan] * 4, None)
         assert bad.status is SolveStatus.INVALID_INITIAL_STATE and not bad.usable
     np.testing.assert_allclose(
-        results["SqpSolver"].U, results["NlpOcpSolver"].U, atol=5e-4
+        results["SqpSolver"].U, results["NlpOcpSolver"].U, rtol=0, atol=5e-4
     )
     capped = SqpSolver(ocp, max_iterations=2).solve(X0, None)
     assert capped.status is SolveStatus.ITERATION_CAP and capped.usable

@@ -47,7 +47,7 @@ def test_sqp_agrees_with_ipopt(kind, x0):
     # a flat direction in U (bound 2e-2 where slacks are positive).
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
     flat = sq.max_slack > ocp.feasibility_tol
-    np.testing.assert_allclose(sq.U, ip.U, atol=2e-2 if flat else 5e-4)
+    np.testing.assert_allclose(sq.U, ip.U, rtol=0, atol=2e-2 if flat else 5e-4)
 
 
 def table_3_2_ocp(term, P, **kw):
@@ -67,7 +67,7 @@ def test_rti_step_from_converged_plan_stays_converged():
     conv = sqp.solve(x0, None, 50)
     rti = sqp.solve(x0, conv.z, 1)
     assert rti.iterations == 1
-    np.testing.assert_allclose(rti.U, conv.U, atol=1e-8)
+    np.testing.assert_allclose(rti.U, conv.U, rtol=0, atol=1e-8)
 
 
 @pytest.mark.parametrize("fast_path", [True, False])
@@ -89,7 +89,7 @@ def test_guess_tail_state_does_not_enter_the_qp(fast_path):
     np.testing.assert_array_equal(np.delete(a, np.r_[xN]), np.delete(b, np.r_[xN]))
     np.testing.assert_array_equal(b[xN], ocp.split(z)[0][-1])
     ra, rb = sqp.solve(x1, a, 1), sqp.solve(x1, b, 1)
-    np.testing.assert_allclose(ra.z, rb.z, atol=1e-9)
+    np.testing.assert_allclose(ra.z, rb.z, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("soft", [True, False])
@@ -320,7 +320,9 @@ def test_asymmetric_input_bounds_bind_where_they_are(kind):
     assert sq.success and ip.success
     assert sq.U.min() == pytest.approx(-3.0, abs=1e-7) and sq.U.max() <= 12.0 + 1e-7
     np.testing.assert_allclose(sq.cost, ip.cost, rtol=1e-6)
-    np.testing.assert_allclose(sq.U, ip.U, atol=2e-2 if sq.max_slack > 1e-5 else 5e-4)
+    np.testing.assert_allclose(
+        sq.U, ip.U, rtol=0, atol=2e-2 if sq.max_slack > 1e-5 else 5e-4
+    )
     sym = make_ocp(MODEL, np.eye(4), [[1.0]], 0.2, 20, 20.0, [1.5] * 4, term, ti.P)
     wide = SqpSolver(sym).solve(x0, None, 50, 5e-7)
     assert wide.U.min() < -3.5 and wide.cost < sq.cost
@@ -331,7 +333,7 @@ def test_asymmetric_input_bounds_bind_where_they_are(kind):
     a = sqp.solve(x1, z0, 1)
     b = SqpSolver(ocp, qp_options=TIGHT_QP, fast_path=False).solve(x1, z0, 1)
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
-    np.testing.assert_allclose(a.U, b.U, atol=2e-5)  # TIGHT_QP's accuracy
+    np.testing.assert_allclose(a.U, b.U, rtol=0, atol=2e-5)  # TIGHT_QP's accuracy
 
 
 def test_per_channel_bounds_of_a_two_input_model():

@@ -48,7 +48,7 @@ def test_plant_receives_the_held_inputs():
         x = sol.y[:, -1]
         j = int(np.argmin(np.abs(r.t - (t0 + s.controller.delta))))
         if abs(r.t[j] - (t0 + s.controller.delta)) < 1e-9:
-            np.testing.assert_allclose(r.X[j], x, atol=1e-6)
+            np.testing.assert_allclose(r.X[j], x, rtol=0, atol=1e-6)
 
 
 @pytest.mark.slow

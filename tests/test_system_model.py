@@ -93,11 +93,16 @@ def test_plant_system_integrates_the_users_function():
         atol=1e-12,
     )
     np.testing.assert_allclose(
-        ctx.get_continuous_state_vector().CopyToVector(), ref.y[:, -1], atol=1e-6
+        ctx.get_continuous_state_vector().CopyToVector(),
+        ref.y[:, -1],
+        rtol=0,
+        atol=1e-6,
     )
     assert plant.get_name().startswith("cart_pole")
     X = plant.get_output_port_state().Eval(ctx)
-    np.testing.assert_allclose(plant.get_output_port_y().Eval(ctx), X, atol=0)  # h = X
+    np.testing.assert_allclose(
+        plant.get_output_port_y().Eval(ctx), X, rtol=0, atol=0
+    )  # h = X
 
 
 def _math_sin(X, u):
@@ -193,8 +198,12 @@ def test_normal_form_of_the_manipulator_equals_the_hand_derived_one():
         z, x, u = rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2), rng.uniform(-20, 20)
         assert nf.phi(z, x) == pytest.approx(ref.phi(z, x), abs=1e-12)
         assert nf.a(x, u) == pytest.approx(ref.a(x, u), abs=1e-12)
-        np.testing.assert_allclose(nf.grad_phi(z, x), ref.grad_phi(z, x), atol=1e-12)
-        np.testing.assert_allclose(nf.grad_a(x, u), ref.grad_a(x, u), atol=1e-12)
+        np.testing.assert_allclose(
+            nf.grad_phi(z, x), ref.grad_phi(z, x), rtol=0, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            nf.grad_a(x, u), ref.grad_a(x, u), rtol=0, atol=1e-12
+        )
 
 
 @pytest.mark.parametrize(

@@ -110,7 +110,7 @@ def test_lqr_oracle(solver):
         else:
             res = ipopt(ocp).solve(x0)
         assert res.success
-        np.testing.assert_allclose(res.U[0], -K @ x0, atol=1e-4)
+        np.testing.assert_allclose(res.U[0], -K @ x0, rtol=0, atol=1e-4)
         # The optimal cost is the quadratic form of the value function.
         V = x0 @ S @ x0 + 0.5 * h * x0 @ Q @ x0 - h * x0 @ Q @ x0
         np.testing.assert_allclose(res.cost, V, rtol=1e-5, atol=1e-9)
@@ -137,7 +137,7 @@ def test_soft_constraints_report_hard_feasibility():
         soft=False,
     )
     hres = SqpSolver(hard).solve(np.array([0.3, 0.0, 0.3, 0.0]), None, 50)
-    np.testing.assert_allclose(near.U, hres.U, atol=1e-5)
+    np.testing.assert_allclose(near.U, hres.U, rtol=0, atol=1e-5)
     assert np.all(np.abs(near.X[1:]) <= np.array([1.5] * 4) + 1e-6)
     assert np.all(np.abs(near.X[-1]) <= box.box + 1e-6)
 

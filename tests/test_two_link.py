@@ -57,14 +57,15 @@ def test_rigid_links_match_multibody_plant(params):
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
         np.testing.assert_allclose(
-            plant.CalcMassMatrix(ctx), mass_matrix(q, params), atol=1e-12
+            plant.CalcMassMatrix(ctx), mass_matrix(q, params), rtol=0, atol=1e-12
         )
         np.testing.assert_allclose(
-            plant.CalcBiasTerm(ctx), bias_term(q, v, params), atol=1e-12
+            plant.CalcBiasTerm(ctx), bias_term(q, v, params), rtol=0, atol=1e-12
         )
         np.testing.assert_allclose(
             -plant.CalcGravityGeneralizedForces(ctx),
             gravity_torque(q, params),
+            rtol=0,
             atol=1e-12,
         )
 
@@ -121,7 +122,9 @@ def test_normal_form_reproduces_f():
         rebuilt = np.concatenate(
             [X[2:4], nf.phi(z, x), X[6:8], nf.C @ X[0:2] + nf.a(x, u)]
         )
-        np.testing.assert_allclose(rebuilt, two_link_dynamics(X, u, p), atol=1e-10)
+        np.testing.assert_allclose(
+            rebuilt, two_link_dynamics(X, u, p), rtol=0, atol=1e-10
+        )
 
 
 def test_bad_parameters_refused_with_named_errors():
@@ -320,7 +323,7 @@ def test_terminal_ingredients_n8_m2():
     Qs = np.asarray(c.Q) + ti.K.T @ np.asarray(c.R) @ ti.K
     n = 8
     lhs = (A_K + ti.kappa * np.eye(n)).T @ ti.P + ti.P @ (A_K + ti.kappa * np.eye(n))
-    np.testing.assert_allclose(lhs, -Qs, atol=1e-8 * np.abs(Qs).max())
+    np.testing.assert_allclose(lhs, -Qs, rtol=0, atol=1e-8 * np.abs(Qs).max())
     assert 0 < ti.kappa < -np.max(np.linalg.eigvals(A_K).real)
     Pinv = np.linalg.inv(ti.P)
     for i in range(2):
