@@ -501,16 +501,9 @@ def _started(diagram, parts, s, context=None):
         parts["state_logger"].FindMutableLog(context).Clear()
     sim = Simulator(diagram, context) if context is not None else Simulator(diagram)
     ApplySimulatorConfig(s.simulator, sim)
-    ctx = sim.get_mutable_context()
-    plant = parts["plant"]
-    if hasattr(plant, "set_state"):
-        plant.set_state(plant.GetMyMutableContextFromRoot(ctx), s.X0)
-    else:
-        plant.GetMyMutableContextFromRoot(ctx).SetContinuousState(s.X0)
-    obs = parts["observer"]
-    obs.set_observer_state(
-        obs.GetMyMutableContextFromRoot(ctx), s.observer.initial_estimate
-    )
+    from drake_ofnmpc.systems.diagrams import set_initial_state
+
+    set_initial_state(s, parts, sim.get_mutable_context())
     sim.Initialize()
     return sim
 

@@ -310,13 +310,6 @@ def run_montecarlo(
         constraint violations; the solver failures in all).
     """
     out = Path(out)
-    draws = dict(
-        n=n,
-        seed=seed,
-        noise_std=noise_std,
-        disturbance=disturbance,
-        mismatch=mismatch,
-        x0_spread=x0_spread,
-    )
-    study = MonteCarloStudy(base, tuple(fixed), MonteCarloDraws(**draws))
+    draws = MonteCarloDraws(n, seed, noise_std, disturbance, mismatch, x0_spread)
+    study = MonteCarloStudy(base, tuple(fixed), draws)
     return run_study(study, out, engine, progress, stage, cases)

@@ -1,14 +1,8 @@
 """Parameter sweeps: grids of scenario overrides, run on an engine
 (`engine.py`: serial, a process pool, or a Dask cluster).
 
-A case is a base scenario (built-in name or YAML file) plus overrides; its
-result is one JSON file under `out/cases/`, named by a hash of what
-determines it: the resolved scenario (every field, after the file and the
-overrides are applied), the ball radius and the package version. A sweep
-interrupted and run again skips the cases finished with status "ok"; an
-edited scenario file or another `--ball` gives new keys, so nothing stale is
-reused; failed cases and case files that do not parse or carry another key
-are run again. When the grid
+A sweep's cases are a grid's product (`expand`, a lazy `CasePlan`); how
+they are keyed, stored, run and resumed is `cases.py`'s. When the grid
 varies `controller.delta` and not `controller.N`, N = round(Tp/δ) is set
 with it (one input interval per sample, as in the thesis).
 """
