@@ -13,7 +13,10 @@ import numpy as np
 CASES = {
     "state_feedback": ("state_feedback", ["duration=0.5"]),
     "output_feedback": ("output_feedback", ["duration=0.5"]),
-    "output_feedback_rti": ("output_feedback", ["duration=0.5", "controller.mode=rti"]),
+    "output_feedback_rti": (
+        "output_feedback",
+        ["duration=0.5", "controller.mode=rti", "controller.time_budget=1.0"],
+    ),
     "encoder_noise": ("encoder_noise", ["duration=0.2"]),
     "noise_direct": (
         "output_feedback",

@@ -3,6 +3,7 @@ import re
 
 import numpy as np
 import pytest
+from budget import unlimited
 from pydrake.solvers import ClarabelSolver, IpoptSolver, NloptSolver, SnoptSolver
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -416,24 +417,56 @@ def test_time_budget_spent_applies_the_iterate_and_says_so():
     assert df["iterations"] > 1 and np.abs(uf - us).max() > 0
 
 
-def test_a_cold_start_under_a_budget_applies_its_first_iterate():
+def test_a_cold_start_whose_budget_is_spent_applies_the_saturated_lqr_law():
     """sqp mode, first sample, with a clock that spends the budget at the
-    first reading after the start: one QP from the saturated LQR law's
-    rollout, status time_budget, and that QP's plan is applied (the same
-    as the SQP's one step from the rollout)."""
+    first reading after the start: the first QP stops where it first reads
+    the clock (every step of a sample is within its budget, the first
+    included), so the sample applies the saturated LQR law clip(−Kx) (the
+    fallback without a plan), says time_budget, counts no QP solved, and
+    keeps no plan: the next sample starts cold again."""
     clock, on = _ticking()
     on[0] = True
     c = controller(mode="sqp", clock=clock)
     x = np.array([0.9, 0.0, 0.9, 0.0])
     ctx, u, d = step(c, x)
-    plan = np.array(ctx.get_discrete_state(c._plan_index).get_value())
     assert SAMPLE_STATUS[int(d["status"])] == "time_budget"
-    assert d["iterations"] == 1 and d["over_budget"] == 1 and d["fallback"] == 0
-    direct = controller(mode="rti").sqp.solve(
-        x, c.lqr_rollout(x), 1, defect_check=False
-    )
-    np.testing.assert_allclose(plan, direct.z, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(u, np.clip(direct.U[0], -20, 20), rtol=0, atol=1e-12)
+    assert d["iterations"] == 0 and d["over_budget"] == 1 and d["fallback"] == 2
+    K = np.asarray(c.terminal.K, float)
+    np.testing.assert_allclose(u, np.clip(-K @ x, -20, 20), rtol=0, atol=1e-12)
+    meta = np.asarray(ctx.get_discrete_state(c._meta_index).get_value())
+    assert meta[0] == 0.0  # no plan kept
+
+
+def test_the_solve_gets_the_budget_less_the_preparation_and_the_margin():
+    """In rti mode the sample's budget also pays for the preparation of the
+    next sample: the solve is given δ·(1 − BUDGET_MARGIN) less the
+    preparation's expected time (here 2 ms, set in the run's memory; the
+    clock is frozen, so nothing else is spent). The next expectation is the
+    larger of the new preparation's time and the old one discounted by
+    QP_TIME_DECAY (0 ms measured: 1.8 ms). Without the preparation split the
+    solve gets δ·(1 − BUDGET_MARGIN)."""
+    from drake_ofnmpc.control.controller import RunMemory
+    from drake_ofnmpc.control.sqp import SqpSolver
+
+    for split in (True, False):
+        c = controller(mode="rti", rti_preparation=split)
+        given = []
+        real = c.solver.solve
+
+        def spy(*args, time_budget, given=given, real=real, **kw):
+            given.append(time_budget)
+            return real(*args, time_budget=time_budget, **kw)
+
+        c.solver.solve = spy
+        memory = RunMemory(True, prep_s=0.002)
+        plan, meta = c.plan_and_meta(c.CreateDefaultContext())
+        c.compute(X0, plan, meta, memory=memory)
+        delta = THESIS.delta
+        share = delta * (1 - c.BUDGET_MARGIN) - (0.002 if split else 0.0)
+        assert given == [pytest.approx(share, rel=1e-12)]
+        if split:
+            decayed = SqpSolver.QP_TIME_DECAY * 0.002
+            assert memory.prep_s == pytest.approx(decayed, rel=1e-12)
 
 
 def test_cold_starts_begin_from_the_lqr_rollout():
@@ -526,7 +559,7 @@ def test_a_diagram_run_twice_repeats_itself_exactly(name, mode):
     the single link (the active-set guesses)."""
     from drake_ofnmpc.systems.diagrams import build_closed_loop
 
-    s = load_scenario(name, [f"controller.mode={mode}"])
+    s = load_scenario(name, [f"controller.mode={mode}", *unlimited(mode)])
     diagram, parts = build_closed_loop(s)
     from drake_ofnmpc.systems.diagrams import restart_at_samples
 
@@ -552,7 +585,7 @@ def test_two_simulators_of_one_diagram_share_nothing(mode):
     runs interleave, and the guesses of one run steer the other's QPs.)"""
     from drake_ofnmpc.systems.diagrams import build_closed_loop
 
-    s = load_scenario("output_feedback", [f"controller.mode={mode}"])
+    s = load_scenario("output_feedback", [f"controller.mode={mode}", *unlimited(mode)])
     diagram, parts = build_closed_loop(s)
     alone = _run_on(diagram, parts, s, 0.2)
     delta = s.controller.delta

@@ -230,3 +230,35 @@ def test_a_bounded_multiplier_that_binds_closed_form():
     x, lam, _ = solve_dense_qp(H, q, C, b, upper=[5.0])
     np.testing.assert_allclose(x, [1.0], rtol=0, atol=1e-14)
     np.testing.assert_allclose(lam, [2.0], rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_a_stop_that_says_so_before_a_step_ends_the_solve(seed):
+    """`stop` is asked once before every dual active-set step: a stop that
+    first says yes at the call after the last step the solve needs changes
+    nothing (the same point and multipliers, bit for bit); one that says yes
+    at that last step's own call gives None, as at the cap."""
+    rng = np.random.default_rng(100 + seed)
+    H, q, C, b = random_qp(rng, 8, 14)
+    free = solve_dense_qp(H, q, C, b)
+    assert free is not None
+    x, lam, steps = free
+    assert steps > 0  # the problem needs dual steps (none is active at x = −H⁻¹q)
+
+    def stop_at(k):
+        calls = [0]
+
+        def stop():
+            calls[0] += 1
+            return calls[0] >= k
+
+        return stop, calls
+
+    late, calls = stop_at(steps + 1)
+    same = solve_dense_qp(H, q, C, b, stop=late)
+    assert calls[0] == steps
+    np.testing.assert_array_equal(same[0], x)
+    np.testing.assert_array_equal(same[1], lam)
+    early, _ = stop_at(steps)
+    assert solve_dense_qp(H, q, C, b, stop=early) is None
+    assert solve_dense_qp(H, q, C, b, max_iter=steps - 1) is None  # the cap alike

@@ -11,6 +11,7 @@ import functools
 
 import numpy as np
 import pytest
+from budget import UNLIMITED, unlimited
 
 from drake_ofnmpc import SAMPLE_STATUS, load_scenario, simulate
 from drake_ofnmpc.studies.analysis import closed_loop_cost
@@ -22,7 +23,8 @@ MODES = ("converged", "sqp", "rti")
 
 @functools.cache
 def run(name, mode, *extra):
-    return simulate(load_scenario(name, [f"controller.mode={mode}", *extra]))
+    budget = unlimited(mode)  # (tests/budget.py)
+    return simulate(load_scenario(name, [f"controller.mode={mode}", *budget, *extra]))
 
 
 # Measured (2-core x86-64, drake 1.51.1), max |Δx1|, max |Δu|, relative Δcost
@@ -57,7 +59,7 @@ def test_sqp_mode_without_time_budget_equals_converged(name):
     identical). With the default budget of δ the result depends on the
     machine's speed (status time_budget), so that is not compared."""
     ref = run(name, "converged")
-    r = run(name, "sqp", "controller.time_budget=1.0")
+    r = run(name, "sqp")
     np.testing.assert_allclose(r.X, ref.X, rtol=0, atol=1e-7)
     np.testing.assert_allclose(r.u_samples, ref.u_samples, rtol=0, atol=1e-6)
     assert r.diag("success").all()
@@ -71,7 +73,7 @@ def test_soft_constraints_in_every_mode(name, mode):
     mode solves the soft problem, flags it, and reaches hard feasibility.
     (sqp mode with a budget the machine's speed never reaches: under δ its
     cold start may stop at the budget, by design.)"""
-    r = run(name, mode, *(["controller.time_budget=1.0"] if mode == "sqp" else []))
+    r = run(name, mode)
     hard = r.diag("hard_feasible")
     assert hard[0] == 0 and r.diag("max_slack")[0] > 1e-3
     assert r.diag("success")[0] == 1
@@ -93,10 +95,6 @@ def test_fallback_in_every_mode(mode):
         "faults.solver_failure_start=0.5",
         "faults.solver_failure_end=0.8",
         "duration=2.0",
-        # sqp mode: a budget the machine's speed never reaches (with δ, a
-        # slow sample would keep the shifted plan: fallback 1 outside the
-        # window, by design)
-        *(["controller.time_budget=1.0"] if mode == "sqp" else []),
     )
     window = (r.t_samples >= 0.5 - 1e-9) & (r.t_samples < 0.8 - 1e-9)
     fb = r.diag("fallback")
@@ -136,7 +134,9 @@ def test_condensed_path_equals_clarabel_on_the_loop():
     every QP solved by Clarabel at tolerances 1e-12: the same inputs to the
     accuracy of Clarabel's interior point (at its defaults, 1e-8, the
     inputs that only the slack penalties pin down are off by 1e-5)."""
-    s = load_scenario("state_feedback", ["controller.mode=rti", "duration=1.0"])
+    s = load_scenario(
+        "state_feedback", ["controller.mode=rti", UNLIMITED, "duration=1.0"]
+    )
     ctrl = make_controller(s)
     xs = [np.array(s.X0, float)]
     plan, meta = ctrl.plan_and_meta(ctrl.CreateDefaultContext())
@@ -148,6 +148,7 @@ def test_condensed_path_equals_clarabel_on_the_loop():
             "state_feedback",
             [
                 "controller.mode=rti",
+                UNLIMITED,
                 "duration=1.0",
                 f"controller.solver_options={tight}",
             ],
@@ -191,7 +192,7 @@ def test_rti_preparation_is_used_only_for_its_plan():
     arguments: the same result as a new controller's."""
     from drake_ofnmpc.control.controller import RunMemory
 
-    s = load_scenario("state_feedback", ["controller.mode=rti"])
+    s = load_scenario("state_feedback", ["controller.mode=rti", UNLIMITED])
     c = make_controller(s)
     plan, meta = c.plan_and_meta(c.CreateDefaultContext())
     x = np.array([0.3, 0.1, 0.2, 0.0])

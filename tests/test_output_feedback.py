@@ -2,6 +2,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from budget import unlimited
 from reference import reference_closed_loop
 
 from drake_ofnmpc import load_scenario, simulate
@@ -41,7 +42,7 @@ def test_agrees_with_independent_tight_integration(mode):
     controller (tests/reference.py), over the whole 5 s. Measured (2-core
     x86-64, drake 1.51.1): X 4.7e-6, X̂ 4.8e-5, u 4.0e-5 in both modes;
     bounds ≥ 10× those."""
-    s = load_scenario("output_feedback", [f"controller.mode={mode}"])
+    s = load_scenario("output_feedback", [f"controller.mode={mode}", *unlimited(mode)])
     r = simulate(s)
     ts, Xr, Wr, Ur = reference_closed_loop(s, s.duration)
     idx = [int(np.argmin(np.abs(r.t - t))) for t in ts]

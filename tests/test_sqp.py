@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 from ocps import ipopt, make_ocp
+from pydrake.solvers import SolverOptions
 
 from drake_ofnmpc import ManipulatorParams
+from drake_ofnmpc.control.ocp import SolveStatus
 from drake_ofnmpc.control.sqp import SqpSolver
 from drake_ofnmpc.control.terminal import compute_terminal_ingredients
 from drake_ofnmpc.control.transcription import TerminalSet
@@ -482,3 +484,148 @@ def test_the_qp_solvers_info_lines_stay_off_the_console(caplog):
     said = [(r.levelno, r.getMessage()) for r in caplog.records if r.name == "drake"]
     assert (logging.WARNING, "a warning passes") in said
     assert not [m for lvl, m in said if lvl == logging.INFO]
+
+
+# ------------------------------------------------------------ the budget
+# Each test injects a clock (a list the test moves), so no assertion
+# depends on the machine's speed.
+
+
+def _soft_box_problem():
+    """A QP step that needs dual active-set steps and, condensed or not,
+    positive slacks: Table 3.2's OCP from beyond its softened state box."""
+    ti, term = terminal("box")
+    ocp = table_3_2_ocp(term, ti.P, soft=True)
+    x0 = np.array([1.3, 2.0, 1.3, 2.0])
+    z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, 1)))
+    return ocp, x0, z0
+
+
+class _Spy:
+    """The QP solver, recording the time limit each call was given and
+    solving without it (so that the result never depends on real time)."""
+
+    def __init__(self, real, clock=None, cost=0.0):
+        self.real, self.limits, self.clock, self.cost = real, [], clock, cost
+
+    def solver_id(self):
+        return self.real.solver_id()
+
+    def Solve(self, prog, guess, options):
+        mine = dict(options.options.get(self.real.solver_id().name(), {}))
+        self.limits.append(mine.pop("time_limit", None))
+        plain = SolverOptions()
+        for k, v in mine.items():
+            plain.SetOption(self.real.solver_id(), k, v)
+        if self.clock is not None:
+            self.clock[0] += self.cost  # what the call costs on the clock
+        return self.real.Solve(prog, guess, plain)
+
+
+def test_the_qp_solver_is_not_started_without_half_its_expected_time():
+    """With 3 ms left and the QP solver expected to need 8 ms, the step that
+    needs it is not started: the solve ends with status time_budget, no QP
+    solved and nothing usable, and the expectation is discounted by
+    QP_TIME_DECAY (so that one slow call cannot shut the QP solver out).
+    With 5 ms left (more than half of 8) it runs and the solve succeeds."""
+    ocp, x0, z0 = _soft_box_problem()
+    now = [0.0]
+    sqp = SqpSolver(ocp, clock=lambda: now[0])
+    sqp.memory.qp_solver_s = 0.008
+    res = sqp.solve(x0, z0, 1, time_budget=0.003, infeasible_hint=True)
+    assert res.status is SolveStatus.TIME_BUDGET and not res.usable
+    assert res.iterations == 0 and sqp.qp_solves == 0
+    assert sqp.memory.qp_solver_s == pytest.approx(0.008 * SqpSolver.QP_TIME_DECAY)
+    sqp.memory.qp_solver_s = 0.008
+    ok = sqp.solve(x0, z0, 1, time_budget=0.005, infeasible_hint=True)
+    assert ok.usable and ok.status is SolveStatus.RTI_STEP and sqp.qp_solves == 1
+
+
+def test_the_qp_solvers_own_time_limit_is_what_is_left_less_its_overhead():
+    """Given its own limit (`qp_time_limit`), the QP solver gets half of what
+    is left while its overhead is unmeasured, then what is left less
+    QP_TIME_RESERVE times its expected overhead; without a budget, no limit;
+    with an injected clock and the default setting, no limit either (its
+    limit would count real seconds)."""
+    ocp, x0, z0 = _soft_box_problem()
+    now = [0.0]
+    sqp = SqpSolver(ocp, clock=lambda: now[0])
+    assert sqp.qp_time_limit is False  # an injected clock
+    spy = _Spy(sqp._solver)
+    sqp._solver = spy
+    sqp.solve(x0, z0, 1, time_budget=0.01, infeasible_hint=True)
+    assert spy.limits == [None]
+    sqp.qp_time_limit = True
+    sqp.memory = type(sqp.memory)()
+    sqp.solve(x0, z0, 1, time_budget=0.01, infeasible_hint=True)
+    assert spy.limits[-1] == pytest.approx(0.005, rel=1e-12)
+    over = sqp.memory.qp_overhead_s  # measured by that call (the clock is frozen)
+    assert over is not None and over >= 0.0
+    sqp.memory.qp_overhead_s = 0.001
+    sqp.solve(x0, z0, 1, time_budget=0.01, infeasible_hint=True)
+    expected = 0.01 - SqpSolver.QP_TIME_RESERVE * 0.001
+    assert spy.limits[-1] == pytest.approx(expected, rel=1e-12)
+    sqp.solve(x0, z0, 1, infeasible_hint=True)  # no budget
+    assert spy.limits[-1] is None
+
+
+def test_the_condensed_attempt_leaves_the_qp_solver_its_time(monkeypatch):
+    """Each dual active-set step costs 1 ms on the injected clock and the QP
+    solver is expected to need 4 ms: with a 10 ms budget the condensed
+    attempt stops at 10 − 1.25·4 = 5 ms, and the QP solver (costing 3 ms)
+    then solves the step within the budget. Without a budget the condensed
+    attempt runs to its end and needs no QP solver."""
+    import drake_ofnmpc.control.sqp as sqp_module
+
+    ocp, x0, z0 = _soft_box_problem()
+    now, steps = [0.0], [0]
+    real = sqp_module.solve_dense_qp
+
+    def costly(*args, stop=None, **kw):
+        def paid():
+            now[0] += 0.001
+            steps[0] += 1
+            return stop is not None and stop()
+
+        return real(*args, stop=paid, **kw)
+
+    monkeypatch.setattr(sqp_module, "solve_dense_qp", costly)
+    free = SqpSolver(ocp, clock=lambda: now[0])
+    a = free.solve(x0, z0, 1)
+    assert a.usable and free.qp_solves == 0 and steps[0] > 5
+    now[0], steps[0] = 0.0, 0
+    sqp = SqpSolver(ocp, clock=lambda: now[0])
+    sqp._solver = _Spy(sqp._solver, now, 0.003)
+    sqp.memory.qp_solver_s = 0.004
+    b = sqp.solve(x0, z0, 1, time_budget=0.01)
+    assert steps[0] == 5 and sqp.qp_solves == 1
+    assert b.usable and b.status is SolveStatus.RTI_STEP
+    assert now[0] == pytest.approx(0.008, rel=1e-12)  # within the budget
+    # the QP solver's solution, polished, is the condensed path's
+    np.testing.assert_allclose(b.z, a.z, rtol=0, atol=1e-10)
+
+
+def test_a_line_search_cut_by_the_budget_keeps_the_iterate():
+    """The budget runs out during the first step's line search (the clock
+    jumps past the deadline at the first merit evaluation): the step is not
+    taken, since it was not shown to lower the merit, and the solve returns
+    its starting iterate, usable, with status time_budget."""
+    ocp, x0, _ = _soft_box_problem()
+    x0 = np.array([0.9, 0.0, 0.9, 0.0])
+    now = [0.0]
+    sqp = SqpSolver(ocp, clock=lambda: now[0], line_search=True, max_iterations=50)
+    real = sqp._merit_terms
+
+    def late(z):
+        now[0] = 1e9
+        return real(z)
+
+    sqp._merit_terms = late
+    z0 = ocp.compose(np.tile(x0, (ocp.N + 1, 1)), np.zeros((ocp.N, 1)))
+    res = sqp.solve(x0, z0, time_budget=1.0)
+    assert res.status is SolveStatus.TIME_BUDGET and res.usable
+    np.testing.assert_array_equal(res.z, z0)
+    sqp._merit_terms = real
+    now[0] = 0.0
+    full = sqp.solve(x0, z0, time_budget=1.0)
+    assert full.status is SolveStatus.CONVERGED and np.abs(full.z - z0).max() > 0.1

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from budget import unlimited
 from reference import reference_closed_loop_model, two_link_plant
 from scipy.integrate import solve_ivp
 
@@ -426,7 +427,9 @@ def test_closed_loops_converge_and_output_feedback_recovers_state_feedback():
     ‖X(5)‖ < 0.01 (measured 4.9e-4 and 4.8e-4), the solver's own inputs
     stay within |u_i| ≤ 20, and the OF−SF gap in the angles after 2 s is
     below 1e-2 at e = 0.01 (measured 3.4e-3 in rti; the issue's target)."""
-    s = load_scenario("two_link_output_feedback", ["controller.mode=rti"])
+    s = load_scenario(
+        "two_link_output_feedback", ["controller.mode=rti", *unlimited("rti")]
+    )
     r = simulate(s)
     ref = simulate_state_feedback_twin(s)
     assert r.ok and ref.ok
@@ -449,7 +452,9 @@ def test_output_feedback_agrees_with_independent_integration(mode):
     the estimates peak: slacks ~1.6e3 make the cost ~1e7, so its minimiser
     is fixed only to that cost's round-off (scipy at rtol 1e-7 and 1e-8
     agree to 2.3e-7 in X)."""
-    s = load_scenario("two_link_output_feedback", [f"controller.mode={mode}"])
+    s = load_scenario(
+        "two_link_output_feedback", [f"controller.mode={mode}", *unlimited(mode)]
+    )
     r = simulate(s)
     ts, Xr, Wr, Ur = reference_closed_loop_model(s, s.duration, two_link_plant)
     idx = [int(np.argmin(np.abs(r.t - t))) for t in ts]

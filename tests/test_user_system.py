@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from budget import unlimited
 
 from drake_ofnmpc import load_scenario, simulate
 from drake_ofnmpc.cli import main
@@ -214,7 +215,9 @@ def _loop_through_add_output_feedback(plant_of):
     from drake_ofnmpc.models.two_link import two_link_model
     from drake_ofnmpc.systems.diagrams import add_output_feedback
 
-    sc = load_scenario("two_link_output_feedback", ["controller.mode=rti"])
+    sc = load_scenario(
+        "two_link_output_feedback", ["controller.mode=rti", *unlimited("rti")]
+    )
     model = two_link_model()
     b = DiagramBuilder()
     loop = add_output_feedback(

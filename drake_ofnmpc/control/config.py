@@ -133,11 +133,11 @@ class ControllerConfig:
     time_budget: float | None = None
     """Wall-clock budget of one sample [s], the first included (null: δ in
     modes 'sqp' and 'rti'; none in mode 'converged', the reference, whose
-    result must not depend on the machine's speed). When the next
-    iteration would overrun it the iterations stop and the sample applies
-    the last iterate (status time_budget); cold starts begin from the
-    saturated LQR law's rollout.
-    At most 100·δ."""
+    result must not depend on the machine's speed). Every step of the
+    solve keeps to it, the first QP included (docs/theory.md §2,
+    *Deadline*): when it runs out the sample applies the last iterate
+    (status time_budget), or, if no QP was solved, the shifted plan (the
+    saturated LQR law at a cold start). At most 100·δ."""
     delay: float = 0.0
     """Computation delay τ ∈ [0, δ] [s]: u_i, computed from the state at t_i,
     is applied from t_i + τ (the previous input is held until then)."""

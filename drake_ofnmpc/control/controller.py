@@ -134,7 +134,7 @@ class RunMemory:
     of its solves. Copied with the Context; emptied by the initialization
     event."""
 
-    def __init__(self, sqp: bool):
+    def __init__(self, sqp: bool, prep_s: float = 0.0):
         self.records: list[SolveRecord] = []
         """One `SolveRecord` per sample, in order."""
         self.prep_plan = None
@@ -143,11 +143,17 @@ class RunMemory:
         """That preparation (`RtiPreparation`)."""
         self.sqp = SqpMemory() if sqp else None
         """The SQP's active-set guesses (`SqpMemory`; None: no SQP)."""
+        self._prep_s0 = float(prep_s)
+        self.prep_s = self._prep_s0
+        """The wall time an rti preparation is expected to take [s] (the
+        largest of the recent ones, discounted as `SqpMemory.qp_solver_s`),
+        kept out of the solve's share of a sample's budget."""
 
     def clear(self):
         """Forgets the records and the speed-ups (a new run)."""
         self.records.clear()
         self.prep_plan = self.prep = None
+        self.prep_s = self._prep_s0
         if self.sqp is not None:
             self.sqp = SqpMemory()
 
@@ -310,12 +316,13 @@ class NmpcController(LeafSystem):
         self._rti_split = (
             self.sqp is not None and config.mode == "rti" and config.rti_preparation
         )
-        self._memory = RunMemory(self.sqp is not None)
+        self._prep_s0 = self._preparation_time()
+        self._memory = self._new_memory()
         """The memory of `compute` calls made without a Context."""
         self._memory_entry = self.DeclareCacheEntry(
             "run_memory",
             ValueProducer(
-                allocate=lambda: Value[object](RunMemory(self.sqp is not None)),
+                allocate=lambda: Value[object](self._new_memory()),
                 calc=lambda context, value: None,
             ),
             prerequisites_of_calc={self.nothing_ticket()},
@@ -404,6 +411,26 @@ class NmpcController(LeafSystem):
         """
         u = -self.terminal.K @ np.asarray(x, float)
         return np.clip(u, self.ocp.u_lo, self.ocp.u_hi)
+
+    BUDGET_MARGIN = 0.05
+    """The share of a sample's budget kept back from its solve: the solver
+    checks the clock between steps (a dual active-set step, a QP solver
+    iteration, a line-search trial, ~0.05–0.3 ms on the two-link arm), so
+    it may end that much past its own deadline."""
+
+    def _new_memory(self) -> RunMemory:
+        return RunMemory(self.sqp is not None, self._prep_s0)
+
+    def _preparation_time(self) -> float:
+        """Under a budget in rti mode, the wall time of one preparation
+        (from the rollout at the origin): what the first sample keeps for
+        its preparation before any has been measured in the run. 0 without
+        a budget or a preparation phase."""
+        if not (self._rti_split and math.isfinite(self._budget)):
+            return 0.0
+        start = self.clock()
+        self.sqp.prepare(self.lqr_rollout(np.zeros(self.n)))
+        return max(0.0, self.clock() - start)
 
     def lqr_rollout(self, x) -> np.ndarray:
         """A plan under the saturated LQR law (the cold start under a time budget).
@@ -502,12 +529,16 @@ class NmpcController(LeafSystem):
         hint = bool(
             plan_valid and self.sqp is not None and self.sqp.needs_full_qp(plan)
         )
-        budget = self._budget
+        # the rti preparation of the next sample comes out of the budget
+        # too, and BUDGET_MARGIN of it covers the solver's last steps
+        # between two of its checks of the clock
+        reserve = memory.prep_s if self._rti_split else 0.0
+        share = self._budget * (1.0 - self.BUDGET_MARGIN) - reserve
         res = self.solver.solve(
             x,
             z0,
             max_iterations=iterations,
-            time_budget=budget - (self.clock() - t0),
+            time_budget=share - (self.clock() - t0),
             defect_check=False,
             infeasible_hint=hint,
             prepared=prep,
@@ -530,9 +561,12 @@ class NmpcController(LeafSystem):
         feedback = self.clock() - t0
         if self._rti_split and new_meta_plan[0] > 0.5 and new_plan is not plan:
             # (a fallback keeps `plan`, whose preparation is kept already)
+            t_prep = self.clock()
             self._keep_preparation(
                 memory, new_plan, self.sqp.prepare(self._warm_start(new_plan))
             )
+            t_prep = self.clock() - t_prep
+            memory.prep_s = max(t_prep, SqpSolver.QP_TIME_DECAY * memory.prep_s)
         wall = self.clock() - t0
         diag[_D_SAMPLE_TIME] = wall
         diag[_D_FEEDBACK_TIME] = feedback
@@ -546,8 +580,7 @@ class NmpcController(LeafSystem):
         """(z0, rti preparation or None, iteration cap or None) of a sample:
         the shifted plan (and its preparation in rti), or at a cold start the
         saturated LQR law's rollout (rti: one RTI step from it, refined by
-        the next samples' steps; deterministic, and one QP within any
-        budget)."""
+        the next samples' steps)."""
         cfg, split = self.config, self._rti_split
         prep = self._preparation_for(memory, plan) if (split and plan_valid) else None
         z0 = None

@@ -34,6 +34,7 @@ def solve_dense_qp(
     Hinv=None,
     upper=None,
     saturated=None,
+    stop=None,
 ):
     """(x, λ, iterations) with Hx + q = C'λ, λ ≥ 0, Cx ≥ b, λ'(Cx − b) = 0,
     or None (infeasible, iteration cap, or KKT check failed).
@@ -65,7 +66,11 @@ def solve_dense_qp(
     and a saturated row that becomes over-satisfied is brought back with
     its multiplier falling from w_r (docs/theory.md §2). With every w_r = ∞
     it is the hard iteration, step for step. saturated: rows guessed at
-    their bound (with `guess`, the previous solve's)."""
+    their bound (with `guess`, the previous solve's).
+
+    stop: a callable, asked before every dual active-set step whether the
+    time is up (the caller's deadline); if it says so, None is returned, as
+    at the cap."""
     H = np.asarray(H, float)
     q = np.asarray(q, float)
     C = np.asarray(C, float).reshape(-1, q.size)
@@ -93,7 +98,7 @@ def solve_dense_qp(
     cap = max_iter if max_iter is not None else 3 * b.size + 10
     if start is None:
         start = (-Hinv @ q, [], np.zeros(0), set())
-    out = _dual_active_set(Hinv, C, b, w, scale, cap, *start)
+    out = _dual_active_set(Hinv, C, b, w, scale, cap, stop, *start)
     if out is None:
         return None
     return _refined(H, q, C, b, Hinv, scale, w, *out)
@@ -165,11 +170,12 @@ def _bordered(S, col, corner):
     return S2
 
 
-def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
+def _dual_active_set(Hinv, C, b, w, scale, cap, stop, x, active, u, sat):
     """The dual active-set iteration from a dual-feasible start: x the
     minimiser with the rows `active` held as equalities (multipliers u, in
     [0, w]) and the rows `sat` at their bound w. (x, active, u, sat,
-    iterations), or None (infeasible, or `cap` iterations)."""
+    iterations), or None (infeasible, `cap` iterations, or `stop()` true
+    before a step)."""
     active = list(active)
     sat = set(sat)
     # HiN = H⁻¹N and S = N'H⁻¹N for the active rows N = C_A', kept up to
@@ -187,6 +193,8 @@ def _dual_active_set(Hinv, C, b, w, scale, cap, x, active, u, sat):
         w_p = np.inf if w is None else w[p]
         u_p = 0.0  # p's multiplier, counted in the direction of n_p
         while it < cap:
+            if stop is not None and stop():
+                return None
             it += 1
             hn = Hinv @ n_p
             y = HiN.T @ n_p  # N'H⁻¹n_p (H⁻¹ symmetric)

@@ -47,6 +47,7 @@ Clarabel).
 """
 
 import contextlib
+import copy
 import dataclasses
 import logging
 import math
@@ -66,6 +67,12 @@ _INFEASIBLE = (
     SolutionResult.kInfeasibleOrUnbounded,
     SolutionResult.kDualInfeasible,
 )
+
+
+def _decayed_max(new: float, old: float | None) -> float:
+    """An expected time: the new measurement, or the older expectation
+    discounted by `SqpSolver.QP_TIME_DECAY` if that is larger."""
+    return new if old is None else max(new, SqpSolver.QP_TIME_DECAY * old)
 
 
 @contextlib.contextmanager
@@ -123,6 +130,16 @@ class SqpMemory:
     """The last condensed step violated the soft terminal ellipsoid."""
     declined: bool = False
     """The last QP step needed the QP solver."""
+    qp_solver_s: float | None = None
+    """The wall time the QP solver is expected to need [s]: the largest of
+    its recent calls, each older one discounted by `SqpSolver.QP_TIME_DECAY`
+    per call; None: not measured yet. Under a time budget it sets how much
+    of the rest of the budget the condensed attempt leaves to the QP solver
+    (`SqpSolver._qp_step`)."""
+    qp_overhead_s: float | None = None
+    """The part of a call its own time limit cannot stop, expected the same
+    way [s]: what its clock does not count (the program's conversion and
+    set-up) and one of its iterations (the limit is checked between them)."""
 
 
 class SqpSolver:
@@ -228,6 +245,22 @@ class SqpSolver:
         globalised step (diagnostics; None: off)."""
         self._mu = 0.0
         self._mu_since = 0
+        self._init_budget(clock)
+
+    def _init_budget(self, clock):
+        """What a solve under a time budget keeps while it runs."""
+        self._deadline = math.inf
+        """The running solve's deadline on `clock` (inf: no budget)."""
+        self._dense_stop = None
+        """The condensed attempt's `stop` for the dual active set (None: none)."""
+        self.timed_out = False
+        """The last QP step stopped because the budget ran out."""
+        self.qp_time_limit = clock is time.perf_counter
+        """Under a budget, give the QP solver its own time limit. Its limit
+        counts real seconds, so by default only with the real clock: with an
+        injected one the QP solver runs unlimited, and a budget stops the
+        solve only between its steps."""
+        self._hit_limit = False
 
     def _build_qp(self, ocp):
         """The QP of a step: the OCP's program with the linearised shooting
@@ -331,8 +364,11 @@ class SqpSolver:
         Δ'∇²JΔ come from J at z, z + Δ/2 and z + Δ. stationary: the merit
         does not change along Δ beyond round-off, or has not moved over the
         last STALL_WINDOW steps at a point whose defects are within
-        `step_tol` (‖c‖₁): the solve has converged."""
+        `step_tol` (‖c‖₁): the solve has converged. t = None when the
+        running budget ends before a trial is accepted."""
         d = z_full - z
+        if self._past_deadline():
+            return None, None, False
         J0, c0 = self._merit_terms(z)
         J1 = self.ocp.cost_of(z_full)
         Jh = self.ocp.cost_of(z + 0.5 * d)
@@ -370,6 +406,8 @@ class SqpSolver:
             D = -abs(D)
         t = 1.0
         while t >= self.MIN_STEP:
+            if self._past_deadline():
+                return None, None, False
             zt = z_full if t == 1.0 else z + t * d
             Jt, ct = self._merit_terms(zt)
             if math.isfinite(Jt) and math.isfinite(ct):
@@ -384,6 +422,7 @@ class SqpSolver:
         """The SQP iterations of `solve`, recorded in `run` as they go (so
         that an exception leaves the last accepted iterate)."""
         ocp, merits = self.ocp, []
+        self._deadline = t0 + time_budget  # (inf: none)
         # the merit's penalty parameter starts afresh: a solve depends on
         # its arguments, never on the solves before it
         self._mu = 0.0
@@ -392,12 +431,24 @@ class SqpSolver:
         while run.it < max_iterations:
             run.it += 1
             it, z = run.it, run.z
-            z_new, run.cost, run.detail, step = self._step(
+            z_new, cost, detail, step = self._step(
                 it, z, x0, prepared if it == 1 else None, infeasible_hint
             )
             if z_new is None:
-                run.ok, run.status = False, SolveStatus.SOLVER_FAILURE
+                # the budget ran out inside the QP: the last accepted
+                # iterate stands, if there is one
+                run.status = (
+                    SolveStatus.TIME_BUDGET
+                    if self.timed_out
+                    else SolveStatus.SOLVER_FAILURE
+                )
+                run.ok = run.ok and self.timed_out
+                if self.timed_out:
+                    run.it -= 1  # (iterations count the QPs solved)
+                if not run.ok:
+                    run.detail = detail
                 return
+            run.cost, run.detail = cost, detail
             # relative to the iterate's size: Clarabel's QP solutions
             # carry ~1e-9 relative noise (inputs at ±20 N·m moved by
             # 2–9e-8 from one exact fixed point to the next). A test per
@@ -423,8 +474,8 @@ class SqpSolver:
                 return
             now = self.clock()
             # stop when the next iteration, as long as the longest one
-            # so far, would end past the budget (an anytime method: the
-            # first QP is never interrupted)
+            # so far, would end past the budget (an anytime method; inside
+            # a QP the steps check the deadline themselves)
             longest = max(longest, now - t_iter)
             t_iter = now
             if it < max_iterations and now - t0 + longest > time_budget:
@@ -464,9 +515,12 @@ class SqpSolver:
 
         Returns (the accepted iterate, its cost or None, None) or, when the
         search ends the solve, (z, cost or None, CONVERGED at a stationary
-        point — z_new only moves along the flat direction — or NO_DESCENT).
+        point — z_new only moves along the flat direction —, NO_DESCENT, or
+        TIME_BUDGET when the budget ends the search).
         `where` is (iteration, ‖Δz‖∞) for the trace."""
         t, cost, stationary = self._line_search(z, z_new, cost, merits, step_tol)
+        if t is None:  # the budget ran out: the iterate stands
+            return z, None, SolveStatus.TIME_BUDGET
         if self.trace is not None:
             self.trace.append((*where, t, merits[-1], self._mu))
         if stationary:
@@ -484,7 +538,12 @@ class SqpSolver:
         `try_condensed`), else the full QP in the QP solver, retried once
         with `CLARABEL_RETRY` after a numerical failure."""
         self._last_cond = cond
-        step_cost = self._condensed_step(F, c, x0, cond) if try_condensed else None
+        self.timed_out = False
+        step_cost = None
+        if try_condensed:
+            self._dense_stop = self._condensed_stop()
+            step_cost = self._condensed_step(F, c, x0, cond)
+            self._dense_stop = None
         if step_cost is not None:
             self.fast_steps += 1
             self.memory.declined = False
@@ -492,17 +551,23 @@ class SqpSolver:
         self.memory.declined = True
         self._x0.evaluator().set_bounds(x0, x0)
         self._update_qp(F, c)
-        with _quiet_solver_info():
-            result = self._solver.Solve(self.qp, z, self._options)
-            self.qp_solves += 1
-            if (
-                not result.is_success()
-                and self._retry_options is not None
-                and result.get_solution_result() not in _INFEASIBLE
-            ):
-                result = self._solver.Solve(self.qp, z, self._retry_options)
+        result = self._timed_solve(z, self._options)
+        if (
+            result is not None
+            and not result.is_success()
+            and not self._hit_limit
+            and self._retry_options is not None
+            and result.get_solution_result() not in _INFEASIBLE
+        ):
+            retry = self._timed_solve(z, self._retry_options)
+            if retry is not None:
+                result = retry
                 self.qp_retries += 1
+        if result is None:
+            self.timed_out = True
+            return None, None, "time budget: no time left for the QP solver"
         if not result.is_success():
+            self.timed_out = self._hit_limit  # (its time limit, not a failure)
             return None, None, f"QP failed: {result.get_solution_result()}"
         z_new = np.asarray(result.GetSolution(self._vars), float)
         # X_0 = x0 holds to Clarabel's accuracy; make it exact
@@ -515,6 +580,77 @@ class SqpSolver:
                 self.memory.declined = False
                 return polished[0], polished[1], ""
         return z_new, None, ""
+
+    QP_TIME_DECAY = 0.9
+    """Per call, the factor on the QP solver's earlier wall times in its
+    expected time (`SqpMemory.qp_solver_s`): a slow call counts at once,
+    and is forgotten over some tens of calls."""
+    QP_TIME_RESERVE = 1.25
+    """Under a budget, the condensed attempt stops this multiple of the QP
+    solver's expected time before the deadline, so that the QP solver can
+    still run if the attempt declines (half of what is left while no call
+    has been measured); the QP solver's own time limit leaves this multiple
+    of its expected overhead."""
+
+    def _past_deadline(self) -> bool:
+        """The running solve's budget is spent (never without a budget)."""
+        return math.isfinite(self._deadline) and self.clock() >= self._deadline
+
+    def _condensed_stop(self):
+        """The condensed attempt's `stop` under the running budget (None:
+        no budget): the time at which the QP solver's expected time
+        (`QP_TIME_RESERVE` of it) is what is left; the deadline itself if
+        the QP solver would not fit anyway."""
+        if not math.isfinite(self._deadline):
+            return None
+        clock, deadline = self.clock, self._deadline
+        left = deadline - clock()
+        need = self.memory.qp_solver_s
+        reserve = 0.5 * left if need is None else self.QP_TIME_RESERVE * need
+        until = deadline - reserve if left > reserve else deadline
+        return lambda: clock() >= until
+
+    def _timed_solve(self, z, options):
+        """The QP solver's result from the guess z, within the running
+        budget, or None (not called: what is left is under half its expected
+        time). Its own time limit is what is left less `QP_TIME_RESERVE`
+        times its expected overhead (`SqpMemory.qp_overhead_s`), half of
+        what is left while none has been measured. Its wall time and
+        overhead update `SqpMemory`."""
+        memory, clock = self.memory, self.clock
+        start = clock()
+        limit = math.inf
+        if math.isfinite(self._deadline):
+            left = self._deadline - start
+            need, over = memory.qp_solver_s, memory.qp_overhead_s
+            limit = 0.5 * left if over is None else left - self.QP_TIME_RESERVE * over
+            if limit <= 0.0 or (need is not None and left < 0.5 * need):
+                # not tried: its expectation is discounted all the same, so
+                # that one slow call (a cold first one) cannot shut it out
+                if need is not None:
+                    memory.qp_solver_s = self.QP_TIME_DECAY * need
+                return None
+            if self.qp_time_limit:
+                options = copy.copy(options)
+                mine = options.options.get(self._solver.solver_id().name(), {})
+                if "time_limit" in mine:
+                    limit = min(limit, float(mine["time_limit"]))
+                options.SetOption(self._solver.solver_id(), "time_limit", limit)
+            else:
+                limit = math.inf
+        with _quiet_solver_info():
+            result = self._solver.Solve(self.qp, z, options)
+        self.qp_solves += 1
+        wall = clock() - start
+        details = result.get_solver_details()
+        own = getattr(details, "solve_time", None)
+        self._hit_limit = own is not None and own >= limit
+        memory.qp_solver_s = _decayed_max(wall, memory.qp_solver_s)
+        if own is not None:
+            its = getattr(details, "iterations", getattr(details, "iter", 1))
+            tail = max(0.0, wall - own) + own / max(1, int(its))
+            memory.qp_overhead_s = _decayed_max(tail, memory.qp_overhead_s)
+        return result
 
     def _polish(self, F, c, x0, z):
         """The QP solver's solution z made exact: the condensed QP solved
@@ -792,6 +928,8 @@ class SqpSolver:
         v[n:-1] = U
         X = M @ v
         if not self._within_bounds(X, U):
+            if self._dense_stop is not None and self._dense_stop():
+                return None
             C, lo, groups, Gam, Xf = self._condensed_constraints(M, x0)
             # Cap: a long active-set run means (near) infeasibility, which
             # Clarabel handles.
@@ -810,6 +948,7 @@ class SqpSolver:
                 Hinv=0.5 * Hinv,
                 upper=rw,
                 saturated=None if guess is None else guess[1],
+                stop=self._dense_stop,
             )
             if out is None:
                 return None
@@ -1162,7 +1301,8 @@ class RtiSolver(SqpSolver):
     ) -> OcpResult:
         """One QP at an initial state, from the guess or its preparation.
 
-        The first QP is never interrupted, so `time_budget` cannot stop it.
+        Its one QP stops, with nothing usable, if `time_budget` runs out
+        inside it (docs/theory.md §2, *Deadline*).
 
         Parameters
         ----------
