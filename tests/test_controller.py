@@ -422,11 +422,13 @@ def test_a_cold_start_whose_budget_is_spent_applies_the_saturated_lqr_law():
     first reading after the start: the first QP stops where it first reads
     the clock (every step of a sample is within its budget, the first
     included), so the sample applies the saturated LQR law clip(−Kx) (the
-    fallback without a plan), says time_budget, counts no QP solved, and
-    keeps no plan: the next sample starts cold again."""
+    fallback without a plan), says time_budget and counts no QP solved. The
+    law's rollout becomes the plan (age 0), so the next sample starts warm
+    from it: with the clock frozen again, that sample's solve is the
+    converged one from the shifted rollout."""
     clock, on = _ticking()
+    c = controller(mode="sqp", clock=clock)  # (built on the frozen clock)
     on[0] = True
-    c = controller(mode="sqp", clock=clock)
     x = np.array([0.9, 0.0, 0.9, 0.0])
     ctx, u, d = step(c, x)
     assert SAMPLE_STATUS[int(d["status"])] == "time_budget"
@@ -434,7 +436,15 @@ def test_a_cold_start_whose_budget_is_spent_applies_the_saturated_lqr_law():
     K = np.asarray(c.terminal.K, float)
     np.testing.assert_allclose(u, np.clip(-K @ x, -20, 20), rtol=0, atol=1e-12)
     meta = np.asarray(ctx.get_discrete_state(c._meta_index).get_value())
-    assert meta[0] == 0.0  # no plan kept
+    plan = np.asarray(ctx.get_discrete_state(c._plan_index).get_value())
+    assert meta[0] == 1.0 and meta[1] == 0.0
+    np.testing.assert_array_equal(plan, c.lqr_rollout(x))
+    on[0] = False
+    x2 = np.array([0.89, -0.1, 0.9, 0.05])
+    _, u2, d2 = step(c, x2, ctx)
+    assert SAMPLE_STATUS[int(d2["status"])] == "converged"
+    warm = controller(mode="converged").solver.solve(x2, c._warm_start(plan))
+    np.testing.assert_allclose(u2, np.clip(warm.U[0], -20, 20), rtol=0, atol=1e-8)
 
 
 def test_the_solve_gets_the_budget_less_the_preparation_and_the_margin():

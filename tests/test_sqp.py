@@ -629,3 +629,20 @@ def test_a_line_search_cut_by_the_budget_keeps_the_iterate():
     now[0] = 0.0
     full = sqp.solve(x0, z0, time_budget=1.0)
     assert full.status is SolveStatus.CONVERGED and np.abs(full.z - z0).max() > 0.1
+
+
+def test_measuring_the_qp_solvers_overhead_changes_no_solve():
+    """`qp_overhead` (what a controller measures at construction under a
+    budget) calls the QP solver on the QP of a plan, twice, and leaves the
+    solver as it was: no QP counted, its memory untouched, and the next
+    solve bit for bit a fresh solver's. With a frozen clock it measures at
+    most one iteration of the solver's own clock."""
+    ocp, x0, z0 = _soft_box_problem()
+    sqp, fresh = SqpSolver(ocp, clock=lambda: 0.0), SqpSolver(ocp, clock=lambda: 0.0)
+    before = dict(vars(sqp.memory))
+    over = sqp.qp_overhead(z0)
+    assert over is not None and 0.0 <= over < 1.0
+    assert sqp.qp_solves == 0 and vars(sqp.memory) == before
+    a = sqp.solve(x0, z0, 1, infeasible_hint=True)
+    b = fresh.solve(x0, z0, 1, infeasible_hint=True)
+    np.testing.assert_array_equal(a.z, b.z)

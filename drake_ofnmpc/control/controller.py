@@ -134,15 +134,17 @@ class RunMemory:
     of its solves. Copied with the Context; emptied by the initialization
     event."""
 
-    def __init__(self, sqp: bool, prep_s: float = 0.0):
+    def __init__(self, sqp: bool, prep_s: float = 0.0, qp_overhead_s=None):
         self.records: list[SolveRecord] = []
         """One `SolveRecord` per sample, in order."""
         self.prep_plan = None
         """The plan the kept rti preparation was made for."""
         self.prep = None
         """That preparation (`RtiPreparation`)."""
-        self.sqp = SqpMemory() if sqp else None
-        """The SQP's active-set guesses (`SqpMemory`; None: no SQP)."""
+        self._qp_overhead_s = qp_overhead_s
+        self.sqp = SqpMemory(qp_overhead_s=qp_overhead_s) if sqp else None
+        """The SQP's active-set guesses and expected QP solver times
+        (`SqpMemory`; None: no SQP)."""
         self._prep_s0 = float(prep_s)
         self.prep_s = self._prep_s0
         """The wall time an rti preparation is expected to take [s] (the
@@ -155,7 +157,7 @@ class RunMemory:
         self.prep_plan = self.prep = None
         self.prep_s = self._prep_s0
         if self.sqp is not None:
-            self.sqp = SqpMemory()
+            self.sqp = SqpMemory(qp_overhead_s=self._qp_overhead_s)
 
 
 def _status_code(invalid, injected, ok, res) -> str:
@@ -316,7 +318,7 @@ class NmpcController(LeafSystem):
         self._rti_split = (
             self.sqp is not None and config.mode == "rti" and config.rti_preparation
         )
-        self._prep_s0 = self._preparation_time()
+        self._timing0 = self._timing_at_start()
         self._memory = self._new_memory()
         """The memory of `compute` calls made without a Context."""
         self._memory_entry = self.DeclareCacheEntry(
@@ -412,25 +414,40 @@ class NmpcController(LeafSystem):
         u = -self.terminal.K @ np.asarray(x, float)
         return np.clip(u, self.ocp.u_lo, self.ocp.u_hi)
 
-    BUDGET_MARGIN = 0.05
+    BUDGET_MARGIN = 0.1
     """The share of a sample's budget kept back from its solve: the solver
     checks the clock between steps (a dual active-set step, a QP solver
-    iteration, a line-search trial, ~0.05–0.3 ms on the two-link arm), so
-    it may end that much past its own deadline."""
+    iteration, a line-search trial, ~0.05–0.5 ms on the two-link arm), so
+    it may end that much past its own deadline, and what follows the solve
+    (the rti preparation) may take longer than expected."""
 
     def _new_memory(self) -> RunMemory:
-        return RunMemory(self.sqp is not None, self._prep_s0)
+        return RunMemory(self.sqp is not None, *self._timing0)
 
-    def _preparation_time(self) -> float:
-        """Under a budget in rti mode, the wall time of one preparation
-        (from the rollout at the origin): what the first sample keeps for
-        its preparation before any has been measured in the run. 0 without
-        a budget or a preparation phase."""
-        if not (self._rti_split and math.isfinite(self._budget)):
+    def _timing_at_start(self):
+        """Under a budget, what a run expects before it has measured
+        anything: (the wall time of one rti preparation, 0 without the
+        split; the QP solver's overhead, `SqpSolver.qp_overhead`), both
+        from the plan at the origin. The same calls warm the code paths a
+        first sample takes. (0, None) without a budget."""
+        if self.sqp is None or not math.isfinite(self._budget):
+            return 0.0, None
+        z = self.lqr_rollout(np.zeros(self.n))
+        overhead = self.sqp.qp_overhead(z)
+        return self._preparation_time(z), overhead
+
+    def _preparation_time(self, z) -> float:
+        """The wall time of one preparation of plan z (the larger of a
+        second and a third call: the first is a cold one); 0 without a
+        preparation phase."""
+        if not self._rti_split:
             return 0.0
-        start = self.clock()
-        self.sqp.prepare(self.lqr_rollout(np.zeros(self.n)))
-        return max(0.0, self.clock() - start)
+        times = []
+        for _ in range(3):
+            start = self.clock()
+            self.sqp.prepare(z)
+            times.append(max(0.0, self.clock() - start))
+        return max(times[1:])
 
     def lqr_rollout(self, x) -> np.ndarray:
         """A plan under the saturated LQR law (the cold start under a time budget).
@@ -553,20 +570,19 @@ class NmpcController(LeafSystem):
         else:
             u, fallback, new_meta_plan = self._fallback(x, plan, plan_valid, plan_age)
             new_plan = plan
+            if not (plan_valid or injected) and res.status is SolveStatus.TIME_BUDGET:
+                # a cold start out of time: the saturated LQR law's rollout
+                # (whose first input u is) becomes the plan, so that the
+                # next sample starts warm from it instead of cold again
+                new_plan, new_meta_plan = z0, (1.0, 0.0)
         if not np.isfinite(u).all():  # cannot happen; never emit NaN
             u = np.zeros(self.m)
             fallback = 2
         code = _status_code(invalid, injected, ok, res)
         _record_solve(diag, code, ok, res, fallback)
         feedback = self.clock() - t0
-        if self._rti_split and new_meta_plan[0] > 0.5 and new_plan is not plan:
-            # (a fallback keeps `plan`, whose preparation is kept already)
-            t_prep = self.clock()
-            self._keep_preparation(
-                memory, new_plan, self.sqp.prepare(self._warm_start(new_plan))
-            )
-            t_prep = self.clock() - t_prep
-            memory.prep_s = max(t_prep, SqpSolver.QP_TIME_DECAY * memory.prep_s)
+        if self._rti_split:
+            self._prepare_next(memory, new_plan, new_meta_plan[0] > 0.5, plan)
         wall = self.clock() - t0
         diag[_D_SAMPLE_TIME] = wall
         diag[_D_FEEDBACK_TIME] = feedback
@@ -575,6 +591,22 @@ class NmpcController(LeafSystem):
             [new_meta_plan, [1.0 if (have_last or not invalid) else 0.0], x_measured]
         )
         return u, new_plan, new_meta, diag, wall, code
+
+    def _prepare_next(self, memory, new_plan, valid, plan):
+        """The rti preparation of the next sample, for `new_plan` (a
+        fallback keeps `plan`, whose preparation is kept already), timed
+        into `RunMemory.prep_s`."""
+        if valid and new_plan is not plan:
+            t_prep = self.clock()
+            self._keep_preparation(
+                memory, new_plan, self.sqp.prepare(self._warm_start(new_plan))
+            )
+            t_prep = self.clock() - t_prep
+            memory.prep_s = max(t_prep, SqpSolver.QP_TIME_DECAY * memory.prep_s)
+        else:
+            # no preparation this sample: its expectation is discounted all
+            # the same, so that one slow one cannot keep the solves short
+            memory.prep_s *= SqpSolver.QP_TIME_DECAY
 
     def _guess(self, x, plan, plan_valid, memory):
         """(z0, rti preparation or None, iteration cap or None) of a sample:

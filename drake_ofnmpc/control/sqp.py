@@ -592,6 +592,43 @@ class SqpSolver:
     has been measured); the QP solver's own time limit leaves this multiple
     of its expected overhead."""
 
+    def qp_overhead(self, z) -> float | None:
+        """What a QP solver call costs beyond its iterations but one: the
+        QP of the plan z (the least of two calls: the first is a cold one),
+        its wall time less its own clock's plus one of its iterations
+        (`SqpMemory.qp_overhead_s`); None if the QP solver reports no time.
+        Counts no QP solve and leaves `memory` as it was.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A plan (e.g. the saturated LQR law's rollout at the origin).
+
+        Returns
+        -------
+        float or None
+            Seconds on `clock`.
+        """
+        ocp = self.ocp
+        x0 = np.asarray(z[: ocp.n], float)
+        F, c = self._linearise(np.asarray(z, float))
+        self._x0.evaluator().set_bounds(x0, x0)
+        self._update_qp(F, c)
+        out = None
+        for _ in range(2):
+            start = self.clock()
+            with _quiet_solver_info():
+                result = self._solver.Solve(self.qp, z, self._options)
+            wall = self.clock() - start
+            details = result.get_solver_details()
+            own = getattr(details, "solve_time", None)
+            if own is None:
+                return None
+            its = getattr(details, "iterations", getattr(details, "iter", 1))
+            tail = max(0.0, wall - own) + own / max(1, int(its))
+            out = tail if out is None else min(out, tail)
+        return out
+
     def _past_deadline(self) -> bool:
         """The running solve's budget is spent (never without a budget)."""
         return math.isfinite(self._deadline) and self.clock() >= self._deadline
@@ -616,7 +653,8 @@ class SqpSolver:
         time). Its own time limit is what is left less `QP_TIME_RESERVE`
         times its expected overhead (`SqpMemory.qp_overhead_s`), half of
         what is left while none has been measured. Its wall time and
-        overhead update `SqpMemory`."""
+        overhead update `SqpMemory` (a call stopped by its limit doubles
+        the expected time instead: it needed more than it was given)."""
         memory, clock = self.memory, self.clock
         start = clock()
         limit = math.inf
@@ -644,11 +682,20 @@ class SqpSolver:
         wall = clock() - start
         details = result.get_solver_details()
         own = getattr(details, "solve_time", None)
-        self._hit_limit = own is not None and own >= limit
-        memory.qp_solver_s = _decayed_max(wall, memory.qp_solver_s)
-        if own is not None:
+        self._hit_limit = own is not None and own >= limit and not result.is_success()
+        if self._hit_limit:
+            # it needs more than it was given, by how much is unknown:
+            # twice that (the condensed attempt then leaves it more)
+            memory.qp_solver_s = 2.0 * max(wall, memory.qp_solver_s or 0.0)
+        else:
+            memory.qp_solver_s = _decayed_max(wall, memory.qp_solver_s)
+        if own is not None and not (self._hit_limit and memory.qp_overhead_s):
+            # (a call its limit stopped tells one iteration's time poorly:
+            # its own clock then counts its set-up over few iterations)
             its = getattr(details, "iterations", getattr(details, "iter", 1))
-            tail = max(0.0, wall - own) + own / max(1, int(its))
+            tail = max(0.0, wall - own)
+            if not self._hit_limit:
+                tail += own / max(1, int(its))
             memory.qp_overhead_s = _decayed_max(tail, memory.qp_overhead_s)
         return result
 
