@@ -523,49 +523,51 @@ class _Spy:
 
 
 def test_the_qp_solver_is_not_started_without_half_its_expected_time():
-    """With 3 ms left and the QP solver expected to need 8 ms, the step that
+    """(Every QP to the QP solver: `fast_path=False`.) With 3 ms left and
+    the QP solver expected to need 8 ms, the step that
     needs it is not started: the solve ends with status time_budget, no QP
     solved and nothing usable, and the expectation is discounted by
     QP_TIME_DECAY (so that one slow call cannot shut the QP solver out).
     With 5 ms left (more than half of 8) it runs and the solve succeeds."""
     ocp, x0, z0 = _soft_box_problem()
     now = [0.0]
-    sqp = SqpSolver(ocp, clock=lambda: now[0])
+    sqp = SqpSolver(ocp, clock=lambda: now[0], fast_path=False)
     sqp.memory.qp_solver_s = 0.008
-    res = sqp.solve(x0, z0, 1, time_budget=0.003, infeasible_hint=True)
+    res = sqp.solve(x0, z0, 1, time_budget=0.003)
     assert res.status is SolveStatus.TIME_BUDGET and not res.usable
     assert res.iterations == 0 and sqp.qp_solves == 0
     assert sqp.memory.qp_solver_s == pytest.approx(0.008 * SqpSolver.QP_TIME_DECAY)
     sqp.memory.qp_solver_s = 0.008
-    ok = sqp.solve(x0, z0, 1, time_budget=0.005, infeasible_hint=True)
+    ok = sqp.solve(x0, z0, 1, time_budget=0.005)
     assert ok.usable and ok.status is SolveStatus.RTI_STEP and sqp.qp_solves == 1
 
 
 def test_the_qp_solvers_own_time_limit_is_what_is_left_less_its_overhead():
-    """Given its own limit (`qp_time_limit`), the QP solver gets half of what
+    """(Every QP to the QP solver: `fast_path=False`.) Given its own limit
+    (`qp_time_limit`), the QP solver gets half of what
     is left while its overhead is unmeasured, then what is left less
     QP_TIME_RESERVE times its expected overhead; without a budget, no limit;
     with an injected clock and the default setting, no limit either (its
     limit would count real seconds)."""
     ocp, x0, z0 = _soft_box_problem()
     now = [0.0]
-    sqp = SqpSolver(ocp, clock=lambda: now[0])
+    sqp = SqpSolver(ocp, clock=lambda: now[0], fast_path=False)
     assert sqp.qp_time_limit is False  # an injected clock
     spy = _Spy(sqp._solver)
     sqp._solver = spy
-    sqp.solve(x0, z0, 1, time_budget=0.01, infeasible_hint=True)
+    sqp.solve(x0, z0, 1, time_budget=0.01)
     assert spy.limits == [None]
     sqp.qp_time_limit = True
     sqp.memory = type(sqp.memory)()
-    sqp.solve(x0, z0, 1, time_budget=0.01, infeasible_hint=True)
+    sqp.solve(x0, z0, 1, time_budget=0.01)
     assert spy.limits[-1] == pytest.approx(0.005, rel=1e-12)
     over = sqp.memory.qp_overhead_s  # measured by that call (the clock is frozen)
     assert over is not None and over >= 0.0
     sqp.memory.qp_overhead_s = 0.001
-    sqp.solve(x0, z0, 1, time_budget=0.01, infeasible_hint=True)
+    sqp.solve(x0, z0, 1, time_budget=0.01)
     expected = 0.01 - SqpSolver.QP_TIME_RESERVE * 0.001
     assert spy.limits[-1] == pytest.approx(expected, rel=1e-12)
-    sqp.solve(x0, z0, 1, infeasible_hint=True)  # no budget
+    sqp.solve(x0, z0, 1)  # no budget
     assert spy.limits[-1] is None
 
 
@@ -632,16 +634,18 @@ def test_a_line_search_cut_by_the_budget_keeps_the_iterate():
 
 
 def test_measuring_the_qp_solvers_overhead_changes_no_solve():
-    """`qp_overhead` (what a controller measures at construction under a
+    """`qp_timing` (what a controller measures at construction under a
     budget) calls the QP solver on the QP of a plan, twice, and leaves the
     solver as it was: no QP counted, its memory untouched, and the next
-    solve bit for bit a fresh solver's. With a frozen clock it measures at
-    most one iteration of the solver's own clock."""
+    solve bit for bit a fresh solver's."""
     ocp, x0, z0 = _soft_box_problem()
     sqp, fresh = SqpSolver(ocp, clock=lambda: 0.0), SqpSolver(ocp, clock=lambda: 0.0)
     before = dict(vars(sqp.memory))
-    over = sqp.qp_overhead(z0)
-    assert over is not None and 0.0 <= over < 1.0
+    need, over = sqp.qp_timing(z0)
+    # the frozen clock: the overhead is one iteration of the solver's own
+    # clock, the expected time QP_ITERATIONS of them
+    assert over > 0.0
+    assert need == pytest.approx(SqpSolver.QP_ITERATIONS * over, rel=1e-12)
     assert sqp.qp_solves == 0 and vars(sqp.memory) == before
     a = sqp.solve(x0, z0, 1, infeasible_hint=True)
     b = fresh.solve(x0, z0, 1, infeasible_hint=True)

@@ -134,15 +134,15 @@ class RunMemory:
     of its solves. Copied with the Context; emptied by the initialization
     event."""
 
-    def __init__(self, sqp: bool, prep_s: float = 0.0, qp_overhead_s=None):
+    def __init__(self, sqp: bool, prep_s: float = 0.0, qp_s=None, qp_overhead_s=None):
         self.records: list[SolveRecord] = []
         """One `SolveRecord` per sample, in order."""
         self.prep_plan = None
         """The plan the kept rti preparation was made for."""
         self.prep = None
         """That preparation (`RtiPreparation`)."""
-        self._qp_overhead_s = qp_overhead_s
-        self.sqp = SqpMemory(qp_overhead_s=qp_overhead_s) if sqp else None
+        self._qp_timing = dict(qp_solver_s=qp_s, qp_overhead_s=qp_overhead_s)
+        self.sqp = SqpMemory(**self._qp_timing) if sqp else None
         """The SQP's active-set guesses and expected QP solver times
         (`SqpMemory`; None: no SQP)."""
         self._prep_s0 = float(prep_s)
@@ -157,7 +157,7 @@ class RunMemory:
         self.prep_plan = self.prep = None
         self.prep_s = self._prep_s0
         if self.sqp is not None:
-            self.sqp = SqpMemory(qp_overhead_s=self._qp_overhead_s)
+            self.sqp = SqpMemory(**self._qp_timing)
 
 
 def _status_code(invalid, injected, ok, res) -> str:
@@ -427,14 +427,14 @@ class NmpcController(LeafSystem):
     def _timing_at_start(self):
         """Under a budget, what a run expects before it has measured
         anything: (the wall time of one rti preparation, 0 without the
-        split; the QP solver's overhead, `SqpSolver.qp_overhead`), both
-        from the plan at the origin. The same calls warm the code paths a
-        first sample takes. (0, None) without a budget."""
+        split; the QP solver's expected time and overhead,
+        `SqpSolver.qp_timing`), all from the plan at the origin. The same
+        calls warm the code paths a first sample takes. (0, None, None)
+        without a budget."""
         if self.sqp is None or not math.isfinite(self._budget):
-            return 0.0, None
+            return 0.0, None, None
         z = self.lqr_rollout(np.zeros(self.n))
-        overhead = self.sqp.qp_overhead(z)
-        return self._preparation_time(z), overhead
+        return (self._preparation_time(z), *self.sqp.qp_timing(z))
 
     def _preparation_time(self, z) -> float:
         """The wall time of one preparation of plan z (the larger of a

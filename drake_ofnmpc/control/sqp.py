@@ -490,12 +490,18 @@ class SqpSolver:
         None, why, inf) when the QP fails or returns non-finite values. The
         first step uses `prepared` if given. A solution that needed slacks
         predicts an infeasible hard QP: then the condensed solver (hard
-        constraints) is skipped."""
+        constraints) is skipped, but for a solve under a budget, where its
+        attempt is bounded (`_condensed_stop`)."""
         if prepared is not None:
             F, c, cond = prepared.F, prepared.c, prepared.condensed
         else:
             (F, c), cond = self._linearise(z), None
-        if it == 1:
+        if math.isfinite(self._deadline):
+            # under a budget the hint is not followed: the condensed
+            # attempt is bounded to leave the QP solver its time anyway,
+            # and skipping it would keep a run on the QP solver
+            try_condensed = self.fast_path
+        elif it == 1:
             try_condensed = self.fast_path and not infeasible_hint
         else:
             try_condensed = self.fast_path and not self.needs_full_qp(z)
@@ -592,12 +598,19 @@ class SqpSolver:
     has been measured); the QP solver's own time limit leaves this multiple
     of its expected overhead."""
 
-    def qp_overhead(self, z) -> float | None:
-        """What a QP solver call costs beyond its iterations but one: the
-        QP of the plan z (the least of two calls: the first is a cold one),
-        its wall time less its own clock's plus one of its iterations
-        (`SqpMemory.qp_overhead_s`); None if the QP solver reports no time.
-        Counts no QP solve and leaves `memory` as it was.
+    QP_ITERATIONS = 20
+    """The interior-point iterations a hard QP of a step is taken to need
+    before any has been timed in a run (measured: 16–22 for Clarabel on
+    the two-link arm's peaking and cold-start QPs, 9–11 at the origin)."""
+
+    def qp_timing(self, z):
+        """The QP solver's expected time and overhead before a run has
+        timed a call (`SqpMemory.qp_solver_s`, `qp_overhead_s`), from the
+        QP of the plan z (the lesser of two calls: the first is a cold
+        one): the overhead is a call's wall time less its own clock's plus
+        one of its iterations, the expected time that overhead plus
+        `QP_ITERATIONS` iterations. (None, None) if the QP solver reports
+        no time. Counts no QP solve and leaves `memory` as it was.
 
         Parameters
         ----------
@@ -606,8 +619,8 @@ class SqpSolver:
 
         Returns
         -------
-        float or None
-            Seconds on `clock`.
+        tuple of (float or None)
+            Seconds on `clock`: (expected time, overhead).
         """
         ocp = self.ocp
         x0 = np.asarray(z[: ocp.n], float)
@@ -623,10 +636,12 @@ class SqpSolver:
             details = result.get_solver_details()
             own = getattr(details, "solve_time", None)
             if own is None:
-                return None
+                return None, None
             its = getattr(details, "iterations", getattr(details, "iter", 1))
-            tail = max(0.0, wall - own) + own / max(1, int(its))
-            out = tail if out is None else min(out, tail)
+            per = own / max(1, int(its))
+            tail = max(0.0, wall - own) + per
+            timing = (tail + (self.QP_ITERATIONS - 1) * per, tail)
+            out = timing if out is None else min(out, timing)
         return out
 
     def _past_deadline(self) -> bool:
