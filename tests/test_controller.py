@@ -522,6 +522,32 @@ def test_every_sample_runs_with_one_blas_thread_and_restores_it():
     assert after and all(n == 2 for n in after)
 
 
+def test_no_garbage_collection_inside_a_sample_and_the_collector_restored():
+    """Inside a sample (seen from the solver's call) Python's cyclic
+    collector is off; after it, it is on again, or stays off if the caller
+    had it off."""
+    import gc
+
+    c = controller(mode="rti")
+    seen = []
+    real = c.sqp.solve
+
+    def spy(*a, **k):
+        seen.append(gc.isenabled())
+        return real(*a, **k)
+
+    c.sqp.solve = spy
+    assert gc.isenabled()
+    step(c, np.array([0.3, 0.0, 0.3, 0.0]))
+    assert seen == [False] and gc.isenabled()
+    gc.disable()
+    try:
+        step(c, np.array([0.3, 0.0, 0.3, 0.0]))
+        assert seen == [False, False] and not gc.isenabled()
+    finally:
+        gc.enable()
+
+
 def _run_on(diagram, parts, s, T):
     """One simulation of the closed loop `diagram` of scenario s over
     [0, T] in a fresh Simulator and Context; the logged plant states."""

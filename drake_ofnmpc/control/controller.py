@@ -59,7 +59,7 @@ from .ocp import OcpDescription, SolveStatus, symmetric_state_bound
 from .prediction import rk4_step
 from .sqp import RtiSolver, SqpMemory, SqpSolver
 from .terminal import TerminalIngredients, compute_terminal_ingredients
-from .threads import one_blas_thread
+from .threads import no_collection_pause, one_blas_thread
 from .transcription import MultipleShootingOCP
 
 SAMPLE_STATUS = (
@@ -479,7 +479,8 @@ class NmpcController(LeafSystem):
     def compute(self, x, plan, meta, u_during=None, fail=False, memory=None):
         """One sample, as the discrete update computes it.
 
-        Runs with one BLAS thread (`threads.one_blas_thread`). A pure function of
+        Runs with one BLAS thread (`threads.one_blas_thread`) and no garbage
+        collection (`threads.no_collection_pause`). A pure function of
         its arguments, but for the path its solver takes to the solution
         (`memory`).
 
@@ -514,7 +515,7 @@ class NmpcController(LeafSystem):
         memory = self._memory if memory is None else memory
         if self.sqp is not None:
             self.sqp.memory = memory.sqp
-        with one_blas_thread():
+        with one_blas_thread(), no_collection_pause():
             return self._compute(x, plan, meta, u_during, fail, memory)
 
     def _compute(self, x, plan, meta, u_during, fail, memory):

@@ -8,10 +8,18 @@ every BLAS library's thread count to one for the duration of a sample and
 restores it after (threadpoolctl's controllers of the loaded libraries,
 found once per process; about 10 µs per sample on a loaded machine), so a
 user's own numpy elsewhere in the process keeps its threads.
+
+`no_collection_pause()` holds Python's cyclic garbage collector off for a
+sample's duration: a full collection of a large heap (measured 15 ms on
+the two-link arm's loop, 20–40 ms in a process that also holds the
+benchmark's peers) would otherwise land inside a sample at random and
+overrun its deadline. The collector is re-enabled after (if it was on), so
+a pending collection runs between samples.
 """
 
 import contextlib
 import functools
+import gc
 
 
 @functools.lru_cache(maxsize=1)
@@ -36,3 +44,15 @@ def one_blas_thread():
         for lib, n in zip(libs, before):
             if n != 1:
                 lib.set_num_threads(n)
+
+
+@contextlib.contextmanager
+def no_collection_pause():
+    """Python's cyclic garbage collector off inside, as it was after."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
