@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 
-from drake_ofnmpc.control.dense_qp import solve_dense_qp
+from drake_ofnmpc.control.dense_qp import _certified, solve_dense_qp
 
 
 def clarabel(H, q, C, b):
@@ -262,3 +262,121 @@ def test_a_stop_that_says_so_before_a_step_ends_the_solve(seed):
     early, _ = stop_at(steps)
     assert solve_dense_qp(H, q, C, b, stop=early) is None
     assert solve_dense_qp(H, q, C, b, max_iter=steps - 1) is None  # the cap alike
+
+
+# ------------------------------------------------------------ the certificate
+# What the dense solver returns is accepted only with its KKT certificate
+# (docs/theory.md §2): each condition is tested at its documented
+# tolerance, 1 % inside and 1 % outside, from an exact KKT point moved so
+# that exactly that condition changes.
+
+
+def _tolerances(H, q, x, s):
+    """The certificate's tolerances (docs/theory.md §2): stationarity
+    1e-8·g, complementarity 1e-8·g·(1 + ‖s‖∞), g = 1 + ‖q‖∞ + max|H|·(1 +
+    ‖x‖∞)."""
+    g = 1.0 + np.abs(q).max() + np.abs(H).max() * (1.0 + np.abs(x).max())
+    return 1e-8 * g, 1e-8 * g * (1.0 + np.abs(s).max())
+
+
+def _kkt_point(seed, soft=False):
+    rng = np.random.default_rng(2000 + seed)
+    if soft:
+        H, q, C, b, w = l1_qp(rng, 6, 20)
+        x, lam, _ = solve_dense_qp(H, q, C, b, upper=w, max_iter=200)
+    else:
+        H, q, C, b = random_qp(rng, 6, 20)
+        w = None
+        x, lam, _ = solve_dense_qp(H, q, C, b)
+    scale = 1e-9 * (1.0 + np.abs(b))  # solve_dense_qp's tol, relative
+    return H, q, C, b, w, x, lam, scale
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_certificate_accepts_a_kkt_point_and_each_condition_has_its_edge(seed):
+    H, q, C, b, w, x, lam, scale = _kkt_point(seed)
+    assert _certified(H, q, C, b, x, lam, scale, w)
+    s = C @ x - b
+    assert not _certified(H, q, C, b, x * np.nan, lam, scale, w)
+    # stationarity: q moved along e_0 by k times the tolerance
+    for k, ok in ((0.99, True), (1.01, False)):
+        q2 = q.copy()
+        for _ in range(3):  # (the tolerance depends on ‖q‖∞ itself)
+            q2[0] = q[0] + k * _tolerances(H, q2, x, s)[0]
+        assert _certified(H, q2, C, b, x, lam, scale, w) is ok, k
+    # complementarity: a satisfied row given a multiplier ε (q moved so
+    # that stationarity still holds exactly)
+    r = int(np.argmax(s))
+    assert s[r] > 1e-3 and lam[r] == 0.0
+    comp = _tolerances(H, q, x, s)[1]
+    for k, ok in ((0.99, True), (1.01, False)):
+        eps = k * comp / s[r]
+        lam2 = lam.copy()
+        lam2[r] = eps
+        q2 = q + eps * C[r]
+        comp2 = _tolerances(H, q2, x, s)[1]  # (‖q‖∞ moved a little)
+        lam2[r] = k * comp2 / s[r]
+        q2 = q + lam2[r] * C[r]
+        assert _certified(H, q2, C, b, x, lam2, scale, w) is ok, k
+    # a negative multiplier on an active row (where complementarity holds
+    # whatever λ is), however small against 1: stationarity kept by q
+    a = int(np.argmax(lam))
+    assert lam[a] > 1e-6 and abs(s[a]) <= scale[a]
+    lam2 = lam.copy()
+    lam2[a] = -0.5
+    q2 = q - (lam[a] + 0.5) * C[a]
+    assert not _certified(H, q2, C, b, x, lam2, scale, w)
+    lam2[a] = 0.0  # (the same with λ = 0 is a KKT point of that QP)
+    assert _certified(H, q - lam[a] * C[a], C, b, x, lam2, scale, w)
+    # feasibility: a satisfied row's bound moved until the row is violated
+    # by k times 10·tol·(1 + |b_r|)
+    for k, ok in ((0.99, True), (1.01, False)):
+        b2 = b.copy()
+        cx = C[r] @ x
+        for _ in range(50):  # b_r = C_r x + 10k·tol·(1 + |b_r|)
+            b2[r] = cx + 10 * k * 1e-9 * (1.0 + abs(b2[r]))
+        scale2 = 1e-9 * (1.0 + np.abs(b2))
+        assert _certified(H, q, C, b2, x, lam, scale2, w) is ok, k
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_soft_certificate_bounds_the_multipliers_and_prices_violations(seed):
+    """With multiplier bounds: λ above its bound is refused; a violated soft
+    row must carry λ = w, to the complementarity tolerance on (w − λ)·|s|;
+    a violated soft row is no infeasibility, a violated hard row is."""
+    H, q, C, b, w, x, lam, scale = _kkt_point(seed, soft=True)
+    assert _certified(H, q, C, b, x, lam, scale, w)
+    s = C @ x - b
+    soft = np.isfinite(w)
+    violated = np.flatnonzero(soft & (s < -1e-6))
+    assert violated.size, "the problem needs a violated soft row"
+    r = int(violated[0])
+    assert lam[r] == pytest.approx(w[r], rel=1e-12)
+    comp = _tolerances(H, q, x, s)[1]
+    for k, ok in ((0.99, True), (1.01, False)):
+        lam2 = lam.copy()
+        lam2[r] = w[r] - k * comp / -s[r]
+        q2 = q - (w[r] - lam2[r]) * C[r]
+        comp2 = _tolerances(H, q2, x, s)[1]
+        lam2[r] = w[r] - k * comp2 / -s[r]
+        q2 = q - (w[r] - lam2[r]) * C[r]
+        assert _certified(H, q2, C, b, x, lam2, scale, w) is ok, k
+    lam2 = lam.copy()
+    lam2[r] = w[r] * (1 + 1e-12) + 1e-300
+    q2 = q + (lam2[r] - lam[r]) * C[r]
+    assert not _certified(H, q2, C, b, x, lam2, scale, w)
+    hard_w = w.copy()
+    hard_w[r] = np.inf  # the same point, the row made hard: infeasible
+    assert not _certified(H, q, C, b, x, lam, scale, hard_w)
+    # a hard row, satisfied, moved until it is violated by k times
+    # 10·tol·(1 + |b_h|)
+    hard = np.flatnonzero(~soft & (s > 1e-3))
+    assert hard.size, "the problem needs a satisfied hard row"
+    h = int(hard[0])
+    assert lam[h] == 0.0
+    for k, ok in ((0.99, True), (1.01, False)):
+        b2 = b.copy()
+        for _ in range(50):
+            b2[h] = C[h] @ x + 10 * k * 1e-9 * (1.0 + abs(b2[h]))
+        scale2 = 1e-9 * (1.0 + np.abs(b2))
+        assert _certified(H, q, C, b2, x, lam, scale2, w) is ok, k
