@@ -380,3 +380,21 @@ def test_the_soft_certificate_bounds_the_multipliers_and_prices_violations(seed)
             b2[h] = C[h] @ x + 10 * k * 1e-9 * (1.0 + abs(b2[h]))
         scale2 = 1e-9 * (1.0 + np.abs(b2))
         assert _certified(H, q, C, b2, x, lam, scale2, w) is ok, k
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_feasibility_tolerance_is_relative_to_the_bound(seed):
+    """The same QP with its constraints written around a point 1e7 away
+    (x = y + c, every b_r then ~1e7 in size): the solution moves by c and
+    is still certified. The certificate's feasibility test is relative,
+    1e-9·(1 + |b_r|) (docs/theory.md §2); held to an absolute 1e-9, the
+    round-off of C_r x − b_r at that size (~1e-9) would refuse it."""
+    rng = np.random.default_rng(3000 + seed)
+    H, q, C, b = random_qp(rng, 6, 20)
+    x, lam, _ = solve_dense_qp(H, q, C, b)
+    c = np.full(q.size, 1e7)
+    # minimise ½(x−c)'H(x−c) + q'(x−c) s.t. C(x−c) ≥ b, i.e. C x ≥ b + Cc
+    far = solve_dense_qp(H, q - H @ c, C, b + C @ c)
+    assert far is not None
+    np.testing.assert_allclose(far[0] - c, x, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(far[1], lam, rtol=0, atol=1e-6 * (1 + np.abs(lam).max()))

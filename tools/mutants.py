@@ -62,7 +62,7 @@ MUTANTS = [
     (
         "solver-guesses-kept-across-runs",
         "control/controller.py",
-        "        if self.sqp is not None:\n            self.sqp = SqpMemory()",
+        "        if self.sqp is not None:\n            self.sqp = SqpMemory(**self._qp_timing)",
         "        pass",
         ["tests/test_controller.py"],
     ),
