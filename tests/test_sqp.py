@@ -346,8 +346,9 @@ def test_per_channel_bounds_of_a_two_input_model():
 
     model = two_link_model().prediction_model()
     n = model.n
+    # only P is used (no terminal set): a given level skips the certificate
     ti = compute_terminal_ingredients(
-        model, np.eye(n), np.eye(2), ([-2.0, -6.0], [5.0, 1.0])
+        model, np.eye(n), np.eye(2), ([-2.0, -6.0], [5.0, 1.0]), alpha=1.0
     )
     ocp = make_ocp(
         model,
