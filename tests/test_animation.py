@@ -103,6 +103,10 @@ def test_two_link_animation_draws_both_links_and_moves(tmp_path):
                 "two_link",
                 "--set",
                 "duration=1.0",
+                # a given level: the subject is the drawing, and this skips
+                # the arm's terminal certificate (~10 s)
+                "--set",
+                "controller.terminal_alpha=0.2",
                 "--out",
                 str(out),
             ]
