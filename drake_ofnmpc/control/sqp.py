@@ -69,6 +69,18 @@ _INFEASIBLE = (
 )
 
 
+def _own_times(result):
+    """(the QP solver's own clock for the call, one of its iterations) [s],
+    or (None, None) if it reports no time (Clarabel's and OSQP's details
+    carry `solve_time`)."""
+    details = result.get_solver_details()
+    own = getattr(details, "solve_time", None)
+    if own is None:
+        return None, None
+    its = getattr(details, "iterations", getattr(details, "iter", 1))
+    return own, own / max(1, int(its))
+
+
 def _decayed_max(new: float, old: float | None) -> float:
     """An expected time: the new measurement, or the older expectation
     discounted by `SqpSolver.QP_TIME_DECAY` if that is larger."""
@@ -633,12 +645,9 @@ class SqpSolver:
             with _quiet_solver_info():
                 result = self._solver.Solve(self.qp, z, self._options)
             wall = self.clock() - start
-            details = result.get_solver_details()
-            own = getattr(details, "solve_time", None)
+            own, per = _own_times(result)
             if own is None:
                 return None, None
-            its = getattr(details, "iterations", getattr(details, "iter", 1))
-            per = own / max(1, int(its))
             tail = max(0.0, wall - own) + per
             timing = (tail + (self.QP_ITERATIONS - 1) * per, tail)
             out = timing if out is None else min(out, timing)
@@ -695,8 +704,7 @@ class SqpSolver:
             result = self._solver.Solve(self.qp, z, options)
         self.qp_solves += 1
         wall = clock() - start
-        details = result.get_solver_details()
-        own = getattr(details, "solve_time", None)
+        own, per = _own_times(result)
         self._hit_limit = own is not None and own >= limit and not result.is_success()
         if self._hit_limit:
             # it needs more than it was given, by how much is unknown:
@@ -707,10 +715,9 @@ class SqpSolver:
         if own is not None and not (self._hit_limit and memory.qp_overhead_s):
             # (a call its limit stopped tells one iteration's time poorly:
             # its own clock then counts its set-up over few iterations)
-            its = getattr(details, "iterations", getattr(details, "iter", 1))
             tail = max(0.0, wall - own)
             if not self._hit_limit:
-                tail += own / max(1, int(its))
+                tail += per
             memory.qp_overhead_s = _decayed_max(tail, memory.qp_overhead_s)
         return result
 
