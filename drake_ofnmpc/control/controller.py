@@ -57,7 +57,7 @@ from .config import ControllerConfig
 from .nlp import NlpOcpSolver
 from .ocp import OcpDescription, SolveStatus, symmetric_state_bound
 from .prediction import rk4_step
-from .sqp import RtiSolver, SqpMemory, SqpSolver
+from .sqp import RtiSolver, SqpMemory, SqpSolver, decayed_max
 from .terminal import TerminalIngredients, compute_terminal_ingredients
 from .threads import no_collection_pause, one_blas_thread
 from .transcription import MultipleShootingOCP
@@ -603,7 +603,7 @@ class NmpcController(LeafSystem):
                 memory, new_plan, self.sqp.prepare(self._warm_start(new_plan))
             )
             t_prep = self.clock() - t_prep
-            memory.prep_s = max(t_prep, SqpSolver.QP_TIME_DECAY * memory.prep_s)
+            memory.prep_s = decayed_max(t_prep, memory.prep_s)
         else:
             # no preparation this sample: its expectation is discounted all
             # the same, so that one slow one cannot keep the solves short

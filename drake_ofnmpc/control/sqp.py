@@ -81,9 +81,23 @@ def _own_times(result):
     return own, own / max(1, int(its))
 
 
-def _decayed_max(new: float, old: float | None) -> float:
-    """An expected time: the new measurement, or the older expectation
-    discounted by `SqpSolver.QP_TIME_DECAY` if that is larger."""
+def decayed_max(new: float, old: float | None) -> float:
+    """An expected time after a measurement (the QP solver's, an rti
+    preparation's).
+
+    Parameters
+    ----------
+    new : float
+        The time just measured [s].
+    old : float or None
+        The expectation before it (None: none yet).
+
+    Returns
+    -------
+    float
+        `new`, or `old` discounted by `SqpSolver.QP_TIME_DECAY` if that is
+        larger.
+    """
     return new if old is None else max(new, SqpSolver.QP_TIME_DECAY * old)
 
 
@@ -711,14 +725,14 @@ class SqpSolver:
             # twice that (the condensed attempt then leaves it more)
             memory.qp_solver_s = 2.0 * max(wall, memory.qp_solver_s or 0.0)
         else:
-            memory.qp_solver_s = _decayed_max(wall, memory.qp_solver_s)
+            memory.qp_solver_s = decayed_max(wall, memory.qp_solver_s)
         if own is not None and not (self._hit_limit and memory.qp_overhead_s):
             # (a call its limit stopped tells one iteration's time poorly:
             # its own clock then counts its set-up over few iterations)
             tail = max(0.0, wall - own)
             if not self._hit_limit:
                 tail += per
-            memory.qp_overhead_s = _decayed_max(tail, memory.qp_overhead_s)
+            memory.qp_overhead_s = decayed_max(tail, memory.qp_overhead_s)
         return result
 
     def _polish(self, F, c, x0, z):
