@@ -27,18 +27,27 @@ from drake_ofnmpc import (  # noqa: E402
     add_closed_loop,
 )
 
-STORED = np.load(ref.PATH)
+HERE = ref.path().is_file()
+STORED = np.load(ref.path() if HERE else sorted(ref.FOLDER.glob("*.npz"))[0])
 
 
 @pytest.mark.parametrize("name", list(ref.CASES))
 def test_the_loops_are_the_stored_ones(name):
+    """To 1e-12 where loops were stored on a machine of this one's
+    numerics (`loops_reference.fingerprint`). Elsewhere the stored loops
+    differ from the ones run here by the loop's own amplification of
+    round-off, which is measured here: 10× the change a shift of X(0) by
+    1e-15 makes (measured across an Intel AVX-512 and an AMD AVX2 machine:
+    0.4-3.4× that change)."""
     got = ref.run(name)
     keys = sorted(k.split("/", 1)[1] for k in STORED.files if k.startswith(name + "/"))
     assert sorted(got) == keys
+    moved = None if HERE else ref.run(name, shift=1e-15)
     for k in keys:
         want = STORED[f"{name}/{k}"]
         assert got[k].shape == want.shape, k
-        np.testing.assert_allclose(got[k], want, rtol=0, atol=1e-12, err_msg=k)
+        tol = 1e-12 if HERE else max(1e-12, 10 * np.abs(moved[k] - got[k]).max())
+        np.testing.assert_allclose(got[k], want, rtol=0, atol=tol, err_msg=k)
 
 
 def _pendulum(X, u):
