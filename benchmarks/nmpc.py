@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 
 from drake_ofnmpc import SAMPLE_STATUS, load_scenario, simulate
-from drake_ofnmpc.models.flexible_joint import flexible_joint_model
 from drake_ofnmpc.provenance import header, info
 from drake_ofnmpc.studies.analysis import closed_loop_cost, position_columns
 from drake_ofnmpc.systems.diagrams import make_controller
@@ -64,10 +63,9 @@ def peer_times(scenario, states, warmup):
         return None
     c = scenario.controller
     ctrl = make_controller(scenario)
-    if scenario.system == "flexible_joint":  # the thesis's terminal box
-        model, box = flexible_joint_model(scenario.model_params), c.terminal_box
-    else:  # a model of the interface, with the QIH ellipsoid
-        model, box = scenario.system_model(), None
+    model = scenario.system_model()
+    # the thesis's terminal box, or the QIH ellipsoid
+    box = c.terminal_box if c.terminal_set == "box" else None
     ocp = CasadiModelOcp(
         model,
         c.Q,

@@ -227,7 +227,7 @@ def study_setup(n: int, tmp: Path) -> dict:
         case_yaml(cases[0]), "state_feedback", [], 0.05, "k", math.inf
     )["metrics"]
     for c in cases:  # every case done: a record under its key
-        key = case_key(case_yaml(c), 0.05, True, c["system"])
+        key = case_key(case_yaml(c), 0.05, True, c["systems"])
         rec = {"key": key, "base": "state_feedback", "overrides": c["overrides"]}
         write_record(
             tmp / "cases" / f"{key}.json",

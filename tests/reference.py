@@ -87,7 +87,7 @@ def reference_closed_loop(scenario, T: float, rtol: float = 1e-7, atol: float = 
     h = unc.noise_period if unc.noise_std > 0 else delta
 
     cfg = scenario.observer
-    mp = scenario.model_params  # the observer's model of the plant
+    mp = scenario.nominal.params()  # the observer's model of the plant
     levels = reference_levels(cfg, 2, 1)
 
     def phi(z, x):  # docs/theory.md §4, written out

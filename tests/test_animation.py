@@ -204,7 +204,7 @@ def test_the_geometry_map_puts_each_state_on_its_joint():
     from drake_ofnmpc.systems.visualization import AnimationScene
 
     g = _chain3_geometry()
-    scene = AnimationScene(shared_meshcat(), estimate=True, geometry=g)
+    scene = AnimationScene(shared_meshcat(), estimate=True, drawing=g)
     X = np.array([0.3, -1.0, 0.7, 2.0, 5.0])
     Xhat = np.array([-0.2, 4.0, 0.1, -3.0, 9.0])
     q = scene.positions(X, Xhat)
@@ -242,7 +242,7 @@ def test_a_geometry_that_does_not_fit_is_refused_before_the_run(tmp_path):
             _chain3_geometry(**bad).validate(5)
     two = load_scenario("two_link")
     two.geometry = _chain3_geometry()
-    with pytest.raises(ValueError, match="'two_link' brings its own geometry"):
+    with pytest.raises(ValueError, match="plant TwoLink brings its own geometry"):
         two.validate()
 
 

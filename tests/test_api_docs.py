@@ -92,7 +92,9 @@ def _problems(qual, obj) -> list:
     if inspect.isfunction(obj):
         return [f"{qual}: parameter {p}" for p in _undescribed(obj, doc)]
     out = []
-    fields = _field_docs(obj)
+    # a field is described where it is declared (a base class's fields in
+    # the base's source)
+    fields = set().union(*(_field_docs(c) for c in obj.__mro__ if c is not object))
     if dataclasses.is_dataclass(obj):
         for f in dataclasses.fields(obj):
             if f.name not in fields and not re.search(rf"\b{f.name}\b", doc):

@@ -156,7 +156,7 @@ def test_yaml_files(tmp_path, text, needle):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["run", "--set", "plant.k=inf"], "ManipulatorParams.k = inf"),
+        (["run", "--set", "plant.k=inf"], "Scenario.plant.k = inf"),
         (["run", "--set", "X0=[1, 2, nan, 0]"], "Scenario.X0 = "),
         (["run", "--set", "duration=-1"], "Scenario.duration = -1"),
         (["run", "--set", "dynamics=fortran"], "Scenario.dynamics = 'fortran'"),

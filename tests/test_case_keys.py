@@ -7,7 +7,7 @@ import json
 import math
 
 import pytest
-import yaml
+import yaml_tags
 
 from drake_ofnmpc.studies.cases import case_key
 from drake_ofnmpc.systems.scenario import load_scenario, save_scenario, scenario_to_yaml
@@ -18,7 +18,6 @@ CHOICES = {
     "controller.terminal_set": ["ellipsoid", "box", "none"],
     "simulator.integration_scheme": ["radau3", "runge_kutta3", "implicit_euler"],
     "dynamics": ["symbolic", "symbolic_raw", "python"],
-    "plant_model": ["closed_form", "multibody"],
     "name": ["another_name"],
 }
 
@@ -56,9 +55,18 @@ def test_every_field_of_the_scenario_is_in_the_key(base):
     different one for each change)."""
     sc = load_scenario(base)
     k0 = case_key(sc, 0.05)
-    data = yaml.safe_load(scenario_to_yaml(sc))
+    data = yaml_tags.load(scenario_to_yaml(sc))
     keys, fields = {k0}, set()
-    for field, value in _leaves(data):
+    leaves = [(f, v) for f, v in _leaves(data) if not f.endswith("_tag")]
+    if data["plant"]["_tag"] == "!FlexibleJoint":  # the plant's kind, and a model
+        leaves += [("plant", "!Multibody {}"), ("model", "!Multibody {}")]
+    for field, value in leaves:
+        if field in ("plant", "model"):
+            other = load_scenario(base, [f"{field}={value}"])
+            k = case_key(other, 0.05)
+            assert k not in keys, field
+            keys.add(k)
+            continue
         for new in [c for c in _changed(field, value) if c != value]:
             try:
                 other = load_scenario(base, [f"{field}={json.dumps(new)}"])
@@ -104,4 +112,4 @@ def test_how_the_scenario_was_reached_is_not_in_the_key(tmp_path):
         ["observer.e=0.02", "controller.N=40", "controller.u_max=20.0", "duration=5"],
     )
     assert same.duration == sc.duration and case_key(same, 0.05) == k
-    assert case_key(scenario_to_yaml(sc), 0.05, system=sc.system) == k
+    assert case_key(scenario_to_yaml(sc), 0.05, system=sc.user_systems()) == k

@@ -348,10 +348,10 @@ def test_delta_without_n_keeps_the_horizon_and_says_so(tmp_path, capsys):
     said on stderr; with controller.N given, N is the user's (20: δ is then
     two intervals); the same rule as a sweep over δ, which also respects a
     fixed N."""
-    import yaml
+    import yaml_tags
 
     def n_of(folder):
-        return yaml.safe_load((folder / "scenario.yaml").read_text())["controller"]
+        return yaml_tags.load((folder / "scenario.yaml").read_text())["controller"]
 
     def run(folder, *sets):
         argv = ["run", "--scenario", "state_feedback", "--set", "duration=0.03"]

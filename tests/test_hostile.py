@@ -78,7 +78,7 @@ RUN_REFUSED = [
     ("controller.N=100000", "ControllerConfig.N = 100000"),
     ("controller.N=400", "ControllerConfig.N = 400: must be an integer in [1, 200]"),
     ("controller.R=[[1e300]]", "ControllerConfig.R = [[1e+300]]"),
-    ("plant.k=1e300", "ManipulatorParams.k = 1e+300"),
+    ("plant.k=1e300", "Scenario.plant.k = 1e+300"),
     ("controller.u_max=1e300", "ControllerConfig.u_max = 1e+300"),
     ("controller.x_max=[1e-300,1,1,1]", "ControllerConfig.x_max = [1e-300"),
     (
@@ -501,7 +501,7 @@ def test_montecarlo_honours_or_refuses_user_values():
     ]
     for case in make_cases("output_feedback", fixed, 3, seed=1, x0_spread=0.01):
         s = load_scenario("output_feedback", case["overrides"])
-        assert s.model_params.k == 110 and s.uncertainty.disturbance_offset == 0.5
+        assert s.nominal.k == 110 and s.uncertainty.disturbance_offset == 0.5
         assert s.X0[1] == s.X0[3] == 0.0 and s.uncertainty.noise_seed == 7
         assert abs(s.X0[0] - 0.4) <= 0.01 and abs(s.X0[2] - 0.4) <= 0.01
     with pytest.raises(ValueError, match="montecarlo: nothing varies"):

@@ -1,8 +1,8 @@
-"""Model mismatch for a user's system (`Scenario.plant_system`): the plant
-simulated is the other model — checked against its own equations, written
-out here and integrated by scipy under the logged zero-order-hold input —
-while the controller and the observer keep `system`; a plant of another
-size or on the manipulator is refused; an edit of the plant's module
+"""Model mismatch for a user's system (`Scenario.plant` beside
+`Scenario.model`): the plant simulated is the plant — checked against its
+own equations, written out here and integrated by scipy under the logged
+zero-order-hold input — while the controller and the observer keep the
+model; a model of another size is refused; an edit of the plant's module
 changes the case key; examples/mismatch runs from the command line."""
 
 import json
@@ -54,7 +54,7 @@ def example(tmp_path):
     return tmp_path / "mismatch"
 
 
-def test_the_simulated_plant_is_plant_system(example):
+def test_the_simulated_plant_is_the_plant(example):
     s = load_scenario(str(example / "scenario.yaml"), ["duration=2"])
     r = simulate(s)
     assert r.status == "ok"
@@ -95,17 +95,19 @@ def test_a_plant_of_another_size_is_refused(example):
         "    return SystemModel(lambda X, u: np.array([X[1], -X[0] + u[0]]), n=2, "
         "m=1, output=lambda X: [X[0]])\n"
     )
-    with pytest.raises(ValueError, match=r"plant_system .*has 2 states.* has 5"):
+    with pytest.raises(ValueError, match=r"model = .*has 2 states.* has 5"):
         load_scenario(
             str(example / "scenario.yaml"),
-            ["plant_system=" + str(example / "other.py") + ":make"],
+            ["model=" + str(example / "other.py") + ":make"],
         )
 
 
-def test_plant_system_on_the_manipulator_is_refused(example):
-    spec = str(example / "chain3.py") + ":plant"
-    with pytest.raises(ValueError, match="plant_system.*`plant` beside `model`"):
-        load_scenario("output_feedback", [f"plant_system={spec}"])
+def test_a_user_model_of_the_manipulator_of_another_size_is_refused(example):
+    spec = str(example / "chain3.py") + ":model"
+    with pytest.raises(
+        ValueError, match=r"model = .*has 5 states.*FlexibleJoint has 4"
+    ):
+        load_scenario("output_feedback", [f"model={spec}"])
 
 
 def test_an_edit_of_the_plant_module_changes_the_case_key(example):
@@ -118,7 +120,7 @@ def test_an_edit_of_the_plant_module_changes_the_case_key(example):
     )
     s2 = load_scenario(
         str(example / "scenario.yaml"),
-        [f"plant_system={example / 'plant_only.py'}:plant"],
+        [f"plant={example / 'plant_only.py'}:plant"],
     )
     k2 = case_key(s2, 0.05)
     (example / "plant_only.py").write_text(

@@ -22,7 +22,7 @@ def test_cases_are_seeded_and_bounded():
         assert 0.8 <= v["k"] / 100.0 <= 1.2 and abs(v["disturbance"]) <= 1.5
         assert abs(v["z1_0"] - 0.9) <= 0.1
         s = load_scenario("state_feedback", case["overrides"])
-        assert s.plant.k == 100.0 and s.model_params.k == pytest.approx(v["k"])
+        assert s.plant.k == 100.0 and s.nominal.k == pytest.approx(v["k"])
         assert s.uncertainty.noise_seed == 3 + v["case"]
 
 

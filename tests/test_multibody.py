@@ -18,6 +18,7 @@ from drake_ofnmpc.models.multibody import (
     MultibodyFlexibleJointManipulator,
     add_flexible_joint,
 )
+from drake_ofnmpc.systems.plants import FlexibleJoint
 
 PARAMS = [ManipulatorParams(), ManipulatorParams(J_l=0.3, J_r=2.0, Mgl=20.0, k=55.0)]
 
@@ -78,15 +79,17 @@ def test_multibody_truth_plant_closed_loop_agrees_with_the_closed_form():
     9.2e-12, u 9.8e-10)."""
     ov = ["duration=2.0", "simulator.accuracy=1e-12"]
     a = simulate(load_scenario("state_feedback", ov))
-    b = simulate(load_scenario("state_feedback", [*ov, "plant_model=multibody"]))
+    b = simulate(load_scenario("state_feedback", [*ov, "plant=!Multibody {}"]))
     assert a.ok and b.ok
     np.testing.assert_allclose(b.X, a.X, rtol=0, atol=1e-8)
     np.testing.assert_allclose(b.u_samples, a.u_samples, rtol=0, atol=1e-6)
 
 
 def test_multibody_output_feedback_runs():
-    s = load_scenario("output_feedback", ["duration=0.1", "plant_model=multibody"])
+    s = load_scenario("output_feedback", ["duration=0.1", "plant=!Multibody {}"])
     r = simulate(s)
-    ref = simulate(dataclasses.replace(s, plant_model="closed_form"))
+    ref = simulate(
+        dataclasses.replace(s, plant=FlexibleJoint(**dataclasses.asdict(s.plant)))
+    )
     # radau3 at 5e-6 on both: measured 4.3e-8; bound 1e-6
     assert r.ok and np.abs(r.X - ref.X).max() < 1e-6

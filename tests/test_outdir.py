@@ -475,7 +475,7 @@ def user_scenario(d: Path, body="pass", extra="", k="1.0") -> Path:
     (d / "osc.py").write_text(SYSTEM_MODULE.format(body=body, extra=extra, k=k))
     s = d / "osc.yaml"
     s.write_text(
-        "system: osc.py:make\nX0: [0.5, 0.0]\nduration: 0.1\n"
+        "plant: osc.py:make\nX0: [0.5, 0.0]\nduration: 0.1\n"
         "controller: {Tp: 0.2, N: 4, delta: 0.05, u_max: 10.0, mode: rti}\n"
     )
     return s
@@ -489,7 +489,7 @@ def user_scenario(d: Path, body="pass", extra="", k="1.0") -> Path:
     ],
 )
 def test_user_code_that_aborts_or_exits_is_one_line_exit_2(tmp_path, system, needle):
-    p = ofnmpc(*RUN, "--set", f"system={system}", "--out", str(tmp_path / "o"))
+    p = ofnmpc(*RUN, "--set", f"plant={system}", "--out", str(tmp_path / "o"))
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], lines

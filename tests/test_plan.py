@@ -130,7 +130,7 @@ def test_the_plan_names_the_systems_its_cases_load():
     )
     assert expand("output_feedback", [], {"observer.e": [0.01]}).systems() == set()
     other = base.user_systems()[0]
-    plan = CasePlan("state_feedback", [], lambda: iter([({}, [f"system={other}"])]), 1)
+    plan = CasePlan("state_feedback", [], lambda: iter([({}, [f"plant={other}"])]), 1)
     assert plan.systems() == {other}
 
 

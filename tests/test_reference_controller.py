@@ -117,7 +117,7 @@ def _reference_ocp(x0, scenario, penalty):
 def test_first_input_and_cost_match_the_reference_ocp(x0, penalty):
     sc = load_scenario("state_feedback", [f"controller.penalty={penalty}"])
     u_ref, cost_ref, slack_ref = reference_ocp(np.array(x0), sc, penalty)
-    ctrl = NmpcController(sc.controller, sc.system_model() or _manipulator(sc))
+    ctrl = NmpcController(sc.controller, sc.system_model().prediction_model())
     ctx = ctrl.CreateDefaultContext()
     plan, meta = ctrl.plan_and_meta(ctx)
     u, _, _, diag, *_ = ctrl.compute(np.array(x0), plan, meta)
@@ -130,9 +130,3 @@ def test_first_input_and_cost_match_the_reference_ocp(x0, penalty):
     assert abs(u[0] - u_ref) < 5e-6 * max(1.0, abs(u_ref)), (u, u_ref)
     assert d["cost"] == pytest.approx(cost_ref, rel=4e-7)
     assert (d["hard_feasible"] == 1) == (slack_ref < sc.controller.feasibility_tol)
-
-
-def _manipulator(sc):
-    from drake_ofnmpc import PredictionModel
-
-    return PredictionModel.for_manipulator(sc.model_params)

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml_tags
 
 from drake_ofnmpc.systems.scenario import (
     BUILTIN_SCENARIOS,
@@ -47,18 +48,29 @@ def test_yaml_round_trip(tmp_path, name):
 def _text_on_drakes_dump(scenario):
     """The YAML built on Drake's typed dump, as scenario_to_yaml promises to
     write it (None fields whose default is not None marked null)."""
-    import yaml
     from pydrake.common.yaml import yaml_dump_typed
 
     from drake_ofnmpc.systems.scenario import _null_fields
 
-    data = yaml.safe_load(yaml_dump_typed(scenario))
+    def omit_none(d):  # Drake writes an optional union's None as null
+        return {
+            k: omit_none(v) if isinstance(v, dict) else v
+            for k, v in d.items()
+            if v is not None
+        }
+
+    data = omit_none(yaml_tags.load(yaml_dump_typed(scenario)))
     for path in _null_fields(scenario, Scenario()):
         d = data
         for name in path[:-1]:
             d = d.setdefault(name, {})
         d[path[-1]] = None
-    return yaml.dump(data, Dumper=yaml.SafeDumper, sort_keys=False)
+    # Drake writes no tag for a union's first member; the package always
+    # writes it (the plant's kind stays readable in every file it writes)
+    for field in ("plant", "model"):
+        if isinstance(data.get(field), dict) and "_tag" not in data[field]:
+            data[field] = {"_tag": "!FlexibleJoint", **data[field]}
+    return yaml_tags.dump(data)
 
 
 USER_MODULE = """
@@ -93,7 +105,9 @@ def test_yaml_text_is_the_one_built_on_drakes_typed_dump(tmp_path, name, overrid
         examples = str(Path(__file__).resolve().parents[1] / "examples")
         (tmp_path / "mysys.py").write_text(USER_MODULE.format(examples=examples))
         extra = "observer: {e: 0.05, beta: [4.0, 6.0, 4.0, 1.0]}\n" if overrides else ""
-        (tmp_path / "s.yaml").write_text(f"system: mysys.py:make\n{extra}")
+        (tmp_path / "s.yaml").write_text(
+            f"plant: !UserSystem {{module: mysys.py, function: make}}\n{extra}"
+        )
         name, overrides = str(tmp_path / "s.yaml"), overrides
     sc = load_scenario(name, overrides)
     assert scenario_to_yaml(sc) == _text_on_drakes_dump(sc)
@@ -136,9 +150,9 @@ def test_inline_override_changes_only_what_it_names():
     assert all(any(k in y for k in ("e:", "N:", "delta:")) for _, y in changed)
 
 
-def test_model_params_separate_from_plant():
+def test_model_separate_from_plant():
     s = load_scenario("state_feedback", ["model.k=110"])
-    assert s.plant.k == 100.0 and s.model_params.k == 110.0
+    assert s.plant.k == 100.0 and s.nominal.k == 110.0
 
 
 def test_file_plus_overrides(tmp_path):
@@ -174,7 +188,7 @@ def test_file_plus_overrides(tmp_path):
         ("controller.kappa_fraction=1.5", r"ControllerConfig\.kappa_fraction = 1\.5"),
         ("controller.solver=snopt", r"ControllerConfig\.solver = 'snopt'.*never used"),
         ("controller.mode=fast", r"ControllerConfig\.mode = 'fast'"),
-        ("plant.k=nan", r"ManipulatorParams\.k = nan"),
+        ("plant.k=nan", r"Scenario\.plant\.k = nan"),
         ("observer.e=0", r"ObserverConfig\.e = 0"),
         ("X0=[1,2]", r"Scenario\.X0 = .*4 entries"),
         ("duration=inf", r"Scenario\.duration = inf"),
@@ -238,12 +252,13 @@ def _resolver_cases(base):
     key test draws them), and refused ones: a wrong type, out of range."""
     import json
 
-    import yaml
     from test_case_keys import _changed, _leaves
 
-    data = yaml.safe_load(scenario_to_yaml(load_scenario(base)))
-    out = []
+    data = yaml_tags.load(scenario_to_yaml(load_scenario(base)))
+    out = [f"{f}=!Multibody {{}}" for f in ("plant", "model")]  # another kind
     for field, value in _leaves(data):
+        if field.endswith("_tag"):
+            continue
         for new in _changed(field, value):
             out.append(f"{field}={json.dumps(new)}")
         out.append(f"{field}=abc")

@@ -93,7 +93,7 @@ def test_model_mismatch_runs_and_differs():
             "output_feedback", ["duration=0.5", "model.k=110", "model.J_l=1.1"]
         )
     )
-    assert b.scenario.plant.k == 100.0 and b.scenario.model_params.k == 110.0
+    assert b.scenario.plant.k == 100.0 and b.scenario.nominal.k == 110.0
     assert np.abs(a.X - b.X).max() > 1e-4
     assert b.ok and np.all(np.isfinite(b.u_samples))
     assert np.nanmax(b.diag("max_abs_u_plan")) <= 20.0 + 1e-6

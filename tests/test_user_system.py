@@ -1,5 +1,5 @@
-"""A user's system through every layer from YAML: `system:
-file.py:function` in a scenario file, run by every CLI subcommand, and
+"""A user's system through every layer from YAML: `plant: !UserSystem
+{module: file.py, function: ...}` in a scenario file, run by every CLI subcommand, and
 from Python through load_scenario/simulate; bad references refused."""
 
 import json
@@ -31,7 +31,7 @@ def not_a_model():
     return 42
 """
 
-CHAIN3 = """system: mysys.py:make_chain3
+CHAIN3 = """plant: !UserSystem {module: mysys.py, function: make_chain3}
 name: chain3_of
 X0: [0.3, 0.0, 0.2, 0.0, 0.0]
 duration: 10.0
@@ -39,7 +39,7 @@ controller: {R: [[0.1]], Tp: 1.0, N: 20, delta: 0.05, u_max: 10.0, mode: rti}
 observer: {e: 0.05, beta: [4.0, 6.0, 4.0, 1.0], sat_sigma: 20.0}
 """
 
-CART_POLE = """system: mysys.py:make_cart_pole
+CART_POLE = """plant: mysys.py:make_cart_pole  # short for the same
 X0: [0.5, 0.3, 0.0, 0.0]
 duration: 4.0
 controller:
@@ -64,8 +64,8 @@ def user_dir(tmp_path):
 def test_defaults_follow_the_model(user_dir):
     s = load_scenario(str(user_dir / "chain3.yaml"))
     assert (
-        s.system.endswith("mysys.py:make_chain3")
-        and Path(s.system.split(":")[0]).is_absolute()
+        s.plant.spec.endswith("mysys.py:make_chain3")
+        and Path(s.plant.module).is_absolute()
     )
     assert np.array_equal(s.controller.Q, np.eye(5))  # Q = I_n by default
     assert s.controller.x_max is None and s.controller.terminal_set == "ellipsoid"
@@ -75,7 +75,7 @@ def test_defaults_follow_the_model(user_dir):
 @pytest.mark.parametrize("yaml_file", ["chain3.yaml", "cartpole.yaml"])
 def test_user_systems_converge_from_yaml(user_dir, yaml_file):
     """Both loops reach ‖X‖ < 0.05 (measured 0.018 and 0.020)."""
-    r = simulate(load_scenario(str(user_dir / yaml_file)))
+    r = simulate(load_scenario(str(user_dir / yaml_file), unlimited("rti")))
     assert r.ok and r.diag("success").all()
     assert np.linalg.norm(r.X[-1]) < 0.05
 
@@ -165,21 +165,22 @@ def test_every_cli_subcommand_on_a_user_system(user_dir):
         ("mysys.py:not_a_model", "returned int, must return a SystemModel"),
         ("nosuchfile.py:f", "no file"),
         ("no.such.module:f", "cannot import 'no.such.module'"),
-        ("flexible", "must be 'flexible_joint'"),
+        ("flexible", "must be a tagged mapping (!FlexibleJoint"),
     ],
 )
 def test_bad_system_references_are_refused(user_dir, capsys, system, needle):
     p = user_dir / "bad.yaml"
-    p.write_text(CHAIN3.replace("mysys.py:make_chain3", system))
+    first, rest = CHAIN3.split("\n", 1)
+    p.write_text(f"plant: {system}\n{rest}")
     assert main(["run", "--scenario", str(p), "--out", str(user_dir / "o")]) == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1
 
 
-def test_manipulator_only_settings_are_refused_for_user_systems(user_dir, capsys):
+def test_settings_a_user_system_does_not_take_are_refused(user_dir, capsys):
     y = str(user_dir / "cartpole.yaml")
     for ov, needle in (
-        ("plant.k=110", "do not apply to system"),
+        ("plant.k=110", "unknown key 'plant.k' (known: module, function, parameters)"),
         ("uncertainty.disturbance_offset=1", "has no disturbance input"),
         ("X0=[1,2,3]", "Scenario.X0 = [1.0, 2.0, 3.0]: must have 4 entries"),
     ):

@@ -31,7 +31,7 @@ from drake_ofnmpc import (
 
 scenario = load_scenario("output_feedback")
 params, ctrl_cfg, obs_cfg = (
-    scenario.model_params,
+    scenario.nominal.params(),
     scenario.controller,
     scenario.observer,
 )

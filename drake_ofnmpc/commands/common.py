@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..outdir import OutputFolder
+from ..systems.plants import sets_plant
 from ..systems.scenario import BUILTIN_SCENARIOS, delta_rule, load_scenario, sets_key
 from .base import EXIT_USAGE, UsageError, nonneg_int, positive_float
 from .scheduler import check_scheduler, scheduler_option
@@ -57,12 +58,10 @@ def protected(name_or_file, scenario, systems=()) -> list:
 
 def runs_user_code(name_or_file, overrides) -> bool:
     """Whether loading the scenario imports a module that is not the
-    package's: a scenario file, or an override of `system`."""
+    package's: a scenario file, or an override of `plant` or `model`."""
     if str(name_or_file) not in BUILTIN_SCENARIOS:
         return True
-    return any(
-        str(o).split("=", 1)[0].strip() in ("system", "plant_system") for o in overrides
-    )
+    return any(sets_plant(o) for o in overrides)
 
 
 _CHECK_IN_CHILD = """

@@ -81,7 +81,7 @@ def main(args) -> int:
     meshcat = None
     if args.meshcat and not has_geometry(scenario):
         print(
-            f"ofnmpc run: --meshcat: system {scenario.system!r} has no geometry "
+            f"ofnmpc run: --meshcat: plant {scenario.plant.label} has no geometry "
             "to draw, so no Meshcat is started (give the scenario a `geometry:` "
             "with an SDF or URDF `model_file` and the `positions` map from X to "
             "its joints; docs/guide/visualisation.md)",

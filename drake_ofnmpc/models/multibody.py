@@ -104,8 +104,8 @@ _Q_FROM_X = np.linalg.inv(_X_FROM_Q)
 class MultibodyFlexibleJointManipulator(PlantPorts, Diagram):
     """The single-link manipulator simulated by Drake's MultibodyPlant.
 
-    A truth plant for model-mismatch studies (``Scenario.plant_model:
-    multibody``). Same ports as the closed-form plants: inputs `u` and
+    A truth plant for model-mismatch studies (``plant: !Multibody``
+    in a scenario). Same ports as the closed-form plants: inputs `u` and
     `disturbance` (added to u, both on the rotor joint's actuator), outputs
     `y` (θr) and `state` X = (θl, θl', θr, θr'). Its continuous state is the
     plant's (θr, φ, θr', φ'), φ = θl − θr: write X with `set_state`.

@@ -11,8 +11,7 @@
 # fields it changes (on top of the built-in its `name` gives).
 
 name: output_feedback
-system: flexible_joint
-plant:
+plant: !FlexibleJoint
   J_l: 1.0
   J_r: 1.0
   Mgl: 9.8
@@ -73,7 +72,6 @@ simulator:
   publish_every_time_step: false
 restart_integrator: true
 dynamics: symbolic
-plant_model: closed_form
 uncertainty:
   disturbance_offset: 0.0
   disturbance_amplitude: 0.0

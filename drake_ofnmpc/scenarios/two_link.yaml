@@ -10,12 +10,20 @@
 # fields it changes (on top of the built-in its `name` gives).
 
 name: two_link
-system: two_link
-plant:
-  J_l: 1.0
-  J_r: 1.0
-  Mgl: 9.8
-  k: 100.0
+plant: !TwoLink
+  m1: 1.0
+  m2: 1.0
+  l1: 1.0
+  l2: 1.0
+  lc1: 0.5
+  lc2: 0.5
+  I1: 0.08333333333333333
+  I2: 0.08333333333333333
+  J1: 1.0
+  J2: 1.0
+  k1: 100.0
+  k2: 100.0
+  g0: 9.81
 controller:
   Q:
   - [8.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -67,7 +75,6 @@ simulator:
   publish_every_time_step: false
 restart_integrator: true
 dynamics: symbolic
-plant_model: closed_form
 uncertainty:
   disturbance_offset: 0.0
   disturbance_amplitude: 0.0

@@ -25,8 +25,7 @@ STATE_COLUMNS = ("z1", "z2", "x1", "x2")
 def state_columns(scenario) -> list[str]:
     """The state names of the scenario's system (the manipulator's, or the
     user model's state_names)."""
-    model = scenario.system_model()
-    return list(STATE_COLUMNS) if model is None else list(model.state_names)
+    return list(scenario.system_model().state_names)
 
 
 def observer_columns(r: int, m: int = 1) -> list[str]:
@@ -40,8 +39,7 @@ def observer_columns(r: int, m: int = 1) -> list[str]:
 
 def channels(scenario) -> int:
     """Number of input/output channels m of the scenario's system."""
-    model = scenario.system_model()
-    return 1 if model is None else model.m
+    return scenario.system_model().m
 
 
 def position_columns(scenario) -> list[int]:

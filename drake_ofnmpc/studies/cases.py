@@ -42,15 +42,14 @@ from .verdicts import ball_entry_time, max_error_after
 def case_entry(values: dict, overrides: list, scenario) -> dict:
     """A planned case as a study keeps it: its grid values, its overrides,
     and its resolved scenario's YAML (compressed; `case_yaml` reads it) with
-    the name of its system — under 1 kB, where the Scenario object takes
+    the user systems it loads — under 1 kB, where the Scenario object takes
     ~5 kB: the set-up of a 100 000-case study stays bounded (docs/limits.md)."""
     return {
         "values": values,
         "overrides": overrides,
         # zlib: a scenario's YAML is ~2 kB of text, ~0.5 kB compressed
         "scenario_yaml": zlib.compress(scenario_to_yaml(scenario).encode(), 6),
-        "system": scenario.system,
-        **({"plant_system": scenario.plant_system} if scenario.plant_system else {}),
+        "systems": scenario.user_systems(),
     }
 
 
@@ -65,8 +64,8 @@ def _yaml_text(v) -> str:
 
 def case_key(scenario, ball_radius: float, twin: bool = True, system=None) -> str:
     """The content key of a case: hash of the resolved scenario (its YAML;
-    `scenario` may be that text, then `system` names its system, or its
-    system and plant_system as a list), the
+    `scenario` may be that text, then `system` lists the 'module:function'
+    specs of the user systems it loads, `Scenario.user_systems`), the
     source of the user modules its system loads (`sources.sources_digest`),
     the ball radius, the package and Drake versions and the case format
     (and whether the state-feedback twin is run, when it is not)."""
@@ -267,7 +266,7 @@ def _plan_pass(base, cases, store, ball_radius, twin):
             if resolve is None:
                 resolve = ScenarioResolver(base)
             c = case_entry(c["values"], c["overrides"], resolve(c["overrides"]))
-        systems = [c["system"], c.get("plant_system")]
+        systems = c["systems"]
         key = case_key(case_yaml(c), ball_radius, twin, systems)
         path = store / f"{key}.json"
         slots.append((c["values"], path))

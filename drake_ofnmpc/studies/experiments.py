@@ -63,13 +63,30 @@ def write_animation(result: ClosedLoopResult, path, meshcat=None) -> float:
         meshcat,
         estimate=result.Xhat is not None,
         period=sc.controller.delta,
-        system=sc.system,
-        params=sc.plant if sc.system == "flexible_joint" else None,
-        geometry=sc.geometry,
+        drawing=sc.drawing(),
     )
     scene.record(result.t, result.X, result.Xhat)
     scene.write_html(path)
     return time.perf_counter() - t0
+
+
+def _thesis_figures(result, ref, out) -> None:
+    """Chapter 3's figures (state feedback, or a run or twin that stopped
+    early), else chapter 4's."""
+    if ref is None:
+        state_feedback_figures(result, out)
+    else:
+        output_feedback_figures(result, ref, out)
+
+
+def _figures(scenario):
+    """``figures(result, ref, out)`` for the scenario's plant: the thesis's
+    for the manipulator, the arm's for the arm, else those of any system."""
+    from ..systems.plants import FlexibleJoint, Multibody, TwoLink
+
+    own = {FlexibleJoint: _thesis_figures, Multibody: _thesis_figures}
+    own[TwoLink] = two_link_figures
+    return own.get(type(scenario.plant), system_figures)
 
 
 def run_experiment_result(
@@ -100,16 +117,8 @@ def run_experiment_result(
         else:
             s["status"] = f"state-feedback twin: {ref.status}"
             ref = None
-    if scenario.system == "two_link":
-        two_link_figures(result, ref, out)
-    elif scenario.system != "flexible_joint":
-        # figures for any system; the animation needs its geometry
-        animation = animation and scenario.geometry is not None
-        system_figures(result, ref, out)
-    elif ref is not None:
-        output_feedback_figures(result, ref, out)
-    else:  # state feedback, or a run (or twin) that stopped early
-        state_feedback_figures(result, out)
+    _figures(scenario)(result, ref, out)
+    animation = animation and scenario.drawing() is not None
     write_trajectory_csv(out / "trajectory.csv", result, ref)
     write_npz(out / "trajectory.npz", result, ref)
     save_scenario(scenario, out / "scenario.yaml")

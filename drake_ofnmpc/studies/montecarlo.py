@@ -2,11 +2,13 @@
 
 Case i draws, from a generator seeded with `seed` (so the whole study is
 reproducible and resumable):
-- model parameters J_l, J_r, Mgl, k of the controller/observer model each
-  scaled by a factor uniform in [1 − mismatch, 1 + mismatch] (the plant
-  keeps the scenario's values);
+- the parameters of the controller's and observer's model (the manipulator's
+  J_l, J_r, Mgl, k; the arm's; a user system's `parameters`) each scaled by
+  a factor uniform in [1 − mismatch, 1 + mismatch] (the plant keeps the
+  scenario's values);
 - a constant disturbance torque uniform in [−disturbance, disturbance];
-- X(0) with z1(0), x1(0) shifted by uniform [−x0_spread, x0_spread];
+- X(0) with z1(0), x1(0) (the first entries of the blocks z1 and x1)
+  shifted by uniform [−x0_spread, x0_spread];
 - measurement noise of std noise_std with noise seed seed + i.
 """
 
@@ -18,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import validation as V
+from ..systems.plants import flow_yaml
 from ..systems.scenario import load_scenario
 from .analysis import write_json
 from .study import run_study
@@ -94,14 +97,19 @@ def make_cases(
     here (ValueError naming the problem)."""
     _check_study(fixed, n, seed, noise_std, disturbance, mismatch, x0_spread)
     sc = load_scenario(base, fixed)
-    if sc.system != "flexible_joint" and mismatch > 0:
+    nominal = sc.nominal  # the user's model (model.k=... honoured), scaled
+    params = nominal.parameters_to_scale()
+    if mismatch > 0 and not params:
         raise ValueError(
-            f"montecarlo --mismatch: scales the manipulator's parameters; system "
-            f"{sc.system!r} has none (give the true plant as another system with "
-            "--set plant_system=module:function, or vary it in its own module)"
+            f"montecarlo --mismatch: scales the model's parameters; "
+            f"{nominal.label} has none (give its function keyword arguments "
+            "as `parameters:` of its !UserSystem)"
         )
-    p = sc.model_params  # the user's model (model.k=... honoured), scaled
+    names = list(params)
     x0_base = [float(v) for v in sc.X0]
+    # z1(0) and x1(0): the first entries of the blocks z1 and x1 (X[2m] is
+    # x1's first where the states are ordered (z1, z2, x1, ...))
+    shifted = [i for i in (0, 2 * sc.system_model().m) if i < len(x0_base)]
 
     def points():
         rng = np.random.default_rng(seed)  # the same draws at every call
@@ -109,29 +117,24 @@ def make_cases(
             yield _draw(i, rng)
 
     def _draw(i, rng):
-        f = [float(v) for v in rng.uniform(1 - mismatch, 1 + mismatch, size=4)]
+        f = [float(v) for v in rng.uniform(1 - mismatch, 1 + mismatch, size=len(names))]
         d = float(rng.uniform(-disturbance, disturbance))
         dx = [float(v) for v in rng.uniform(-x0_spread, x0_spread, size=2)]
         X0 = list(x0_base)
-        X0[0] += dx[0]
-        X0[2] += dx[1]
+        for j, shift in zip(shifted, dx):
+            X0[j] += shift
         values = {
             "case": i,
-            "J_l": p.J_l * f[0],
-            "J_r": p.J_r * f[1],
-            "Mgl": p.Mgl * f[2],
-            "k": p.k * f[3],
+            **{name: params[name] * fi for name, fi in zip(names, f)},
             # the drawn torque, or the scenario's own when none is drawn
             "disturbance": d if disturbance > 0 else sc.uncertainty.disturbance_offset,
-            "z1_0": X0[0],
-            "x1_0": X0[2],
+            "z1_0": X0[shifted[0]],
+            "x1_0": X0[shifted[-1]],
         }
         overrides = []
         if mismatch > 0:
-            overrides.append(
-                f"model={{J_l: {values['J_l']!r}, J_r: {values['J_r']!r}, "
-                f"Mgl: {values['Mgl']!r}, k: {values['k']!r}}}"
-            )
+            model = nominal.scaled(dict(zip(names, f)))
+            overrides.append(f"model={flow_yaml(model)}")
         if disturbance > 0:
             overrides.append(f"uncertainty.disturbance_offset={d!r}")
         if x0_spread > 0:

@@ -67,7 +67,7 @@ def roa_cases(
     if len(axes) != 2 or axes[0] == axes[1] or not all(a in names for a in axes):
         raise ValueError(
             f"roa.axes = {V.show(list(axes))}: must be two different states of "
-            f"{sc.system!r} ({', '.join(names)})"
+            f"{sc.plant.label} ({', '.join(names)})"
         )
     idx = [names.index(a) for a in axes]
     if loop == "output" and sc.observer is None:

@@ -18,6 +18,7 @@ import typing
 from pathlib import Path
 
 from .. import validation as V
+from ..systems.plants import sets_plant
 from ..systems.scenario import (
     ScenarioResolver,
     parse_value,
@@ -145,16 +146,23 @@ class CasePlan:
         Returns
         -------
         set of str
-            The base's, and every `system` or `plant_system` a case sets.
+            The 'module:function' specs of the base's, and of every case
+            that sets its `plant` or `model`.
         """
         out = set(self.scenario.user_systems())
         for _, extra in self._points():
             for item in extra:
+                if not sets_plant(item):
+                    continue
                 key, _, text = str(item).partition("=")
-                if key.strip() in ("system", "plant_system"):
-                    value = parse_value(text, f"override {item!r}")
-                    if isinstance(value, str) and value:
-                        out.add(value)
+                if "." in key:  # a field of one: the case's own scenario says
+                    out |= set(self._resolve(extra).user_systems())
+                    continue
+                value = parse_value(text, f"override {item!r}")
+                if isinstance(value, str) and value.count(":") == 1:
+                    out.add(value)  # 'file.py:function'
+                elif isinstance(value, dict) and value.get("_tag") == "!UserSystem":
+                    out.add(f"{value.get('module')}:{value.get('function')}")
         return out
 
     def check(self, progress=None) -> None:

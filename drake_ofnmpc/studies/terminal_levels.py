@@ -18,7 +18,6 @@ import numpy as np
 from ..control import certificate as C
 from ..control.ocp import symmetric_state_bound
 from ..control.terminal import compute_terminal_ingredients
-from ..models.interface import PredictionModel
 from ..systems.scenario import load_scenario
 
 CASES = [
@@ -35,10 +34,7 @@ CASES = [
 
 
 def _model(s):
-    sm = s.system_model()
-    if sm is None:
-        return PredictionModel.for_manipulator(s.model_params)
-    return sm.prediction_model()
+    return s.system_model().prediction_model()
 
 
 def terminal_level_case(label, name, overrides=(), repeats=1, curve_levels=14):

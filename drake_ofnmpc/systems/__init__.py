@@ -9,5 +9,9 @@ __getattr__, __dir__, __all__ = lazy_exports(
         "UncertaintyConfig": "config",
         "FaultConfig": "config",
         "GeometryConfig": "config",
+        "FlexibleJoint": "plants",
+        "TwoLink": "plants",
+        "UserSystem": "plants",
+        "Multibody": "plants",
     },
 )

@@ -45,13 +45,7 @@ from ..estimation.held_noise import HeldNoise
 from ..estimation.observer import (
     ExtendedHighGainObserver,
     SymbolicExtendedHighGainObserver,
-    manipulator_normal_form,
 )
-from ..models.flexible_joint import (
-    FlexibleJointManipulator,
-    SymbolicFlexibleJointManipulator,
-)
-from ..models.interface import PredictionModel
 from ..validation import MAX_MAGNITUDE
 from .config import FAST_NOISE_INTEGRATION
 from .disturbance import DisturbanceSource
@@ -160,11 +154,7 @@ def make_controller(scenario: Scenario, name: str = "nmpc") -> NmpcController:
     NmpcController
         The controller, not yet in any diagram.
     """
-    user = scenario.system_model()
-    if user is not None:
-        model = user.prediction_model()
-    else:
-        model = PredictionModel.for_manipulator(scenario.model_params)
+    model = scenario.system_model().prediction_model()
     ctrl = NmpcController(scenario.controller, model, name=name)
     f = scenario.faults
     ctrl.failure_window = (f.solver_failure_start, f.solver_failure_end)
@@ -223,31 +213,16 @@ def split_noise(scenario: Scenario) -> bool:
 
 
 def _add_plant(builder, scenario):
-    """The scenario's plant, with its disturbance input fed (a user system
-    has none)."""
-    symbolic = scenario.dynamics != "python"
-    unc = scenario.uncertainty
-    user = scenario.system_model()
-    if user is not None:
-        plant = builder.AddSystem(scenario.plant_system_model().plant("plant"))
-    elif scenario.plant_model == "multibody":
-        from ..models.multibody import MultibodyFlexibleJointManipulator
-
-        plant = builder.AddSystem(MultibodyFlexibleJointManipulator(scenario.plant))
-    elif symbolic:
-        plant = builder.AddSystem(SymbolicFlexibleJointManipulator(scenario.plant))
-    else:
-        plant = builder.AddSystem(FlexibleJointManipulator(scenario.plant))
-    plant.set_name("manipulator" if user is None else "plant")
-    if user is not None:
-        pass  # validated: a user system has no disturbance input
-    elif unc.disturbance_offset or unc.disturbance_amplitude:
-        dist = builder.AddSystem(DisturbanceSource(unc))
+    """The scenario's plant, its disturbance input fed where it has one."""
+    plant = builder.AddSystem(scenario.plant.make_plant(scenario.dynamics))
+    if plant.HasInputPort("disturbance"):
+        unc = scenario.uncertainty
+        if unc.disturbance_offset or unc.disturbance_amplitude:
+            dist = builder.AddSystem(DisturbanceSource(unc))
+        else:
+            dist = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
+            dist.set_name("no_disturbance")
         builder.Connect(dist.get_output_port(), plant.get_input_port_disturbance())
-    elif symbolic or scenario.plant_model == "multibody":
-        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
-        zero.set_name("no_disturbance")
-        builder.Connect(zero.get_output_port(), plant.get_input_port_disturbance())
     return plant
 
 
@@ -298,7 +273,6 @@ def _add_scene(builder, scenario, parts, meshcat):
     """A Meshcat scene of the true configuration and the estimated one,
     published at the samples."""
     plant = parts["plant"]
-    user = scenario.system_model()
     from pydrake.systems.primitives import Multiplexer
 
     from .visualization import AnimationScene
@@ -307,9 +281,7 @@ def _add_scene(builder, scenario, parts, meshcat):
         meshcat,
         estimate="observer" in parts,
         period=scenario.controller.delta,
-        system=scenario.system,
-        params=scenario.plant if user is None else None,
-        geometry=scenario.geometry,
+        drawing=scenario.drawing(),
     )
     sub = builder.AddSystem(scene.diagram)
     sub.set_name("meshcat_scene")
@@ -366,17 +338,13 @@ def build_closed_loop(
         scenario.validate()
     builder = DiagramBuilder()
     plant = _add_plant(builder, scenario)
-    user = scenario.system_model()
     unc = scenario.uncertainty
     ctrl = builder.AddSystem(make_controller(scenario))
     period = scenario.controller.delta / log_substeps
     if scenario.observer is None:
         parts = add_closed_loop(builder, plant, ctrl)
     else:
-        if user is not None:
-            nf = user.normal_form()
-        else:
-            nf = manipulator_normal_form(scenario.model_params)
+        nf = scenario.system_model().normal_form()
         held = None
         if split_noise(scenario):
             held = HeldNoise(unc.noise_std, unc.noise_period, unc.noise_seed)
@@ -604,9 +572,7 @@ def has_geometry(scenario: Scenario) -> bool:
     bool
         True if Meshcat and animation.html can draw it.
     """
-    return scenario.system in ("flexible_joint", "two_link") or (
-        scenario.geometry is not None
-    )
+    return scenario.drawing() is not None
 
 
 def check_buildable(scenario: Scenario, validate: bool = True):

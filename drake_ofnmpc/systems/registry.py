@@ -1,6 +1,6 @@
-"""The registry: the built-in systems (`BUILTIN_SYSTEMS`), a user's system
-resolved from its 'module:function' spec (`resolve_system`, cached per
-process), a user system's default scenario, and the built-in scenarios
+"""The registry: a user's system resolved from its 'module:function' spec
+(`resolve_system`, cached per process), the default scenario of a plant
+that has no built-in one, and the built-in scenarios
 shipped as YAML files in drake_ofnmpc/scenarios/ (`BUILTIN_SCENARIOS`)."""
 
 import contextlib
@@ -25,32 +25,27 @@ from .schema import Scenario
 
 _SYSTEMS: dict = {}
 
-BUILTIN_SYSTEMS: dict[str, str] = {
-    "two_link": "drake_ofnmpc.models.two_link:two_link_model",
-}
-"""Systems of the package that run through the model interface, by name
-(docs/theory.md §9: the two-link flexible-joint arm, m = 2)."""
 
-
-def resolve_system(spec: str, base_dir=None, what: str = "Scenario.system"):
+def resolve_system(
+    spec: str, base_dir=None, what: str = "Scenario.plant", parameters=None
+):
     """The SystemModel named by 'package.module:function' or
     'path/to/file.py:function' (a relative path is taken from base_dir, else
-    the current folder); cached per process. ValueError naming the problem."""
+    the current folder), the function called with `parameters` as keyword
+    arguments; cached per process. ValueError naming the problem."""
     import importlib
     import importlib.util
 
     from ..models.interface import SystemModel
 
     o = what
-    if isinstance(spec, str) and spec in BUILTIN_SYSTEMS:
-        spec = BUILTIN_SYSTEMS[spec]
     if not isinstance(spec, str) or spec.count(":") != 1:
         raise ValueError(
-            f"{o} = {V.show(spec)}: must be 'flexible_joint', a built-in system "
-            f"({', '.join(BUILTIN_SYSTEMS)}), 'package.module:function' or "
+            f"{o} = {V.show(spec)}: must be 'package.module:function' or "
             "'file.py:function'"
         )
-    key = (spec, str(base_dir))
+    parameters = dict(parameters or {})
+    key = (spec, str(base_dir), tuple(sorted(parameters.items())))
     if key in _SYSTEMS:
         return _SYSTEMS[key]
     mod_name, fn_name = spec.split(":")
@@ -90,7 +85,7 @@ def resolve_system(spec: str, base_dir=None, what: str = "Scenario.system"):
             f"{o} = {V.show(spec)}: {mod_name!r} has no function {fn_name!r}"
         )
     try:
-        model = fn()
+        model = fn(**parameters)
     except ValueError:
         raise
     except BaseException as err:  # SystemExit, KeyboardInterrupt included
@@ -120,15 +115,16 @@ def _simulator(scheme: str, accuracy: float) -> SimulatorConfig:
     return sim
 
 
-def user_system_scenario(spec: str, base_dir=None) -> Scenario:
-    """Defaults for a user's system, sized by its model: Q = I_n, R = I_m, no
-    state bounds, the QIH ellipsoid with its penalty, X0 = 0, radau3 at 1e-6
-    (the observer is stiff), 5 s."""
-    model = resolve_system(spec, base_dir)
+def user_system_scenario(plant) -> Scenario:
+    """Defaults for a plant (a `plants.PlantConfig`, a user's system
+    foremost), sized by its model: Q = I_n, R = I_m, no state bounds, the
+    QIH ellipsoid with its penalty, X0 = 0, radau3 at 1e-6 (the observer is
+    stiff), 5 s."""
+    model = plant.make_model()
     sim = _simulator("radau3", 1e-6)
     return Scenario(
         name=model.name,
-        system=spec,
+        plant=plant,
         controller=ControllerConfig(
             Q=np.eye(model.n).tolist(),
             R=np.eye(model.m).tolist(),

@@ -15,6 +15,7 @@ import typing
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from .. import validation as V
@@ -26,12 +27,19 @@ from ..control.config import (  # noqa: F401 - part of the scenario schema
     SolverOption,
 )
 from ..estimation.config import ObserverConfig  # noqa: F401
-from ..models.flexible_joint import ManipulatorParams  # noqa: F401
 from .config import FaultConfig, GeometryConfig, UncertaintyConfig  # noqa: F401
-from .registry import (  # noqa: F401 - the scenario API in one place
+from .plants import (  # noqa: F401 - the scenario API in one place
+    PLANT_TYPES,
+    TAGS,
+    FlexibleJoint,
+    Multibody,
+    PlantConfig,
+    TwoLink,
+    UserSystem,
+)
+from .registry import (  # noqa: F401
     BUILTIN_NAMES,
     BUILTIN_SCENARIOS,
-    BUILTIN_SYSTEMS,
     builtin_scenario_text,
     builtin_text,
     resolve_system,
@@ -40,7 +48,6 @@ from .registry import (  # noqa: F401 - the scenario API in one place
 from .schema import (  # noqa: F401
     DYNAMICS,
     INTEGRATION_SCHEMES,
-    PLANT_MODELS,
     Scenario,
     validate_simulator_config,
 )
@@ -57,17 +64,30 @@ def scenario_to_yaml(scenario: Scenario) -> str:
     fields directly, ~10× faster than the typed dump (a 10 000-case study
     computes it for every case); tests/test_scenario.py checks the text
     equals the one built on Drake's dump."""
-    import yaml
-
     data = _plain(scenario)
     for path in _null_fields(scenario, Scenario()):
         d = data
         for name in path[:-1]:
             d = d.setdefault(name, {})
         d[path[-1]] = None
-    return yaml.dump(
-        data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False
-    )
+    return yaml.dump(data, Dumper=_TagDumper, sort_keys=False)
+
+
+class _Tagged(dict):
+    """A plant config's mapping, written with its tag (``!FlexibleJoint``)."""
+
+    def __init__(self, tag, items):
+        super().__init__(items)
+        self.tag = tag
+
+
+class _TagDumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
+    """The safe dumper, writing a `_Tagged` mapping with its tag."""
+
+
+_TagDumper.add_representer(
+    _Tagged, lambda dumper, data: dumper.represent_mapping(data.tag, dict(data))
+)
 
 
 def _plain(value):
@@ -85,6 +105,8 @@ def _plain(value):
             v = getattr(value, name)
             if v is not None:
                 out[name] = _plain(v)
+        if type(value) in PLANT_TYPES:
+            return _Tagged(f"!{type(value).__name__}", out)
         return out
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
@@ -105,9 +127,9 @@ def _null_fields(obj, default, path=()):
         v, d = getattr(obj, f.name), getattr(default, f.name)
         if v is None and d is not None:
             out.append([*path, f.name])
-        elif dataclasses.is_dataclass(v) and dataclasses.is_dataclass(d):
+        elif dataclasses.is_dataclass(v) and type(v) is type(d):
             out += _null_fields(v, d, (*path, f.name))
-        elif dataclasses.is_dataclass(v) and d is None:
+        elif dataclasses.is_dataclass(v):
             out += _null_fields(v, type(v)(), (*path, f.name))
     return out
 
@@ -133,14 +155,33 @@ def save_scenario(scenario: Scenario, path) -> None:
     Path(path).write_text(scenario_to_yaml(scenario))
 
 
-class _StrictLoader(__import__("yaml").SafeLoader):
+def _construct_tagged(loader, suffix, node):
+    """A tagged mapping (``!FlexibleJoint {...}``) as the mapping with its
+    tag under ``_tag``, as Drake's typed loader reads it."""
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, f"tag !{suffix} must tag a mapping", node.start_mark
+        )
+    if isinstance(loader, _StrictLoader):
+        items = _construct_mapping(loader, node, deep=True)
+    else:
+        items = loader.construct_mapping(node, deep=True)
+    return {"_tag": f"!{suffix}", **items}
+
+
+class _FastLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """libyaml's safe loader where present, reading tagged mappings."""
+
+
+_FastLoader.add_multi_constructor("!", _construct_tagged)
+
+
+class _StrictLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing duplicate keys (which it would
-    silently resolve to the last)."""
+    silently resolve to the last), reading tagged mappings."""
 
 
 def _construct_mapping(loader, node, deep=False):
-    import yaml
-
     keys = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
@@ -159,8 +200,9 @@ def _construct_mapping(loader, node, deep=False):
 
 
 _StrictLoader.add_constructor(
-    __import__("yaml").resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
 )
+_StrictLoader.add_multi_constructor("!", _construct_tagged)
 
 
 def _yaml_error_line(err) -> str:
@@ -193,8 +235,6 @@ def _numeric_strings(value):
 def parse_value(text: str, what: str):
     """A YAML scalar or flow value from the command line; ValueError if it
     does not parse (named by `what`)."""
-    import yaml
-
     try:
         value = yaml.load(text, Loader=_StrictLoader)
     except yaml.YAMLError as err:
@@ -238,9 +278,32 @@ def _unwrap_optional(t):
     return t
 
 
-def _check_key(path: list[str], item: str) -> None:
+def _plant_member(schema, data):
+    """The member of a union of plant configs that `data` (a mapping, its
+    tag under ``_tag``; untagged: the first member) is; None if `schema` is
+    no such union. ValueError for a tag that is none of its members."""
+    members = [a for a in typing.get_args(schema) if a in PLANT_TYPES]
+    if typing.get_origin(schema) not in _UNION or not members:
+        return None
+    tag = data.get("_tag") if isinstance(data, dict) else None
+    if tag is None:
+        return members[0]
+    for a in members:
+        if tag == f"!{a.__name__}":
+            return a
+    raise ValueError(f"unknown tag {V.show(tag)} (known: {', '.join(TAGS)})")
+
+
+def _check_key(path: list[str], item: str, data=None) -> None:
+    """The dotted key names a field of the schema; a plant config's fields
+    are those of the member `data` holds there."""
     schema = Scenario
     for i, part in enumerate(path):
+        member = _plant_member(schema, data)
+        if member is not None:
+            schema = member
+        if typing.get_origin(schema) is dict:
+            return  # a mapping's keys are its own (UserSystem.parameters)
         types = _field_types(schema)
         if types is None or part not in types:
             raise ValueError(
@@ -248,6 +311,27 @@ def _check_key(path: list[str], item: str) -> None:
                 + (f" (known: {', '.join(types)})" if types else "")
             )
         schema = _unwrap_optional(types[part])
+        data = data.get(part) if isinstance(data, dict) else None
+
+
+_MOVED = {
+    "system": "the plant is `plant: !UserSystem {module: ..., function: ...}` "
+    "(or !FlexibleJoint, !TwoLink, !Multibody)",
+    "plant_system": "the true plant is `plant:`, the controller's and "
+    "observer's model `model:`, both of any kind (!UserSystem, ...)",
+    "plant_model": "the manipulator as Drake's MultibodyPlant is "
+    "`plant: !Multibody {...}`",
+}
+"""Keys a scenario no longer has, and what took their place."""
+
+
+def _plant_shorthand(value):
+    """'file.py:function' or 'package.module:function' as a `plant` or
+    `model` value: the `UserSystem` it names."""
+    if isinstance(value, str) and value.count(":") == 1:
+        module, function = value.split(":")
+        return {"_tag": "!UserSystem", "module": module, "function": function}
+    return value
 
 
 def _type_name(t) -> str:
@@ -263,6 +347,17 @@ def _check_types(data, schema, path: str = "") -> None:
     schema = _unwrap_optional(schema)
     if data is None:
         return
+    try:
+        member = _plant_member(schema, data)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    if member is not None:
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"{path} = {V.show(data)}: must be a tagged mapping "
+                f"({', '.join(TAGS)}) or 'file.py:function'"
+            )
+        schema, data = member, {k: v for k, v in data.items() if k != "_tag"}
     types = _field_types(schema)
     if types is not None:
         if not isinstance(data, dict):
@@ -272,6 +367,9 @@ def _check_types(data, schema, path: str = "") -> None:
         for k, v in data.items():
             where = f"{path}.{k}" if path else k
             if k not in types:
+                moved = _MOVED.get(where)
+                if moved:
+                    raise ValueError(f"{where}: no longer a key; {moved}")
                 raise ValueError(f"{where}: unknown key (known: {', '.join(types)})")
             _check_types(v, types[k], where)
         return
@@ -327,7 +425,11 @@ def _apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
     data = copy.deepcopy(data)
     for item in overrides:
         path, value = _parse_override(item)
-        _check_key(path, item)
+        if len(path) == 1 and path[0] in ("plant", "model"):
+            value = _plant_shorthand(value)
+        _check_key(path, item, data)
+        if path[0] == "model" and len(path) > 1 and data.get("model") is None:
+            data["model"] = copy.deepcopy(data.get("plant"))  # the plant's, changed
         node = data
         for i, part in enumerate(path[:-1]):
             if node.get(part) is None:
@@ -371,9 +473,12 @@ def _changed(data: dict, default: dict) -> dict:
     for k, v in data.items():
         d = default.get(k, _MISSING)
         if isinstance(v, dict) and isinstance(d, dict):
+            if v.get("_tag") != d.get("_tag"):
+                out[k] = v  # a plant of another kind: whole
+                continue
             sub = _changed(v, d)
             if sub:
-                out[k] = sub
+                out[k] = {"_tag": v["_tag"], **sub} if "_tag" in v else sub
         elif d is _MISSING or type(v) is not type(d) or v != d:
             out[k] = v
     return out
@@ -384,9 +489,7 @@ _MISSING = object()
 
 def _fast_load(text: str):
     """Our own YAML (a dumped scenario) with libyaml's loader when present."""
-    import yaml
-
-    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    return yaml.load(text, Loader=_FastLoader)
 
 
 def sets_key(overrides, key: str) -> bool:
@@ -415,22 +518,22 @@ def delta_rule(name_or_file, overrides) -> tuple[list[str], str | None]:
     )
 
 
-def _from_folder(spec, base_dir: str):
-    """A 'file.py:function' spec with a relative path made absolute from
-    the scenario file's folder, and only from it (other specs as given)."""
-    if isinstance(spec, str) and spec.count(":") == 1:
-        mod, fn = spec.split(":")
-        if mod.endswith(".py") and not Path(mod).is_absolute():
-            return f"{(Path(base_dir) / mod).resolve()}:{fn}"
-    return spec
+def _from_folder(plant, base_dir: str):
+    """A `UserSystem` mapping with a relative 'file.py' module made absolute
+    from the scenario file's folder, and only from it (anything else as
+    given)."""
+    if not isinstance(plant, dict) or plant.get("_tag") != "!UserSystem":
+        return plant
+    mod = plant.get("module")
+    if isinstance(mod, str) and mod.endswith(".py") and not Path(mod).is_absolute():
+        return {**plant, "module": str((Path(base_dir) / mod).resolve())}
+    return plant
 
 
 def _read_scenario_file(key: str) -> dict:
     """The mapping a scenario file holds, checked: it exists, ≤ 1 MB, UTF-8,
     valid YAML without duplicate keys, ≤ MAX_YAML_NODES values, a mapping
     whose fields have the schema's types."""
-    import yaml
-
     path = Path(key)
     if not key or not path.is_file():
         raise ValueError(
@@ -462,40 +565,66 @@ def _read_scenario_file(key: str) -> dict:
         raise ValueError(
             f"scenario file {key}: name = {V.show(base_name)}: must be a string"
         )
-    _check_types(file_data, Scenario)
+    for field in ("plant", "model"):
+        if field in file_data:
+            file_data[field] = _plant_shorthand(file_data[field])
+    # an untagged plant or model changes the base's, checked once merged
+    _check_types(
+        {
+            k: v
+            for k, v in file_data.items()
+            if not (k in ("plant", "model") and isinstance(v, dict) and "_tag" not in v)
+        },
+        Scenario,
+    )
     return file_data
+
+
+_MANIPULATORS = ("!FlexibleJoint", "!Multibody")
+
+
+def _plant_tag(data: dict):
+    """The tag of the plant a scenario's data holds (None: untagged or
+    not given)."""
+    plant = data.get("plant")
+    return plant.get("_tag") if isinstance(plant, dict) else None
 
 
 def _file_data(key: str):
     """(the base data merged with the file's, the file's data): the base is
     the built-in scenario the file names (`name`) if it is of the same
-    system, a user system's default scenario, or state_feedback."""
+    plant (or gives none), a default scenario sized by the file's plant, or
+    state_feedback."""
     file_data = _read_scenario_file(key)
     path = Path(key)
     base_name = file_data.get("name", "state_feedback")
     base_dir = str(path.resolve().parent)
-    for field in ("system", "plant_system"):
-        spec = file_data.get(field)
-        if _from_folder(spec, base_dir) != spec:
-            file_data = {**file_data, field: _from_folder(spec, base_dir)}
+    for field in ("plant", "model"):
+        if field in file_data:
+            file_data = {**file_data, field: _from_folder(file_data[field], base_dir)}
     geometry = file_data.get("geometry")
     if isinstance(geometry, dict) and isinstance(geometry.get("model_file"), str):
         f = Path(geometry["model_file"])
         if not f.is_absolute():
             f = (Path(base_dir) / f).resolve()
             file_data = {**file_data, "geometry": {**geometry, "model_file": str(f)}}
-    system = file_data.get("system", "flexible_joint")
+    tag = _plant_tag(file_data)
     builtin = None
     if base_name in BUILTIN_SCENARIOS:
         builtin = _fast_load(builtin_text(base_name))
-    if builtin is not None and builtin.get("system", "flexible_joint") == system:
+    same = builtin is not None and (
+        tag in (None, _plant_tag(builtin))
+        or {tag, _plant_tag(builtin)} <= set(_MANIPULATORS)
+    )
+    if same:
         data = builtin  # e.g. a file on top of 'two_link'
-    elif system != "flexible_joint":
-        data = _fast_load(scenario_to_yaml(user_system_scenario(system, base_dir)))
+    elif tag is not None and tag not in _MANIPULATORS:
+        plant = _load_plant(file_data["plant"], "plant")
+        data = _fast_load(scenario_to_yaml(user_system_scenario(plant)))
         obs = file_data.get("observer")
         if isinstance(obs, dict) and "initial_estimate" not in obs:
             # the stated rule: a zero initial estimate unless given
-            um = resolve_system(system, base_dir)
+            um = plant.make_model()
             file_data = dict(file_data)
             file_data["observer"] = {
                 **obs,
@@ -503,7 +632,32 @@ def _file_data(key: str):
             }
     else:
         data = _fast_load(builtin_text("state_feedback"))
-    return _merge(data, file_data), file_data
+    merged = _merge(data, file_data)
+    model = file_data.get("model")
+    if isinstance(model, dict) and "_tag" not in model and data.get("model") is None:
+        merged["model"] = _merge(
+            merged.get("plant") or {}, model
+        )  # the plant's, changed
+    return merged, file_data
+
+
+def _load_plant(data: dict, where: str):
+    """The plant config a tagged mapping describes, validated (ValueError
+    naming `where`)."""
+
+    @dataclasses.dataclass
+    class _One:
+        plant: PlantConfig = dataclasses.field(default_factory=FlexibleJoint)
+
+    try:
+        plant = yaml_load_typed(
+            schema=_One, data=yaml.dump({"plant": data}, Dumper=_TagDumper)
+        ).plant
+    except (RuntimeError, ValueError, TypeError) as err:
+        msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"{where}: {msg[:200]}") from None
+    plant.validate(f"Scenario.{where}")
+    return plant
 
 
 def load_scenario(
@@ -532,8 +686,6 @@ def load_scenario(
     ValueError
         Naming the offending key or value.
     """
-    import yaml
-
     overrides = _overrides_list(overrides)
     if not isinstance(name_or_file, (str, Path)):
         raise ValueError(
@@ -597,7 +749,11 @@ def _merge(base: dict, top: dict) -> dict:
     """`top` on top of `base`, recursively for nested mappings."""
     out = dict(base)
     for k, v in top.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
+        if (
+            isinstance(v, dict)
+            and isinstance(out.get(k), dict)
+            and v.get("_tag", out[k].get("_tag")) == out[k].get("_tag")
+        ):  # a plant of another kind (tag) replaces the base's whole
             out[k] = _merge(out[k], v)
         else:
             out[k] = v
@@ -606,8 +762,6 @@ def _merge(base: dict, top: dict) -> dict:
 
 _SLOW_KEYS = (
     ("name",),
-    ("system",),
-    ("plant_system",),
     ("simulator",),
     ("uncertainty", "split_noise_response"),
     ("uncertainty", "noise_integration"),
@@ -667,8 +821,6 @@ class ScenarioResolver:
         return scenario
 
     def _merged(self, extra) -> Scenario | None:
-        import yaml
-
         if not extra:
             return copy.deepcopy(self.base)
         nested: dict = {}
@@ -680,6 +832,7 @@ class ScenarioResolver:
             for part in path[:-1]:
                 node = node.setdefault(part, {})
             node[path[-1]] = value
+        _tag_plants(nested, self.base)
         _check_types(nested, Scenario)
         text = yaml.dump(nested, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper))
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=self.base)
@@ -699,14 +852,27 @@ class ScenarioResolver:
             types_ = _field_types(schema)
             if types_ is None or part not in types_ or node is None:
                 return False
-            schema = _unwrap_optional(types_[part])
             node = getattr(node, part, None)
             if node is None or not dataclasses.is_dataclass(node):
                 return False
+            schema = type(node)  # a union's member: the one the base holds
         types_ = _field_types(schema)
         if types_ is None or path[-1] not in types_:
             return False
         return _replaced_whole(types_[path[-1]])
+
+
+def _tag_plants(nested: dict, base) -> None:
+    """Tags each mapping of `nested` that changes a plant config of `base`
+    with that config's tag: Drake's loader reads an untagged mapping as the
+    union's first member."""
+    for k, v in nested.items():
+        node = getattr(base, k, None)
+        if isinstance(v, dict) and node is not None:
+            if type(node) in PLANT_TYPES:
+                v["_tag"] = f"!{type(node).__name__}"
+            elif dataclasses.is_dataclass(node):
+                _tag_plants(v, node)
 
 
 def _replaced_whole(t) -> bool:

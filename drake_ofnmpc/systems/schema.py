@@ -16,11 +16,9 @@ from ..control.config import (  # noqa: F401 - part of the scenario schema
     SolverOption,
 )
 from ..estimation.config import ObserverConfig
-from ..models.flexible_joint import ManipulatorParams
 from .config import FaultConfig, GeometryConfig, UncertaintyConfig
+from .plants import DYNAMICS, FlexibleJoint, PlantConfig, check_plant
 
-DYNAMICS = ("symbolic", "symbolic_raw", "python")
-PLANT_MODELS = ("closed_form", "multibody")
 INTEGRATION_SCHEMES = tuple(GetIntegrationSchemes())
 
 
@@ -51,27 +49,17 @@ class Scenario:
 
     name: str = "state_feedback"
     """Label used in reports and file names."""
-    system: str = "flexible_joint"
-    """The system: 'flexible_joint' (the manipulator of docs/theory.md §1,
-    with `plant` and `model` parameters), 'two_link' (the two-link arm of
-    docs/theory.md §9, m = 2), or a user's model as
-    'package.module:function' or 'path/to/file.py:function' (relative to
-    the scenario file's folder only; to the working folder in a `--set`),
-    the function returning a `SystemModel`. For a user
-    model the controller's and observer's defaults follow its size (Q = I_n,
-    R = I_m, no state bounds, the QIH ellipsoid as terminal set, a zero
-    initial estimate) and output feedback needs its states ordered
-    (z1, z2, x1, …, x_r) with y = x1 (`SystemModel.normal_form`)."""
-    plant_system: str | None = None
-    """Model mismatch for a user's system: the true plant as another
-    'package.module:function' or 'path/to/file.py:function' returning a
-    `SystemModel` of the same numbers of states, inputs and outputs; the
-    controller and the observer keep `system`. None: the plant is `system`.
-    (The manipulator's mismatch is `plant` beside `model`.)"""
-    plant: ManipulatorParams = dataclasses.field(default_factory=ManipulatorParams)
-    """True plant parameters (Table 3.1)."""
-    model: ManipulatorParams | None = None
-    """Parameters the controller and observer are built from (None: = plant)."""
+    plant: PlantConfig = dataclasses.field(default_factory=FlexibleJoint)
+    """The true plant, a tagged union (`systems.plants`): ``!FlexibleJoint``
+    (the manipulator of docs/theory.md §1, Table 3.1), ``!TwoLink`` (the
+    two-link arm of docs/theory.md §9, m = 2), ``!UserSystem`` (a user's
+    model: ``module``, ``function``, ``parameters``) or ``!Multibody``
+    (the manipulator as Drake's MultibodyPlant)."""
+    model: PlantConfig | None = None
+    """What the controller and the observer are built from, where it is
+    not the plant (model mismatch, for any plant): a config of the same
+    union with the plant's numbers of states, inputs and outputs. None:
+    the plant's own model."""
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     """The NMPC controller's settings (docs/theory.md §2, §3)."""
     observer: ObserverConfig | None = None
@@ -95,12 +83,8 @@ class Scenario:
     """How plant and observer are evaluated: 'symbolic' (the same equations
     as Drake symbolic expressions, run in C++; the observer's peaking states
     in asinh coordinates), 'symbolic_raw' (the same without the change of
-    coordinates) or 'python' (LeafSystems, raw coordinates)."""
-    plant_model: str = "closed_form"
-    """The true plant: 'closed_form' (the equations of docs/theory.md §1, as
-    `dynamics` says) or 'multibody' (Drake's MultibodyPlant of the package's
-    SDF model, `models.multibody.MultibodyFlexibleJointManipulator`; the
-    controller and observer keep their model)."""
+    coordinates) or 'python' (LeafSystems, raw coordinates). The two last
+    are the manipulator's only (``!FlexibleJoint``, ``!Multibody``)."""
     uncertainty: UncertaintyConfig = dataclasses.field(
         default_factory=UncertaintyConfig
     )
@@ -116,20 +100,11 @@ class Scenario:
         raises a ValueError naming the first problem."""
         o = "Scenario"
         V.text(o, "name", self.name)
-        V.text(o, "system", self.system, max_len=500)
+        check_plant(f"{o}.plant", self.plant)
+        check_plant(f"{o}.model", self.model, optional=True)
         model = self.system_model()
-        if model is None:
-            if self.plant_system is not None:
-                raise ValueError(
-                    f"{o}.plant_system = {self.plant_system!r}: applies to a user's "
-                    "system; the manipulator's model mismatch is `plant` beside "
-                    "`model`"
-                )
-            self._validate_manipulator(o)
-            n, m = 4, 1
-        else:
-            self._validate_user_system(o)
-            n, m = model.n, model.m
+        self._validate_plant(o, model)
+        n, m = model.n, model.m
         if not isinstance(self.controller, ControllerConfig):
             raise ValueError(
                 f"{o}.controller = {V.show(self.controller)}: must be ControllerConfig"
@@ -140,22 +115,17 @@ class Scenario:
                 raise ValueError(
                     f"{o}.observer = {V.show(self.observer)}: must be ObserverConfig or null"
                 )
-            r, m_out = 2, 1
-            if model is not None:
-                nf = model.normal_form()
-                r, m_out = nf.r, nf.m
-                if model.p != nf.m:
-                    raise ValueError(
-                        f"{o}.observer: needs {nf.m} outputs (y = x_1), the model "
-                        f"has {model.p}"
-                    )
-            self.observer.validate(r=r, m=m_out)
+            nf = model.normal_form()
+            if model.p != nf.m:
+                raise ValueError(
+                    f"{o}.observer: needs {nf.m} outputs (y = x_1), the model "
+                    f"has {model.p}"
+                )
+            self.observer.validate(r=nf.r, m=nf.m)
         V.vector(o, "X0", self.X0, n)
-        self._validate_geometry(o, model, n)
+        self._validate_geometry(o, n)
         self.uncertainty.validate()
         self.faults.validate()
-        V.choice(o, "dynamics", self.dynamics, DYNAMICS)
-        V.choice(o, "plant_model", self.plant_model, PLANT_MODELS)
         duration = V.positive(o, "duration", self.duration, hi=1e5)
         V.flag(o, "restart_integrator", self.restart_integrator)
         validate_simulator_config(self.simulator)
@@ -173,13 +143,13 @@ class Scenario:
                 f"≤ {V.MAX_NOISE_SAMPLES}"
             )
 
-    def _validate_geometry(self, o, model, n) -> None:
+    def _validate_geometry(self, o, n) -> None:
         """A geometry is a user system's, and fits its n states."""
         if self.geometry is None:
             return
-        if model is None or self.system == "two_link":
+        if self.plant.drawing() is not None:
             raise ValueError(
-                f"{o}.geometry: system {self.system!r} brings its own geometry; "
+                f"{o}.geometry: plant {self.plant.label} brings its own geometry; "
                 "a geometry is for a user system"
             )
         if not isinstance(self.geometry, GeometryConfig):
@@ -188,31 +158,11 @@ class Scenario:
             )
         self.geometry.validate(n)
 
-    def _validate_manipulator(self, o) -> None:
-        """The manipulator's own parameters (plant, model)."""
-        if not isinstance(self.plant, ManipulatorParams):
-            raise ValueError(
-                f"{o}.plant = {V.show(self.plant)}: must be ManipulatorParams"
-            )
-        self.plant.validate()
+    def _validate_plant(self, o, model) -> None:
+        """The model fits the plant, and the options the plant does not
+        take are refused."""
         if self.model is not None:
-            if not isinstance(self.model, ManipulatorParams):
-                raise ValueError(
-                    f"{o}.model = {V.show(self.model)}: must be ManipulatorParams or null"
-                )
-            self.model.validate()
-
-    def _validate_user_system(self, o) -> None:
-        """What does not apply to a user's system is refused."""
-        if self.plant != ManipulatorParams() or self.model is not None:
-            raise ValueError(
-                f"{o}.plant/model: the manipulator's parameters do not apply to "
-                f"system {self.system!r} (model mismatch: give the true plant as "
-                "another system in plant_system)"
-            )
-        if self.plant_system is not None:
-            V.text(o, "plant_system", self.plant_system, max_len=500)
-            model, plant = self.system_model(), self.plant_system_model()
+            plant = self.plant_system_model()
             for what, a, b in (
                 ("states", model.n, plant.n),
                 ("inputs", model.m, plant.m),
@@ -220,50 +170,46 @@ class Scenario:
             ):
                 if a != b:
                     raise ValueError(
-                        f"{o}.plant_system = {self.plant_system!r}: has {b} {what}, "
-                        f"system {self.system!r} has {a}; the plant must have the "
-                        "model's states, inputs and outputs"
+                        f"{o}.model = {self.model.label}: has {a} {what}, the plant "
+                        f"{self.plant.label} has {b}; the model must have the "
+                        "plant's states, inputs and outputs"
                     )
-        if self.dynamics == "python" or self.plant_model != "closed_form":
-            raise ValueError(
-                f"{o}.dynamics/plant_model: system {self.system!r} runs as its "
-                "generated Drake system (dynamics symbolic, plant_model closed_form)"
-            )
+        V.choice(o, "dynamics", self.dynamics, DYNAMICS)
+        for cfg in (self.plant, self.model or self.plant):
+            if self.dynamics not in cfg.dynamics_choices:
+                raise ValueError(
+                    f"{o}.dynamics = {self.dynamics!r}: {cfg.label} runs as "
+                    f"its generated Drake system (dynamics "
+                    f"{' or '.join(cfg.dynamics_choices)})"
+                )
         u = self.uncertainty
-        if u.disturbance_offset or u.disturbance_amplitude:
+        if (u.disturbance_offset or u.disturbance_amplitude) and not (
+            self.plant.disturbance_input
+        ):
             raise ValueError(
-                f"{o}.uncertainty.disturbance_*: system {self.system!r} has no "
+                f"{o}.uncertainty.disturbance_*: plant {self.plant.label} has no "
                 "disturbance input"
             )
 
     def system_model(self):
-        """The `SystemModel` of a user system.
+        """The `SystemModel` the controller and the observer are built from.
 
         Returns
         -------
-        SystemModel or None
-            The model `system` names; None for 'flexible_joint'.
+        SystemModel
+            `model`'s if set, else the plant's.
         """
-        if self.system == "flexible_joint":
-            return None
-        from .registry import resolve_system
-
-        return resolve_system(self.system)
+        return self.nominal.make_model()
 
     def plant_system_model(self):
         """The `SystemModel` of the true plant.
 
         Returns
         -------
-        SystemModel or None
-            `plant_system`'s model if set, else `system_model()`'s (None for
-            'flexible_joint').
+        SystemModel
+            `plant`'s model.
         """
-        if self.plant_system is None:
-            return self.system_model()
-        from .registry import resolve_system
-
-        return resolve_system(self.plant_system, what="Scenario.plant_system")
+        return self.plant.make_model()
 
     def user_systems(self) -> list:
         """The user systems a run of this scenario loads.
@@ -271,13 +217,29 @@ class Scenario:
         Returns
         -------
         list of str
-            The specs of `system` and `plant_system` that name user code.
+            The 'module:function' specs of `plant` and `model` that name
+            user code.
         """
-        out = [] if self.system == "flexible_joint" else [self.system]
-        if self.plant_system is not None:
-            out.append(self.plant_system)
-        return out
+        specs = [c.spec for c in (self.plant, self.model) if c is not None]
+        return list(dict.fromkeys(s for s in specs if s))
+
+    def drawing(self):
+        """How Meshcat and animation.html draw the plant.
+
+        Returns
+        -------
+        object or None
+            The plant's own drawing, or its `geometry`'s
+            (`visualization.GeometryDrawing`); None if it cannot be drawn.
+        """
+        if self.geometry is not None:
+            from .visualization import GeometryDrawing
+
+            return GeometryDrawing(self.geometry)
+        return self.plant.drawing()
 
     @property
-    def model_params(self) -> ManipulatorParams:
+    def nominal(self):
+        """The config the controller and the observer are built from:
+        `model`, else `plant`."""
         return self.plant if self.model is None else self.model

@@ -10,10 +10,87 @@ from pydrake.systems.framework import DiagramBuilder
 from ..models.multibody import add_flexible_joint
 
 
+class FlexibleJointDrawing:
+    """The manipulator drawn from its SDF model: the rotor angle θr = x1 and
+    the link's φ = θl − θr = z1 − x1 of each copy."""
+
+    n = 4
+    """Length of the state X each copy is drawn from."""
+    view = dict(xmin=-1.6, xmax=1.6, ymin=-1.5, ymax=0.8)
+    """The 2-D view's bounds [m]."""
+
+    def __init__(self, params=None):
+        self.params = params
+
+    def add(self, plant, name: str, alpha: float = 1.0):
+        """Adds one copy to `plant`; returns its model instance."""
+        return add_flexible_joint(plant, self.params, name=name, alpha=alpha)
+
+    def columns(self, plant, inst) -> np.ndarray:
+        """q of the whole scene from one copy's X (num_positions × n)."""
+        M = np.zeros((plant.num_positions(), self.n))
+        jr = plant.GetJointByName("rotor_joint", inst).position_start()
+        jl = plant.GetJointByName("link_joint", inst).position_start()
+        M[jr, 2] = 1.0
+        M[jl, 0] = 1.0
+        M[jl, 2] = -1.0
+        return M
+
+
+class TwoLinkDrawing:
+    """The two-link arm drawn from its SDF model: its link angles
+    (q1, q2) = X[0:2]."""
+
+    n = 8
+    view = dict(xmin=-2.2, xmax=2.2, ymin=-2.1, ymax=0.8)
+
+    def __init__(self, params=None):
+        self.params = params
+
+    def add(self, plant, name: str, alpha: float = 1.0):
+        from ..models.two_link import two_link_sdf
+
+        (inst,) = Parser(plant).AddModelsFromString(
+            two_link_sdf(self.params, name, alpha), "sdf"
+        )
+        return inst
+
+    def columns(self, plant, inst) -> np.ndarray:
+        M = np.zeros((plant.num_positions(), self.n))
+        for i, joint in enumerate(("joint1", "joint2")):
+            M[plant.GetJointByName(joint, inst).position_start(), i] = 1.0
+        return M
+
+
+class GeometryDrawing:
+    """A user system drawn from the model file its `GeometryConfig` gives,
+    each copy's positions = geometry.positions · X."""
+
+    view = None
+
+    def __init__(self, geometry):
+        self.geometry = geometry
+        self.n = len(geometry.positions[0])
+
+    def add(self, plant, name: str, alpha: float = 1.0):
+        parser = Parser(plant, name)
+        (inst, *more) = parser.AddModels(self.geometry.model_file)
+        if more:
+            raise ValueError(
+                f"GeometryConfig.model_file = {self.geometry.model_file!r}: "
+                f"holds {1 + len(more)} models, must hold one"
+            )
+        return inst
+
+    def columns(self, plant, inst) -> np.ndarray:
+        return _instance_map(plant, inst, self.geometry)
+
+
 class AnimationScene:
     """A geometry-only scene for Meshcat: the true configuration (opaque)
     and the estimated one (translucent, alpha 0.3) of the manipulator, the
-    two-link arm, or a user system's model (`geometry`).
+    two-link arm, or a user system's model (`drawing`: what
+    `Scenario.drawing()` gives).
 
     `record(t, X, Xhat)` replays logged states as a Meshcat recording at
     simulation time; `write_html(path)` saves it as a self-contained page.
@@ -21,40 +98,34 @@ class AnimationScene:
     the time between recorded frames [s] (the recording's frame rate is
     1/period; the logs are at the controller's samples, period δ)."""
 
-    def __init__(
-        self,
-        meshcat=None,
-        estimate=True,
-        period: float = 0.01,
-        system: str = "flexible_joint",
-        params=None,
-        geometry=None,
-    ):
-        from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
+    def __init__(self, meshcat=None, estimate=True, period: float = 0.01, drawing=None):
+        from pydrake.geometry import (
+            Meshcat,
+            MeshcatVisualizer,
+            MeshcatVisualizerParams,
+            SceneGraph,
+        )
         from pydrake.math import RigidTransform
         from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-        if geometry is not None:
-            system = "user"
-        elif system not in ("flexible_joint", "two_link"):
-            raise ValueError(
-                f"AnimationScene.system = {system!r}: must be 'flexible_joint' or "
-                "'two_link', or a user system with its geometry"
-            )
-        self.geometry = geometry
-        self.meshcat = meshcat if meshcat is not None else Meshcat()
-        from pydrake.geometry import SceneGraph
+        from .config import GeometryConfig
 
+        if drawing is None:
+            drawing = FlexibleJointDrawing()
+        elif isinstance(drawing, GeometryConfig):
+            drawing = GeometryDrawing(drawing)
+        self.drawing = drawing
+        self.meshcat = meshcat if meshcat is not None else Meshcat()
         b = DiagramBuilder()
         scene_graph = b.AddSystem(SceneGraph())
         # geometry only: the plant is not simulated, only its geometry posed
         plant = MultibodyPlant(0.0)
         plant.RegisterAsSourceForSceneGraph(scene_graph)
-        self.system = system
-        self._add_models(plant, params, estimate)
+        self.true = drawing.add(plant, "true_state")
+        self.est = drawing.add(plant, "estimated_state", 0.3) if estimate else None
         plant.Finalize()
         self.scene_graph = scene_graph
-        if geometry is not None and self.est is not None:
+        if isinstance(drawing, GeometryDrawing) and self.est is not None:
             _translucent(plant, scene_graph, self.est, 0.3)
         to_pose = b.AddSystem(MultibodyPositionToGeometryPose(plant))
         self._plant_keepalive = plant
@@ -72,79 +143,23 @@ class AnimationScene:
         self._q_port = b.ExportInput(to_pose.get_input_port(), "positions")
         self.diagram = b.Build()
         self.plant = plant
-        # q of the scene from (X, X̂) (public: build_closed_loop feeds the
-        # same map in the live loop). The manipulator: θr and φ = θl − θr of
-        # each copy; the arm: its link angles (q1, q2) = X[0:2].
-        self.n = {"two_link": 8, "flexible_joint": 4}.get(system) or len(
-            geometry.positions[0]
-        )
+        self.n = drawing.n
         """Length of the state X each copy is drawn from."""
         self.positions_matrix = self._positions_matrix(plant)
-        if geometry is not None:
-            if geometry.planar:
-                self.meshcat.Set2dRenderMode(X_WC=RigidTransform([0.0, -1.0, 0.0]))
-            return
-        reach = 2.2 if system == "two_link" else 1.6
-        self.meshcat.Set2dRenderMode(
-            X_WC=RigidTransform([0.0, -1.0, 0.0]),
-            xmin=-reach,
-            xmax=reach,
-            ymin=-reach + 0.1 if system == "two_link" else -1.5,
-            ymax=0.8,
-        )
-
-    def _add_models(self, plant, params, estimate):
-        """The true copy of the arm and, with `estimate`, the translucent one."""
-        if self.system == "user":
-
-            def add(name, alpha=1.0):
-                parser = Parser(plant, name)
-                (inst, *more) = parser.AddModels(self.geometry.model_file)
-                if more:
-                    raise ValueError(
-                        f"GeometryConfig.model_file = {self.geometry.model_file!r}: "
-                        f"holds {1 + len(more)} models, must hold one"
-                    )
-                return inst
-        elif self.system == "two_link":
-            from ..models.two_link import two_link_sdf
-
-            def add(name, alpha=1.0):
-                (inst,) = Parser(plant).AddModelsFromString(
-                    two_link_sdf(params, name, alpha), "sdf"
-                )
-                return inst
-        else:
-
-            def add(name, alpha=1.0):
-                return add_flexible_joint(plant, params, name=name, alpha=alpha)
-
-        self.true = add("true_state")
-        self.est = add("estimated_state", alpha=0.3) if estimate else None
+        """q of the scene from (X, X̂) (build_closed_loop feeds the same map
+        in the live loop)."""
+        camera = RigidTransform([0.0, -1.0, 0.0])
+        if drawing.view is not None:
+            self.meshcat.Set2dRenderMode(X_WC=camera, **drawing.view)
+        elif drawing.geometry.planar:
+            self.meshcat.Set2dRenderMode(X_WC=camera)
 
     def _positions_matrix(self, plant):
-        """q of the scene from (X, X̂) (public as `positions_matrix`:
-        build_closed_loop feeds the same map in the live loop). The
-        manipulator: θr and φ = θl − θr of each copy; the arm: its link
-        angles (q1, q2) = X[0:2]."""
-        nq = plant.num_positions()
-        M = np.zeros((nq, 2 * self.n))
+        """q of the scene from (X, X̂): each copy's columns side by side."""
+        M = np.zeros((plant.num_positions(), 2 * self.n))
         for inst, off in ((self.true, 0), (self.est, self.n)):
-            if inst is None:
-                continue
-            if self.system == "user":
-                M[:, off : off + self.n] = _instance_map(plant, inst, self.geometry)
-                continue
-            if self.system == "two_link":
-                for i, joint in enumerate(("joint1", "joint2")):
-                    j = plant.GetJointByName(joint, inst).position_start()
-                    M[j, off + i] = 1.0
-                continue
-            jr = plant.GetJointByName("rotor_joint", inst).position_start()
-            jl = plant.GetJointByName("link_joint", inst).position_start()
-            M[jr, off + 2] = 1.0
-            M[jl, off + 0] = 1.0
-            M[jl, off + 2] = -1.0
+            if inst is not None:
+                M[:, off : off + self.n] = self.drawing.columns(plant, inst)
         return M
 
     def positions(self, X, Xhat=None) -> np.ndarray:

@@ -1,11 +1,15 @@
-# Output feedback with model mismatch on a user's system: the controller and
-# the observer use chain3.py:model, the simulated plant is chain3.py:plant
+# Output feedback with model mismatch on a user's system: the simulated plant
+# is chain3.py:plant, the controller and the observer use chain3.py:model
 # (paths relative to this file's folder).
 #
 #   ofnmpc run --scenario examples/mismatch/scenario.yaml
 name: chain3_mismatch
-system: chain3.py:model
-plant_system: chain3.py:plant
+plant: !UserSystem             # what is simulated
+  module: chain3.py
+  function: plant
+model: !UserSystem             # what the controller and the observer use
+  module: chain3.py
+  function: model
 controller:
   Q: [[1, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0, 0, 1, 0, 0], [0, 0, 0, 1, 0], [0, 0, 0, 0, 1]]
   R: [[0.1]]
