@@ -98,8 +98,9 @@ MODULES = {
     "roa": ("drake_ofnmpc/studies/roa.py", ["tests/test_roa.py"]),
     "montecarlo": (
         "drake_ofnmpc/studies/montecarlo.py",
-        ["tests/test_montecarlo.py"],
+        ["tests/test_montecarlo.py", "tests/test_plants.py"],
     ),
+    "plants": ("drake_ofnmpc/systems/plants.py", ["tests/test_plants.py"]),
 }
 """module name -> (file, the tests of its block)."""
 
