@@ -195,3 +195,128 @@ def test_mismatch_of_a_model_without_parameters_is_refused(folder):
     path.write_text("plant: pend.py:make\nX0: [0.5, 0.0]\n")
     with pytest.raises(ValueError, match="has none .*`parameters:`"):
         make_cases(str(path), [], 3, seed=7, mismatch=0.2)
+
+
+def test_scaling_multiplies_the_named_parameters_only():
+    fj = FlexibleJoint(k=100.0, J_l=2.0).scaled({"k": 1.1})
+    assert type(fj) is FlexibleJoint and (fj.k, fj.J_l, fj.Mgl) == (
+        110.00000000000001,
+        2.0,
+        9.8,
+    )
+    mb = Multibody().scaled({"Mgl": 0.5})
+    assert type(mb) is Multibody and (mb.Mgl, mb.k) == (4.9, 100.0)
+    arm = TwoLink().scaled({"k2": 2.0})
+    assert (arm.k2, arm.k1, arm.m1) == (200.0, 100.0, 1.0)
+    user = UserSystem("pend.py", "make", {"k": 2.0, "b": 0.5}).scaled({"k": 3.0})
+    assert user.parameters == {"k": 6.0, "b": 0.5}
+
+
+def test_the_plant_builds_the_system_its_dynamics_name():
+    from drake_ofnmpc import FlexibleJointManipulator, SymbolicFlexibleJointManipulator
+    from drake_ofnmpc.models.multibody import MultibodyFlexibleJointManipulator
+
+    fj = FlexibleJoint()
+    assert type(fj.make_plant("python")) is FlexibleJointManipulator
+    for dynamics in ("symbolic", "symbolic_raw"):
+        assert type(fj.make_plant(dynamics)) is SymbolicFlexibleJointManipulator
+    assert type(Multibody().make_plant("python")) is MultibodyFlexibleJointManipulator
+
+
+def test_only_a_user_system_is_user_code(folder):
+    assert load_scenario("output_feedback").user_systems() == []
+    assert load_scenario("two_link", ["model=!TwoLink {k1: 90}"]).user_systems() == []
+    s = _scenario(
+        folder,
+        "plant: pend.py:make\nmodel: !UserSystem {module: pend.py, function: make, "
+        "parameters: {k: 2.0}}\nX0: [0.5, 0.0]\n",
+    )
+    assert s.user_systems() == [f"{folder / 'pend.py'}:make"]  # once
+
+
+@pytest.mark.parametrize(
+    "plant, needle",
+    [
+        ("!FlexibleJoint {k: -1}", "Scenario.plant.k = -1.0: must be a finite number"),
+        ("!Multibody {J_r: .nan}", "Scenario.plant.J_r = nan"),
+        (
+            "{module: 'a:b', function: make}",
+            "Scenario.plant = {module: 'a:b', function: 'make'}: module must be",
+        ),
+        (
+            "{module: pend.py, function: not-a-name}",
+            "function: 'not-a-name'}: module must be",
+        ),
+        (
+            "{module: pend.py, function: make, parameters: {1k: 2}}",
+            "Scenario.plant.parameters: key '1k' must be a Python name",
+        ),
+        (
+            "{module: pend.py, function: make, parameters: {k: .nan}}",
+            "Scenario.plant.parameters.k = nan",
+        ),
+        ("{module: pend.py, function: ''}", "Scenario.plant.function"),
+        ("{module: '', function: make}", "Scenario.plant.module"),
+    ],
+)
+def test_a_plant_out_of_its_ranges_is_refused_naming_the_field(folder, plant, needle):
+    if plant.startswith("{"):
+        plant = "!UserSystem " + plant
+    with pytest.raises(ValueError) as err:
+        _scenario(folder, f"plant: {plant}\nX0: [0.5, 0.0]\n")
+    assert needle in str(err.value), err.value
+
+
+@pytest.mark.parametrize("field, limit", [("module", 500), ("function", 200)])
+def test_a_user_systems_names_have_their_length_limits(folder, field, limit):
+    """At the limit the name passes validation (and then fails to load, as
+    no such module exists); one past it is refused as too long."""
+    for n, needle in ((limit, "cannot import" if field == "module" else "no function"),
+                      (limit + 1, f"Scenario.plant.{field}")):  # fmt: skip
+        names = {"module": str(folder / "pend.py"), "function": "make"}
+        names[field] = "m" * n if field == "module" else "f" * n
+        with pytest.raises(ValueError) as err:
+            load_scenario("state_feedback", [
+                f"plant=!UserSystem {{module: {names['module']}, function: {names['function']}}}"
+            ])  # fmt: skip
+        assert needle in str(err.value), (n, err.value)
+
+
+def test_a_model_of_a_user_system_that_does_not_fit_is_named(folder):
+    with pytest.raises(ValueError) as err:
+        _scenario(folder, "plant: pend.py:make\nmodel: !TwoLink {}\nX0: [0.5, 0.0]\n")
+    assert f"has 8 states, the plant {folder / 'pend.py'}:make has 2" in str(err.value)
+
+
+def test_the_configs_checked_in_python_name_the_tags():
+    import dataclasses
+
+    s = load_scenario("state_feedback")
+    with pytest.raises(ValueError) as err:
+        dataclasses.replace(s, plant=None).validate()
+    msg = str(err.value)
+    assert "Scenario.plant = None: must be one of !FlexibleJoint, !TwoLink" in msg
+    assert "or null" not in msg
+    with pytest.raises(
+        ValueError, match=r"Scenario.model = 5: must be one of .* or null"
+    ):
+        dataclasses.replace(s, model=5).validate()
+    dataclasses.replace(s, model=None).validate()  # None is no model
+
+
+@pytest.mark.parametrize(
+    "override, sets",
+    [
+        ("plant=pend.py:make", True),
+        ("model.k=1", True),
+        ("plant.parameters.k=2", True),
+        (" model = null", True),
+        ("plantx=1", False),
+        ("controller.N=plant", False),
+        ("observer.e=0.01", False),
+    ],
+)
+def test_which_overrides_may_load_user_code(override, sets):
+    from drake_ofnmpc.systems.plants import sets_plant
+
+    assert sets_plant(override) is sets
