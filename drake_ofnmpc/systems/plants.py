@@ -127,38 +127,45 @@ class _Plant:
         raise NotImplementedError
 
 
-@dataclasses.dataclass
-class _Manipulator(_Plant, ManipulatorParams):
-    """What `FlexibleJoint` and `Multibody` share: the manipulator's
-    parameters (Table 3.1), its model, its drawing."""
+class _Physical(_Plant):
+    """A plant of the package: its physical parameters are its fields (those
+    of `PARAMS`), its model and its drawing the package's for them."""
 
-    dynamics_choices = DYNAMICS
-    disturbance_input = True
+    PARAMS: type = ManipulatorParams
+    """The parameters' dataclass, which the config extends."""
+
+    def _model_function(self):
+        raise NotImplementedError
+
+    def _drawing_class(self):
+        raise NotImplementedError
 
     def validate(self, owner: str | None = None) -> None:
-        """Every parameter a positive, finite number.
+        """Every parameter in its range (`PARAMS.validate`).
 
         Parameters
         ----------
         owner : str or None
             How the error names the config (None: its class).
         """
-        owner = owner or type(self).__name__
-        for f in dataclasses.fields(self):
-            setattr(self, f.name, V.positive(owner, f.name, getattr(self, f.name)))
+        try:
+            self.PARAMS.validate(self)
+        except ValueError as err:
+            name = owner or type(self).__name__
+            raise ValueError(str(err).replace(self.PARAMS.__name__, name)) from None
 
-    def params(self) -> ManipulatorParams:
+    def params(self):
         """Its parameters, as the models take them.
 
         Returns
         -------
-        ManipulatorParams
-            A copy.
+        ManipulatorParams or TwoLinkParams
+            A copy, of `PARAMS`.
         """
-        return _params(self, ManipulatorParams)
+        return _params(self, self.PARAMS)
 
     def make_model(self, base_dir=None):
-        """Its `SystemModel` (`flexible_joint_model`).
+        """Its `SystemModel` (`flexible_joint_model`, `two_link_model`).
 
         Parameters
         ----------
@@ -168,11 +175,64 @@ class _Manipulator(_Plant, ManipulatorParams):
         Returns
         -------
         SystemModel
-            The manipulator's model at these parameters.
+            The model at these parameters.
         """
+        return self._model_function()(self.params())
+
+    def drawing(self):
+        """How Meshcat and animation.html draw it.
+
+        Returns
+        -------
+        visualization.FlexibleJointDrawing or visualization.TwoLinkDrawing
+            The package's SDF model of it.
+        """
+        return self._drawing_class()(self.params())
+
+    def parameters_to_scale(self) -> dict[str, float]:
+        """The parameters a model-mismatch study scales.
+
+        Returns
+        -------
+        dict of str to float
+            Every physical parameter.
+        """
+        return dataclasses.asdict(self.params())
+
+    def scaled(self, factors: dict):
+        """A copy with some parameters multiplied.
+
+        Parameters
+        ----------
+        factors : dict of str to float
+            Name → factor (a parameter not named keeps its value).
+
+        Returns
+        -------
+        PlantConfig
+            The copy, of this one's kind.
+        """
+        return _scaled(self, self.PARAMS, factors)
+
+
+@dataclasses.dataclass
+class _Manipulator(_Physical, ManipulatorParams):
+    """What `FlexibleJoint` and `Multibody` share: the manipulator's
+    parameters (Table 3.1), its model, its drawing."""
+
+    PARAMS = ManipulatorParams
+    dynamics_choices = DYNAMICS
+    disturbance_input = True
+
+    def _model_function(self):
         from ..models.flexible_joint import flexible_joint_model
 
-        return flexible_joint_model(self.params())
+        return flexible_joint_model
+
+    def _drawing_class(self):
+        from .visualization import FlexibleJointDrawing
+
+        return FlexibleJointDrawing
 
     def make_plant(self, dynamics: str = "symbolic"):
         """Its Drake system: the closed-form equations in Drake symbolic
@@ -199,43 +259,6 @@ class _Manipulator(_Plant, ManipulatorParams):
             plant = SymbolicFlexibleJointManipulator(self.params())
         plant.set_name("manipulator")
         return plant
-
-    def drawing(self):
-        """How Meshcat and animation.html draw it.
-
-        Returns
-        -------
-        visualization.FlexibleJointDrawing
-            The rotor and the link of the package's SDF model.
-        """
-        from .visualization import FlexibleJointDrawing
-
-        return FlexibleJointDrawing(self.params())
-
-    def parameters_to_scale(self) -> dict[str, float]:
-        """The parameters a model-mismatch study scales.
-
-        Returns
-        -------
-        dict of str to float
-            J_l, J_r, Mgl and k.
-        """
-        return dataclasses.asdict(self.params())
-
-    def scaled(self, factors: dict):
-        """A copy with some parameters multiplied.
-
-        Parameters
-        ----------
-        factors : dict of str to float
-            Name → factor.
-
-        Returns
-        -------
-        FlexibleJoint or Multibody
-            The copy, of this one's kind.
-        """
-        return _scaled(self, ManipulatorParams, factors)
 
 
 @dataclasses.dataclass
@@ -277,88 +300,22 @@ class Multibody(_Manipulator):
 
 
 @dataclasses.dataclass
-class TwoLink(_Plant, TwoLinkParams):
+class TwoLink(_Physical, TwoLinkParams):
     """``!TwoLink``: the two-link flexible-joint arm of docs/theory.md §9
     (m = 2), its parameters those of `TwoLinkParams`, run through the
     model interface as its generated Drake system."""
 
-    def validate(self, owner: str | None = None) -> None:
-        """Every parameter in its range and M(q) regular.
+    PARAMS = TwoLinkParams
 
-        Parameters
-        ----------
-        owner : str or None
-            How the error names the config (None: its class).
-        """
-        try:
-            TwoLinkParams.validate(self)
-        except ValueError as err:
-            msg = str(err).replace("TwoLinkParams", owner or type(self).__name__)
-            raise ValueError(msg) from None
-
-    def params(self) -> TwoLinkParams:
-        """Its parameters, as the models take them.
-
-        Returns
-        -------
-        TwoLinkParams
-            A copy.
-        """
-        return _params(self, TwoLinkParams)
-
-    def make_model(self, base_dir=None):
-        """Its `SystemModel` (`two_link_model`).
-
-        Parameters
-        ----------
-        base_dir : str or pathlib.Path or None
-            Unused (the model is the package's).
-
-        Returns
-        -------
-        SystemModel
-            The arm's model at these parameters.
-        """
+    def _model_function(self):
         from ..models.two_link import two_link_model
 
-        return two_link_model(self.params())
+        return two_link_model
 
-    def drawing(self):
-        """How Meshcat and animation.html draw it.
-
-        Returns
-        -------
-        visualization.TwoLinkDrawing
-            The links of the arm's SDF model.
-        """
+    def _drawing_class(self):
         from .visualization import TwoLinkDrawing
 
-        return TwoLinkDrawing(self.params())
-
-    def parameters_to_scale(self) -> dict[str, float]:
-        """The parameters a model-mismatch study scales.
-
-        Returns
-        -------
-        dict of str to float
-            Every physical parameter of the arm.
-        """
-        return dataclasses.asdict(self.params())
-
-    def scaled(self, factors: dict):
-        """A copy with some parameters multiplied.
-
-        Parameters
-        ----------
-        factors : dict of str to float
-            Name → factor.
-
-        Returns
-        -------
-        TwoLink
-            The copy.
-        """
-        return _scaled(self, TwoLinkParams, factors)
+        return TwoLinkDrawing
 
 
 @dataclasses.dataclass
