@@ -57,3 +57,132 @@ def test_tiny_study_writes_distributions(tmp_path):
 def test_bad_arguments(tmp_path, capsys, argv, needle):
     assert main(["montecarlo", *argv, "--out", str(tmp_path / "x")]) == 2
     assert needle in capsys.readouterr().err
+
+
+def _draws(seed, n, n_params, disturbance, x0_spread):
+    """The study's draws made again with numpy's generator: per case the
+    parameter factors, the torque, the two X(0) shifts, in that order."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        f = rng.uniform(0.9, 1.1, size=n_params)
+        d = rng.uniform(-disturbance, disturbance)
+        dx = rng.uniform(-x0_spread, x0_spread, size=2)
+        out.append((f, d, dx))
+    return out
+
+
+@pytest.mark.parametrize("base, z1, x1", [("state_feedback", 0, 2), ("two_link", 0, 4)])
+def test_the_initial_state_shifts_z1_and_x1_by_the_draws(base, z1, x1):
+    """z1(0) and x1(0) are X[0] and X[2m] (the arm's q1 and θ1); nothing
+    else moves, and the table's columns are the shifted values."""
+    cases = list(make_cases(base, [], 3, seed=5, x0_spread=0.2))
+    X0 = np.array(load_scenario(base).X0)
+    n_params = 4 if base == "state_feedback" else 13  # factors drawn all the same
+    for case, (_, _, dx) in zip(cases, _draws(5, 3, n_params, 0.0, 0.2)):
+        got = np.array(load_scenario(base, case["overrides"]).X0)
+        want = X0.copy()
+        want[[z1, x1]] += dx
+        np.testing.assert_array_equal(got, want)
+        assert (case["values"]["z1_0"], case["values"]["x1_0"]) == (got[z1], got[x1])
+
+
+def test_a_drawn_torque_is_the_case_value_and_its_override():
+    cases = list(make_cases("state_feedback", [], 3, seed=2, disturbance=0.5))
+    for case, (_, d, _) in zip(cases, _draws(2, 3, 4, 0.5, 0.0)):
+        assert case["values"]["disturbance"] == d
+        s = load_scenario("state_feedback", case["overrides"])
+        assert s.uncertainty.disturbance_offset == d and s.model is None
+
+
+@pytest.mark.parametrize(
+    "fixed, draws, refused",
+    [
+        (["uncertainty.disturbance_offset=1"], dict(disturbance=0.5), True),
+        (["model=!FlexibleJoint {k: 90}"], dict(mismatch=0.1), True),
+        (["model.k=90"], dict(mismatch=0.1), True),
+        (["model.k=90"], dict(disturbance=0.5), False),
+        (["uncertainty.noise_seed=4"], dict(noise_std=1e-4), True),
+        (["uncertainty.noise_seed=4"], dict(x0_spread=0.1), False),
+    ],
+)
+def test_a_fixed_override_of_a_varied_field_is_refused(fixed, draws, refused):
+    if refused:
+        with pytest.raises(ValueError, match="varies"):
+            make_cases("state_feedback", fixed, 2, **draws)
+    else:
+        assert len(list(make_cases("state_feedback", fixed, 2, **draws))) == 2
+
+
+@pytest.mark.parametrize(
+    "draws",
+    [
+        dict(mismatch=0.1),
+        dict(disturbance=0.5),
+        dict(noise_std=1e-4),
+        dict(x0_spread=0.1),
+    ],
+)
+def test_any_one_varied_quantity_makes_a_study(draws):
+    cases = list(make_cases("output_feedback", [], 2, **draws))
+    assert cases[0]["overrides"] != cases[1]["overrides"]
+
+
+@pytest.mark.parametrize(
+    "name, value, needle",
+    [
+        ("n", 0, "montecarlo n = 0: must be an integer >= 1"),
+        ("seed", -1, "montecarlo seed = -1: must be an integer >= 0"),
+    ],
+)
+def test_counts_are_refused_naming_their_least_value(name, value, needle):
+    with pytest.raises(ValueError) as err:
+        make_cases("state_feedback", [], **{"n": 2, name: value, "mismatch": 0.1})
+    assert needle in str(err.value)
+
+
+def test_the_largest_seed_is_the_last_whose_noise_seeds_fit():
+    from drake_ofnmpc import validation as V
+
+    top = V.MAX_SEED - 1_000_000
+    assert len(list(make_cases("state_feedback", [], 1, seed=top, mismatch=0.1))) == 1
+    with pytest.raises(ValueError, match="seed"):
+        make_cases("state_feedback", [], 1, seed=top + 1, mismatch=0.1)
+
+
+def test_the_statistics_and_counts_of_the_rows():
+    """Against numpy's percentiles of the finite values and counts made by
+    hand: an error, a run that did not converge, solver failures in two
+    rows (one of them None), one violation above 1e-6 (and one below)."""
+    from drake_ofnmpc.studies.montecarlo import METRICS, _statistics
+
+    rows = [
+        dict(status="ok", converged=True, solve_failures=0, max_state_violation=0.0),
+        dict(
+            status="error: x",
+            converged=False,
+            solve_failures=3,
+            max_state_violation=1e-7,
+        ),
+        dict(
+            status="timeout",
+            converged=True,
+            solve_failures=None,
+            max_state_violation=2e-3,
+        ),
+        dict(status="ok", converged=True, solve_failures=1, max_state_violation=None),
+    ]
+    others = [m for m in METRICS if m != "max_state_violation"]
+    for i, r in enumerate(rows):
+        r.update({m: [1.0, 4.0, None, 2.5][i] for m in others})
+    stats, counts = _statistics(rows)
+    for m in METRICS:
+        fin = np.array([0.0, 1e-7, 2e-3] if m not in others else [1.0, 4.0, 2.5])
+        assert stats[m] == dict(
+            median=np.median(fin), p5=np.percentile(fin, 5), p95=np.percentile(fin, 95),
+            max=fin.max(), finite=3,
+        ), m  # fmt: skip
+    assert counts == dict(
+        cases=4, errors=2, not_converged=1, with_solver_failures=2,
+        solver_failures=4, constraint_violations=1,
+    )  # fmt: skip
