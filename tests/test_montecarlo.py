@@ -153,7 +153,8 @@ def test_the_largest_seed_is_the_last_whose_noise_seeds_fit():
 def test_the_statistics_and_counts_of_the_rows():
     """Against numpy's percentiles of the finite values and counts made by
     hand: an error, a run that did not converge, solver failures in two
-    rows (one of them None), one violation above 1e-6 (and one below)."""
+    rows (one of them None), one violation just above the 1e-6 tolerance
+    and one just below."""
     from drake_ofnmpc.studies.montecarlo import METRICS, _statistics
 
     rows = [
@@ -162,13 +163,13 @@ def test_the_statistics_and_counts_of_the_rows():
             status="error: x",
             converged=False,
             solve_failures=3,
-            max_state_violation=1e-7,
+            max_state_violation=9e-7,
         ),
         dict(
             status="timeout",
             converged=True,
             solve_failures=None,
-            max_state_violation=2e-3,
+            max_state_violation=1.1e-6,
         ),
         dict(status="ok", converged=True, solve_failures=1, max_state_violation=None),
     ]
@@ -177,7 +178,7 @@ def test_the_statistics_and_counts_of_the_rows():
         r.update({m: [1.0, 4.0, None, 2.5][i] for m in others})
     stats, counts = _statistics(rows)
     for m in METRICS:
-        fin = np.array([0.0, 1e-7, 2e-3] if m not in others else [1.0, 4.0, 2.5])
+        fin = np.array([0.0, 9e-7, 1.1e-6] if m not in others else [1.0, 4.0, 2.5])
         assert stats[m] == dict(
             median=np.median(fin), p5=np.percentile(fin, 5), p95=np.percentile(fin, 95),
             max=fin.max(), finite=3,
