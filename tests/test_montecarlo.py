@@ -187,3 +187,24 @@ def test_the_statistics_and_counts_of_the_rows():
         cases=4, errors=2, not_converged=1, with_solver_failures=2,
         solver_failures=4, constraint_violations=1,
     )  # fmt: skip
+
+
+def test_a_study_that_varies_nothing_is_refused():
+    with pytest.raises(ValueError, match="nothing varies"):
+        make_cases("state_feedback", [], 2)
+
+
+def test_the_draws_vary_only_what_they_are_given():
+    """MonteCarloDraws' defaults draw nothing: with the mismatch alone, X(0)
+    is the scenario's and the torque column is the scenario's own offset."""
+    from drake_ofnmpc.studies.montecarlo import MonteCarloDraws, MonteCarloStudy
+
+    base = "state_feedback"
+    study = MonteCarloStudy(
+        base, ("uncertainty.disturbance_offset=0.5",), MonteCarloDraws(2, mismatch=0.1)
+    )
+    for case in study.plan():
+        s = load_scenario(base, case["overrides"])
+        assert s.X0 == load_scenario(base).X0
+        assert case["values"]["disturbance"] == 0.5 == s.uncertainty.disturbance_offset
+        assert s.uncertainty.noise_std == 0.0

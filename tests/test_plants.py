@@ -218,6 +218,9 @@ def test_the_plant_builds_the_system_its_dynamics_name():
 
     fj = FlexibleJoint()
     assert type(fj.make_plant("python")) is FlexibleJointManipulator
+    # as read from a file: an equal string, not the same object
+    read = load_scenario("state_feedback", ["dynamics=python"]).dynamics
+    assert type(fj.make_plant("".join(["py", read[2:]]))) is FlexibleJointManipulator
     for dynamics in ("symbolic", "symbolic_raw"):
         assert type(fj.make_plant(dynamics)) is SymbolicFlexibleJointManipulator
     assert type(Multibody().make_plant("python")) is MultibodyFlexibleJointManipulator
