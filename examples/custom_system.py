@@ -1,7 +1,7 @@
 """Bring your own system, from scratch: a cart-pole under state-feedback
 NMPC, and a relative-degree-3 system of the class under output feedback.
 
-    python examples/custom_system.py [--loop state|output] [--mode rti]
+    python examples/custom_system.py [--loop state|output] [--mode rti] [--time-budget S]
 
 The dynamics are written once, with numpy functions (they are evaluated on
 floats, AutoDiffXd and symbolic expressions); `SystemModel` derives the
@@ -58,7 +58,7 @@ def chain3(X, u):
     return np.array([z2, -np.sin(z1) - (z1 - x1), x2, x3, (z1 - x1) - x3 + u[0]])
 
 
-def output_feedback(mode: str, duration: float) -> dict:
+def output_feedback(mode: str, duration: float, time_budget=None) -> dict:
     model = SystemModel(chain3, n=5, m=1, output=lambda X: [X[2]], name="chain3")
     config = ControllerConfig(
         Q=np.eye(5).tolist(),
@@ -70,6 +70,7 @@ def output_feedback(mode: str, duration: float) -> dict:
         x_max=[3.0] * 5,
         terminal_set="ellipsoid",
         mode=mode,
+        time_budget=time_budget,
     )
     observer = ObserverConfig(  # r = 3: four EHGO gains, (s + 1)^4
         e=0.05, beta=[4.0, 6.0, 4.0, 1.0], initial_estimate=[0.0] * 6, sat_sigma=20.0
@@ -103,14 +104,22 @@ def main(argv=None) -> int:
     p.add_argument("--loop", default="state", choices=["state", "output"])
     p.add_argument("--duration", type=float, default=None)
     p.add_argument("--mode", default="rti", choices=["converged", "rti", "sqp"])
+    p.add_argument(
+        "--time-budget",
+        type=float,
+        default=None,
+        help="wall-clock budget of a sample [s] (default: δ in rti and sqp)",
+    )
     args = p.parse_args(argv)
     if args.loop == "output":
-        X, log = output_feedback(args.mode, args.duration or 10.0)
+        X, log = output_feedback(args.mode, args.duration or 10.0, args.time_budget)
         return report(X, log)
     args.duration = args.duration or 4.0
 
     model = SystemModel(cart_pole, n=4, m=1, name="cart_pole")
-    config = ControllerConfig(**CART_POLE_CONTROLLER, mode=args.mode)
+    config = ControllerConfig(
+        **CART_POLE_CONTROLLER, mode=args.mode, time_budget=args.time_budget
+    )
     builder = DiagramBuilder()
     loop = add_closed_loop(
         builder, model.plant(), NmpcController(config, model.prediction_model())

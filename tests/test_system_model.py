@@ -241,9 +241,17 @@ def test_custom_system_example_converges(loop):
     (0.5, 0.3, 0, 0), and the relative-degree-3 system under output feedback
     (the observer of its derived normal form) from (0.3, 0, 0.2, 0, 0) with
     a zero initial estimate, both to ‖X‖ < 0.05 (exit 0; measured 0.019 and
-    0.019), every sample successful."""
+    0.019), every sample successful — with the largest budget allowed
+    (100·δ ≥ 4 s), so that a loaded machine cannot make one run out of time."""
     p = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "custom_system.py"), "--loop", loop],
+        [
+            sys.executable,
+            str(ROOT / "examples" / "custom_system.py"),
+            "--loop",
+            loop,
+            "--time-budget",
+            "4.0",
+        ],  # fmt: skip
         capture_output=True,
         text=True,
         timeout=300,
