@@ -48,7 +48,7 @@ def test_tiny_study_writes_distributions(tmp_path):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["--n", "0"], "montecarlo n = 0"),
+        (["--n", "0"], "montecarlo.n = 0"),
         (["--mismatch", "1.5"], "mismatch = 1.5"),
         (["--noise-std", "-1"], "--noise-std: '-1'"),
         (["--disturbance", "nan"], "--disturbance: 'nan'"),
@@ -131,13 +131,23 @@ def test_any_one_varied_quantity_makes_a_study(draws):
 @pytest.mark.parametrize(
     "name, value, needle",
     [
-        ("n", 0, "montecarlo n = 0: must be an integer >= 1"),
-        ("seed", -1, "montecarlo seed = -1: must be an integer >= 0"),
+        ("n", 0, "montecarlo.n = 0: must be an integer in [1, 1000000]"),
+        ("seed", -1, "montecarlo.seed = -1: must be an integer in [0, "),
+        (
+            "mismatch",
+            1.0,
+            "montecarlo.mismatch = 1.0: must be a finite number in [0, 1)",
+        ),
+        (
+            "x0_spread",
+            10.5,
+            "montecarlo.x0_spread = 10.5: must be a finite number in [0, 10]",
+        ),
     ],
 )
-def test_counts_are_refused_naming_their_least_value(name, value, needle):
+def test_arguments_are_refused_naming_their_range(name, value, needle):
     with pytest.raises(ValueError) as err:
-        make_cases("state_feedback", [], **{"n": 2, name: value, "mismatch": 0.1})
+        make_cases("state_feedback", [], **{"n": 2, "mismatch": 0.1, name: value})
     assert needle in str(err.value)
 
 
@@ -152,8 +162,8 @@ def test_the_largest_seed_is_the_last_whose_noise_seeds_fit():
 
 def test_the_statistics_and_counts_of_the_rows():
     """Against numpy's percentiles of the finite values and counts made by
-    hand: an error, a run that did not converge, solver failures in two
-    rows (one of them None), one violation just above the 1e-6 tolerance
+    hand: an error, a run that did not converge, solver failures in three
+    rows of five (one of the others None), one violation just above the 1e-6 tolerance
     and one just below."""
     from drake_ofnmpc.studies.montecarlo import METRICS, _statistics
 
@@ -172,20 +182,23 @@ def test_the_statistics_and_counts_of_the_rows():
             max_state_violation=1.1e-6,
         ),
         dict(status="ok", converged=True, solve_failures=1, max_state_violation=None),
+        dict(status="ok", converged=True, solve_failures=2, max_state_violation=0.0),
     ]
     others = [m for m in METRICS if m != "max_state_violation"]
     for i, r in enumerate(rows):
-        r.update({m: [1.0, 4.0, None, 2.5][i] for m in others})
+        r.update({m: [1.0, 4.0, None, 2.5, 3.0][i] for m in others})
     stats, counts = _statistics(rows)
     for m in METRICS:
-        fin = np.array([0.0, 9e-7, 1.1e-6] if m not in others else [1.0, 4.0, 2.5])
+        fin = np.array(
+            [0.0, 9e-7, 1.1e-6, 0.0] if m not in others else [1.0, 4.0, 2.5, 3.0]
+        )
         assert stats[m] == dict(
             median=np.median(fin), p5=np.percentile(fin, 5), p95=np.percentile(fin, 95),
-            max=fin.max(), finite=3,
+            max=fin.max(), finite=4,
         ), m  # fmt: skip
     assert counts == dict(
-        cases=4, errors=2, not_converged=1, with_solver_failures=2,
-        solver_failures=4, constraint_violations=1,
+        cases=5, errors=2, not_converged=1, with_solver_failures=3,
+        solver_failures=6, constraint_violations=1,
     )  # fmt: skip
 
 
@@ -208,3 +221,75 @@ def test_the_draws_vary_only_what_they_are_given():
         assert s.X0 == load_scenario(base).X0
         assert case["values"]["disturbance"] == 0.5 == s.uncertainty.disturbance_offset
         assert s.uncertainty.noise_std == 0.0
+
+
+@pytest.mark.parametrize(
+    "name, ok, refused",
+    [
+        ("n", [1, 1_000_000], [0, 1_000_001]),
+        ("noise_std", [0.0, 10.0], [-1e-9, 10.5]),
+        ("disturbance", [0.0, 1e6], [-1e-9, 1.1e6]),
+        ("mismatch", [0.0, 0.999], [-1e-9, 1.0]),
+        ("x0_spread", [0.0, 10.0], [-1e-9, 10.5]),
+    ],
+)
+def test_each_argument_at_and_past_its_bounds(name, ok, refused):
+    """At each end of its range an argument is accepted, just past it
+    refused naming it (the plan is lazy: nothing is drawn here)."""
+    vary = {"n": 2, "x0_spread": 0.1, "disturbance": 0.5}
+    for v in ok:
+        make_cases("state_feedback", [], **{**vary, name: v})
+    for v in refused:
+        with pytest.raises(ValueError, match=f"montecarlo.{name} = "):
+            make_cases("state_feedback", [], **{**vary, name: v})
+
+
+def test_the_default_seed_is_zero():
+    from drake_ofnmpc.studies.montecarlo import MonteCarloDraws, MonteCarloStudy
+
+    want = [
+        c["overrides"]
+        for c in make_cases("state_feedback", [], 3, seed=0, mismatch=0.1)
+    ]
+    got = [c["overrides"] for c in make_cases("state_feedback", [], 3, mismatch=0.1)]
+    study = MonteCarloStudy("state_feedback", (), MonteCarloDraws(3, mismatch=0.1))
+    assert got == want == [c["overrides"] for c in study.plan()]
+
+
+def test_a_user_system_without_parameters_takes_every_other_draw(tmp_path):
+    """Only --mismatch needs the model's parameters; and a system of one
+    state has only z1(0) to shift."""
+    (tmp_path / "one.py").write_text(
+        "from drake_ofnmpc import SystemModel\n"
+        "def make():\n"
+        "    return SystemModel(lambda X, u: -X + u, n=1, m=1, name='one')\n"
+    )
+    path = tmp_path / "s.yaml"
+    path.write_text("plant: one.py:make\nX0: [0.5]\n")
+    cases = list(make_cases(str(path), [], 2, seed=1, x0_spread=0.1, disturbance=0.0))
+    rng = np.random.default_rng(1)
+    for case in cases:
+        rng.uniform(1.0, 1.0, size=0)
+        rng.uniform(-0.0, 0.0)
+        dx = rng.uniform(-0.1, 0.1, size=2)
+        assert load_scenario(str(path), case["overrides"]).X0 == [0.5 + dx[0]]
+
+
+def test_the_study_settings_cannot_change_under_it():
+    import dataclasses
+
+    from drake_ofnmpc.studies.montecarlo import MonteCarloDraws, MonteCarloStudy
+
+    draws = MonteCarloDraws(3, mismatch=0.1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        draws.n = 4
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        MonteCarloStudy("state_feedback", (), draws).base = "output_feedback"
+
+
+def test_without_a_mismatch_the_model_is_the_plant():
+    from drake_ofnmpc.studies.montecarlo import MonteCarloDraws, MonteCarloStudy
+
+    study = MonteCarloStudy("state_feedback", (), MonteCarloDraws(2, x0_spread=0.1))
+    for case in study.plan():
+        assert load_scenario("state_feedback", case["overrides"]).model is None

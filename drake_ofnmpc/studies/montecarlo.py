@@ -38,31 +38,13 @@ METRICS = (
 def _check_study(fixed, n, seed, noise_std, disturbance, mismatch, x0_spread):
     """The study's arguments checked, and no fixed override of a varied field
     (ValueError naming the problem)."""
-    for name, v in (("n", n), ("seed", seed)):
-        if (
-            isinstance(v, bool)
-            or not isinstance(v, int)
-            or v < (1 if name == "n" else 0)
-        ):
-            raise ValueError(
-                f"montecarlo {name} = {v!r}: must be an integer "
-                f">= {1 if name == 'n' else 0}"
-            )
-    for name, v in (
-        ("noise_std", noise_std),
-        ("disturbance", disturbance),
-        ("mismatch", mismatch),
-        ("x0_spread", x0_spread),
-    ):
-        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ValueError(f"montecarlo {name} = {v!r}: must be a finite number >= 0")
-    if mismatch >= 1:
-        raise ValueError(f"montecarlo mismatch = {mismatch}: must be < 1")
-    V.number("montecarlo", "x0_spread", x0_spread, 0.0, 10.0)
-    V.number("montecarlo", "disturbance", disturbance, 0.0, V.MAX_MAGNITUDE)
-    V.number("montecarlo", "noise_std", noise_std, 0.0, V.MAX_NOISE_STD)
     V.integer("montecarlo", "n", n, 1, 1_000_000)
+    # each case's noise seed is seed + i, i < n ≤ 10⁶
     V.integer("montecarlo", "seed", seed, 0, V.MAX_SEED - 1_000_000)
+    V.number("montecarlo", "noise_std", noise_std, 0.0, V.MAX_NOISE_STD)
+    V.number("montecarlo", "disturbance", disturbance, 0.0, V.MAX_MAGNITUDE)
+    V.number("montecarlo", "mismatch", mismatch, 0.0, 1.0, hi_open=True)
+    V.number("montecarlo", "x0_spread", x0_spread, 0.0, 10.0)
     if not (mismatch > 0 or disturbance > 0 or noise_std > 0 or x0_spread > 0):
         raise ValueError(
             "montecarlo: nothing varies (every case would be the same run); give "
