@@ -18,7 +18,7 @@ import typing
 from pathlib import Path
 
 from .. import validation as V
-from ..systems.plants import sets_plant
+from ..systems.plants import plant_shorthand, sets_plant
 from ..systems.scenario import (
     ScenarioResolver,
     parse_value,
@@ -158,10 +158,8 @@ class CasePlan:
                 if "." in key:  # a field of one: the case's own scenario says
                     out |= set(self._resolve(extra).user_systems())
                     continue
-                value = parse_value(text, f"override {item!r}")
-                if isinstance(value, str) and value.count(":") == 1:
-                    out.add(value)  # 'file.py:function'
-                elif isinstance(value, dict) and value.get("_tag") == "!UserSystem":
+                value = plant_shorthand(parse_value(text, f"override {item!r}"))
+                if isinstance(value, dict) and value.get("_tag") == "!UserSystem":
                     out.add(f"{value.get('module')}:{value.get('function')}")
         return out
 

@@ -460,3 +460,12 @@ def sets_plant(override) -> bool:
     field of either): what may load user code."""
     key = str(override).split("=", 1)[0].strip()
     return key.split(".")[0] in ("plant", "model")
+
+
+def plant_shorthand(value):
+    """'file.py:function' or 'package.module:function' as a `plant` or
+    `model` value: the `UserSystem` it names."""
+    if isinstance(value, str) and value.count(":") == 1:
+        module, function = value.split(":")
+        return {"_tag": "!UserSystem", "module": module, "function": function}
+    return value

@@ -36,6 +36,7 @@ from .plants import (  # noqa: F401 - the scenario API in one place
     PlantConfig,
     TwoLink,
     UserSystem,
+    plant_shorthand,
 )
 from .registry import (  # noqa: F401
     BUILTIN_NAMES,
@@ -325,15 +326,6 @@ _MOVED = {
 """Keys a scenario no longer has, and what took their place."""
 
 
-def _plant_shorthand(value):
-    """'file.py:function' or 'package.module:function' as a `plant` or
-    `model` value: the `UserSystem` it names."""
-    if isinstance(value, str) and value.count(":") == 1:
-        module, function = value.split(":")
-        return {"_tag": "!UserSystem", "module": module, "function": function}
-    return value
-
-
 def _type_name(t) -> str:
     if typing.get_origin(t) in _UNION:
         return " or ".join(_type_name(a) for a in typing.get_args(t))
@@ -426,7 +418,7 @@ def _apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
     for item in overrides:
         path, value = _parse_override(item)
         if len(path) == 1 and path[0] in ("plant", "model"):
-            value = _plant_shorthand(value)
+            value = plant_shorthand(value)
         _check_key(path, item, data)
         if path[0] == "model" and len(path) > 1 and data.get("model") is None:
             data["model"] = copy.deepcopy(data.get("plant"))  # the plant's, changed
@@ -567,7 +559,7 @@ def _read_scenario_file(key: str) -> dict:
         )
     for field in ("plant", "model"):
         if field in file_data:
-            file_data[field] = _plant_shorthand(file_data[field])
+            file_data[field] = plant_shorthand(file_data[field])
     # an untagged plant or model changes the base's, checked once merged
     _check_types(
         {
